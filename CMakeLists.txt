@@ -1,0 +1,104 @@
+cmake_minimum_required(VERSION 3.18)
+project(vln VERSION 0.1.0 LANGUAGES C CXX)
+
+# ---- Options (namespaced, see DESIGN.md section 5) -------------------------------------------
+option(VLN_BUILD_TESTS "Build the unit/integration tests" ${PROJECT_IS_TOP_LEVEL})
+option(VLN_BUILD_TOOLS "Build the command-line tools" ${PROJECT_IS_TOP_LEVEL})
+option(VLN_BUILD_BENCH "Build vln_bench" ${PROJECT_IS_TOP_LEVEL})
+option(VLN_WITH_TORCH "Build the LibTorch modules (models, train) and tools that need them" ON)
+option(VLN_WITH_EMBREE "Build the synthetic world builder (Embree 3)" ON)
+set(VLN_SANITIZE "" CACHE STRING "Sanitizers for our own code, e.g. 'address,undefined'")
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+# ---- Warnings and sanitizers as INTERFACE targets: linked by our targets only ---------------
+add_library(vln_warnings INTERFACE)
+target_compile_options(vln_warnings INTERFACE -Wall -Wextra -Wpedantic -Werror
+  -Wno-error=deprecated-declarations)
+add_library(vln_sanitize INTERFACE)
+if(VLN_SANITIZE)
+  target_compile_options(vln_sanitize INTERFACE -fsanitize=${VLN_SANITIZE} -fno-omit-frame-pointer
+    -fno-sanitize-recover=all)
+  target_link_options(vln_sanitize INTERFACE -fsanitize=${VLN_SANITIZE})
+endif()
+
+# ---- Third-party packages (all Debian; scripts/setup.sh installs them) ----------------------
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.9 REQUIRED)
+find_package(Boost 1.74 REQUIRED)          # header-only Boost.Graph
+find_package(CLI11 QUIET CONFIG)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SENTENCEPIECE REQUIRED IMPORTED_TARGET sentencepiece)
+if(VLN_WITH_EMBREE)
+  find_package(embree 3 REQUIRED)
+  find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+endif()
+if(VLN_WITH_TORCH)
+  find_package(Torch REQUIRED)
+endif()
+
+# Helper: one library per module, folder = namespace = target.
+function(vln_add_module name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
+  add_library(vln_${name} ${ARG_SOURCES})
+  add_library(vln::${name} ALIAS vln_${name})
+  target_include_directories(vln_${name} PUBLIC
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
+  target_link_libraries(vln_${name} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE ${ARG_PRIVATE_DEPS}
+    $<BUILD_INTERFACE:vln_warnings> $<BUILD_INTERFACE:vln_sanitize>)
+  set_target_properties(vln_${name} PROPERTIES EXPORT_NAME ${name})
+  set_property(GLOBAL APPEND PROPERTY VLN_MODULES vln_${name})
+endfunction()
+
+# ---- Modules, in dependency order (arrows point one way) ------------------------------------
+# A module folder joins the build once it has a CMakeLists.txt.
+foreach(module core geom graph data sim eval)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/src/${module}/CMakeLists.txt)
+    add_subdirectory(src/${module})
+  endif()
+endforeach()
+if(VLN_WITH_EMBREE AND EXISTS ${PROJECT_SOURCE_DIR}/src/world/CMakeLists.txt)
+  add_subdirectory(src/world)
+endif()
+if(VLN_WITH_TORCH)
+  foreach(module models train)
+    if(EXISTS ${PROJECT_SOURCE_DIR}/src/${module}/CMakeLists.txt)
+      add_subdirectory(src/${module})
+    endif()
+  endforeach()
+endif()
+if(VLN_BUILD_TOOLS)
+  add_subdirectory(src/tools)
+endif()
+if(VLN_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()
+if(VLN_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
+
+# ---- Installable CMake package: find_package(vln) -------------------------------------------
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+get_property(vln_modules GLOBAL PROPERTY VLN_MODULES)
+install(TARGETS ${vln_modules} EXPORT vlnTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY include/vln DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT vlnTargets NAMESPACE vln:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/vln)
+configure_package_config_file(cmake/vlnConfig.cmake.in ${PROJECT_BINARY_DIR}/vlnConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/vln)
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/vlnConfigVersion.cmake
+  COMPATIBILITY SameMajorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/vlnConfig.cmake ${PROJECT_BINARY_DIR}/vlnConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/vln)

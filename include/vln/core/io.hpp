@@ -1,0 +1,20 @@
+// File helpers with errors that name the file.
+#pragma once
+
+#include <nlohmann/json_fwd.hpp>
+#include <string>
+#include <string_view>
+
+namespace vln::io {
+
+/// Whole file as bytes; throws vln::DataError("cannot open") naming the path.
+std::string read_file(const std::string& path);
+/// Write atomically: to "<path>.tmp.<pid>", fsync, then rename over `path`. Creates no dirs.
+void write_file_atomic(const std::string& path, std::string_view bytes);
+/// Parse a JSON file; a syntax error names the file, line and column.
+nlohmann::json read_json(const std::string& path);
+/// Create a directory (and parents) or throw DataError naming it if impossible/unwritable.
+void ensure_writable_dir(const std::string& dir);
+bool exists(const std::string& path);
+
+}  // namespace vln::io

@@ -1,0 +1,121 @@
+// Navigation graphs in MatterSim's connectivity format (reference digest section 1.1).
+//
+// A ScanGraph holds one scan's panoramas as flat arrays (index = position in the connectivity
+// file's record array, MatterSim's `ix`), an id -> index hash map (O(1) look-up), and the
+// adjacency exactly as the R2R tasks build it: an undirected edge (i, j) whenever both ends are
+// `included` and unobstructed[i][j] is set, weighted by the 3-D Euclidean distance of the pose
+// translations. Positions are kept in both float32 (what MatterSim's C++ simulator computes
+// with) and float64 (what the official Python evaluation computes with).
+//
+// All-pairs shortest-path distances/paths (Dijkstra, Boost.Graph) are computed lazily, on first
+// use, per scan; a NavGraphSet loads each scan's file lazily too.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+namespace vln::graph {
+
+/// One record of <scan>_connectivity.json.
+struct Panorama {
+  std::string image_id;              ///< viewpoint id (32 hex chars on Matterport3D)
+  std::array<double, 16> pose{};     ///< row-major 4x4 camera-to-world, z-up, metres
+  bool included = true;              ///< false for duplicate panoramas
+  std::vector<bool> visible;         ///< per record: line of sight (unused by the simulator)
+  std::vector<bool> unobstructed;    ///< per record: navigable edge
+  std::optional<double> height;      ///< camera height above floor (m), if the file has it
+};
+
+struct Position {
+  double x = 0, y = 0, z = 0;
+};
+struct PositionF {
+  float x = 0, y = 0, z = 0;
+};
+
+class ScanGraph {
+ public:
+  /// Builds adjacency from the records; `source` (a path) is used in error messages.
+  ScanGraph(std::string scan_id, std::vector<Panorama> panoramas, std::string source = "");
+  ~ScanGraph();
+  ScanGraph(ScanGraph&&) noexcept;
+  ScanGraph& operator=(ScanGraph&&) noexcept;
+
+  const std::string& scan_id() const { return scan_id_; }
+  std::size_t size() const { return panoramas_.size(); }
+  const Panorama& panorama(std::size_t ix) const { return panoramas_[ix]; }
+  const std::vector<Panorama>& panoramas() const { return panoramas_; }
+  const std::string& id(std::size_t ix) const { return panoramas_[ix].image_id; }
+
+  /// Index of a viewpoint id, or nullopt if unknown. O(1).
+  std::optional<std::size_t> index(const std::string& viewpoint_id) const;
+  /// Index of a viewpoint id; unknown -> vln::DataError naming the scan and id.
+  std::size_t index_or_throw(const std::string& viewpoint_id) const;
+
+  const Position& position(std::size_t ix) const { return positions_[ix]; }
+  const PositionF& position_f(std::size_t ix) const { return positions_f_[ix]; }
+  bool included(std::size_t ix) const { return panoramas_[ix].included; }
+
+  /// Neighbours of ix in record order (both ends included, unobstructed, j != ix).
+  const std::vector<std::uint32_t>& neighbors(std::size_t ix) const { return adjacency_[ix]; }
+  bool adjacent(std::size_t a, std::size_t b) const;
+  /// Edge weight = float64 Euclidean distance between the two translations.
+  double edge_length(std::size_t a, std::size_t b) const;
+  std::size_t edge_count() const;  ///< undirected edges
+
+  /// Shortest-path distance (m); +inf if unreachable. Computes APSP on first call.
+  double distance(std::size_t from, std::size_t to) const;
+  /// Shortest path from -> to inclusive of both ends; empty if unreachable.
+  std::vector<std::uint32_t> shortest_path(std::size_t from, std::size_t to) const;
+  /// Next viewpoint on the shortest path from -> to (== to when adjacent, == from when equal).
+  std::optional<std::uint32_t> next_hop(std::size_t from, std::size_t to) const;
+  /// Force the all-pairs computation now (thread-safe, idempotent).
+  void ensure_shortest_paths() const;
+
+ private:
+  struct Apsp;
+  std::string scan_id_;
+  std::vector<Panorama> panoramas_;
+  std::vector<Position> positions_;
+  std::vector<PositionF> positions_f_;
+  std::vector<std::vector<std::uint32_t>> adjacency_;
+  std::unordered_map<std::string, std::uint32_t> index_;
+  mutable std::unique_ptr<Apsp> apsp_;
+};
+
+/// A connectivity directory: scans.txt + <scan>_connectivity.json, loaded lazily per scan.
+class NavGraphSet {
+ public:
+  /// dir must contain scans.txt (else DataError naming it). Nothing else is read yet.
+  explicit NavGraphSet(std::string dir);
+  ~NavGraphSet();
+
+  const std::string& dir() const { return dir_; }
+  const std::vector<std::string>& scans() const { return scans_; }
+  bool has_scan(const std::string& scan) const;
+  /// Loads on first use (thread-safe); unknown scan -> DataError naming dir and scan.
+  const ScanGraph& scan(const std::string& scan) const;
+
+ private:
+  struct Impl;
+  std::string dir_;
+  std::vector<std::string> scans_;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// Read one <scan>_connectivity.json; errors name the file, the record and the field.
+ScanGraph read_connectivity(const std::string& path, const std::string& scan_id);
+/// Serialise records exactly as the MatterSim distribution does (compact JSON, keys in the order
+/// image_id, pose, included, visible, unobstructed, height; numbers in shortest round-trip form
+/// written as JavaScript does, e.g. 0.0000403454 not 4.03454e-05). Reading a distributed file and
+/// writing it back gives identical bytes.
+std::string write_connectivity(const std::vector<Panorama>& panoramas);
+/// Read scans.txt (one id per line).
+std::vector<std::string> read_scans_txt(const std::string& path);
+
+}  // namespace vln::graph

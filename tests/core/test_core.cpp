@@ -1,0 +1,108 @@
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+#include "vln/core/json.hpp"
+#include "vln/core/progress.hpp"
+#include "vln/core/rng.hpp"
+#include "vln/core/thread_pool.hpp"
+
+namespace fs = std::filesystem;
+
+TEST(Error, DataErrorNamesFileRecordField) {
+  vln::DataError e("a.json", "entry 3", "pose", "expected 16 numbers");
+  EXPECT_STREQ(e.what(), "a.json: entry 3: field 'pose': expected 16 numbers");
+  EXPECT_EQ(e.field(), "pose");
+}
+
+TEST(Error, CheckThrowsInternalError) {
+  int n = 3;
+  EXPECT_THROW(VLN_CHECK(n == 4, "n=" << n), vln::InternalError);
+  EXPECT_NO_THROW(VLN_CHECK(n == 3, ""));
+}
+
+TEST(Rng, SameSeedSameSequenceDifferentSeedDiffers) {
+  vln::Rng a(7), b(7), c(8);
+  std::vector<std::int64_t> va, vb, vc;
+  for (int i = 0; i < 16; ++i) {
+    va.push_back(a.uniform_int(0, 1000));
+    vb.push_back(b.uniform_int(0, 1000));
+    vc.push_back(c.uniform_int(0, 1000));
+  }
+  EXPECT_EQ(va, vb);
+  EXPECT_NE(va, vc);
+}
+
+TEST(Rng, ShuffleIsAPermutation) {
+  vln::Rng r(1);
+  std::vector<int> v{0, 1, 2, 3, 4, 5, 6, 7};
+  r.shuffle(v);
+  auto sorted = v;
+  std::sort(sorted.begin(), sorted.end());
+  EXPECT_EQ(sorted, (std::vector<int>{0, 1, 2, 3, 4, 5, 6, 7}));
+}
+
+TEST(StableHash, KnownValue) {
+  // FNV-1a 64 of "a" is a published constant.
+  EXPECT_EQ(vln::stable_hash("a"), 0xaf63dc4c8601ec8cULL);
+}
+
+TEST(Io, AtomicWriteAndRead) {
+  auto dir = fs::temp_directory_path() / ("vln_core_" + std::to_string(::getpid()));
+  vln::io::ensure_writable_dir(dir.string());
+  auto path = (dir / "x.txt").string();
+  vln::io::write_file_atomic(path, "hello\n");
+  EXPECT_EQ(vln::io::read_file(path), "hello\n");
+  fs::remove_all(dir);
+}
+
+TEST(Io, MalformedJsonNamesLineAndColumn) {
+  auto path = (fs::temp_directory_path() / ("vln_bad_" + std::to_string(::getpid()) + ".json"));
+  std::ofstream(path) << "[\n  {\"a\": 1,,}\n]";
+  try {
+    vln::io::read_json(path.string());
+    FAIL() << "expected DataError";
+  } catch (const vln::DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("line 2"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("malformed JSON"), std::string::npos);
+  }
+  fs::remove(path);
+}
+
+TEST(Io, MissingFileIsDataError) {
+  EXPECT_THROW(vln::io::read_file("/nonexistent/vln/file"), vln::DataError);
+}
+
+TEST(Json, GetNamesKeyAndType) {
+  auto obj = nlohmann::json::parse(R"({"scan": 5})");
+  vln::json::Context ctx{"R2R_x.json", "entry 0"};
+  try {
+    vln::json::get<std::string>(obj, "scan", ctx, "a string");
+    FAIL();
+  } catch (const vln::DataError& e) {
+    EXPECT_STREQ(e.what(), "R2R_x.json: entry 0: field 'scan': expected a string, got an integer");
+  }
+  EXPECT_THROW(vln::json::get<int>(obj, "path", ctx, "an integer"), vln::DataError);
+  EXPECT_EQ(vln::json::get<int>(obj, "scan", ctx, "an integer"), 5);
+}
+
+TEST(ThreadPool, CoversAllIndicesAndRethrows) {
+  std::vector<int> hit(1000, 0);
+  vln::parallel_for(hit.size(), 2, [&](std::size_t i) { hit[i] += 1; });
+  for (int h : hit) EXPECT_EQ(h, 1);
+  EXPECT_THROW(vln::parallel_for(10, 2,
+                                 [](std::size_t i) {
+                                   if (i == 5) throw vln::Error("boom");
+                                 }),
+               vln::Error);
+}
+
+TEST(Progress, FormatDuration) {
+  EXPECT_EQ(vln::ProgressBar::format_duration(65), "1:05");
+  EXPECT_EQ(vln::ProgressBar::format_duration(3725), "1:02:05");
+}
