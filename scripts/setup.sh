@@ -1,0 +1,85 @@
+#!/usr/bin/env bash
+# vln set-up: install every Debian package the project needs, configure, build, then run one job.
+#
+#   bash scripts/setup.sh --quickstart   install, build, build the synthetic world, train the quick
+#                                        recipes (with and without the Causal Understanding Module),
+#                                        vln_eval --split val_unseen, print the table
+#   bash scripts/setup.sh --test         install, build, run the whole test suite (unit, integration,
+#                                        r2r), then the sanitizer job (ASan+UBSan, modules without
+#                                        LibTorch)
+#   bash scripts/setup.sh                install and build only
+#
+# Non-interactive and idempotent; run as root (or with sudo) on Debian 12. Environment:
+#   VLN_BUILD_DIR (default build), VLN_JOBS (default nproc), VLN_SKIP_INSTALL=1 to skip apt.
+set -euo pipefail
+
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$here"
+mode="${1:-build}"
+build_dir="${VLN_BUILD_DIR:-build}"
+jobs="${VLN_JOBS:-$(nproc)}"
+
+packages=(
+  build-essential cmake ninja-build pkg-config git
+  libtorch-dev libopenblas-dev            # OpenBLAS: without it LibTorch uses the reference BLAS (~20x slower)
+  libembree-dev libopencv-dev libeigen3-dev nlohmann-json3-dev
+  libsentencepiece-dev libboost-graph-dev libcli11-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+)
+
+install_packages() {
+  if [ "${VLN_SKIP_INSTALL:-0}" = 1 ]; then return; fi
+  local missing=()
+  for p in "${packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if [ ${#missing[@]} -eq 0 ]; then
+    echo "[setup] all ${#packages[@]} packages already installed"
+    return
+  fi
+  local sudo=""
+  if [ "$(id -u)" != 0 ]; then sudo="sudo"; fi
+  echo "[setup] installing: ${missing[*]}"
+  $sudo env DEBIAN_FRONTEND=noninteractive apt-get update -qq
+  $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
+}
+
+build() {
+  cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release
+  cmake --build "$build_dir" -j "$jobs"
+}
+
+run_tests() {
+  # Unit, integration and r2r tests (r2r skip cleanly when ../shared/data is absent).
+  (cd "$build_dir" && ctest --output-on-failure -j "$jobs" --timeout 900)
+  # Sanitizer job: modules that do not link LibTorch, under AddressSanitizer + UBSan.
+  local asan_dir="${build_dir}-asan"
+  cmake -S . -B "$asan_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DVLN_WITH_TORCH=OFF -DVLN_WITH_EMBREE=OFF -DVLN_BUILD_BENCH=OFF -DVLN_BUILD_TOOLS=OFF \
+    -DVLN_SANITIZE=address,undefined
+  cmake --build "$asan_dir" -j "$jobs"
+  (cd "$asan_dir" && ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=print_stacktrace=1 \
+    ctest --output-on-failure -j "$jobs" -L unit --timeout 900)
+}
+
+quickstart() {
+  local bin="$build_dir/bin"
+  local world="data/synthetic_small"
+  "$bin/vln_world" build --preset small --seed 1 --out "$world"
+  for recipe in seq2seq_quick seq2seq_causal_quick; do
+    "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "runs/$recipe"
+  done
+  for recipe in seq2seq_quick seq2seq_causal_quick; do
+    echo "== $recipe (val_unseen) =="
+    "$bin/vln_eval" --split val_unseen --data "$world" --run "runs/$recipe"
+  done
+}
+
+install_packages
+build
+case "$mode" in
+  --test) run_tests ;;
+  --quickstart) quickstart ;;
+  build) ;;
+  *) echo "usage: bash scripts/setup.sh [--test|--quickstart]" >&2; exit 2 ;;
+esac
