@@ -1,0 +1,331 @@
+#include "vln/data/tokenizer.hpp"
+
+#include <sentencepiece_processor.h>
+#include <sentencepiece_trainer.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cstring>
+#include <sstream>
+
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+#include "vln/core/rng.hpp"
+
+// Exported by libsentencepiece but not declared in its public headers: silences the trainer's
+// progress chatter (0 = info, 1 = warning, 2 = error).
+namespace sentencepiece::logging {
+void SetMinLogLevel(int v);
+int GetMinLogLevel();
+}  // namespace sentencepiece::logging
+
+namespace vln::data {
+namespace {
+
+// ---- UTF-8 code points --------------------------------------------------------------------
+struct CodePoint {
+  std::uint32_t value;
+  std::size_t begin, end;  // byte range in the source
+};
+
+std::vector<CodePoint> decode_utf8(std::string_view s) {
+  std::vector<CodePoint> out;
+  std::size_t i = 0;
+  while (i < s.size()) {
+    auto c = static_cast<unsigned char>(s[i]);
+    std::size_t len = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 1;
+    if (i + len > s.size()) len = 1;  // truncated sequence: treat the byte on its own
+    std::uint32_t value = len == 1 ? c : (c & (0xFF >> (len + 1)));
+    for (std::size_t k = 1; k < len; ++k) value = (value << 6) | (static_cast<unsigned char>(s[i + k]) & 0x3F);
+    out.push_back({value, i, i + len});
+    i += len;
+  }
+  return out;
+}
+
+// Python's \w: [A-Za-z0-9_] plus Unicode letters/digits; we approximate the non-ASCII part by
+// excluding the common punctuation/symbol blocks.
+bool is_word_char(std::uint32_t cp) {
+  if (cp < 0x80) return std::isalnum(static_cast<int>(cp)) != 0 || cp == '_';
+  if (cp >= 0xA0 && cp <= 0xBF) return false;
+  if (cp == 0xD7 || cp == 0xF7) return false;
+  if (cp >= 0x2000 && cp <= 0x206F) return false;
+  if (cp >= 0x3000 && cp <= 0x303F) return false;
+  return true;
+}
+
+// Python's str.isspace() for the characters that can occur here.
+bool is_space(std::uint32_t cp) {
+  return cp == ' ' || (cp >= 0x09 && cp <= 0x0D) || (cp >= 0x1C && cp <= 0x1F) || cp == 0x85 ||
+         cp == 0xA0 || cp == 0x1680 || (cp >= 0x2000 && cp <= 0x200A) || cp == 0x2028 ||
+         cp == 0x2029 || cp == 0x202F || cp == 0x205F || cp == 0x3000;
+}
+
+bool is_ascii_punctuation(char c) {
+  return std::strchr("!\"#$%&'()*+,-./:;<=>?@[\\]^_`{|}~", c) != nullptr && c != '\0';
+}
+
+std::string strip_lower(std::string_view piece) {
+  auto cps = decode_utf8(piece);
+  std::size_t first = 0, last = cps.size();
+  while (first < last && is_space(cps[first].value)) ++first;
+  while (last > first && is_space(cps[last - 1].value)) --last;
+  if (first == last) return {};
+  std::string out(piece.substr(cps[first].begin, cps[last - 1].end - cps[first].begin));
+  for (char& c : out)
+    if (c >= 'A' && c <= 'Z') c = static_cast<char>(c - 'A' + 'a');
+  return out;
+}
+
+}  // namespace
+
+std::vector<std::string> split_sentence(std::string_view sentence) {
+  // re.split(r'(\W+)', s.strip()) keeping separators == maximal runs of word / non-word chars.
+  std::string stripped = strip_lower(sentence);
+  auto cps = decode_utf8(stripped);
+  std::vector<std::string> tokens;
+  std::size_t i = 0;
+  while (i < cps.size()) {
+    bool word = is_word_char(cps[i].value);
+    std::size_t j = i;
+    while (j < cps.size() && is_word_char(cps[j].value) == word) ++j;
+    std::string piece = strip_lower(
+        std::string_view(stripped).substr(cps[i].begin, cps[j - 1].end - cps[i].begin));
+    i = j;
+    if (piece.empty()) continue;
+    bool all_punct = std::all_of(piece.begin(), piece.end(), is_ascii_punctuation);
+    bool all_dots = std::all_of(piece.begin(), piece.end(), [](char c) { return c == '.'; });
+    if (all_punct && !all_dots) {
+      for (char c : piece) tokens.emplace_back(1, c);
+    } else {
+      tokens.push_back(std::move(piece));
+    }
+  }
+  return tokens;
+}
+
+std::uint64_t Tokenizer::fingerprint() const { return stable_hash(serialize()); }
+
+void Tokenizer::save(const std::string& path) const { io::write_file_atomic(path, serialize()); }
+
+// ---- WordTokenizer ------------------------------------------------------------------------
+WordTokenizer::WordTokenizer(std::vector<std::string> vocab, const std::string& source)
+    : vocab_(std::move(vocab)) {
+  const char* specials[] = {"<PAD>", "<UNK>", "<EOS>"};
+  for (int k = 0; k < 3; ++k) {
+    if (static_cast<int>(vocab_.size()) <= k || vocab_[static_cast<std::size_t>(k)] != specials[k])
+      throw DataError(source, "line " + std::to_string(k + 1), "",
+                      std::string("expected the special token ") + specials[k]);
+  }
+  if (std::find(vocab_.begin(), vocab_.end(), "<BOS>") == vocab_.end()) vocab_.push_back("<BOS>");
+  for (std::size_t i = 0; i < vocab_.size(); ++i) {
+    if (vocab_[i].empty())
+      throw DataError(source, "line " + std::to_string(i + 1), "", "empty token");
+    if (!index_.emplace(vocab_[i], static_cast<int>(i)).second)
+      throw DataError(source, "line " + std::to_string(i + 1), "",
+                      "duplicate token '" + vocab_[i] + "'");
+  }
+  bos_id_ = index_.at("<BOS>");
+}
+
+WordTokenizer WordTokenizer::build(const std::vector<std::string>& sentences, int min_count) {
+  std::unordered_map<std::string, std::size_t> slot;  // word -> position in first-seen order
+  std::vector<std::pair<std::string, std::int64_t>> counts;
+  for (const auto& sentence : sentences) {
+    for (auto& token : split_sentence(sentence)) {
+      auto [it, inserted] = slot.emplace(token, counts.size());
+      if (inserted) counts.emplace_back(std::move(token), 0);
+      ++counts[it->second].second;
+    }
+  }
+  // Counter.most_common: a stable sort by count, descending, over first-seen order.
+  std::stable_sort(counts.begin(), counts.end(),
+                   [](const auto& a, const auto& b) { return a.second > b.second; });
+  std::vector<std::string> vocab = {"<PAD>", "<UNK>", "<EOS>"};
+  for (auto& [word, count] : counts) {
+    if (count < min_count) break;
+    vocab.push_back(word);
+  }
+  vocab.push_back("<BOS>");
+  return WordTokenizer(std::move(vocab), "built vocabulary");
+}
+
+WordTokenizer WordTokenizer::load(const std::string& path) {
+  std::istringstream in(io::read_file(path));
+  std::vector<std::string> vocab;
+  std::string line;
+  while (std::getline(in, line)) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    vocab.push_back(line);
+  }
+  return WordTokenizer(std::move(vocab), path);
+}
+
+std::optional<int> WordTokenizer::id(const std::string& token) const {
+  auto it = index_.find(token);
+  if (it == index_.end()) return std::nullopt;
+  return it->second;
+}
+
+std::vector<int> WordTokenizer::encode(std::string_view text) const {
+  std::vector<int> ids;
+  for (const auto& token : split_sentence(text)) {
+    auto it = index_.find(token);
+    ids.push_back(it == index_.end() ? kUnkId : it->second);
+  }
+  return ids;
+}
+
+std::string WordTokenizer::decode(const std::vector<int>& ids) const {
+  std::string out;
+  for (int id : ids) {
+    if (id == kPadId || id == kEosId || id == bos_id_ || id < 0 || id >= vocab_size()) continue;
+    if (!out.empty()) out += ' ';
+    out += vocab_[static_cast<std::size_t>(id)];
+  }
+  return out;
+}
+
+std::string WordTokenizer::serialize() const {
+  std::string out;
+  for (const auto& token : vocab_) out += token + "\n";
+  return out;
+}
+
+// ---- SentencePieceTokenizer ---------------------------------------------------------------
+struct SentencePieceTokenizer::Impl {
+  sentencepiece::SentencePieceProcessor processor;
+  std::string bytes;
+};
+
+SentencePieceTokenizer::SentencePieceTokenizer(std::unique_ptr<Impl> impl)
+    : impl_(std::move(impl)) {}
+SentencePieceTokenizer::SentencePieceTokenizer(SentencePieceTokenizer&&) noexcept = default;
+SentencePieceTokenizer& SentencePieceTokenizer::operator=(SentencePieceTokenizer&&) noexcept =
+    default;
+SentencePieceTokenizer::~SentencePieceTokenizer() = default;
+
+namespace {
+class VectorIterator : public sentencepiece::SentenceIterator {
+ public:
+  explicit VectorIterator(const std::vector<std::string>& sentences) : sentences_(sentences) {}
+  bool done() const override { return index_ >= sentences_.size(); }
+  void Next() override { ++index_; }
+  const std::string& value() const override { return sentences_[index_]; }
+  sentencepiece::util::Status status() const override { return {}; }
+
+ private:
+  const std::vector<std::string>& sentences_;
+  std::size_t index_ = 0;
+};
+}  // namespace
+
+SentencePieceTokenizer SentencePieceTokenizer::train(const std::vector<std::string>& sentences,
+                                                     int vocab_size,
+                                                     const std::string& model_type) {
+  if (model_type != "unigram" && model_type != "bpe")
+    throw DataError("recipe", "", "tokenizer.model_type",
+                    "expected \"unigram\" or \"bpe\", got \"" + model_type + "\"");
+  if (vocab_size < 8)
+    throw DataError("recipe", "", "tokenizer.vocab_size",
+                    "expected at least 8, got " + std::to_string(vocab_size));
+  // Normalise like the word tokenizer (lower case) so both kinds see the same text.
+  std::vector<std::string> lowered;
+  lowered.reserve(sentences.size());
+  for (const auto& s : sentences) {
+    std::string text;
+    for (const auto& token : split_sentence(s)) text += (text.empty() ? "" : " ") + token;
+    if (!text.empty()) lowered.push_back(std::move(text));
+  }
+  if (lowered.empty()) throw DataError("tokenizer", "", "", "no training sentences");
+  std::unordered_map<std::string, std::string> args = {
+      {"model_type", model_type},
+      {"vocab_size", std::to_string(vocab_size)},
+      {"hard_vocab_limit", "false"},
+      {"character_coverage", "1.0"},
+      {"num_threads", "1"},
+      {"input_sentence_size", "0"},
+      {"shuffle_input_sentence", "false"},
+      {"pad_id", "0"},
+      {"unk_id", "1"},
+      {"eos_id", "2"},
+      {"bos_id", "3"},
+      {"pad_piece", "<PAD>"},
+      {"unk_piece", "<UNK>"},
+      {"eos_piece", "<EOS>"},
+      {"bos_piece", "<BOS>"},
+      {"normalization_rule_name", "identity"},
+  };
+  VectorIterator iterator(lowered);
+  std::string model_proto;
+  int old_level = sentencepiece::logging::GetMinLogLevel();
+  sentencepiece::logging::SetMinLogLevel(2);
+  auto status = sentencepiece::SentencePieceTrainer::Train(args, &iterator, &model_proto);
+  sentencepiece::logging::SetMinLogLevel(old_level);
+  if (!status.ok())
+    throw DataError("tokenizer", "", "tokenizer.vocab_size",
+                    std::string("sentencepiece training failed: ") + status.ToString());
+  return from_bytes(model_proto, "trained sentencepiece model");
+}
+
+SentencePieceTokenizer SentencePieceTokenizer::from_bytes(const std::string& model_proto,
+                                                          const std::string& source) {
+  auto impl = std::make_unique<Impl>();
+  auto status = impl->processor.LoadFromSerializedProto(model_proto);
+  if (!status.ok())
+    throw DataError(source, "", "", "not a sentencepiece model: " + status.ToString());
+  if (impl->processor.pad_id() != kPadId || impl->processor.unk_id() != kUnkId ||
+      impl->processor.eos_id() != kEosId || impl->processor.bos_id() != 3)
+    throw DataError(source, "", "", "expected special ids <PAD>=0 <UNK>=1 <EOS>=2 <BOS>=3");
+  impl->bytes = model_proto;
+  return SentencePieceTokenizer(std::move(impl));
+}
+
+SentencePieceTokenizer SentencePieceTokenizer::load(const std::string& path) {
+  return from_bytes(io::read_file(path), path);
+}
+
+int SentencePieceTokenizer::vocab_size() const { return impl_->processor.GetPieceSize(); }
+
+std::vector<int> SentencePieceTokenizer::encode(std::string_view text) const {
+  std::string normalised;
+  for (const auto& token : split_sentence(text))
+    normalised += (normalised.empty() ? "" : " ") + token;
+  std::vector<int> ids;
+  auto status = impl_->processor.Encode(normalised, &ids);
+  VLN_CHECK(status.ok(), "sentencepiece encode failed: " << status.ToString());
+  return ids;
+}
+
+std::string SentencePieceTokenizer::decode(const std::vector<int>& ids) const {
+  std::vector<int> kept;
+  for (int id : ids)
+    if ((id == kUnkId || id > kEosId) && id != bos_id() && id < vocab_size()) kept.push_back(id);
+  std::string text;
+  auto status = impl_->processor.Decode(kept, &text);
+  VLN_CHECK(status.ok(), "sentencepiece decode failed: " << status.ToString());
+  return text;
+}
+
+std::string SentencePieceTokenizer::serialize() const { return impl_->bytes; }
+
+// ---- helpers ------------------------------------------------------------------------------
+std::vector<std::int64_t> encode_seq2seq(const Tokenizer& tokenizer, std::string_view text,
+                                         int max_length) {
+  VLN_CHECK(max_length >= 1, "max_length=" << max_length);
+  auto ids = tokenizer.encode(text);
+  std::vector<std::int64_t> out(ids.rbegin(), ids.rend());
+  out.push_back(tokenizer.eos_id());
+  if (static_cast<int>(out.size()) > max_length) out.resize(static_cast<std::size_t>(max_length));
+  return out;
+}
+
+std::unique_ptr<Tokenizer> load_tokenizer(const std::string& kind, const std::string& path) {
+  if (kind == "word") return std::make_unique<WordTokenizer>(WordTokenizer::load(path));
+  if (kind == "sentencepiece")
+    return std::make_unique<SentencePieceTokenizer>(SentencePieceTokenizer::load(path));
+  throw DataError(path, "", "tokenizer.kind",
+                  "expected \"word\" or \"sentencepiece\", got \"" + kind + "\"");
+}
+
+}  // namespace vln::data
