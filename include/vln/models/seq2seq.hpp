@@ -1,0 +1,133 @@
+// The R2R Seq2Seq agent's networks (Anderson et al. 2018; reference digest section 4):
+//  - EncoderLSTM: word embedding (padding_idx 0) -> dropout -> 1-layer unidirectional LSTM over
+//    the packed (reversed) instruction; decoder init h0 = tanh(Linear(h_last)), c0 = c_last;
+//    the context vectors get dropout.
+//  - AttnDecoderLSTM: input [E_a(a_{t-1}) ; f_t] -> dropout -> LSTMCell; h_t -> dropout -> Luong
+//    "general" attention (SoftDotAttention, no biases, masked softmax) -> Linear(hidden -> 6).
+//  - optionally the Causal Understanding Module on (f_t, E_a(a_t)) -> f_{t+1}.
+// The rollout (environment, teacher, feedback modes, losses) lives in vln::train.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+
+#include "vln/models/causal_module.hpp"
+
+namespace vln::models {
+
+/// The low-level action space. Outputs are the first 6; <start> and <ignore> are inputs only
+/// (<ignore> is also the CE ignore_index for agents that already ended).
+enum LowLevelAction : std::int64_t {
+  kLeft = 0,
+  kRight = 1,
+  kUp = 2,
+  kDown = 3,
+  kForward = 4,
+  kEnd = 5,
+  kStart = 6,
+  kIgnore = 7,
+};
+inline constexpr int kNumActionOutputs = 6;
+inline constexpr int kNumActionInputs = 8;
+/// "left", "right", "up", "down", "forward", "<end>", "<start>", "<ignore>"
+const char* action_name(std::int64_t action);
+
+struct Seq2SeqConfig {
+  int vocab_size = 0;        ///< tokenizer ids incl. specials (required)
+  int word_embedding = 256;  ///< reference 256
+  int action_embedding = 32; ///< reference 32
+  int hidden = 512;          ///< LSTM hidden size, reference 512
+  int feature_dim = 2048;    ///< per-view feature size; 0 = no-vision mode (actions only)
+  double dropout = 0.5;      ///< reference 0.5, applied where the reference applies it
+  bool causal = false;       ///< attach the Causal Understanding Module
+  double causal_alpha = 1.0; ///< weight of the causal loss
+  /// Throws vln::DataError("recipe", "", "<recipe key>", ...) on bad values.
+  void validate() const;
+};
+
+struct EncoderOutput {
+  torch::Tensor context;  ///< [B, L, hidden] (after dropout), L = longest instruction
+  torch::Tensor pad_mask; ///< [B, L] bool, true where the position is padding
+  torch::Tensor h0, c0;   ///< [B, hidden] decoder initial state
+};
+
+struct DecoderOutput {
+  torch::Tensor h, c;       ///< [B, hidden] new LSTM state (before dropout)
+  torch::Tensor attention;  ///< [B, L] attention weights over the instruction
+  torch::Tensor logits;     ///< [B, 6] unmasked action logits
+};
+
+class EncoderLSTMImpl : public torch::nn::Module {
+ public:
+  explicit EncoderLSTMImpl(const Seq2SeqConfig& config);
+  /// tokens [B, L] int64 padded with 0; lengths [B] int64 (>= 1, on any device).
+  EncoderOutput forward(const torch::Tensor& tokens, const torch::Tensor& lengths);
+
+ private:
+  torch::nn::Embedding embedding_{nullptr};
+  torch::nn::Dropout dropout_{nullptr};
+  torch::nn::LSTM lstm_{nullptr};
+  torch::nn::Linear encoder2decoder_{nullptr};
+};
+TORCH_MODULE(EncoderLSTM);
+
+/// Luong "general" attention: score = ctx . (W_in h); h~ = tanh(W_out [weighted ctx ; h]).
+class SoftDotAttentionImpl : public torch::nn::Module {
+ public:
+  explicit SoftDotAttentionImpl(int dim);
+  /// h [B, D], context [B, L, D], pad_mask [B, L] -> (h~ [B, D], weights [B, L])
+  std::pair<torch::Tensor, torch::Tensor> forward(const torch::Tensor& h,
+                                                  const torch::Tensor& context,
+                                                  const torch::Tensor& pad_mask);
+
+ private:
+  torch::nn::Linear linear_in_{nullptr}, linear_out_{nullptr};
+};
+TORCH_MODULE(SoftDotAttention);
+
+class AttnDecoderLSTMImpl : public torch::nn::Module {
+ public:
+  explicit AttnDecoderLSTMImpl(const Seq2SeqConfig& config);
+  /// prev_action [B] int64 in [0, 8); feature [B, feature_dim] (ignored if feature_dim == 0).
+  DecoderOutput forward(const torch::Tensor& prev_action, const torch::Tensor& feature,
+                        const torch::Tensor& h, const torch::Tensor& c,
+                        const EncoderOutput& encoded);
+  /// E_a(actions): [B] int64 -> [B, action_embedding]
+  torch::Tensor embed_action(const torch::Tensor& actions);
+
+ private:
+  int feature_dim_;
+  torch::nn::Embedding action_embedding_{nullptr};
+  torch::nn::Dropout dropout_{nullptr};
+  torch::nn::LSTMCell lstm_{nullptr};
+  SoftDotAttention attention_{nullptr};
+  torch::nn::Linear decoder2action_{nullptr};
+};
+TORCH_MODULE(AttnDecoderLSTM);
+
+/// Encoder + decoder (+ causal module when config.causal). Parameters are registered under
+/// "encoder", "decoder", "causal" (the last only when enabled, so a disabled module adds none).
+class Seq2SeqModelImpl : public torch::nn::Module {
+ public:
+  explicit Seq2SeqModelImpl(const Seq2SeqConfig& config);
+
+  const Seq2SeqConfig& config() const { return config_; }
+  EncoderLSTM encoder{nullptr};
+  AttnDecoderLSTM decoder{nullptr};
+  CausalModule causal{nullptr};  ///< nullptr unless config.causal
+
+ private:
+  Seq2SeqConfig config_;
+};
+TORCH_MODULE(Seq2SeqModel);
+
+/// Sets logits[i, forward] = -inf where navigable_count[i] <= 1 (only the current location).
+/// navigable_count: [B] int64. Returns a new tensor.
+torch::Tensor mask_forward(const torch::Tensor& logits, const torch::Tensor& navigable_count);
+
+/// Pads token sequences into [B, Lmax] int64 (pad 0) and their lengths [B] int64 (CPU).
+std::pair<torch::Tensor, torch::Tensor> pad_tokens(
+    const std::vector<std::vector<std::int64_t>>& sequences);
+
+}  // namespace vln::models
