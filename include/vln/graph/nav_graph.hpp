@@ -77,9 +77,15 @@ class ScanGraph {
   /// Force the all-pairs computation now (thread-safe, idempotent).
   void ensure_shortest_paths() const;
 
+  /// Path of the file the graph was read from ("" if built in memory); used in error messages.
+  const std::string& source() const { return source_; }
+  /// Number of included panoramas.
+  std::size_t included_count() const;
+
  private:
   struct Apsp;
   std::string scan_id_;
+  std::string source_;
   std::vector<Panorama> panoramas_;
   std::vector<Position> positions_;
   std::vector<PositionF> positions_f_;
@@ -117,5 +123,9 @@ ScanGraph read_connectivity(const std::string& path, const std::string& scan_id)
 std::string write_connectivity(const std::vector<Panorama>& panoramas);
 /// Read scans.txt (one id per line).
 std::vector<std::string> read_scans_txt(const std::string& path);
+/// A double written as JavaScript's Number.prototype.toString does: shortest round-trip digits,
+/// plain notation for decimal exponents -7 < e < 21 (0.0000403454, 123, 1.5), otherwise
+/// exponential (1.2602e-7, 1e+21); -0 -> "0". Non-finite values -> vln::InternalError.
+std::string format_js_number(double value);
 
 }  // namespace vln::graph

@@ -1,0 +1,243 @@
+// Connectivity JSON reading/writing (MatterSim format) and the lazily loading NavGraphSet.
+#include <charconv>
+#include <cmath>
+#include <map>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+#include "vln/core/json.hpp"
+#include "vln/graph/nav_graph.hpp"
+
+namespace vln::graph {
+
+namespace {
+
+std::string record_name(std::size_t i, const std::string& image_id) {
+  std::string name = "record " + std::to_string(i);
+  if (!image_id.empty()) name += " (image_id " + image_id + ")";
+  return name;
+}
+
+std::vector<bool> read_bool_array(const nlohmann::json& rec, const char* key,
+                                  const std::string& file, const std::string& record) {
+  auto it = rec.find(key);
+  if (it == rec.end()) throw DataError(file, record, key, "missing (expected an array of booleans)");
+  if (!it->is_array())
+    throw DataError(file, record, key,
+                    std::string("expected an array of booleans, got ") + json::type_name(*it));
+  std::vector<bool> out;
+  out.reserve(it->size());
+  for (std::size_t k = 0; k < it->size(); ++k) {
+    const auto& v = (*it)[k];
+    if (!v.is_boolean())
+      throw DataError(file, record, key,
+                      "element " + std::to_string(k) + ": expected a boolean, got " +
+                          json::type_name(v));
+    out.push_back(v.get<bool>());
+  }
+  return out;
+}
+
+std::vector<Panorama> parse_records(const nlohmann::json& root, const std::string& file) {
+  if (!root.is_array())
+    throw DataError(file, "", "", std::string("expected a JSON array of panorama records, got ") +
+                                      json::type_name(root));
+  std::vector<Panorama> out;
+  out.reserve(root.size());
+  for (std::size_t i = 0; i < root.size(); ++i) {
+    const auto& rec = root[i];
+    Panorama p;
+    json::Context ctx{file, record_name(i, "")};
+    p.image_id = json::get<std::string>(rec, "image_id", ctx, "a string");
+    const std::string record = record_name(i, p.image_id);
+    ctx.record = record;
+    auto pose = rec.find("pose");
+    if (pose == rec.end()) throw DataError(file, record, "pose", "missing (expected 16 numbers)");
+    if (!pose->is_array() || pose->size() != 16)
+      throw DataError(file, record, "pose",
+                      std::string("expected an array of 16 numbers (row-major 4x4), got ") +
+                          (pose->is_array() ? std::to_string(pose->size()) + " elements"
+                                            : json::type_name(*pose)));
+    for (std::size_t k = 0; k < 16; ++k) {
+      const auto& v = (*pose)[k];
+      if (!v.is_number())
+        throw DataError(file, record, "pose",
+                        "element " + std::to_string(k) + ": expected a number, got " +
+                            json::type_name(v));
+      p.pose[k] = v.get<double>();
+    }
+    p.included = json::get<bool>(rec, "included", ctx, "a boolean");
+    p.visible = read_bool_array(rec, "visible", file, record);
+    p.unobstructed = read_bool_array(rec, "unobstructed", file, record);
+    auto h = rec.find("height");
+    if (h != rec.end()) {
+      if (!h->is_number())
+        throw DataError(file, record, "height",
+                        std::string("expected a number, got ") + json::type_name(*h));
+      p.height = h->get<double>();
+    }
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+void append_bools(std::string& out, const std::vector<bool>& values) {
+  out += '[';
+  for (std::size_t k = 0; k < values.size(); ++k) {
+    if (k) out += ',';
+    out += values[k] ? "true" : "false";
+  }
+  out += ']';
+}
+
+void append_json_string(std::string& out, const std::string& text) {
+  out += nlohmann::json(text).dump();
+}
+
+}  // namespace
+
+std::string format_js_number(double value) {
+  VLN_CHECK(std::isfinite(value), "cannot write a non-finite number as JSON: " << value);
+  if (value == 0.0) return "0";  // also -0, as JavaScript prints it
+  // Shortest round-trip digits in scientific form, e.g. "-4.03454e-05".
+  char buf[64];
+  auto res = std::to_chars(buf, buf + sizeof buf, value, std::chars_format::scientific);
+  VLN_CHECK(res.ec == std::errc(), "to_chars failed");
+  std::string sci(buf, res.ptr);
+  std::string out;
+  std::size_t pos = 0;
+  if (sci[0] == '-') {
+    out += '-';
+    pos = 1;
+  }
+  const std::size_t e_pos = sci.find('e');
+  std::string digits;
+  for (std::size_t k = pos; k < e_pos; ++k)
+    if (sci[k] != '.') digits += sci[k];
+  const int exponent = std::stoi(sci.substr(e_pos + 1));
+  // ECMAScript Number::toString: value = 0.d1d2...dk * 10^n with n = exponent + 1.
+  const int k = static_cast<int>(digits.size());
+  const int n = exponent + 1;
+  if (k <= n && n <= 21) {
+    out += digits;
+    out.append(static_cast<std::size_t>(n - k), '0');
+  } else if (0 < n && n <= 21) {
+    out += digits.substr(0, static_cast<std::size_t>(n));
+    out += '.';
+    out += digits.substr(static_cast<std::size_t>(n));
+  } else if (-6 < n && n <= 0) {
+    out += "0.";
+    out.append(static_cast<std::size_t>(-n), '0');
+    out += digits;
+  } else {
+    out += digits[0];
+    if (k > 1) {
+      out += '.';
+      out += digits.substr(1);
+    }
+    out += 'e';
+    out += (n - 1 < 0) ? '-' : '+';
+    out += std::to_string(std::abs(n - 1));
+  }
+  return out;
+}
+
+std::string write_connectivity(const std::vector<Panorama>& panoramas) {
+  std::string out;
+  out.reserve(panoramas.size() * panoramas.size() * 12 + 1024);
+  out += '[';
+  for (std::size_t i = 0; i < panoramas.size(); ++i) {
+    const Panorama& p = panoramas[i];
+    if (i) out += ',';
+    out += "{\"image_id\":";
+    append_json_string(out, p.image_id);
+    out += ",\"pose\":[";
+    for (std::size_t k = 0; k < 16; ++k) {
+      if (k) out += ',';
+      out += format_js_number(p.pose[k]);
+    }
+    out += "],\"included\":";
+    out += p.included ? "true" : "false";
+    out += ",\"visible\":";
+    append_bools(out, p.visible);
+    out += ",\"unobstructed\":";
+    append_bools(out, p.unobstructed);
+    if (p.height) {
+      out += ",\"height\":";
+      out += format_js_number(*p.height);
+    }
+    out += '}';
+  }
+  out += ']';
+  return out;
+}
+
+ScanGraph read_connectivity(const std::string& path, const std::string& scan_id) {
+  nlohmann::json root = io::read_json(path);
+  return ScanGraph(scan_id, parse_records(root, path), path);
+}
+
+std::vector<std::string> read_scans_txt(const std::string& path) {
+  std::istringstream in(io::read_file(path));
+  std::vector<std::string> scans;
+  std::string line;
+  std::size_t line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    // Tolerate CRLF and surrounding blanks; skip empty lines.
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos) continue;
+    const auto last = line.find_last_not_of(" \t\r");
+    std::string id = line.substr(first, last - first + 1);
+    if (id.find_first_of(" \t") != std::string::npos)
+      throw DataError(path, "line " + std::to_string(line_no), "",
+                      "expected one scan id per line, got '" + id + "'");
+    scans.push_back(std::move(id));
+  }
+  return scans;
+}
+
+// ---- NavGraphSet -----------------------------------------------------------------------------
+
+struct NavGraphSet::Impl {
+  struct Slot {
+    std::once_flag once;
+    std::unique_ptr<ScanGraph> graph;
+  };
+  std::map<std::string, std::unique_ptr<Slot>> slots;  // one per scan in scans.txt
+};
+
+NavGraphSet::NavGraphSet(std::string dir) : dir_(std::move(dir)), impl_(std::make_unique<Impl>()) {
+  const std::string scans_file = dir_ + "/scans.txt";
+  if (!io::exists(scans_file))
+    throw DataError(scans_file, "", "",
+                    "connectivity directory must contain scans.txt (one scan id per line)");
+  scans_ = read_scans_txt(scans_file);
+  for (const auto& s : scans_) impl_->slots.emplace(s, std::make_unique<Impl::Slot>());
+}
+
+NavGraphSet::~NavGraphSet() = default;
+
+bool NavGraphSet::has_scan(const std::string& scan) const {
+  return impl_->slots.count(scan) != 0;
+}
+
+const ScanGraph& NavGraphSet::scan(const std::string& scan) const {
+  // The slot map is fixed after construction, so the look-up needs no lock; call_once
+  // serialises the (possibly concurrent) first loads of one scan. A failed load throws out of
+  // call_once, which leaves the flag unset so a later call retries.
+  auto it = impl_->slots.find(scan);
+  if (it == impl_->slots.end())
+    throw DataError(dir_ + "/scans.txt", "", "scanId", "unknown scan '" + scan + "'");
+  Impl::Slot& slot = *it->second;
+  std::call_once(slot.once, [&] {
+    slot.graph = std::make_unique<ScanGraph>(
+        read_connectivity(dir_ + "/" + scan + "_connectivity.json", scan));
+  });
+  return *slot.graph;
+}
+
+}  // namespace vln::graph
