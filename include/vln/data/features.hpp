@@ -1,7 +1,13 @@
 // Per-view image features in the official precomputed TSV layout (reference digest 2.3):
 // tab-separated, no header, columns scanId, viewpointId, image_w, image_h, vfov, features, where
-// features = base64 of little-endian float32[36][D] (row r = view index r). A binary cache
-// (<file>.bin beside the TSV, validated against the TSV's size and mtime) loads in milliseconds.
+// features = base64 (RFC 4648, padded) of little-endian float32[36][D] (row r = view index r).
+// D is inferred from the first row and checked on every row. Rows end in "\r\n" like Python's
+// csv writer (files with "\n" are read too and written back the way they were read).
+//
+// Binary cache: "<tsv>.cache" beside the TSV (header: magic, version, dim, count, the TSV's size
+// and mtime, image header; then the keys and the raw float block), read with one read. It is
+// used only while the TSV's size and mtime match; otherwise the TSV is parsed and the cache
+// rewritten (a read-only directory just skips the cache, with a warning).
 #pragma once
 
 #include <cstdint>
@@ -13,37 +19,58 @@
 namespace vln::data {
 
 struct FeatureHeader {
-  int image_w = 640, image_h = 480, vfov = 60;  ///< as in the TSV (the R2R settings)
+  int image_w = 640, image_h = 480, vfov = 60;  ///< as in the TSV (the R2R settings; vfov deg)
+  std::string line_ending = "\r\n";             ///< "\r\n" (Python csv default) or "\n"
 };
 
 class FeatureStore {
  public:
+  static constexpr int kViews = 36;  ///< rows per viewpoint (view index 0..35)
+
   FeatureStore() = default;
   /// dim = D (e.g. 2048 for ResNet-152, <= 512 for the synthetic world).
   explicit FeatureStore(int dim) : dim_(dim) {}
 
   int dim() const { return dim_; }
   std::size_t size() const { return keys_.size(); }
-  /// Pointer to 36*dim floats for (scan, viewpoint), or nullptr if absent.
+  /// Pointer to 36*dim floats for (scan, viewpoint), or nullptr if absent. O(1).
   const float* find(const std::string& scan, const std::string& viewpoint) const;
   /// Same, but missing -> DataError naming the feature file and the key.
   const float* at(const std::string& scan, const std::string& viewpoint) const;
   /// Append a row (36*dim floats). Duplicate key -> InternalError.
   void add(const std::string& scan, const std::string& viewpoint, const float* views);
   const std::vector<std::string>& keys() const { return keys_; }  ///< "<scan>_<viewpoint>"
+  const std::string& scan(std::size_t row) const { return scans_[row]; }
+  const std::string& viewpoint(std::size_t row) const { return viewpoints_[row]; }
+  /// 36*dim floats of row `row` (insertion order).
+  const float* row(std::size_t row) const { return values_.data() + row * row_floats(); }
   const std::string& source() const { return source_; }
   FeatureHeader header;
 
   /// Read a TSV (uses/refreshes the binary cache when `use_cache`). Errors name file, line, column.
   static FeatureStore read_tsv(const std::string& path, bool use_cache = true);
-  /// Write the TSV (rows in insertion order) - byte-identical for identical content.
+  /// Parse TSV text already in memory; `source` names it in errors.
+  static FeatureStore parse_tsv(const std::string& text, const std::string& source);
+  /// The TSV text (rows in insertion order) - byte-identical for identical content.
+  std::string to_tsv() const;
+  /// Write the TSV atomically.
   void write_tsv(const std::string& path) const;
-  void write_cache(const std::string& path) const;
+  /// Write the binary cache; tsv_size/tsv_mtime_ns identify the TSV it was built from.
+  void write_cache(const std::string& path, std::uint64_t tsv_size = 0,
+                   std::int64_t tsv_mtime_ns = 0) const;
+  /// Read a cache file (any freshness); malformed -> DataError naming it.
   static FeatureStore read_cache(const std::string& path);
+  /// "<tsv>.cache"
+  static std::string cache_path(const std::string& tsv_path) { return tsv_path + ".cache"; }
+  /// True if `cache` exists, is a valid cache header and matches the TSV's size and mtime.
+  static bool cache_is_fresh(const std::string& tsv_path, const std::string& cache);
 
  private:
+  std::size_t row_floats() const { return static_cast<std::size_t>(kViews) * dim_; }
+  void add_key(const std::string& scan, const std::string& viewpoint);
+
   int dim_ = 0;
-  std::vector<std::string> keys_;
+  std::vector<std::string> scans_, viewpoints_, keys_;
   std::vector<float> values_;  ///< keys_.size() * 36 * dim_
   std::unordered_map<std::string, std::size_t> index_;
   std::string source_;
@@ -51,6 +78,8 @@ class FeatureStore {
 
 /// base64 (RFC 4648, with padding) helpers used by the TSV.
 std::string base64_encode(const void* data, std::size_t bytes);
+/// Invalid text (bad character, bad length or padding) -> vln::DataError("base64", ...)
+/// whose problem names the offending offset.
 std::vector<std::uint8_t> base64_decode(const std::string& text);
 
 }  // namespace vln::data

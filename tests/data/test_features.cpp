@@ -1,0 +1,188 @@
+// Feature TSV: exact decode, byte-identical write, binary cache equality/freshness, errors.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <thread>
+
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+#include "vln/data/features.hpp"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kFixtures = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/data";
+
+class TempDir {
+ public:
+  TempDir() {
+    path_ = (fs::temp_directory_path() /
+             ("vln_features_" + std::to_string(::getpid()) + "_" +
+              ::testing::UnitTest::GetInstance()->current_test_info()->name()))
+                .string();
+    fs::remove_all(path_);
+    fs::create_directories(path_);
+  }
+  ~TempDir() { fs::remove_all(path_); }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+// The fixture was written by Python: value(row r, view v, dim d) = (r*1000 + v*10 + d)*0.25 - 3.
+float expected_value(int r, int v, int d) {
+  return static_cast<float>((r * 1000 + v * 10 + d) * 0.25 - 3.0);
+}
+
+std::string error_of(const std::string& text) {
+  try {
+    vln::data::FeatureStore::parse_tsv(text, "bad.tsv");
+  } catch (const vln::DataError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Base64, KnownVectors) {
+  using vln::data::base64_encode;
+  EXPECT_EQ(base64_encode("", 0), "");
+  EXPECT_EQ(base64_encode("f", 1), "Zg==");
+  EXPECT_EQ(base64_encode("fo", 2), "Zm8=");
+  EXPECT_EQ(base64_encode("foo", 3), "Zm9v");
+  EXPECT_EQ(base64_encode("foobar", 6), "Zm9vYmFy");
+  auto d = vln::data::base64_decode("Zm9vYg==");
+  EXPECT_EQ(std::string(d.begin(), d.end()), "foob");
+  EXPECT_THROW(vln::data::base64_decode("Zm9"), vln::DataError);
+  EXPECT_THROW(vln::data::base64_decode("Zm!v"), vln::DataError);
+  EXPECT_THROW(vln::data::base64_decode("Z=9v"), vln::DataError);
+}
+
+TEST(FeatureStore, ParsesFixtureExactly) {
+  auto store = vln::data::FeatureStore::read_tsv(kFixtures + "/features_tiny.tsv", false);
+  EXPECT_EQ(store.dim(), 3);
+  ASSERT_EQ(store.size(), 3u);
+  EXPECT_EQ(store.keys()[2], "scanB_b0");
+  EXPECT_EQ(store.header.image_w, 640);
+  EXPECT_EQ(store.header.image_h, 480);
+  EXPECT_EQ(store.header.vfov, 60);
+  EXPECT_EQ(store.header.line_ending, "\r\n");
+  const float* row = store.at("scanA", "a1");
+  for (int v = 0; v < 36; ++v)
+    for (int d = 0; d < 3; ++d) ASSERT_EQ(row[v * 3 + d], expected_value(1, v, d));
+  EXPECT_EQ(store.find("scanA", "zz"), nullptr);
+  EXPECT_THROW(store.at("scanA", "zz"), vln::DataError);
+}
+
+TEST(FeatureStore, WriteIsByteIdentical) {
+  std::string text = vln::io::read_file(kFixtures + "/features_tiny.tsv");
+  auto store = vln::data::FeatureStore::parse_tsv(text, "fixture");
+  EXPECT_EQ(store.to_tsv(), text);
+  // LF files come back as LF.
+  std::string lf = text;
+  for (std::size_t p; (p = lf.find('\r')) != std::string::npos;) lf.erase(p, 1);
+  EXPECT_EQ(vln::data::FeatureStore::parse_tsv(lf, "lf").to_tsv(), lf);
+  // Built in memory and written, then read back: identical again.
+  TempDir tmp;
+  vln::data::FeatureStore built(3);
+  for (std::size_t r = 0; r < store.size(); ++r) built.add(store.scan(r), store.viewpoint(r), store.row(r));
+  built.write_tsv(tmp.path() + "/f.tsv");
+  EXPECT_EQ(vln::io::read_file(tmp.path() + "/f.tsv"), text);
+}
+
+TEST(FeatureStore, CacheIsUsedWhenFreshAndEqual) {
+  TempDir tmp;
+  std::string tsv = tmp.path() + "/f.tsv";
+  fs::copy_file(kFixtures + "/features_tiny.tsv", tsv);
+  std::string cache = vln::data::FeatureStore::cache_path(tsv);
+  EXPECT_EQ(cache, tsv + ".cache");
+  EXPECT_FALSE(fs::exists(cache));
+  auto parsed = vln::data::FeatureStore::read_tsv(tsv);  // parses and writes the cache
+  ASSERT_TRUE(fs::exists(cache));
+  EXPECT_TRUE(vln::data::FeatureStore::cache_is_fresh(tsv, cache));
+  auto cached = vln::data::FeatureStore::read_cache(cache);
+  ASSERT_EQ(cached.size(), parsed.size());
+  EXPECT_EQ(cached.dim(), parsed.dim());
+  EXPECT_EQ(cached.keys(), parsed.keys());
+  EXPECT_EQ(cached.header.line_ending, parsed.header.line_ending);
+  for (std::size_t r = 0; r < parsed.size(); ++r)
+    EXPECT_EQ(std::memcmp(cached.row(r), parsed.row(r), 36 * 3 * sizeof(float)), 0);
+  EXPECT_EQ(cached.to_tsv(), vln::io::read_file(tsv));
+
+  // Prove the second read comes from the cache: corrupt the cache's float block, keep it fresh.
+  {
+    std::string bytes = vln::io::read_file(cache);
+    bytes[bytes.size() - 1] ^= 0x01;
+    auto t = fs::last_write_time(tsv);
+    vln::io::write_file_atomic(cache, bytes);
+    fs::last_write_time(tsv, t);
+  }
+  auto again = vln::data::FeatureStore::read_tsv(tsv);
+  EXPECT_NE(std::memcmp(again.row(2), parsed.row(2), 36 * 3 * sizeof(float)), 0);
+  EXPECT_EQ(again.source(), tsv);
+
+  // Touching the TSV makes the cache stale: the TSV is parsed again and the cache refreshed.
+  fs::last_write_time(tsv, fs::last_write_time(tsv) + std::chrono::seconds(5));
+  EXPECT_FALSE(vln::data::FeatureStore::cache_is_fresh(tsv, cache));
+  auto fresh = vln::data::FeatureStore::read_tsv(tsv);
+  EXPECT_EQ(std::memcmp(fresh.row(2), parsed.row(2), 36 * 3 * sizeof(float)), 0);
+  EXPECT_TRUE(vln::data::FeatureStore::cache_is_fresh(tsv, cache));
+}
+
+TEST(FeatureStore, BadCacheIsRejected) {
+  TempDir tmp;
+  vln::io::write_file_atomic(tmp.path() + "/x.cache", "not a cache at all, definitely not");
+  try {
+    vln::data::FeatureStore::read_cache(tmp.path() + "/x.cache");
+    FAIL() << "expected DataError";
+  } catch (const vln::DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad magic"), std::string::npos) << e.what();
+  }
+}
+
+TEST(FeatureStore, ErrorsNameLineAndColumn) {
+  std::string text = vln::io::read_file(kFixtures + "/features_tiny.tsv");
+  std::size_t line2 = text.find('\n') + 1;
+  std::size_t b64_2 = text.rfind('\t', text.find('\n', line2)) + 1;
+
+  std::string bad = text;
+  bad[b64_2 + 10] = '*';
+  std::string e = error_of(bad);
+  EXPECT_NE(e.find("bad.tsv"), std::string::npos) << e;
+  EXPECT_NE(e.find("line 2"), std::string::npos) << e;
+  EXPECT_NE(e.find("column 6 (features)"), std::string::npos) << e;
+  EXPECT_NE(e.find("invalid base64 character '*' at offset 10"), std::string::npos) << e;
+
+  // Row 3 with D = 2 while row 1 set D = 3.
+  std::size_t line3 = text.find('\n', line2) + 1;
+  std::vector<float> two(72, 1.0f);
+  std::string short_row = "scanB\tb9\t640\t480\t60\t" +
+                          vln::data::base64_encode(two.data(), two.size() * 4) + "\r\n";
+  e = error_of(text.substr(0, line3) + short_row);
+  EXPECT_NE(e.find("line 3"), std::string::npos) << e;
+  EXPECT_NE(e.find("float32[36][3]"), std::string::npos) << e;
+  EXPECT_NE(e.find("got 288 bytes"), std::string::npos) << e;
+
+  e = error_of("scanA\ta0\t640\t480\r\n");
+  EXPECT_NE(e.find("line 1"), std::string::npos) << e;
+  EXPECT_NE(e.find("expected 6 tab-separated columns"), std::string::npos) << e;
+
+  e = error_of(text.substr(0, line2) + "scanA\ta1\t640\t48x\t60\tAAAA\r\n");
+  EXPECT_NE(e.find("line 2"), std::string::npos) << e;
+  EXPECT_NE(e.find("column 4 (image_h)"), std::string::npos) << e;
+
+  e = error_of(text.substr(0, line2) + text.substr(0, line2));
+  EXPECT_NE(e.find("duplicate row"), std::string::npos) << e;
+
+  e = error_of("scanA\ta0\t640\t480\t60\tAAAA\r\n");
+  EXPECT_NE(e.find("not a positive multiple of 144"), std::string::npos) << e;
+
+  e = error_of("");
+  EXPECT_NE(e.find("empty"), std::string::npos) << e;
+}
+
+}  // namespace
