@@ -1,0 +1,79 @@
+// Training recipes: JSON files in recipes/ (schema documented in docs/recipes.md, generated from
+// the table in recipe.cpp, `vln_train --schema`). A recipe is a JSON object of sections
+// ("data", "tokenizer", "model", "causal", "train", "ablation") whose keys all have defaults;
+// a file only states what differs. Unknown keys and wrong types are errors naming the key and
+// the file. Every key can be overridden from the command line: "train.iters=200" (the value is
+// parsed as JSON when it parses, else taken as a string).
+//
+// This header is torch-free: the CLI and eval tools can read recipes without LibTorch.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace vln::train {
+
+struct Recipe {
+  // ---- data
+  std::string name;             ///< run name (informative)
+  std::string data_dir;         ///< dataset directory (relative paths: to the current dir)
+  std::string connectivity;     ///< connectivity dir; "" = resolved by vln::data::Dataset
+  std::string features;         ///< feature name (<data>/features/<name>.tsv) or a .tsv path;
+                                ///< "" = no-vision mode (the decoder sees actions only)
+  std::string train_split;      ///< default "train"
+  std::vector<std::string> val_splits;  ///< default ["val_seen", "val_unseen"]
+  int max_train_episodes = 0;   ///< 0 = all; else the first N episodes (file order)
+  int max_val_episodes = 0;     ///< 0 = all; else the first N episodes of each val split
+  // ---- tokenizer
+  std::string tokenizer_kind;   ///< "word" (R2R vocabulary) | "sentencepiece"
+  int vocab_size = 0;           ///< sentencepiece vocabulary size (specials included)
+  int min_count = 5;            ///< word tokenizer: minimum train count
+  int max_instruction_length = 80;  ///< tokens, EOS included (reference 80)
+  // ---- model
+  int word_embedding = 256, action_embedding = 32, hidden = 512;
+  double dropout = 0.5;
+  // ---- causal understanding module
+  bool causal = false;
+  double causal_alpha = 1.0;
+  // ---- optimisation
+  std::string feedback;         ///< "teacher" | "sample" (student forcing)
+  std::string optimizer;        ///< "adam"
+  double lr = 1e-4;
+  std::string lr_schedule;      ///< "constant" | "linear" (linear decay to 0 at the last iter)
+  double weight_decay = 5e-4;
+  int batch_size = 100;
+  int iters = 5000;
+  int val_interval = 100;       ///< iterations between validations (and `last` checkpoints)
+  int max_episode_len = 20;     ///< decoder steps per episode
+  std::uint64_t seed = 1;
+  int threads = 1;              ///< torch intra-op threads (OpenBLAS is pinned to 1)
+  std::string device;           ///< "cpu" | "cuda" | "cuda:N"
+  // ---- ablations
+  bool zero_vision = false;     ///< feed all-zero view features
+  bool empty_instruction = false;  ///< feed only <EOS> as the instruction
+
+  nlohmann::json resolved;      ///< the full resolved recipe (every key), as saved in run dirs
+  std::string source;           ///< the recipe file (for error messages)
+};
+
+/// Defaults for every key, as a nested JSON object.
+nlohmann::json default_recipe();
+
+/// Apply "section.key=value" to `doc` (a nested recipe object). Unknown key / type mismatch ->
+/// vln::DataError("--set", assignment, key, ...).
+void apply_override(nlohmann::json& doc, const std::string& assignment);
+
+/// Validate a user recipe object against the schema and fill defaults; then apply the
+/// overrides. `source` names the file in errors.
+Recipe parse_recipe(const nlohmann::json& user, const std::string& source,
+                    const std::vector<std::string>& overrides = {});
+/// Read a recipe file (JSON syntax errors name line and column) and parse it.
+Recipe load_recipe(const std::string& path, const std::vector<std::string>& overrides = {});
+
+/// The schema as a Markdown table (key, type, default, meaning) for docs/recipes.md.
+std::string recipe_schema_markdown();
+
+}  // namespace vln::train

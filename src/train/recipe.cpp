@@ -1,0 +1,302 @@
+#include "vln/train/recipe.hpp"
+
+#include <algorithm>
+#include <sstream>
+
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+
+namespace vln::train {
+namespace {
+
+using nlohmann::json;
+
+enum class Type { Int, Float, Bool, String, StringList };
+
+struct Field {
+  const char* key;  // "section.name"
+  Type type;
+  json default_value;
+  std::vector<std::string> allowed;  // for strings: allowed values (empty = any)
+  const char* doc;
+};
+
+const std::vector<Field>& schema() {
+  static const std::vector<Field> fields = {
+      {"name", Type::String, "", {}, "Run name (informative; the run dir is --out)."},
+      {"data.dir", Type::String, "data/synthetic_r2r", {},
+       "Dataset directory (synthetic world or R2R). `vln_train --data` overrides it."},
+      {"data.connectivity", Type::String, "", {},
+       "Connectivity directory; empty = `<dir>/connectivity`, else `<dir>/../connectivity`."},
+      {"data.features", Type::String, "", {},
+       "Feature name (`<dir>/features/<name>.tsv`) or a path to a .tsv; empty = no-vision mode "
+       "(the decoder sees only the previous action)."},
+      {"data.train_split", Type::String, "train", {}, "Split trained on."},
+      {"data.val_splits", Type::StringList, json::array({"val_seen", "val_unseen"}), {},
+       "Splits evaluated greedily every `train.val_interval` iterations; the best checkpoint "
+       "is chosen by SR on `val_unseen`."},
+      {"data.max_train_episodes", Type::Int, 0, {}, "0 = all; else the first N train episodes."},
+      {"data.max_val_episodes", Type::Int, 0, {},
+       "0 = all; else the first N episodes of each validation split."},
+      {"tokenizer.kind", Type::String, "word", {"word", "sentencepiece"},
+       "`word`: the R2R vocabulary (train words with count >= min_count); `sentencepiece`: a "
+       "unigram model trained on the train instructions, stored with the dataset."},
+      {"tokenizer.vocab_size", Type::Int, 1000, {},
+       "sentencepiece vocabulary size, specials included (ignored by `word`)."},
+      {"tokenizer.min_count", Type::Int, 5, {}, "word tokenizer: minimum train count (R2R: 5)."},
+      {"tokenizer.max_length", Type::Int, 80, {},
+       "Instruction length cap in tokens, EOS included (reference 80)."},
+      {"model.word_embedding", Type::Int, 256, {}, "Word embedding size (reference 256)."},
+      {"model.action_embedding", Type::Int, 32, {}, "Action embedding size (reference 32)."},
+      {"model.hidden", Type::Int, 512, {}, "LSTM hidden size (reference 512)."},
+      {"model.dropout", Type::Float, 0.5, {}, "Dropout probability (reference 0.5)."},
+      {"causal.enabled", Type::Bool, false, {},
+       "Attach the Causal Understanding Module (needs features)."},
+      {"causal.alpha", Type::Float, 1.0, {}, "Weight of the causal MSE in the loss (paper: 1)."},
+      {"train.feedback", Type::String, "teacher", {"teacher", "sample"},
+       "`teacher` forcing or `sample` (student forcing)."},
+      {"train.optimizer", Type::String, "adam", {"adam"}, "Optimiser."},
+      {"train.lr", Type::Float, 1e-4, {}, "Learning rate (reference 1e-4)."},
+      {"train.lr_schedule", Type::String, "constant", {"constant", "linear"},
+       "`linear` decays the learning rate linearly to 0 at the last iteration."},
+      {"train.weight_decay", Type::Float, 5e-4, {}, "Adam L2 weight decay (reference 5e-4)."},
+      {"train.batch_size", Type::Int, 100, {}, "Episodes per iteration (reference 100)."},
+      {"train.iters", Type::Int, 5000, {}, "Training iterations (reference: teacher 5000)."},
+      {"train.val_interval", Type::Int, 100, {},
+       "Iterations between validations and `last` checkpoints."},
+      {"train.max_episode_len", Type::Int, 20, {}, "Decoder steps per episode (reference 20)."},
+      {"train.seed", Type::Int, 1, {}, "Seed for initialisation, shuffling, dropout, sampling."},
+      {"train.threads", Type::Int, 1, {},
+       "LibTorch intra-op threads (OpenBLAS is pinned to 1 to avoid oversubscription)."},
+      {"train.device", Type::String, "cpu", {}, "`cpu`, `cuda` or `cuda:N`."},
+      {"ablation.zero_vision", Type::Bool, false, {}, "Feed all-zero view features."},
+      {"ablation.empty_instruction", Type::Bool, false, {},
+       "Replace every instruction by the empty one (only `<EOS>`)."},
+  };
+  return fields;
+}
+
+const char* type_label(Type t) {
+  switch (t) {
+    case Type::Int: return "integer";
+    case Type::Float: return "number";
+    case Type::Bool: return "boolean";
+    case Type::String: return "string";
+    case Type::StringList: return "list of strings";
+  }
+  return "?";
+}
+
+const Field* find_field(const std::string& key) {
+  for (const auto& f : schema())
+    if (key == f.key) return &f;
+  return nullptr;
+}
+
+bool type_matches(Type t, const json& v) {
+  switch (t) {
+    case Type::Int: return v.is_number_integer();
+    case Type::Float: return v.is_number();
+    case Type::Bool: return v.is_boolean();
+    case Type::String: return v.is_string();
+    case Type::StringList:
+      return v.is_array() && std::all_of(v.begin(), v.end(), [](const json& e) { return e.is_string(); });
+  }
+  return false;
+}
+
+std::pair<std::string, std::string> split_key(const std::string& key) {
+  auto dot = key.find('.');
+  if (dot == std::string::npos) return {"", key};
+  return {key.substr(0, dot), key.substr(dot + 1)};
+}
+
+json& slot(json& doc, const std::string& key) {
+  auto [section, name] = split_key(key);
+  return section.empty() ? doc[name] : doc[section][name];
+}
+
+const json& lookup(const json& doc, const std::string& key) {
+  auto [section, name] = split_key(key);
+  return section.empty() ? doc.at(name) : doc.at(section).at(name);
+}
+
+std::string known_keys_hint(const std::string& section) {
+  std::string out;
+  for (const auto& f : schema()) {
+    auto [s, n] = split_key(f.key);
+    if (s == section) out += (out.empty() ? "" : ", ") + std::string(f.key);
+  }
+  return out;
+}
+
+void check_value(const Field& field, const json& value, const std::string& source,
+                 const std::string& record) {
+  if (!type_matches(field.type, value))
+    throw DataError(source, record, field.key,
+                    std::string("expected ") + type_label(field.type) + ", got " +
+                        value.type_name());
+  if (!field.allowed.empty() && field.type == Type::String &&
+      std::find(field.allowed.begin(), field.allowed.end(), value.get<std::string>()) ==
+          field.allowed.end()) {
+    std::string options;
+    for (const auto& a : field.allowed) options += (options.empty() ? "" : ", ") + ("\"" + a + "\"");
+    throw DataError(source, record, field.key,
+                    "expected one of " + options + ", got \"" + value.get<std::string>() + "\"");
+  }
+}
+
+void require(bool ok, const std::string& source, const char* key, const std::string& problem) {
+  if (!ok) throw DataError(source, "", key, problem);
+}
+
+Recipe to_struct(const json& doc, const std::string& source) {
+  Recipe r;
+  r.resolved = doc;
+  r.source = source;
+  r.name = doc["name"];
+  const auto& d = doc["data"];
+  r.data_dir = d["dir"];
+  r.connectivity = d["connectivity"];
+  r.features = d["features"];
+  r.train_split = d["train_split"];
+  r.val_splits = d["val_splits"].get<std::vector<std::string>>();
+  r.max_train_episodes = d["max_train_episodes"];
+  r.max_val_episodes = d["max_val_episodes"];
+  const auto& t = doc["tokenizer"];
+  r.tokenizer_kind = t["kind"];
+  r.vocab_size = t["vocab_size"];
+  r.min_count = t["min_count"];
+  r.max_instruction_length = t["max_length"];
+  const auto& m = doc["model"];
+  r.word_embedding = m["word_embedding"];
+  r.action_embedding = m["action_embedding"];
+  r.hidden = m["hidden"];
+  r.dropout = m["dropout"];
+  r.causal = doc["causal"]["enabled"];
+  r.causal_alpha = doc["causal"]["alpha"];
+  const auto& o = doc["train"];
+  r.feedback = o["feedback"];
+  r.optimizer = o["optimizer"];
+  r.lr = o["lr"];
+  r.lr_schedule = o["lr_schedule"];
+  r.weight_decay = o["weight_decay"];
+  r.batch_size = o["batch_size"];
+  r.iters = o["iters"];
+  r.val_interval = o["val_interval"];
+  r.max_episode_len = o["max_episode_len"];
+  std::int64_t seed = o["seed"];
+  r.threads = o["threads"];
+  r.device = o["device"];
+  r.zero_vision = doc["ablation"]["zero_vision"];
+  r.empty_instruction = doc["ablation"]["empty_instruction"];
+
+  require(seed >= 0, source, "train.seed", "expected >= 0");
+  r.seed = static_cast<std::uint64_t>(seed);
+  require(r.batch_size >= 1, source, "train.batch_size", "expected >= 1");
+  require(r.iters >= 0, source, "train.iters", "expected >= 0");
+  require(r.val_interval >= 1, source, "train.val_interval", "expected >= 1");
+  require(r.max_episode_len >= 1, source, "train.max_episode_len", "expected >= 1");
+  require(r.threads >= 1, source, "train.threads", "expected >= 1");
+  require(r.lr > 0, source, "train.lr", "expected > 0");
+  require(r.weight_decay >= 0, source, "train.weight_decay", "expected >= 0");
+  require(r.dropout >= 0 && r.dropout < 1, source, "model.dropout", "expected a value in [0, 1)");
+  require(r.causal_alpha >= 0, source, "causal.alpha", "expected >= 0");
+  require(r.max_instruction_length >= 1, source, "tokenizer.max_length", "expected >= 1");
+  require(r.min_count >= 1, source, "tokenizer.min_count", "expected >= 1");
+  require(r.tokenizer_kind != "sentencepiece" || r.vocab_size >= 8, source,
+          "tokenizer.vocab_size", "expected >= 8 for sentencepiece");
+  require(r.max_train_episodes >= 0, source, "data.max_train_episodes", "expected >= 0");
+  require(r.max_val_episodes >= 0, source, "data.max_val_episodes", "expected >= 0");
+  require(!r.data_dir.empty(), source, "data.dir", "expected a dataset directory");
+  require(r.device == "cpu" || r.device == "cuda" || r.device.rfind("cuda:", 0) == 0, source,
+          "train.device", "expected \"cpu\", \"cuda\" or \"cuda:N\", got \"" + r.device + "\"");
+  require(!(r.causal && r.features.empty()), source, "causal.enabled",
+          "the causal module predicts the next view feature, so it needs data.features "
+          "(no-vision mode has none)");
+  return r;
+}
+
+}  // namespace
+
+json default_recipe() {
+  json doc = json::object();
+  for (const auto& f : schema()) slot(doc, f.key) = f.default_value;
+  return doc;
+}
+
+void apply_override(json& doc, const std::string& assignment) {
+  auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw DataError("--set", assignment, "", "expected key=value, e.g. train.iters=200");
+  std::string key = assignment.substr(0, eq), text = assignment.substr(eq + 1);
+  const Field* field = find_field(key);
+  if (!field) {
+    auto [section, name] = split_key(key);
+    std::string hint = known_keys_hint(section);
+    throw DataError("--set", assignment, key,
+                    "unknown recipe key" + (hint.empty() ? std::string("") : "; known in this section: " + hint));
+  }
+  json value = json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (value.is_discarded()) value = text;  // bare words are strings: train.feedback=sample
+  if (field->type == Type::String && !value.is_string()) value = text;  // name=123 is a string
+  check_value(*field, value, "--set", assignment);
+  slot(doc, key) = value;
+}
+
+Recipe parse_recipe(const json& user, const std::string& source,
+                    const std::vector<std::string>& overrides) {
+  if (!user.is_object())
+    throw DataError(source, "", "", std::string("expected a JSON object, got ") +
+                                        user.type_name());
+  json doc = default_recipe();
+  for (const auto& [top, value] : user.items()) {
+    if (find_field(top)) {  // top-level scalar key ("name")
+      check_value(*find_field(top), value, source, "");
+      doc[top] = value;
+      continue;
+    }
+    if (!doc.contains(top) || !doc[top].is_object())
+      throw DataError(source, "", top,
+                      "unknown recipe section (expected name, data, tokenizer, model, causal, "
+                      "train, ablation)");
+    if (!value.is_object())
+      throw DataError(source, "", top, std::string("expected an object, got ") +
+                                           value.type_name());
+    for (const auto& [name, v] : value.items()) {
+      std::string key = top + "." + name;
+      const Field* field = find_field(key);
+      if (!field)
+        throw DataError(source, "", key, "unknown recipe key; known: " + known_keys_hint(top));
+      check_value(*field, v, source, "");
+      doc[top][name] = v;
+    }
+  }
+  for (const auto& o : overrides) apply_override(doc, o);
+  // Integers given for float fields stay numbers; normalise so the resolved file is stable.
+  for (const auto& f : schema())
+    if (f.type == Type::Float) slot(doc, f.key) = lookup(doc, f.key).get<double>();
+  return to_struct(doc, source);
+}
+
+Recipe load_recipe(const std::string& path, const std::vector<std::string>& overrides) {
+  return parse_recipe(io::read_json(path), path, overrides);
+}
+
+std::string recipe_schema_markdown() {
+  std::ostringstream out;
+  out << "| key | type | default | meaning |\n|---|---|---|---|\n";
+  for (const auto& f : schema()) {
+    out << "| `" << f.key << "` | " << type_label(f.type);
+    if (!f.allowed.empty()) {
+      out << " (";
+      for (std::size_t i = 0; i < f.allowed.size(); ++i)
+        out << (i ? " \\| " : "") << "`" << f.allowed[i] << "`";
+      out << ")";
+    }
+    out << " | `" << f.default_value.dump() << "` | " << f.doc << " |\n";
+  }
+  return out.str();
+}
+
+}  // namespace vln::train

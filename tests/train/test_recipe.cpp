@@ -1,0 +1,121 @@
+// Recipe schema: defaults, unknown keys, wrong types, --set overrides, shipped recipes parse.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "vln/core/error.hpp"
+#include "vln/train/recipe.hpp"
+
+using nlohmann::json;
+using vln::train::parse_recipe;
+
+namespace {
+vln::DataError expect_error(const std::function<void()>& fn) {
+  try {
+    fn();
+  } catch (const vln::DataError& e) {
+    return e;
+  }
+  ADD_FAILURE() << "no DataError thrown";
+  return vln::DataError("", "", "", "");
+}
+}  // namespace
+
+TEST(Recipe, DefaultsAreTheReferenceSeq2Seq) {
+  auto r = parse_recipe(json::object(), "r.json");
+  EXPECT_EQ(r.hidden, 512);
+  EXPECT_EQ(r.word_embedding, 256);
+  EXPECT_EQ(r.action_embedding, 32);
+  EXPECT_EQ(r.batch_size, 100);
+  EXPECT_DOUBLE_EQ(r.lr, 1e-4);
+  EXPECT_DOUBLE_EQ(r.weight_decay, 5e-4);
+  EXPECT_EQ(r.iters, 5000);
+  EXPECT_EQ(r.max_episode_len, 20);
+  EXPECT_EQ(r.max_instruction_length, 80);
+  EXPECT_EQ(r.feedback, "teacher");
+  EXPECT_FALSE(r.causal);
+  EXPECT_EQ(r.val_splits, (std::vector<std::string>{"val_seen", "val_unseen"}));
+  EXPECT_EQ(r.resolved["train"]["lr"], 1e-4);
+}
+
+TEST(Recipe, UnknownKeyNamesKeyAndFile) {
+  auto e = expect_error([] { parse_recipe(json{{"train", {{"iterz", 5}}}}, "bad.json"); });
+  EXPECT_EQ(e.file(), "bad.json");
+  EXPECT_EQ(e.field(), "train.iterz");
+  auto s = expect_error([] { parse_recipe(json{{"trian", json::object()}}, "bad.json"); });
+  EXPECT_EQ(s.field(), "trian");
+}
+
+TEST(Recipe, WrongTypeNamesKey) {
+  auto e = expect_error([] { parse_recipe(json{{"train", {{"iters", "many"}}}}, "t.json"); });
+  EXPECT_EQ(e.field(), "train.iters");
+  EXPECT_NE(std::string(e.what()).find("expected integer"), std::string::npos) << e.what();
+  auto f = expect_error([] { parse_recipe(json{{"train", {{"iters", 2.5}}}}, "t.json"); });
+  EXPECT_EQ(f.field(), "train.iters");
+  auto b = expect_error([] { parse_recipe(json{{"causal", {{"enabled", 1}}}}, "t.json"); });
+  EXPECT_EQ(b.field(), "causal.enabled");
+  auto v = expect_error([] { parse_recipe(json{{"train", {{"feedback", "argmax"}}}}, "t.json"); });
+  EXPECT_EQ(v.field(), "train.feedback");
+}
+
+TEST(Recipe, SetOverrides) {
+  auto r = parse_recipe(json::object(), "r.json",
+                        {"train.iters=200", "train.feedback=sample", "causal.alpha=2",
+                         "causal.enabled=true", "data.features=synthetic", "name=123",
+                         "data.val_splits=[\"val_unseen\"]"});
+  EXPECT_EQ(r.iters, 200);
+  EXPECT_EQ(r.feedback, "sample");
+  EXPECT_DOUBLE_EQ(r.causal_alpha, 2.0);
+  EXPECT_TRUE(r.causal);
+  EXPECT_EQ(r.name, "123");
+  EXPECT_EQ(r.val_splits, (std::vector<std::string>{"val_unseen"}));
+  EXPECT_TRUE(r.resolved["causal"]["alpha"].is_number_float());
+
+  auto unknown = expect_error([] { parse_recipe(json::object(), "r", {"train.iterations=3"}); });
+  EXPECT_EQ(unknown.file(), "--set");
+  EXPECT_EQ(unknown.field(), "train.iterations");
+  auto type = expect_error([] { parse_recipe(json::object(), "r", {"train.iters=fast"}); });
+  EXPECT_EQ(type.field(), "train.iters");
+  auto syntax = expect_error([] { parse_recipe(json::object(), "r", {"train.iters"}); });
+  EXPECT_EQ(syntax.file(), "--set");
+}
+
+TEST(Recipe, SemanticChecks) {
+  auto e = expect_error([] { parse_recipe(json{{"causal", {{"enabled", true}}}}, "c.json"); });
+  EXPECT_EQ(e.field(), "causal.enabled");  // no features -> no causal module
+  auto b = expect_error([] { parse_recipe(json{{"train", {{"batch_size", 0}}}}, "c.json"); });
+  EXPECT_EQ(b.field(), "train.batch_size");
+}
+
+TEST(Recipe, ShippedRecipesParseAndTwinsDifferOnlyInTheModule) {
+  namespace fs = std::filesystem;
+  fs::path dir = fs::path(VLN_SOURCE_DIR) / "recipes";
+  int count = 0;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (entry.path().extension() != ".json") continue;
+    EXPECT_NO_THROW(vln::train::load_recipe(entry.path().string())) << entry.path();
+    ++count;
+  }
+  EXPECT_GE(count, 7);
+  auto strip = [](json j) {
+    j.erase("name");
+    j["causal"].erase("enabled");
+    return j;
+  };
+  for (auto [a, b] : {std::pair{"seq2seq", "seq2seq_causal"}, {"seq2seq_sf", "seq2seq_sf_causal"},
+                      {"seq2seq_quick", "seq2seq_causal_quick"}}) {
+    auto ra = vln::train::load_recipe((dir / (std::string(a) + ".json")).string());
+    auto rb = vln::train::load_recipe((dir / (std::string(b) + ".json")).string());
+    EXPECT_FALSE(ra.causal);
+    EXPECT_TRUE(rb.causal);
+    EXPECT_EQ(strip(ra.resolved), strip(rb.resolved)) << a << " vs " << b;
+  }
+  auto tf = vln::train::load_recipe((dir / "seq2seq.json").string());
+  auto sf = vln::train::load_recipe((dir / "seq2seq_sf.json").string());
+  EXPECT_EQ(tf.feedback, "teacher");
+  EXPECT_EQ(sf.feedback, "sample");
+  auto ref = vln::train::load_recipe((dir / "seq2seq_r2r_reference.json").string());
+  EXPECT_EQ(ref.hidden, 512);
+  EXPECT_EQ(ref.batch_size, 100);
+  EXPECT_EQ(ref.iters, 5000);
+}
