@@ -1,0 +1,4 @@
+# sim never links LibTorch (DESIGN.md section 2).
+vln_add_module(sim
+  SOURCES simulator.cpp panorama.cpp teacher.cpp replay.cpp
+  PUBLIC_DEPS vln::graph vln::geom vln::core)
