@@ -1,0 +1,32 @@
+// Results files (reference digest 2.5): a JSON list of
+//   {"instr_id": "<path_id>_<k>", "trajectory": [[viewpoint_id, heading_rad, elevation_rad], ...]}
+// whose first trajectory entry is the episode's start viewpoint.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace vln::eval {
+
+struct TrajectoryPoint {
+  std::string viewpoint;
+  double heading = 0;    ///< radians, MatterSim convention (0 = +y, right positive)
+  double elevation = 0;  ///< radians, up positive
+};
+
+struct AgentResult {
+  std::string instr_id;
+  std::vector<TrajectoryPoint> trajectory;
+};
+
+/// Parse a results file's text; `source` names it in errors. Malformed JSON -> DataError with
+/// line and column; not a list, an entry that is not an object, a missing/ill-typed instr_id or
+/// trajectory, an empty trajectory, or a point that is not [string, number, number] -> DataError
+/// naming "entry N (instr_id X)" and the field (e.g. "trajectory[3][1]").
+std::vector<AgentResult> parse_results(const std::string& text, const std::string& source);
+std::vector<AgentResult> read_results(const std::string& path);
+/// Serialise as Python's json.dump(results) does (", " and ": " separators, one line, Python
+/// float repr), so files match those written by the reference codebases' write_results().
+std::string write_results(const std::vector<AgentResult>& results);
+
+}  // namespace vln::eval

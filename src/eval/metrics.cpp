@@ -1,0 +1,326 @@
+#include "vln/eval/metrics.hpp"
+
+#include <algorithm>
+#include <boost/graph/adjacency_list.hpp>
+#include <boost/graph/dijkstra_shortest_paths_no_color_map.hpp>
+#include <cmath>
+#include <limits>
+#include <unordered_map>
+
+#include "vln/core/error.hpp"
+#include "vln/core/log.hpp"
+#include "vln/graph/nav_graph.hpp"
+
+namespace vln::eval {
+
+namespace {
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Opaque exponents: the compiler must not rewrite pow(x, 2.0) as x * x or pow(x, 0.5) as
+// sqrt(x). CPython's float ** calls C pow(), and on the Matterport3D graphs pow differs from
+// x * x / sqrt in the last bit on a few dozen edges.
+volatile double g_two = 2.0;
+volatile double g_half = 0.5;
+}  // namespace
+
+double r2r_edge_length(const graph::Position& a, const graph::Position& b) {
+  const double two = g_two, half = g_half;
+  return std::pow(std::pow(a.x - b.x, two) + std::pow(a.y - b.y, two) + std::pow(a.z - b.z, two),
+                  half);
+}
+
+// ---- ScanDistances ------------------------------------------------------------------------
+
+struct ScanDistances::Impl {
+  using BoostGraph =
+      boost::adjacency_list<boost::vecS, boost::vecS, boost::undirectedS, boost::no_property,
+                            boost::property<boost::edge_weight_t, double>>;
+  BoostGraph g;
+  std::vector<std::vector<double>> cache;  ///< per source; empty = not computed yet
+  std::vector<BoostGraph::vertex_descriptor> pred;
+  std::size_t computed = 0;
+};
+
+ScanDistances::ScanDistances(const graph::ScanGraph& graph)
+    : graph_(graph), impl_(std::make_unique<Impl>()) {
+  const std::size_t n = graph.size();
+  impl_->g = Impl::BoostGraph(n);
+  for (std::size_t i = 0; i < n; ++i)
+    for (auto j : graph.neighbors(i))
+      if (j > i) boost::add_edge(i, j, r2r_edge_length(graph.position(i), graph.position(j)), impl_->g);
+  impl_->cache.resize(n);
+  impl_->pred.resize(n);
+}
+
+ScanDistances::~ScanDistances() = default;
+
+std::size_t ScanDistances::sources_computed() const { return impl_->computed; }
+
+const std::vector<double>& ScanDistances::from(std::uint32_t source) const {
+  VLN_CHECK(source < impl_->cache.size(), "panorama index " << source << " out of range");
+  auto& d = impl_->cache[source];
+  if (!d.empty()) return d;
+  d.assign(impl_->cache.size(), kInf);
+  auto index = boost::get(boost::vertex_index, impl_->g);
+  boost::dijkstra_shortest_paths_no_color_map(
+      impl_->g, source,
+      boost::predecessor_map(boost::make_iterator_property_map(impl_->pred.begin(), index))
+          .distance_map(boost::make_iterator_property_map(d.begin(), index))
+          .distance_inf(kInf));
+  ++impl_->computed;
+  return d;
+}
+
+// ---- metric building blocks ---------------------------------------------------------------
+
+std::vector<std::uint32_t> remove_consecutive_repeats(const std::vector<std::uint32_t>& points) {
+  std::vector<std::uint32_t> out;
+  out.reserve(points.size());
+  for (auto p : points)
+    if (out.empty() || out.back() != p) out.push_back(p);
+  return out;
+}
+
+double dtw(const std::vector<std::uint32_t>& query, const std::vector<std::uint32_t>& reference,
+           const ScanDistances& d) {
+  const std::size_t n = query.size(), m = reference.size();
+  std::vector<double> prev(m + 1, kInf), cur(m + 1, kInf);
+  prev[0] = 0.0;
+  for (std::size_t i = 1; i <= n; ++i) {
+    const std::vector<double>& row = d.from(query[i - 1]);
+    cur[0] = kInf;
+    for (std::size_t j = 1; j <= m; ++j) {
+      double best = std::min({prev[j], cur[j - 1], prev[j - 1]});
+      cur[j] = row[reference[j - 1]] + best;
+    }
+    std::swap(prev, cur);
+  }
+  return prev[m];
+}
+
+double ndtw(const std::vector<std::uint32_t>& query, const std::vector<std::uint32_t>& reference,
+            const ScanDistances& d) {
+  return std::exp(-dtw(query, reference, d) /
+                  (kSuccessDistance * static_cast<double>(reference.size())));
+}
+
+namespace {
+double path_length(const std::vector<std::uint32_t>& points, const ScanDistances& d) {
+  std::vector<double> legs;
+  for (std::size_t k = 1; k < points.size(); ++k) legs.push_back(d(points[k - 1], points[k]));
+  return numpy_sum(legs.data(), legs.size());
+}
+}  // namespace
+
+double cls(const std::vector<std::uint32_t>& query, const std::vector<std::uint32_t>& reference,
+           const ScanDistances& d) {
+  std::vector<double> coverage;
+  coverage.reserve(reference.size());
+  for (auto r : reference) {
+    const std::vector<double>& row = d.from(r);
+    double nearest = kInf;
+    for (auto q : query) nearest = std::min(nearest, row[q]);
+    coverage.push_back(std::exp(-nearest / kSuccessDistance));
+  }
+  const double pc = numpy_mean(coverage);
+  const double expected = pc * path_length(reference, d);
+  const double denominator = expected + std::abs(expected - path_length(query, d));
+  const double ls = denominator == 0.0 ? 1.0 : expected / denominator;
+  return pc * ls;
+}
+
+double numpy_sum(const double* a, std::size_t n) {
+  if (n < 8) {
+    double res = 0.0;
+    for (std::size_t i = 0; i < n; ++i) res += a[i];
+    return res;
+  }
+  if (n <= 128) {
+    double r[8];
+    for (int j = 0; j < 8; ++j) r[j] = a[j];
+    std::size_t i = 8;
+    for (; i < n - (n % 8); i += 8)
+      for (int j = 0; j < 8; ++j) r[j] += a[i + static_cast<std::size_t>(j)];
+    double res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+    for (; i < n; ++i) res += a[i];
+    return res;
+  }
+  std::size_t n2 = n / 2;
+  n2 -= n2 % 8;
+  return numpy_sum(a, n2) + numpy_sum(a + n2, n - n2);
+}
+
+double numpy_mean(const std::vector<double>& values) {
+  if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
+  return numpy_sum(values.data(), values.size()) / static_cast<double>(values.size());
+}
+
+Summary summarize(const std::vector<EpisodeScore>& scores) {
+  Summary s;
+  s.episodes = scores.size();
+  auto mean_of = [&scores](auto field) {
+    std::vector<double> v;
+    v.reserve(scores.size());
+    for (const auto& e : scores) v.push_back(static_cast<double>(field(e)));
+    return numpy_mean(v);
+  };
+  s.nav_error = mean_of([](const EpisodeScore& e) { return e.nav_error; });
+  s.oracle_error = mean_of([](const EpisodeScore& e) { return e.oracle_error; });
+  s.steps = mean_of([](const EpisodeScore& e) { return e.steps; });
+  s.trajectory_length = mean_of([](const EpisodeScore& e) { return e.trajectory_length; });
+  s.spl = mean_of([](const EpisodeScore& e) { return e.spl; });
+  s.ndtw = mean_of([](const EpisodeScore& e) { return e.ndtw; });
+  s.sdtw = mean_of([](const EpisodeScore& e) { return e.sdtw; });
+  s.cls = mean_of([](const EpisodeScore& e) { return e.cls; });
+  std::size_t successes = 0, oracle = 0;
+  for (const auto& e : scores) {
+    successes += e.success ? 1 : 0;
+    oracle += e.oracle_success ? 1 : 0;
+  }
+  const double n = static_cast<double>(scores.size());
+  s.success_rate = scores.empty() ? std::nan("") : static_cast<double>(successes) / n;
+  s.oracle_rate = scores.empty() ? std::nan("") : static_cast<double>(oracle) / n;
+  return s;
+}
+
+// ---- Evaluator ----------------------------------------------------------------------------
+
+Evaluator::Evaluator(const graph::NavGraphSet& graphs, std::vector<data::Episode> episodes,
+                     std::string split_source)
+    : graphs_(graphs), episodes_(std::move(episodes)), split_source_(std::move(split_source)) {
+  bool any_goal = false;
+  for (const auto& e : episodes_) {
+    const std::string record = "instr_id " + e.instr_id;
+    if (!graphs_.has_scan(e.scan))
+      throw DataError(split_source_, record, "scan",
+                      "scan " + e.scan + " is not in the connectivity directory " + graphs_.dir());
+    const graph::ScanGraph& g = graphs_.scan(e.scan);
+    for (std::size_t k = 0; k < e.path.size(); ++k)
+      if (!g.index(e.path[k]))
+        throw DataError(split_source_, record, "path[" + std::to_string(k) + "]",
+                        "viewpoint " + e.path[k] + " is not in scan " + e.scan);
+    any_goal = any_goal || e.path.size() >= 2;
+  }
+  if (!episodes_.empty() && !any_goal)
+    throw DataError(split_source_, "", "path",
+                    "no episode has a goal (paths hold only the start, as in R2R test): this split "
+                    "cannot be scored locally");
+}
+
+Evaluator::~Evaluator() = default;
+
+const ScanDistances& Evaluator::distances(const std::string& scan) const {
+  auto it = distances_.find(scan);
+  if (it == distances_.end())
+    it = distances_.emplace(scan, std::make_unique<ScanDistances>(graphs_.scan(scan))).first;
+  return *it->second;
+}
+
+EpisodeScore Evaluator::score(const data::Episode& episode,
+                              const std::vector<TrajectoryPoint>& trajectory,
+                              const std::string& source, const std::string& record,
+                              const EvalOptions& options) const {
+  const graph::ScanGraph& g = graphs_.scan(episode.scan);
+  const ScanDistances& d = distances(episode.scan);
+  if (trajectory.empty())
+    throw DataError(source, record, "trajectory", "empty (must start with the start viewpoint)");
+  std::vector<std::uint32_t> q(trajectory.size());
+  for (std::size_t k = 0; k < trajectory.size(); ++k) {
+    const std::string& vp = trajectory[k].viewpoint;
+    auto ix = g.index(vp);
+    const std::string field = "trajectory[" + std::to_string(k) + "]";
+    if (!ix) throw DataError(source, record, field, "unknown viewpoint " + vp + " (not in scan " + episode.scan + ")");
+    q[k] = static_cast<std::uint32_t>(*ix);
+    if (k == 0 && vp != episode.path.front())
+      throw DataError(source, record, field,
+                      "expected the episode's start viewpoint " + episode.path.front() + ", got " + vp);
+    if (k > 0 && options.require_edges && q[k] != q[k - 1] && !g.adjacent(q[k - 1], q[k]))
+      throw DataError(source, record, field,
+                      "viewpoint " + vp + " is not adjacent to the previous viewpoint " +
+                          trajectory[k - 1].viewpoint + " in scan " + episode.scan +
+                          " (agents move along navigation-graph edges; repeats are fine)");
+  }
+  std::vector<std::uint32_t> reference(episode.path.size());
+  for (std::size_t k = 0; k < episode.path.size(); ++k)
+    reference[k] = static_cast<std::uint32_t>(*g.index(episode.path[k]));
+  const std::uint32_t start = reference.front(), goal = reference.back();
+
+  EpisodeScore s;
+  s.instr_id = episode.instr_id;
+  s.scan = episode.scan;
+  s.steps = static_cast<int>(trajectory.size()) - 1;
+  s.nav_error = d(q.back(), goal);
+  s.oracle_error = d(q.front(), goal);
+  for (std::size_t k = 1; k < q.size(); ++k) {
+    s.oracle_error = std::min(s.oracle_error, d(q[k], goal));
+    s.trajectory_length += d(q[k - 1], q[k]);  // sequential, as the Python loop
+  }
+  if (!std::isfinite(s.trajectory_length) || !std::isfinite(s.nav_error))
+    throw DataError(source, record, "trajectory",
+                    "the trajectory leaves the goal's connected component in scan " + episode.scan);
+  s.shortest_length = d(start, goal);
+  s.success = s.nav_error < kSuccessDistance;
+  s.oracle_success = s.oracle_error < kSuccessDistance;
+  const double denominator = std::max(s.trajectory_length, s.shortest_length);
+  s.spl = !s.success ? 0.0 : denominator == 0.0 ? 1.0 : s.shortest_length / denominator;
+  const std::vector<std::uint32_t> points = remove_consecutive_repeats(q);
+  s.ndtw = ndtw(points, reference, d);
+  s.sdtw = s.success ? s.ndtw : 0.0;
+  s.cls = cls(points, reference, d);
+  return s;
+}
+
+EvalReport Evaluator::evaluate(const std::vector<AgentResult>& results, const std::string& source,
+                               const EvalOptions& options) const {
+  std::unordered_map<std::string, std::size_t> wanted;  // instr_id -> episode index
+  wanted.reserve(episodes_.size());
+  for (std::size_t i = 0; i < episodes_.size(); ++i) wanted.emplace(episodes_[i].instr_id, i);
+  std::vector<std::ptrdiff_t> entry_of(episodes_.size(), -1);
+  EvalReport report;
+  report.split = split_source_;
+  std::vector<std::string> extra_examples;
+  for (std::size_t n = 0; n < results.size(); ++n) {
+    auto it = wanted.find(results[n].instr_id);
+    if (it == wanted.end()) {
+      if (++report.extra_ids <= 3) extra_examples.push_back(results[n].instr_id);
+      continue;
+    }
+    if (entry_of[it->second] >= 0) {
+      ++report.duplicate_ids;
+      continue;
+    }
+    entry_of[it->second] = static_cast<std::ptrdiff_t>(n);
+  }
+  std::size_t missing = 0;
+  std::string missing_examples;
+  for (std::size_t i = 0; i < episodes_.size(); ++i) {
+    if (entry_of[i] >= 0) continue;
+    if (++missing <= 5) missing_examples += (missing > 1 ? ", " : "") + episodes_[i].instr_id;
+  }
+  if (missing > 0)
+    throw DataError(source, "", "instr_id",
+                    "missing " + std::to_string(missing) + " of " + std::to_string(episodes_.size()) +
+                        " instruction ids of " + split_source_ + " (first: " + missing_examples +
+                        (missing > 5 ? ", ..." : "") + ")");
+  if (report.extra_ids > 0) {
+    std::string ex;
+    for (const auto& id : extra_examples) ex += (ex.empty() ? "" : ", ") + id;
+    VLN_WARN(source << ": ignoring " << report.extra_ids << " result(s) whose instr_id is not in "
+                    << split_source_ << " (e.g. " << ex << ")");
+  }
+  if (report.duplicate_ids > 0)
+    VLN_WARN(source << ": " << report.duplicate_ids
+                    << " duplicated instr_id(s); only the first entry of each is scored");
+  report.episodes.reserve(episodes_.size());
+  for (std::size_t i = 0; i < episodes_.size(); ++i) {
+    const auto n = static_cast<std::size_t>(entry_of[i]);
+    report.episodes.push_back(score(episodes_[i], results[n].trajectory, source,
+                                    "entry " + std::to_string(n) + " (instr_id " +
+                                        results[n].instr_id + ")",
+                                    options));
+  }
+  report.summary = summarize(report.episodes);
+  return report;
+}
+
+}  // namespace vln::eval

@@ -1,0 +1,80 @@
+#include "vln/eval/reference_agents.hpp"
+
+#include <cmath>
+
+#include "vln/core/rng.hpp"
+#include "vln/geom/angles.hpp"
+#include "vln/graph/nav_graph.hpp"
+#include "vln/sim/simulator.hpp"
+
+namespace vln::eval {
+
+std::vector<AgentResult> shortest_agent(const std::vector<data::Episode>& episodes,
+                                        const graph::NavGraphSet& graphs) {
+  std::vector<AgentResult> out;
+  out.reserve(episodes.size());
+  for (const auto& e : episodes) {
+    const graph::ScanGraph& g = graphs.scan(e.scan);
+    AgentResult r;
+    r.instr_id = e.instr_id;
+    r.trajectory.push_back({e.path.front(), e.heading, 0.0});
+    if (e.path.size() >= 2) {
+      const std::size_t start = g.index_or_throw(e.path.front());
+      const std::size_t goal = g.index_or_throw(e.path.back());
+      const auto path = g.shortest_path(start, goal);
+      for (std::size_t k = 1; k < path.size(); ++k) {
+        const auto& a = g.position(path[k - 1]);
+        const auto& b = g.position(path[k]);
+        const double heading = geom::normalize_heading(std::atan2(b.x - a.x, b.y - a.y));
+        r.trajectory.push_back({g.id(path[k]), heading, 0.0});
+      }
+    }
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+std::vector<AgentResult> stop_agent(const std::vector<data::Episode>& episodes) {
+  std::vector<AgentResult> out;
+  out.reserve(episodes.size());
+  for (const auto& e : episodes) out.push_back({e.instr_id, {{e.path.front(), e.heading, 0.0}}});
+  return out;
+}
+
+std::vector<AgentResult> random_agent(const std::vector<data::Episode>& episodes,
+                                      const graph::NavGraphSet& graphs, std::uint64_t seed) {
+  constexpr int kMaxActions = 30;   // RandomAgent.rollout's loop bound
+  constexpr int kForwardSteps = 5;  // forward moves before stopping
+  sim::Simulator sim(graphs, sim::SimConfig{}, 1);
+  std::vector<AgentResult> out;
+  out.reserve(episodes.size());
+  for (const auto& e : episodes) {
+    Rng rng(seed ^ (stable_hash(e.instr_id) * 0x9E3779B97F4A7C15ULL));
+    sim.newEpisode(0, e.scan, e.path.front(), e.heading, 0.0);
+    AgentResult r;
+    r.instr_id = e.instr_id;
+    auto record = [&r, &sim] {
+      const sim::SimState& s = sim.state(0);
+      r.trajectory.push_back({s.location.viewpointId, s.heading, s.elevation});
+    };
+    record();
+    auto steps = rng.uniform_int(-11, 0);
+    for (int t = 0; t < kMaxActions; ++t) {
+      if (steps >= kForwardSteps) break;  // stop: the state no longer changes nor is recorded
+      if (steps < 0) {
+        sim.makeAction(0, 0, 1.0, 0.0);  // turn right: choosing the direction
+        ++steps;
+      } else if (sim.navigable(0).size() > 1) {
+        sim.makeAction(0, 1, 0.0, 0.0);  // forward
+        ++steps;
+      } else {
+        sim.makeAction(0, 0, 1.0, 0.0);  // turn right until something is ahead
+      }
+      record();
+    }
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+}  // namespace vln::eval

@@ -1,0 +1,164 @@
+// vln_eval: score a results file, or run a reference agent and score it.
+//
+// Extension point for trained agents: when the train module is built, CMake defines
+// VLN_HAVE_TRAIN and links vln::train. The train engineer adds, in the marked block below,
+//   --run runs/NAME [--checkpoint FILE]
+// which rolls the checkpointed agent out on --split and hands the resulting
+// std::vector<vln::eval::AgentResult> to the same scoring path as --results and --agent
+// (`results` below), so every producer of trajectories is scored by one code path.
+#include "eval_cli.hpp"
+
+#include <CLI/CLI.hpp>
+#include <iostream>
+#include <optional>
+
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+#include "vln/core/log.hpp"
+#include "vln/data/dataset.hpp"
+#include "vln/eval/metrics.hpp"
+#include "vln/eval/reference_agents.hpp"
+#include "vln/eval/report.hpp"
+#include "vln/eval/results.hpp"
+#include "vln/graph/nav_graph.hpp"
+
+namespace vln::tools {
+
+namespace {
+
+struct Options {
+  std::string results_file;
+  std::string agent;
+  std::uint64_t seed = 0;
+  std::string split = "val_unseen";
+  std::string data_dir = "data/synthetic";
+  std::string connectivity_dir;
+  std::string out_file;
+  bool json = false;
+  bool allow_jumps = false;
+  std::string log_level = "info";
+#ifdef VLN_HAVE_TRAIN
+  std::string run_dir;
+  std::string checkpoint;
+#endif
+};
+
+int run(const Options& opt) {
+  data::Dataset dataset(opt.data_dir, opt.connectivity_dir);
+  const std::string split_path = dataset.split_path(opt.split);
+  std::vector<data::Episode> episodes = data::expand_episodes(data::read_r2r(split_path));
+  graph::NavGraphSet graphs(dataset.connectivity_dir());
+
+  std::vector<eval::AgentResult> results;
+  std::string source;
+  if (!opt.results_file.empty()) {
+    results = eval::read_results(opt.results_file);
+    source = opt.results_file;
+  } else if (!opt.agent.empty()) {
+    if (opt.agent == "shortest") results = eval::shortest_agent(episodes, graphs);
+    else if (opt.agent == "stop") results = eval::stop_agent(episodes);
+    else results = eval::random_agent(episodes, graphs, opt.seed);
+    source = opt.agent + " agent";
+  }
+#ifdef VLN_HAVE_TRAIN
+  else if (!opt.run_dir.empty()) {
+    // ---- extension point (train engineer): roll out opt.run_dir / opt.checkpoint on
+    // `episodes` and fill `results` and `source`. ----
+    throw DataError("--run", "", "", "not available in this build yet");
+  }
+#endif
+  if (!opt.out_file.empty()) {
+    io::write_file_atomic(opt.out_file, eval::write_results(results));
+    VLN_INFO("wrote " << results.size() << " trajectories to " << opt.out_file);
+  }
+  bool has_goals = false;
+  for (const auto& e : episodes) has_goals = has_goals || e.path.size() >= 2;
+  if (!has_goals) {
+    // R2R test: only start viewpoints are public; results can be written, not scored.
+    if (opt.out_file.empty())
+      throw DataError(split_path, "", "path",
+                      "split '" + opt.split + "' has no goal viewpoints (like R2R test) and cannot "
+                      "be scored; use --out to write the results for submission");
+    std::cerr << "vln_eval: split '" << opt.split << "' has no goals; results written, not scored\n";
+    return 0;
+  }
+  eval::Evaluator evaluator(graphs, std::move(episodes), split_path);
+  eval::EvalOptions eval_options;
+  eval_options.require_edges = !opt.allow_jumps;
+  eval::EvalReport report = evaluator.evaluate(results, source, eval_options);
+  if (opt.json) std::cout << eval::format_json(report, true);
+  else std::cout << "results: " << source << "\n" << eval::format_table(report);
+  return 0;
+}
+
+}  // namespace
+
+int run_vln_eval(int argc, char** argv) {
+  CLI::App app{
+      "vln_eval - score R2R results files exactly as the official evaluation (NE, OSR, SR, SPL, "
+      "TL, steps, nDTW, SDTW, CLS), or run a reference agent and score it.\n\n"
+      "Datasets: --data is a dataset directory (R2R_<split>.json, connectivity/, features/), "
+      "by default data/synthetic, the embedded synthetic world. For the real benchmark:\n"
+      "  vln_eval --results FILE --split val_unseen --data ../shared/data/r2r "
+      "--connectivity ../shared/data/connectivity\n"
+      "(R2R files are also found in <data>/r2r/, and connectivity defaults to <data>/connectivity "
+      "or, if that is absent, <data>/../connectivity).\n\n"
+      "Results files: [{\"instr_id\": \"<path_id>_<k>\", \"trajectory\": [[viewpoint, heading, "
+      "elevation], ...]}], first entry = the start. Every instr_id of the split must be present; "
+      "extra ids are ignored with a warning; a duplicated id is scored once (first entry). "
+      "Trajectories must move along graph edges (repeats are fine) unless --allow-jumps.\n\n"
+      "Exit codes: 0 ok, 2 usage or data error, 1 internal error."};
+  Options opt;
+  auto* results_opt = app.add_option("--results", opt.results_file, "results JSON file to score")
+                          ->check(CLI::ExistingFile);
+  auto* agent_opt = app.add_option("--agent", opt.agent,
+                                   "run a reference agent instead: shortest (graph shortest path), "
+                                   "stop (stays at the start), random (MatterSim RandomAgent)")
+                        ->check(CLI::IsMember({"shortest", "stop", "random"}));
+  results_opt->excludes(agent_opt);
+  app.add_option("--seed", opt.seed, "seed of the random agent")->capture_default_str();
+  app.add_option("--split", opt.split, "split name: R2R_<split>.json")->capture_default_str();
+  app.add_option("--data", opt.data_dir, "dataset directory")->capture_default_str();
+  app.add_option("--connectivity", opt.connectivity_dir,
+                 "connectivity directory (scans.txt + <scan>_connectivity.json)");
+  app.add_option("--out", opt.out_file, "write the (agent's) results file here");
+  app.add_flag("--json", opt.json, "print every aggregate and per-episode value as JSON");
+  app.add_flag("--allow-jumps", opt.allow_jumps,
+               "do not require consecutive viewpoints to be graph neighbours (SF/EnvDrop do not "
+               "check)");
+  app.add_option("--log-level", opt.log_level, "debug|info|warn|error|off")->capture_default_str();
+#ifdef VLN_HAVE_TRAIN
+  // ---- extension point (train engineer): trained agents ----
+  auto* run_opt = app.add_option("--run", opt.run_dir, "score a trained run directory runs/NAME");
+  app.add_option("--checkpoint", opt.checkpoint, "checkpoint inside the run (default: best)");
+  run_opt->excludes(results_opt)->excludes(agent_opt);
+#endif
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 2;
+  }
+  try {
+    log::set_level(log::parse_level(opt.log_level, "--log-level"));
+    bool have_input = !opt.results_file.empty() || !opt.agent.empty();
+#ifdef VLN_HAVE_TRAIN
+    have_input = have_input || !opt.run_dir.empty();
+#endif
+    if (!have_input) {
+      std::cerr << "vln_eval: give --results FILE or --agent shortest|stop|random (see --help)\n";
+      return 2;
+    }
+    return run(opt);
+  } catch (const DataError& e) {
+    std::cerr << "vln_eval: error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "vln_eval: internal error: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+}  // namespace vln::tools
