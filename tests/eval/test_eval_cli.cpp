@@ -1,0 +1,113 @@
+// vln_eval end to end: outputs and exit codes for good and bad inputs.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+namespace {
+
+const std::string kBin = VLN_EVAL_BIN;
+const std::string kWorld = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/eval/world";
+const std::string kHand = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/eval/results_hand.json";
+
+struct RunResult {
+  int code;
+  std::string output;
+};
+
+RunResult run(const std::string& args) {
+  std::string cmd = kBin + " " + args + " 2>&1";
+  FILE* pipe = ::popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (std::size_t n = std::fread(buf, 1, sizeof(buf), pipe)) out.append(buf, n);
+  int status = ::pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+std::string temp_file(const std::string& name, const std::string& text) {
+  auto path = std::filesystem::temp_directory_path() / ("vln_eval_cli_" + std::to_string(::getpid()) + "_" + name);
+  std::ofstream(path) << text;
+  return path.string();
+}
+
+const std::string kArgs = " --split val_seen --data " + kWorld;
+
+TEST(EvalCli, ScoresResultsAsTableAndJson) {
+  RunResult r = run("--results " + kHand + kArgs);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("3 episodes"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("NE        3.3333"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("SPL       0.5000"), std::string::npos) << r.output;
+  r = run("--results " + kHand + kArgs + " --json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"nav_error\": 3.3333333333333335"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\"per_episode\""), std::string::npos);
+}
+
+TEST(EvalCli, AgentsWriteAndScore) {
+  std::string out = temp_file("shortest.json", "");
+  RunResult r = run("--agent shortest --out " + out + kArgs);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("SR        1.0000"), std::string::npos) << r.output;
+  r = run("--results " + out + kArgs);
+  EXPECT_EQ(r.code, 0) << r.output;
+  r = run("--agent random --seed 3" + kArgs);
+  EXPECT_EQ(r.code, 0) << r.output;
+  r = run("--agent stop" + kArgs + " --json");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"success_rate\": 0.0"), std::string::npos) << r.output;
+  std::filesystem::remove(out);
+}
+
+TEST(EvalCli, BadInputsExitWithCode2AndSayWhy) {
+  struct Case {
+    std::string name, results, expect;
+  };
+  const std::string ok1 = R"({"instr_id": "1_0", "trajectory": [["vpA", 0, 0]]})";
+  const std::string ok2 = R"({"instr_id": "2_0", "trajectory": [["vpE", 0, 0]]})";
+  const Case cases[] = {
+      {"malformed", "[{\"instr_id\": \n", "line 2 column 1: malformed JSON"},
+      {"notlist", "{}", "expected a list"},
+      {"nofield", "[{\"instr_id\": \"1_0\"}]", "field 'trajectory': missing"},
+      {"wrongtype", "[{\"instr_id\": \"1_0\", \"trajectory\": [[1, 0, 0]]}]", "trajectory[0][0]"},
+      {"missing", "[" + ok1 + "]", "missing 2 of 3 instruction ids"},
+      {"start", "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpA", 0, 0]]}])",
+       "expected the episode's start viewpoint vpC"},
+      {"unknown", "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpQ", 0, 0]]}])",
+       "unknown viewpoint vpQ"},
+      {"jump", "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])",
+       "not adjacent"},
+  };
+  for (const auto& c : cases) {
+    std::string file = temp_file(c.name + ".json", c.results);
+    RunResult r = run("--results " + file + kArgs);
+    EXPECT_EQ(r.code, 2) << c.name << ": " << r.output;
+    EXPECT_NE(r.output.find("vln_eval: error: "), std::string::npos) << c.name << ": " << r.output;
+    EXPECT_NE(r.output.find(c.expect), std::string::npos) << c.name << ": " << r.output;
+    std::filesystem::remove(file);
+  }
+  std::string jump = temp_file("jump_ok.json", "[" + ok1 + "," + ok2 +
+                                                   R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])");
+  EXPECT_EQ(run("--results " + jump + kArgs + " --allow-jumps").code, 0);
+  std::filesystem::remove(jump);
+}
+
+TEST(EvalCli, UsageErrors) {
+  EXPECT_EQ(run("--help").code, 0);
+  EXPECT_EQ(run(kArgs).code, 2);                          // neither --results nor --agent
+  EXPECT_EQ(run("--agent fly" + kArgs).code, 2);           // not a known agent
+  EXPECT_EQ(run("--results /nonexistent.json" + kArgs).code, 2);
+  EXPECT_EQ(run("--results " + kHand + " --agent stop" + kArgs).code, 2);
+  RunResult r = run("--agent stop --split train --data " + kWorld);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("split 'train' not found"), std::string::npos) << r.output;
+  r = run("--agent stop --split val_seen --data /nonexistent/dir");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("dataset directory does not exist"), std::string::npos) << r.output;
+}
+
+}  // namespace

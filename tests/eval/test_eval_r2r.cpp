@@ -1,0 +1,78 @@
+// Reference agents on the real R2R val splits (../shared/data): oracle and stop baselines.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "vln/data/dataset.hpp"
+#include "vln/eval/metrics.hpp"
+#include "vln/eval/reference_agents.hpp"
+#include "vln/eval/results.hpp"
+#include "vln/graph/nav_graph.hpp"
+
+namespace {
+
+const std::string kData = VLN_SHARED_DATA;
+
+bool have_data() {
+  return std::filesystem::exists(kData + "/r2r/R2R_val_unseen.json") &&
+         std::filesystem::exists(kData + "/connectivity/scans.txt");
+}
+
+struct Real {
+  vln::data::Dataset dataset{kData + "/r2r", kData + "/connectivity"};
+  vln::graph::NavGraphSet graphs{dataset.connectivity_dir()};
+};
+
+TEST(EvalR2R, ShortestAgentIsPerfect) {
+  if (!have_data()) GTEST_SKIP() << "real R2R data not found under " << kData;
+  Real r;
+  for (const char* split : {"val_unseen", "val_seen"}) {
+    auto episodes = r.dataset.load_episodes(split);
+    vln::eval::Evaluator ev(r.graphs, episodes, split);
+    auto report = ev.evaluate(vln::eval::shortest_agent(episodes, r.graphs), "shortest");
+    const auto& s = report.summary;
+    EXPECT_EQ(s.success_rate, 1.0) << split;
+    EXPECT_EQ(s.oracle_rate, 1.0) << split;
+    EXPECT_EQ(s.nav_error, 0.0) << split;
+    EXPECT_EQ(s.spl, 1.0) << split;
+    EXPECT_DOUBLE_EQ(s.trajectory_length, s.trajectory_length);
+    for (const auto& e : report.episodes) {
+      ASSERT_EQ(e.nav_error, 0.0) << e.instr_id;
+      ASSERT_EQ(e.trajectory_length, e.shortest_length) << e.instr_id;
+      ASSERT_GT(e.ndtw, 0.7) << e.instr_id;  // < 1 only where the graph's path differs from R2R's
+    }
+  }
+}
+
+TEST(EvalR2R, StopAgentNeverSucceedsOnValUnseen) {
+  if (!have_data()) GTEST_SKIP() << "real R2R data not found under " << kData;
+  Real r;
+  auto episodes = r.dataset.load_episodes("val_unseen");
+  vln::eval::Evaluator ev(r.graphs, episodes, "val_unseen");
+  auto report = ev.evaluate(vln::eval::stop_agent(episodes), "stop");
+  // Checked on the files: no val_unseen start is within 3 m (graph distance) of its goal, so SR
+  // and OSR are exactly 0 and NE is the mean shortest-path length.
+  EXPECT_EQ(report.summary.success_rate, 0.0);
+  EXPECT_EQ(report.summary.oracle_rate, 0.0);
+  EXPECT_EQ(report.summary.trajectory_length, 0.0);
+  EXPECT_EQ(report.summary.steps, 0.0);
+  EXPECT_NEAR(report.summary.nav_error, 9.4797, 5e-5);
+}
+
+TEST(EvalR2R, RandomAgentIsDeterministicAndLikeThePaper) {
+  if (!have_data()) GTEST_SKIP() << "real R2R data not found under " << kData;
+  Real r;
+  auto episodes = r.dataset.load_episodes("val_unseen");
+  auto a = vln::eval::random_agent(episodes, r.graphs, 1);
+  EXPECT_EQ(vln::eval::write_results(a), vln::eval::write_results(vln::eval::random_agent(episodes, r.graphs, 1)));
+  EXPECT_NE(vln::eval::write_results(a), vln::eval::write_results(vln::eval::random_agent(episodes, r.graphs, 2)));
+  vln::eval::Evaluator ev(r.graphs, episodes, "val_unseen");
+  auto s = ev.evaluate(a, "random").summary;
+  // Anderson et al. 2018 report SR 16.3%, NE 9.23 m, TL 9.77 m for the random agent.
+  EXPECT_GT(s.success_rate, 0.12);
+  EXPECT_LT(s.success_rate, 0.20);
+  EXPECT_NEAR(s.trajectory_length, 9.8, 0.6);
+  EXPECT_NEAR(s.nav_error, 9.3, 0.6);
+}
+
+}  // namespace

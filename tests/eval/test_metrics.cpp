@@ -1,0 +1,256 @@
+// Metrics on the hand-made `line` world (tests/fixtures/eval/README.md): exact values worked out
+// by hand, validation errors, results I/O, reference agents.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+#include "vln/data/dataset.hpp"
+#include "vln/eval/metrics.hpp"
+#include "vln/eval/reference_agents.hpp"
+#include "vln/eval/report.hpp"
+#include "vln/eval/results.hpp"
+#include "vln/graph/nav_graph.hpp"
+
+namespace {
+
+const std::string kWorld = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/eval/world";
+const std::string kHand = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/eval/results_hand.json";
+
+struct World {
+  vln::data::Dataset dataset{kWorld};
+  vln::graph::NavGraphSet graphs{dataset.connectivity_dir()};
+  std::vector<vln::data::Episode> episodes = dataset.load_episodes("val_seen");
+  vln::eval::Evaluator evaluator{graphs, episodes, "val_seen"};
+};
+
+std::string error_of(const World& w, const std::string& results_json) {
+  try {
+    w.evaluator.evaluate(vln::eval::parse_results(results_json, "r.json"), "r.json");
+  } catch (const vln::DataError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(EvalMetrics, HandComputedEpisodes) {
+  World w;
+  auto report = w.evaluator.evaluate(vln::eval::read_results(kHand), kHand);
+  ASSERT_EQ(report.episodes.size(), 3u);
+  const auto& e1 = report.episodes[0];
+  EXPECT_EQ(e1.instr_id, "1_0");
+  EXPECT_EQ(e1.nav_error, 2.0);
+  EXPECT_EQ(e1.oracle_error, 2.0);
+  EXPECT_EQ(e1.trajectory_length, 4.0);
+  EXPECT_EQ(e1.shortest_length, 6.0);
+  EXPECT_EQ(e1.steps, 2);
+  EXPECT_TRUE(e1.success);
+  EXPECT_TRUE(e1.oracle_success);
+  EXPECT_EQ(e1.spl, 1.0);  // S * l / max(TL, l) = 6 / 6
+  EXPECT_DOUBLE_EQ(e1.ndtw, std::exp(-2.0 / 12.0));
+  EXPECT_DOUBLE_EQ(e1.sdtw, std::exp(-2.0 / 12.0));
+  const double pc1 = (3.0 + std::exp(-2.0 / 3.0)) / 4.0, epl1 = 6.0 * pc1;
+  EXPECT_DOUBLE_EQ(e1.cls, pc1 * epl1 / (epl1 + std::abs(epl1 - 4.0)));
+
+  const auto& e2 = report.episodes[1];  // E E B A B C C: repeats count in steps, not in nDTW
+  EXPECT_EQ(e2.nav_error, 0.0);
+  EXPECT_EQ(e2.oracle_error, 0.0);
+  EXPECT_EQ(e2.trajectory_length, 8.0);
+  EXPECT_EQ(e2.steps, 6);
+  EXPECT_EQ(e2.spl, 0.5);
+  EXPECT_DOUBLE_EQ(e2.ndtw, std::exp(-2.0 / 9.0));
+  EXPECT_DOUBLE_EQ(e2.sdtw, std::exp(-2.0 / 9.0));
+  EXPECT_DOUBLE_EQ(e2.cls, 0.5);  // PC 1, EPL 4, PL(Q) 8
+
+  const auto& e3 = report.episodes[2];  // C B, away from F
+  EXPECT_EQ(e3.nav_error, 8.0);
+  EXPECT_EQ(e3.oracle_error, 6.0);
+  EXPECT_FALSE(e3.success);
+  EXPECT_FALSE(e3.oracle_success);
+  EXPECT_EQ(e3.spl, 0.0);
+  EXPECT_DOUBLE_EQ(e3.ndtw, std::exp(-10.0 / 9.0));
+  EXPECT_EQ(e3.sdtw, 0.0);
+  const double pc3 = (1.0 + std::exp(-2.0 / 3.0) + std::exp(-2.0)) / 3.0, epl3 = 6.0 * pc3;
+  EXPECT_DOUBLE_EQ(e3.cls, pc3 * epl3 / (epl3 + std::abs(epl3 - 2.0)));
+
+  const auto& s = report.summary;
+  EXPECT_EQ(s.episodes, 3u);
+  EXPECT_DOUBLE_EQ(s.nav_error, 10.0 / 3.0);
+  EXPECT_DOUBLE_EQ(s.oracle_error, 8.0 / 3.0);
+  EXPECT_DOUBLE_EQ(s.success_rate, 2.0 / 3.0);
+  EXPECT_DOUBLE_EQ(s.oracle_rate, 2.0 / 3.0);
+  EXPECT_DOUBLE_EQ(s.trajectory_length, 14.0 / 3.0);
+  EXPECT_EQ(s.steps, 3.0);
+  EXPECT_EQ(s.spl, 0.5);
+  EXPECT_DOUBLE_EQ(s.ndtw, (e1.ndtw + e2.ndtw + e3.ndtw) / 3.0);
+  EXPECT_DOUBLE_EQ(s.sdtw, (e1.ndtw + e2.ndtw) / 3.0);
+
+  std::string table = vln::eval::format_table(report);
+  EXPECT_NE(table.find("NE        3.3333"), std::string::npos) << table;
+  EXPECT_NE(table.find("SR        0.6667"), std::string::npos) << table;
+  std::string json = vln::eval::format_json(report);
+  EXPECT_NE(json.find("\"success_rate\": 0.6666666666666666"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"instr_id\": \"3_0\""), std::string::npos);
+  EXPECT_EQ(vln::eval::format_json(report, false).find("per_episode"), std::string::npos);
+}
+
+TEST(EvalMetrics, DtwBuildingBlocks) {
+  World w;
+  const auto& d = w.evaluator.distances("line");
+  const auto& g = w.graphs.scan("line");
+  auto ix = [&g](const char* id) { return static_cast<std::uint32_t>(g.index_or_throw(id)); };
+  EXPECT_EQ(d(ix("vpE"), ix("vpF")), 10.0);
+  EXPECT_TRUE(std::isinf(d(ix("vpA"), ix("vpX"))));  // excluded: no edges
+  std::vector<std::uint32_t> q{ix("vpA"), ix("vpA"), ix("vpB"), ix("vpB"), ix("vpA")};
+  EXPECT_EQ(vln::eval::remove_consecutive_repeats(q),
+            (std::vector<std::uint32_t>{ix("vpA"), ix("vpB"), ix("vpA")}));
+  std::vector<std::uint32_t> ref{ix("vpA"), ix("vpB"), ix("vpC"), ix("vpD")};
+  EXPECT_EQ(vln::eval::dtw(ref, ref, d), 0.0);
+  EXPECT_EQ(vln::eval::ndtw(ref, ref, d), 1.0);
+  EXPECT_EQ(vln::eval::cls(ref, ref, d), 1.0);
+  EXPECT_EQ(vln::eval::dtw({ix("vpA")}, ref, d), 0.0 + 2.0 + 4.0 + 6.0);
+}
+
+TEST(EvalMetrics, NumpyPairwiseSum) {
+  // Fewer than 8 values: plain left-to-right sum.
+  std::vector<double> few{0.1, 0.2, 0.3};
+  EXPECT_EQ(vln::eval::numpy_sum(few.data(), few.size()), (0.1 + 0.2) + 0.3);
+  // 16 values: 8 accumulators; a[0] and a[8] cancel in accumulator 0 before the ones are lost.
+  std::vector<double> v{1e16, 1, 1, 1, 1, 1, 1, 1, -1e16, 1, 1, 1, 1, 1, 1, 1};
+  EXPECT_EQ(vln::eval::numpy_sum(v.data(), v.size()), 14.0);
+  // Above 128 values: halves split at a multiple of 8, each half summed recursively.
+  std::vector<double> big(300);
+  for (std::size_t i = 0; i < big.size(); ++i) big[i] = 0.1 * static_cast<double>(i % 7);
+  EXPECT_EQ(vln::eval::numpy_sum(big.data(), 300),
+            vln::eval::numpy_sum(big.data(), 144) + vln::eval::numpy_sum(big.data() + 144, 156));
+  EXPECT_TRUE(std::isnan(vln::eval::numpy_mean({})));
+  EXPECT_EQ(vln::eval::numpy_mean({1.0, 2.0, 4.0}), 7.0 / 3.0);
+}
+
+TEST(EvalValidation, ErrorsNameEntryFieldAndProblem) {
+  World w;
+  const std::string ok1 = R"({"instr_id": "1_0", "trajectory": [["vpA", 0, 0]]})";
+  const std::string ok2 = R"({"instr_id": "2_0", "trajectory": [["vpE", 0, 0]]})";
+  const std::string ok3 = R"({"instr_id": "3_0", "trajectory": [["vpC", 0, 0]]})";
+  EXPECT_EQ(error_of(w, "[" + ok1 + "," + ok2 + "," + ok3 + "]"), "");
+
+  std::string e = error_of(w, "[" + ok1 + "]");
+  EXPECT_NE(e.find("missing 2 of 3 instruction ids"), std::string::npos) << e;
+  EXPECT_NE(e.find("(first: 2_0, 3_0)"), std::string::npos) << e;
+
+  e = error_of(w, "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpD", 0, 0]]}])");
+  EXPECT_NE(e.find("entry 2 (instr_id 3_0)"), std::string::npos) << e;
+  EXPECT_NE(e.find("trajectory[0]"), std::string::npos) << e;
+  EXPECT_NE(e.find("expected the episode's start viewpoint vpC, got vpD"), std::string::npos) << e;
+
+  e = error_of(w, "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["nowhere", 0, 0]]}])");
+  EXPECT_NE(e.find("trajectory[1]"), std::string::npos) << e;
+  EXPECT_NE(e.find("unknown viewpoint nowhere"), std::string::npos) << e;
+
+  e = error_of(w, "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpC", 1, 0], ["vpA", 0, 0]]}])");
+  EXPECT_NE(e.find("trajectory[2]"), std::string::npos) << e;
+  EXPECT_NE(e.find("vpA is not adjacent to the previous viewpoint vpC"), std::string::npos) << e;
+
+  // The excluded panorama is never adjacent, though its file entry says unobstructed.
+  e = error_of(w, R"([{"instr_id": "1_0", "trajectory": [["vpA", 0, 0], ["vpX", 0, 0]]}, )" + ok2 + "," + ok3 + "]");
+  EXPECT_NE(e.find("vpX is not adjacent"), std::string::npos) << e;
+
+  // Jumps are allowed on request; they are scored with graph distances.
+  auto jumps = vln::eval::parse_results(
+      "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])", "j");
+  vln::eval::EvalOptions lax;
+  lax.require_edges = false;
+  auto report = w.evaluator.evaluate(jumps, "j", lax);
+  EXPECT_EQ(report.episodes[2].trajectory_length, 6.0);
+  EXPECT_TRUE(report.episodes[2].success);
+
+  // Extra ids are ignored, duplicates scored once (the first).
+  auto dup = vln::eval::parse_results(
+      "[" + ok1 + "," + ok2 + "," + ok3 + R"(, {"instr_id": "99_0", "trajectory": [["q", 0, 0]]}, )" +
+          R"({"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpD", 0, 0]]}])", "d");
+  report = w.evaluator.evaluate(dup, "d");
+  EXPECT_EQ(report.extra_ids, 1u);
+  EXPECT_EQ(report.duplicate_ids, 1u);
+  EXPECT_EQ(report.episodes[2].steps, 0);
+}
+
+TEST(EvalResults, ParseErrors) {
+  auto error_of_parse = [](const std::string& text) -> std::string {
+    try {
+      vln::eval::parse_results(text, "r.json");
+    } catch (const vln::DataError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  std::string e = error_of_parse("[\n {\"instr_id\": \"1_0\",\n  \"trajectory\": [[\"a\", 0, 0]]\n ");
+  EXPECT_NE(e.find("r.json: line 4 column 2: malformed JSON"), std::string::npos) << e;
+  e = error_of_parse(R"({"instr_id": "1_0"})");
+  EXPECT_NE(e.find("expected a list"), std::string::npos) << e;
+  e = error_of_parse(R"([{"trajectory": [["a", 0, 0]]}])");
+  EXPECT_NE(e.find("entry 0: field 'instr_id': missing"), std::string::npos) << e;
+  e = error_of_parse(R"([{"instr_id": 7, "trajectory": [["a", 0, 0]]}])");
+  EXPECT_NE(e.find("field 'instr_id': expected a string"), std::string::npos) << e;
+  e = error_of_parse(R"([{"instr_id": "1_0"}])");
+  EXPECT_NE(e.find("entry 0 (instr_id 1_0): field 'trajectory': missing"), std::string::npos) << e;
+  e = error_of_parse(R"([{"instr_id": "1_0", "trajectory": "a"}])");
+  EXPECT_NE(e.find("field 'trajectory': expected a list"), std::string::npos) << e;
+  e = error_of_parse(R"([{"instr_id": "1_0", "trajectory": []}])");
+  EXPECT_NE(e.find("empty"), std::string::npos) << e;
+  e = error_of_parse(R"([{"instr_id": "1_0", "trajectory": [["a", 0, 0], ["b", "x", 0]]}])");
+  EXPECT_NE(e.find("field 'trajectory[1][1]': expected a number"), std::string::npos) << e;
+  e = error_of_parse(R"([{"instr_id": "1_0", "trajectory": [["a", 0]]}])");
+  EXPECT_NE(e.find("field 'trajectory[0]': expected [viewpoint, heading, elevation]"), std::string::npos) << e;
+  e = error_of_parse(R"([3])");
+  EXPECT_NE(e.find("entry 0: expected an object"), std::string::npos) << e;
+}
+
+TEST(EvalResults, WriteMatchesPythonJsonDump) {
+  std::vector<vln::eval::AgentResult> r{{"1_0", {{"vpA", 1.5707963267948966, 0.0}, {"vpB", 3.0, -0.5235987755982988}}},
+                                        {"2_0", {{"vp\"E", 1e-05, 0.0}}}};
+  EXPECT_EQ(vln::eval::write_results(r),
+            R"([{"instr_id": "1_0", "trajectory": [["vpA", 1.5707963267948966, 0.0], )"
+            R"(["vpB", 3.0, -0.5235987755982988]]}, {"instr_id": "2_0", "trajectory": )"
+            R"([["vp\"E", 1e-05, 0.0]]}])");
+  auto back = vln::eval::parse_results(vln::eval::write_results(r), "rt");
+  ASSERT_EQ(back.size(), 2u);
+  EXPECT_EQ(back[0].trajectory[1].elevation, -0.5235987755982988);
+  EXPECT_EQ(back[1].trajectory[0].viewpoint, "vp\"E");
+  // The hand fixture (written by Python's json.dump) round-trips byte for byte.
+  std::string text = vln::io::read_file(kHand);
+  EXPECT_EQ(vln::eval::write_results(vln::eval::parse_results(text, kHand)), text);
+}
+
+TEST(ReferenceAgents, ShortestStopAndRandomOnFixture) {
+  World w;
+  auto shortest = vln::eval::shortest_agent(w.episodes, w.graphs);
+  ASSERT_EQ(shortest.size(), 3u);
+  ASSERT_EQ(shortest[0].trajectory.size(), 4u);
+  EXPECT_EQ(shortest[0].trajectory[3].viewpoint, "vpD");
+  EXPECT_DOUBLE_EQ(shortest[0].trajectory[1].heading, 1.5707963267948966);  // moving +x
+  auto s = w.evaluator.evaluate(shortest, "shortest").summary;
+  EXPECT_EQ(s.success_rate, 1.0);
+  EXPECT_EQ(s.nav_error, 0.0);
+  EXPECT_EQ(s.spl, 1.0);
+  EXPECT_EQ(s.ndtw, 1.0);
+  EXPECT_EQ(s.cls, 1.0);
+
+  auto stop = w.evaluator.evaluate(vln::eval::stop_agent(w.episodes), "stop").summary;
+  EXPECT_DOUBLE_EQ(stop.nav_error, (6.0 + 4.0 + 6.0) / 3.0);
+  EXPECT_EQ(stop.success_rate, 0.0);
+  EXPECT_EQ(stop.trajectory_length, 0.0);
+  EXPECT_EQ(stop.steps, 0.0);
+
+  auto r1 = vln::eval::random_agent(w.episodes, w.graphs, 7);
+  auto r2 = vln::eval::random_agent(w.episodes, w.graphs, 7);
+  EXPECT_EQ(vln::eval::write_results(r1), vln::eval::write_results(r2));
+  for (const auto& r : r1) {
+    EXPECT_LE(r.trajectory.size(), 31u);
+    EXPECT_GE(r.trajectory.size(), 6u);  // at least the 5 forward steps or turns
+  }
+  auto scored = w.evaluator.evaluate(r1, "random");  // moves only along edges
+  EXPECT_EQ(scored.episodes.size(), 3u);
+}
+
+}  // namespace
