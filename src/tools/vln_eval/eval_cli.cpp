@@ -21,6 +21,9 @@
 #include "vln/eval/report.hpp"
 #include "vln/eval/results.hpp"
 #include "vln/graph/nav_graph.hpp"
+#ifdef VLN_HAVE_TRAIN
+#include "vln/train/trainer.hpp"
+#endif
 
 namespace vln::tools {
 
@@ -64,7 +67,15 @@ int run(const Options& opt) {
   else if (!opt.run_dir.empty()) {
     // ---- extension point (train engineer): roll out opt.run_dir / opt.checkpoint on
     // `episodes` and fill `results` and `source`. ----
-    throw DataError("--run", "", "", "not available in this build yet");
+    // Greedy decoding with the run's checkpoint (best_val_unseen by default); features and
+    // graphs come from --data/--connectivity. The results file goes into the run dir.
+    auto decoded = train::decode_run(opt.run_dir, episodes, opt.checkpoint, opt.data_dir,
+                                     opt.connectivity_dir);
+    results = std::move(decoded.results);
+    source = opt.run_dir + "/results_" + opt.split + ".json";
+    io::write_file_atomic(source, eval::write_results(results));
+    VLN_INFO("checkpoint " << decoded.checkpoint_path << " (iteration "
+                           << decoded.checkpoint_iteration << "); results written to " << source);
   }
 #endif
   if (!opt.out_file.empty()) {

@@ -1,0 +1,156 @@
+// The recipe-driven Seq2Seq trainer (reference digest section 4; paper Section 3 for the causal
+// term) and greedy evaluation of a trained run.
+//
+// Run directory layout (written by train_run):
+//   recipe.json            the fully resolved recipe (every key)
+//   run.json               seed, git revision, build info (compiler, build type, torch
+//                          version, threads, device), command line, tokenizer and dataset ids
+//   tokenizer.txt|.model   the tokenizer used (word vocab / sentencepiece model)
+//   log.jsonl              one line per iteration ({"type":"train", loss_total, loss_il,
+//                          loss_causal, lr, ...}) and per validation ({"type":"val", split, sr,
+//                          spl, ne, osr, tl, ndtw, ...})
+//   checkpoints/last.pt    model + optimiser + batching state + iteration (every val interval
+//                          and at the end); checkpoints/best_val_unseen.pt (best SR)
+//   results_<split>.json   written by evaluate_run (official results format)
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "vln/data/tokenizer.hpp"
+#include "vln/eval/metrics.hpp"
+#include "vln/models/seq2seq.hpp"
+#include "vln/train/checkpoint.hpp"
+#include "vln/train/env.hpp"
+#include "vln/train/recipe.hpp"
+
+namespace vln::train {
+
+/// Loss terms of one training rollout. total = il + alpha * causal is what is optimised.
+struct RolloutLosses {
+  torch::Tensor total, il, causal;   ///< 0-dim; il = sum over steps of the batch-mean CE
+  std::int64_t causal_transitions = 0;
+  int steps = 0;                     ///< decoder steps taken (<= max_episode_len)
+};
+
+/// The Seq2Seq agent: model + the reference rollout (teacher / sample / argmax feedback).
+class Seq2SeqAgent {
+ public:
+  /// Builds the model from the recipe sizes (torch::manual_seed(recipe.seed) first, so the
+  /// initialisation is deterministic) on `device`.
+  Seq2SeqAgent(const Recipe& recipe, const data::Tokenizer& tokenizer, int feature_dim,
+               torch::Device device);
+
+  models::Seq2SeqModel& model() { return model_; }
+  torch::Device device() const { return device_; }
+
+  /// Training rollout (model must be in train mode for dropout): CE against the teacher at
+  /// every visited state, next input by `feedback` ("teacher" | "sample"), plus the causal
+  /// loss when the module is on. Trajectories are not recorded.
+  RolloutLosses train_rollout(EnvBatch& env, const std::vector<const data::Episode*>& episodes,
+                              const std::string& feedback);
+  /// Greedy decoding (eval mode, no grad) -> one results entry per episode: the start state,
+  /// then the state after every step until <end> (not appended) or max_episode_len.
+  std::vector<eval::AgentResult> decode_greedy(EnvBatch& env,
+                                               const std::vector<const data::Episode*>& episodes);
+
+  /// The encoder input of one instruction (Seq2Seq convention; ablations applied).
+  std::vector<std::int64_t> encode(const std::string& instruction) const;
+
+ private:
+  RolloutLosses rollout(EnvBatch& env, const std::vector<const data::Episode*>& episodes,
+                        const std::string& feedback, bool train,
+                        std::vector<eval::AgentResult>* results);
+  torch::Tensor features(const EnvBatch& env) const;
+
+  const Recipe& recipe_;
+  const data::Tokenizer& tokenizer_;
+  int feature_dim_;
+  torch::Device device_;
+  models::Seq2SeqModel model_{nullptr};
+};
+
+/// Everything a recipe needs from disk: dataset, graphs, features, tokenizer, episodes.
+struct Workspace {
+  /// Loads the dataset named by the recipe. The tokenizer: `tokenizer_file` if non-empty
+  /// (a run's saved tokenizer), else built from the train split (word) or loaded from /
+  /// trained into "<data>/tokenizers/sentencepiece_<vocab>.model" (kept with the dataset; if
+  /// the directory is read-only it is only kept in the run dir).
+  Workspace(const Recipe& recipe, const std::string& tokenizer_file = "");
+
+  Recipe recipe;
+  std::string data_dir, connectivity_dir, feature_file;  ///< feature_file "" = no-vision
+  std::unique_ptr<graph::NavGraphSet> graphs;
+  std::shared_ptr<const sim::NavigableCache> nav_cache;
+  std::unique_ptr<data::FeatureStore> features;  ///< null in no-vision mode
+  std::unique_ptr<data::Tokenizer> tokenizer;
+  std::vector<data::Episode> train_episodes;
+  std::string dataset_fingerprint;  ///< hash of the train split file + feature name/dim
+
+  int feature_dim() const { return features ? features->dim() : 0; }
+  ModelSignature signature() const;
+  /// Episodes of a split, capped by recipe.max_val_episodes.
+  std::vector<data::Episode> split_episodes(const std::string& split) const;
+  /// Path of the split file (for error messages and the evaluator).
+  std::string split_path(const std::string& split) const;
+};
+
+struct TrainOptions {
+  std::string run_dir;        ///< created if needed
+  bool resume = false;        ///< continue from run_dir/checkpoints/last.pt
+  bool progress = true;       ///< show a progress bar
+  /// Stop (after checkpointing) once this many iterations are done, as if interrupted; -1 =
+  /// run to recipe.iters. Used to test that resuming gives the uninterrupted result.
+  std::int64_t stop_after = -1;
+  std::string command_line;   ///< recorded in run.json
+};
+
+struct TrainSummary {
+  std::int64_t iterations = 0;            ///< completed at exit
+  double last_loss_total = 0, first_loss_total = 0;
+  double best_sr = -1;                    ///< best validation SR on the selection split
+  std::int64_t best_iteration = 0;
+  double seconds = 0;
+};
+
+/// Train per the recipe into options.run_dir. Errors are vln::DataError (bad data/recipe).
+TrainSummary train_run(const Recipe& recipe, const TrainOptions& options);
+
+struct RunEvaluation {
+  eval::EvalReport report;
+  std::string results_path;
+  std::string checkpoint_path;
+  std::int64_t checkpoint_iteration = 0;
+};
+
+struct DecodedRun {
+  std::vector<eval::AgentResult> results;  ///< one per episode, in episode order
+  std::string checkpoint_path;
+  std::int64_t checkpoint_iteration = 0;
+  int batch_size = 0;
+};
+
+/// Greedy-decode `episodes` with a trained run's checkpoint: "best" (or "") =
+/// checkpoints/best_val_unseen.pt, "last", or a path. data_dir/connectivity override the run's
+/// recipe when non-empty (the features and graphs are loaded from there). The run's saved
+/// tokenizer is used; a checkpoint that does not match the recipe/dataset -> DataError.
+DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episode>& episodes,
+                      const std::string& checkpoint = "best", const std::string& data_dir = "",
+                      const std::string& connectivity = "", bool progress = true);
+
+/// Greedy-decode `split` with a trained run's checkpoint ("best", "last" or a path) and score
+/// it with vln::eval. data_dir/connectivity override the run's recipe when non-empty. Writes
+/// <run>/results_<split>.json. A checkpoint that does not match the recipe/dataset -> DataError.
+RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
+                           const std::string& checkpoint = "best",
+                           const std::string& data_dir = "", const std::string& connectivity = "",
+                           bool progress = true);
+
+/// Set LibTorch intra-op threads to `threads` and OpenBLAS (if loaded) to 1 thread.
+void configure_threads(int threads);
+
+}  // namespace vln::train

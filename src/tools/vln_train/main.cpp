@@ -1,0 +1,72 @@
+// vln_train: train a Seq2Seq agent (optionally with the Causal Understanding Module) from a
+// recipe. See docs/recipes.md. Exit codes: 0 ok, 2 usage/data error, 1 internal error.
+#include <CLI/CLI.hpp>
+
+#include <filesystem>
+#include <iostream>
+
+#include "vln/core/error.hpp"
+#include "vln/core/log.hpp"
+#include "vln/train/recipe.hpp"
+#include "vln/train/trainer.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"Train a Seq2Seq VLN agent from a recipe (docs/recipes.md)."};
+  std::string recipe_path, data_dir, connectivity, out_dir, log_level = "info";
+  std::vector<std::string> overrides;
+  bool resume = false, no_progress = false, schema = false;
+  std::int64_t stop_after = -1;
+  app.add_option("--recipe", recipe_path, "Recipe JSON file (recipes/*.json)");
+  app.add_option("--data", data_dir, "Dataset directory (overrides data.dir)");
+  app.add_option("--connectivity", connectivity,
+                 "Connectivity directory (overrides data.connectivity)");
+  app.add_option("--out", out_dir, "Run directory (default runs/<recipe file name>)");
+  app.add_flag("--resume", resume, "Continue the run in --out from checkpoints/last.pt");
+  app.add_option("--set", overrides, "Override a recipe key: --set train.iters=200 (repeatable)");
+  app.add_option("--stop-after", stop_after,
+                 "Stop after this many iterations (checkpointed, resumable), as if interrupted");
+  app.add_flag("--no-progress", no_progress, "No progress bar");
+  app.add_flag("--schema", schema, "Print the recipe schema (Markdown) and exit");
+  app.add_option("--log-level", log_level, "debug|info|warn|error|off");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 2;
+  }
+  try {
+    vln::log::set_level(vln::log::parse_level(log_level, "--log-level"));
+    if (schema) {
+      std::cout << vln::train::recipe_schema_markdown();
+      return 0;
+    }
+    if (recipe_path.empty()) throw vln::DataError("--recipe", "", "--recipe", "a recipe file is required");
+    if (!data_dir.empty()) overrides.insert(overrides.begin(), "data.dir=" + nlohmann::json(data_dir).dump());
+    if (!connectivity.empty())
+      overrides.insert(overrides.begin(), "data.connectivity=" + nlohmann::json(connectivity).dump());
+    auto recipe = vln::train::load_recipe(recipe_path, overrides);
+    vln::train::TrainOptions options;
+    options.run_dir = out_dir.empty()
+                          ? "runs/" + std::filesystem::path(recipe_path).stem().string()
+                          : out_dir;
+    options.resume = resume;
+    options.progress = !no_progress;
+    options.stop_after = stop_after;
+    for (int i = 0; i < argc; ++i) options.command_line += (i ? " " : "") + std::string(argv[i]);
+    auto summary = vln::train::train_run(recipe, options);
+    std::cout << "trained " << summary.iterations << " iterations in " << summary.seconds
+              << " s; run dir " << options.run_dir << "\n";
+    if (summary.best_sr >= 0)
+      std::cout << "best val SR " << summary.best_sr << " at iteration " << summary.best_iteration
+                << " (checkpoints/best_val_unseen.pt)\n";
+    return 0;
+  } catch (const vln::DataError& e) {
+    std::cerr << "vln_train: error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "vln_train: internal error: " << e.what() << "\n";
+    return 1;
+  }
+}

@@ -1,0 +1,632 @@
+#include "vln/train/trainer.hpp"
+
+#include <dlfcn.h>
+#include <torch/version.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <sstream>
+
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+#include "vln/core/log.hpp"
+#include "vln/core/progress.hpp"
+#include "vln/core/rng.hpp"
+#include "vln/data/dataset.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace vln::train {
+namespace {
+
+std::string hex64(std::uint64_t v) {
+  std::ostringstream out;
+  out << std::hex << std::setw(16) << std::setfill('0') << v;
+  return out.str();
+}
+
+torch::Device parse_device(const Recipe& recipe) {
+  torch::Device device(torch::kCPU);
+  try {
+    device = torch::Device(recipe.device);
+  } catch (const c10::Error&) {
+    throw DataError(recipe.source, "", "train.device", "not a device: \"" + recipe.device + "\"");
+  }
+  if (device.is_cuda() && !torch::cuda::is_available())
+    throw DataError(recipe.source, "", "train.device",
+                    "\"" + recipe.device + "\" requested but this LibTorch has no usable CUDA");
+  return device;
+}
+
+// Seed of iteration `iter`'s torch RNG (dropout, sampling): a function of (seed, iter) only,
+// so a resumed run draws exactly what the uninterrupted run drew.
+std::uint64_t iteration_seed(std::uint64_t seed, std::int64_t iter) {
+  return stable_hash("seed " + std::to_string(seed) + " iter " + std::to_string(iter)) >> 1;
+}
+
+std::string run_command(const std::string& command) {
+  std::string out;
+  if (FILE* pipe = popen(command.c_str(), "r")) {
+    char buf[256];
+    while (std::fgets(buf, sizeof buf, pipe)) out += buf;
+    if (pclose(pipe) != 0) out.clear();
+  }
+  while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
+  return out;
+}
+
+std::string git_revision() {
+#ifdef VLN_TRAIN_SOURCE_DIR
+  std::string rev = run_command("git -C '" VLN_TRAIN_SOURCE_DIR "' rev-parse HEAD 2>/dev/null");
+#else
+  std::string rev = run_command("git rev-parse HEAD 2>/dev/null");
+#endif
+  return rev.empty() ? "unknown" : rev;
+}
+
+json build_info(const Recipe& recipe) {
+  json info;
+#if defined(__clang__)
+  info["compiler"] = std::string("clang ") + __clang_version__;
+#elif defined(__GNUC__)
+  info["compiler"] = std::string("gcc ") + __VERSION__;
+#else
+  info["compiler"] = "unknown";
+#endif
+#ifdef VLN_BUILD_TYPE
+  info["build_type"] = VLN_BUILD_TYPE;
+#else
+  info["build_type"] = "unknown";
+#endif
+  info["torch_version"] = TORCH_VERSION;
+  info["torch_threads"] = torch::get_num_threads();
+  info["recipe_threads"] = recipe.threads;
+  info["device"] = recipe.device;
+  return info;
+}
+
+// Append-only JSONL log. On resume, lines after the checkpoint's iteration (written by the
+// interrupted run after its last checkpoint) are dropped so the log reads as one clean run.
+class JsonlLog {
+ public:
+  JsonlLog(const std::string& path, bool resume, std::int64_t keep_through) : path_(path) {
+    if (resume && io::exists(path)) {
+      std::istringstream in(io::read_file(path));
+      std::string line, kept;
+      while (std::getline(in, line)) {
+        auto j = json::parse(line, nullptr, false);
+        if (j.is_discarded() || j.value("iter", std::int64_t{0}) > keep_through) continue;
+        kept += line + "\n";
+      }
+      io::write_file_atomic(path, kept);
+    } else {
+      io::write_file_atomic(path, "");
+    }
+    out_.open(path, std::ios::app);
+    if (!out_) throw DataError(path, "", "", "cannot open the log for writing");
+  }
+  void write(const json& j) {
+    out_ << j.dump() << "\n";
+    out_.flush();
+  }
+
+ private:
+  std::string path_;
+  std::ofstream out_;
+};
+
+json summary_json(const eval::Summary& s) {
+  return {{"episodes", s.episodes}, {"sr", s.success_rate}, {"spl", s.spl},
+          {"ne", s.nav_error},      {"osr", s.oracle_rate}, {"tl", s.trajectory_length},
+          {"steps", s.steps},       {"ndtw", s.ndtw},       {"sdtw", s.sdtw},
+          {"cls", s.cls}};
+}
+
+std::vector<const data::Episode*> pointers(const std::vector<data::Episode>& episodes,
+                                           std::size_t begin, std::size_t end) {
+  std::vector<const data::Episode*> out;
+  for (std::size_t i = begin; i < end; ++i) out.push_back(&episodes[i]);
+  return out;
+}
+
+std::vector<eval::AgentResult> decode_split(Seq2SeqAgent& agent, EnvBatch& env,
+                                            const std::vector<data::Episode>& episodes,
+                                            std::size_t batch_size, ProgressBar* bar) {
+  std::vector<eval::AgentResult> results;
+  results.reserve(episodes.size());
+  for (std::size_t begin = 0; begin < episodes.size(); begin += batch_size) {
+    std::size_t end = std::min(episodes.size(), begin + batch_size);
+    auto batch = agent.decode_greedy(env, pointers(episodes, begin, end));
+    for (auto& r : batch) results.push_back(std::move(r));
+    if (bar) bar->tick(static_cast<std::int64_t>(end - begin));
+  }
+  return results;
+}
+
+}  // namespace
+
+// ---- threads ------------------------------------------------------------------------------
+void configure_threads(int threads) {
+  torch::set_num_threads(std::max(1, threads));
+  // OpenBLAS (used by LibTorch's CPU BLAS on Debian) keeps its own pool; two pools on two
+  // cores oversubscribe (measured ~2x slower). Looked up dynamically: absent under MKL/CUDA.
+  using SetThreads = void (*)(int);
+  if (auto fn = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads")))
+    fn(1);
+}
+
+// ---- Seq2SeqAgent -------------------------------------------------------------------------
+Seq2SeqAgent::Seq2SeqAgent(const Recipe& recipe, const data::Tokenizer& tokenizer,
+                           int feature_dim, torch::Device device)
+    : recipe_(recipe), tokenizer_(tokenizer), feature_dim_(feature_dim), device_(device) {
+  models::Seq2SeqConfig config;
+  config.vocab_size = tokenizer.vocab_size();
+  config.word_embedding = recipe.word_embedding;
+  config.action_embedding = recipe.action_embedding;
+  config.hidden = recipe.hidden;
+  config.feature_dim = feature_dim;
+  config.dropout = recipe.dropout;
+  config.causal = recipe.causal;
+  config.causal_alpha = recipe.causal_alpha;
+  torch::manual_seed(recipe.seed);
+  model_ = models::Seq2SeqModel(config);
+  model_->to(device_);
+}
+
+std::vector<std::int64_t> Seq2SeqAgent::encode(const std::string& instruction) const {
+  return data::encode_seq2seq(tokenizer_, recipe_.empty_instruction ? "" : instruction,
+                              recipe_.max_instruction_length);
+}
+
+torch::Tensor Seq2SeqAgent::features(const EnvBatch& env) const {
+  if (feature_dim_ == 0) return {};
+  auto n = static_cast<std::int64_t>(env.size());
+  if (recipe_.zero_vision) return torch::zeros({n, feature_dim_}, torch::TensorOptions().device(device_));
+  auto cpu = torch::empty({n, feature_dim_}, torch::kFloat);
+  float* dst = cpu.data_ptr<float>();
+  for (std::size_t i = 0; i < env.size(); ++i)
+    std::memcpy(dst + i * static_cast<std::size_t>(feature_dim_), env.observations()[i].feature,
+                sizeof(float) * static_cast<std::size_t>(feature_dim_));
+  return cpu.to(device_);
+}
+
+RolloutLosses Seq2SeqAgent::train_rollout(EnvBatch& env,
+                                          const std::vector<const data::Episode*>& episodes,
+                                          const std::string& feedback) {
+  return rollout(env, episodes, feedback, true, nullptr);
+}
+
+std::vector<eval::AgentResult> Seq2SeqAgent::decode_greedy(
+    EnvBatch& env, const std::vector<const data::Episode*>& episodes) {
+  torch::NoGradGuard no_grad;
+  bool was_training = model_->is_training();
+  model_->eval();
+  std::vector<eval::AgentResult> results;
+  rollout(env, episodes, "argmax", false, &results);
+  model_->train(was_training);
+  return results;
+}
+
+RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
+                                    const std::vector<const data::Episode*>& episodes,
+                                    const std::string& feedback, bool train,
+                                    std::vector<eval::AgentResult>* results) {
+  using namespace models;
+  const auto batch = static_cast<std::int64_t>(episodes.size());
+  std::vector<std::vector<std::int64_t>> sequences;
+  for (const auto* ep : episodes) sequences.push_back(encode(ep->instruction));
+  auto [tokens, lengths] = pad_tokens(sequences);
+  auto encoded = model_->encoder->forward(tokens.to(device_), lengths);
+  auto h = encoded.h0, c = encoded.c0;
+
+  env.reset(episodes);
+  if (results) {
+    results->assign(episodes.size(), {});
+    for (std::size_t i = 0; i < episodes.size(); ++i) {
+      (*results)[i].instr_id = episodes[i]->instr_id;
+      (*results)[i].trajectory.push_back(trajectory_point(env.observations()[i]));
+    }
+  }
+  std::vector<bool> ended(episodes.size(), false);
+  auto long_options = torch::TensorOptions().dtype(torch::kLong);
+  auto prev_action = torch::full({batch}, kStart, long_options).to(device_);
+  auto feature = features(env);
+  RolloutLosses losses;
+  losses.il = torch::zeros({}, torch::TensorOptions().device(device_));
+  std::unique_ptr<CausalLoss> causal;
+  if (model_->causal) causal = std::make_unique<CausalLoss>(model_->causal);
+
+  for (int t = 0; t < recipe_.max_episode_len; ++t) {
+    const auto& obs = env.observations();
+    auto out = model_->decoder->forward(prev_action, feature, h, c, encoded);
+    h = out.h;
+    c = out.c;
+    std::vector<std::int64_t> nav_counts(episodes.size()), targets(episodes.size());
+    for (std::size_t i = 0; i < episodes.size(); ++i) {
+      nav_counts[i] = obs[i].navigable_count;
+      targets[i] = ended[i] ? std::int64_t{kIgnore} : obs[i].teacher_action;
+    }
+    auto nav = torch::tensor(nav_counts, long_options);
+    auto target = torch::tensor(targets, long_options);
+    auto logits = mask_forward(out.logits, nav);
+    if (train) {
+      losses.il = losses.il + torch::nn::functional::cross_entropy(
+                                  logits, target.to(device_),
+                                  torch::nn::functional::CrossEntropyFuncOptions().ignore_index(kIgnore));
+    }
+    torch::Tensor action;
+    if (feedback == "teacher") {
+      action = target;
+    } else if (feedback == "sample") {
+      action = torch::multinomial(torch::softmax(logits.detach(), 1), 1).squeeze(1).to(torch::kCPU);
+    } else {
+      VLN_CHECK(feedback == "argmax", "feedback " << feedback);
+      action = logits.detach().argmax(1).to(torch::kCPU);
+    }
+    auto chosen = action.accessor<std::int64_t, 1>();
+    std::vector<std::int64_t> env_actions(episodes.size(), -1);
+    std::vector<std::int64_t> next_inputs(episodes.size(), kIgnore);
+    std::vector<std::uint8_t> valid_rows(episodes.size(), 0);
+    for (std::size_t i = 0; i < episodes.size(); ++i) {
+      if (ended[i]) continue;
+      std::int64_t a = chosen[static_cast<std::int64_t>(i)];
+      next_inputs[i] = a;
+      if (a == kEnd) {
+        ended[i] = true;
+      } else {
+        env_actions[i] = a;
+        valid_rows[i] = 1;  // transition t -> t+1 with a real action
+      }
+    }
+    auto next_input = torch::tensor(next_inputs, long_options);
+    auto valid = torch::tensor(std::vector<std::int64_t>(valid_rows.begin(), valid_rows.end()),
+                               long_options)
+                     .to(torch::kBool);
+    env.step(env_actions);
+    auto next_feature = features(env);
+    auto next_input_device = next_input.to(device_);
+    if (causal && train)
+      causal->add(feature, model_->decoder->embed_action(next_input_device), next_feature,
+                  valid.to(device_));
+    if (results) {
+      for (std::size_t i = 0; i < episodes.size(); ++i)
+        if (!ended[i] && env_actions[i] >= 0)
+          (*results)[i].trajectory.push_back(trajectory_point(env.observations()[i]));
+    }
+    prev_action = next_input_device;
+    feature = next_feature;
+    losses.steps = t + 1;
+    if (std::all_of(ended.begin(), ended.end(), [](bool e) { return e; })) break;
+  }
+  if (causal) {
+    losses.causal = causal->mean();
+    losses.causal_transitions = causal->valid_transitions();
+    losses.total = losses.il + causal->weighted();
+  } else {
+    losses.causal = torch::zeros({}, torch::TensorOptions().device(device_));
+    losses.total = losses.il;
+  }
+  return losses;
+}
+
+// ---- Workspace ----------------------------------------------------------------------------
+Workspace::Workspace(const Recipe& r, const std::string& tokenizer_file) : recipe(r) {
+  data::Dataset dataset(recipe.data_dir, recipe.connectivity);
+  data_dir = dataset.dir();
+  connectivity_dir = dataset.connectivity_dir();
+  graphs = std::make_unique<graph::NavGraphSet>(connectivity_dir);
+  nav_cache = std::make_shared<sim::NavigableCache>(*graphs, sim::SimConfig{});
+  if (!recipe.features.empty()) {
+    feature_file = recipe.features.size() > 4 &&
+                           recipe.features.compare(recipe.features.size() - 4, 4, ".tsv") == 0
+                       ? recipe.features
+                       : dataset.feature_file(recipe.features);
+    features = std::make_unique<data::FeatureStore>(data::FeatureStore::read_tsv(feature_file));
+  }
+  std::string train_path = dataset.split_path(recipe.train_split);
+  train_episodes = dataset.load_episodes(recipe.train_split);
+  if (recipe.max_train_episodes > 0 &&
+      train_episodes.size() > static_cast<std::size_t>(recipe.max_train_episodes))
+    train_episodes.resize(static_cast<std::size_t>(recipe.max_train_episodes));
+  if (train_episodes.empty())
+    throw DataError(train_path, "", recipe.train_split, "the training split has no episodes");
+  dataset_fingerprint = hex64(stable_hash(io::read_file(train_path))) + "/" +
+                        std::to_string(recipe.max_train_episodes) + "/" +
+                        (recipe.features.empty() ? "no-vision" : recipe.features) + "/" +
+                        std::to_string(feature_dim());
+
+  if (!tokenizer_file.empty()) {
+    tokenizer = data::load_tokenizer(recipe.tokenizer_kind, tokenizer_file);
+    return;
+  }
+  std::vector<std::string> sentences;
+  for (const auto& ep : train_episodes) sentences.push_back(ep.instruction);
+  if (recipe.tokenizer_kind == "word") {
+    tokenizer = std::make_unique<data::WordTokenizer>(
+        data::WordTokenizer::build(sentences, recipe.min_count));
+  } else {
+    std::string model_path = data_dir + "/tokenizers/sentencepiece_" +
+                             std::to_string(recipe.vocab_size) + ".model";
+    if (io::exists(model_path)) {
+      tokenizer = data::load_tokenizer("sentencepiece", model_path);
+    } else {
+      tokenizer = std::make_unique<data::SentencePieceTokenizer>(
+          data::SentencePieceTokenizer::train(sentences, recipe.vocab_size));
+      try {
+        io::ensure_writable_dir(data_dir + "/tokenizers");
+        tokenizer->save(model_path);
+        VLN_INFO("sentencepiece model stored with the dataset: " << model_path);
+      } catch (const Error& e) {
+        VLN_WARN("cannot store the sentencepiece model with the dataset (" << e.what()
+                                                                           << "); the run dir keeps its copy");
+      }
+    }
+  }
+}
+
+ModelSignature Workspace::signature() const {
+  ModelSignature s;
+  s.vocab_size = tokenizer->vocab_size();
+  s.tokenizer_fingerprint = tokenizer->fingerprint();
+  s.tokenizer_kind = tokenizer->kind();
+  s.feature_dim = feature_dim();
+  s.word_embedding = recipe.word_embedding;
+  s.action_embedding = recipe.action_embedding;
+  s.hidden = recipe.hidden;
+  s.causal = recipe.causal;
+  s.dataset_fingerprint = dataset_fingerprint;
+  return s;
+}
+
+std::string Workspace::split_path(const std::string& split) const {
+  return data::Dataset(data_dir, connectivity_dir).split_path(split);
+}
+
+std::vector<data::Episode> Workspace::split_episodes(const std::string& split) const {
+  auto episodes = data::Dataset(data_dir, connectivity_dir).load_episodes(split);
+  if (recipe.max_val_episodes > 0 && episodes.size() > static_cast<std::size_t>(recipe.max_val_episodes))
+    episodes.resize(static_cast<std::size_t>(recipe.max_val_episodes));
+  return episodes;
+}
+
+// ---- training -----------------------------------------------------------------------------
+TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
+  auto started = std::chrono::steady_clock::now();
+  VLN_CHECK(!options.run_dir.empty(), "no run dir");
+  io::ensure_writable_dir(options.run_dir);
+  io::ensure_writable_dir(options.run_dir + "/checkpoints");
+  const std::string last_path = options.run_dir + "/checkpoints/last.pt";
+  const std::string best_path = options.run_dir + "/checkpoints/best_val_unseen.pt";
+  const std::string recipe_path = options.run_dir + "/recipe.json";
+
+  if (!options.resume && io::exists(last_path))
+    throw DataError(options.run_dir, "", "--out",
+                    "already holds a trained run (checkpoints/last.pt); pass --resume to continue "
+                    "it or choose another --out");
+  if (options.resume) {
+    if (!io::exists(last_path))
+      throw DataError(options.run_dir, "", "--resume", "no checkpoints/last.pt to resume from");
+    // The recipe must be the one the run was started with (train.iters may grow).
+    json saved = io::read_json(recipe_path), now = recipe_in.resolved;
+    saved["train"].erase("iters");
+    now["train"].erase("iters");
+    if (saved != now) {
+      for (auto& [section, values] : now.items()) {
+        if (!values.is_object()) {
+          if (saved[section] != values)
+            throw DataError(recipe_path, "", section, "differs from the recipe being resumed with");
+          continue;
+        }
+        for (auto& [key, v] : values.items())
+          if (saved[section][key] != v)
+            throw DataError(recipe_path, "", section + "." + key,
+                            "is " + saved[section][key].dump() + " in the run but " + v.dump() +
+                                " in the recipe/--set given to --resume");
+      }
+    }
+  }
+
+  configure_threads(recipe_in.threads);
+  torch::Device device = parse_device(recipe_in);
+  const std::string tokenizer_path =
+      options.run_dir + (recipe_in.tokenizer_kind == "word" ? "/tokenizer.txt" : "/tokenizer.model");
+  Workspace ws(recipe_in, options.resume ? tokenizer_path : "");
+  const Recipe& recipe = ws.recipe;
+  Seq2SeqAgent agent(recipe, *ws.tokenizer, ws.feature_dim(), device);
+  auto& model = agent.model();
+  torch::optim::Adam optimizer(
+      model->parameters(),
+      torch::optim::AdamOptions(recipe.lr).weight_decay(recipe.weight_decay));
+  EpisodeBatcher batcher(ws.train_episodes.size(), recipe.seed);
+
+  std::int64_t start_iter = 0;
+  double best_sr = -1;
+  std::int64_t best_iter = 0;
+  if (options.resume) {
+    auto state = load_checkpoint(last_path, ws.signature(), *model, &optimizer);
+    start_iter = state.iteration;
+    batcher.restore(state.trainer.at("batcher"));
+    best_sr = state.trainer.value("best_sr", -1.0);
+    best_iter = state.trainer.value("best_iteration", std::int64_t{0});
+    VLN_INFO("resuming " << options.run_dir << " at iteration " << start_iter);
+  } else {
+    io::write_file_atomic(recipe_path, recipe.resolved.dump(2) + "\n");
+    ws.tokenizer->save(tokenizer_path);
+    json run = {{"seed", recipe.seed},
+                {"git_revision", git_revision()},
+                {"build", build_info(recipe)},
+                {"command_line", options.command_line},
+                {"recipe_source", recipe.source},
+                {"data_dir", ws.data_dir},
+                {"connectivity_dir", ws.connectivity_dir},
+                {"feature_file", ws.feature_file},
+                {"signature", ws.signature().to_json()},
+                {"train_episodes", ws.train_episodes.size()},
+                {"parameters", [&] {
+                   std::int64_t n = 0;
+                   for (const auto& p : model->parameters()) n += p.numel();
+                   return n;
+                 }()}};
+    io::write_file_atomic(options.run_dir + "/run.json", run.dump(2) + "\n");
+  }
+  JsonlLog log(options.run_dir + "/log.jsonl", options.resume, start_iter);
+
+  // Validation splits, loaded once.
+  std::string selection_split = recipe.val_splits.empty() ? "" : recipe.val_splits.back();
+  for (const auto& s : recipe.val_splits)
+    if (s == "val_unseen") selection_split = s;
+  std::vector<std::pair<std::string, std::unique_ptr<eval::Evaluator>>> validators;
+  for (const auto& split : recipe.val_splits)
+    validators.emplace_back(split, std::make_unique<eval::Evaluator>(
+                                       *ws.graphs, ws.split_episodes(split), ws.split_path(split)));
+  std::size_t capacity = static_cast<std::size_t>(recipe.batch_size);
+  EnvBatch env(ws.nav_cache, ws.features.get(), capacity);
+
+  auto save_state = [&](const std::string& path, std::int64_t iteration) {
+    CheckpointState state;
+    state.iteration = iteration;
+    state.signature = ws.signature();
+    state.trainer = {{"batcher", batcher.state()},
+                     {"best_sr", best_sr},
+                     {"best_iteration", best_iter},
+                     {"selection_split", selection_split}};
+    state.recipe = recipe.resolved;
+    save_checkpoint(path, *model, &optimizer, state);
+  };
+
+  TrainSummary summary;
+  const std::int64_t end_iter =
+      options.stop_after >= 0 ? std::min<std::int64_t>(options.stop_after, recipe.iters) : recipe.iters;
+  ProgressBar bar("train", recipe.iters, "it", options.progress);
+  bar.start_at(start_iter);
+  model->train();
+  for (std::int64_t iter = start_iter; iter < end_iter; ++iter) {
+    torch::manual_seed(iteration_seed(recipe.seed, iter));
+    double lr = recipe.lr;
+    if (recipe.lr_schedule == "linear")
+      lr = recipe.lr * (1.0 - static_cast<double>(iter) / static_cast<double>(recipe.iters));
+    for (auto& group : optimizer.param_groups())
+      static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+
+    auto indices = batcher.next(capacity);
+    std::vector<const data::Episode*> batch;
+    for (auto i : indices) batch.push_back(&ws.train_episodes[i]);
+    auto losses = agent.train_rollout(env, batch, recipe.feedback);
+    optimizer.zero_grad();
+    losses.total.backward();
+    optimizer.step();
+
+    double total = losses.total.item<double>(), il = losses.il.item<double>(),
+           causal = losses.causal.item<double>();
+    if (iter == start_iter) summary.first_loss_total = total;
+    summary.last_loss_total = total;
+    log.write({{"type", "train"},
+               {"iter", iter + 1},
+               {"loss_total", total},
+               {"loss_il", il},
+               {"loss_il_per_step", il / recipe.max_episode_len},
+               {"loss_causal", causal},
+               {"causal_transitions", losses.causal_transitions},
+               {"steps", losses.steps},
+               {"lr", lr}});
+    std::ostringstream status;
+    status << std::fixed << std::setprecision(3) << "loss " << total << " il " << il;
+    if (recipe.causal) status << " causal " << causal;
+    bar.tick(1, status.str());
+
+    const std::int64_t done = iter + 1;
+    if (done % recipe.val_interval == 0 || done == recipe.iters) {
+      for (auto& [split, evaluator] : validators) {
+        auto results = decode_split(agent, env, evaluator->episodes(), capacity, nullptr);
+        auto report = evaluator->evaluate(results, "validation " + split);
+        json line = summary_json(report.summary);
+        line["type"] = "val";
+        line["iter"] = done;
+        line["split"] = split;
+        log.write(line);
+        VLN_INFO("iter " << done << " " << split << ": SR " << std::setprecision(3)
+                         << report.summary.success_rate << " SPL " << report.summary.spl << " NE "
+                         << report.summary.nav_error);
+        if (split == selection_split && report.summary.success_rate > best_sr) {
+          best_sr = report.summary.success_rate;
+          best_iter = done;
+          save_state(best_path, done);
+        }
+      }
+      save_state(last_path, done);
+    }
+  }
+  std::int64_t completed = std::max(start_iter, end_iter);
+  // An interrupted (stop_after) run checkpoints where it stopped, so --resume continues there.
+  if (end_iter < recipe.iters && end_iter > start_iter && end_iter % recipe.val_interval != 0)
+    save_state(last_path, end_iter);
+  bar.finish();
+  summary.iterations = completed;
+  summary.best_sr = best_sr;
+  summary.best_iteration = best_iter;
+  summary.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return summary;
+}
+
+// ---- evaluation of a run ------------------------------------------------------------------
+DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episode>& episodes,
+                      const std::string& checkpoint, const std::string& data_dir,
+                      const std::string& connectivity, bool progress) {
+  const std::string recipe_path = run_dir + "/recipe.json";
+  if (!io::exists(recipe_path))
+    throw DataError(run_dir, "", "--run", "not a training run (no recipe.json)");
+  std::vector<std::string> overrides;
+  if (!data_dir.empty()) overrides.push_back("data.dir=" + json(data_dir).dump());
+  if (!connectivity.empty()) overrides.push_back("data.connectivity=" + json(connectivity).dump());
+  Recipe recipe = load_recipe(recipe_path, overrides);
+  DecodedRun out;
+  out.checkpoint_path = checkpoint;
+  if (checkpoint.empty() || checkpoint == "best")
+    out.checkpoint_path = run_dir + "/checkpoints/best_val_unseen.pt";
+  if (checkpoint == "last") out.checkpoint_path = run_dir + "/checkpoints/last.pt";
+  if (!io::exists(out.checkpoint_path))
+    throw DataError(out.checkpoint_path, "", "--checkpoint", "no such checkpoint");
+  configure_threads(recipe.threads);
+  torch::Device device = parse_device(recipe);
+  std::string tokenizer_path =
+      run_dir + (recipe.tokenizer_kind == "word" ? "/tokenizer.txt" : "/tokenizer.model");
+  Workspace ws(recipe, tokenizer_path);
+  Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), device);
+  auto state = load_checkpoint(out.checkpoint_path, ws.signature(), *agent.model(), nullptr);
+  out.checkpoint_iteration = state.iteration;
+  out.batch_size = recipe.batch_size;
+  EnvBatch env(ws.nav_cache, ws.features.get(), static_cast<std::size_t>(recipe.batch_size));
+  ProgressBar bar("decode", static_cast<std::int64_t>(episodes.size()), "episodes", progress);
+  out.results = decode_split(agent, env, episodes, static_cast<std::size_t>(recipe.batch_size), &bar);
+  bar.finish();
+  return out;
+}
+
+RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
+                           const std::string& checkpoint, const std::string& data_dir,
+                           const std::string& connectivity, bool progress) {
+  Recipe recipe = load_recipe(run_dir + "/recipe.json",
+                              data_dir.empty() ? std::vector<std::string>{}
+                                               : std::vector<std::string>{"data.dir=" + json(data_dir).dump()});
+  data::Dataset dataset(recipe.data_dir, connectivity.empty() ? recipe.connectivity : connectivity);
+  auto episodes = dataset.load_episodes(split);
+  auto decoded = decode_run(run_dir, episodes, checkpoint, data_dir, connectivity, progress);
+  graph::NavGraphSet graphs(dataset.connectivity_dir());
+  eval::Evaluator evaluator(graphs, episodes, dataset.split_path(split));
+  RunEvaluation out;
+  out.results_path = run_dir + "/results_" + split + ".json";
+  io::write_file_atomic(out.results_path, eval::write_results(decoded.results));
+  out.report = evaluator.evaluate(decoded.results, out.results_path);
+  out.checkpoint_path = decoded.checkpoint_path;
+  out.checkpoint_iteration = decoded.checkpoint_iteration;
+  return out;
+}
+
+}  // namespace vln::train
