@@ -1,0 +1,42 @@
+// Per-view feature vectors for the synthetic world, standing in for CNN (ResNet pool5)
+// features: a raw descriptor of what a view shows (object categories, object colours, room
+// types, depth/openness, mean colour), pooled over the whole view, perturbed with noise and
+// mixed by a fixed random projection + ReLU. Blocks are documented in docs/synthetic_world.md.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "vln/core/rng.hpp"
+#include "vln/world/render.hpp"
+
+namespace vln::world {
+
+struct FeatureConfig {
+  int dim = 128;                  ///< output dimension D (<= 512)
+  double descriptor_noise = 0.15; ///< relative (multiplicative) noise on the raw descriptor
+  double output_noise = 0.05;     ///< additive Gaussian noise on the output (std)
+  std::uint64_t projection_seed = 0x5EEDF00DULL;  ///< fixed "network weights"; not the world seed
+};
+
+/// Raw descriptor layout (sizes): categories (category_count()), object colours (kColourCount),
+/// room types (kRoomTypeCount), depth histogram (6) + mean depth (1), mean RGB (3).
+int descriptor_size();
+/// Raw, noise-free descriptor of one view (square-rooted pixel fractions; see the docs).
+std::vector<float> view_descriptor(const ViewImage& view, const House& house);
+
+class FeatureExtractor {
+ public:
+  explicit FeatureExtractor(const FeatureConfig& config);
+  int dim() const { return config_.dim; }
+  /// 36 x dim floats (row = view index) for one panorama; `rng` supplies the noise.
+  std::vector<float> extract(const std::vector<ViewImage>& views, const House& house,
+                             Rng& rng) const;
+
+ private:
+  FeatureConfig config_;
+  std::vector<float> weights_;  ///< dim x descriptor_size(), row-major
+  std::vector<float> bias_;
+};
+
+}  // namespace vln::world

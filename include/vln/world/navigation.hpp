@@ -1,0 +1,66 @@
+// Navigation graphs for synthetic houses: viewpoints in free space at camera height about
+// 2 m apart (one in every doorway), edges where clearance rays along the straight segment hit
+// nothing and the segment is short, pruned like Matterport3D's graphs (Gabriel rule), made
+// connected; plus R2R-like episode paths sampled as shortest paths.
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include "vln/core/rng.hpp"
+#include "vln/graph/nav_graph.hpp"
+#include "vln/world/render.hpp"
+
+namespace vln::world {
+
+struct NavConfig {
+  double spacing = 2.0;         ///< nominal viewpoint spacing inside rooms (m)
+  double min_separation_factor = 0.8;  ///< viewpoints at least factor * spacing apart
+  double density = 2.5;         ///< target viewpoints per (spacing^2) of free floor, before separation
+  double clearance = 0.35;      ///< free radius around a viewpoint (m), checked by rays
+  double max_edge = 4.0;        ///< longest edge (m)
+  double gabriel_beta = 0.55;   ///< drop (i,j) if some k has d_ik^2 + d_kj^2 < beta * d_ij^2
+  double camera_height_min = 1.45, camera_height_max = 1.6;  ///< camera above floor (m)
+ double door_separation = 1.2; ///< min distance (m) of room viewpoints from doorway ones
+  double lateral_offset = 0.15; ///< clearance rays run this far left/right of the segment (m)
+};
+
+struct Viewpoint {
+  std::string id;                 ///< 32 hex chars
+  std::array<double, 3> position; ///< camera position (m), z = camera height (floor at 0)
+  int room = -1;                  ///< room containing it
+  int door = -1;                  ///< door id if it stands in a doorway
+};
+
+struct NavGraph {
+  std::vector<Viewpoint> viewpoints;
+  std::vector<std::vector<bool>> unobstructed;  ///< symmetric
+  std::vector<std::vector<bool>> visible;       ///< line of sight at camera height, symmetric
+  std::size_t edge_count() const;
+  double edge_length(std::size_t a, std::size_t b) const;
+};
+
+/// Places viewpoints and builds edges; `rng` supplies jitter.
+NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& rng);
+/// MatterSim connectivity records (pose: identity rotation = camera at heading 0 faces +y,
+/// z up; translation = position; height = camera height above the floor).
+std::vector<graph::Panorama> to_panoramas(const NavGraph& graph);
+
+struct PathConstraints {
+  int min_edges = 4, max_edges = 7;
+  double min_distance = 5.0, max_distance = 20.0;  ///< metres along the path
+};
+
+struct SampledPath {
+  std::vector<int> nodes;  ///< viewpoint indices, start first
+  double distance = 0;     ///< metres
+  double heading = 0;      ///< start heading (radians, [0, 2pi)), uniform random as in R2R
+};
+
+/// Up to `count` shortest paths (Dijkstra, Boost.Graph) between distinct (start, goal) pairs
+/// satisfying `constraints`, in random order.
+std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
+                                      const PathConstraints& constraints, Rng& rng);
+
+}  // namespace vln::world

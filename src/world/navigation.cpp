@@ -1,0 +1,297 @@
+#include "vln/world/navigation.hpp"
+
+#include <algorithm>
+#include <boost/graph/adjacency_list.hpp>
+#include <boost/graph/dijkstra_shortest_paths.hpp>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <numeric>
+
+#include "vln/core/error.hpp"
+#include "vln/geom/angles.hpp"
+
+namespace vln::world {
+namespace {
+
+double dist3(const std::array<double, 3>& a, const std::array<double, 3>& b) {
+  return std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                   (a[2] - b[2]) * (a[2] - b[2]));
+}
+
+std::string viewpoint_id(const std::string& scan, std::size_t index) {
+  std::uint64_t h1 = stable_hash(scan + ":" + std::to_string(index));
+  std::uint64_t h2 = stable_hash(std::to_string(h1) + "/" + scan);
+  char buf[33];
+  std::snprintf(buf, sizeof(buf), "%016llx%016llx", static_cast<unsigned long long>(h1),
+                static_cast<unsigned long long>(h2));
+  return buf;
+}
+
+// Free space: the floor is directly below and nothing is within `clearance` around, at
+// ankle, knee and chest height (8 directions).
+bool is_free(const HouseScene& scene, double x, double y, double eye_z, double clearance) {
+  RayBatch rays;
+  std::vector<float> t_far;
+  for (double z : {0.1, 0.5, 1.1}) {
+    for (int k = 0; k < 8; ++k) {
+      double a = k * geom::kPi / 4;
+      rays.add(static_cast<float>(x), static_cast<float>(y), static_cast<float>(z),
+               static_cast<float>(std::cos(a)), static_cast<float>(std::sin(a)), 0.0f);
+      t_far.push_back(static_cast<float>(clearance));
+    }
+  }
+  std::vector<bool> blocked;
+  scene.caster().occluded(rays, t_far, blocked);
+  if (std::any_of(blocked.begin(), blocked.end(), [](bool b) { return b; })) return false;
+  RayBatch down;
+  down.add(static_cast<float>(x), static_cast<float>(y), static_cast<float>(eye_z), 0, 0, -1);
+  std::vector<RayHit> hit;
+  scene.caster().intersect(down, 10.0f, hit);
+  if (hit[0].triangle == kNoHit) return false;
+  int cat = scene.surface(hit[0].triangle).category;
+  // Standing on a rug is fine; on anything else that is not floor is not.
+  return cat == category_floor() || (cat < object_category_count() && !category(cat).obstacle &&
+                                     category(cat).elevation == 0.0);
+}
+
+struct UnionFind {
+  std::vector<std::size_t> parent;
+  explicit UnionFind(std::size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
+  std::size_t find(std::size_t x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  }
+  bool unite(std::size_t a, std::size_t b) {
+    a = find(a);
+    b = find(b);
+    if (a == b) return false;
+    parent[std::max(a, b)] = std::min(a, b);
+    return true;
+  }
+};
+
+}  // namespace
+
+std::size_t NavGraph::edge_count() const {
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < unobstructed.size(); ++i)
+    for (std::size_t j = i + 1; j < unobstructed.size(); ++j) n += unobstructed[i][j];
+  return n;
+}
+
+double NavGraph::edge_length(std::size_t a, std::size_t b) const {
+  return dist3(viewpoints[a].position, viewpoints[b].position);
+}
+
+NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& rng) {
+  const House& house = scene.house();
+  std::vector<Viewpoint> points;
+  auto eye_height = [&] { return rng.uniform(config.camera_height_min, config.camera_height_max); };
+  for (const Door& d : house.doors) {
+    Viewpoint v;
+    v.position = {d.cx, d.cy, eye_height()};
+    v.room = std::min(room_at(house, d.cx + (d.along_x ? 0 : 0.2), d.cy + (d.along_x ? 0.2 : 0)),
+                      room_at(house, d.cx - (d.along_x ? 0 : 0.2), d.cy - (d.along_x ? 0.2 : 0)));
+    v.door = d.id;
+    points.push_back(v);
+  }
+  // Inside rooms: dart throwing (random candidates, greedy minimum separation) until the free
+  // floor area is covered at the nominal spacing; fills space around furniture better than a grid.
+  const double min_separation = config.min_separation_factor * config.spacing;
+  for (const Room& room : house.rooms) {
+    const Rect& r = room.bounds;
+    double blocked_area = 0;
+    for (const Object& o : house.objects)
+      if (o.room == room.id && category(o.category).obstacle) blocked_area += o.sx * o.sy;
+    double free_area = std::max(0.5, r.area() - blocked_area);
+    int target = std::max(1, static_cast<int>(std::ceil(free_area * config.density / (config.spacing * config.spacing))));
+    int placed = 0;
+    for (int attempt = 0; attempt < 400 && placed < target; ++attempt) {
+      double inset = config.clearance;
+      if (r.width() <= 2 * inset || r.height() <= 2 * inset) break;
+      double x = rng.uniform(r.x0 + inset, r.x1 - inset);
+      double y = rng.uniform(r.y0 + inset, r.y1 - inset);
+      double z = eye_height();
+      bool crowded = false;
+      // Doorway viewpoints may have room viewpoints closer, so that edges through the door
+      // can approach it steeply rather than along the wall.
+      for (const Viewpoint& p : points)
+        if (std::hypot(p.position[0] - x, p.position[1] - y) <
+            (p.door >= 0 ? config.door_separation : min_separation))
+          crowded = true;
+      if (crowded || !is_free(scene, x, y, z, config.clearance)) continue;
+      Viewpoint v;
+      v.position = {x, y, z};
+      v.room = room.id;
+      points.push_back(v);
+      ++placed;
+    }
+  }
+  const std::size_t n = points.size();
+  if (std::getenv("VLN_WORLD_DEBUG")) std::fprintf(stderr, "placed %zu viewpoints\n", n);
+  VLN_CHECK(n >= 2, "house " << house.scan_id << " has " << n << " viewpoints");
+
+  // Candidate edges: short, and every clearance ray along the segment is free.
+  std::vector<std::vector<bool>> candidate(n, std::vector<bool>(n, false));
+  std::vector<std::pair<std::size_t, std::size_t>> pairs;
+  RayBatch rays;
+  std::vector<float> t_far;
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t j = i + 1; j < n; ++j) {
+      const auto& a = points[i].position;
+      const auto& b = points[j].position;
+      double dx = b[0] - a[0], dy = b[1] - a[1], len = std::hypot(dx, dy);
+      if (len > config.max_edge || len < 1e-6) continue;
+      pairs.push_back({i, j});
+      double ux = dx / len, uy = dy / len;
+      for (double off : {-config.lateral_offset, 0.0, config.lateral_offset})
+        for (double z : {0.3, 0.7, 1.2}) {
+          rays.add(static_cast<float>(a[0] - uy * off), static_cast<float>(a[1] + ux * off),
+                   static_cast<float>(z), static_cast<float>(ux), static_cast<float>(uy), 0.0f);
+          t_far.push_back(static_cast<float>(len));
+        }
+    }
+  std::vector<bool> blocked;
+  scene.caster().occluded(rays, t_far, blocked);
+  for (std::size_t p = 0; p < pairs.size(); ++p) {
+    bool any = false;
+    for (std::size_t k = 0; k < 9; ++k) any = any || blocked[9 * p + k];
+    if (!any) candidate[pairs[p].first][pairs[p].second] = candidate[pairs[p].second][pairs[p].first] = true;
+  }
+
+  auto d = [&](std::size_t i, std::size_t j) { return dist3(points[i].position, points[j].position); };
+  std::vector<std::vector<bool>> edge(n, std::vector<bool>(n, false));
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t j = i + 1; j < n; ++j) {
+      if (!candidate[i][j]) continue;
+      double dij2 = d(i, j) * d(i, j);
+      bool witnessed = false;
+      for (std::size_t k = 0; k < n && !witnessed; ++k)
+        if (k != i && k != j && candidate[i][k] && candidate[k][j])
+          witnessed = d(i, k) * d(i, k) + d(k, j) * d(k, j) < config.gabriel_beta * dij2;
+      if (!witnessed) edge[i][j] = edge[j][i] = true;
+    }
+  // Connect components with the shortest unobstructed candidates, then keep the largest.
+  for (;;) {
+    UnionFind uf(n);
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t j = i + 1; j < n; ++j)
+        if (edge[i][j]) uf.unite(i, j);
+    double best = 1e9;
+    std::size_t bi = 0, bj = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t j = i + 1; j < n; ++j)
+        if (candidate[i][j] && uf.find(i) != uf.find(j) && d(i, j) < best) {
+          best = d(i, j);
+          bi = i;
+          bj = j;
+        }
+    if (best >= 1e9) break;
+    edge[bi][bj] = edge[bj][bi] = true;
+  }
+  UnionFind uf(n);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t j = i + 1; j < n; ++j)
+      if (edge[i][j]) uf.unite(i, j);
+  std::vector<std::size_t> component_size(n, 0);
+  for (std::size_t i = 0; i < n; ++i) ++component_size[uf.find(i)];
+  std::size_t keep_root =
+      static_cast<std::size_t>(std::max_element(component_size.begin(), component_size.end()) -
+                               component_size.begin());
+  std::vector<std::size_t> kept;
+  for (std::size_t i = 0; i < n; ++i)
+    if (uf.find(i) == keep_root) kept.push_back(i);
+
+  NavGraph graph;
+  const std::size_t m = kept.size();
+  graph.unobstructed.assign(m, std::vector<bool>(m, false));
+  graph.visible.assign(m, std::vector<bool>(m, false));
+  for (std::size_t a = 0; a < m; ++a) {
+    Viewpoint v = points[kept[a]];
+    v.id = viewpoint_id(house.scan_id, a);
+    graph.viewpoints.push_back(v);
+    for (std::size_t b = 0; b < m; ++b) graph.unobstructed[a][b] = edge[kept[a]][kept[b]];
+  }
+  // Line of sight at camera height between every pair.
+  rays.clear();
+  t_far.clear();
+  for (std::size_t a = 0; a < m; ++a)
+    for (std::size_t b = a + 1; b < m; ++b) {
+      const auto& p = graph.viewpoints[a].position;
+      const auto& q = graph.viewpoints[b].position;
+      double len = dist3(p, q);
+      rays.add(static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2]),
+               static_cast<float>((q[0] - p[0]) / len), static_cast<float>((q[1] - p[1]) / len),
+               static_cast<float>((q[2] - p[2]) / len));
+      t_far.push_back(static_cast<float>(len));
+    }
+  scene.caster().occluded(rays, t_far, blocked);
+  std::size_t r = 0;
+  for (std::size_t a = 0; a < m; ++a) {
+    graph.visible[a][a] = false;
+    for (std::size_t b = a + 1; b < m; ++b, ++r) graph.visible[a][b] = graph.visible[b][a] = !blocked[r];
+  }
+  return graph;
+}
+
+std::vector<graph::Panorama> to_panoramas(const NavGraph& graph) {
+  std::vector<graph::Panorama> out;
+  for (std::size_t i = 0; i < graph.viewpoints.size(); ++i) {
+    const Viewpoint& v = graph.viewpoints[i];
+    graph::Panorama p;
+    p.image_id = v.id;
+    p.pose = {1, 0, 0, v.position[0], 0, 1, 0, v.position[1], 0, 0, 1, v.position[2], 0, 0, 0, 1};
+    p.included = true;
+    p.visible = graph.visible[i];
+    p.unobstructed = graph.unobstructed[i];
+    p.height = v.position[2];
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
+                                      const PathConstraints& constraints, Rng& rng) {
+  using Graph = boost::adjacency_list<boost::vecS, boost::vecS, boost::undirectedS,
+                                      boost::no_property, boost::property<boost::edge_weight_t, double>>;
+  const std::size_t n = graph.viewpoints.size();
+  Graph g(n);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t j = i + 1; j < n; ++j)
+      if (graph.unobstructed[i][j]) boost::add_edge(i, j, graph.edge_length(i, j), g);
+  struct Candidate {
+    std::size_t start, goal;
+  };
+  std::vector<Candidate> candidates;
+  std::vector<std::vector<std::size_t>> predecessors(n, std::vector<std::size_t>(n));
+  std::vector<std::vector<double>> distances(n, std::vector<double>(n));
+  for (std::size_t s = 0; s < n; ++s) {
+    boost::dijkstra_shortest_paths(
+        g, s, boost::predecessor_map(predecessors[s].data()).distance_map(distances[s].data()));
+    for (std::size_t t = 0; t < n; ++t) {
+      if (t == s || distances[s][t] < constraints.min_distance ||
+          distances[s][t] > constraints.max_distance)
+        continue;
+      int hops = 0;
+      for (std::size_t v = t; v != s && hops <= constraints.max_edges; v = predecessors[s][v]) ++hops;
+      if (hops >= constraints.min_edges && hops <= constraints.max_edges) candidates.push_back({s, t});
+    }
+  }
+  rng.shuffle(candidates);
+  std::vector<SampledPath> out;
+  for (std::size_t k = 0; k < candidates.size() && out.size() < count; ++k) {
+    SampledPath p;
+    for (std::size_t v = candidates[k].goal;; v = predecessors[candidates[k].start][v]) {
+      p.nodes.push_back(static_cast<int>(v));
+      if (v == candidates[k].start) break;
+    }
+    std::reverse(p.nodes.begin(), p.nodes.end());
+    p.distance = distances[candidates[k].start][candidates[k].goal];
+    p.heading = rng.uniform(0.0, geom::kTwoPi);
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+}  // namespace vln::world
