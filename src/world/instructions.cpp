@@ -224,23 +224,24 @@ std::vector<Instruction> generate_instructions(
     Instruction ins;
     std::vector<std::string> clauses;
     int start_room = vps[static_cast<std::size_t>(path.nodes[0])].room;
-    int passes = 0;  // at most two landmarks passed per instruction keeps R2R's length
+    int passes = 0;  // one or two landmarks passed per instruction keeps R2R's length
+    const int max_passes = static_cast<int>(rng.uniform_int(1, 2));
     for (const Event& e : events) {
       switch (e.kind) {
         case EventKind::Start: {
           std::string c = w.turn(e.angle, true);
-          if (start_room >= 0 && rng.bernoulli(0.3))
+          if (start_room >= 0 && rng.bernoulli(0.2))
             c = w.pick({"starting in ", "from ", "standing in "}) + w.room(start_room, ins.rooms) +
                 ", " + c;
           clauses.push_back(c);
           break;
         }
         case EventKind::Turn:
-          if (rng.bernoulli(std::abs(e.angle) < geom::deg2rad(55) ? 0.45 : 0.85))
+          if (rng.bernoulli(std::abs(e.angle) < geom::deg2rad(55) ? 0.35 : 0.8))
             clauses.push_back(w.turn(e.angle, false));
           break;
         case EventKind::Pass: {
-          if (passes >= 2 || !rng.bernoulli(0.6)) break;
+          if (passes >= max_passes || !rng.bernoulli(0.6)) break;
           ++passes;
           std::string obj = w.object(e.object, ins.landmarks);
           if (e.side != Side::Ahead && rng.bernoulli(0.5)) {
@@ -255,7 +256,7 @@ std::vector<Instruction> generate_instructions(
         }
         case EventKind::RoomChange: {
           if (!rng.bernoulli(0.9)) break;
-          bool name_from = e.from_room >= 0 && rng.bernoulli(0.5);
+          bool name_from = e.from_room >= 0 && rng.bernoulli(0.35);
           std::string to = w.next_room(e.from_room, e.to_room, ins.rooms);
           if (name_from) {
             std::string from = w.room(e.from_room, ins.rooms);

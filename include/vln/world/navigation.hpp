@@ -48,7 +48,7 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
 std::vector<graph::Panorama> to_panoramas(const NavGraph& graph);
 
 struct PathConstraints {
-  int min_edges = 4, max_edges = 7;
+  int min_edges = 3, max_edges = 6;  ///< as R2R: paths of 4-7 viewpoints
   double min_distance = 5.0, max_distance = 20.0;  ///< metres along the path
 };
 

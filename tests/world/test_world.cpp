@@ -1,0 +1,350 @@
+// Tests of the synthetic world on the tiny preset: determinism, graph properties, shortest
+// paths, features and their TSV round trip, instruction grounding, splits, error handling.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstring>
+#include <sstream>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <regex>
+#include <set>
+
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+#include "vln/core/log.hpp"
+#include "vln/data/episode.hpp"
+#include "vln/data/features.hpp"
+#include "vln/geom/angles.hpp"
+#include "vln/graph/nav_graph.hpp"
+#include "vln/world/builder.hpp"
+
+namespace fs = std::filesystem;
+using namespace vln;
+using namespace vln::world;
+
+namespace {
+
+std::string temp_root() {
+  static std::string root = [] {
+    std::string dir = (fs::temp_directory_path() / ("vln_world_test_" + std::to_string(::getpid()))).string();
+    fs::create_directories(dir);
+    return dir;
+  }();
+  return root;
+}
+
+WorldConfig quiet_tiny(std::uint64_t seed) {
+  WorldConfig c = preset_config("tiny", seed);
+  c.progress = false;
+  c.threads = 2;
+  return c;
+}
+
+// Built once for the whole suite: seed 7 twice (determinism), seed 8 once.
+const std::string& world_a() {
+  static std::string dir = [] {
+    log::set_level(log::Level::Error);
+    std::string d = temp_root() + "/a";
+    build_world(quiet_tiny(7), d);
+    return d;
+  }();
+  return dir;
+}
+
+std::map<std::string, std::string> files_of(const std::string& dir) {
+  std::map<std::string, std::string> out;
+  for (const auto& entry : fs::recursive_directory_iterator(dir)) {
+    if (!entry.is_regular_file()) continue;
+    std::string rel = fs::relative(entry.path(), dir).string();
+    if (rel.size() > 6 && rel.substr(rel.size() - 6) == ".cache") continue;  // records the mtime
+    out[rel] = io::read_file(entry.path().string());
+  }
+  return out;
+}
+
+std::vector<data::R2RPath> split(const std::string& dir, const std::string& name) {
+  return data::read_r2r(data::split_file(dir, name));
+}
+
+}  // namespace
+
+TEST(WorldDeterminism, SameSeedGivesByteIdenticalFiles) {
+  std::string b = temp_root() + "/b";
+  WorldConfig c = quiet_tiny(7);
+  c.threads = 1;  // a different thread count must not change anything
+  build_world(c, b);
+  auto fa = files_of(world_a()), fb = files_of(b);
+  ASSERT_GT(fa.size(), 20u);
+  ASSERT_EQ(fa.size(), fb.size());
+  for (const auto& [name, bytes] : fa) {
+    ASSERT_TRUE(fb.count(name)) << name;
+    EXPECT_TRUE(bytes == fb[name]) << name << " differs";
+  }
+  EXPECT_TRUE(fa.count("features/synthetic.tsv"));
+  EXPECT_TRUE(fs::exists(b + "/features/synthetic.tsv.cache"));
+}
+
+TEST(WorldDeterminism, DifferentSeedDiffers) {
+  std::string c = temp_root() + "/c";
+  build_world(quiet_tiny(8), c);
+  EXPECT_NE(io::read_file(world_a() + "/scans.txt"), io::read_file(c + "/scans.txt"));
+  EXPECT_NE(io::read_file(world_a() + "/R2R_train.json"), io::read_file(c + "/R2R_train.json"));
+  EXPECT_NE(scan_id(7, 0), scan_id(8, 0));
+  EXPECT_NE(scan_seed(7, 0), scan_seed(7, 1));
+}
+
+TEST(WorldGraph, ConnectedWithMatterportLikeEdges) {
+  graph::NavGraphSet set(world_a() + "/connectivity");
+  ASSERT_EQ(set.scans().size(), 6u);
+  double length_sum = 0;
+  std::size_t edges = 0;
+  for (const std::string& scan : set.scans()) {
+    const graph::ScanGraph& g = set.scan(scan);
+    ASSERT_GE(g.size(), 5u) << scan;
+    for (std::size_t i = 0; i < g.size(); ++i) {
+      EXPECT_TRUE(std::isfinite(g.distance(0, i))) << scan << " viewpoint " << i << " unreachable";
+      EXPECT_EQ(g.id(i).size(), 32u);
+      // Camera about 1.5 m above the floor (z = 0); pose rotation is the identity.
+      EXPECT_GE(g.position(i).z, 1.45);
+      EXPECT_LE(g.position(i).z, 1.6);
+      EXPECT_DOUBLE_EQ(g.panorama(i).pose[0], 1.0);
+      EXPECT_DOUBLE_EQ(*g.panorama(i).height, g.position(i).z);
+      ASSERT_EQ(g.panorama(i).visible.size(), g.size());
+      for (std::uint32_t j : g.neighbors(i)) {
+        EXPECT_LE(g.edge_length(i, j), 4.0 + 1e-9);
+        // An unobstructed straight segment is also a line of sight.
+        EXPECT_TRUE(g.panorama(i).visible[j]) << scan << " " << i << "-" << j;
+      }
+    }
+    edges += g.edge_count();
+    for (std::size_t i = 0; i < g.size(); ++i)
+      for (std::uint32_t j : g.neighbors(i))
+        if (j > i) length_sum += g.edge_length(i, j);
+  }
+  double mean = length_sum / static_cast<double>(edges);
+  EXPECT_GT(mean, 1.5);
+  EXPECT_LT(mean, 3.0);
+}
+
+TEST(WorldEpisodes, EveryPathIsAShortestPath) {
+  graph::NavGraphSet set(world_a() + "/connectivity");
+  std::size_t checked = 0;
+  for (const char* name : {"train", "val_seen", "val_unseen", "test"}) {
+    for (const data::R2RPath& p : split(world_a(), name)) {
+      const graph::ScanGraph& g = set.scan(p.scan);
+      ASSERT_GE(p.path.size(), 4u);
+      ASSERT_LE(p.path.size(), 7u);
+      double along = 0;
+      for (std::size_t k = 0; k + 1 < p.path.size(); ++k) {
+        std::size_t a = g.index_or_throw(p.path[k]), b = g.index_or_throw(p.path[k + 1]);
+        ASSERT_TRUE(g.adjacent(a, b)) << "path " << p.path_id << " step " << k;
+        along += g.edge_length(a, b);
+      }
+      double shortest = g.distance(g.index_or_throw(p.path.front()), g.index_or_throw(p.path.back()));
+      EXPECT_NEAR(along, shortest, 1e-9) << "path " << p.path_id;
+      EXPECT_NEAR(p.distance, along, 0.006);
+      EXPECT_GE(along, 5.0);
+      EXPECT_LE(along, 20.0);
+      EXPECT_GE(p.heading, 0.0);
+      EXPECT_LT(p.heading, geom::kTwoPi);
+      ASSERT_EQ(p.instructions.size(), 3u);
+      for (const std::string& s : p.instructions) EXPECT_GT(s.size(), 20u);
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 50u);
+}
+
+TEST(WorldSplits, DisjointLikeR2R) {
+  std::map<std::string, std::set<std::string>> scans;
+  std::set<std::int64_t> ids;
+  std::set<std::pair<std::string, std::string>> train_pairs;
+  for (const char* name : {"train", "val_seen", "val_unseen", "test"}) {
+    auto paths = split(world_a(), name);
+    EXPECT_FALSE(paths.empty()) << name;
+    for (const auto& p : paths) {
+      scans[name].insert(p.scan);
+      EXPECT_TRUE(ids.insert(p.path_id).second) << "duplicate path_id " << p.path_id;
+      auto key = std::make_pair(p.path.front(), p.path.back());
+      if (std::string(name) == "train") train_pairs.insert(key);
+      if (std::string(name) == "val_seen") {
+        EXPECT_FALSE(train_pairs.count(key));
+      }
+    }
+  }
+  for (const auto& s : scans["val_seen"]) EXPECT_TRUE(scans["train"].count(s)) << s;
+  for (const char* unseen : {"val_unseen", "test"})
+    for (const auto& s : scans[unseen]) {
+      EXPECT_FALSE(scans["train"].count(s)) << unseen << " scan " << s << " is trained on";
+      EXPECT_FALSE(scans["val_seen"].count(s));
+    }
+  for (const auto& s : scans["val_unseen"]) EXPECT_FALSE(scans["test"].count(s));
+  EXPECT_EQ(scans["train"].size(), 4u);
+}
+
+TEST(WorldFeatures, ShapesAndTsvRoundTrip) {
+  std::string tsv = world_a() + "/features/synthetic.tsv";
+  data::FeatureStore store = data::FeatureStore::read_tsv(tsv, /*use_cache=*/false);
+  EXPECT_EQ(store.dim(), 128);
+  EXPECT_EQ(store.header.image_w, 640);
+  EXPECT_EQ(store.header.image_h, 480);
+  EXPECT_EQ(store.header.vfov, 60);
+  graph::NavGraphSet set(world_a() + "/connectivity");
+  std::size_t viewpoints = 0;
+  for (const std::string& scan : set.scans()) {
+    const graph::ScanGraph& g = set.scan(scan);
+    viewpoints += g.size();
+    for (std::size_t i = 0; i < g.size(); ++i) {
+      const float* f = store.find(scan, g.id(i));
+      ASSERT_NE(f, nullptr) << scan << "_" << g.id(i);
+      double norm = 0;
+      for (int k = 0; k < 36 * 128; ++k) {
+        ASSERT_TRUE(std::isfinite(f[k]));
+        ASSERT_GE(f[k], 0.0f);  // ReLU output, like pooled CNN activations
+        norm += f[k] * f[k];
+      }
+      EXPECT_GT(norm, 1.0);
+    }
+  }
+  EXPECT_EQ(store.size(), viewpoints);
+  // Byte-identical TSV round trip, and the cache loads the same values.
+  EXPECT_TRUE(store.to_tsv() == io::read_file(tsv));
+  data::FeatureStore cached = data::FeatureStore::read_cache(data::FeatureStore::cache_path(tsv));
+  ASSERT_EQ(cached.size(), store.size());
+  EXPECT_EQ(0, std::memcmp(cached.row(0), store.row(0), 36 * 128 * sizeof(float)));
+}
+
+TEST(WorldFeatures, ViewsDifferAndCarryContent) {
+  // Different headings of one panorama see different things; the descriptor's category
+  // fractions sum to one (every pixel hits something inside a closed house).
+  Rng rng(3);
+  HouseConfig hc;
+  House house = generate_house(hc, "unit", rng);
+  HouseScene scene(house);
+  NavConfig nc;
+  Rng nav_rng(4);
+  NavGraph g = build_nav_graph(scene, nc, nav_rng);
+  CameraConfig cam;
+  auto views = scene.render_panorama(g.viewpoints[0].position, cam);
+  ASSERT_EQ(views.size(), 36u);
+  std::vector<float> d0 = view_descriptor(views[12], house), d6 = view_descriptor(views[18], house);
+  double sum = 0;
+  for (int c = 0; c < category_count(); ++c) sum += d0[static_cast<std::size_t>(c)] * d0[static_cast<std::size_t>(c)];
+  EXPECT_NEAR(sum, 1.0, 1e-5);
+  EXPECT_NE(d0, d6);
+  // Looking down (row 0) sees more floor than looking up (row 2), which sees ceiling.
+  auto frac = [&](const ViewImage& v, int cat) {
+    return std::count(v.category.begin(), v.category.end(), cat) / static_cast<double>(v.category.size());
+  };
+  EXPECT_GT(frac(views[0], category_floor()), frac(views[24], category_floor()));
+  EXPECT_GT(frac(views[24], category_ceiling()), frac(views[0], category_ceiling()));
+}
+
+TEST(WorldRender, HeadingConventionZeroFacesPlusY) {
+  Rng rng(11);
+  HouseConfig hc;
+  House house = generate_house(hc, "unit", rng);
+  HouseScene scene(house);
+  NavConfig nc;
+  Rng nav_rng(12);
+  NavGraph g = build_nav_graph(scene, nc, nav_rng);
+  const auto& eye = g.viewpoints[0].position;
+  CameraConfig cam;
+  cam.width = 33;  // odd: the centre pixel looks exactly forward
+  cam.height = 25;
+  for (int step : {0, 3, 7}) {
+    double h = step * geom::kViewStep;
+    ViewImage v = scene.render_view(eye, h, 0.0, cam);
+    RayBatch ray;
+    ray.add(static_cast<float>(eye[0]), static_cast<float>(eye[1]), static_cast<float>(eye[2]),
+            static_cast<float>(std::sin(h)), static_cast<float>(std::cos(h)), 0.0f);
+    std::vector<RayHit> hit;
+    scene.caster().intersect(ray, 1e3f, hit);
+    std::size_t centre = 12 * 33 + 16;
+    EXPECT_NEAR(v.depth[centre], hit[0].t, 1e-3) << "heading step " << step;
+  }
+}
+
+TEST(WorldInstructions, LandmarksAreVisibleFromThePath) {
+  Rng rng(21);
+  HouseConfig hc;
+  House house = generate_house(hc, "unit", rng);
+  HouseScene scene(house);
+  NavConfig nc;
+  Rng nav_rng(22), path_rng(23), text_rng(24);
+  NavGraph g = build_nav_graph(scene, nc, nav_rng);
+  CameraConfig cam;
+  std::vector<std::vector<ObjectSighting>> sightings;
+  for (const Viewpoint& v : g.viewpoints)
+    sightings.push_back(sightings_from_panorama(scene.render_panorama(v.position, cam)));
+  auto paths = sample_paths(g, 30, PathConstraints{}, path_rng);
+  ASSERT_GE(paths.size(), 10u);
+  // Independent semantic renders at another resolution decide visibility.
+  CameraConfig check;
+  check.width = 64;
+  check.height = 48;
+  std::size_t landmarks = 0;
+  std::set<std::string> words;
+  for (const SampledPath& p : paths) {
+    std::set<int> visible;
+    for (int node : p.nodes)
+      for (const ViewImage& view : scene.render_panorama(g.viewpoints[static_cast<std::size_t>(node)].position, check))
+        for (int id : view.object) visible.insert(id);
+    for (const Instruction& ins : generate_instructions(house, g, sightings, p, 3, InstructionConfig{}, text_rng)) {
+      for (int id : ins.landmarks) {
+        EXPECT_TRUE(visible.count(id)) << "object " << id << " named in '" << ins.text << "'";
+        // The text names the landmark's category.
+        EXPECT_NE(ins.text.find(category(house.objects[static_cast<std::size_t>(id)].category).name),
+                  std::string::npos);
+        ++landmarks;
+      }
+      for (int room : ins.rooms)
+        EXPECT_NE(ins.text.find(room_type_name(house.rooms[static_cast<std::size_t>(room)].type)),
+                  std::string::npos);
+      std::istringstream in(ins.text);
+      std::string w;
+      while (in >> w) words.insert(w);
+    }
+  }
+  EXPECT_GT(landmarks, 10u);
+  EXPECT_GT(words.size(), 60u);  // varied wording
+}
+
+TEST(WorldErrors, BadPresetAndUnwritableDirectory) {
+  EXPECT_THROW(preset_config("huge", 1), DataError);
+  try {
+    preset_config("huge", 1);
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("huge"), std::string::npos);
+  }
+  std::string blocker = temp_root() + "/a_file";
+  io::write_file_atomic(blocker, "x");
+  EXPECT_THROW(build_world(quiet_tiny(1), blocker + "/out"), DataError);
+}
+
+#ifdef VLN_WORLD_TOOL
+namespace {
+int run_tool(const std::string& args) {
+  std::string cmd = std::string(VLN_WORLD_TOOL) + " " + args + " >/dev/null 2>" + temp_root() + "/stderr.txt";
+  int status = std::system(cmd.c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+}  // namespace
+
+TEST(WorldTool, BadArgumentsExitWithCode2AndAMessage) {
+  EXPECT_EQ(run_tool("build --preset huge --out " + temp_root() + "/x"), 2);
+  EXPECT_NE(io::read_file(temp_root() + "/stderr.txt").find("preset"), std::string::npos);
+  EXPECT_EQ(run_tool("build --preset tiny"), 2);  // --out missing
+  EXPECT_EQ(run_tool("build --preset tiny --seed abc --out " + temp_root() + "/x"), 2);
+  EXPECT_EQ(run_tool("frobnicate"), 2);
+  std::string blocker = temp_root() + "/tool_file";
+  io::write_file_atomic(blocker, "x");
+  EXPECT_EQ(run_tool("build --preset tiny --no-progress --out " + blocker + "/out"), 2);
+  EXPECT_NE(io::read_file(temp_root() + "/stderr.txt").find(blocker), std::string::npos);
+  EXPECT_EQ(run_tool("stats " + temp_root() + "/does_not_exist"), 2);
+  EXPECT_EQ(run_tool("stats " + world_a()), 0);
+}
+#endif
