@@ -1,23 +1,16 @@
 #include "vln/data/tokenizer.hpp"
 
-#include <sentencepiece_processor.h>
-#include <sentencepiece_trainer.h>
+#include <dlfcn.h>
 
 #include <algorithm>
 #include <cctype>
+#include <cstdlib>
 #include <cstring>
 #include <sstream>
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/rng.hpp"
-
-// Exported by libsentencepiece but not declared in its public headers: silences the trainer's
-// progress chatter (0 = info, 1 = warning, 2 = error).
-namespace sentencepiece::logging {
-void SetMinLogLevel(int v);
-int GetMinLogLevel();
-}  // namespace sentencepiece::logging
 
 namespace vln::data {
 namespace {
@@ -193,9 +186,72 @@ std::string WordTokenizer::serialize() const {
 }
 
 // ---- SentencePieceTokenizer ---------------------------------------------------------------
+// sentencepiece is reached through a separately loaded module (sentencepiece_shim.cpp), kept
+// out of the global symbol scope: its embedded protobuf-lite clashes with LibTorch's protobuf.
+namespace {
+struct SpmApi {
+  void (*free_buffer)(void*) = nullptr;
+  int (*train)(const char* const*, std::size_t, const char* const*, const char* const*,
+               std::size_t, char**, std::size_t*, char**) = nullptr;
+  void* (*load)(const char*, std::size_t, char**) = nullptr;
+  void (*unload)(void*) = nullptr;
+  int (*info)(void*, int) = nullptr;
+  int (*encode)(void*, const char*, std::size_t, int**, std::size_t*, char**) = nullptr;
+  int (*decode)(void*, const int*, std::size_t, char**, char**) = nullptr;
+
+  std::string take_error(char* error) const {
+    std::string message = error ? error : "unknown error";
+    if (error) free_buffer(error);
+    return message;
+  }
+};
+
+template <class F>
+void bind(void* handle, const char* name, F& fn, const std::string& path) {
+  fn = reinterpret_cast<F>(dlsym(handle, name));
+  if (!fn) throw DataError(path, "", name, "symbol missing from the sentencepiece module");
+}
+
+const SpmApi& spm_api() {
+  // Loaded once per process (a library handle, not mutable state).
+  static const SpmApi api = [] {
+    const char* env = std::getenv("VLN_SENTENCEPIECE_MODULE");
+#ifdef VLN_SPM_MODULE_PATH
+    std::string path = env ? env : VLN_SPM_MODULE_PATH;
+#else
+    std::string path = env ? env : "libvln_sentencepiece.so";
+#endif
+    int flags = RTLD_NOW | RTLD_LOCAL;
+#if !defined(__SANITIZE_ADDRESS__) && !defined(VLN_NO_DEEPBIND)
+    flags |= RTLD_DEEPBIND;  // sentencepiece binds to its own protobuf (ASan forbids DEEPBIND)
+#endif
+    void* handle = dlopen(path.c_str(), flags);
+    if (!handle && env == nullptr) handle = dlopen("libvln_sentencepiece.so", flags);
+    if (!handle)
+      throw DataError(path, "", "tokenizer.kind",
+                      std::string("cannot load the sentencepiece module (set "
+                                  "VLN_SENTENCEPIECE_MODULE to its path): ") + dlerror());
+    SpmApi a;
+    bind(handle, "vln_spm_free", a.free_buffer, path);
+    bind(handle, "vln_spm_train", a.train, path);
+    bind(handle, "vln_spm_load", a.load, path);
+    bind(handle, "vln_spm_unload", a.unload, path);
+    bind(handle, "vln_spm_info", a.info, path);
+    bind(handle, "vln_spm_encode", a.encode, path);
+    bind(handle, "vln_spm_decode", a.decode, path);
+    return a;
+  }();
+  return api;
+}
+}  // namespace
+
 struct SentencePieceTokenizer::Impl {
-  sentencepiece::SentencePieceProcessor processor;
+  void* processor = nullptr;
   std::string bytes;
+  int pieces = 0;
+  ~Impl() {
+    if (processor) spm_api().unload(processor);
+  }
 };
 
 SentencePieceTokenizer::SentencePieceTokenizer(std::unique_ptr<Impl> impl)
@@ -204,21 +260,6 @@ SentencePieceTokenizer::SentencePieceTokenizer(SentencePieceTokenizer&&) noexcep
 SentencePieceTokenizer& SentencePieceTokenizer::operator=(SentencePieceTokenizer&&) noexcept =
     default;
 SentencePieceTokenizer::~SentencePieceTokenizer() = default;
-
-namespace {
-class VectorIterator : public sentencepiece::SentenceIterator {
- public:
-  explicit VectorIterator(const std::vector<std::string>& sentences) : sentences_(sentences) {}
-  bool done() const override { return index_ >= sentences_.size(); }
-  void Next() override { ++index_; }
-  const std::string& value() const override { return sentences_[index_]; }
-  sentencepiece::util::Status status() const override { return {}; }
-
- private:
-  const std::vector<std::string>& sentences_;
-  std::size_t index_ = 0;
-};
-}  // namespace
 
 SentencePieceTokenizer SentencePieceTokenizer::train(const std::vector<std::string>& sentences,
                                                      int vocab_size,
@@ -238,7 +279,7 @@ SentencePieceTokenizer SentencePieceTokenizer::train(const std::vector<std::stri
     if (!text.empty()) lowered.push_back(std::move(text));
   }
   if (lowered.empty()) throw DataError("tokenizer", "", "", "no training sentences");
-  std::unordered_map<std::string, std::string> args = {
+  const std::vector<std::pair<std::string, std::string>> args = {
       {"model_type", model_type},
       {"vocab_size", std::to_string(vocab_size)},
       {"hard_vocab_limit", "false"},
@@ -256,27 +297,37 @@ SentencePieceTokenizer SentencePieceTokenizer::train(const std::vector<std::stri
       {"bos_piece", "<BOS>"},
       {"normalization_rule_name", "identity"},
   };
-  VectorIterator iterator(lowered);
-  std::string model_proto;
-  int old_level = sentencepiece::logging::GetMinLogLevel();
-  sentencepiece::logging::SetMinLogLevel(2);
-  auto status = sentencepiece::SentencePieceTrainer::Train(args, &iterator, &model_proto);
-  sentencepiece::logging::SetMinLogLevel(old_level);
-  if (!status.ok())
+  std::vector<const char*> sentence_ptrs, keys, values;
+  for (const auto& s : lowered) sentence_ptrs.push_back(s.c_str());
+  for (const auto& [k, v] : args) {
+    keys.push_back(k.c_str());
+    values.push_back(v.c_str());
+  }
+  const auto& api = spm_api();
+  char* proto = nullptr;
+  char* error = nullptr;
+  std::size_t proto_len = 0;
+  if (api.train(sentence_ptrs.data(), sentence_ptrs.size(), keys.data(), values.data(),
+                keys.size(), &proto, &proto_len, &error) != 0)
     throw DataError("tokenizer", "", "tokenizer.vocab_size",
-                    std::string("sentencepiece training failed: ") + status.ToString());
-  return from_bytes(model_proto, "trained sentencepiece model");
+                    "sentencepiece training failed: " + api.take_error(error));
+  std::string model(proto, proto_len);
+  api.free_buffer(proto);
+  return from_bytes(model, "trained sentencepiece model");
 }
 
 SentencePieceTokenizer SentencePieceTokenizer::from_bytes(const std::string& model_proto,
                                                           const std::string& source) {
+  const auto& api = spm_api();
   auto impl = std::make_unique<Impl>();
-  auto status = impl->processor.LoadFromSerializedProto(model_proto);
-  if (!status.ok())
-    throw DataError(source, "", "", "not a sentencepiece model: " + status.ToString());
-  if (impl->processor.pad_id() != kPadId || impl->processor.unk_id() != kUnkId ||
-      impl->processor.eos_id() != kEosId || impl->processor.bos_id() != 3)
+  char* error = nullptr;
+  impl->processor = api.load(model_proto.data(), model_proto.size(), &error);
+  if (!impl->processor)
+    throw DataError(source, "", "", "not a sentencepiece model: " + api.take_error(error));
+  if (api.info(impl->processor, 1) != kPadId || api.info(impl->processor, 2) != kUnkId ||
+      api.info(impl->processor, 3) != kEosId || api.info(impl->processor, 4) != 3)
     throw DataError(source, "", "", "expected special ids <PAD>=0 <UNK>=1 <EOS>=2 <BOS>=3");
+  impl->pieces = api.info(impl->processor, 0);
   impl->bytes = model_proto;
   return SentencePieceTokenizer(std::move(impl));
 }
@@ -285,26 +336,35 @@ SentencePieceTokenizer SentencePieceTokenizer::load(const std::string& path) {
   return from_bytes(io::read_file(path), path);
 }
 
-int SentencePieceTokenizer::vocab_size() const { return impl_->processor.GetPieceSize(); }
+int SentencePieceTokenizer::vocab_size() const { return impl_->pieces; }
 
 std::vector<int> SentencePieceTokenizer::encode(std::string_view text) const {
   std::string normalised;
   for (const auto& token : split_sentence(text))
     normalised += (normalised.empty() ? "" : " ") + token;
-  std::vector<int> ids;
-  auto status = impl_->processor.Encode(normalised, &ids);
-  VLN_CHECK(status.ok(), "sentencepiece encode failed: " << status.ToString());
-  return ids;
+  const auto& api = spm_api();
+  int* ids = nullptr;
+  std::size_t n = 0;
+  char* error = nullptr;
+  if (api.encode(impl_->processor, normalised.data(), normalised.size(), &ids, &n, &error) != 0)
+    VLN_CHECK(false, "sentencepiece encode failed: " << api.take_error(error));
+  std::vector<int> out(ids, ids + n);
+  api.free_buffer(ids);
+  return out;
 }
 
 std::string SentencePieceTokenizer::decode(const std::vector<int>& ids) const {
   std::vector<int> kept;
   for (int id : ids)
     if ((id == kUnkId || id > kEosId) && id != bos_id() && id < vocab_size()) kept.push_back(id);
-  std::string text;
-  auto status = impl_->processor.Decode(kept, &text);
-  VLN_CHECK(status.ok(), "sentencepiece decode failed: " << status.ToString());
-  return text;
+  const auto& api = spm_api();
+  char* text = nullptr;
+  char* error = nullptr;
+  if (api.decode(impl_->processor, kept.data(), kept.size(), &text, &error) != 0)
+    VLN_CHECK(false, "sentencepiece decode failed: " << api.take_error(error));
+  std::string out(text);
+  api.free_buffer(text);
+  return out;
 }
 
 std::string SentencePieceTokenizer::serialize() const { return impl_->bytes; }
