@@ -169,8 +169,8 @@ WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
   } else if (name == "r2r") {
     c.train_scans = 61; c.val_unseen_scans = 11; c.test_scans = 18;
     c.train_paths = 4675; c.val_seen_paths = 340; c.val_unseen_paths = 783; c.test_paths = 1391;
-    c.house.min_width = 14; c.house.max_width = 21;
-    c.house.min_depth = 10; c.house.max_depth = 15;
+    c.house.min_width = 16; c.house.max_width = 27;
+    c.house.min_depth = 11; c.house.max_depth = 18;
   } else {
     throw DataError("--preset", "", "preset", "unknown preset '" + name +
                                                   "' (expected tiny, small or r2r)");

@@ -107,7 +107,8 @@ class Writer {
     double mag = std::abs(deg);
     if (mag < 25) {
       return first ? pick({"walk forward", "go straight ahead", "head straight", "walk straight",
-                           "go forward"})
+                           "go forward", "move forward", "proceed straight ahead",
+                           "walk ahead", "head forward"})
                    : pick({"continue straight", "keep going straight", "go straight",
                            "walk straight ahead"});
     }
@@ -115,7 +116,8 @@ class Writer {
                                "go slightly " + dir});
     if (mag < 140)
       return pick({"turn " + dir, "make a " + dir, "take a " + dir, "turn to your " + dir,
-                   "go " + dir});
+                   "go " + dir, "hang a " + dir, "make a sharp " + dir, "swing " + dir,
+                   "turn " + dir + " again", "go to the " + dir});
     return first ? pick({"turn around", "turn all the way around", "turn around completely"})
                  : pick({"turn around", "make a u-turn", "double back"});
   }
@@ -250,7 +252,9 @@ std::vector<Instruction> generate_instructions(
           } else if (e.side == Side::Ahead && rng.bernoulli(0.5)) {
             clauses.push_back(w.pick({"walk towards ", "head towards ", "go toward "}) + obj);
           } else {
-            clauses.push_back(w.pick({"walk past ", "go past ", "pass ", "walk by ", "go by "}) + obj);
+            clauses.push_back(w.pick({"walk past ", "go past ", "pass ", "walk by ", "go by ",
+                                      "move past ", "head past ", "walk alongside ",
+                                      "continue beyond "}) + obj);
           }
           break;
         }
@@ -266,8 +270,10 @@ std::vector<Instruction> generate_instructions(
                                       "go from " + from + " into " + to}));
           } else {
             clauses.push_back(w.pick({"enter " + to, "go into " + to, "walk into " + to,
-                                      "head into " + to,
-                                      "walk through the doorway into " + to}));
+                                      "head into " + to, "step into " + to, "proceed into " + to,
+                                      "continue into " + to,
+                                      "walk through the doorway into " + to,
+                                      "go through the door into " + to}));
           }
           break;
         }
@@ -275,7 +281,8 @@ std::vector<Instruction> generate_instructions(
           std::string c;
           if (e.object >= 0 && rng.bernoulli(0.85)) {
             c = w.pick({"stop next to ", "wait by ", "stop in front of ", "stop when you reach ",
-                        "stop near ", "wait next to "}) +
+                        "stop near ", "wait next to ", "stand beside ", "come to a halt by ",
+                        "your destination is next to ", "stop right by ", "end beside "}) +
                 w.object(e.object, ins.landmarks);
             if (e.to_room >= 0 && rng.bernoulli(0.25)) c += " in " + w.room(e.to_room, ins.rooms);
             // (the stop landmark is always in the goal's room, so "in the <room>" is true)

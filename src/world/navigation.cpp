@@ -260,10 +260,13 @@ std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
   for (std::size_t i = 0; i < n; ++i)
     for (std::size_t j = i + 1; j < n; ++j)
       if (graph.unobstructed[i][j]) boost::add_edge(i, j, graph.edge_length(i, j), g);
+  // Candidates grouped by hop count; each path first draws its hop count with R2R-like
+  // weights (longer paths more common), so short paths do not dominate just by being numerous.
   struct Candidate {
     std::size_t start, goal;
   };
-  std::vector<Candidate> candidates;
+  const int groups = constraints.max_edges - constraints.min_edges + 1;
+  std::vector<std::vector<Candidate>> by_hops(static_cast<std::size_t>(std::max(groups, 1)));
   std::vector<std::vector<std::size_t>> predecessors(n, std::vector<std::size_t>(n));
   std::vector<std::vector<double>> distances(n, std::vector<double>(n));
   for (std::size_t s = 0; s < n; ++s) {
@@ -275,19 +278,27 @@ std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
         continue;
       int hops = 0;
       for (std::size_t v = t; v != s && hops <= constraints.max_edges; v = predecessors[s][v]) ++hops;
-      if (hops >= constraints.min_edges && hops <= constraints.max_edges) candidates.push_back({s, t});
+      if (hops >= constraints.min_edges && hops <= constraints.max_edges)
+        by_hops[static_cast<std::size_t>(hops - constraints.min_edges)].push_back({s, t});
     }
   }
-  rng.shuffle(candidates);
+  for (auto& group : by_hops) rng.shuffle(group);
+  std::vector<std::size_t> taken(by_hops.size(), 0);
   std::vector<SampledPath> out;
-  for (std::size_t k = 0; k < candidates.size() && out.size() < count; ++k) {
+  while (out.size() < count) {
+    std::vector<double> weights(by_hops.size(), 0.0);
+    for (std::size_t h = 0; h < by_hops.size(); ++h)
+      if (taken[h] < by_hops[h].size()) weights[h] = 1.0 + static_cast<double>(h);
+    if (std::all_of(weights.begin(), weights.end(), [](double w) { return w == 0.0; })) break;
+    std::size_t h = rng.categorical(weights);
+    const Candidate& c = by_hops[h][taken[h]++];
     SampledPath p;
-    for (std::size_t v = candidates[k].goal;; v = predecessors[candidates[k].start][v]) {
+    for (std::size_t v = c.goal;; v = predecessors[c.start][v]) {
       p.nodes.push_back(static_cast<int>(v));
-      if (v == candidates[k].start) break;
+      if (v == c.start) break;
     }
     std::reverse(p.nodes.begin(), p.nodes.end());
-    p.distance = distances[candidates[k].start][candidates[k].goal];
+    p.distance = distances[c.start][c.goal];
     p.heading = rng.uniform(0.0, geom::kTwoPi);
     out.push_back(std::move(p));
   }
