@@ -6,4 +6,4 @@ endif()
 vln_add_module(eval
   SOURCES results.cpp metrics.cpp report.cpp reference_agents.cpp
   PUBLIC_DEPS vln::graph vln::data vln::core
-  PRIVATE_DEPS vln::sim vln::geom Boost::boost)
+  PRIVATE_DEPS vln::sim vln::geom)

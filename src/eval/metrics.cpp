@@ -1,8 +1,6 @@
 #include "vln/eval/metrics.hpp"
 
 #include <algorithm>
-#include <boost/graph/adjacency_list.hpp>
-#include <boost/graph/dijkstra_shortest_paths_no_color_map.hpp>
 #include <cmath>
 #include <limits>
 #include <unordered_map>
@@ -16,59 +14,16 @@ namespace vln::eval {
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// Opaque exponents: the compiler must not rewrite pow(x, 2.0) as x * x or pow(x, 0.5) as
-// sqrt(x). CPython's float ** calls C pow(), and on the Matterport3D graphs pow differs from
-// x * x / sqrt in the last bit on a few dozen edges.
-volatile double g_two = 2.0;
-volatile double g_half = 0.5;
 }  // namespace
-
-double r2r_edge_length(const graph::Position& a, const graph::Position& b) {
-  const double two = g_two, half = g_half;
-  return std::pow(std::pow(a.x - b.x, two) + std::pow(a.y - b.y, two) + std::pow(a.z - b.z, two),
-                  half);
-}
 
 // ---- ScanDistances ------------------------------------------------------------------------
 
-struct ScanDistances::Impl {
-  using BoostGraph =
-      boost::adjacency_list<boost::vecS, boost::vecS, boost::undirectedS, boost::no_property,
-                            boost::property<boost::edge_weight_t, double>>;
-  BoostGraph g;
-  std::vector<std::vector<double>> cache;  ///< per source; empty = not computed yet
-  std::vector<BoostGraph::vertex_descriptor> pred;
-  std::size_t computed = 0;
-};
+ScanDistances::ScanDistances(const graph::ScanGraph& graph) : graph_(graph) {}
 
-ScanDistances::ScanDistances(const graph::ScanGraph& graph)
-    : graph_(graph), impl_(std::make_unique<Impl>()) {
-  const std::size_t n = graph.size();
-  impl_->g = Impl::BoostGraph(n);
-  for (std::size_t i = 0; i < n; ++i)
-    for (auto j : graph.neighbors(i))
-      if (j > i) boost::add_edge(i, j, r2r_edge_length(graph.position(i), graph.position(j)), impl_->g);
-  impl_->cache.resize(n);
-  impl_->pred.resize(n);
-}
-
-ScanDistances::~ScanDistances() = default;
-
-std::size_t ScanDistances::sources_computed() const { return impl_->computed; }
+std::size_t ScanDistances::sources_computed() const { return graph_.rows_computed(); }
 
 const std::vector<double>& ScanDistances::from(std::uint32_t source) const {
-  VLN_CHECK(source < impl_->cache.size(), "panorama index " << source << " out of range");
-  auto& d = impl_->cache[source];
-  if (!d.empty()) return d;
-  d.assign(impl_->cache.size(), kInf);
-  auto index = boost::get(boost::vertex_index, impl_->g);
-  boost::dijkstra_shortest_paths_no_color_map(
-      impl_->g, source,
-      boost::predecessor_map(boost::make_iterator_property_map(impl_->pred.begin(), index))
-          .distance_map(boost::make_iterator_property_map(d.begin(), index))
-          .distance_inf(kInf));
-  ++impl_->computed;
-  return d;
+  return graph_.distances_from(source);
 }
 
 // ---- metric building blocks ---------------------------------------------------------------

@@ -2,7 +2,8 @@
 #include "vln/graph/nav_graph.hpp"
 
 #include <boost/graph/adjacency_list.hpp>
-#include <boost/graph/dijkstra_shortest_paths.hpp>
+#include <boost/graph/dijkstra_shortest_paths_no_color_map.hpp>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <mutex>
@@ -16,10 +17,22 @@ namespace vln::graph {
 // a single-source Dijkstra from `from` computes, like networkx's all_pairs_dijkstra_path_length.
 // toward[to * n + v] is v's predecessor in the shortest-path tree rooted at `to`; on an
 // undirected graph that is v's next hop toward `to`, so paths come out in walking order.
-struct ScanGraph::Apsp {
+// One Dijkstra source: distances from it and the predecessor of every vertex in its tree.
+// Because the graph is undirected, the predecessor of v in the tree of `to` is the next hop
+// from v toward `to`.
+struct ScanGraph::Row {
   std::once_flag once;
   std::vector<double> dist;
-  std::vector<std::uint32_t> toward;
+  std::vector<std::uint32_t> pred;
+};
+struct ScanGraph::Rows {
+  using BoostGraph =
+      boost::adjacency_list<boost::vecS, boost::vecS, boost::undirectedS, boost::no_property,
+                            boost::property<boost::edge_weight_t, double>>;
+  std::once_flag graph_once;
+  BoostGraph graph;
+  std::unique_ptr<Row[]> rows;
+  std::atomic<std::size_t> computed{0};
 };
 
 namespace {
@@ -38,7 +51,7 @@ ScanGraph::ScanGraph(std::string scan_id, std::vector<Panorama> panoramas, std::
     : scan_id_(std::move(scan_id)),
       source_(std::move(source)),
       panoramas_(std::move(panoramas)),
-      apsp_(std::make_unique<Apsp>()) {
+      rows_(std::make_unique<Rows>()) {
   const std::string& file = source_.empty() ? scan_id_ : source_;
   const std::size_t n = panoramas_.size();
   VLN_CHECK(n < kNoVertex, "too many panoramas: " << n);
@@ -111,13 +124,22 @@ bool ScanGraph::adjacent(std::size_t a, std::size_t b) const {
   return false;
 }
 
+namespace {
+// volatile so the compiler cannot rewrite pow(x, 2) as x * x or pow(x, 0.5) as sqrt: CPython
+// calls C pow for float **, and on the real graphs x * x differs from it in the last bit on 26
+// of 42,936 edges.
+volatile double g_two = 2.0;
+volatile double g_half = 0.5;
+}  // namespace
+
+double r2r_distance(const Position& a, const Position& b) {
+  const double two = g_two, half = g_half;
+  return std::pow(std::pow(a.x - b.x, two) + std::pow(a.y - b.y, two) + std::pow(a.z - b.z, two),
+                  half);
+}
+
 double ScanGraph::edge_length(std::size_t a, std::size_t b) const {
-  // Same arithmetic as R2R's utils.distance: squared differences summed in x, y, z order,
-  // then ** 0.5 (Python's float pow == C pow).
-  const Position& p = positions_.at(a);
-  const Position& q = positions_.at(b);
-  const double dx = p.x - q.x, dy = p.y - q.y, dz = p.z - q.z;
-  return std::pow(dx * dx + dy * dy + dz * dz, 0.5);
+  return r2r_distance(positions_.at(a), positions_.at(b));
 }
 
 std::size_t ScanGraph::edge_count() const {
@@ -126,63 +148,68 @@ std::size_t ScanGraph::edge_count() const {
   return twice / 2;
 }
 
-void ScanGraph::ensure_shortest_paths() const {
-  std::call_once(apsp_->once, [this] {
-    using BoostGraph =
-        boost::adjacency_list<boost::vecS, boost::vecS, boost::undirectedS, boost::no_property,
-                              boost::property<boost::edge_weight_t, double>>;
-    const std::size_t n = size();
-    BoostGraph g(n);
+const ScanGraph::Row& ScanGraph::row(std::size_t source) const {
+  VLN_CHECK(source < size(), "panorama index " << source << " out of range (" << size() << ")");
+  const std::size_t n = size();
+  std::call_once(rows_->graph_once, [&] {
+    rows_->graph = Rows::BoostGraph(n);
     for (std::size_t i = 0; i < n; ++i)
       for (auto j : adjacency_[i])
-        if (j > i) boost::add_edge(i, j, edge_length(i, j), g);
-    std::vector<double> dist(n * n, std::numeric_limits<double>::infinity());
-    std::vector<std::uint32_t> toward(n * n, kNoVertex);
-    std::vector<double> d(n);
-    std::vector<BoostGraph::vertex_descriptor> pred(n);
-    for (std::size_t s = 0; s < n; ++s) {
-      boost::dijkstra_shortest_paths(
-          g, s,
-          boost::predecessor_map(boost::make_iterator_property_map(
-                                     pred.begin(), boost::get(boost::vertex_index, g)))
-              .distance_map(
-                  boost::make_iterator_property_map(d.begin(), boost::get(boost::vertex_index, g)))
-              .distance_inf(std::numeric_limits<double>::infinity()));
-      for (std::size_t v = 0; v < n; ++v) {
-        if (!std::isfinite(d[v])) continue;
-        dist[s * n + v] = d[v];
-        toward[s * n + v] = static_cast<std::uint32_t>(pred[v]);
-      }
-    }
-    apsp_->dist = std::move(dist);
-    apsp_->toward = std::move(toward);
+        if (j > i) boost::add_edge(i, j, edge_length(i, j), rows_->graph);
+    rows_->rows = std::make_unique<Row[]>(n);
   });
+  Row& r = rows_->rows[source];
+  std::call_once(r.once, [&] {
+    const auto& g = rows_->graph;
+    std::vector<double> dist(n, std::numeric_limits<double>::infinity());
+    std::vector<Rows::BoostGraph::vertex_descriptor> pred(n);
+    auto index = boost::get(boost::vertex_index, g);
+    boost::dijkstra_shortest_paths_no_color_map(
+        g, source,
+        boost::predecessor_map(boost::make_iterator_property_map(pred.begin(), index))
+            .distance_map(boost::make_iterator_property_map(dist.begin(), index))
+            .distance_inf(std::numeric_limits<double>::infinity()));
+    r.pred.assign(n, kNoVertex);
+    for (std::size_t v = 0; v < n; ++v)
+      if (std::isfinite(dist[v])) r.pred[v] = static_cast<std::uint32_t>(pred[v]);
+    r.dist = std::move(dist);
+    rows_->computed.fetch_add(1);
+  });
+  return r;
+}
+
+void ScanGraph::ensure_shortest_paths() const {
+  for (std::size_t s = 0; s < size(); ++s) row(s);
+}
+
+std::size_t ScanGraph::rows_computed() const { return rows_->computed.load(); }
+
+const std::vector<double>& ScanGraph::distances_from(std::size_t source) const {
+  return row(source).dist;
 }
 
 double ScanGraph::distance(std::size_t from, std::size_t to) const {
-  VLN_CHECK(from < size() && to < size(), "index out of range: " << from << ", " << to);
-  ensure_shortest_paths();
-  return apsp_->dist[from * size() + to];
+  VLN_CHECK(to < size(), "index out of range: " << to);
+  return row(from).dist[to];
 }
 
 std::optional<std::uint32_t> ScanGraph::next_hop(std::size_t from, std::size_t to) const {
-  VLN_CHECK(from < size() && to < size(), "index out of range: " << from << ", " << to);
-  ensure_shortest_paths();
+  VLN_CHECK(from < size(), "index out of range: " << from);
   if (from == to) return static_cast<std::uint32_t>(from);
-  std::uint32_t hop = apsp_->toward[to * size() + from];
+  std::uint32_t hop = row(to).pred[from];
   if (hop == kNoVertex) return std::nullopt;
   return hop;
 }
 
 std::vector<std::uint32_t> ScanGraph::shortest_path(std::size_t from, std::size_t to) const {
   VLN_CHECK(from < size() && to < size(), "index out of range: " << from << ", " << to);
-  ensure_shortest_paths();
+  const Row& toward = row(to);
   std::vector<std::uint32_t> path;
-  if (from != to && apsp_->toward[to * size() + from] == kNoVertex) return path;
+  if (from != to && toward.pred[from] == kNoVertex) return path;
   std::uint32_t v = static_cast<std::uint32_t>(from);
   path.push_back(v);
   while (v != to) {
-    v = apsp_->toward[to * size() + v];
+    v = toward.pred[v];
     path.push_back(v);
   }
   return path;

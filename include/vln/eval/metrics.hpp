@@ -37,28 +37,23 @@ namespace vln::eval {
 
 constexpr double kSuccessDistance = 3.0;  ///< metres; success is d < 3 (strict)
 
-/// R2R utils.distance: ((dx)**2 + (dy)**2 + (dz)**2)**0.5 evaluated with C pow like CPython.
-double r2r_edge_length(const graph::Position& a, const graph::Position& b);
 
-/// Single-source shortest-path distances of one scan, computed per source on first use and
-/// cached (Boost Dijkstra over the graph's adjacency, weights r2r_edge_length). Not thread-safe.
+/// The distances the metrics use: rows of the scan graph's lazily computed single-source
+/// Dijkstra (graph::ScanGraph::distances_from), so only the sources the metrics need (goals,
+/// starts, trajectory points) are ever computed - never all pairs.
 class ScanDistances {
  public:
   explicit ScanDistances(const graph::ScanGraph& graph);
-  ~ScanDistances();
-  ScanDistances(const ScanDistances&) = delete;
-  ScanDistances& operator=(const ScanDistances&) = delete;
 
   /// Metres from `source` to every panorama index; +inf where unreachable.
   const std::vector<double>& from(std::uint32_t source) const;
   double operator()(std::uint32_t a, std::uint32_t b) const { return from(a)[b]; }
   const graph::ScanGraph& graph() const { return graph_; }
+  /// Source rows the scan graph has computed so far.
   std::size_t sources_computed() const;
 
  private:
-  struct Impl;
   const graph::ScanGraph& graph_;
-  std::unique_ptr<Impl> impl_;
 };
 
 struct EpisodeScore {

@@ -7,8 +7,8 @@
 // translations. Positions are kept in both float32 (what MatterSim's C++ simulator computes
 // with) and float64 (what the official Python evaluation computes with).
 //
-// All-pairs shortest-path distances/paths (Dijkstra, Boost.Graph) are computed lazily, on first
-// use, per scan; a NavGraphSet loads each scan's file lazily too.
+// Shortest-path distances/paths (Dijkstra, Boost.Graph) are computed lazily, one source row at
+// a time on first use (all pairs on request); a NavGraphSet loads each scan's file lazily too.
 #pragma once
 
 #include <array>
@@ -38,6 +38,10 @@ struct PositionF {
   float x = 0, y = 0, z = 0;
 };
 
+/// Edge weight exactly as R2R's Python utils.distance computes it:
+/// ((dx)**2 + (dy)**2 + (dz)**2)**0.5 with C pow (CPython's float **), bit for bit.
+double r2r_distance(const Position& a, const Position& b);
+
 class ScanGraph {
  public:
   /// Builds adjacency from the records; `source` (a path) is used in error messages.
@@ -64,18 +68,24 @@ class ScanGraph {
   /// Neighbours of ix in record order (both ends included, unobstructed, j != ix).
   const std::vector<std::uint32_t>& neighbors(std::size_t ix) const { return adjacency_[ix]; }
   bool adjacent(std::size_t a, std::size_t b) const;
-  /// Edge weight = float64 Euclidean distance between the two translations.
+  /// Edge weight = r2r_distance of the two float64 translations.
   double edge_length(std::size_t a, std::size_t b) const;
   std::size_t edge_count() const;  ///< undirected edges
 
-  /// Shortest-path distance (m); +inf if unreachable. Computes APSP on first call.
+  /// Shortest-path distance (m) as Dijkstra from `from` sums it (the official evaluation's
+  /// distances[from][to]); +inf if unreachable. Computes the source's row on first use.
   double distance(std::size_t from, std::size_t to) const;
+  /// Distances (m) from `source` to every panorama index; +inf where unreachable. Each row is
+  /// computed lazily (single-source Dijkstra, Boost.Graph) and cached; thread-safe.
+  const std::vector<double>& distances_from(std::size_t source) const;
   /// Shortest path from -> to inclusive of both ends; empty if unreachable.
   std::vector<std::uint32_t> shortest_path(std::size_t from, std::size_t to) const;
   /// Next viewpoint on the shortest path from -> to (== to when adjacent, == from when equal).
   std::optional<std::uint32_t> next_hop(std::size_t from, std::size_t to) const;
-  /// Force the all-pairs computation now (thread-safe, idempotent).
+  /// Compute every row now (all pairs; thread-safe, idempotent).
   void ensure_shortest_paths() const;
+  /// Number of source rows computed so far (for tests and benchmarks).
+  std::size_t rows_computed() const;
 
   /// Path of the file the graph was read from ("" if built in memory); used in error messages.
   const std::string& source() const { return source_; }
@@ -83,7 +93,9 @@ class ScanGraph {
   std::size_t included_count() const;
 
  private:
-  struct Apsp;
+  struct Rows;
+  struct Row;
+  const Row& row(std::size_t source) const;
   std::string scan_id_;
   std::string source_;
   std::vector<Panorama> panoramas_;
@@ -91,7 +103,7 @@ class ScanGraph {
   std::vector<PositionF> positions_f_;
   std::vector<std::vector<std::uint32_t>> adjacency_;
   std::unordered_map<std::string, std::uint32_t> index_;
-  mutable std::unique_ptr<Apsp> apsp_;
+  mutable std::unique_ptr<Rows> rows_;
 };
 
 /// A connectivity directory: scans.txt + <scan>_connectivity.json, loaded lazily per scan.
