@@ -95,18 +95,34 @@ void HouseScene::view_rays(const std::array<double, 3>& eye, double heading, dou
                        r[0] * f[1] - r[1] * f[0]};
   const double tan_v = std::tan(camera.vfov / 2);
   const double tan_h = tan_v * camera.width / camera.height;
-  rays.origins.reserve(3 * static_cast<std::size_t>(camera.width * camera.height));
-  rays.directions.reserve(rays.origins.capacity());
+  const std::size_t n = static_cast<std::size_t>(camera.width) * static_cast<std::size_t>(camera.height);
+  rays.origins.resize(3 * n);
+  rays.directions.resize(3 * n);
+  // Per-column and per-row offsets once; then one normalisation per pixel (float math).
+  std::vector<float> col(static_cast<std::size_t>(camera.width));
+  for (int i = 0; i < camera.width; ++i)
+    col[static_cast<std::size_t>(i)] = static_cast<float>((2.0 * (i + 0.5) / camera.width - 1.0) * tan_h);
+  const float ox = static_cast<float>(eye[0]), oy = static_cast<float>(eye[1]),
+              oz = static_cast<float>(eye[2]);
+  const float rf[3] = {static_cast<float>(r[0]), static_cast<float>(r[1]), static_cast<float>(r[2])};
+  float* o = rays.origins.data();
+  float* dir = rays.directions.data();
   for (int j = 0; j < camera.height; ++j) {
-    double y = (1.0 - 2.0 * (j + 0.5) / camera.height) * tan_v;
+    float y = static_cast<float>((1.0 - 2.0 * (j + 0.5) / camera.height) * tan_v);
+    float base[3] = {static_cast<float>(f[0] + y * u[0]), static_cast<float>(f[1] + y * u[1]),
+                     static_cast<float>(f[2] + y * u[2])};
     for (int i = 0; i < camera.width; ++i) {
-      double x = (2.0 * (i + 0.5) / camera.width - 1.0) * tan_h;
-      double d[3] = {f[0] + x * r[0] + y * u[0], f[1] + x * r[1] + y * u[1],
-                     f[2] + x * r[2] + y * u[2]};
-      double n = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-      rays.add(static_cast<float>(eye[0]), static_cast<float>(eye[1]), static_cast<float>(eye[2]),
-               static_cast<float>(d[0] / n), static_cast<float>(d[1] / n),
-               static_cast<float>(d[2] / n));
+      float x = col[static_cast<std::size_t>(i)];
+      float d0 = base[0] + x * rf[0], d1 = base[1] + x * rf[1], d2 = base[2] + x * rf[2];
+      float inv = 1.0f / std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+      o[0] = ox;
+      o[1] = oy;
+      o[2] = oz;
+      dir[0] = d0 * inv;
+      dir[1] = d1 * inv;
+      dir[2] = d2 * inv;
+      o += 3;
+      dir += 3;
     }
   }
 }
