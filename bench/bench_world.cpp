@@ -5,6 +5,7 @@
 #include <embree3/rtcore.h>
 
 #include <chrono>
+#include <ctime>
 #include <cstring>
 
 #include "vln/geom/angles.hpp"
@@ -14,6 +15,13 @@
 namespace {
 
 using namespace vln::world;
+
+// Thread CPU time (s): the machine is shared, so wall time would mostly measure the others.
+double cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
 
 struct BenchScene {
   House house;
@@ -109,18 +117,18 @@ void BM_WorldPanoramaVsBareEmbree(benchmark::State& state) {
   std::size_t rays = 0;
   unsigned checksum = 0;
   for (auto _ : state) {
-    auto t0 = std::chrono::steady_clock::now();
+    double t0 = cpu_seconds();
     for (std::size_t v = 0; v < viewpoints; ++v) {
       auto views = s.scene->render_panorama(s.graph.viewpoints[v].position, cam);
       benchmark::DoNotOptimize(views.data());
     }
-    auto t1 = std::chrono::steady_clock::now();
+    double t1 = cpu_seconds();
     std::vector<RTCRayHit> copy = template_rays;  // fresh tfar/hit fields, not timed
-    auto t2 = std::chrono::steady_clock::now();
+    double t2 = cpu_seconds();
     checksum += bare.cast(copy);
-    auto t3 = std::chrono::steady_clock::now();
-    renderer_s += std::chrono::duration<double>(t1 - t0).count();
-    bare_s += std::chrono::duration<double>(t3 - t2).count();
+    double t3 = cpu_seconds();
+    renderer_s += t1 - t0;
+    bare_s += t3 - t2;
     rays += template_rays.size();
   }
   benchmark::DoNotOptimize(checksum);
