@@ -1,0 +1,315 @@
+// Trainer on the synthetic tiny world (built once into a temp dir): teacher actions, the causal
+// loss inside real rollouts, a short training run that learns, exact resume, checkpoint checks.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+#include "vln/core/log.hpp"
+#include "vln/data/dataset.hpp"
+#include "vln/eval/reference_agents.hpp"
+#include "vln/train/trainer.hpp"
+#include "vln/world/builder.hpp"
+
+namespace fs = std::filesystem;
+using namespace vln;
+using nlohmann::json;
+
+namespace {
+
+std::string g_world;
+
+class TinyWorld : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (!g_world.empty()) return;
+    g_world = (fs::temp_directory_path() / ("vln_train_tiny_" + std::to_string(::getpid()))).string();
+    auto config = world::preset_config("tiny", 1);
+    config.progress = false;
+    config.threads = 1;
+    config.preview_panoramas = 0;
+    log::set_level(log::Level::Warn);
+    world::build_world(config, g_world);
+  }
+
+  static std::string run_dir(const std::string& name) {
+    auto dir = fs::temp_directory_path() / ("vln_train_" + name + "_" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    return dir.string();
+  }
+
+  // A small, fast recipe on the tiny world.
+  static train::Recipe recipe(std::vector<std::string> extra = {}) {
+    std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"", "data.features=synthetic",
+                                     "model.word_embedding=16", "model.action_embedding=8",
+                                     "model.hidden=24", "train.batch_size=8", "train.iters=12",
+                                     "train.val_interval=4", "train.lr=0.003",
+                                     "tokenizer.min_count=1"};
+    sets.insert(sets.end(), extra.begin(), extra.end());
+    return train::parse_recipe(json::object(), "test recipe", sets);
+  }
+};
+
+std::vector<json> read_log(const std::string& dir) {
+  std::vector<json> lines;
+  std::ifstream in(dir + "/log.jsonl");
+  std::string line;
+  while (std::getline(in, line)) lines.push_back(json::parse(line));
+  return lines;
+}
+
+std::vector<torch::Tensor> parameters_of(const std::string& checkpoint, const train::Recipe& r) {
+  train::Workspace ws(r, fs::path(checkpoint).parent_path().parent_path().string() + "/tokenizer.txt");
+  train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
+  train::load_checkpoint(checkpoint, ws.signature(), *agent.model(), nullptr);
+  std::vector<torch::Tensor> out;
+  for (const auto& p : agent.model()->parameters()) out.push_back(p.detach().clone());
+  return out;
+}
+
+}  // namespace
+
+TEST_F(TinyWorld, TeacherActionsReachTheGoal) {
+  auto r = recipe();
+  train::Workspace ws(r);
+  train::EnvBatch env(ws.nav_cache, ws.features.get(), ws.train_episodes.size());
+  std::vector<const data::Episode*> all;
+  for (const auto& e : ws.train_episodes) all.push_back(&e);
+  env.reset(all);
+  std::vector<bool> stopped(all.size(), false);
+  std::vector<int> steps_needed(all.size(), 0);
+  for (int step = 0; step < 60; ++step) {
+    std::vector<std::int64_t> actions;
+    for (std::size_t i = 0; i < all.size(); ++i) {
+      auto a = env.observations()[i].teacher_action;
+      if (a == models::kEnd && !stopped[i]) steps_needed[i] = step + 1;  // incl. the stop
+      if (a == models::kEnd) stopped[i] = true;
+      actions.push_back(stopped[i] ? -1 : a);
+    }
+    env.step(actions);
+  }
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    EXPECT_TRUE(stopped[i]) << all[i]->instr_id;
+    EXPECT_EQ(env.observations()[i].viewpoint, all[i]->path.back()) << all[i]->instr_id;
+    EXPECT_EQ(env.observations()[i].distance_to_goal, 0.0);
+  }
+  int within = 0, longest = 0;
+  for (int s : steps_needed) within += s <= 20, longest = std::max(longest, s);
+  std::cout << "teacher episodes finished within 20 steps: " << within << "/" << all.size()
+            << ", longest " << longest << " steps\n";
+}
+
+TEST_F(TinyWorld, CausalLossZeroWhenDisabledPositiveAndTrainableWhenEnabled) {
+  for (bool causal : {false, true}) {
+    auto r = recipe({std::string("causal.enabled=") + (causal ? "true" : "false")});
+    train::Workspace ws(r);
+    train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
+    train::EnvBatch env(ws.nav_cache, ws.features.get(), 8);
+    std::vector<const data::Episode*> batch;
+    for (std::size_t i = 0; i < 8; ++i) batch.push_back(&ws.train_episodes[i]);
+    torch::manual_seed(5);
+    auto losses = agent.train_rollout(env, batch, "teacher");
+    std::int64_t causal_params = 0;
+    for (const auto& p : agent.model()->named_parameters())
+      if (p.key().rfind("causal.", 0) == 0) causal_params += p.value().numel();
+    if (!causal) {
+      EXPECT_EQ(losses.causal.item<double>(), 0.0);
+      EXPECT_EQ(causal_params, 0);
+      EXPECT_EQ(losses.total.item<double>(), losses.il.item<double>());
+      continue;
+    }
+    EXPECT_GT(losses.causal.item<double>(), 0.0);
+    EXPECT_GT(losses.causal_transitions, 0);
+    // Teacher transitions exclude the stop step: every episode of length L moves L-1 times
+    // at most... and at least once; the count is bounded by (steps x batch).
+    EXPECT_LE(losses.causal_transitions, static_cast<std::int64_t>(losses.steps) * 8);
+    EXPECT_NEAR(losses.total.item<double>(),
+                losses.il.item<double>() + losses.causal.item<double>(), 1e-4);
+    losses.total.backward();
+    auto grad = agent.model()->causal->named_parameters()["predictor.weight"].grad();
+    ASSERT_TRUE(grad.defined());
+    EXPECT_GT(grad.abs().sum().item<double>(), 0.0);
+  }
+}
+
+TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
+  auto dir = run_dir("learn");
+  auto r = recipe({"train.iters=150", "train.val_interval=150", "train.batch_size=16",
+                   "model.hidden=64", "model.word_embedding=32", "train.lr_schedule=linear",
+                   "data.val_splits=[\"val_seen\"]", "data.max_val_episodes=8"});
+  train::TrainOptions options;
+  options.run_dir = dir;
+  options.progress = false;
+  auto summary = train::train_run(r, options);
+  EXPECT_EQ(summary.iterations, 150);
+  auto log = read_log(dir);
+  double first = 0, last = 0;
+  int n_first = 0, n_last = 0;
+  for (const auto& line : log) {
+    if (line["type"] != "train") continue;
+    int it = line["iter"];
+    if (it <= 10) first += line["loss_il"].get<double>(), ++n_first;
+    if (it > 140) last += line["loss_il"].get<double>(), ++n_last;
+  }
+  ASSERT_EQ(n_first, 10);
+  ASSERT_EQ(n_last, 10);
+  EXPECT_LT(last / n_last, 0.8 * (first / n_first)) << "loss did not go down";
+
+  // Greedy SR on the (48-path) training split beats the random agent's mean SR over 5 seeds:
+  // the tiny world is too small to generalise from, but the agent must learn what it saw.
+  auto eval_run = train::evaluate_run(dir, "train", "last", "", "", false);
+  data::Dataset dataset(g_world);
+  graph::NavGraphSet graphs(dataset.connectivity_dir());
+  auto episodes = dataset.load_episodes("train");
+  eval::Evaluator evaluator(graphs, episodes, "train");
+  double random_sr = 0;
+  for (std::uint64_t seed = 1; seed <= 5; ++seed)
+    random_sr += evaluator.evaluate(eval::random_agent(episodes, graphs, seed), "random")
+                     .summary.success_rate / 5;
+  std::cout << "train-split SR: trained " << eval_run.report.summary.success_rate << ", random "
+            << random_sr << "; loss_il " << first / n_first << " -> " << last / n_last << "\n";
+  EXPECT_GT(eval_run.report.summary.success_rate, random_sr)
+      << "trained SR " << eval_run.report.summary.success_rate << " vs random " << random_sr;
+  // The results file in the run dir scores identically.
+  auto reread = evaluator.evaluate(eval::read_results(eval_run.results_path), "file");
+  EXPECT_EQ(reread.summary.success_rate, eval_run.report.summary.success_rate);
+  EXPECT_EQ(reread.summary.spl, eval_run.report.summary.spl);
+  fs::remove_all(dir);
+}
+
+TEST_F(TinyWorld, ResumeGivesTheUninterruptedResult) {
+  // Student forcing + dropout + causal module: every RNG stream and the optimiser matter.
+  auto r = recipe({"train.feedback=sample", "causal.enabled=true", "train.lr_schedule=linear"});
+  auto straight = run_dir("straight"), resumed = run_dir("resumed");
+  train::TrainOptions a;
+  a.run_dir = straight;
+  a.progress = false;
+  train::train_run(r, a);
+
+  train::TrainOptions b = a;
+  b.run_dir = resumed;
+  b.stop_after = 6;  // interrupted between checkpoints (val_interval 4)
+  EXPECT_EQ(train::train_run(r, b).iterations, 6);
+  EXPECT_EQ(train::read_checkpoint_state(resumed + "/checkpoints/last.pt").iteration, 6);
+  // Without --resume an existing run is refused.
+  b.stop_after = -1;
+  EXPECT_THROW(train::train_run(r, b), DataError);
+  b.resume = true;
+  EXPECT_EQ(train::train_run(r, b).iterations, 12);
+
+  auto pa = parameters_of(straight + "/checkpoints/last.pt", r);
+  auto pb = parameters_of(resumed + "/checkpoints/last.pt", r);
+  ASSERT_EQ(pa.size(), pb.size());
+  for (std::size_t i = 0; i < pa.size(); ++i) EXPECT_TRUE(torch::equal(pa[i], pb[i])) << i;
+  // The logs agree line by line (the resumed log has no duplicate iterations).
+  auto la = read_log(straight), lb = read_log(resumed);
+  ASSERT_EQ(la.size(), lb.size());
+  for (std::size_t i = 0; i < la.size(); ++i) EXPECT_EQ(la[i], lb[i]) << i;
+
+  // Resuming with a different recipe value is refused, naming the key.
+  auto changed = recipe({"train.feedback=sample", "causal.enabled=true",
+                         "train.lr_schedule=linear", "train.lr=0.01"});
+  try {
+    train::train_run(changed, b);
+    FAIL() << "accepted a changed recipe";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.field(), "train.lr");
+  }
+  fs::remove_all(straight);
+  fs::remove_all(resumed);
+}
+
+TEST_F(TinyWorld, CheckpointThatDoesNotMatchIsRefused) {
+  auto dir = run_dir("mismatch");
+  auto r = recipe({"train.iters=4"});
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  train::train_run(r, o);
+  // Same run dir, recipe edited to another size: eval must refuse the checkpoint.
+  auto edited = io::read_json(dir + "/recipe.json");
+  edited["model"]["hidden"] = 32;
+  io::write_file_atomic(dir + "/recipe.json", edited.dump(2));
+  try {
+    train::evaluate_run(dir, "val_seen", "last", "", "", false);
+    FAIL() << "accepted";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.field(), "hidden");
+    EXPECT_NE(std::string(e.what()).find("24"), std::string::npos) << e.what();
+  }
+  // A different feature setting (no-vision) is a feature_dim mismatch.
+  edited["model"]["hidden"] = 24;
+  edited["data"]["features"] = "";
+  io::write_file_atomic(dir + "/recipe.json", edited.dump(2));
+  try {
+    train::evaluate_run(dir, "val_seen", "last", "", "", false);
+    FAIL() << "accepted";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.field(), "feature_dim");
+  }
+  fs::remove_all(dir);
+}
+
+TEST_F(TinyWorld, NoVisionAndAblationsRun) {
+  for (auto extra : std::vector<std::vector<std::string>>{
+           {"data.features=\"\""}, {"ablation.zero_vision=true"},
+           {"ablation.empty_instruction=true"}, {"tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"}}) {
+    auto r = recipe(extra);
+    train::Workspace ws(r);
+    train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
+    if (r.empty_instruction) {
+      EXPECT_EQ(agent.encode("walk left"), (std::vector<std::int64_t>{2}));
+    }
+    if (r.tokenizer_kind == "sentencepiece") {
+      EXPECT_EQ(ws.tokenizer->kind(), "sentencepiece");
+    }
+    train::EnvBatch env(ws.nav_cache, ws.features.get(), 4);
+    std::vector<const data::Episode*> batch;
+    for (std::size_t i = 0; i < 4; ++i) batch.push_back(&ws.train_episodes[i]);
+    auto losses = agent.train_rollout(env, batch, "teacher");
+    EXPECT_TRUE(std::isfinite(losses.total.item<double>())) << extra[0];
+    auto results = agent.decode_greedy(env, batch);
+    ASSERT_EQ(results.size(), 4u);
+    EXPECT_EQ(results[0].trajectory.front().viewpoint, batch[0]->path.front());
+  }
+}
+
+TEST(EpisodeBatcher, DeterministicWrapAroundAndRestore) {
+  train::EpisodeBatcher a(5, 7), b(5, 7);
+  auto first = a.next(3);
+  auto second = a.next(3);  // 2 from epoch 0 + 1 from epoch 1
+  std::vector<std::size_t> epoch0(first);
+  epoch0.insert(epoch0.end(), second.begin(), second.begin() + 2);
+  std::sort(epoch0.begin(), epoch0.end());
+  EXPECT_EQ(epoch0, (std::vector<std::size_t>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(b.next(3), first);
+  train::EpisodeBatcher c(5, 7);
+  c.restore(a.state());
+  EXPECT_EQ(c.next(4), a.next(4));
+  EXPECT_THROW(train::EpisodeBatcher(6, 7).restore(a.state()), DataError);
+}
+
+// Real R2R graphs and instructions in no-vision mode: the whole pipeline runs (2 iterations).
+TEST(TrainerR2R, NoVisionSmoke) {
+  std::string r2r = std::string(VLN_SHARED_DATA) + "/r2r";
+  if (!fs::exists(r2r + "/R2R_train.json")) GTEST_SKIP() << "real R2R data not found at " << r2r;
+  auto r = train::parse_recipe(
+      json::object(), "r2r smoke",
+      {"data.dir=\"" + r2r + "\"", "data.connectivity=\"" + std::string(VLN_SHARED_DATA) + "/connectivity\"",
+       "data.max_train_episodes=200", "data.max_val_episodes=8", "model.hidden=16",
+       "model.word_embedding=8", "model.action_embedding=4", "train.batch_size=4",
+       "train.iters=2", "train.val_interval=2"});
+  auto dir = (fs::temp_directory_path() / ("vln_train_r2r_" + std::to_string(::getpid()))).string();
+  fs::remove_all(dir);
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  auto summary = train::train_run(r, o);
+  EXPECT_EQ(summary.iterations, 2);
+  EXPECT_GE(summary.best_sr, 0.0);
+  auto run = io::read_json(dir + "/run.json");
+  EXPECT_EQ(run["signature"]["feature_dim"], 0);
+  fs::remove_all(dir);
+}
