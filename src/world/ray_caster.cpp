@@ -50,46 +50,82 @@ RayCaster::~RayCaster() = default;
 
 std::size_t RayCaster::triangle_count() const { return impl_->triangles; }
 
+namespace {
+
+void init_ray(RTCRayHit& rh, const float* o, const float* d, float t_far, unsigned id) {
+  rh.ray.org_x = o[0];
+  rh.ray.org_y = o[1];
+  rh.ray.org_z = o[2];
+  rh.ray.dir_x = d[0];
+  rh.ray.dir_y = d[1];
+  rh.ray.dir_z = d[2];
+  rh.ray.tnear = 0.0f;
+  rh.ray.tfar = t_far;
+  rh.ray.time = 0.0f;
+  rh.ray.mask = 0xFFFFFFFFu;
+  rh.ray.id = id;
+  rh.ray.flags = 0;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+}
+
+void copy_hits(const RTCRayHit* buffer, std::size_t count, RayHit* out) {
+  for (std::size_t k = 0; k < count; ++k) {
+    const RTCRayHit& rh = buffer[k];
+    if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) {
+      out[k] = RayHit{};
+      continue;
+    }
+    out[k].t = rh.ray.tfar;
+    out[k].triangle = rh.hit.primID;
+    out[k].nx = rh.hit.Ng_x;
+    out[k].ny = rh.hit.Ng_y;
+    out[k].nz = rh.hit.Ng_z;
+  }
+}
+
+}  // namespace
+
 void RayCaster::intersect(const RayBatch& rays, float t_far, std::vector<RayHit>& hits) const {
   std::size_t n = rays.size();
-  hits.assign(n, RayHit{});
+  hits.resize(n);  // every element is written below
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
   RTCRayHit buffer[kStreamChunk];
   for (std::size_t begin = 0; begin < n; begin += kStreamChunk) {
     std::size_t count = std::min(kStreamChunk, n - begin);
+    for (std::size_t k = 0; k < count; ++k)
+      init_ray(buffer[k], &rays.origins[3 * (begin + k)], &rays.directions[3 * (begin + k)], t_far,
+               static_cast<unsigned>(k));
+    rtcIntersect1M(impl_->scene, &context, buffer, static_cast<unsigned>(count),
+                   sizeof(RTCRayHit));
+    copy_hits(buffer, count, hits.data() + begin);
+  }
+}
+
+void RayCaster::intersect(const PinholeRays& rays, float t_far, std::vector<RayHit>& hits) const {
+  const std::size_t n = rays.size(), width = rays.width();
+  hits.resize(n);
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  RTCRayHit buffer[kStreamChunk];
+  std::size_t column = 0, row = 0;
+  for (std::size_t begin = 0; begin < n; begin += kStreamChunk) {
+    std::size_t count = std::min(kStreamChunk, n - begin);
     for (std::size_t k = 0; k < count; ++k) {
-      const float* o = &rays.origins[3 * (begin + k)];
-      const float* d = &rays.directions[3 * (begin + k)];
-      RTCRayHit& rh = buffer[k];
-      rh.ray.org_x = o[0];
-      rh.ray.org_y = o[1];
-      rh.ray.org_z = o[2];
-      rh.ray.dir_x = d[0];
-      rh.ray.dir_y = d[1];
-      rh.ray.dir_z = d[2];
-      rh.ray.tnear = 0.0f;
-      rh.ray.tfar = t_far;
-      rh.ray.time = 0.0f;
-      rh.ray.mask = 0xFFFFFFFFu;
-      rh.ray.id = static_cast<unsigned>(k);
-      rh.ray.flags = 0;
-      rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-      rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+      float d[3];
+      rays.direction(column, row, d);
+      init_ray(buffer[k], rays.origin.data(), d, t_far, static_cast<unsigned>(k));
+      if (++column == width) {
+        column = 0;
+        ++row;
+      }
     }
     rtcIntersect1M(impl_->scene, &context, buffer, static_cast<unsigned>(count),
                    sizeof(RTCRayHit));
-    for (std::size_t k = 0; k < count; ++k) {
-      const RTCRayHit& rh = buffer[k];
-      if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
-      RayHit& out = hits[begin + k];
-      out.t = rh.ray.tfar;
-      out.triangle = rh.hit.primID;
-      out.nx = rh.hit.Ng_x;
-      out.ny = rh.hit.Ng_y;
-      out.nz = rh.hit.Ng_z;
-    }
+    copy_hits(buffer, count, hits.data() + begin);
   }
 }
 

@@ -29,13 +29,7 @@ HouseScene::HouseScene(const House& house) : house_(house) {
     add_quad_z(room.bounds.x0, room.bounds.y0, room.bounds.x1, room.bounds.y1,
                house_.ceiling_height, ceiling);
   }
-  const double half = kWallThickness / 2;
-  for (const Wall& w : house_.walls) {
-    Surface wall{category_wall(), -1, -1, {0.8f, 0.8f, 0.8f}};
-    // Extend along the wall by half a thickness so corners close.
-    add_box(std::min(w.x0, w.x1) - half, std::min(w.y0, w.y1) - half, w.z0,
-            std::max(w.x0, w.x1) + half, std::max(w.y0, w.y1) + half, w.z1, wall);
-  }
+  for (const Wall& w : house_.walls) add_wall(w);
   for (const Object& o : house_.objects) {
     Surface s{o.category, o.id, o.room, albedo_of(o.colour)};
     double x0 = o.cx - o.sx / 2, x1 = o.cx + o.sx / 2, y0 = o.cy - o.sy / 2, y1 = o.cy + o.sy / 2;
@@ -51,6 +45,87 @@ HouseScene::HouseScene(const House& house) : house_(house) {
     }
   }
   caster_ = std::make_unique<RayCaster>(mesh_);
+  // Per-triangle shading constants: the Lambert term of a flat triangle is the same at every
+  // pixel, so only the distance falloff is left to do per hit.
+  const float light[3] = {0.32f, 0.48f, 0.82f};  // fixed light from above-front-right
+  shading_.resize(surfaces_.size());
+  for (std::size_t t = 0; t < surfaces_.size(); ++t) {
+    const float* p[3];
+    for (int c = 0; c < 3; ++c) p[c] = &mesh_.vertices[3 * mesh_.indices[3 * t + static_cast<std::size_t>(c)]];
+    const float e1[3] = {p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]};
+    const float e2[3] = {p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]};
+    const float n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                        e1[0] * e2[1] - e1[1] * e2[0]};
+    const float nn = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    // |n.l| so both faces of a wall are lit.
+    const float lambert = nn > 0 ? std::abs(n[0] * light[0] + n[1] * light[1] + n[2] * light[2]) / nn : 1.0f;
+    const Surface& surface = surfaces_[t];
+    TriangleShading& out = shading_[t];
+    for (int c = 0; c < 3; ++c)
+      out.rgb[c] = surface.albedo[static_cast<std::size_t>(c)] * (0.45f + 0.55f * lambert) * 255.0f;
+    out.object = surface.object;
+    out.category = surface.category;
+    out.room = surface.room;
+  }
+}
+
+void HouseScene::add_quad(const std::array<double, 3>& p0, const std::array<double, 3>& p1,
+                          const std::array<double, 3>& p2, const std::array<double, 3>& p3,
+                          const Surface& surface) {
+  auto base = static_cast<std::uint32_t>(mesh_.vertices.size() / 3);
+  for (const auto* p : {&p0, &p1, &p2, &p3})
+    for (double v : *p) mesh_.vertices.push_back(static_cast<float>(v));
+  mesh_.indices.insert(mesh_.indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
+  surfaces_.push_back(surface);
+  surfaces_.push_back(surface);
+}
+
+// A wall is a box extended along its line by half a thickness (so corners close). Its two long
+// faces are cut wherever a room boundary meets the wall, so that every piece shows the wall
+// colour of the one room it faces; renders then need no per-pixel room lookup.
+void HouseScene::add_wall(const Wall& w) {
+  const double half = kWallThickness / 2;
+  const bool along_x = w.y0 == w.y1;
+  const double line = along_x ? w.y0 : w.x0;
+  const double lo = along_x ? std::min(w.x0, w.x1) : std::min(w.y0, w.y1);
+  const double hi = along_x ? std::max(w.x0, w.x1) : std::max(w.y0, w.y1);
+  // (along, across, z) -> world point.
+  auto point = [&](double a, double c, double z) {
+    return along_x ? std::array<double, 3>{a, c, z} : std::array<double, 3>{c, a, z};
+  };
+  auto wall_surface = [&](double a, double c) {
+    Surface s{category_wall(), -1, -1, {0.8f, 0.8f, 0.8f}};
+    std::array<double, 3> p = point(a, c, 0);
+    s.room = room_at(house_, p[0], p[1]);
+    if (s.room >= 0) s.albedo = albedo_of(house_.rooms[static_cast<std::size_t>(s.room)].wall_colour);
+    return s;
+  };
+  std::vector<double> cuts{lo - half, hi + half};
+  for (const Room& room : house_.rooms)
+    for (double v : along_x ? std::array<double, 2>{room.bounds.x0, room.bounds.x1}
+                            : std::array<double, 2>{room.bounds.y0, room.bounds.y1})
+      if (v > lo + 1e-6 && v < hi - 1e-6) cuts.push_back(v);
+  std::sort(cuts.begin(), cuts.end());
+  cuts.erase(std::unique(cuts.begin(), cuts.end()), cuts.end());
+  const double probe = half + 0.02;  // just outside the wall face, inside the room it faces
+  for (std::size_t k = 0; k + 1 < cuts.size(); ++k) {
+    const double a = cuts[k], b = cuts[k + 1];
+    const double mid = std::clamp((a + b) / 2, lo + 1e-3, hi - 1e-3);
+    for (double side : {-1.0, 1.0}) {
+      const double c = line + side * half;
+      add_quad(point(a, c, w.z0), point(b, c, w.z0), point(b, c, w.z1), point(a, c, w.z1),
+               wall_surface(mid, line + side * probe));
+    }
+  }
+  // End caps, top and bottom: seen only in doorways; labelled with the room at the wall's
+  // line there (on a shared boundary room_at picks the lower id).
+  for (double a : {lo - half, hi + half})
+    add_quad(point(a, line - half, w.z0), point(a, line + half, w.z0), point(a, line + half, w.z1),
+             point(a, line - half, w.z1), wall_surface(std::clamp(a, lo, hi), line));
+  for (double z : {w.z0, w.z1})
+    add_quad(point(lo - half, line - half, z), point(hi + half, line - half, z),
+             point(hi + half, line + half, z), point(lo - half, line + half, z),
+             wall_surface((lo + hi) / 2, line));
 }
 
 void HouseScene::add_quad_z(double x0, double y0, double x1, double y1, double z,
@@ -83,9 +158,8 @@ void HouseScene::add_box(double x0, double y0, double z0, double x1, double y1, 
   }
 }
 
-void HouseScene::view_rays(const std::array<double, 3>& eye, double heading, double elevation,
-                           const CameraConfig& camera, RayBatch& rays) {
-  rays.clear();
+PinholeRays HouseScene::pinhole(const std::array<double, 3>& eye, double heading,
+                                double elevation, const CameraConfig& camera) {
   const double ch = std::cos(heading), sh = std::sin(heading);
   const double ce = std::cos(elevation), se = std::sin(elevation);
   // Forward (sin h cos e, cos h cos e, sin e); right (cos h, -sin h, 0); up = right x forward.
@@ -95,95 +169,95 @@ void HouseScene::view_rays(const std::array<double, 3>& eye, double heading, dou
                        r[0] * f[1] - r[1] * f[0]};
   const double tan_v = std::tan(camera.vfov / 2);
   const double tan_h = tan_v * camera.width / camera.height;
-  const std::size_t n = static_cast<std::size_t>(camera.width) * static_cast<std::size_t>(camera.height);
+  PinholeRays rays;
+  rays.origin = {static_cast<float>(eye[0]), static_cast<float>(eye[1]), static_cast<float>(eye[2])};
+  rays.right = {static_cast<float>(r[0]), static_cast<float>(r[1]), static_cast<float>(r[2])};
+  rays.column_offset.resize(static_cast<std::size_t>(camera.width));
+  for (int i = 0; i < camera.width; ++i)
+    rays.column_offset[static_cast<std::size_t>(i)] =
+        static_cast<float>((2.0 * (i + 0.5) / camera.width - 1.0) * tan_h);
+  rays.row_base.resize(static_cast<std::size_t>(camera.height));
+  for (int j = 0; j < camera.height; ++j) {
+    const float y = static_cast<float>((1.0 - 2.0 * (j + 0.5) / camera.height) * tan_v);
+    rays.row_base[static_cast<std::size_t>(j)] = {static_cast<float>(f[0] + y * u[0]),
+                                                  static_cast<float>(f[1] + y * u[1]),
+                                                  static_cast<float>(f[2] + y * u[2])};
+  }
+  return rays;
+}
+
+void HouseScene::view_rays(const std::array<double, 3>& eye, double heading, double elevation,
+                           const CameraConfig& camera, RayBatch& rays) {
+  const PinholeRays view = pinhole(eye, heading, elevation, camera);
+  const std::size_t n = view.size();
   rays.origins.resize(3 * n);
   rays.directions.resize(3 * n);
-  // Per-column and per-row offsets once; then one normalisation per pixel (float math).
-  std::vector<float> col(static_cast<std::size_t>(camera.width));
-  for (int i = 0; i < camera.width; ++i)
-    col[static_cast<std::size_t>(i)] = static_cast<float>((2.0 * (i + 0.5) / camera.width - 1.0) * tan_h);
-  const float ox = static_cast<float>(eye[0]), oy = static_cast<float>(eye[1]),
-              oz = static_cast<float>(eye[2]);
-  const float rf[3] = {static_cast<float>(r[0]), static_cast<float>(r[1]), static_cast<float>(r[2])};
   float* o = rays.origins.data();
   float* dir = rays.directions.data();
-  for (int j = 0; j < camera.height; ++j) {
-    float y = static_cast<float>((1.0 - 2.0 * (j + 0.5) / camera.height) * tan_v);
-    float base[3] = {static_cast<float>(f[0] + y * u[0]), static_cast<float>(f[1] + y * u[1]),
-                     static_cast<float>(f[2] + y * u[2])};
-    for (int i = 0; i < camera.width; ++i) {
-      float x = col[static_cast<std::size_t>(i)];
-      float d0 = base[0] + x * rf[0], d1 = base[1] + x * rf[1], d2 = base[2] + x * rf[2];
-      float inv = 1.0f / std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
-      o[0] = ox;
-      o[1] = oy;
-      o[2] = oz;
-      dir[0] = d0 * inv;
-      dir[1] = d1 * inv;
-      dir[2] = d2 * inv;
-      o += 3;
-      dir += 3;
+  for (std::size_t j = 0; j < view.height(); ++j)
+    for (std::size_t i = 0; i < view.width(); ++i, o += 3, dir += 3) {
+      std::copy(view.origin.begin(), view.origin.end(), o);
+      view.direction(i, j, dir);
     }
+}
+
+void HouseScene::shade(const std::vector<RayHit>& hits, ViewImage& image) const {
+  const std::size_t n = hits.size();
+  image.rgb.resize(3 * n);
+  image.depth.resize(n);
+  image.object.resize(n);
+  image.category.resize(n);
+  image.room.resize(n);
+  std::uint8_t* rgb = image.rgb.data();
+  float* depth = image.depth.data();
+  std::int32_t* object = image.object.data();
+  std::int32_t* category = image.category.data();
+  std::int32_t* room = image.room.data();
+  const TriangleShading* shading = shading_.data();
+  for (std::size_t k = 0; k < n; ++k) {
+    const RayHit& hit = hits[k];
+    if (hit.triangle == kNoHit) {
+      rgb[3 * k] = rgb[3 * k + 1] = rgb[3 * k + 2] = 0;
+      depth[k] = 0.0f;
+      object[k] = category[k] = room[k] = -1;
+      continue;
+    }
+    const TriangleShading& s = shading[hit.triangle];
+    // Lambert (per triangle, precomputed) times a distance falloff; values are >= 0.
+    const float falloff = 1.0f / (1.0f + 0.04f * hit.t);
+    for (std::size_t c = 0; c < 3; ++c)
+      rgb[3 * k + c] = static_cast<std::uint8_t>(std::min(s.rgb[c] * falloff + 0.5f, 255.0f));
+    depth[k] = hit.t;
+    object[k] = s.object;
+    category[k] = s.category;
+    room[k] = s.room;
   }
 }
 
-void HouseScene::shade(const RayBatch& rays, const std::vector<RayHit>& hits,
-                       ViewImage& image) const {
-  std::size_t n = hits.size();
-  image.rgb.assign(3 * n, 0);
-  image.depth.assign(n, 0.0f);
-  image.object.assign(n, -1);
-  image.category.assign(n, -1);
-  image.room.assign(n, -1);
-  // A fixed light from above-front-right; |n.l| so both wall faces are lit.
-  const float light[3] = {0.32f, 0.48f, 0.82f};
-  for (std::size_t k = 0; k < n; ++k) {
-    const RayHit& hit = hits[k];
-    if (hit.triangle == kNoHit) continue;
-    const Surface& s = surfaces_[hit.triangle];
-    const float* o = &rays.origins[3 * k];
-    const float* d = &rays.directions[3 * k];
-    int room = s.room;
-    std::array<float, 3> albedo = s.albedo;
-    if (s.category == category_wall()) {
-      // The wall face seen belongs to the room on the ray's side of the wall.
-      float back = hit.t - 0.08f;
-      room = room_at(house_, o[0] + back * d[0], o[1] + back * d[1]);
-      if (room >= 0) albedo = albedo_of(house_.rooms[static_cast<std::size_t>(room)].wall_colour);
-    }
-    float nn = std::sqrt(hit.nx * hit.nx + hit.ny * hit.ny + hit.nz * hit.nz);
-    float lambert = nn > 0 ? std::abs(hit.nx * light[0] + hit.ny * light[1] + hit.nz * light[2]) / nn
-                           : 1.0f;
-    float shade = (0.45f + 0.55f * lambert) / (1.0f + 0.04f * hit.t);
-    for (int c = 0; c < 3; ++c)
-      image.rgb[3 * k + c] =
-          static_cast<std::uint8_t>(std::clamp(albedo[c] * shade * 255.0f + 0.5f, 0.0f, 255.0f));
-    image.depth[k] = hit.t;
-    image.object[k] = s.object;
-    image.category[k] = s.category;
-    image.room[k] = room;
-  }
+void HouseScene::render_view_into(const std::array<double, 3>& eye, double heading,
+                                  double elevation, const CameraConfig& camera,
+                                  std::vector<RayHit>& hits, ViewImage& image) const {
+  caster_->intersect(pinhole(eye, heading, elevation, camera), 1e3f, hits);
+  image.width = camera.width;
+  image.height = camera.height;
+  shade(hits, image);
 }
 
 ViewImage HouseScene::render_view(const std::array<double, 3>& eye, double heading,
                                   double elevation, const CameraConfig& camera) const {
-  RayBatch rays;
-  view_rays(eye, heading, elevation, camera, rays);
   std::vector<RayHit> hits;
-  caster_->intersect(rays, 1e3f, hits);
   ViewImage image;
-  image.width = camera.width;
-  image.height = camera.height;
-  shade(rays, hits, image);
+  render_view_into(eye, heading, elevation, camera, hits, image);
   return image;
 }
 
 std::vector<ViewImage> HouseScene::render_panorama(const std::array<double, 3>& eye,
                                                    const CameraConfig& camera) const {
   std::vector<ViewImage> views(geom::kViewCount);
+  std::vector<RayHit> hits;  // scratch shared by the 36 views
   for (int v = 0; v < geom::kViewCount; ++v)
-    views[static_cast<std::size_t>(v)] =
-        render_view(eye, geom::view_heading(v), geom::view_elevation(v), camera);
+    render_view_into(eye, geom::view_heading(v), geom::view_elevation(v), camera, hits,
+                     views[static_cast<std::size_t>(v)]);
   return views;
 }
 
@@ -206,7 +280,7 @@ ViewImage HouseScene::render_equirect(const std::array<double, 3>& eye, int widt
                static_cast<float>(std::cos(h) * std::cos(e)), static_cast<float>(std::sin(e)));
     }
     caster_->intersect(rays, 1e3f, hits);
-    shade(rays, hits, row_image);
+    shade(hits, row_image);
     std::copy(row_image.rgb.begin(), row_image.rgb.end(),
               rgb.begin() + 3 * static_cast<std::ptrdiff_t>(j) * width);
   }

@@ -3,6 +3,8 @@
 // the panorama renderer reaches close to bare-Embree throughput (see bench/bench_world.cpp).
 #pragma once
 
+#include <array>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <limits>
@@ -42,6 +44,29 @@ struct RayBatch {
   }
 };
 
+/// The rays of one pinhole-camera view, generated on the fly rather than stored: ray k is pixel
+/// (column k % width, row k / width), rows from the top, and looks along
+/// normalize(row_base[row] + column_offset[column] * right) from `origin` (metres, world frame).
+struct PinholeRays {
+  std::array<float, 3> origin{};
+  std::array<float, 3> right{};
+  std::vector<float> column_offset;              ///< per column (tangent-plane units)
+  std::vector<std::array<float, 3>> row_base;    ///< per row: forward + y_row * up
+  std::size_t width() const { return column_offset.size(); }
+  std::size_t height() const { return row_base.size(); }
+  std::size_t size() const { return width() * height(); }
+  /// Unit direction of pixel (column, row); the one formula every user of these rays shares.
+  void direction(std::size_t column, std::size_t row, float out[3]) const {
+    const std::array<float, 3>& b = row_base[row];
+    const float x = column_offset[column];
+    const float d0 = b[0] + x * right[0], d1 = b[1] + x * right[1], d2 = b[2] + x * right[2];
+    const float inv = 1.0f / std::sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+    out[0] = d0 * inv;
+    out[1] = d1 * inv;
+    out[2] = d2 * inv;
+  }
+};
+
 class RayCaster {
  public:
   /// Builds the acceleration structure (single-threaded so results and timing are
@@ -54,6 +79,9 @@ class RayCaster {
   /// Closest hits of `rays` within (0, t_far]; hits is resized to rays.size(). Rays of one
   /// batch should be coherent (e.g. one camera view) for speed.
   void intersect(const RayBatch& rays, float t_far, std::vector<RayHit>& hits) const;
+  /// Same for the rays of a pinhole view (row-major pixels), written straight into Embree's
+  /// ray buffers: no intermediate ray arrays.
+  void intersect(const PinholeRays& rays, float t_far, std::vector<RayHit>& hits) const;
   /// For each ray: true if anything is hit within (0, t_far[i]].
   void occluded(const RayBatch& rays, const std::vector<float>& t_far,
                 std::vector<bool>& blocked) const;

@@ -17,8 +17,8 @@ namespace vln::world {
 struct Surface {
   int category = 0;  ///< object category, or category_wall/floor/ceiling()
   int object = -1;   ///< object id, -1 for structure
-  int room = -1;     ///< room id; -1 for walls (resolved per hit from the side seen)
-  std::array<float, 3> albedo{};  ///< linear RGB in [0, 1]; walls: from the room seen
+  int room = -1;     ///< room id; walls: the room the face looks into (-1 outside the house)
+  std::array<float, 3> albedo{};  ///< linear RGB in [0, 1]; walls: that room's wall colour
 };
 
 /// One rendered view. Pixels are row-major, row 0 at the top.
@@ -49,7 +49,10 @@ class HouseScene {
   const Surface& surface(std::uint32_t triangle) const { return surfaces_[triangle]; }
 
   /// Camera rays of one view (heading, elevation in radians, MatterSim convention) from
-  /// `eye` (metres): row-major pixels, unit directions.
+  /// `eye` (metres): row-major pixels, unit directions. Renders use these rays.
+  static PinholeRays pinhole(const std::array<double, 3>& eye, double heading, double elevation,
+                             const CameraConfig& camera);
+  /// The same rays as explicit arrays.
   static void view_rays(const std::array<double, 3>& eye, double heading, double elevation,
                         const CameraConfig& camera, RayBatch& rays);
   /// Renders one view.
@@ -62,17 +65,31 @@ class HouseScene {
   /// elevation +90..-90 degrees top to bottom. RGB only.
   ViewImage render_equirect(const std::array<double, 3>& eye, int width, int height) const;
 
-  /// Shades and labels hits of `rays` into `image` (pixel k = ray k).
-  void shade(const RayBatch& rays, const std::vector<RayHit>& hits, ViewImage& image) const;
+  /// Shades and labels `hits` into `image` (pixel k = hit k; width/height are left as they are).
+  /// Misses get black, depth 0 and labels -1.
+  void shade(const std::vector<RayHit>& hits, ViewImage& image) const;
 
  private:
+  /// What shading needs of a triangle, packed for the per-pixel loop.
+  struct TriangleShading {
+    float rgb[3];  ///< albedo x Lambert term x 255 (before the distance falloff)
+    std::int32_t object, category, room;
+  };
+  void render_view_into(const std::array<double, 3>& eye, double heading, double elevation,
+                        const CameraConfig& camera, std::vector<RayHit>& hits,
+                        ViewImage& image) const;
   void add_box(double x0, double y0, double z0, double x1, double y1, double z1,
                const Surface& surface);
   void add_quad_z(double x0, double y0, double x1, double y1, double z, const Surface& surface);
+  void add_quad(const std::array<double, 3>& p0, const std::array<double, 3>& p1,
+                const std::array<double, 3>& p2, const std::array<double, 3>& p3,
+                const Surface& surface);
+  void add_wall(const Wall& wall);
 
   House house_;
   TriangleMesh mesh_;
   std::vector<Surface> surfaces_;
+  std::vector<TriangleShading> shading_;
   std::unique_ptr<RayCaster> caster_;
 };
 
