@@ -16,6 +16,17 @@ namespace {
 
 const std::string kData = VLN_SHARED_DATA;
 
+// One full evaluation from disk. Not inlined so that instruction counts of exactly this work can
+// be taken with `valgrind --tool=callgrind --toggle-collect='*evaluate_val_unseen_from_disk*'`
+// (the benchmark's setup, which writes the results file, is then left out).
+__attribute__((noinline)) vln::eval::EvalReport evaluate_val_unseen_from_disk(
+    const std::string& results_file) {
+  vln::data::Dataset ds(kData + "/r2r", kData + "/connectivity");
+  vln::graph::NavGraphSet graphs(ds.connectivity_dir());
+  vln::eval::Evaluator evaluator(graphs, ds.load_episodes("val_unseen"), "val_unseen");
+  return evaluator.evaluate(vln::eval::read_results(results_file), results_file);
+}
+
 void BM_EvalValUnseenFromDisk(benchmark::State& state) {
   if (!std::filesystem::exists(kData + "/r2r/R2R_val_unseen.json")) {
     state.SkipWithError("real R2R data not found under ../shared/data");
@@ -33,10 +44,7 @@ void BM_EvalValUnseenFromDisk(benchmark::State& state) {
   double success = 0;
   std::size_t episodes_scored = 0;
   for (auto _ : state) {
-    vln::data::Dataset ds(kData + "/r2r", kData + "/connectivity");
-    vln::graph::NavGraphSet graphs(ds.connectivity_dir());
-    vln::eval::Evaluator evaluator(graphs, ds.load_episodes("val_unseen"), "val_unseen");
-    auto report = evaluator.evaluate(vln::eval::read_results(results_file), results_file);
+    auto report = evaluate_val_unseen_from_disk(results_file);
     success = report.summary.success_rate;
     episodes_scored = report.episodes.size();
     benchmark::DoNotOptimize(report);

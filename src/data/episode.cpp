@@ -39,9 +39,9 @@ double number_field(const nlohmann::json& obj, const std::string& key, const jso
   return value.get<double>();
 }
 
-}  // namespace
-
-std::vector<R2RPath> parse_r2r(const std::string& text, const std::string& source) {
+// The validating reader: builds a DOM and checks it. It is the specification of every error
+// message; parse_r2r() only runs it when the fast reader below declines a file.
+std::vector<R2RPath> parse_r2r_checked(const std::string& text, const std::string& source) {
   nlohmann::json doc;
   try {
     doc = nlohmann::json::parse(text);
@@ -91,6 +91,199 @@ std::vector<R2RPath> parse_r2r(const std::string& text, const std::string& sourc
   return out;
 }
 
+// Fast reader: nlohmann SAX events straight into R2RPaths, no DOM. It accepts only files the
+// checked reader accepts and gives the same values (path_id as get<int64_t>(), numbers as
+// get<double>() convert them); on anything else - malformed JSON, a wrong type, a missing or
+// repeated key, an empty scan or path, a duplicate path_id - it stops (a handler returns false)
+// and the caller falls back to the checked reader for the exact error. Unknown keys are skipped.
+class R2RSax {
+ public:
+  explicit R2RSax(std::vector<R2RPath>& out) : out_(out) {}
+
+  bool complete() const { return state_ == State::kDone; }
+
+  bool null() { return skip_scalar(); }
+  bool boolean(bool /*value*/) { return skip_scalar(); }
+  bool number_integer(std::int64_t value) { return integer(value); }
+  bool number_unsigned(std::uint64_t value) { return integer(static_cast<std::int64_t>(value)); }
+  bool number_float(double value, const std::string& /*text*/) {
+    if (state_ != State::kValue) return skip_scalar();
+    if (field_ == kPathId) return false;  // not an integer
+    return real(value);
+  }
+  bool binary(nlohmann::json::binary_t& /*value*/) { return false; }
+  bool parse_error(std::size_t /*byte*/, const std::string& /*token*/,
+                   const nlohmann::json::exception& /*error*/) {
+    return false;
+  }
+
+  bool string(std::string& value) {
+    if (state_ == State::kStrings) {
+      (field_ == kPath ? out_.back().path : out_.back().instructions).push_back(std::move(value));
+      return true;
+    }
+    if (state_ != State::kValue) return skip_scalar();
+    if (field_ != kScan || value.empty()) return false;
+    out_.back().scan = std::move(value);
+    state_ = State::kEntry;
+    return true;
+  }
+
+  bool start_object(std::size_t /*elements*/) {
+    switch (state_) {
+      case State::kList:
+        out_.emplace_back();
+        seen_ = 0;
+        state_ = State::kEntry;
+        return true;
+      case State::kSkip:
+        ++skip_depth_;
+        return true;
+      case State::kSkipValue:
+        state_ = State::kSkip;
+        skip_depth_ = 1;
+        return true;
+      default:
+        return false;
+    }
+  }
+
+  bool key(std::string& name) {
+    if (state_ == State::kSkip) return true;
+    if (state_ != State::kEntry) return false;
+    unsigned field = 0;
+    if (name == "path_id") {
+      field = kPathId;
+    } else if (name == "scan") {
+      field = kScan;
+    } else if (name == "path") {
+      field = kPath;
+    } else if (name == "heading") {
+      field = kHeading;
+    } else if (name == "distance") {
+      field = kDistance;
+    } else if (name == "instructions") {
+      field = kInstructions;
+    } else {
+      state_ = State::kSkipValue;
+      return true;
+    }
+    if (seen_ & field) return false;  // repeated key: the DOM keeps the last; let it decide
+    seen_ |= field;
+    field_ = field;
+    state_ = State::kValue;
+    return true;
+  }
+
+  bool end_object() {
+    if (state_ == State::kSkip) return end_skipped();
+    constexpr unsigned required = kPathId | kScan | kPath | kHeading | kInstructions;
+    if (state_ != State::kEntry || (seen_ & required) != required) return false;
+    R2RPath& p = out_.back();
+    p.has_distance = (seen_ & kDistance) != 0;
+    if (!path_ids_.insert(p.path_id).second) return false;
+    state_ = State::kList;
+    return true;
+  }
+
+  bool start_array(std::size_t /*elements*/) {
+    switch (state_) {
+      case State::kStart:
+        state_ = State::kList;
+        return true;
+      case State::kValue:
+        if (field_ != kPath && field_ != kInstructions) return false;
+        state_ = State::kStrings;
+        return true;
+      case State::kSkip:
+        ++skip_depth_;
+        return true;
+      case State::kSkipValue:
+        state_ = State::kSkip;
+        skip_depth_ = 1;
+        return true;
+      default:
+        return false;
+    }
+  }
+
+  bool end_array() {
+    switch (state_) {
+      case State::kList:
+        state_ = State::kDone;
+        return true;
+      case State::kStrings:
+        if (field_ == kPath && out_.back().path.empty()) return false;
+        state_ = State::kEntry;
+        return true;
+      case State::kSkip:
+        return end_skipped();
+      default:
+        return false;
+    }
+  }
+
+ private:
+  enum class State {
+    kStart,      // before the top-level list
+    kList,       // in the list, between entries
+    kEntry,      // in an entry object, between keys
+    kValue,      // the value of field_ comes next
+    kStrings,    // inside the string list of field_ (path or instructions)
+    kSkipValue,  // the value of an ignored key comes next
+    kSkip,       // inside an ignored container value, skip_depth_ levels deep
+    kDone,       // the top-level list has ended
+  };
+  // Keys of an entry, as bits of seen_.
+  static constexpr unsigned kPathId = 1, kScan = 2, kPath = 4, kHeading = 8, kDistance = 16,
+                            kInstructions = 32;
+
+  bool integer(std::int64_t value) {
+    if (state_ != State::kValue) return skip_scalar();
+    if (field_ != kPathId) return real(static_cast<double>(value));
+    out_.back().path_id = value;
+    state_ = State::kEntry;
+    return true;
+  }
+  bool real(double value) {
+    if (field_ == kHeading) {
+      out_.back().heading = value;
+    } else if (field_ == kDistance) {
+      out_.back().distance = value;
+    } else {
+      return false;
+    }
+    state_ = State::kEntry;
+    return true;
+  }
+  bool skip_scalar() {
+    if (state_ == State::kSkip) return true;
+    if (state_ != State::kSkipValue) return false;
+    state_ = State::kEntry;
+    return true;
+  }
+  bool end_skipped() {
+    if (--skip_depth_ == 0) state_ = State::kEntry;
+    return true;
+  }
+
+  std::vector<R2RPath>& out_;
+  std::unordered_set<std::int64_t> path_ids_;
+  State state_ = State::kStart;
+  unsigned field_ = 0;  // the key whose value is being read
+  unsigned seen_ = 0;   // keys met so far in the current entry
+  int skip_depth_ = 0;
+};
+
+}  // namespace
+
+std::vector<R2RPath> parse_r2r(const std::string& text, const std::string& source) {
+  std::vector<R2RPath> out;
+  R2RSax sax(out);
+  if (nlohmann::json::sax_parse(text, &sax) && sax.complete()) return out;
+  return parse_r2r_checked(text, source);
+}
+
 std::vector<R2RPath> read_r2r(const std::string& path) { return parse_r2r(io::read_file(path), path); }
 
 std::string write_r2r(const std::vector<R2RPath>& paths) {
@@ -137,6 +330,9 @@ std::string make_instr_id(std::int64_t path_id, int instruction_index) {
 
 std::vector<Episode> expand_episodes(const std::vector<R2RPath>& paths) {
   std::vector<Episode> out;
+  std::size_t total = 0;
+  for (const auto& p : paths) total += p.instructions.size();
+  out.reserve(total);
   for (const auto& p : paths) {
     for (std::size_t k = 0; k < p.instructions.size(); ++k) {
       Episode e;
@@ -147,6 +343,29 @@ std::vector<Episode> expand_episodes(const std::vector<R2RPath>& paths) {
       e.path = p.path;
       e.heading = p.heading;
       e.instruction = p.instructions[k];
+      out.push_back(std::move(e));
+    }
+  }
+  return out;
+}
+
+std::vector<Episode> expand_episodes(std::vector<R2RPath>&& paths) {
+  std::vector<Episode> out;
+  std::size_t total = 0;
+  for (const auto& p : paths) total += p.instructions.size();
+  out.reserve(total);
+  for (auto& p : paths) {
+    const std::size_t count = p.instructions.size();
+    for (std::size_t k = 0; k < count; ++k) {
+      const bool last = k + 1 == count;  // the last episode of a path takes its strings
+      Episode e;
+      e.instruction_index = static_cast<int>(k);
+      e.instr_id = make_instr_id(p.path_id, e.instruction_index);
+      e.path_id = p.path_id;
+      e.scan = last ? std::move(p.scan) : p.scan;
+      e.path = last ? std::move(p.path) : p.path;
+      e.heading = p.heading;
+      e.instruction = std::move(p.instructions[k]);
       out.push_back(std::move(e));
     }
   }

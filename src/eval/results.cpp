@@ -9,7 +9,11 @@
 
 namespace vln::eval {
 
-std::vector<AgentResult> parse_results(const std::string& text, const std::string& source) {
+namespace {
+
+// The validating reader: builds a DOM and checks it. It is the specification of every error
+// message; parse_results() only runs it when the fast reader below declines a file.
+std::vector<AgentResult> parse_results_checked(const std::string& text, const std::string& source) {
   nlohmann::json doc;
   try {
     doc = nlohmann::json::parse(text);
@@ -70,6 +74,186 @@ std::vector<AgentResult> parse_results(const std::string& text, const std::strin
     out.push_back(std::move(r));
   }
   return out;
+}
+
+// Fast reader: nlohmann SAX events straight into AgentResults, no DOM. It accepts only files the
+// checked reader accepts, and gives the same values (numbers as get<double>() converts them);
+// on anything else - malformed JSON, a wrong type, a missing or repeated key, an empty
+// trajectory - it stops (a handler returns false) and the caller falls back to the checked
+// reader for the exact error. Keys other than instr_id and trajectory are skipped, as there.
+class ResultsSax {
+ public:
+  explicit ResultsSax(std::vector<AgentResult>& out) : out_(out) {}
+
+  bool complete() const { return state_ == State::kDone; }
+
+  bool null() { return skip_scalar(); }
+  bool boolean(bool /*value*/) { return skip_scalar(); }
+  bool number_integer(std::int64_t value) { return number(static_cast<double>(value)); }
+  bool number_unsigned(std::uint64_t value) { return number(static_cast<double>(value)); }
+  bool number_float(double value, const std::string& /*text*/) { return number(value); }
+  bool binary(nlohmann::json::binary_t& /*value*/) { return false; }
+  bool parse_error(std::size_t /*byte*/, const std::string& /*token*/,
+                   const nlohmann::json::exception& /*error*/) {
+    return false;
+  }
+
+  bool string(std::string& value) {
+    switch (state_) {
+      case State::kInstrId:
+        out_.back().instr_id = std::move(value);
+        state_ = State::kEntry;
+        return true;
+      case State::kPoint:
+        if (coordinate_ != 0) return false;
+        out_.back().trajectory.back().viewpoint = std::move(value);
+        ++coordinate_;
+        return true;
+      default:
+        return skip_scalar();
+    }
+  }
+
+  bool start_object(std::size_t /*elements*/) {
+    switch (state_) {
+      case State::kList:
+        out_.emplace_back();
+        has_instr_id_ = has_trajectory_ = false;
+        state_ = State::kEntry;
+        return true;
+      case State::kSkip:
+        ++skip_depth_;
+        return true;
+      case State::kSkipValue:
+        state_ = State::kSkip;
+        skip_depth_ = 1;
+        return true;
+      default:
+        return false;
+    }
+  }
+
+  bool key(std::string& name) {
+    if (state_ == State::kSkip) return true;
+    if (state_ != State::kEntry) return false;
+    if (name == "instr_id") {
+      if (has_instr_id_) return false;  // repeated key: the DOM keeps the last; let it decide
+      has_instr_id_ = true;
+      state_ = State::kInstrId;
+    } else if (name == "trajectory") {
+      if (has_trajectory_) return false;
+      has_trajectory_ = true;
+      state_ = State::kTrajectoryValue;
+    } else {
+      state_ = State::kSkipValue;
+    }
+    return true;
+  }
+
+  bool end_object() {
+    if (state_ == State::kSkip) return end_skipped();
+    if (state_ != State::kEntry || !has_instr_id_ || !has_trajectory_) return false;
+    state_ = State::kList;
+    return true;
+  }
+
+  bool start_array(std::size_t /*elements*/) {
+    switch (state_) {
+      case State::kStart:
+        state_ = State::kList;
+        return true;
+      case State::kTrajectoryValue:
+        state_ = State::kTrajectory;
+        return true;
+      case State::kTrajectory:
+        out_.back().trajectory.emplace_back();
+        coordinate_ = 0;
+        state_ = State::kPoint;
+        return true;
+      case State::kSkip:
+        ++skip_depth_;
+        return true;
+      case State::kSkipValue:
+        state_ = State::kSkip;
+        skip_depth_ = 1;
+        return true;
+      default:
+        return false;
+    }
+  }
+
+  bool end_array() {
+    switch (state_) {
+      case State::kList:
+        state_ = State::kDone;
+        return true;
+      case State::kTrajectory:
+        if (out_.back().trajectory.empty()) return false;
+        state_ = State::kEntry;
+        return true;
+      case State::kPoint:
+        if (coordinate_ != 3) return false;
+        state_ = State::kTrajectory;
+        return true;
+      case State::kSkip:
+        return end_skipped();
+      default:
+        return false;
+    }
+  }
+
+ private:
+  enum class State {
+    kStart,            // before the top-level list
+    kList,             // in the list, between entries
+    kEntry,            // in an entry object, between keys
+    kInstrId,          // the value of "instr_id" comes next
+    kTrajectoryValue,  // the value of "trajectory" comes next
+    kTrajectory,       // in the trajectory list, between points
+    kPoint,            // in a [viewpoint, heading, elevation] point
+    kSkipValue,        // the value of an ignored key comes next
+    kSkip,             // inside an ignored container value, skip_depth_ levels deep
+    kDone,             // the top-level list has ended
+  };
+
+  bool number(double value) {
+    if (state_ != State::kPoint) return skip_scalar();
+    TrajectoryPoint& point = out_.back().trajectory.back();
+    if (coordinate_ == 1) {
+      point.heading = value;
+    } else if (coordinate_ == 2) {
+      point.elevation = value;
+    } else {
+      return false;
+    }
+    ++coordinate_;
+    return true;
+  }
+  bool skip_scalar() {
+    if (state_ == State::kSkip) return true;
+    if (state_ != State::kSkipValue) return false;
+    state_ = State::kEntry;
+    return true;
+  }
+  bool end_skipped() {
+    if (--skip_depth_ == 0) state_ = State::kEntry;
+    return true;
+  }
+
+  std::vector<AgentResult>& out_;
+  State state_ = State::kStart;
+  int coordinate_ = 0;  // index of the next value in the current point
+  int skip_depth_ = 0;
+  bool has_instr_id_ = false, has_trajectory_ = false;
+};
+
+}  // namespace
+
+std::vector<AgentResult> parse_results(const std::string& text, const std::string& source) {
+  std::vector<AgentResult> out;
+  ResultsSax sax(out);
+  if (nlohmann::json::sax_parse(text, &sax) && sax.complete()) return out;
+  return parse_results_checked(text, source);
 }
 
 std::vector<AgentResult> read_results(const std::string& path) {

@@ -84,6 +84,199 @@ std::vector<Panorama> parse_records(const nlohmann::json& root, const std::strin
   return out;
 }
 
+// Fast reader: nlohmann SAX events straight into Panoramas, no DOM. It accepts only files that
+// parse_records() accepts and gives the same values (numbers as get<double>() converts them); on
+// anything else - malformed JSON, a wrong type, a missing or repeated key, a pose that is not 16
+// numbers - it stops (a handler returns false) and the caller falls back to parse_records() for
+// the exact error. Unknown keys are skipped, as there.
+class ConnectivitySax {
+ public:
+  explicit ConnectivitySax(std::vector<Panorama>& out) : out_(out) {}
+
+  bool complete() const { return state_ == State::kDone; }
+
+  bool null() { return skip_scalar(); }
+  bool boolean(bool value) {
+    if (state_ == State::kBools) {
+      (field_ == kVisible ? out_.back().visible : out_.back().unobstructed).push_back(value);
+      return true;
+    }
+    if (state_ != State::kValue) return skip_scalar();
+    if (field_ != kIncluded) return false;
+    out_.back().included = value;
+    state_ = State::kRecord;
+    return true;
+  }
+  bool number_integer(std::int64_t value) { return number(static_cast<double>(value)); }
+  bool number_unsigned(std::uint64_t value) { return number(static_cast<double>(value)); }
+  bool number_float(double value, const std::string& /*text*/) { return number(value); }
+  bool binary(nlohmann::json::binary_t& /*value*/) { return false; }
+  bool parse_error(std::size_t /*byte*/, const std::string& /*token*/,
+                   const nlohmann::json::exception& /*error*/) {
+    return false;
+  }
+
+  bool string(std::string& value) {
+    if (state_ != State::kValue) return skip_scalar();
+    if (field_ != kImageId) return false;
+    out_.back().image_id = std::move(value);
+    state_ = State::kRecord;
+    return true;
+  }
+
+  bool start_object(std::size_t /*elements*/) {
+    switch (state_) {
+      case State::kList: {
+        Panorama& p = out_.emplace_back();
+        // Every record of a file has one flag per record: size the arrays like the last one.
+        if (out_.size() > 1) {
+          p.visible.reserve(out_[out_.size() - 2].visible.size());
+          p.unobstructed.reserve(out_[out_.size() - 2].unobstructed.size());
+        }
+        seen_ = 0;
+        state_ = State::kRecord;
+        return true;
+      }
+      case State::kSkip:
+        ++skip_depth_;
+        return true;
+      case State::kSkipValue:
+        state_ = State::kSkip;
+        skip_depth_ = 1;
+        return true;
+      default:
+        return false;
+    }
+  }
+
+  bool key(std::string& name) {
+    if (state_ == State::kSkip) return true;
+    if (state_ != State::kRecord) return false;
+    unsigned field = 0;
+    if (name == "image_id") {
+      field = kImageId;
+    } else if (name == "pose") {
+      field = kPose;
+    } else if (name == "included") {
+      field = kIncluded;
+    } else if (name == "visible") {
+      field = kVisible;
+    } else if (name == "unobstructed") {
+      field = kUnobstructed;
+    } else if (name == "height") {
+      field = kHeight;
+    } else {
+      state_ = State::kSkipValue;
+      return true;
+    }
+    if (seen_ & field) return false;  // repeated key: the DOM keeps the last; let it decide
+    seen_ |= field;
+    field_ = field;
+    state_ = State::kValue;
+    return true;
+  }
+
+  bool end_object() {
+    if (state_ == State::kSkip) return end_skipped();
+    constexpr unsigned required = kImageId | kPose | kIncluded | kVisible | kUnobstructed;
+    if (state_ != State::kRecord || (seen_ & required) != required) return false;
+    state_ = State::kList;
+    return true;
+  }
+
+  bool start_array(std::size_t /*elements*/) {
+    switch (state_) {
+      case State::kStart:
+        state_ = State::kList;
+        return true;
+      case State::kValue:
+        if (field_ == kPose) {
+          pose_size_ = 0;
+          state_ = State::kPose;
+        } else if (field_ == kVisible || field_ == kUnobstructed) {
+          state_ = State::kBools;
+        } else {
+          return false;
+        }
+        return true;
+      case State::kSkip:
+        ++skip_depth_;
+        return true;
+      case State::kSkipValue:
+        state_ = State::kSkip;
+        skip_depth_ = 1;
+        return true;
+      default:
+        return false;
+    }
+  }
+
+  bool end_array() {
+    switch (state_) {
+      case State::kList:
+        state_ = State::kDone;
+        return true;
+      case State::kPose:
+        if (pose_size_ != 16) return false;
+        state_ = State::kRecord;
+        return true;
+      case State::kBools:
+        state_ = State::kRecord;
+        return true;
+      case State::kSkip:
+        return end_skipped();
+      default:
+        return false;
+    }
+  }
+
+ private:
+  enum class State {
+    kStart,      // before the top-level list
+    kList,       // in the list, between records
+    kRecord,     // in a record object, between keys
+    kValue,      // the value of field_ comes next
+    kPose,       // inside the pose list
+    kBools,      // inside the boolean list of field_ (visible or unobstructed)
+    kSkipValue,  // the value of an ignored key comes next
+    kSkip,       // inside an ignored container value, skip_depth_ levels deep
+    kDone,       // the top-level list has ended
+  };
+  // Keys of a record, as bits of seen_.
+  static constexpr unsigned kImageId = 1, kPose = 2, kIncluded = 4, kVisible = 8,
+                            kUnobstructed = 16, kHeight = 32;
+
+  bool number(double value) {
+    if (state_ == State::kPose) {
+      if (pose_size_ == 16) return false;
+      out_.back().pose[pose_size_++] = value;
+      return true;
+    }
+    if (state_ != State::kValue) return skip_scalar();
+    if (field_ != kHeight) return false;
+    out_.back().height = value;
+    state_ = State::kRecord;
+    return true;
+  }
+  bool skip_scalar() {
+    if (state_ == State::kSkip) return true;
+    if (state_ != State::kSkipValue) return false;
+    state_ = State::kRecord;
+    return true;
+  }
+  bool end_skipped() {
+    if (--skip_depth_ == 0) state_ = State::kRecord;
+    return true;
+  }
+
+  std::vector<Panorama>& out_;
+  State state_ = State::kStart;
+  unsigned field_ = 0;  // the key whose value is being read
+  unsigned seen_ = 0;   // keys met so far in the current record
+  std::size_t pose_size_ = 0;
+  int skip_depth_ = 0;
+};
+
 void append_bools(std::string& out, const std::vector<bool>& values) {
   out += '[';
   for (std::size_t k = 0; k < values.size(); ++k) {
@@ -176,8 +369,17 @@ std::string write_connectivity(const std::vector<Panorama>& panoramas) {
 }
 
 ScanGraph read_connectivity(const std::string& path, const std::string& scan_id) {
-  nlohmann::json root = io::read_json(path);
-  return ScanGraph(scan_id, parse_records(root, path), path);
+  std::vector<Panorama> panoramas;
+  {
+    const std::string text = io::read_file(path);
+    ConnectivitySax sax(panoramas);
+    if (!nlohmann::json::sax_parse(text, &sax) || !sax.complete()) {
+      // The checked DOM reader gives the exact error (io::read_json: line and column of
+      // malformed JSON; parse_records: the record and field), or reads what the fast one declined.
+      panoramas = parse_records(io::read_json(path), path);
+    }
+  }
+  return ScanGraph(scan_id, std::move(panoramas), path);
 }
 
 std::vector<std::string> read_scans_txt(const std::string& path) {

@@ -43,6 +43,9 @@ std::vector<R2RPath> parse_r2r(const std::string& text, const std::string& sourc
 std::string write_r2r(const std::vector<R2RPath>& paths);
 /// Expand paths into one episode per instruction, in file order (k = 0-based index).
 std::vector<Episode> expand_episodes(const std::vector<R2RPath>& paths);
+/// Same, taking the paths' strings instead of copying them (for a temporary, e.g. a split just
+/// read); `paths` is left valid but unspecified.
+std::vector<Episode> expand_episodes(std::vector<R2RPath>&& paths);
 /// "<dataset_dir>/R2R_<split>.json"
 std::string split_file(const std::string& dataset_dir, const std::string& split);
 /// "<path_id>_<k>"
