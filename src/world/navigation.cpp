@@ -146,7 +146,7 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
       pairs.push_back({i, j});
       double ux = dx / len, uy = dy / len;
       for (double off : {-config.lateral_offset, 0.0, config.lateral_offset})
-        for (double z : {0.3, 0.7, 1.2}) {
+        for (double z : config.clearance_heights) {
           rays.add(static_cast<float>(a[0] - uy * off), static_cast<float>(a[1] + ux * off),
                    static_cast<float>(z), static_cast<float>(ux), static_cast<float>(uy), 0.0f);
           t_far.push_back(static_cast<float>(len));
@@ -154,9 +154,10 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
     }
   std::vector<bool> blocked;
   scene.caster().occluded(rays, t_far, blocked);
+  const std::size_t kRaysPerPair = 3 * config.clearance_heights.size();
   for (std::size_t p = 0; p < pairs.size(); ++p) {
     bool any = false;
-    for (std::size_t k = 0; k < 9; ++k) any = any || blocked[9 * p + k];
+    for (std::size_t k = 0; k < kRaysPerPair; ++k) any = any || blocked[kRaysPerPair * p + k];
     if (!any) candidate[pairs[p].first][pairs[p].second] = candidate[pairs[p].second][pairs[p].first] = true;
   }
 
@@ -264,6 +265,7 @@ std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
   // weights (longer paths more common), so short paths do not dominate just by being numerous.
   struct Candidate {
     std::size_t start, goal;
+    double order_key = 0;
   };
   const int groups = constraints.max_edges - constraints.min_edges + 1;
   std::vector<std::vector<Candidate>> by_hops(static_cast<std::size_t>(std::max(groups, 1)));
@@ -282,7 +284,17 @@ std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
         by_hops[static_cast<std::size_t>(hops - constraints.min_edges)].push_back({s, t});
     }
   }
-  for (auto& group : by_hops) rng.shuffle(group);
+  // Random order within a hop count, biased towards shorter paths: an exponential race with
+  // rate exp(-distance_decay * metres) (a weighted shuffle). Shortest paths in our graphs run
+  // along the longer edges; the bias brings metres per edge back to R2R's (about 2 m).
+  for (auto& group : by_hops) {
+    for (Candidate& c : group)
+      c.order_key = -std::log(1.0 - rng.uniform()) *
+                    std::exp(constraints.distance_decay * distances[c.start][c.goal]);
+    std::stable_sort(group.begin(), group.end(), [](const Candidate& a, const Candidate& b) {
+      return a.order_key < b.order_key;
+    });
+  }
   std::vector<std::size_t> taken(by_hops.size(), 0);
   std::vector<SampledPath> out;
   while (out.size() < count) {

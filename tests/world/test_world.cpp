@@ -114,7 +114,7 @@ TEST(WorldGraph, ConnectedWithMatterportLikeEdges) {
       EXPECT_DOUBLE_EQ(*g.panorama(i).height, g.position(i).z);
       ASSERT_EQ(g.panorama(i).visible.size(), g.size());
       for (std::uint32_t j : g.neighbors(i)) {
-        EXPECT_LE(g.edge_length(i, j), 4.0 + 1e-9);
+        EXPECT_LE(g.edge_length(i, j), NavConfig{}.max_edge + 1e-9);
         // An unobstructed straight segment is also a line of sight.
         EXPECT_TRUE(g.panorama(i).visible[j]) << scan << " " << i << "-" << j;
       }

@@ -19,11 +19,14 @@ struct NavConfig {
   double min_separation_factor = 0.8;  ///< viewpoints at least factor * spacing apart
   double density = 2.5;         ///< target viewpoints per (spacing^2) of free floor, before separation
   double clearance = 0.35;      ///< free radius around a viewpoint (m), checked by rays
-  double max_edge = 4.0;        ///< longest edge (m)
-  double gabriel_beta = 0.55;   ///< drop (i,j) if some k has d_ik^2 + d_kj^2 < beta * d_ij^2
+  double max_edge = 4.5;        ///< longest edge (m); Matterport3D has 7 % of its edges over 4 m
+  /// Drop (i,j) if some k has d_ik^2 + d_kj^2 < beta * d_ij^2 (0.5 keeps everything; 1 is the
+  /// Gabriel graph). 0.53 only removes edges that pass right by another viewpoint.
+  double gabriel_beta = 0.53;
   double camera_height_min = 1.45, camera_height_max = 1.6;  ///< camera above floor (m)
- double door_separation = 1.2; ///< min distance (m) of room viewpoints from doorway ones
+  double door_separation = 1.2; ///< min distance (m) of room viewpoints from doorway ones
   double lateral_offset = 0.15; ///< clearance rays run this far left/right of the segment (m)
+  std::array<double, 3> clearance_heights{0.3, 0.7, 1.2};  ///< heights (m) of the clearance rays
 };
 
 struct Viewpoint {
@@ -50,6 +53,9 @@ std::vector<graph::Panorama> to_panoramas(const NavGraph& graph);
 struct PathConstraints {
   int min_edges = 3, max_edges = 6;  ///< as R2R: paths of 4-7 viewpoints
   double min_distance = 5.0, max_distance = 20.0;  ///< metres along the path
+  /// Within a hop count, a path of d metres is drawn with relative weight exp(-decay * d)
+  /// (1/m; 0 = uniform).
+  double distance_decay = 0.5;
 };
 
 struct SampledPath {
