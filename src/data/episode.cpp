@@ -96,6 +96,8 @@ std::vector<R2RPath> parse_r2r_checked(const std::string& text, const std::strin
 // get<double>() convert them); on anything else - malformed JSON, a wrong type, a missing or
 // repeated key, an empty scan or path, a duplicate path_id - it stops (a handler returns false)
 // and the caller falls back to the checked reader for the exact error. Unknown keys are skipped.
+// Strings are copied out of the lexer's token buffer rather than moved: the buffer then keeps its
+// capacity for the next token, which costs fewer allocations than regrowing it every time.
 class R2RSax {
  public:
   explicit R2RSax(std::vector<R2RPath>& out) : out_(out) {}
@@ -104,8 +106,11 @@ class R2RSax {
 
   bool null() { return skip_scalar(); }
   bool boolean(bool /*value*/) { return skip_scalar(); }
-  bool number_integer(std::int64_t value) { return integer(value); }
-  bool number_unsigned(std::uint64_t value) { return integer(static_cast<std::int64_t>(value)); }
+  bool number_integer(std::int64_t value) { return integer(value, static_cast<double>(value)); }
+  // get<int64_t>() casts an unsigned path_id; get<double>() converts the unsigned value itself.
+  bool number_unsigned(std::uint64_t value) {
+    return integer(static_cast<std::int64_t>(value), static_cast<double>(value));
+  }
   bool number_float(double value, const std::string& /*text*/) {
     if (state_ != State::kValue) return skip_scalar();
     if (field_ == kPathId) return false;  // not an integer
@@ -119,12 +124,12 @@ class R2RSax {
 
   bool string(std::string& value) {
     if (state_ == State::kStrings) {
-      (field_ == kPath ? out_.back().path : out_.back().instructions).push_back(std::move(value));
+      (field_ == kPath ? out_.back().path : out_.back().instructions).push_back(value);
       return true;
     }
     if (state_ != State::kValue) return skip_scalar();
     if (field_ != kScan || value.empty()) return false;
-    out_.back().scan = std::move(value);
+    out_.back().scan = value;
     state_ = State::kEntry;
     return true;
   }
@@ -238,10 +243,11 @@ class R2RSax {
   static constexpr unsigned kPathId = 1, kScan = 2, kPath = 4, kHeading = 8, kDistance = 16,
                             kInstructions = 32;
 
-  bool integer(std::int64_t value) {
+  // An integer token, as get<int64_t>() (for path_id) and get<double>() (otherwise) read it.
+  bool integer(std::int64_t as_integer, double as_double) {
     if (state_ != State::kValue) return skip_scalar();
-    if (field_ != kPathId) return real(static_cast<double>(value));
-    out_.back().path_id = value;
+    if (field_ != kPathId) return real(as_double);
+    out_.back().path_id = as_integer;
     state_ = State::kEntry;
     return true;
   }

@@ -81,6 +81,8 @@ std::vector<AgentResult> parse_results_checked(const std::string& text, const st
 // on anything else - malformed JSON, a wrong type, a missing or repeated key, an empty
 // trajectory - it stops (a handler returns false) and the caller falls back to the checked
 // reader for the exact error. Keys other than instr_id and trajectory are skipped, as there.
+// Strings are copied out of the lexer's token buffer rather than moved: the buffer then keeps its
+// capacity for the next token, which costs fewer allocations than regrowing it every time.
 class ResultsSax {
  public:
   explicit ResultsSax(std::vector<AgentResult>& out) : out_(out) {}
@@ -101,12 +103,12 @@ class ResultsSax {
   bool string(std::string& value) {
     switch (state_) {
       case State::kInstrId:
-        out_.back().instr_id = std::move(value);
+        out_.back().instr_id = value;
         state_ = State::kEntry;
         return true;
       case State::kPoint:
         if (coordinate_ != 0) return false;
-        out_.back().trajectory.back().viewpoint = std::move(value);
+        out_.back().trajectory.back().viewpoint = value;
         ++coordinate_;
         return true;
       default:

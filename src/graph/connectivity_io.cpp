@@ -89,6 +89,8 @@ std::vector<Panorama> parse_records(const nlohmann::json& root, const std::strin
 // anything else - malformed JSON, a wrong type, a missing or repeated key, a pose that is not 16
 // numbers - it stops (a handler returns false) and the caller falls back to parse_records() for
 // the exact error. Unknown keys are skipped, as there.
+// Strings are copied out of the lexer's token buffer rather than moved: the buffer then keeps its
+// capacity for the next token, which costs fewer allocations than regrowing it every time.
 class ConnectivitySax {
  public:
   explicit ConnectivitySax(std::vector<Panorama>& out) : out_(out) {}
@@ -119,7 +121,7 @@ class ConnectivitySax {
   bool string(std::string& value) {
     if (state_ != State::kValue) return skip_scalar();
     if (field_ != kImageId) return false;
-    out_.back().image_id = std::move(value);
+    out_.back().image_id = value;
     state_ = State::kRecord;
     return true;
   }
