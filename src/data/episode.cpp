@@ -1,5 +1,6 @@
 #include "vln/data/episode.hpp"
 
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <unordered_set>
 
@@ -124,7 +125,7 @@ class R2RSax {
 
   bool string(std::string& value) {
     if (state_ == State::kStrings) {
-      (field_ == kPath ? out_.back().path : out_.back().instructions).push_back(value);
+      strings_.push_back(value);
       return true;
     }
     if (state_ != State::kValue) return skip_scalar();
@@ -198,6 +199,7 @@ class R2RSax {
         return true;
       case State::kValue:
         if (field_ != kPath && field_ != kInstructions) return false;
+        strings_.clear();
         state_ = State::kStrings;
         return true;
       case State::kSkip:
@@ -218,7 +220,10 @@ class R2RSax {
         state_ = State::kDone;
         return true;
       case State::kStrings:
-        if (field_ == kPath && out_.back().path.empty()) return false;
+        if (field_ == kPath && strings_.empty()) return false;
+        (field_ == kPath ? out_.back().path : out_.back().instructions)
+            .assign(std::make_move_iterator(strings_.begin()),
+                    std::make_move_iterator(strings_.end()));
         state_ = State::kEntry;
         return true;
       case State::kSkip:
@@ -279,6 +284,9 @@ class R2RSax {
   unsigned field_ = 0;  // the key whose value is being read
   unsigned seen_ = 0;   // keys met so far in the current entry
   int skip_depth_ = 0;
+  // The string list being read; kept across entries so that each list is allocated once, at
+  // its final size.
+  std::vector<std::string> strings_;
 };
 
 }  // namespace

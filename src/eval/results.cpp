@@ -1,5 +1,6 @@
 #include "vln/eval/results.hpp"
 
+#include <iterator>
 #include <nlohmann/json.hpp>
 
 #include "vln/core/error.hpp"
@@ -108,7 +109,7 @@ class ResultsSax {
         return true;
       case State::kPoint:
         if (coordinate_ != 0) return false;
-        out_.back().trajectory.back().viewpoint = value;
+        points_.back().viewpoint = value;
         ++coordinate_;
         return true;
       default:
@@ -165,10 +166,11 @@ class ResultsSax {
         state_ = State::kList;
         return true;
       case State::kTrajectoryValue:
+        points_.clear();
         state_ = State::kTrajectory;
         return true;
       case State::kTrajectory:
-        out_.back().trajectory.emplace_back();
+        points_.emplace_back();
         coordinate_ = 0;
         state_ = State::kPoint;
         return true;
@@ -190,7 +192,9 @@ class ResultsSax {
         state_ = State::kDone;
         return true;
       case State::kTrajectory:
-        if (out_.back().trajectory.empty()) return false;
+        if (points_.empty()) return false;
+        out_.back().trajectory.assign(std::make_move_iterator(points_.begin()),
+                                      std::make_move_iterator(points_.end()));
         state_ = State::kEntry;
         return true;
       case State::kPoint:
@@ -220,7 +224,7 @@ class ResultsSax {
 
   bool number(double value) {
     if (state_ != State::kPoint) return skip_scalar();
-    TrajectoryPoint& point = out_.back().trajectory.back();
+    TrajectoryPoint& point = points_.back();
     if (coordinate_ == 1) {
       point.heading = value;
     } else if (coordinate_ == 2) {
@@ -247,6 +251,9 @@ class ResultsSax {
   int coordinate_ = 0;  // index of the next value in the current point
   int skip_depth_ = 0;
   bool has_instr_id_ = false, has_trajectory_ = false;
+  // The trajectory being read; kept across entries so that each result's trajectory is
+  // allocated once, at its final size.
+  std::vector<TrajectoryPoint> points_;
 };
 
 }  // namespace

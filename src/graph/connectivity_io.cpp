@@ -100,7 +100,7 @@ class ConnectivitySax {
   bool null() { return skip_scalar(); }
   bool boolean(bool value) {
     if (state_ == State::kBools) {
-      (field_ == kVisible ? out_.back().visible : out_.back().unobstructed).push_back(value);
+      bools_.push_back(value);
       return true;
     }
     if (state_ != State::kValue) return skip_scalar();
@@ -128,17 +128,11 @@ class ConnectivitySax {
 
   bool start_object(std::size_t /*elements*/) {
     switch (state_) {
-      case State::kList: {
-        Panorama& p = out_.emplace_back();
-        // Every record of a file has one flag per record: size the arrays like the last one.
-        if (out_.size() > 1) {
-          p.visible.reserve(out_[out_.size() - 2].visible.size());
-          p.unobstructed.reserve(out_[out_.size() - 2].unobstructed.size());
-        }
+      case State::kList:
+        out_.emplace_back();
         seen_ = 0;
         state_ = State::kRecord;
         return true;
-      }
       case State::kSkip:
         ++skip_depth_;
         return true;
@@ -196,6 +190,7 @@ class ConnectivitySax {
           pose_size_ = 0;
           state_ = State::kPose;
         } else if (field_ == kVisible || field_ == kUnobstructed) {
+          bools_.clear();
           state_ = State::kBools;
         } else {
           return false;
@@ -223,6 +218,8 @@ class ConnectivitySax {
         state_ = State::kRecord;
         return true;
       case State::kBools:
+        (field_ == kVisible ? out_.back().visible : out_.back().unobstructed)
+            .assign(bools_.begin(), bools_.end());
         state_ = State::kRecord;
         return true;
       case State::kSkip:
@@ -277,6 +274,9 @@ class ConnectivitySax {
   unsigned seen_ = 0;   // keys met so far in the current record
   std::size_t pose_size_ = 0;
   int skip_depth_ = 0;
+  // The boolean list being read, one byte per flag (appending to a std::vector<bool> bit by bit
+  // is an out-of-line call per element); kept across records so its capacity is reused.
+  std::vector<char> bools_;
 };
 
 void append_bools(std::string& out, const std::vector<bool>& values) {
