@@ -31,16 +31,14 @@ void Seq2SeqConfig::validate() const {
 }
 
 // ---- Encoder ------------------------------------------------------------------------------
-EncoderLSTMImpl::EncoderLSTMImpl(const Seq2SeqConfig& config) {
+EncoderLSTMImpl::EncoderLSTMImpl(const Seq2SeqConfig& config) : hidden_(config.hidden) {
   embedding_ = register_module(
       "embedding", torch::nn::Embedding(torch::nn::EmbeddingOptions(config.vocab_size,
                                                                     config.word_embedding)
                                             .padding_idx(0)));
   dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
   lstm_ = register_module(
-      "lstm", torch::nn::LSTM(torch::nn::LSTMOptions(config.word_embedding, config.hidden)
-                                  .num_layers(1)
-                                  .batch_first(true)));
+      "lstm", torch::nn::LSTMCell(config.word_embedding, config.hidden));
   encoder2decoder_ =
       register_module("encoder2decoder", torch::nn::Linear(config.hidden, config.hidden));
 }
@@ -50,20 +48,28 @@ EncoderOutput EncoderLSTMImpl::forward(const torch::Tensor& tokens, const torch:
             "tokens " << tokens.sizes() << " lengths " << lengths.sizes());
   auto cpu_lengths = lengths.to(torch::kCPU, torch::kLong);
   auto embeds = dropout_->forward(embedding_->forward(tokens));
-  auto packed = torch::nn::utils::rnn::pack_padded_sequence(embeds, cpu_lengths,
-                                                            /*batch_first=*/true,
-                                                            /*enforce_sorted=*/false);
-  auto [packed_out, state] = lstm_->forward_with_packed_input(packed);
-  auto h_last = std::get<0>(state)[-1];  // [B, H], original batch order
-  auto c_last = std::get<1>(state)[-1];
-  auto [context, out_lengths] = torch::nn::utils::rnn::pad_packed_sequence(
-      packed_out, /*batch_first=*/true, /*padding_value=*/0.0, tokens.size(1));
-  (void)out_lengths;
+  // Step the cell over the padded batch and freeze each sequence's state after its last
+  // token: the same result as a packed LSTM, without the packed path's per-step narrow() whose
+  // backward allocates a full-size zero gradient at every step (quadratic in the length).
+  const auto batch = tokens.size(0), steps = tokens.size(1);
+  auto device_lengths = cpu_lengths.to(tokens.device());
+  auto h = torch::zeros({batch, hidden_}, embeds.options());
+  auto c = torch::zeros({batch, hidden_}, embeds.options());
+  std::vector<torch::Tensor> outputs;
+  outputs.reserve(static_cast<std::size_t>(steps));
+  for (std::int64_t t = 0; t < steps; ++t) {
+    auto [h_next, c_next] = lstm_->forward(embeds.select(1, t), std::make_tuple(h, c));
+    auto active = device_lengths.gt(t).unsqueeze(1);  // [B, 1]
+    h = torch::where(active, h_next, h);
+    c = torch::where(active, c_next, c);
+    outputs.push_back(h_next * active.to(h_next.dtype()));  // padding positions are 0
+  }
+  auto h_last = h, c_last = c;
+  auto context = torch::stack(outputs, 1);  // [B, L, H]
   EncoderOutput out;
   out.context = dropout_->forward(context);
-  // Positions beyond a sequence's length are padding even if the token there is not 0.
-  auto positions = torch::arange(tokens.size(1), tokens.options().dtype(torch::kLong));
-  out.pad_mask = positions.unsqueeze(0).ge(cpu_lengths.to(tokens.device()).unsqueeze(1));
+  auto positions = torch::arange(steps, tokens.options().dtype(torch::kLong));
+  out.pad_mask = positions.unsqueeze(0).ge(device_lengths.unsqueeze(1));
   out.h0 = torch::tanh(encoder2decoder_->forward(h_last));
   out.c0 = c_last;
   return out;
@@ -79,11 +85,13 @@ SoftDotAttentionImpl::SoftDotAttentionImpl(int dim) {
 
 std::pair<torch::Tensor, torch::Tensor> SoftDotAttentionImpl::forward(
     const torch::Tensor& h, const torch::Tensor& context, const torch::Tensor& pad_mask) {
-  auto target = linear_in_->forward(h).unsqueeze(2);                // [B, D, 1]
-  auto scores = torch::bmm(context, target).squeeze(2);             // [B, L]
+  // Batched dot products as broadcast multiply + sum: LibTorch's CPU bmm runs one tiny GEMM
+  // per batch row for these [1 x D] x [D x L] shapes, several times slower (forward + backward).
+  auto target = linear_in_->forward(h).unsqueeze(1);                 // [B, 1, D]
+  auto scores = (context * target).sum(2);                           // [B, L]
   scores = scores.masked_fill(pad_mask, -std::numeric_limits<float>::infinity());
   auto weights = torch::softmax(scores, 1);
-  auto weighted = torch::bmm(weights.unsqueeze(1), context).squeeze(1);  // [B, D]
+  auto weighted = (context * weights.unsqueeze(2)).sum(1);           // [B, D]
   auto h_tilde = torch::tanh(linear_out_->forward(torch::cat({weighted, h}, 1)));
   return {h_tilde, weights};
 }

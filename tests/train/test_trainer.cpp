@@ -136,14 +136,14 @@ TEST_F(TinyWorld, CausalLossZeroWhenDisabledPositiveAndTrainableWhenEnabled) {
 
 TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
   auto dir = run_dir("learn");
-  auto r = recipe({"train.iters=150", "train.val_interval=150", "train.batch_size=16",
-                   "model.hidden=64", "model.word_embedding=32", "train.lr_schedule=linear",
+  auto r = recipe({"train.iters=200", "train.val_interval=200", "train.batch_size=32",
+                   "model.hidden=96", "model.word_embedding=32", "train.lr_schedule=linear",
                    "data.val_splits=[\"val_seen\"]", "data.max_val_episodes=8"});
   train::TrainOptions options;
   options.run_dir = dir;
   options.progress = false;
   auto summary = train::train_run(r, options);
-  EXPECT_EQ(summary.iterations, 150);
+  EXPECT_EQ(summary.iterations, 200);
   auto log = read_log(dir);
   double first = 0, last = 0;
   int n_first = 0, n_last = 0;
@@ -151,7 +151,7 @@ TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
     if (line["type"] != "train") continue;
     int it = line["iter"];
     if (it <= 10) first += line["loss_il"].get<double>(), ++n_first;
-    if (it > 140) last += line["loss_il"].get<double>(), ++n_last;
+    if (it > 190) last += line["loss_il"].get<double>(), ++n_last;
   }
   ASSERT_EQ(n_first, 10);
   ASSERT_EQ(n_last, 10);

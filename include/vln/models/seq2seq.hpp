@@ -1,6 +1,6 @@
 // The R2R Seq2Seq agent's networks (Anderson et al. 2018; reference digest section 4):
 //  - EncoderLSTM: word embedding (padding_idx 0) -> dropout -> 1-layer unidirectional LSTM over
-//    the packed (reversed) instruction; decoder init h0 = tanh(Linear(h_last)), c0 = c_last;
+//    the (reversed) instruction, each sequence stopped at its length as with packing; decoder init h0 = tanh(Linear(h_last)), c0 = c_last;
 //    the context vectors get dropout.
 //  - AttnDecoderLSTM: input [E_a(a_{t-1}) ; f_t] -> dropout -> LSTMCell; h_t -> dropout -> Luong
 //    "general" attention (SoftDotAttention, no biases, masked softmax) -> Linear(hidden -> 6).
@@ -65,9 +65,10 @@ class EncoderLSTMImpl : public torch::nn::Module {
   EncoderOutput forward(const torch::Tensor& tokens, const torch::Tensor& lengths);
 
  private:
+  int hidden_;
   torch::nn::Embedding embedding_{nullptr};
   torch::nn::Dropout dropout_{nullptr};
-  torch::nn::LSTM lstm_{nullptr};
+  torch::nn::LSTMCell lstm_{nullptr};  ///< 1 layer, stepped with per-sequence freezing
   torch::nn::Linear encoder2decoder_{nullptr};
 };
 TORCH_MODULE(EncoderLSTM);
