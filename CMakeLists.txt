@@ -17,6 +17,7 @@ set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+include(GNUInstallDirs)
 
 # ---- Warnings and sanitizers as INTERFACE targets: linked by our targets only ---------------
 add_library(vln_warnings INTERFACE)
@@ -89,7 +90,6 @@ if(VLN_BUILD_TESTS)
 endif()
 
 # ---- Installable CMake package: find_package(vln) -------------------------------------------
-include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 get_property(vln_modules GLOBAL PROPERTY VLN_MODULES)
 install(TARGETS ${vln_modules} EXPORT vlnTargets

@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
@@ -16,12 +17,16 @@
 namespace vln::io {
 
 std::string read_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
   if (!in) throw DataError(path, "", "", std::string("cannot open for reading: ") +
                                              std::strerror(errno));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
+  // One pre-sized read: no stream-to-stream copy.
+  const std::streamoff size = in.tellg();
+  std::string bytes(static_cast<std::size_t>(std::max<std::streamoff>(size, 0)), '\0');
+  in.seekg(0);
+  if (size > 0 && !in.read(bytes.data(), size))
+    throw DataError(path, "", "", "read failed");
+  return bytes;
 }
 
 void write_file_atomic(const std::string& path, std::string_view bytes) {
