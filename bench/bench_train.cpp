@@ -52,7 +52,7 @@ void BM_TrainIteration(benchmark::State& state) {
   vln::train::EnvBatch env(ws.nav_cache, ws.features.get(), batch_size);
   vln::train::EpisodeBatcher batcher(ws.train_episodes.size(), 1);
   agent.model()->train();
-  for (auto _ : state) {
+  auto iteration = [&] {
     std::vector<const vln::data::Episode*> batch;
     for (auto i : batcher.next(batch_size)) batch.push_back(&ws.train_episodes[i]);
     auto losses = agent.train_rollout(env, batch, recipe.feedback);
@@ -60,7 +60,11 @@ void BM_TrainIteration(benchmark::State& state) {
     losses.total.backward();
     optimizer.step();
     benchmark::DoNotOptimize(losses.total.item<double>());
-  }
+  };
+  // Warm-up outside the timing: first visits build the scans' navigable tables and shortest
+  // paths, and the allocator's pools.
+  for (int i = 0; i < 3; ++i) iteration();
+  for (auto _ : state) iteration();
   state.counters["it/s"] = benchmark::Counter(static_cast<double>(state.iterations()),
                                               benchmark::Counter::kIsRate);
   state.counters["episodes/s"] = benchmark::Counter(
@@ -81,5 +85,5 @@ BENCHMARK(BM_TrainIteration)
     ->Args({2, 2, 1})
     ->Args({1, 1, 0})
     ->Unit(benchmark::kMillisecond)
-    ->MinTime(3.0)
+    ->MinTime(2.0)
     ->UseRealTime();
