@@ -51,6 +51,20 @@ const CategoryInfo kCategories[] = {
     {"piano", 1.5, 0.6, 1.2, 0, true, true},
     {"cabinet", 1.0, 0.45, 0.9, 0, true, true},
     {"bench", 1.2, 0.4, 0.45, 0, true, true},
+    {"clock", 0.35, 0.05, 0.35, 1.7, true, false},
+    {"side table", 0.5, 0.5, 0.55, 0, true, true},
+    {"stool", 0.4, 0.4, 0.65, 0, false, true},
+    {"ottoman", 0.6, 0.6, 0.42, 0, false, true},
+    {"coat rack", 0.45, 0.45, 1.75, 0, true, true},
+    {"shoe rack", 0.8, 0.3, 0.5, 0, true, true},
+    {"towel rack", 0.6, 0.06, 0.5, 1.0, true, false},
+    {"dishwasher", 0.6, 0.6, 0.85, 0, true, true},
+    {"trash can", 0.35, 0.35, 0.6, 0, true, true},
+    {"vase", 0.3, 0.3, 0.7, 0, true, true},
+    {"filing cabinet", 0.45, 0.6, 1.3, 0, true, true},
+    {"dryer", 0.6, 0.6, 0.85, 0, true, true},
+    {"laundry basket", 0.5, 0.4, 0.55, 0, true, true},
+    {"trunk", 1.0, 0.5, 0.5, 0, true, true},
 };
 constexpr int kObjectCategories = static_cast<int>(sizeof(kCategories) / sizeof(kCategories[0]));
 
@@ -73,32 +87,42 @@ std::vector<FurnitureRule> furniture_rules(RoomType type) {
       return {{"bed", 1.0, 1, 1},      {"nightstand", 0.8, 1, 2}, {"wardrobe", 0.7, 1, 1},
               {"dresser", 0.5, 1, 1},  {"desk", 0.25, 1, 1},      {"armchair", 0.3, 1, 1},
               {"lamp", 0.5, 1, 1},     {"painting", 0.7, 1, 2},   {"mirror", 0.3, 1, 1},
-              {"rug", 0.4, 1, 1},      {"plant", 0.3, 1, 1},      {"tv", 0.2, 1, 1}};
+              {"rug", 0.4, 1, 1},      {"plant", 0.3, 1, 1},      {"tv", 0.2, 1, 1},
+              {"clock", 0.2, 1, 1},    {"trunk", 0.25, 1, 1},     {"laundry basket", 0.15, 1, 1}};
     case RoomType::Bathroom:
       return {{"toilet", 1.0, 1, 1}, {"sink", 1.0, 1, 1},    {"bathtub", 0.6, 1, 1},
               {"shower", 0.4, 1, 1}, {"mirror", 0.8, 1, 1},  {"plant", 0.2, 1, 1},
-              {"cabinet", 0.3, 1, 1}};
+              {"cabinet", 0.3, 1, 1}, {"towel rack", 0.7, 1, 1}, {"trash can", 0.4, 1, 1},
+              {"laundry basket", 0.2, 1, 1}};
     case RoomType::Kitchen:
       return {{"counter", 1.0, 1, 2},     {"fridge", 1.0, 1, 1},  {"stove", 1.0, 1, 1},
               {"sink", 0.7, 1, 1},        {"kitchen island", 0.4, 1, 1},
-              {"dining table", 0.3, 1, 1}, {"cabinet", 0.5, 1, 1}, {"plant", 0.3, 1, 1}};
+              {"dining table", 0.3, 1, 1}, {"cabinet", 0.5, 1, 1}, {"plant", 0.3, 1, 1},
+              {"dishwasher", 0.5, 1, 1},  {"trash can", 0.6, 1, 1}, {"stool", 0.3, 1, 2},
+              {"clock", 0.3, 1, 1}};
     case RoomType::LivingRoom:
       return {{"sofa", 1.0, 1, 1},      {"armchair", 0.7, 1, 2}, {"coffee table", 0.8, 1, 1},
               {"tv", 0.7, 1, 1},        {"fireplace", 0.3, 1, 1}, {"bookshelf", 0.4, 1, 1},
               {"lamp", 0.6, 1, 1},      {"plant", 0.6, 1, 2},    {"painting", 0.8, 1, 2},
-              {"rug", 0.5, 1, 1},       {"piano", 0.2, 1, 1}};
+              {"rug", 0.5, 1, 1},       {"piano", 0.2, 1, 1},    {"side table", 0.5, 1, 1},
+              {"ottoman", 0.3, 1, 1},   {"vase", 0.3, 1, 1},     {"clock", 0.3, 1, 1}};
     case RoomType::DiningRoom:
       return {{"dining table", 1.0, 1, 1}, {"cabinet", 0.5, 1, 1}, {"painting", 0.7, 1, 2},
-              {"plant", 0.5, 1, 1},        {"lamp", 0.3, 1, 1}};
+              {"plant", 0.5, 1, 1},        {"lamp", 0.3, 1, 1},    {"clock", 0.3, 1, 1},
+              {"vase", 0.3, 1, 1}};
     case RoomType::Hallway:
       return {{"bench", 0.4, 1, 1}, {"painting", 0.6, 1, 2}, {"plant", 0.4, 1, 1},
-              {"mirror", 0.3, 1, 1}, {"cabinet", 0.3, 1, 1}, {"bookshelf", 0.2, 1, 1}};
+              {"mirror", 0.3, 1, 1}, {"cabinet", 0.3, 1, 1}, {"bookshelf", 0.2, 1, 1},
+              {"coat rack", 0.4, 1, 1}, {"shoe rack", 0.4, 1, 1}, {"clock", 0.2, 1, 1},
+              {"vase", 0.2, 1, 1}};
     case RoomType::Office:
       return {{"desk", 1.0, 1, 1},     {"bookshelf", 0.8, 1, 2}, {"armchair", 0.4, 1, 1},
               {"lamp", 0.5, 1, 1},     {"plant", 0.5, 1, 1},     {"painting", 0.5, 1, 1},
-              {"cabinet", 0.3, 1, 1}};
+              {"cabinet", 0.3, 1, 1}, {"filing cabinet", 0.5, 1, 1}, {"trash can", 0.4, 1, 1},
+              {"clock", 0.3, 1, 1}};
     case RoomType::LaundryRoom:
-      return {{"washing machine", 1.0, 1, 2}, {"sink", 0.5, 1, 1}, {"cabinet", 0.6, 1, 1}};
+      return {{"washing machine", 1.0, 1, 2}, {"sink", 0.5, 1, 1}, {"cabinet", 0.6, 1, 1},
+              {"dryer", 0.7, 1, 1}, {"laundry basket", 0.6, 1, 1}};
   }
   return {};
 }

@@ -40,18 +40,83 @@ std::vector<ObjectSighting> sightings_from_panorama(const std::vector<ViewImage>
   return out;
 }
 
+std::vector<std::string> category_words(int index) {
+  const std::string name = category_name(index);
+  static const std::map<std::string, std::vector<std::string>> synonyms = {
+      {"nightstand", {"bedside table", "night table"}},
+      {"wardrobe", {"closet", "armoire"}},
+      {"dresser", {"chest of drawers"}},
+      {"sink", {"basin", "washbasin"}},
+      {"bathtub", {"tub", "bath"}},
+      {"shower", {"shower stall", "shower cubicle"}},
+      {"fridge", {"refrigerator"}},
+      {"stove", {"oven", "cooker"}},
+      {"counter", {"countertop", "kitchen counter"}},
+      {"kitchen island", {"island"}},
+      {"sofa", {"couch"}},
+      {"armchair", {"easy chair", "arm chair"}},
+      {"tv", {"television", "tv screen"}},
+      {"dining table", {"table", "dinner table"}},
+      {"chair", {"seat"}},
+      {"bookshelf", {"bookcase", "shelves"}},
+      {"desk", {"work desk", "writing desk"}},
+      {"plant", {"potted plant", "houseplant"}},
+      {"lamp", {"floor lamp", "standing lamp"}},
+      {"painting", {"picture", "artwork", "framed picture"}},
+      {"washing machine", {"washer"}},
+      {"cabinet", {"cupboard"}},
+      {"rug", {"carpet"}},
+      {"mirror", {"looking glass"}},
+      {"clock", {"wall clock"}},
+      {"side table", {"end table"}},
+      {"stool", {"bar stool"}},
+      {"ottoman", {"footstool", "pouf"}},
+      {"coat rack", {"coat stand"}},
+      {"shoe rack", {"shoe stand"}},
+      {"towel rack", {"towel rail", "towel holder"}},
+      {"trash can", {"waste bin", "garbage can", "wastebasket"}},
+      {"vase", {"flower vase"}},
+      {"filing cabinet", {"file cabinet"}},
+      {"dryer", {"tumble dryer", "clothes dryer"}},
+      {"laundry basket", {"hamper", "clothes basket"}},
+      {"trunk", {"storage chest"}},
+  };
+  std::vector<std::string> out{name};
+  auto it = synonyms.find(name);
+  if (it != synonyms.end()) out.insert(out.end(), it->second.begin(), it->second.end());
+  return out;
+}
+
+std::vector<std::string> room_type_words(RoomType type) {
+  switch (type) {
+    case RoomType::Bedroom: return {"bedroom"};
+    case RoomType::Bathroom: return {"bathroom", "restroom", "washroom"};
+    case RoomType::Kitchen: return {"kitchen"};
+    case RoomType::LivingRoom: return {"living room", "lounge", "family room", "sitting room"};
+    case RoomType::DiningRoom: return {"dining room", "dining area"};
+    case RoomType::Hallway: return {"hallway", "hall", "corridor"};
+    case RoomType::Office: return {"office", "study"};
+    case RoomType::LaundryRoom: return {"laundry room", "utility room"};
+  }
+  return {room_type_name(type)};
+}
+
 namespace {
 
 enum class EventKind { Start, Turn, RoomChange, Pass, Stop };
-enum class Side { Left, Right, Ahead };
+enum class Side { Left, Right, Ahead, Behind };
 
 struct Event {
   EventKind kind;
   double angle = 0;        // relative turn (radians, right positive)
   int from_room = -1, to_room = -1;
-  int object = -1;         // landmark
-  Side side = Side::Ahead;
+  // Pass: the landmark; Turn: a landmark at the turning point; Start: an object that orients
+  // the walker after the first turn; Stop: the landmark next to the goal. -1 when none.
+  int object = -1;
+  Side side = Side::Ahead;  // of `object`, relative to the direction walked
   bool through_door = false;
+  bool crossing = false;   // RoomChange: the path leaves that room again later
+  double run = 0;          // Start: metres walked before the first turn of 25+ degrees
 };
 
 double heading_of(const std::array<double, 3>& a, const std::array<double, 3>& b) {
@@ -66,72 +131,239 @@ double point_segment_distance(double px, double py, const std::array<double, 3>&
   return std::hypot(px - (a[0] + t * dx), py - (a[1] + t * dy));
 }
 
+// Side of the point (x, y) seen from `from` walking along `heading`.
+Side side_of(const std::array<double, 3>& from, double heading, double x, double y,
+             double ahead_deg) {
+  double rel = geom::wrap_to_pi(heading_of(from, {x, y, 0}) - heading);
+  if (std::abs(rel) < geom::deg2rad(ahead_deg)) return Side::Ahead;
+  if (std::abs(rel) > geom::deg2rad(150)) return Side::Behind;
+  return rel < 0 ? Side::Left : Side::Right;
+}
+
+// Facts about an object that a description may state; each one holds in the scene.
+struct ObjectFacts {
+  bool wall_mounted = false, against_wall = false, in_corner = false, mid_room = false;
+  int size = 0;    // +1 larger, -1 smaller than its category's nominal size, 0 neither
+  int height = 0;  // the same for height alone, for things one looks up at (>= 1.5 m)
+};
+
+ObjectFacts facts_of(const House& house, const Object& o) {
+  ObjectFacts f;
+  const CategoryInfo& info = category(o.category);
+  const Rect& r = house.rooms[static_cast<std::size_t>(o.room)].bounds;
+  double gap_x = std::min(o.cx - o.sx / 2 - r.x0, r.x1 - (o.cx + o.sx / 2));
+  double gap_y = std::min(o.cy - o.sy / 2 - r.y0, r.y1 - (o.cy + o.sy / 2));
+  f.wall_mounted = info.elevation > 0;
+  f.against_wall = !f.wall_mounted && std::min(gap_x, gap_y) < 0.15;
+  f.in_corner = !f.wall_mounted && gap_x < 0.4 && gap_y < 0.4;
+  f.mid_room = std::min(gap_x, gap_y) > 0.9;
+  double volume = o.sx * o.sy * (o.z1 - o.z0);
+  double nominal = info.width * info.depth * info.height;
+  if (volume > 1.2 * nominal) f.size = 1;
+  if (volume < 0.8 * nominal) f.size = -1;
+  if (info.height >= 1.5 && o.z1 - o.z0 > 1.06 * info.height) f.height = 1;
+  if (info.height >= 1.5 && o.z1 - o.z0 < 0.94 * info.height) f.height = -1;
+  return f;
+}
+
 class Writer {
  public:
   Writer(const House& house, Rng& rng) : house_(house), rng_(rng) {}
+  /// Landmarks and rooms named from now on are recorded in `record`.
+  void into(Instruction& record) { out_ = &record; }
 
   std::string pick(const std::vector<std::string>& options) { return rng_.pick(options); }
+  bool chance(double p) { return rng_.bernoulli(p); }
+  // The first option with probability `first`, else a uniform pick of the others.
+  std::string prefer(const std::vector<std::string>& options, double first) {
+    if (options.size() == 1 || chance(first)) return options.front();
+    return options[static_cast<std::size_t>(rng_.uniform_int(1, static_cast<std::int64_t>(options.size()) - 1))];
+  }
 
-  std::string room(int id, std::vector<int>& rooms) {
-    rooms.push_back(id);
-    return std::string("the ") + room_type_name(house_.rooms[static_cast<std::size_t>(id)].type);
+  std::string colour_word(int index) {
+    std::string name = colour(index).name;
+    if (name == "grey") return prefer({"grey", "gray"}, 0.6);
+    return name;
+  }
+
+  // One word per room within a wording, so that "the bathroom ... the washroom" is not read
+  // as two rooms.
+  std::string room_word(int id) {
+    auto it = room_words_.find(id);
+    if (it == room_words_.end())
+      it = room_words_.emplace(id, prefer(room_type_words(house_.rooms[static_cast<std::size_t>(id)].type), 0.7)).first;
+    return it->second;
+  }
+  // "the kitchen", sometimes with a visible feature: "the kitchen with the green walls", or
+  // its size relative to the house's other rooms: "the large bedroom".
+  std::string room(int id) {
+    out_->rooms.push_back(id);
+    const Room& r = house_.rooms[static_cast<std::size_t>(id)];
+    double mean_area = 0;
+    for (const Room& other : house_.rooms) mean_area += other.bounds.area() / static_cast<double>(house_.rooms.size());
+    std::string size;
+    if (chance(0.2)) {
+      if (r.bounds.area() > 1.5 * mean_area) size = pick({"large ", "big ", "spacious "});
+      else if (r.bounds.area() < 0.6 * mean_area)
+        size = r.type == RoomType::Hallway ? pick({"narrow ", "small "}) : pick({"small ", "little ", "compact "});
+    }
+    std::string text = "the " + size + room_word(id);
+    if (chance(0.1)) {
+      text += pick({" with the ", " with "}) + colour_word(r.wall_colour) + pick({" walls", " painted walls"});
+    } else if (chance(0.06)) {
+      text += " with the " + colour_word(r.floor_colour) + pick({" floor", " flooring"});
+    }
+    return text;
   }
   // Entering a room of the same type as the one left: "another bedroom".
-  std::string next_room(int from, int to, std::vector<int>& rooms) {
+  std::string next_room(int from, int to) {
     if (from >= 0 && house_.rooms[static_cast<std::size_t>(from)].type ==
                          house_.rooms[static_cast<std::size_t>(to)].type) {
-      rooms.push_back(to);
-      return pick({"another ", "the next ", "a second "}) +
-             std::string(room_type_name(house_.rooms[static_cast<std::size_t>(to)].type));
+      out_->rooms.push_back(to);
+      return pick({"another ", "the next ", "a second ", "the other "}) + room_word(to);
     }
-    return room(to, rooms);
+    return room(to);
   }
 
-  // "the red sofa" / "the sofa"; colour kept when it disambiguates, and often anyway.
-  std::string object(int id, std::vector<int>& landmarks) {
-    landmarks.push_back(id);
+  // A description of object `id` naming its category (or a synonym): colour when it
+  // disambiguates (often anyway), in several orderings, sometimes its size or a true detail.
+  std::string object(int id, bool allow_detail = true) {
+    out_->landmarks.push_back(id);
     const Object& o = house_.objects[static_cast<std::size_t>(id)];
     int same_category = 0;
     for (const Object& other : house_.objects) same_category += other.category == o.category;
-    std::string name = category(o.category).name;
-    bool with_colour = same_category > 1 ? rng_.bernoulli(0.9) : rng_.bernoulli(0.55);
-    std::string article = "the ";
-    if (with_colour) name = std::string(colour(o.colour).name) + " " + name;
-    return article + name;
-  }
-
-  std::string turn(double angle, bool first) {
-    double deg = geom::rad2deg(angle);
-    bool left = deg < 0;
-    std::string dir = left ? "left" : "right";
-    double mag = std::abs(deg);
-    if (mag < 25) {
-      return first ? pick({"walk forward", "go straight ahead", "head straight", "walk straight",
-                           "go forward", "move forward", "proceed straight ahead",
-                           "walk ahead", "head forward"})
-                   : pick({"continue straight", "keep going straight", "go straight",
-                           "walk straight ahead"});
+    const std::string noun = prefer(category_words(o.category), 0.6);
+    const ObjectFacts facts = facts_of(house_, o);
+    std::string size;
+    if (facts.size != 0 && chance(0.3))
+      size = facts.size > 0 ? pick({"large ", "big "}) : pick({"small ", "little "});
+    else if (facts.height != 0 && chance(0.3))
+      size = facts.height > 0 ? "tall " : "short ";
+    std::string text;
+    bool with_colour = chance(same_category > 1 ? 0.9 : 0.55);
+    if (with_colour) {
+      std::string c = colour_word(o.colour);
+      double form = rng_.uniform();
+      if (form < 0.55) text = "the " + size + c + " " + noun;
+      else if (form < 0.67) text = "the " + size + noun + " that is " + c;
+      else if (form < 0.76) text = "the " + size + noun + " which is " + c;
+      else if (form < 0.85) text = "the " + size + c + " colored " + noun;
+      else text = (size.empty() && !starts_with_vowel(c) ? "a " : "the ") + size + c + " " + noun;
+    } else {
+      text = (chance(0.8) ? "the " : (starts_with_vowel(size + noun) ? "an " : "a ")) + size + noun;
     }
-    if (mag < 55) return pick({"bear " + dir, "veer slightly " + dir, "turn slightly " + dir,
-                               "go slightly " + dir});
-    if (mag < 140)
-      return pick({"turn " + dir, "make a " + dir, "take a " + dir, "turn to your " + dir,
-                   "go " + dir, "hang a " + dir, "make a sharp " + dir, "swing " + dir,
-                   "turn " + dir + " again", "go to the " + dir});
-    return first ? pick({"turn around", "turn all the way around", "turn around completely"})
-                 : pick({"turn around", "make a u-turn", "double back"});
+    if (allow_detail && chance(0.25)) {
+      std::vector<std::string> details;
+      if (facts.wall_mounted) details.insert(details.end(), {" on the wall", " hanging on the wall", " mounted on the wall"});
+      if (facts.against_wall)
+        details.insert(details.end(), {" against the wall", " by the wall", " up against the wall", " along the wall"});
+      if (facts.in_corner)
+        details.insert(details.end(), {" in the corner", " in the corner of the room", " tucked in the corner"});
+      if (facts.mid_room)
+        details.insert(details.end(), {" in the middle of the room", " in the centre of the room",
+                                       " in the center of the room"});
+      if (details.empty() || chance(0.3)) {
+        out_->rooms.push_back(o.room);
+        details = {pick({" in the ", " inside the "}) + room_word(o.room)};
+      }
+      text += pick(details);
+    }
+    return text;
   }
 
-  std::string side_phrase(Side side) {
-    if (side == Side::Left) return pick({" on your left", " to your left", " on the left"});
-    if (side == Side::Right) return pick({" on your right", " to your right", " on the right"});
+  std::string side(Side s) {
+    switch (s) {
+      case Side::Left:
+        return pick({" on your left", " to your left", " on the left", " on your left side",
+                     " at your left", " to the left", " on your left hand side",
+                     " to the left of you", " off to your left"});
+      case Side::Right:
+        return pick({" on your right", " to your right", " on the right", " on your right side",
+                     " at your right", " to the right", " on your right hand side",
+                     " to the right of you", " off to your right"});
+      case Side::Behind: return pick({" behind you", " at your back"});
+      case Side::Ahead:
+        return pick({" ahead", " ahead of you", " in front of you", " straight ahead", " up ahead",
+                     " directly in front of you", " further ahead"});
+    }
     return "";
   }
 
+  std::string straight(bool first) {
+    return first ? pick({"walk forward", "go straight ahead", "head straight", "walk straight",
+                         "go forward", "move forward", "proceed straight ahead", "walk ahead",
+                         "head forward", "go straight", "walk straight ahead", "continue forward",
+                         "go ahead", "start walking forward", "proceed forward", "move ahead",
+                         "advance forward", "walk on ahead", "move straight ahead",
+                         "travel forward", "walk directly ahead", "go directly forward",
+                         "proceed ahead", "walk onward"})
+                 : pick({"continue straight", "keep going straight", "go straight",
+                         "walk straight ahead", "keep walking", "carry on straight",
+                         "keep going forward", "continue walking", "keep heading straight",
+                         "continue on", "keep moving forward", "stay straight", "continue ahead",
+                         "go on straight"});
+  }
+
+  // Words for a turn of `angle` radians (right positive).
+  std::string turn(double angle, bool first) {
+    double deg = geom::rad2deg(angle);
+    std::string dir = deg < 0 ? "left" : "right";
+    double mag = std::abs(deg);
+    if (mag < 25) return straight(first);
+    if (mag < 55)
+      return pick({"bear " + dir, "veer slightly " + dir, "turn slightly " + dir,
+                   "go slightly " + dir, "make a slight " + dir, "turn a little to the " + dir,
+                   "head slightly " + dir, "veer " + dir, "turn half " + dir,
+                   "curve slightly " + dir, "turn a bit " + dir, "angle " + dir,
+                   "step slightly to the " + dir});
+    if (mag < 140) {
+      std::vector<std::string> options = {
+          "turn " + dir, "make a " + dir, "take a " + dir, "turn to your " + dir, "go " + dir,
+          "hang a " + dir, "swing " + dir, "go to the " + dir, "make a " + dir + " turn",
+          "take a " + dir + " turn", "turn to the " + dir, "head " + dir, "turn towards the " + dir,
+          "rotate to the " + dir, "pivot " + dir, "swing to the " + dir, "take the " + dir,
+          "turn " + dir + " here"};
+      if (mag > 100) options.insert(options.end(), {"make a sharp " + dir, "turn sharply " + dir, "take a hard " + dir});
+      if (!first && last_turn_ == dir) options.insert(options.end(), {"turn " + dir + " again", "make another " + dir});
+      last_turn_ = dir;
+      return pick(options);
+    }
+    return first ? pick({"turn around", "turn all the way around", "turn around completely",
+                         "turn back", "spin around", "face the opposite direction",
+                         "turn to face the other way", "turn one hundred eighty degrees",
+                         "rotate to face the opposite way", "do an about face"})
+                 : pick({"turn around", "make a u-turn", "double back", "turn back",
+                         "reverse direction", "turn around again", "head back"});
+  }
+
+  // "about three meters" for `metres` >= 1 (rounded; steps of 0.75 m now and then).
+  std::string distance(double metres) {
+    static const std::vector<std::string> numbers = {"zero", "one", "two", "three", "four", "five", "six",
+                                                     "seven", "eight", "nine", "ten", "eleven", "twelve"};
+    const bool steps = chance(0.35);
+    const long n = std::lround(steps ? metres / 0.75 : metres);
+    if (n < 1 || n >= static_cast<long>(numbers.size())) return "";
+    std::string unit = steps ? (n == 1 ? " step" : " steps") : (n == 1 ? pick({" meter", " metre"}) : pick({" meters", " metres"}));
+    return pick({"about ", "roughly ", "around ", "approximately ", "some "}) + numbers[static_cast<std::size_t>(n)] + unit;
+  }
+
+  std::string through_door() {
+    return pick({" through the doorway", " through the door", " through the open doorway",
+                 " via the doorway", " through the entrance", " through the opening"});
+  }
+
  private:
+  static bool starts_with_vowel(const std::string& s) {
+    return !s.empty() && std::string("aeiou").find(s[0]) != std::string::npos;
+  }
   const House& house_;
   Rng& rng_;
+  Instruction* out_ = nullptr;
+  std::string last_turn_;
+  std::map<int, std::string> room_words_;
 };
+
+constexpr double kMedianWords = 32.0;
 
 std::string capitalise(std::string s) {
   if (!s.empty()) s[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(s[0])));
@@ -149,36 +381,75 @@ std::vector<Instruction> generate_instructions(
   auto pos = [&](std::size_t k) -> const std::array<double, 3>& {
     return vps[static_cast<std::size_t>(path.nodes[k])].position;
   };
+  auto node_sightings = [&](std::size_t k) -> const std::vector<ObjectSighting>& {
+    return sightings[static_cast<std::size_t>(path.nodes[k])];
+  };
+  auto object_at = [&](int id) -> const Object& { return house.objects[static_cast<std::size_t>(id)]; };
+  auto is_rug = [&](int id) { return category(object_at(id).category).name == std::string("rug"); };
   const std::size_t edges = path.nodes.size() - 1;
   std::vector<double> edge_heading(edges);
   for (std::size_t k = 0; k < edges; ++k) edge_heading[k] = heading_of(pos(k), pos(k + 1));
 
   // Events common to all wordings; each instruction then samples and words them.
   std::vector<Event> events;
-  events.push_back({EventKind::Start, geom::wrap_to_pi(edge_heading[0] - path.heading)});
-  int current_room = vps[static_cast<std::size_t>(path.nodes[0])].room;
   std::set<int> used_objects;
+  {
+    // An object seen from the start that orients the walker after the first turn ("with the
+    // sofa on your left"): clearly visible and within 3.5 m.
+    Event start{EventKind::Start, geom::wrap_to_pi(edge_heading[0] - path.heading)};
+    int best_pixels = 0;
+    for (const ObjectSighting& s : node_sightings(0)) {
+      const Object& o = object_at(s.object);
+      if (s.total() < 2 * config.min_landmark_pixels || is_rug(s.object)) continue;
+      if (std::hypot(o.cx - pos(0)[0], o.cy - pos(0)[1]) > 3.5) continue;
+      if (s.total() > best_pixels) {
+        best_pixels = s.total();
+        start.object = s.object;
+        start.side = side_of(pos(0), edge_heading[0], o.cx, o.cy, 20);
+      }
+    }
+    events.push_back(start);
+  }
+  int current_room = vps[static_cast<std::size_t>(path.nodes[0])].room;
+  double since_turn = 0;  // metres walked since the last turn event (or the start)
   for (std::size_t k = 0; k < edges; ++k) {
     if (k > 0) {
       double turn = geom::wrap_to_pi(edge_heading[k] - edge_heading[k - 1]);
-      if (std::abs(turn) > geom::deg2rad(40)) events.push_back({EventKind::Turn, turn});
+      if (std::abs(turn) > geom::deg2rad(40)) {
+        Event e{EventKind::Turn, turn};
+        e.run = since_turn;
+        since_turn = 0;
+        // A landmark at the turning point: seen from there and within 1.8 m of it.
+        int best_pixels = 0;
+        for (const ObjectSighting& s : node_sightings(k)) {
+          const Object& o = object_at(s.object);
+          if (s.total() < config.min_landmark_pixels || is_rug(s.object) || used_objects.count(s.object)) continue;
+          if (std::hypot(o.cx - pos(k)[0], o.cy - pos(k)[1]) > 1.8) continue;
+          if (s.total() > best_pixels) {
+            best_pixels = s.total();
+            e.object = s.object;
+          }
+        }
+        if (e.object >= 0) used_objects.insert(e.object);
+        events.push_back(e);
+      }
     }
+    since_turn += std::hypot(pos(k + 1)[0] - pos(k)[0], pos(k + 1)[1] - pos(k)[1]);
     // Landmark passed along edge k: seen from either end, close to the segment.
     int best = -1, best_pixels = 0;
     Side best_side = Side::Ahead;
     for (std::size_t end : {k, k + 1}) {
-      for (const ObjectSighting& s : sightings[static_cast<std::size_t>(path.nodes[end])]) {
-        const Object& o = house.objects[static_cast<std::size_t>(s.object)];
+      for (const ObjectSighting& s : node_sightings(end)) {
+        const Object& o = object_at(s.object);
         if (used_objects.count(s.object)) continue;
         if (s.total() < config.min_landmark_pixels) continue;
         if (point_segment_distance(o.cx, o.cy, pos(k), pos(k + 1)) > config.landmark_reach) continue;
-        if (category(o.category).name == std::string("rug")) continue;
+        if (is_rug(s.object)) continue;
         if (s.total() > best_pixels) {
           best = s.object;
           best_pixels = s.total();
-          double rel = geom::wrap_to_pi(heading_of(pos(k), {o.cx, o.cy, 0}) - edge_heading[k]);
-          best_side = std::abs(rel) < geom::deg2rad(25) ? Side::Ahead
-                                                        : (rel < 0 ? Side::Left : Side::Right);
+          best_side = side_of(pos(k), edge_heading[k], o.cx, o.cy, 25);
+          if (best_side == Side::Behind) best_side = Side::Ahead;  // unreachable for nearby objects
         }
       }
     }
@@ -206,8 +477,8 @@ std::vector<Instruction> generate_instructions(
   {
     const auto& goal = pos(edges);
     int best_pixels = 0;
-    for (const ObjectSighting& s : sightings[static_cast<std::size_t>(path.nodes[edges])]) {
-      const Object& o = house.objects[static_cast<std::size_t>(s.object)];
+    for (const ObjectSighting& s : node_sightings(edges)) {
+      const Object& o = object_at(s.object);
       if (s.total() < config.min_landmark_pixels || used_objects.count(s.object)) continue;
       if (std::hypot(o.cx - goal[0], o.cy - goal[1]) > config.goal_reach) continue;
       if (current_room >= 0 && o.room != current_room) continue;  // "next to X" stays in the room
@@ -219,101 +490,240 @@ std::vector<Instruction> generate_instructions(
   }
   stop.through_door = vps[static_cast<std::size_t>(path.nodes[edges])].door >= 0;
   events.push_back(stop);
+  for (std::size_t a = 0; a < events.size(); ++a)
+    for (std::size_t b = a + 1; b < events.size(); ++b)
+      if (events[a].kind == EventKind::RoomChange && events[b].kind == EventKind::RoomChange &&
+          events[b].from_room == events[a].to_room)
+        events[a].crossing = true;
+  for (std::size_t k = 0; k < edges; ++k) {
+    if (k > 0 && std::abs(geom::wrap_to_pi(edge_heading[k] - edge_heading[k - 1])) > geom::deg2rad(25)) break;
+    events[0].run += std::hypot(pos(k + 1)[0] - pos(k)[0], pos(k + 1)[1] - pos(k)[1]);
+  }
 
+  // A clause of an instruction with what it names; `drop_weight` 0 = always kept.
+  struct Clause {
+    Instruction words;
+    double drop_weight = 0;
+  };
+  auto word_count = [](const std::string& text) {
+    return static_cast<int>(std::count(text.begin(), text.end(), ' ')) + 1;
+  };
   std::vector<Instruction> out;
   for (int variant = 0; variant < count; ++variant) {
     Writer w(house, rng);
-    Instruction ins;
-    std::vector<std::string> clauses;
+    std::vector<Clause> clauses;
+    clauses.reserve(events.size() + 1);  // references to clauses stay valid while writing
+    auto add_clause = [&](double drop_weight) -> Instruction& {
+      clauses.push_back({});
+      clauses.back().drop_weight = drop_weight;
+      w.into(clauses.back().words);
+      return clauses.back().words;
+    };
     int start_room = vps[static_cast<std::size_t>(path.nodes[0])].room;
     int passes = 0;  // one or two landmarks passed per instruction keeps R2R's length
-    const int max_passes = static_cast<int>(rng.uniform_int(1, 2));
+    const int max_passes = static_cast<int>(rng.uniform_int(1, 3));
+    std::set<int> named;  // objects this wording names already
     for (const Event& e : events) {
       switch (e.kind) {
         case EventKind::Start: {
+          Instruction& rec = add_clause(0);
+          const bool straight = std::abs(e.angle) < geom::deg2rad(25);
           std::string c = w.turn(e.angle, true);
-          if (start_room >= 0 && rng.bernoulli(0.2))
-            c = w.pick({"starting in ", "from ", "standing in "}) + w.room(start_room, ins.rooms) +
-                ", " + c;
-          clauses.push_back(c);
+          if (e.object >= 0 && rng.bernoulli(0.3)) {
+            named.insert(e.object);
+            if (e.side == Side::Ahead) {
+              c = straight ? w.pick({"walk towards ", "head towards ", "go toward ",
+                                     "make your way towards ", "walk in the direction of "}) + w.object(e.object, false)
+                           : c + w.pick({" to face ", " towards ", " and face "}) + w.object(e.object, false);
+            } else if (straight) {
+              c = "with " + w.object(e.object, false) + w.side(e.side) + ", " + c;
+            } else {
+              c += w.pick({" so that ", " so ", " until "}) + w.object(e.object, false) + " is" + w.side(e.side);
+            }
+          } else if (start_room >= 0 && rng.bernoulli(0.15)) {
+            c = w.pick({"starting in ", "from ", "standing in ", "beginning in "}) + w.room(start_room) + ", " + c;
+          }
+          if (straight && e.object < 0 && rng.bernoulli(0.25)) {
+            std::string d = w.distance(e.run);
+            if (!d.empty()) c += w.pick({" ", " for ", " forward "}) + d;
+          } else if (rng.bernoulli(0.06)) {
+            c += w.pick({" slowly", " a little", " a few steps", " a bit"});
+          }
+          if (rng.bernoulli(0.12))
+            c = w.pick({"first, ", "to begin, ", "okay, ", "please ", "first ", "alright, ",
+                        "to start, ", "ok, "}) + c;
+          rec.text = c;
           break;
         }
-        case EventKind::Turn:
-          if (rng.bernoulli(std::abs(e.angle) < geom::deg2rad(55) ? 0.35 : 0.8))
-            clauses.push_back(w.turn(e.angle, false));
+        case EventKind::Turn: {
+          const bool slight = std::abs(e.angle) < geom::deg2rad(55);
+          if (!rng.bernoulli(slight ? 0.3 : 0.75)) break;
+          Instruction& rec = add_clause(slight ? 3.0 : 1.5);
+          std::string t = w.turn(e.angle, false);
+          if (e.object >= 0 && !slight && !named.count(e.object) && rng.bernoulli(0.4)) {
+            named.insert(e.object);
+            std::string obj = w.object(e.object, false);
+            double form = rng.uniform();
+            if (form < 0.35) t += w.pick({" at ", " by ", " next to "}) + obj;
+            else if (form < 0.6) t = w.pick({"when you reach ", "once you get to ", "when you get to ", "as you reach "}) + obj + ", " + t;
+            else if (form < 0.8) t = "at " + obj + ", " + t;
+            else t += w.pick({" just after ", " right after "}) + obj;
+          } else if (rng.bernoulli(0.2)) {
+            std::string d = w.distance(e.run);
+            if (!d.empty()) t = rng.bernoulli(0.5) ? "after " + d + ", " + t : t + " after " + d;
+          }
+          rec.text = t;
           break;
+        }
         case EventKind::Pass: {
-          if (passes >= max_passes || !rng.bernoulli(0.6)) break;
+          if (passes >= max_passes || named.count(e.object) || !rng.bernoulli(0.7)) break;
           ++passes;
-          std::string obj = w.object(e.object, ins.landmarks);
+          named.insert(e.object);
+          Instruction& rec = add_clause(1.5);
+          std::string obj = w.object(e.object);
           if (e.side != Side::Ahead && rng.bernoulli(0.5)) {
-            clauses.push_back(w.pick({"walk past ", "go past ", "continue past ", "pass "}) + obj +
-                              w.side_phrase(e.side));
+            double form = rng.uniform();
+            if (form < 0.6)
+              rec.text = w.pick({"walk past ", "go past ", "continue past ", "pass ", "walk by ",
+                                 "move past ", "keep walking past ", "head past ", "walk right past ",
+                                 "go straight past ", "pass right by ", "stroll past "}) + obj + w.side(e.side);
+            else if (form < 0.8)
+              rec.text = "keep " + obj + w.side(e.side) + w.pick({"", " as you walk", " as you go"});
+            else
+              rec.text = w.pick({"you will pass ", "you should pass ", "you will see "}) + obj + w.side(e.side);
           } else if (e.side == Side::Ahead && rng.bernoulli(0.5)) {
-            clauses.push_back(w.pick({"walk towards ", "head towards ", "go toward "}) + obj);
+            rec.text = w.pick({"walk towards ", "head towards ", "go toward ", "move toward ",
+                               "make your way towards ", "walk in the direction of ",
+                               "aim for ", "walk straight towards ", "approach ", "head for ",
+                               "go in the direction of ", "move in the direction of ",
+                               "head over towards "}) + obj;
           } else {
-            clauses.push_back(w.pick({"walk past ", "go past ", "pass ", "walk by ", "go by ",
-                                      "move past ", "head past ", "walk alongside ",
-                                      "continue beyond "}) + obj);
+            rec.text = w.pick({"walk past ", "go past ", "pass ", "walk by ", "go by ",
+                               "move past ", "head past ", "walk alongside ",
+                               "continue beyond ", "pass by ", "walk on past ", "go alongside ",
+                               "walk next to ", "go beyond "}) + obj;
           }
           break;
         }
         case EventKind::RoomChange: {
-          if (!rng.bernoulli(0.9)) break;
-          bool name_from = e.from_room >= 0 && rng.bernoulli(0.35);
-          std::string to = w.next_room(e.from_room, e.to_room, ins.rooms);
-          if (name_from) {
-            std::string from = w.room(e.from_room, ins.rooms);
-            clauses.push_back(w.pick({"walk out of " + from + " into " + to,
+          if (!rng.bernoulli(0.85)) break;
+          Instruction& rec = add_clause(1.0);
+          const bool hallway = house.rooms[static_cast<std::size_t>(e.to_room)].type == RoomType::Hallway;
+          const std::string door = e.through_door && rng.bernoulli(0.35) ? w.through_door() : "";
+          if (e.crossing && rng.bernoulli(0.3)) {
+            std::string to = w.next_room(e.from_room, e.to_room);
+            rec.text = w.pick({"walk through ", "go through ", "pass through ", "cross ", "walk across ",
+                               "go across ", "head through ", "make your way through "}) + to;
+          } else if (hallway && e.from_room >= 0 && rng.bernoulli(0.4)) {
+            std::string to = w.room(e.to_room);
+            rec.text = w.pick({"walk down ", "go along ", "head down ", "walk along ",
+                               "go down ", "follow ", "head along ", "proceed down ",
+                               "continue down ", "move along "}) + to;
+          } else if (e.from_room >= 0 && rng.bernoulli(0.3)) {
+            std::string from = w.room(e.from_room);
+            std::string to = w.next_room(e.from_room, e.to_room);
+            rec.text = w.pick({"walk out of " + from + door + " into " + to,
                                       "leave " + from + " and enter " + to,
-                                      "exit " + from + " and go into " + to,
-                                      "go from " + from + " into " + to}));
+                                      "exit " + from + door + " and go into " + to,
+                                      "go from " + from + door + " into " + to,
+                                      "step out of " + from + " and into " + to,
+                                      "head out of " + from + door + " into " + to,
+                                      "leave " + from + door + " and walk into " + to,
+                                      "get out of " + from + " and into " + to,
+                                      "go out of " + from + door + " and into " + to});
           } else {
-            clauses.push_back(w.pick({"enter " + to, "go into " + to, "walk into " + to,
-                                      "head into " + to, "step into " + to, "proceed into " + to,
-                                      "continue into " + to,
-                                      "walk through the doorway into " + to,
-                                      "go through the door into " + to}));
+            std::string to = w.next_room(e.from_room, e.to_room);
+            rec.text = w.pick({"enter ", "go into ", "walk into ", "head into ", "step into ",
+                               "proceed into ", "continue into ", "make your way into ",
+                               "move into ", "pass into ", "go inside ", "walk inside ",
+                               "come into ", "get into ", "head inside "}) + to + door;
           }
           break;
         }
         case EventKind::Stop: {
+          Instruction& rec = add_clause(0);
           std::string c;
           if (e.object >= 0 && rng.bernoulli(0.85)) {
-            c = w.pick({"stop next to ", "wait by ", "stop in front of ", "stop when you reach ",
-                        "stop near ", "wait next to ", "stand beside ", "come to a halt by ",
-                        "your destination is next to ", "stop right by ", "end beside "}) +
-                w.object(e.object, ins.landmarks);
-            if (e.to_room >= 0 && rng.bernoulli(0.25)) c += " in " + w.room(e.to_room, ins.rooms);
+            std::string obj = w.object(e.object, false);
+            double form = rng.uniform();
+            if (form < 0.8) {
+              c = w.pick({"stop next to ", "wait by ", "stop in front of ", "stop when you reach ",
+                          "stop near ", "wait next to ", "stand beside ", "come to a halt by ",
+                          "your destination is next to ", "stop right by ", "end beside ",
+                          "stop beside ", "wait near ", "stop close to ", "halt by ",
+                          "stand next to ", "stop once you get to ", "stop as soon as you reach ",
+                          "come to a stop near ", "finish next to ", "wait right by ",
+                          "the goal is beside ", "stop just by ", "stand near ",
+                          "stop directly beside ", "position yourself next to ",
+                          "wait alongside ", "stop alongside ", "stand by ", "stop by ",
+                          "stop adjacent to ", "wait close to ", "stop just in front of ",
+                          "wait in front of ", "come to rest by "}) + obj;
+            } else {
+              c = w.pick({"stop when you are next to ", "wait once you are beside ",
+                          "stop when you are close to ", "stop as you come up to "}) + obj;
+            }
+            if (e.to_room >= 0 && rng.bernoulli(0.2)) c += " in " + w.room(e.to_room);
             // (the stop landmark is always in the goal's room, so "in the <room>" is true)
           } else if (e.through_door) {
-            c = w.pick({"stop in the doorway", "wait in the doorway", "stop at the door"});
+            c = w.pick({"stop in the doorway", "wait in the doorway", "stop at the door",
+                        "stand in the doorway", "stop in the door frame", "wait at the door",
+                        "stop at the entrance", "halt in the doorway"});
           } else if (e.to_room >= 0) {
-            c = w.pick({"stop once you are in ", "wait in ", "stop inside ", "stop in "}) +
-                w.room(e.to_room, ins.rooms);
+            c = w.pick({"stop once you are in ", "wait in ", "stop inside ", "stop in ",
+                        "stop after entering ", "wait inside ", "stand in ", "halt in ",
+                        "stop as soon as you enter ", "come to a stop in ", "remain in ",
+                        "pause in ", "stay in "}) + w.room(e.to_room);
           } else {
-            c = "stop";
+            c = w.pick({"stop", "wait there", "stop there"});
           }
-          clauses.push_back(c);
+          rec.text = c;
+          if (rng.bernoulli(0.08))
+            add_clause(4.0).text = w.pick({"wait there", "that is your destination", "you are done",
+                                           "you have arrived", "that is the goal", "stay there",
+                                           "you have reached the end", "this is your stop",
+                                           "wait for further instructions", "your task is complete",
+                                           "you made it"});
           break;
         }
       }
     }
+    // Length like R2R's (median about 25 words, long right tail): drop optional clauses at
+    // random until the wording fits a drawn word budget. Dropping only removes true statements.
+    const int budget = std::clamp(static_cast<int>(std::lround(std::exp(rng.normal(std::log(kMedianWords), 0.38)))), 10, 70);
+    for (;;) {
+      int words = 0;
+      std::vector<double> weights;
+      for (const Clause& c : clauses) {
+        words += word_count(c.words.text) + 1;  // + a joining word
+        weights.push_back(c.drop_weight);
+      }
+      if (words <= budget || std::all_of(weights.begin(), weights.end(), [](double x) { return x == 0; })) break;
+      clauses.erase(clauses.begin() + static_cast<std::ptrdiff_t>(rng.categorical(weights)));
+    }
     // Join clauses into sentences of one to three clauses.
+    Instruction ins;
     std::string text;
     std::size_t i = 0;
     while (i < clauses.size()) {
       std::size_t len = std::min<std::size_t>(clauses.size() - i,
                                               static_cast<std::size_t>(rng.uniform_int(1, 3)));
-      std::string sentence = clauses[i];
+      std::string sentence = clauses[i].words.text;
+      if (i > 0 && rng.bernoulli(0.15))
+        sentence = w.pick({"then ", "next, ", "after that, ", "now ", "from there, ", "afterwards, ",
+                           "from here, ", "at that point, ", "after this, ", "continuing on, "}) + sentence;
       for (std::size_t k = 1; k < len; ++k) {
-        std::string joint = k + 1 == len ? w.pick({" and ", ", then ", " and then ", ", and "})
+        std::string joint = k + 1 == len ? w.pick({" and ", ", then ", " and then ", ", and ",
+                                                   ", and then ", " then "})
                                          : w.pick({", ", ", then "});
-        sentence += joint + clauses[i + k];
+        sentence += joint + clauses[i + k].words.text;
       }
       if (!text.empty()) text += " ";
       text += capitalise(sentence) + ".";
       i += len;
+    }
+    for (const Clause& c : clauses) {
+      ins.landmarks.insert(ins.landmarks.end(), c.words.landmarks.begin(), c.words.landmarks.end());
+      ins.rooms.insert(ins.rooms.end(), c.words.rooms.begin(), c.words.rooms.end());
     }
     ins.text = text;
     std::sort(ins.landmarks.begin(), ins.landmarks.end());

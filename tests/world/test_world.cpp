@@ -268,6 +268,13 @@ TEST(WorldRender, HeadingConventionZeroFacesPlusY) {
   }
 }
 
+namespace {
+bool names_any(const std::string& text, const std::vector<std::string>& words) {
+  return std::any_of(words.begin(), words.end(),
+                     [&](const std::string& w) { return text.find(w) != std::string::npos; });
+}
+}  // namespace
+
 TEST(WorldInstructions, LandmarksAreVisibleFromThePath) {
   Rng rng(21);
   HouseConfig hc;
@@ -296,14 +303,14 @@ TEST(WorldInstructions, LandmarksAreVisibleFromThePath) {
     for (const Instruction& ins : generate_instructions(house, g, sightings, p, 3, InstructionConfig{}, text_rng)) {
       for (int id : ins.landmarks) {
         EXPECT_TRUE(visible.count(id)) << "object " << id << " named in '" << ins.text << "'";
-        // The text names the landmark's category.
-        EXPECT_NE(ins.text.find(category(house.objects[static_cast<std::size_t>(id)].category).name),
-                  std::string::npos);
+        // The text names the landmark's category (or a synonym of it).
+        EXPECT_TRUE(names_any(ins.text, category_words(house.objects[static_cast<std::size_t>(id)].category)))
+            << "object " << id << " in '" << ins.text << "'";
         ++landmarks;
       }
       for (int room : ins.rooms)
-        EXPECT_NE(ins.text.find(room_type_name(house.rooms[static_cast<std::size_t>(room)].type)),
-                  std::string::npos);
+        EXPECT_TRUE(names_any(ins.text, room_type_words(house.rooms[static_cast<std::size_t>(room)].type)))
+            << "room " << room << " in '" << ins.text << "'";
       std::istringstream in(ins.text);
       std::string w;
       while (in >> w) words.insert(w);

@@ -30,6 +30,12 @@ struct Instruction {
   std::vector<int> rooms;      ///< ids of the rooms the text names
 };
 
+/// The words instructions may use for an object category: its name first, then synonyms
+/// ("sofa", "couch").
+std::vector<std::string> category_words(int category);
+/// The words instructions may use for a room type: room_type_name() first, then synonyms.
+std::vector<std::string> room_type_words(RoomType type);
+
 struct InstructionConfig {
   int min_landmark_pixels = 10;      ///< a landmark must cover this many feature pixels
   double landmark_reach = 2.2;       ///< max distance (m) from the path to a landmark passed

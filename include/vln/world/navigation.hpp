@@ -21,8 +21,8 @@ struct NavConfig {
   double clearance = 0.35;      ///< free radius around a viewpoint (m), checked by rays
   double max_edge = 4.5;        ///< longest edge (m); Matterport3D has 7 % of its edges over 4 m
   /// Drop (i,j) if some k has d_ik^2 + d_kj^2 < beta * d_ij^2 (0.5 keeps everything; 1 is the
-  /// Gabriel graph). 0.53 only removes edges that pass right by another viewpoint.
-  double gabriel_beta = 0.53;
+  /// Gabriel graph). 0.525 only removes edges that pass right by another viewpoint.
+  double gabriel_beta = 0.525;
   double camera_height_min = 1.45, camera_height_max = 1.6;  ///< camera above floor (m)
   double door_separation = 1.2; ///< min distance (m) of room viewpoints from doorway ones
   double lateral_offset = 0.15; ///< clearance rays run this far left/right of the segment (m)
