@@ -107,7 +107,7 @@ int main(int argc, char** argv) {
       "vln_compare - score groups of results files and print a comparison table (markdown): "
       "mean ± sample standard deviation over the sources of each row, rates in percent, NE/TL "
       "in metres, and paired differences (per-source, in order) between two rows."};
-  std::string data_dir = "data/synthetic", connectivity_dir, splits_text = "val_seen,val_unseen";
+  std::string data_dir = "data/synthetic_small", connectivity_dir, splits_text = "val_seen,val_unseen";
   std::string metrics_text = "ne,osr,sr,spl", out_file, title;
   std::vector<std::string> row_specs, paired_specs;
   app.add_option("--data", data_dir, "dataset directory (R2R_<split>.json, connectivity/)")

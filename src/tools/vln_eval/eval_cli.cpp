@@ -14,6 +14,7 @@
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
+#include "vln/core/json.hpp"
 #include "vln/core/log.hpp"
 #include "vln/data/dataset.hpp"
 #include "vln/eval/metrics.hpp"
@@ -34,7 +35,7 @@ struct Options {
   std::string agent;
   std::uint64_t seed = 0;
   std::string split = "val_unseen";
-  std::string data_dir = "data/synthetic";
+  std::string data_dir = "data/synthetic_small";
   std::string connectivity_dir;
   std::string out_file;
   bool json = false;
@@ -109,7 +110,7 @@ int run_vln_eval(int argc, char** argv) {
       "vln_eval - score R2R results files exactly as the official evaluation (NE, OSR, SR, SPL, "
       "TL, steps, nDTW, SDTW, CLS), or run a reference agent and score it.\n\n"
       "Datasets: --data is a dataset directory (R2R_<split>.json, connectivity/, features/), "
-      "by default data/synthetic, the embedded synthetic world. For the real benchmark:\n"
+      "by default data/synthetic_small, the embedded synthetic world the quickstart builds. For the real benchmark:\n"
       "  vln_eval --results FILE --split val_unseen --data ../shared/data/r2r "
       "--connectivity ../shared/data/connectivity\n"
       "(R2R files are also found in <data>/r2r/, and connectivity defaults to <data>/connectivity "
@@ -129,7 +130,7 @@ int run_vln_eval(int argc, char** argv) {
   results_opt->excludes(agent_opt);
   app.add_option("--seed", opt.seed, "seed of the random agent")->capture_default_str();
   app.add_option("--split", opt.split, "split name: R2R_<split>.json")->capture_default_str();
-  app.add_option("--data", opt.data_dir, "dataset directory")->capture_default_str();
+  app.add_option("--data", opt.data_dir, "dataset directory (with --run: the run's dataset unless given)")->capture_default_str();
   app.add_option("--connectivity", opt.connectivity_dir,
                  "connectivity directory (scans.txt + <scan>_connectivity.json)");
   app.add_option("--out", opt.out_file, "write the (agent's) results file here");
@@ -141,7 +142,8 @@ int run_vln_eval(int argc, char** argv) {
 #ifdef VLN_HAVE_TRAIN
   // ---- extension point (train engineer): trained agents ----
   auto* run_opt = app.add_option("--run", opt.run_dir, "score a trained run directory runs/NAME");
-  app.add_option("--checkpoint", opt.checkpoint, "checkpoint inside the run (default: best)");
+  app.add_option("--checkpoint", opt.checkpoint,
+                 "best (best_val_unseen, the default), last, or a checkpoint file");
   run_opt->excludes(results_opt)->excludes(agent_opt);
 #endif
   try {
@@ -157,6 +159,17 @@ int run_vln_eval(int argc, char** argv) {
     bool have_input = !opt.results_file.empty() || !opt.agent.empty();
 #ifdef VLN_HAVE_TRAIN
     have_input = have_input || !opt.run_dir.empty();
+    if (!opt.run_dir.empty() && app.count("--data") == 0) {
+      // A run knows its dataset: default --data/--connectivity to the run's resolved recipe.
+      const std::string recipe_path = opt.run_dir + "/recipe.json";
+      const auto recipe = io::read_json(recipe_path);
+      const json::Context ctx{recipe_path, ""};
+      const auto data = json::get<nlohmann::json>(recipe, "data", ctx, "an object");
+      const json::Context data_ctx{recipe_path, "data"};
+      opt.data_dir = json::get<std::string>(data, "dir", data_ctx, "a string");
+      if (app.count("--connectivity") == 0 && data.contains("connectivity"))
+        opt.connectivity_dir = json::get<std::string>(data, "connectivity", data_ctx, "a string");
+    }
 #endif
     if (!have_input) {
       std::cerr << "vln_eval: give --results FILE or --agent shortest|stop|random (see --help)\n";

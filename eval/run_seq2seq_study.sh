@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# Seq2Seq with and without the Causal Understanding Module on the synthetic r2r preset:
+# teacher forcing x 3 seeds each, student forcing x 1 seed each, and the unimodal ablations
+# (no vision: features zeroed; no language: empty instruction) of the teacher-forcing model.
+# Trains every run (two at a time, one LibTorch thread each), decodes val_seen and val_unseen
+# greedily with vln_eval --run, and writes eval/seq2seq_synthetic_r2r.md with vln_compare.
+#
+#   bash eval/run_seq2seq_study.sh            (from the repository root, after scripts/setup.sh)
+# Environment: VLN_BUILD_DIR (default build), VLN_STUDY_JOBS (parallel runs, default 2).
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+bin="${VLN_BUILD_DIR:-build}/bin"
+jobs="${VLN_STUDY_JOBS:-2}"
+world=data/synthetic_r2r
+runs=runs/study
+
+[ -f "$world/R2R_train.json" ] || "$bin/vln_world" build --preset r2r --seed 1 --out "$world"
+mkdir -p "$runs"
+
+# name|recipe|extra --set overrides
+specs=(
+  "s2s_tf_s1|seq2seq|train.seed=1"
+  "s2s_tf_s2|seq2seq|train.seed=2"
+  "s2s_tf_s3|seq2seq|train.seed=3"
+  "cum_tf_s1|seq2seq_causal|train.seed=1"
+  "cum_tf_s2|seq2seq_causal|train.seed=2"
+  "cum_tf_s3|seq2seq_causal|train.seed=3"
+  "s2s_sf_s1|seq2seq_sf|train.seed=1"
+  "cum_sf_s1|seq2seq_sf_causal|train.seed=1"
+  "s2s_tf_novision_s1|seq2seq|ablation.zero_vision=true"
+  "s2s_tf_nolang_s1|seq2seq|ablation.empty_instruction=true"
+)
+
+train_one() {
+  IFS='|' read -r name recipe overrides <<<"$1"
+  local out="$runs/$name"
+  if [ ! -f "$out/results_val_unseen.json" ]; then
+    local sets=()
+    for kv in $overrides; do sets+=(--set "$kv"); done
+    "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$out" "${sets[@]}" \
+      --no-progress > "$out.train.log" 2>&1
+    for split in val_seen val_unseen; do
+      "$bin/vln_eval" --split "$split" --data "$world" --run "$out" > "$out.eval_$split.txt" 2>&1
+    done
+  fi
+  echo "done $name"
+}
+export -f train_one
+export bin world runs
+printf '%s\n' "${specs[@]}" | xargs -P "$jobs" -I{} bash -c 'train_one "$@"' _ {}
+
+for a in shortest random stop; do
+  for split in val_seen val_unseen; do
+    "$bin/vln_eval" --agent "$a" --seed 1 --split "$split" --data "$world" \
+      --out "$runs/agent_${a}_${split}.json" > /dev/null
+  done
+done
+
+r() { echo "$runs/$1"; }
+"$bin/vln_compare" --data "$world" --splits val_seen,val_unseen --metrics ne,osr,sr,spl \
+  --title "Seq2Seq on the synthetic r2r preset (vln_world --preset r2r --seed 1)" \
+  --row "Shortest=$runs/agent_shortest_{split}.json" \
+  --row "Random=$runs/agent_random_{split}.json" \
+  --row "Stop=$runs/agent_stop_{split}.json" \
+  --row "Seq2Seq (teacher forcing)=$(r s2s_tf_s1),$(r s2s_tf_s2),$(r s2s_tf_s3)" \
+  --row "  + CUM (teacher forcing)=$(r cum_tf_s1),$(r cum_tf_s2),$(r cum_tf_s3)" \
+  --paired "Seq2Seq (teacher forcing):  + CUM (teacher forcing)" \
+  --row "Seq2Seq (student forcing)=$(r s2s_sf_s1)" \
+  --row "  + CUM (student forcing)=$(r cum_sf_s1)" \
+  --paired "Seq2Seq (student forcing):  + CUM (student forcing)" \
+  --row "Seq2Seq, no vision (seed 1)=$(r s2s_tf_novision_s1)" \
+  --row "Seq2Seq, no language (seed 1)=$(r s2s_tf_nolang_s1)" \
+  --row "Seq2Seq (teacher forcing, seed 1)=$(r s2s_tf_s1)" \
+  --out "$runs/table.md"
