@@ -53,8 +53,7 @@ void write_file_atomic(const std::string& path, std::string_view bytes) {
   }
 }
 
-nlohmann::json read_json(const std::string& path) {
-  std::string text = read_file(path);
+nlohmann::json parse_json(const std::string& text, const std::string& source) {
   try {
     return nlohmann::json::parse(text);
   } catch (const nlohmann::json::parse_error& e) {
@@ -69,10 +68,12 @@ nlohmann::json read_json(const std::string& path) {
         ++col;
       }
     }
-    throw DataError(path, "line " + std::to_string(line) + " column " + std::to_string(col), "",
+    throw DataError(source, "line " + std::to_string(line) + " column " + std::to_string(col), "",
                     "malformed JSON");
   }
 }
+
+nlohmann::json read_json(const std::string& path) { return parse_json(read_file(path), path); }
 
 void ensure_writable_dir(const std::string& dir) {
   std::error_code ec;

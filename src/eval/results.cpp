@@ -15,22 +15,7 @@ namespace {
 // The validating reader: builds a DOM and checks it. It is the specification of every error
 // message; parse_results() only runs it when the fast reader below declines a file.
 std::vector<AgentResult> parse_results_checked(const std::string& text, const std::string& source) {
-  nlohmann::json doc;
-  try {
-    doc = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
-    std::size_t byte = e.byte > 0 ? e.byte - 1 : 0, line = 1, col = 1;
-    for (std::size_t i = 0; i < byte && i < text.size(); ++i) {
-      if (text[i] == '\n') {
-        ++line;
-        col = 1;
-      } else {
-        ++col;
-      }
-    }
-    throw DataError(source, "line " + std::to_string(line) + " column " + std::to_string(col), "",
-                    "malformed JSON");
-  }
+  nlohmann::json doc = io::parse_json(text, source);
   if (!doc.is_array())
     throw DataError(source, "", "",
                     std::string("expected a list of {\"instr_id\", \"trajectory\"} entries, got ") +

@@ -11,6 +11,8 @@ namespace vln::io {
 std::string read_file(const std::string& path);
 /// Write atomically: to "<path>.tmp.<pid>", fsync, then rename over `path`. Creates no dirs.
 void write_file_atomic(const std::string& path, std::string_view bytes);
+/// Parse JSON text; a syntax error -> DataError naming `source`, the line and the column.
+nlohmann::json parse_json(const std::string& text, const std::string& source);
 /// Parse a JSON file; a syntax error names the file, line and column.
 nlohmann::json read_json(const std::string& path);
 /// Create a directory (and parents) or throw DataError naming it if impossible/unwritable.
