@@ -1,6 +1,8 @@
 // graph tests on the real Matterport3D connectivity and R2R paths (../shared/data).
 #include <gtest/gtest.h>
 
+#include "../common/shared_data.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -16,14 +18,8 @@ namespace {
 using vln::graph::NavGraphSet;
 using vln::graph::ScanGraph;
 
-const std::string kData = VLN_SHARED_DATA;
-const std::string kConnectivity = kData + "/connectivity";
-
-#define REQUIRE_SHARED_DATA()                                                              \
-  do {                                                                                     \
-    if (!vln::io::exists(kConnectivity + "/scans.txt"))                                    \
-      GTEST_SKIP() << "real data not found at " << kConnectivity << " (../shared/data)"; \
-  } while (0)
+const std::string kData = vln::test::kSharedData;
+const std::string kConnectivity = vln::test::kSharedConnectivity;
 
 TEST(RealConnectivity, EveryFileRoundTripsByteForByte) {
   REQUIRE_SHARED_DATA();

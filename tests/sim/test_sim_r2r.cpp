@@ -1,6 +1,8 @@
 // sim tests on the real Matterport3D graphs and R2R val_unseen (../shared/data).
 #include <gtest/gtest.h>
 
+#include "../common/shared_data.hpp"
+
 #include <algorithm>
 #include <cstdint>
 #include <vector>
@@ -19,14 +21,8 @@ namespace {
 
 using namespace vln::sim;
 
-const std::string kData = VLN_SHARED_DATA;
-const std::string kConnectivity = kData + "/connectivity";
-
-#define REQUIRE_SHARED_DATA()                                                              \
-  do {                                                                                     \
-    if (!vln::io::exists(kConnectivity + "/scans.txt"))                                    \
-      GTEST_SKIP() << "real data not found at " << kConnectivity << " (../shared/data)"; \
-  } while (0)
+const std::string kData = vln::test::kSharedData;
+const std::string kConnectivity = vln::test::kSharedConnectivity;
 
 // Digest 1.5 (computed): with +-40 deg windows every graph neighbour is visible from at least
 // one of the 12 headings; per heading 0.92 movable neighbours on average, 38% offer none.
