@@ -121,18 +121,12 @@ class R2RSax {
   }
 
   bool start_object(std::size_t /*elements*/) {
+    if (skip_.active()) return skip_open();
     switch (state_) {
       case State::kList:
         out_.emplace_back();
         seen_ = 0;
         state_ = State::kEntry;
-        return true;
-      case State::kSkip:
-        ++skip_depth_;
-        return true;
-      case State::kSkipValue:
-        state_ = State::kSkip;
-        skip_depth_ = 1;
         return true;
       default:
         return false;
@@ -140,7 +134,7 @@ class R2RSax {
   }
 
   bool key(std::string& name) {
-    if (state_ == State::kSkip) return true;
+    if (skip_.active()) return true;
     if (state_ != State::kEntry) return false;
     unsigned field = 0;
     if (name == "path_id") {
@@ -156,7 +150,7 @@ class R2RSax {
     } else if (name == "instructions") {
       field = kInstructions;
     } else {
-      state_ = State::kSkipValue;
+      skip_.begin();
       return true;
     }
     if (seen_ & field) return false;  // repeated key: the DOM keeps the last; let it decide
@@ -167,7 +161,7 @@ class R2RSax {
   }
 
   bool end_object() {
-    if (state_ == State::kSkip) return end_skipped();
+    if (skip_.active()) return skip_close();
     constexpr unsigned required = kPathId | kScan | kPath | kHeading | kInstructions;
     if (state_ != State::kEntry || (seen_ & required) != required) return false;
     R2RPath& p = out_.back();
@@ -178,6 +172,7 @@ class R2RSax {
   }
 
   bool start_array(std::size_t /*elements*/) {
+    if (skip_.active()) return skip_open();
     switch (state_) {
       case State::kStart:
         state_ = State::kList;
@@ -187,19 +182,13 @@ class R2RSax {
         strings_.clear();
         state_ = State::kStrings;
         return true;
-      case State::kSkip:
-        ++skip_depth_;
-        return true;
-      case State::kSkipValue:
-        state_ = State::kSkip;
-        skip_depth_ = 1;
-        return true;
       default:
         return false;
     }
   }
 
   bool end_array() {
+    if (skip_.active()) return skip_close();
     switch (state_) {
       case State::kList:
         state_ = State::kDone;
@@ -211,8 +200,6 @@ class R2RSax {
                     std::make_move_iterator(strings_.end()));
         state_ = State::kEntry;
         return true;
-      case State::kSkip:
-        return end_skipped();
       default:
         return false;
     }
@@ -225,8 +212,6 @@ class R2RSax {
     kEntry,      // in an entry object, between keys
     kValue,      // the value of field_ comes next
     kStrings,    // inside the string list of field_ (path or instructions)
-    kSkipValue,  // the value of an ignored key comes next
-    kSkip,       // inside an ignored container value, skip_depth_ levels deep
     kDone,       // the top-level list has ended
   };
   // Keys of an entry, as bits of seen_.
@@ -252,14 +237,18 @@ class R2RSax {
     state_ = State::kEntry;
     return true;
   }
+  // Events inside an ignored key's value; any other unexpected event declines the file.
   bool skip_scalar() {
-    if (state_ == State::kSkip) return true;
-    if (state_ != State::kSkipValue) return false;
-    state_ = State::kEntry;
+    if (!skip_.active()) return false;
+    skip_.scalar();
     return true;
   }
-  bool end_skipped() {
-    if (--skip_depth_ == 0) state_ = State::kEntry;
+  bool skip_open() {
+    skip_.open();
+    return true;
+  }
+  bool skip_close() {
+    skip_.close();
     return true;
   }
 
@@ -268,7 +257,7 @@ class R2RSax {
   State state_ = State::kStart;
   unsigned field_ = 0;  // the key whose value is being read
   unsigned seen_ = 0;   // keys met so far in the current entry
-  int skip_depth_ = 0;
+  json::SkippedValue skip_;
   // The string list being read; kept across entries so that each list is allocated once, at
   // its final size.
   std::vector<std::string> strings_;

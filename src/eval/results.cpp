@@ -87,6 +87,7 @@ class ResultsSax {
   }
 
   bool string(std::string& value) {
+    if (skip_.active()) return skip_scalar();
     switch (state_) {
       case State::kInstrId:
         out_.back().instr_id = value;
@@ -98,23 +99,17 @@ class ResultsSax {
         ++coordinate_;
         return true;
       default:
-        return skip_scalar();
+        return false;
     }
   }
 
   bool start_object(std::size_t /*elements*/) {
+    if (skip_.active()) return skip_open();
     switch (state_) {
       case State::kList:
         out_.emplace_back();
         has_instr_id_ = has_trajectory_ = false;
         state_ = State::kEntry;
-        return true;
-      case State::kSkip:
-        ++skip_depth_;
-        return true;
-      case State::kSkipValue:
-        state_ = State::kSkip;
-        skip_depth_ = 1;
         return true;
       default:
         return false;
@@ -122,7 +117,7 @@ class ResultsSax {
   }
 
   bool key(std::string& name) {
-    if (state_ == State::kSkip) return true;
+    if (skip_.active()) return true;
     if (state_ != State::kEntry) return false;
     if (name == "instr_id") {
       if (has_instr_id_) return false;  // repeated key: the DOM keeps the last; let it decide
@@ -133,19 +128,20 @@ class ResultsSax {
       has_trajectory_ = true;
       state_ = State::kTrajectoryValue;
     } else {
-      state_ = State::kSkipValue;
+      skip_.begin();
     }
     return true;
   }
 
   bool end_object() {
-    if (state_ == State::kSkip) return end_skipped();
+    if (skip_.active()) return skip_close();
     if (state_ != State::kEntry || !has_instr_id_ || !has_trajectory_) return false;
     state_ = State::kList;
     return true;
   }
 
   bool start_array(std::size_t /*elements*/) {
+    if (skip_.active()) return skip_open();
     switch (state_) {
       case State::kStart:
         state_ = State::kList;
@@ -159,19 +155,13 @@ class ResultsSax {
         coordinate_ = 0;
         state_ = State::kPoint;
         return true;
-      case State::kSkip:
-        ++skip_depth_;
-        return true;
-      case State::kSkipValue:
-        state_ = State::kSkip;
-        skip_depth_ = 1;
-        return true;
       default:
         return false;
     }
   }
 
   bool end_array() {
+    if (skip_.active()) return skip_close();
     switch (state_) {
       case State::kList:
         state_ = State::kDone;
@@ -186,8 +176,6 @@ class ResultsSax {
         if (coordinate_ != 3) return false;
         state_ = State::kTrajectory;
         return true;
-      case State::kSkip:
-        return end_skipped();
       default:
         return false;
     }
@@ -202,13 +190,12 @@ class ResultsSax {
     kTrajectoryValue,  // the value of "trajectory" comes next
     kTrajectory,       // in the trajectory list, between points
     kPoint,            // in a [viewpoint, heading, elevation] point
-    kSkipValue,        // the value of an ignored key comes next
-    kSkip,             // inside an ignored container value, skip_depth_ levels deep
     kDone,             // the top-level list has ended
   };
 
   bool number(double value) {
-    if (state_ != State::kPoint) return skip_scalar();
+    if (skip_.active()) return skip_scalar();
+    if (state_ != State::kPoint) return false;
     TrajectoryPoint& point = points_.back();
     if (coordinate_ == 1) {
       point.heading = value;
@@ -220,21 +207,25 @@ class ResultsSax {
     ++coordinate_;
     return true;
   }
+  // Events inside an ignored key's value; any other unexpected event declines the file.
   bool skip_scalar() {
-    if (state_ == State::kSkip) return true;
-    if (state_ != State::kSkipValue) return false;
-    state_ = State::kEntry;
+    if (!skip_.active()) return false;
+    skip_.scalar();
     return true;
   }
-  bool end_skipped() {
-    if (--skip_depth_ == 0) state_ = State::kEntry;
+  bool skip_open() {
+    skip_.open();
+    return true;
+  }
+  bool skip_close() {
+    skip_.close();
     return true;
   }
 
   std::vector<AgentResult>& out_;
   State state_ = State::kStart;
   int coordinate_ = 0;  // index of the next value in the current point
-  int skip_depth_ = 0;
+  json::SkippedValue skip_;
   bool has_instr_id_ = false, has_trajectory_ = false;
   // The trajectory being read; kept across entries so that each result's trajectory is
   // allocated once, at its final size.

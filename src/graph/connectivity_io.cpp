@@ -127,18 +127,12 @@ class ConnectivitySax {
   }
 
   bool start_object(std::size_t /*elements*/) {
+    if (skip_.active()) return skip_open();
     switch (state_) {
       case State::kList:
         out_.emplace_back();
         seen_ = 0;
         state_ = State::kRecord;
-        return true;
-      case State::kSkip:
-        ++skip_depth_;
-        return true;
-      case State::kSkipValue:
-        state_ = State::kSkip;
-        skip_depth_ = 1;
         return true;
       default:
         return false;
@@ -146,7 +140,7 @@ class ConnectivitySax {
   }
 
   bool key(std::string& name) {
-    if (state_ == State::kSkip) return true;
+    if (skip_.active()) return true;
     if (state_ != State::kRecord) return false;
     unsigned field = 0;
     if (name == "image_id") {
@@ -162,7 +156,7 @@ class ConnectivitySax {
     } else if (name == "height") {
       field = kHeight;
     } else {
-      state_ = State::kSkipValue;
+      skip_.begin();
       return true;
     }
     if (seen_ & field) return false;  // repeated key: the DOM keeps the last; let it decide
@@ -173,7 +167,7 @@ class ConnectivitySax {
   }
 
   bool end_object() {
-    if (state_ == State::kSkip) return end_skipped();
+    if (skip_.active()) return skip_close();
     constexpr unsigned required = kImageId | kPose | kIncluded | kVisible | kUnobstructed;
     if (state_ != State::kRecord || (seen_ & required) != required) return false;
     state_ = State::kList;
@@ -181,6 +175,7 @@ class ConnectivitySax {
   }
 
   bool start_array(std::size_t /*elements*/) {
+    if (skip_.active()) return skip_open();
     switch (state_) {
       case State::kStart:
         state_ = State::kList;
@@ -196,19 +191,13 @@ class ConnectivitySax {
           return false;
         }
         return true;
-      case State::kSkip:
-        ++skip_depth_;
-        return true;
-      case State::kSkipValue:
-        state_ = State::kSkip;
-        skip_depth_ = 1;
-        return true;
       default:
         return false;
     }
   }
 
   bool end_array() {
+    if (skip_.active()) return skip_close();
     switch (state_) {
       case State::kList:
         state_ = State::kDone;
@@ -222,8 +211,6 @@ class ConnectivitySax {
             .assign(bools_.begin(), bools_.end());
         state_ = State::kRecord;
         return true;
-      case State::kSkip:
-        return end_skipped();
       default:
         return false;
     }
@@ -237,8 +224,6 @@ class ConnectivitySax {
     kValue,      // the value of field_ comes next
     kPose,       // inside the pose list
     kBools,      // inside the boolean list of field_ (visible or unobstructed)
-    kSkipValue,  // the value of an ignored key comes next
-    kSkip,       // inside an ignored container value, skip_depth_ levels deep
     kDone,       // the top-level list has ended
   };
   // Keys of a record, as bits of seen_.
@@ -257,14 +242,18 @@ class ConnectivitySax {
     state_ = State::kRecord;
     return true;
   }
+  // Events inside an ignored key's value; any other unexpected event declines the file.
   bool skip_scalar() {
-    if (state_ == State::kSkip) return true;
-    if (state_ != State::kSkipValue) return false;
-    state_ = State::kRecord;
+    if (!skip_.active()) return false;
+    skip_.scalar();
     return true;
   }
-  bool end_skipped() {
-    if (--skip_depth_ == 0) state_ = State::kRecord;
+  bool skip_open() {
+    skip_.open();
+    return true;
+  }
+  bool skip_close() {
+    skip_.close();
     return true;
   }
 
@@ -273,7 +262,7 @@ class ConnectivitySax {
   unsigned field_ = 0;  // the key whose value is being read
   unsigned seen_ = 0;   // keys met so far in the current record
   std::size_t pose_size_ = 0;
-  int skip_depth_ = 0;
+  json::SkippedValue skip_;
   // The boolean list being read, one byte per flag (appending to a std::vector<bool> bit by bit
   // is an out-of-line call per element); kept across records so its capacity is reused.
   std::vector<char> bools_;

@@ -34,4 +34,24 @@ T get(const nlohmann::json& obj, const std::string& key, const Context& ctx,
   }
 }
 
+/// The value of an ignored object key in a nlohmann SAX reader: call begin() when the key is
+/// seen; while active(), hand every event to it - scalar() for null/bool/number/string, open()
+/// for start_object/start_array, close() for their ends, keys are ignored - and it consumes the
+/// value, however deeply nested, without building anything.
+class SkippedValue {
+ public:
+  void begin() { pending_ = true; }
+  bool active() const { return pending_ || depth_ > 0; }
+  void scalar() { pending_ = false; }
+  void open() {
+    pending_ = false;
+    ++depth_;
+  }
+  void close() { --depth_; }
+
+ private:
+  bool pending_ = false;  ///< begin() seen, the value has not started yet
+  int depth_ = 0;         ///< open containers inside the skipped value
+};
+
 }  // namespace vln::json
