@@ -118,6 +118,7 @@ struct Event {
   bool through_door = false;
   bool crossing = false;   // RoomChange: the path leaves that room again later
   double run = 0;          // Start: metres walked before the first turn of 25+ degrees
+  int node = -1;           // Turn: its position in the path
 };
 
 double heading_of(const std::array<double, 3>& a, const std::array<double, 3>& b) {
@@ -409,12 +410,22 @@ std::vector<Instruction> generate_instructions(
   std::vector<Event> events;
   std::set<int> used_objects;
   {
-    // An object seen from the start that orients the walker after the first turn ("with the
-    // sofa on your left"): clearly visible and within 3.5 m.
+    // An object that orients the walker after the first turn. Preferably what the first edge
+    // heads at, seen in the view along it (within 4.5 m), so that the end of the turn can be
+    // seen ("turn left to face the sofa") rather than guessed from "left"; else the most
+    // visible object within 3.5 m ("with the sofa on your left").
     Event start{EventKind::Start, geom::wrap_to_pi(edge_heading[0] - path.heading)};
-    start.object = most_visible(0, 2 * config.min_landmark_pixels, total, [&](int id, const Object& o) {
-      return !is_rug(id) && distance_to(o, 0) <= 3.5;
-    });
+    const auto first_view = static_cast<std::size_t>(geom::heading_step(edge_heading[0]));
+    start.object = most_visible(
+        0, 2 * config.min_landmark_pixels, [&](const ObjectSighting& s) { return s.pixels[first_view]; },
+        [&](int id, const Object& o) {
+          return !is_rug(id) && distance_to(o, 0) <= 4.5 &&
+                 side_of(pos(0), edge_heading[0], o.cx, o.cy, 20) == Side::Ahead;
+        });
+    if (start.object < 0)
+      start.object = most_visible(0, 2 * config.min_landmark_pixels, total, [&](int id, const Object& o) {
+        return !is_rug(id) && distance_to(o, 0) <= 3.5;
+      });
     if (start.object >= 0) {
       const Object& o = object_at(start.object);
       start.side = side_of(pos(0), edge_heading[0], o.cx, o.cy, 20);
@@ -426,8 +437,9 @@ std::vector<Instruction> generate_instructions(
   for (std::size_t k = 0; k < edges; ++k) {
     if (k > 0) {
       double turn = geom::wrap_to_pi(edge_heading[k] - edge_heading[k - 1]);
-      if (std::abs(turn) > geom::deg2rad(40)) {
+      if (std::abs(turn) > geom::deg2rad(30)) {
         Event e{EventKind::Turn, turn};
+        e.node = static_cast<int>(k);
         e.run = since_turn;
         since_turn = 0;
         // A landmark at the turning point: seen from there and within 1.8 m of it.
@@ -547,7 +559,7 @@ std::vector<Instruction> generate_instructions(
           Instruction& rec = add_clause(0);
           const bool straight = std::abs(e.angle) < geom::deg2rad(25);
           std::string c = w.turn(e.angle, true);
-          if (e.object >= 0 && rng.bernoulli(0.3)) {
+          if (e.object >= 0 && rng.bernoulli(e.side == Side::Ahead ? 0.85 : 0.3)) {
             named.insert(e.object);
             if (e.side == Side::Ahead) {
               c = straight ? w.pick({"walk towards ", "head towards ", "go toward ",
@@ -574,9 +586,13 @@ std::vector<Instruction> generate_instructions(
           break;
         }
         case EventKind::Turn: {
+          // Turns over 30 degrees (the low-level teacher turns at least once) are worded and
+          // never trimmed: a turn left out cannot be read off one forward view, and wording
+          // 30 % of slight and 75 % of sharp turns, trimmable, left agents guessing the route.
           const bool slight = std::abs(e.angle) < geom::deg2rad(55);
-          if (!rng.bernoulli(slight ? 0.3 : 0.75)) break;
-          Instruction& rec = add_clause(slight ? 3.0 : 1.5);
+          if (!rng.bernoulli(slight ? 0.85 : 1.0)) break;
+          Instruction& rec = add_clause(0);
+          rec.turns.push_back(e.node);
           std::string t = w.turn(e.angle, false);
           if (e.object >= 0 && !slight && !named.count(e.object) && rng.bernoulli(0.4)) {
             named.insert(e.object);
@@ -758,6 +774,7 @@ std::vector<Instruction> generate_instructions(
     for (const Clause& c : clauses) {
       ins.landmarks.insert(ins.landmarks.end(), c.words.landmarks.begin(), c.words.landmarks.end());
       ins.rooms.insert(ins.rooms.end(), c.words.rooms.begin(), c.words.rooms.end());
+      ins.turns.insert(ins.turns.end(), c.words.turns.begin(), c.words.turns.end());
     }
     ins.text = text;
     std::sort(ins.landmarks.begin(), ins.landmarks.end());

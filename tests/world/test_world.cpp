@@ -400,6 +400,48 @@ TEST(WorldInstructions, LandmarksAreVisibleFromThePath) {
   EXPECT_GT(words.size(), 60u);  // varied wording
 }
 
+TEST(WorldInstructions, EverySharpTurnIsWorded) {
+  // The route's turns come from the text, not from guessing: a turn of over 55 degrees at a path
+  // viewpoint is worded in every instruction (slight ones, 30-55, in most), and a heading change
+  // under 30 degrees (no turn for the low-level teacher) is never called a turn.
+  Rng rng(31);
+  House house = generate_house(HouseConfig{}, "unit", rng);
+  HouseScene scene(house);
+  Rng nav_rng(32), path_rng(33), text_rng(34);
+  NavGraph g = build_nav_graph(scene, NavConfig{}, nav_rng);
+  std::vector<std::vector<ObjectSighting>> sightings;
+  for (const Viewpoint& v : g.viewpoints)
+    sightings.push_back(sightings_from_panorama(scene.render_panorama(v.position, CameraConfig{})));
+  auto paths = sample_paths(g, 40, PathConstraints{}, path_rng);
+  ASSERT_GE(paths.size(), 10u);
+  std::size_t sharp = 0, slight = 0, slight_worded = 0;
+  for (const SampledPath& p : paths) {
+    auto at = [&](std::size_t k) { return g.viewpoints[static_cast<std::size_t>(p.nodes[k])].position; };
+    for (const Instruction& ins : generate_instructions(house, g, sightings, p, 3, InstructionConfig{}, text_rng)) {
+      const std::set<int> worded(ins.turns.begin(), ins.turns.end());
+      EXPECT_EQ(worded.size(), ins.turns.size()) << "a turn worded twice in '" << ins.text << "'";
+      for (std::size_t k = 1; k + 1 < p.nodes.size(); ++k) {
+        const double in = std::atan2(at(k)[0] - at(k - 1)[0], at(k)[1] - at(k - 1)[1]);
+        const double out = std::atan2(at(k + 1)[0] - at(k)[0], at(k + 1)[1] - at(k)[1]);
+        const double turn = std::abs(geom::wrap_to_pi(out - in));
+        const bool said = worded.count(static_cast<int>(k)) > 0;
+        if (turn > geom::deg2rad(55)) {
+          ++sharp;
+          EXPECT_TRUE(said) << "turn of " << geom::rad2deg(turn) << " deg at " << k << " missing from '" << ins.text << "'";
+        } else if (turn > geom::deg2rad(30)) {
+          ++slight;
+          slight_worded += said;
+        } else {
+          EXPECT_FALSE(said) << "heading change of " << geom::rad2deg(turn) << " deg called a turn in '" << ins.text << "'";
+        }
+      }
+    }
+  }
+  EXPECT_GT(sharp, 10u);
+  ASSERT_GT(slight, 10u);
+  EXPECT_GT(static_cast<double>(slight_worded) / static_cast<double>(slight), 0.7);
+}
+
 TEST(WorldErrors, BadPresetAndUnwritableDirectory) {
   EXPECT_THROW(preset_config("huge", 1), DataError);
   try {

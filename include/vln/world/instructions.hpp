@@ -28,6 +28,7 @@ struct Instruction {
   std::string text;
   std::vector<int> landmarks;  ///< ids of the objects the text names
   std::vector<int> rooms;      ///< ids of the rooms the text names
+  std::vector<int> turns;      ///< positions in the path (1 .. n-2) where the text says to turn
 };
 
 /// The words instructions may use for an object category: its name first, then synonyms
