@@ -417,15 +417,16 @@ std::vector<Instruction> generate_instructions(
     Event start{EventKind::Start, geom::wrap_to_pi(edge_heading[0] - path.heading)};
     const auto first_view = static_cast<std::size_t>(geom::heading_step(edge_heading[0]));
     start.object = most_visible(
-        0, 2 * config.min_landmark_pixels, [&](const ObjectSighting& s) { return s.pixels[first_view]; },
+        0, 2 * config.min_landmark_pixels,
+        [&](const ObjectSighting& s) { return s.pixels[first_view]; },
         [&](int id, const Object& o) {
           return !is_rug(id) && distance_to(o, 0) <= 4.5 &&
                  side_of(pos(0), edge_heading[0], o.cx, o.cy, 20) == Side::Ahead;
         });
     if (start.object < 0)
-      start.object = most_visible(0, 2 * config.min_landmark_pixels, total, [&](int id, const Object& o) {
-        return !is_rug(id) && distance_to(o, 0) <= 3.5;
-      });
+      start.object = most_visible(
+          0, 2 * config.min_landmark_pixels, total,
+          [&](int id, const Object& o) { return !is_rug(id) && distance_to(o, 0) <= 3.5; });
     if (start.object >= 0) {
       const Object& o = object_at(start.object);
       start.side = side_of(pos(0), edge_heading[0], o.cx, o.cy, 20);

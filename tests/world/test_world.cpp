@@ -416,8 +416,11 @@ TEST(WorldInstructions, EverySharpTurnIsWorded) {
   ASSERT_GE(paths.size(), 10u);
   std::size_t sharp = 0, slight = 0, slight_worded = 0;
   for (const SampledPath& p : paths) {
-    auto at = [&](std::size_t k) { return g.viewpoints[static_cast<std::size_t>(p.nodes[k])].position; };
-    for (const Instruction& ins : generate_instructions(house, g, sightings, p, 3, InstructionConfig{}, text_rng)) {
+    auto at = [&](std::size_t k) {
+      return g.viewpoints[static_cast<std::size_t>(p.nodes[k])].position;
+    };
+    for (const Instruction& ins :
+         generate_instructions(house, g, sightings, p, 3, InstructionConfig{}, text_rng)) {
       const std::set<int> worded(ins.turns.begin(), ins.turns.end());
       EXPECT_EQ(worded.size(), ins.turns.size()) << "a turn worded twice in '" << ins.text << "'";
       for (std::size_t k = 1; k + 1 < p.nodes.size(); ++k) {
@@ -427,12 +430,14 @@ TEST(WorldInstructions, EverySharpTurnIsWorded) {
         const bool said = worded.count(static_cast<int>(k)) > 0;
         if (turn > geom::deg2rad(55)) {
           ++sharp;
-          EXPECT_TRUE(said) << "turn of " << geom::rad2deg(turn) << " deg at " << k << " missing from '" << ins.text << "'";
+          EXPECT_TRUE(said) << "turn of " << geom::rad2deg(turn) << " deg at " << k
+                            << " missing from '" << ins.text << "'";
         } else if (turn > geom::deg2rad(30)) {
           ++slight;
           slight_worded += said;
         } else {
-          EXPECT_FALSE(said) << "heading change of " << geom::rad2deg(turn) << " deg called a turn in '" << ins.text << "'";
+          EXPECT_FALSE(said) << "heading change of " << geom::rad2deg(turn)
+                             << " deg called a turn in '" << ins.text << "'";
         }
       }
     }
