@@ -402,6 +402,11 @@ std::vector<Instruction> generate_instructions(
     return best;
   };
   auto total = [](const ObjectSighting& s) { return s.total(); };
+  // Pixels in the horizon view nearest `heading` (what a walker facing it sees).
+  auto seen_along = [](double heading) {
+    const auto step = static_cast<std::size_t>(geom::heading_step(heading));
+    return [step](const ObjectSighting& s) { return s.pixels[step]; };
+  };
   const std::size_t edges = path.nodes.size() - 1;
   std::vector<double> edge_heading(edges);
   for (std::size_t k = 0; k < edges; ++k) edge_heading[k] = heading_of(pos(k), pos(k + 1));
@@ -415,10 +420,8 @@ std::vector<Instruction> generate_instructions(
     // seen ("turn left to face the sofa") rather than guessed from "left"; else the most
     // visible object within 3.5 m ("with the sofa on your left").
     Event start{EventKind::Start, geom::wrap_to_pi(edge_heading[0] - path.heading)};
-    const auto first_view = static_cast<std::size_t>(geom::heading_step(edge_heading[0]));
     start.object = most_visible(
-        0, 2 * config.min_landmark_pixels,
-        [&](const ObjectSighting& s) { return s.pixels[first_view]; },
+        0, 2 * config.min_landmark_pixels, seen_along(edge_heading[0]),
         [&](int id, const Object& o) {
           return !is_rug(id) && distance_to(o, 0) <= 4.5 &&
                  side_of(pos(0), edge_heading[0], o.cx, o.cy, 20) == Side::Ahead;
@@ -450,9 +453,8 @@ std::vector<Instruction> generate_instructions(
         if (e.object >= 0) used_objects.insert(e.object);
         // What the walker faces once turned: the most visible object in the view along the
         // new edge, so the end of the turn can be seen rather than counted.
-        const auto step = static_cast<std::size_t>(geom::heading_step(edge_heading[k]));
         e.toward = most_visible(
-            k, 2 * config.min_landmark_pixels, [&](const ObjectSighting& s) { return s.pixels[step]; },
+            k, 2 * config.min_landmark_pixels, seen_along(edge_heading[k]),
             [&](int id, const Object& o) {
               return !is_rug(id) && !used_objects.count(id) && distance_to(o, k) <= 4.5 &&
                      side_of(pos(k), edge_heading[k], o.cx, o.cy, 25) == Side::Ahead;
@@ -510,10 +512,10 @@ std::vector<Instruction> generate_instructions(
     };
     // Prefer what the walker sees in front of them on arrival (the view along the last edge),
     // as an annotator watching the walk would; else the most visible object around the goal.
-    const auto arrival = static_cast<std::size_t>(geom::heading_step(edge_heading[edges - 1]));
-    stop.object = most_visible(
-        edges, config.min_landmark_pixels, [&](const ObjectSighting& s) { return s.pixels[arrival]; },
-        [&](int id, const Object& o) { return !is_rug(id) && near_goal(o, id, config.goal_reach + 0.6); });
+    stop.object = most_visible(edges, config.min_landmark_pixels,
+                               seen_along(edge_heading[edges - 1]), [&](int id, const Object& o) {
+                                 return !is_rug(id) && near_goal(o, id, config.goal_reach + 0.6);
+                               });
     if (stop.object < 0)
       stop.object = most_visible(edges, config.min_landmark_pixels, total, [&](int id, const Object& o) {
         return near_goal(o, id, config.goal_reach);

@@ -1,18 +1,19 @@
 // Tests of the synthetic world on the tiny preset: determinism, graph properties, shortest
 // paths, features and their TSV round trip, instruction grounding, splits, error handling.
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
-#include <sstream>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
 #include <regex>
 #include <set>
+#include <sstream>
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
@@ -353,21 +354,38 @@ bool names_any(const std::string& text, const std::vector<std::string>& words) {
   return std::any_of(words.begin(), words.end(),
                      [&](const std::string& w) { return text.find(w) != std::string::npos; });
 }
+
+// One unit house with its graph, per-viewpoint sightings and sampled paths, from four seeds.
+struct UnitRoutes {
+  House house;
+  std::unique_ptr<HouseScene> scene;
+  NavGraph graph;
+  std::vector<std::vector<ObjectSighting>> sightings;
+  std::vector<SampledPath> paths;
+};
+
+UnitRoutes unit_routes(std::uint64_t seed, std::size_t path_count) {
+  UnitRoutes u;
+  Rng rng(seed), nav_rng(seed + 1), path_rng(seed + 2);
+  u.house = generate_house(HouseConfig{}, "unit", rng);
+  u.scene = std::make_unique<HouseScene>(u.house);
+  u.graph = build_nav_graph(*u.scene, NavConfig{}, nav_rng);
+  for (const Viewpoint& v : u.graph.viewpoints)
+    u.sightings.push_back(
+        sightings_from_panorama(u.scene->render_panorama(v.position, CameraConfig{})));
+  u.paths = sample_paths(u.graph, path_count, PathConstraints{}, path_rng);
+  return u;
+}
 }  // namespace
 
 TEST(WorldInstructions, LandmarksAreVisibleFromThePath) {
-  Rng rng(21);
-  HouseConfig hc;
-  House house = generate_house(hc, "unit", rng);
-  HouseScene scene(house);
-  NavConfig nc;
-  Rng nav_rng(22), path_rng(23), text_rng(24);
-  NavGraph g = build_nav_graph(scene, nc, nav_rng);
-  CameraConfig cam;
-  std::vector<std::vector<ObjectSighting>> sightings;
-  for (const Viewpoint& v : g.viewpoints)
-    sightings.push_back(sightings_from_panorama(scene.render_panorama(v.position, cam)));
-  auto paths = sample_paths(g, 30, PathConstraints{}, path_rng);
+  const UnitRoutes u = unit_routes(21, 30);
+  const House& house = u.house;
+  const HouseScene& scene = *u.scene;
+  const NavGraph& g = u.graph;
+  const auto& sightings = u.sightings;
+  const auto& paths = u.paths;
+  Rng text_rng(24);
   ASSERT_GE(paths.size(), 10u);
   // Independent semantic renders at another resolution decide visibility.
   CameraConfig check;
@@ -404,23 +422,17 @@ TEST(WorldInstructions, EverySharpTurnIsWorded) {
   // The route's turns come from the text, not from guessing: a turn of over 55 degrees at a path
   // viewpoint is worded in every instruction (slight ones, 30-55, in most), and a heading change
   // under 30 degrees (no turn for the low-level teacher) is never called a turn.
-  Rng rng(31);
-  House house = generate_house(HouseConfig{}, "unit", rng);
-  HouseScene scene(house);
-  Rng nav_rng(32), path_rng(33), text_rng(34);
-  NavGraph g = build_nav_graph(scene, NavConfig{}, nav_rng);
-  std::vector<std::vector<ObjectSighting>> sightings;
-  for (const Viewpoint& v : g.viewpoints)
-    sightings.push_back(sightings_from_panorama(scene.render_panorama(v.position, CameraConfig{})));
-  auto paths = sample_paths(g, 40, PathConstraints{}, path_rng);
-  ASSERT_GE(paths.size(), 10u);
+  const UnitRoutes u = unit_routes(31, 40);
+  const NavGraph& g = u.graph;
+  Rng text_rng(34);
+  ASSERT_GE(u.paths.size(), 10u);
   std::size_t sharp = 0, slight = 0, slight_worded = 0;
-  for (const SampledPath& p : paths) {
+  for (const SampledPath& p : u.paths) {
     auto at = [&](std::size_t k) {
       return g.viewpoints[static_cast<std::size_t>(p.nodes[k])].position;
     };
     for (const Instruction& ins :
-         generate_instructions(house, g, sightings, p, 3, InstructionConfig{}, text_rng)) {
+         generate_instructions(u.house, g, u.sightings, p, 3, InstructionConfig{}, text_rng)) {
       const std::set<int> worded(ins.turns.begin(), ins.turns.end());
       EXPECT_EQ(worded.size(), ins.turns.size()) << "a turn worded twice in '" << ins.text << "'";
       for (std::size_t k = 1; k + 1 < p.nodes.size(); ++k) {
