@@ -16,12 +16,16 @@ int descriptor_size() {
   return category_count() + kColourCount + kRoomTypeCount + kDepthBins + 1 + 3 + kCentreBlock;
 }
 
+int descriptor_straight_ahead() {
+  return descriptor_size() - kCentreBlock;
+}
+
 std::vector<float> view_descriptor(const ViewImage& view, const House& house) {
   std::vector<double> d(static_cast<std::size_t>(descriptor_size()), 0.0);
   const std::size_t cat0 = 0, col0 = cat0 + static_cast<std::size_t>(category_count()),
                     room0 = col0 + kColourCount, depth0 = room0 + kRoomTypeCount,
                     mean_depth = depth0 + kDepthBins, rgb0 = mean_depth + 1,
-                    centre0 = rgb0 + 3;
+                    centre0 = static_cast<std::size_t>(descriptor_straight_ahead());
   std::size_t n = view.depth.size();
   double object_pixels = 0, centre_pixels = 0;
   const auto width = static_cast<std::size_t>(std::max(1, view.width));

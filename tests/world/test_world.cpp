@@ -281,7 +281,7 @@ TEST(WorldRender, DoorFramesAreSeenStraightAhead) {
   HouseScene scene(house);
   CameraConfig cam;
   const int door_index = category_door();
-  const std::size_t centre_door = static_cast<std::size_t>(descriptor_size() - 3);
+  const std::size_t centre_door = static_cast<std::size_t>(descriptor_straight_ahead());
   int seen = 0;
   for (const Door& d : house.doors) {
     for (double side : {-1.0, 1.0}) {

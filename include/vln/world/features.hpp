@@ -25,6 +25,8 @@ struct FeatureConfig {
 /// Raw descriptor layout (sizes): categories (category_count()), object colours (kColourCount),
 /// room types (kRoomTypeCount), depth histogram (6) + mean depth (1), mean RGB (3).
 int descriptor_size();
+/// Index of the straight-ahead block in the descriptor: door frame, floor, mean depth.
+int descriptor_straight_ahead();
 /// Raw, noise-free descriptor of one view (square-rooted pixel fractions; see the docs).
 std::vector<float> view_descriptor(const ViewImage& view, const House& house);
 
