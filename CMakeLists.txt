@@ -8,6 +8,15 @@ option(VLN_BUILD_BENCH "Build vln_bench" ${PROJECT_IS_TOP_LEVEL})
 option(VLN_WITH_TORCH "Build the LibTorch modules (models, train) and tools that need them" ON)
 option(VLN_WITH_EMBREE "Build the synthetic world builder (Embree 3)" ON)
 set(VLN_SANITIZE "" CACHE STRING "Sanitizers for our own code, e.g. 'address,undefined'")
+option(VLN_FUZZ "Build the libFuzzer targets in fuzz/ (clang; sanitizes with address,undefined)" OFF)
+if(VLN_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "VLN_FUZZ needs clang (e.g. -DCMAKE_CXX_COMPILER=clang++)")
+  endif()
+  if(NOT VLN_SANITIZE)
+    set(VLN_SANITIZE address,undefined)
+  endif()
+endif()
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -28,6 +37,10 @@ if(VLN_SANITIZE)
   target_compile_options(vln_sanitize INTERFACE -fsanitize=${VLN_SANITIZE} -fno-omit-frame-pointer
     -fno-sanitize-recover=all)
   target_link_options(vln_sanitize INTERFACE -fsanitize=${VLN_SANITIZE})
+endif()
+if(VLN_FUZZ)
+  # Coverage instrumentation for libFuzzer in every library of ours; fuzz/ links the driver.
+  target_compile_options(vln_sanitize INTERFACE -fsanitize=fuzzer-no-link)
 endif()
 
 # ---- Third-party packages (all Debian; scripts/setup.sh installs them) ----------------------
@@ -87,6 +100,9 @@ if(VLN_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+if(VLN_BUILD_TESTS OR VLN_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 
 # ---- Installable CMake package: find_package(vln) -------------------------------------------

@@ -35,8 +35,8 @@ specs=(
   "tf_s1|seq2seq|train.seed=1"
   "tf_s2|seq2seq|train.seed=2"
   "tf_s3|seq2seq|train.seed=3"
-  "sf_s1|seq2seq_sf|train.seed=1"
-  "sf_s2|seq2seq_sf|train.seed=2"
+  "student_s1|seq2seq_student|train.seed=1"
+  "student_s2|seq2seq_student|train.seed=2"
   "tf_nolang_s1|seq2seq|ablation.empty_instruction=true"
 )
 if [ "${VLN_R2R_REFERENCE:-0}" = 1 ]; then
@@ -75,7 +75,7 @@ rows=(
   --row "Teacher (low-level, 20 actions)=$runs/agent_teacher_{split}.json"
   --row "Seq2Seq (teacher forcing), no vision, seeds 1-3=$runs/tf_s1,$runs/tf_s2,$runs/tf_s3"
   --row "Seq2Seq (teacher forcing), no vision, no language (seed 1)=$runs/tf_nolang_s1"
-  --row "Seq2Seq (student forcing), no vision, seeds 1-2=$runs/sf_s1,$runs/sf_s2"
+  --row "Seq2Seq (student forcing), no vision, seeds 1-2=$runs/student_s1,$runs/student_s2"
 )
 [ -f "$runs/tf_reference/results_val_unseen.json" ] &&
   rows+=(--row "Seq2Seq (teacher forcing), no vision, reference sizes=$runs/tf_reference")

@@ -30,15 +30,15 @@ specs=(
   "cum_tf_s1|seq2seq_causal|train.seed=1"
   "cum_tf_s2|seq2seq_causal|train.seed=2"
   "cum_tf_s3|seq2seq_causal|train.seed=3"
-  "s2s_sf_s1|seq2seq_sf|train.seed=1"
-  "cum_sf_s1|seq2seq_sf_causal|train.seed=1"
+  "s2s_student_s1|seq2seq_student|train.seed=1"
+  "cum_student_s1|seq2seq_student_causal|train.seed=1"
   "s2s_tf_nolang_s1|seq2seq|ablation.empty_instruction=true"
-  "s2s_sf_novision_s1|seq2seq_sf|ablation.zero_vision=true"
-  "s2s_sf_nolang_s1|seq2seq_sf|ablation.empty_instruction=true"
-  "s2s_sf_s2|seq2seq_sf|train.seed=2"
-  "s2s_sf_s3|seq2seq_sf|train.seed=3"
-  "s2s_sf_novision_s2|seq2seq_sf|ablation.zero_vision=true train.seed=2"
-  "s2s_sf_novision_s3|seq2seq_sf|ablation.zero_vision=true train.seed=3"
+  "s2s_student_novision_s1|seq2seq_student|ablation.zero_vision=true"
+  "s2s_student_nolang_s1|seq2seq_student|ablation.empty_instruction=true"
+  "s2s_student_s2|seq2seq_student|train.seed=2"
+  "s2s_student_s3|seq2seq_student|train.seed=3"
+  "s2s_student_novision_s2|seq2seq_student|ablation.zero_vision=true train.seed=2"
+  "s2s_student_novision_s3|seq2seq_student|ablation.zero_vision=true train.seed=3"
   "s2s_tf_novision_s2|seq2seq|ablation.zero_vision=true train.seed=2"
   "s2s_tf_novision_s3|seq2seq|ablation.zero_vision=true train.seed=3"
   "cum_tf_alpha100_s1|seq2seq_causal|causal.alpha=100"
@@ -65,7 +65,7 @@ printf '%s\n' "${specs[@]}" | xargs -P "$jobs" -I{} bash -c 'train_one "$@"' _ {
 
 # Test-time ablations of the trained full models: the same checkpoints decoded with the view
 # features zeroed or the instruction emptied (vln_eval --ablate), into results_<split>_no_<x>.json.
-for name in s2s_tf_s1 s2s_tf_s2 s2s_tf_s3 s2s_sf_s1; do
+for name in s2s_tf_s1 s2s_tf_s2 s2s_tf_s3 s2s_student_s1; do
   for input in vision language; do
     for split in val_seen val_unseen; do
       [ -f "$runs/$name/results_${split}_no_${input}.json" ] ||
@@ -101,22 +101,22 @@ ablated() {
   --row "Seq2Seq (teacher forcing)=$(r s2s_tf_s1 s2s_tf_s2 s2s_tf_s3)" \
   --row "  + CUM (teacher forcing)=$(r cum_tf_s1 cum_tf_s2 cum_tf_s3)" \
   --paired "Seq2Seq (teacher forcing):  + CUM (teacher forcing)" \
-  --row "Seq2Seq (student forcing)=$(r s2s_sf_s1)" \
-  --row "  + CUM (student forcing)=$(r cum_sf_s1)" \
+  --row "Seq2Seq (student forcing)=$(r s2s_student_s1)" \
+  --row "  + CUM (student forcing)=$(r cum_student_s1)" \
   --paired "Seq2Seq (student forcing):  + CUM (student forcing)" \
   --row "Seq2Seq, no vision (seed 1)=$(r s2s_tf_novision_s1)" \
   --row "Seq2Seq, no language (seed 1)=$(r s2s_tf_nolang_s1)" \
-  --row "Seq2Seq (student forcing), no vision (seed 1)=$(r s2s_sf_novision_s1)" \
-  --row "Seq2Seq (student forcing), no language (seed 1)=$(r s2s_sf_nolang_s1)" \
+  --row "Seq2Seq (student forcing), no vision (seed 1)=$(r s2s_student_novision_s1)" \
+  --row "Seq2Seq (student forcing), no language (seed 1)=$(r s2s_student_nolang_s1)" \
   --row "Seq2Seq (teacher forcing), no vision, seeds 1-3=$(r s2s_tf_novision_s1 s2s_tf_novision_s2 s2s_tf_novision_s3)" \
   --paired "Seq2Seq (teacher forcing):Seq2Seq (teacher forcing), no vision, seeds 1-3" \
-  --row "Seq2Seq (student forcing), seeds 1-3=$(r s2s_sf_s1 s2s_sf_s2 s2s_sf_s3)" \
-  --row "Seq2Seq (student forcing), no vision, seeds 1-3=$(r s2s_sf_novision_s1 s2s_sf_novision_s2 s2s_sf_novision_s3)" \
+  --row "Seq2Seq (student forcing), seeds 1-3=$(r s2s_student_s1 s2s_student_s2 s2s_student_s3)" \
+  --row "Seq2Seq (student forcing), no vision, seeds 1-3=$(r s2s_student_novision_s1 s2s_student_novision_s2 s2s_student_novision_s3)" \
   --paired "Seq2Seq (student forcing), seeds 1-3:Seq2Seq (student forcing), no vision, seeds 1-3" \
   --row "Seq2Seq (teacher forcing), vision removed at test=$(ablated vision s2s_tf_s1 s2s_tf_s2 s2s_tf_s3)" \
   --row "Seq2Seq (teacher forcing), language removed at test=$(ablated language s2s_tf_s1 s2s_tf_s2 s2s_tf_s3)" \
-  --row "Seq2Seq (student forcing), vision removed at test=$(ablated vision s2s_sf_s1)" \
-  --row "Seq2Seq (student forcing), language removed at test=$(ablated language s2s_sf_s1)" \
+  --row "Seq2Seq (student forcing), vision removed at test=$(ablated vision s2s_student_s1)" \
+  --row "Seq2Seq (student forcing), language removed at test=$(ablated language s2s_student_s1)" \
   --row "Seq2Seq (teacher forcing, seed 1)=$(r s2s_tf_s1)" \
   --row "  + CUM, alpha 100 (seed 1)=$(r cum_tf_alpha100_s1)" \
   --row "  + CUM, alpha 1000 (seed 1)=$(r cum_tf_alpha1000_s1)" \

@@ -10,7 +10,6 @@
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
-#include "vln/eval/metrics.hpp"
 #include "vln/graph/nav_graph.hpp"
 
 namespace vln::viz {
@@ -221,7 +220,7 @@ void write_charts_png(const std::string& path, const std::vector<Chart>& charts,
 
 void write_trajectory_png(const std::string& path, const graph::ScanGraph& graph,
                           const data::Episode& episode,
-                          const std::vector<eval::TrajectoryPoint>& trajectory,
+                          const std::vector<data::TrajectoryPoint>& trajectory,
                           const std::vector<std::string>& caption, const TrajectoryStyle& style) {
   auto lookup = [&](const std::string& id, const std::string& field) {
     auto ix = graph.index(id);
@@ -253,8 +252,8 @@ void write_trajectory_png(const std::string& path, const graph::ScanGraph& graph
 
   // Bounds: every shown viewpoint and the goal's success circle.
   const auto& goal = graph.position(route.back());
-  double x0 = goal.x - eval::kSuccessDistance, x1 = goal.x + eval::kSuccessDistance;
-  double y0 = goal.y - eval::kSuccessDistance, y1 = goal.y + eval::kSuccessDistance;
+  double x0 = goal.x - data::kSuccessDistance, x1 = goal.x + data::kSuccessDistance;
+  double y0 = goal.y - data::kSuccessDistance, y1 = goal.y + data::kSuccessDistance;
   for (std::size_t i = 0; i < graph.size(); ++i) {
     if (!shown[i]) continue;
     const auto& p = graph.position(i);
@@ -292,7 +291,7 @@ void write_trajectory_png(const std::string& path, const graph::ScanGraph& graph
       cv::circle(canvas, fixed(at(static_cast<std::uint32_t>(i))), static_cast<int>(2 * kOne),
                  kGraphNode, cv::FILLED, cv::LINE_AA, kShift);
   cv::circle(canvas, fixed(at(route.back())),
-             static_cast<int>(std::lround(eval::kSuccessDistance * scale * kOne)), kSuccessRing, 1,
+             static_cast<int>(std::lround(data::kSuccessDistance * scale * kOne)), kSuccessRing, 1,
              cv::LINE_AA, kShift);
   auto polyline = [&](const std::vector<std::uint32_t>& points, cv::Scalar colour, int thickness) {
     for (std::size_t k = 1; k < points.size(); ++k)

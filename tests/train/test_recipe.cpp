@@ -59,10 +59,10 @@ TEST(Recipe, WrongTypeNamesKey) {
 }
 
 TEST(Recipe, SetOverrides) {
-  auto r = parse_recipe(json::object(), "r.json",
-                        {"train.iters=200", "train.feedback=sample", "causal.alpha=2",
-                         "causal.enabled=true", "data.features=synthetic", "name=123",
-                         "data.val_splits=[\"val_unseen\"]"});
+  auto r = parse_recipe(
+      json::object(), "r.json",
+      {"train.iters=200", "train.feedback=sample", "causal.alpha=2", "causal.enabled=true",
+       "data.features=synthetic", "name=123", "data.val_splits=[\"val_unseen\"]"});
   EXPECT_EQ(r.iters, 200);
   EXPECT_EQ(r.feedback, "sample");
   EXPECT_DOUBLE_EQ(r.causal_alpha, 2.0);
@@ -102,7 +102,8 @@ TEST(Recipe, ShippedRecipesParseAndTwinsDifferOnlyInTheModule) {
     j["causal"].erase("enabled");
     return j;
   };
-  for (auto [a, b] : {std::pair{"seq2seq", "seq2seq_causal"}, {"seq2seq_sf", "seq2seq_sf_causal"},
+  for (auto [a, b] : {std::pair{"seq2seq", "seq2seq_causal"},
+                      {"seq2seq_student", "seq2seq_student_causal"},
                       {"seq2seq_quick", "seq2seq_causal_quick"}}) {
     auto ra = vln::train::load_recipe((dir / (std::string(a) + ".json")).string());
     auto rb = vln::train::load_recipe((dir / (std::string(b) + ".json")).string());
@@ -111,7 +112,7 @@ TEST(Recipe, ShippedRecipesParseAndTwinsDifferOnlyInTheModule) {
     EXPECT_EQ(strip(ra.resolved), strip(rb.resolved)) << a << " vs " << b;
   }
   auto tf = vln::train::load_recipe((dir / "seq2seq.json").string());
-  auto sf = vln::train::load_recipe((dir / "seq2seq_sf.json").string());
+  auto sf = vln::train::load_recipe((dir / "seq2seq_student.json").string());
   EXPECT_EQ(tf.feedback, "teacher");
   EXPECT_EQ(sf.feedback, "sample");
   auto ref = vln::train::load_recipe((dir / "seq2seq_r2r_reference.json").string());

@@ -66,7 +66,7 @@ TEST(Viz, TrajectoryPictureDrawsRouteTrajectoryAndStartWhereTheyAre) {
   episode.instr_id = "7_0";
   episode.scan = "scan";
   episode.path = {"a", "b", "c"};
-  std::vector<vln::eval::TrajectoryPoint> walked = {
+  std::vector<vln::data::TrajectoryPoint> walked = {
       {"a", 0, 0}, {"b", 0, 0}, {"b", 1, 0}, {"e", 0, 0}};
   vln::viz::TrajectoryStyle style;
   style.width_px = 400;

@@ -35,7 +35,7 @@ struct Position;
 
 namespace vln::eval {
 
-constexpr double kSuccessDistance = 3.0;  ///< metres; success is d < 3 (strict)
+using data::kSuccessDistance;  ///< 3 m; success is d < 3 (strict); defined in data/trajectory.hpp
 
 
 /// The distances the metrics use: rows of the scan graph's lazily computed single-source

@@ -6,13 +6,11 @@
 #include <string>
 #include <vector>
 
+#include "vln/data/trajectory.hpp"
+
 namespace vln::eval {
 
-struct TrajectoryPoint {
-  std::string viewpoint;
-  double heading = 0;    ///< radians, MatterSim convention (0 = +y, right positive)
-  double elevation = 0;  ///< radians, up positive
-};
+using data::TrajectoryPoint;  // defined in data, so viz can draw trajectories without eval
 
 struct AgentResult {
   std::string instr_id;

@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "vln/data/episode.hpp"
-#include "vln/eval/results.hpp"
+#include "vln/data/trajectory.hpp"
 
 namespace vln::graph {
 class ScanGraph;
@@ -31,7 +31,7 @@ struct TrajectoryStyle {
 /// know -> DataError naming the episode; an unwritable path -> DataError naming it.
 void write_trajectory_png(const std::string& path, const graph::ScanGraph& graph,
                           const data::Episode& episode,
-                          const std::vector<eval::TrajectoryPoint>& trajectory,
+                          const std::vector<data::TrajectoryPoint>& trajectory,
                           const std::vector<std::string>& caption,
                           const TrajectoryStyle& style = {});
 
