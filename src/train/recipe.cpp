@@ -33,11 +33,13 @@ const std::vector<Field>& schema() {
        "(the decoder sees only the previous action)."},
       {"data.train_split", Type::String, "train", {}, "Split trained on."},
       {"data.val_splits", Type::StringList, json::array({"val_seen", "val_unseen"}), {},
-       "Splits evaluated greedily every `train.val_interval` iterations; the best checkpoint "
-       "is chosen by SR on `val_unseen`."},
+       "Splits evaluated greedily every `train.val_interval` iterations; the selected checkpoint "
+       "is chosen on `val_unseen` (else the last split listed): higher SR by more than one "
+       "standard error, else within it lower NE."},
       {"data.max_train_episodes", Type::Int, 0, {}, "0 = all; else the first N train episodes."},
       {"data.max_val_episodes", Type::Int, 0, {},
-       "0 = all; else the first N episodes of each validation split."},
+       "0 = all (the default: selection on the full split); else the first N episodes of "
+       "each validation split, a speed choice that makes selection noisier."},
       {"tokenizer.kind", Type::String, "word", {"word", "sentencepiece"},
        "`word`: the R2R vocabulary (train words with count >= min_count); `sentencepiece`: a "
        "unigram model trained on the train instructions, stored with the dataset."},

@@ -4,16 +4,20 @@
 #ifdef __GLIBC__
 #include <malloc.h>
 #endif
+#include <ATen/Version.h>
 #include <torch/version.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <limits>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include "vln/core/error.hpp"
@@ -22,6 +26,7 @@
 #include "vln/core/progress.hpp"
 #include "vln/core/rng.hpp"
 #include "vln/data/dataset.hpp"
+#include "vln/train/selection.hpp"
 #include "vln/viz/pictures.hpp"
 
 namespace fs = std::filesystem;
@@ -75,6 +80,34 @@ std::string git_revision() {
   return rev.empty() ? "unknown" : rev;
 }
 
+// The vector unit LibTorch's CPU kernels dispatch to (DEFAULT, AVX2, AVX512): results depend on
+// it in the last digits, so a rerun elsewhere is compared knowing it. LibTorch 1.13 exports no
+// getter, but its configuration report names it.
+std::string torch_cpu_capability() {
+  std::istringstream config(at::show_config());
+  const std::string key = "CPU capability usage:";
+  for (std::string line; std::getline(config, line);) {
+    auto at = line.find(key);
+    if (at == std::string::npos) continue;
+    auto value = line.substr(at + key.size());
+    value.erase(0, value.find_first_not_of(' '));
+    return value;
+  }
+  return "unknown";
+}
+
+// The BLAS LibTorch calls: OpenBLAS names its version, build and kernel core; another library
+// (the reference BLAS, MKL) is recorded as unidentified.
+json blas_info() {
+  using GetText = char* (*)();
+  auto config = reinterpret_cast<GetText>(dlsym(RTLD_DEFAULT, "openblas_get_config"));
+  auto core = reinterpret_cast<GetText>(dlsym(RTLD_DEFAULT, "openblas_get_corename"));
+  if (!config) return {{"library", "not OpenBLAS (openblas_get_config not found)"}};
+  return {{"library", "OpenBLAS"},
+          {"config", std::string(config())},
+          {"core", core ? std::string(core()) : std::string("unknown")}};
+}
+
 json build_info(const Recipe& recipe) {
   json info;
 #if defined(__clang__)
@@ -90,10 +123,40 @@ json build_info(const Recipe& recipe) {
   info["build_type"] = "unknown";
 #endif
   info["torch_version"] = TORCH_VERSION;
+  info["torch_cpu_capability"] = torch_cpu_capability();
+  const char* requested = std::getenv("ATEN_CPU_CAPABILITY");
+  info["aten_cpu_capability_env"] = requested ? json(requested) : json(nullptr);
+  info["blas"] = blas_info();
   info["torch_threads"] = torch::get_num_threads();
   info["recipe_threads"] = recipe.threads;
   info["device"] = recipe.device;
   return info;
+}
+
+// The selected validation of a checkpoint's trainer state; checkpoints written before the
+// selection rule kept only the SR, which then wins ties on nothing (NE unknown).
+std::optional<ValidationScore> restore_selected(const json& trainer) {
+  auto it = trainer.find("selected");
+  if (it != trainer.end() && it->is_object()) return ValidationScore::from_json(*it);
+  if (trainer.value("best_sr", -1.0) < 0) return std::nullopt;
+  ValidationScore old;
+  old.iteration = trainer.value("best_iteration", std::int64_t{0});
+  old.success_rate = trainer.value("best_sr", -1.0);
+  old.nav_error = std::numeric_limits<double>::infinity();
+  return old;
+}
+
+// log.jsonl's closing record: the selected checkpoint beside the last validated one, and why.
+json selection_record(const std::string& split, const ValidationScore& selected,
+                      const ValidationScore& last) {
+  return {{"type", "selection"},
+          {"iter", last.iteration},
+          {"split", split},
+          {"rule", kSelectionRule},
+          {"selected", selected.to_json()},
+          {"last", last.to_json()},
+          {"selected_sr_standard_error",
+           success_rate_standard_error(selected.success_rate, selected.episodes)}};
 }
 
 // Append-only JSONL log. On resume, lines after the checkpoint's iteration (written by the
@@ -106,7 +169,10 @@ class JsonlLog {
       std::string line, kept;
       while (std::getline(in, line)) {
         auto j = json::parse(line, nullptr, false);
-        if (j.is_discarded() || j.value("iter", std::int64_t{0}) > keep_through) continue;
+        // A finished run's closing selection record is written anew when the run continues.
+        if (j.is_discarded() || j.value("iter", std::int64_t{0}) > keep_through ||
+            j.value("type", "") == "selection")
+          continue;
         kept += line + "\n";
       }
       io::write_file_atomic(path, kept);
@@ -127,10 +193,11 @@ class JsonlLog {
 };
 
 json summary_json(const eval::Summary& s) {
-  return {{"episodes", s.episodes}, {"sr", s.success_rate}, {"spl", s.spl},
-          {"ne", s.nav_error},      {"osr", s.oracle_rate}, {"tl", s.trajectory_length},
-          {"steps", s.steps},       {"ndtw", s.ndtw},       {"sdtw", s.sdtw},
-          {"cls", s.cls}};
+  return {{"episodes", s.episodes}, {"sr", s.success_rate},
+          {"spl", s.spl},           {"ne", s.nav_error},
+          {"osr", s.oracle_rate},   {"tl", s.trajectory_length},
+          {"steps", s.steps},       {"ndtw", s.ndtw},
+          {"sdtw", s.sdtw},         {"cls", s.cls}};
 }
 
 std::vector<const data::Episode*> pointers(const std::vector<data::Episode>& episodes,
@@ -175,8 +242,8 @@ void configure_runtime(int threads) {
 }
 
 // ---- Seq2SeqAgent -------------------------------------------------------------------------
-Seq2SeqAgent::Seq2SeqAgent(const Recipe& recipe, const data::Tokenizer& tokenizer,
-                           int feature_dim, torch::Device device)
+Seq2SeqAgent::Seq2SeqAgent(const Recipe& recipe, const data::Tokenizer& tokenizer, int feature_dim,
+                           torch::Device device)
     : recipe_(recipe), tokenizer_(tokenizer), feature_dim_(feature_dim), device_(device) {
   models::Seq2SeqConfig config;
   config.vocab_size = tokenizer.vocab_size();
@@ -200,7 +267,8 @@ std::vector<std::int64_t> Seq2SeqAgent::encode(const std::string& instruction) c
 torch::Tensor Seq2SeqAgent::features(const EnvBatch& env) const {
   if (feature_dim_ == 0) return {};
   auto n = static_cast<std::int64_t>(env.size());
-  if (recipe_.zero_vision) return torch::zeros({n, feature_dim_}, torch::TensorOptions().device(device_));
+  if (recipe_.zero_vision)
+    return torch::zeros({n, feature_dim_}, torch::TensorOptions().device(device_));
   auto cpu = torch::empty({n, feature_dim_}, torch::kFloat);
   float* dst = cpu.data_ptr<float>();
   for (std::size_t i = 0; i < env.size(); ++i)
@@ -269,9 +337,10 @@ RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
     auto target = torch::tensor(targets, long_options);
     auto logits = mask_forward(out.logits, nav);
     if (train) {
-      losses.il = losses.il + torch::nn::functional::cross_entropy(
-                                  logits, target.to(device_),
-                                  torch::nn::functional::CrossEntropyFuncOptions().ignore_index(kIgnore));
+      losses.il =
+          losses.il + torch::nn::functional::cross_entropy(
+                          logits, target.to(device_),
+                          torch::nn::functional::CrossEntropyFuncOptions().ignore_index(kIgnore));
     }
     torch::Tensor action;
     if (feedback == "teacher") {
@@ -298,9 +367,9 @@ RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
       }
     }
     auto next_input = torch::tensor(next_inputs, long_options);
-    auto valid = torch::tensor(std::vector<std::int64_t>(valid_rows.begin(), valid_rows.end()),
-                               long_options)
-                     .to(torch::kBool);
+    auto valid =
+        torch::tensor(std::vector<std::int64_t>(valid_rows.begin(), valid_rows.end()), long_options)
+            .to(torch::kBool);
     env.step(env_actions);
     auto next_feature = features(env);
     auto next_input_device = next_input.to(device_);
@@ -364,8 +433,8 @@ Workspace::Workspace(const Recipe& r, const std::string& tokenizer_file) : recip
     tokenizer = std::make_unique<data::WordTokenizer>(
         data::WordTokenizer::build(sentences, recipe.min_count));
   } else {
-    std::string model_path = data_dir + "/tokenizers/sentencepiece_" +
-                             std::to_string(recipe.vocab_size) + ".model";
+    std::string model_path =
+        data_dir + "/tokenizers/sentencepiece_" + std::to_string(recipe.vocab_size) + ".model";
     if (io::exists(model_path)) {
       tokenizer = data::load_tokenizer("sentencepiece", model_path);
     } else {
@@ -376,8 +445,8 @@ Workspace::Workspace(const Recipe& r, const std::string& tokenizer_file) : recip
         tokenizer->save(model_path);
         VLN_INFO("sentencepiece model stored with the dataset: " << model_path);
       } catch (const Error& e) {
-        VLN_WARN("cannot store the sentencepiece model with the dataset (" << e.what()
-                                                                           << "); the run dir keeps its copy");
+        VLN_WARN("cannot store the sentencepiece model with the dataset ("
+                 << e.what() << "); the run dir keeps its copy");
       }
     }
   }
@@ -403,7 +472,8 @@ std::string Workspace::split_path(const std::string& split) const {
 
 std::vector<data::Episode> Workspace::split_episodes(const std::string& split) const {
   auto episodes = data::Dataset(data_dir, connectivity_dir).load_episodes(split);
-  if (recipe.max_val_episodes > 0 && episodes.size() > static_cast<std::size_t>(recipe.max_val_episodes))
+  if (recipe.max_val_episodes > 0 &&
+      episodes.size() > static_cast<std::size_t>(recipe.max_val_episodes))
     episodes.resize(static_cast<std::size_t>(recipe.max_val_episodes));
   return episodes;
 }
@@ -448,25 +518,23 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
   configure_runtime(recipe_in.threads);
   torch::Device device = parse_device(recipe_in);
   const std::string tokenizer_path =
-      options.run_dir + (recipe_in.tokenizer_kind == "word" ? "/tokenizer.txt" : "/tokenizer.model");
+      options.run_dir +
+      (recipe_in.tokenizer_kind == "word" ? "/tokenizer.txt" : "/tokenizer.model");
   Workspace ws(recipe_in, options.resume ? tokenizer_path : "");
   const Recipe& recipe = ws.recipe;
   Seq2SeqAgent agent(recipe, *ws.tokenizer, ws.feature_dim(), device);
   auto& model = agent.model();
   torch::optim::Adam optimizer(
-      model->parameters(),
-      torch::optim::AdamOptions(recipe.lr).weight_decay(recipe.weight_decay));
+      model->parameters(), torch::optim::AdamOptions(recipe.lr).weight_decay(recipe.weight_decay));
   EpisodeBatcher batcher(ws.train_episodes.size(), recipe.seed);
 
   std::int64_t start_iter = 0;
-  double best_sr = -1;
-  std::int64_t best_iter = 0;
+  std::optional<ValidationScore> selected, last_validation;
   if (options.resume) {
     auto state = load_checkpoint(last_path, ws.signature(), *model, &optimizer);
     start_iter = state.iteration;
     batcher.restore(state.trainer.at("batcher"));
-    best_sr = state.trainer.value("best_sr", -1.0);
-    best_iter = state.trainer.value("best_iteration", std::int64_t{0});
+    selected = restore_selected(state.trainer);
     VLN_INFO("resuming " << options.run_dir << " at iteration " << start_iter);
   } else {
     io::write_file_atomic(recipe_path, recipe.resolved.dump(2) + "\n");
@@ -506,16 +574,18 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
     state.iteration = iteration;
     state.signature = ws.signature();
     state.trainer = {{"batcher", batcher.state()},
-                     {"best_sr", best_sr},
-                     {"best_iteration", best_iter},
+                     {"best_sr", selected ? selected->success_rate : -1.0},
+                     {"best_iteration", selected ? selected->iteration : 0},
+                     {"selected", selected ? selected->to_json() : json(nullptr)},
                      {"selection_split", selection_split}};
     state.recipe = recipe.resolved;
     save_checkpoint(path, *model, &optimizer, state);
   };
 
   TrainSummary summary;
-  const std::int64_t end_iter =
-      options.stop_after >= 0 ? std::min<std::int64_t>(options.stop_after, recipe.iters) : recipe.iters;
+  const std::int64_t end_iter = options.stop_after >= 0
+                                    ? std::min<std::int64_t>(options.stop_after, recipe.iters)
+                                    : recipe.iters;
   ProgressBar bar("train", recipe.iters, "it", options.progress);
   bar.start_at(start_iter);
   model->train();
@@ -566,9 +636,12 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
         VLN_INFO("iter " << done << " " << split << ": SR " << std::setprecision(3)
                          << report.summary.success_rate << " SPL " << report.summary.spl << " NE "
                          << report.summary.nav_error);
-        if (split == selection_split && report.summary.success_rate > best_sr) {
-          best_sr = report.summary.success_rate;
-          best_iter = done;
+        if (split != selection_split) continue;
+        ValidationScore score{done, report.summary.success_rate, report.summary.nav_error,
+                              static_cast<std::int64_t>(results.size())};
+        last_validation = score;
+        if (replaces_selected(score, selected)) {
+          selected = score;
           save_state(best_path, done);
         }
       }
@@ -581,9 +654,15 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
   if (end_iter < recipe.iters && end_iter > start_iter && end_iter % recipe.val_interval != 0)
     save_state(last_path, end_iter);
   bar.finish();
+  if (selected && last_validation && end_iter > start_iter)
+    log.write(selection_record(selection_split, *selected, *last_validation));
   summary.iterations = completed;
-  summary.best_sr = best_sr;
-  summary.best_iteration = best_iter;
+  summary.best_sr = selected ? selected->success_rate : -1.0;
+  summary.best_iteration = selected ? selected->iteration : 0;
+  if (last_validation) {
+    summary.last_validated_sr = last_validation->success_rate;
+    summary.last_validated_iteration = last_validation->iteration;
+  }
   summary.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return summary;
@@ -702,7 +781,8 @@ DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episod
   out.batch_size = recipe.batch_size;
   EnvBatch env(ws.nav_cache, ws.features.get(), static_cast<std::size_t>(recipe.batch_size));
   ProgressBar bar("decode", static_cast<std::int64_t>(episodes.size()), "episodes", progress);
-  out.results = decode_split(agent, env, episodes, static_cast<std::size_t>(recipe.batch_size), &bar);
+  out.results =
+      decode_split(agent, env, episodes, static_cast<std::size_t>(recipe.batch_size), &bar);
   bar.finish();
   out.graphs = ws.graphs;
   return out;
@@ -716,9 +796,10 @@ RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
                            const std::string& checkpoint, const std::string& data_dir,
                            const std::string& connectivity, bool progress,
                            const std::string& ablate) {
-  Recipe recipe = load_recipe(run_dir + "/recipe.json",
-                              data_dir.empty() ? std::vector<std::string>{}
-                                               : std::vector<std::string>{"data.dir=" + json(data_dir).dump()});
+  Recipe recipe =
+      load_recipe(run_dir + "/recipe.json",
+                  data_dir.empty() ? std::vector<std::string>{}
+                                   : std::vector<std::string>{"data.dir=" + json(data_dir).dump()});
   data::Dataset dataset(recipe.data_dir, connectivity.empty() ? recipe.connectivity : connectivity);
   auto episodes = dataset.load_episodes(split);
   auto decoded =

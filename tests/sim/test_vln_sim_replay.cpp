@@ -1,4 +1,4 @@
-// End-to-end test of `vln_sim replay` on real data. Expected states come from an independent
+// End-to-end test of `vln_sim replay` on real data and on the fixture graph. Expected states come from an independent
 // stdlib-Python re-implementation of MatterSim's arithmetic (float32 emulated with struct),
 // stored in tests/fixtures/graph/replay_expected.json.
 #include <gtest/gtest.h>
@@ -14,6 +14,7 @@ namespace {
 
 const std::string kData = VLN_SHARED_DATA;
 const std::string kConnectivity = kData + "/connectivity";
+const std::string kFixtureGraph = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/graph";
 const std::string kExpected = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/graph/replay_expected.json";
 
 int run(const std::string& args) {
@@ -22,7 +23,7 @@ int run(const std::string& args) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-TEST(VlnSimReplay, MatchesPythonReference) {
+TEST(VlnSimReplayR2R, MatchesPythonReference) {
   if (!vln::io::exists(kConnectivity + "/scans.txt"))
     GTEST_SKIP() << "real data not found at " << kConnectivity;
   const nlohmann::json cases = vln::io::read_json(kExpected);
@@ -69,15 +70,15 @@ TEST(VlnSimReplay, MatchesPythonReference) {
   }
 }
 
+// Bad input on the checked-in six-panorama fixture graph: exit 2, naming the file, the entry and
+// the field; no real data needed.
 TEST(VlnSimReplay, MalformedInputExitsWithCode2) {
-  if (!vln::io::exists(kConnectivity + "/scans.txt"))
-    GTEST_SKIP() << "real data not found at " << kConnectivity;
   const std::string dir = ::testing::TempDir();
   const std::string in_path = dir + "/vln_sim_bad_in.json";
   const std::string err_path = dir + "/vln_sim_bad_err.txt";
-  std::ofstream(in_path) << R"([{"scanId": "8194nk5LbLH", "viewpointId": "nope", "heading": 0,
+  std::ofstream(in_path) << R"([{"scanId": "six", "viewpointId": "nope", "heading": 0,
                                  "elevation": 0, "actions": []}])";
-  EXPECT_EQ(run("replay --connectivity " + kConnectivity + " --input " + in_path +
+  EXPECT_EQ(run("replay --connectivity " + kFixtureGraph + " --input " + in_path +
                 " --output " + dir + "/unused.json 2> " + err_path),
             2);
   const std::string err = vln::io::read_file(err_path);

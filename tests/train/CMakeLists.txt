@@ -1,7 +1,9 @@
 vln_add_test(test_recipe LABEL unit SOURCES test_recipe.cpp LIBS vln::train)
+vln_add_test(test_selection LABEL unit SOURCES test_selection.cpp LIBS vln::train)
 # The trainer tests build the synthetic tiny world in a temp dir (needs the world module).
 if(TARGET vln_world)
-  vln_add_test(test_trainer LABEL integration SOURCES test_trainer.cpp LIBS vln::train vln::world)
+  vln_add_test(test_trainer LABEL integration SOURCES test_trainer.cpp LIBS vln::train vln::world
+    R2R_SUITES)
 endif()
 if(TARGET vln_train_cli)
   vln_add_test(test_train_cli LABEL integration SOURCES test_train_cli.cpp LIBS)

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <set>
 
 #include "vln/core/error.hpp"
@@ -13,6 +14,8 @@
 #include "vln/core/log.hpp"
 #include "vln/data/dataset.hpp"
 #include "vln/eval/reference_agents.hpp"
+#include "vln/train/checkpoint.hpp"
+#include "vln/train/selection.hpp"
 #include "vln/train/trainer.hpp"
 #include "vln/world/builder.hpp"
 
@@ -28,7 +31,8 @@ class TinyWorld : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     if (!g_world.empty()) return;
-    g_world = (fs::temp_directory_path() / ("vln_train_tiny_" + std::to_string(::getpid()))).string();
+    g_world =
+        (fs::temp_directory_path() / ("vln_train_tiny_" + std::to_string(::getpid()))).string();
     auto config = world::preset_config("tiny", 1);
     config.progress = false;
     config.threads = 1;
@@ -45,10 +49,15 @@ class TinyWorld : public ::testing::Test {
 
   // A small, fast recipe on the tiny world.
   static train::Recipe recipe(std::vector<std::string> extra = {}) {
-    std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"", "data.features=synthetic",
-                                     "model.word_embedding=16", "model.action_embedding=8",
-                                     "model.hidden=24", "train.batch_size=8", "train.iters=12",
-                                     "train.val_interval=4", "train.lr=0.003",
+    std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"",
+                                     "data.features=synthetic",
+                                     "model.word_embedding=16",
+                                     "model.action_embedding=8",
+                                     "model.hidden=24",
+                                     "train.batch_size=8",
+                                     "train.iters=12",
+                                     "train.val_interval=4",
+                                     "train.lr=0.003",
                                      "tokenizer.min_count=1"};
     sets.insert(sets.end(), extra.begin(), extra.end());
     return train::parse_recipe(json::object(), "test recipe", sets);
@@ -64,7 +73,8 @@ std::vector<json> read_log(const std::string& dir) {
 }
 
 std::vector<torch::Tensor> parameters_of(const std::string& checkpoint, const train::Recipe& r) {
-  train::Workspace ws(r, fs::path(checkpoint).parent_path().parent_path().string() + "/tokenizer.txt");
+  train::Workspace ws(r,
+                      fs::path(checkpoint).parent_path().parent_path().string() + "/tokenizer.txt");
   train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
   train::load_checkpoint(checkpoint, ws.signature(), *agent.model(), nullptr);
   std::vector<torch::Tensor> out;
@@ -187,7 +197,8 @@ TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
   double random_sr = 0;
   for (std::uint64_t seed = 1; seed <= 5; ++seed)
     random_sr += evaluator.evaluate(eval::random_agent(episodes, graphs, seed), "random")
-                     .summary.success_rate / 5;
+                     .summary.success_rate /
+                 5;
   std::cout << "train-split SR: trained " << eval_run.report.summary.success_rate << ", random "
             << random_sr << "; loss_il " << first / n_first << " -> " << last / n_last << "\n";
   EXPECT_GT(eval_run.report.summary.success_rate, random_sr)
@@ -233,6 +244,45 @@ TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
     }
   }
   EXPECT_THROW(train::evaluate_run(dir, "train", "last", "", "", false, "colour"), DataError);
+  fs::remove_all(dir);
+}
+
+// The selected checkpoint is the one the stated rule picks from the logged validations of the
+// selection split, and log.jsonl closes with a record naming it beside the last validation.
+TEST_F(TinyWorld, SelectionFollowsTheStatedRuleAndLogsTheLastValidation) {
+  auto dir = run_dir("select");
+  train::TrainOptions options;
+  options.run_dir = dir;
+  options.progress = false;
+  auto summary = train::train_run(recipe({"train.iters=16"}), options);
+  std::optional<train::ValidationScore> expected;
+  train::ValidationScore last;
+  int validations = 0;
+  json selection;
+  for (const auto& line : read_log(dir)) {
+    if (line["type"] == "selection") selection = line;
+    if (line["type"] != "val" || line["split"] != "val_unseen") continue;
+    last = {line["iter"].get<std::int64_t>(), line["sr"].get<double>(), line["ne"].get<double>(),
+            line["episodes"].get<std::int64_t>()};
+    ++validations;
+    if (train::replaces_selected(last, expected)) expected = last;
+  }
+  ASSERT_EQ(validations, 4);
+  ASSERT_TRUE(expected);
+  EXPECT_EQ(summary.best_iteration, expected->iteration);
+  EXPECT_EQ(summary.best_sr, expected->success_rate);
+  EXPECT_EQ(summary.last_validated_iteration, 16);
+  EXPECT_EQ(train::read_checkpoint_state(dir + "/checkpoints/best_val_unseen.pt").iteration,
+            expected->iteration);
+  ASSERT_TRUE(selection.is_object()) << "no selection record in log.jsonl";
+  EXPECT_EQ(selection["selected"]["iteration"], expected->iteration);
+  EXPECT_EQ(selection["last"]["iteration"], 16);
+  EXPECT_EQ(selection["last"]["ne"].get<double>(), last.nav_error);
+  EXPECT_EQ(selection["rule"], train::kSelectionRule);
+  // run.json names the kernels and BLAS the numbers came from.
+  const auto run = io::read_json(dir + "/run.json");
+  EXPECT_NE(run["build"]["torch_cpu_capability"], "unknown");
+  EXPECT_EQ(run["build"]["blas"]["library"], "OpenBLAS");
   fs::remove_all(dir);
 }
 
@@ -291,8 +341,8 @@ TEST_F(TinyWorld, ResumeGivesTheUninterruptedResult) {
   }
 
   // Resuming with a different recipe value is refused, naming the key.
-  auto changed = recipe({"train.feedback=sample", "causal.enabled=true",
-                         "train.lr_schedule=linear", "train.lr=0.01"});
+  auto changed = recipe({"train.feedback=sample", "causal.enabled=true", "train.lr_schedule=linear",
+                         "train.lr=0.01"});
   try {
     train::train_run(changed, b);
     FAIL() << "accepted a changed recipe";
@@ -336,8 +386,10 @@ TEST_F(TinyWorld, CheckpointThatDoesNotMatchIsRefused) {
 
 TEST_F(TinyWorld, NoVisionAndAblationsRun) {
   for (auto extra : std::vector<std::vector<std::string>>{
-           {"data.features=\"\""}, {"ablation.zero_vision=true"},
-           {"ablation.empty_instruction=true"}, {"tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"}}) {
+           {"data.features=\"\""},
+           {"ablation.zero_vision=true"},
+           {"ablation.empty_instruction=true"},
+           {"tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"}}) {
     auto r = recipe(extra);
     train::Workspace ws(r);
     train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
@@ -379,10 +431,11 @@ TEST(TrainerR2R, NoVisionSmoke) {
   if (!fs::exists(r2r + "/R2R_train.json")) GTEST_SKIP() << "real R2R data not found at " << r2r;
   auto r = train::parse_recipe(
       json::object(), "r2r smoke",
-      {"data.dir=\"" + r2r + "\"", "data.connectivity=\"" + std::string(VLN_SHARED_DATA) + "/connectivity\"",
+      {"data.dir=\"" + r2r + "\"",
+       "data.connectivity=\"" + std::string(VLN_SHARED_DATA) + "/connectivity\"",
        "data.max_train_episodes=200", "data.max_val_episodes=8", "model.hidden=16",
-       "model.word_embedding=8", "model.action_embedding=4", "train.batch_size=4",
-       "train.iters=2", "train.val_interval=2"});
+       "model.word_embedding=8", "model.action_embedding=4", "train.batch_size=4", "train.iters=2",
+       "train.val_interval=2"});
   auto dir = (fs::temp_directory_path() / ("vln_train_r2r_" + std::to_string(::getpid()))).string();
   fs::remove_all(dir);
   train::TrainOptions o;

@@ -116,6 +116,8 @@ struct TrainSummary {
   double last_loss_total = 0, first_loss_total = 0;
   double best_sr = -1;                    ///< best validation SR on the selection split
   std::int64_t best_iteration = 0;
+  double last_validated_sr = -1;          ///< the last validation's SR on the selection split
+  std::int64_t last_validated_iteration = 0;
   double seconds = 0;
 };
 

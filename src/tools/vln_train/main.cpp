@@ -1,16 +1,15 @@
 // vln_train: train a Seq2Seq agent (optionally with the Causal Understanding Module) from a
 // recipe. See docs/recipes.md. Exit codes: 0 ok, 2 usage/data error, 1 internal error.
 #include <CLI/CLI.hpp>
-
 #include <filesystem>
 #include <iostream>
 
+#include "common/cli_main.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
 #include "vln/train/recipe.hpp"
+#include "vln/train/selection.hpp"
 #include "vln/train/trainer.hpp"
-
-#include "common/cli_main.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"Train a Seq2Seq VLN agent from a recipe (docs/recipes.md)."};
@@ -36,15 +35,17 @@ int main(int argc, char** argv) {
       std::cout << vln::train::recipe_schema_markdown();
       return 0;
     }
-    if (recipe_path.empty()) throw vln::DataError("--recipe", "", "--recipe", "a recipe file is required");
-    if (!data_dir.empty()) overrides.insert(overrides.begin(), "data.dir=" + nlohmann::json(data_dir).dump());
+    if (recipe_path.empty())
+      throw vln::DataError("--recipe", "", "--recipe", "a recipe file is required");
+    if (!data_dir.empty())
+      overrides.insert(overrides.begin(), "data.dir=" + nlohmann::json(data_dir).dump());
     if (!connectivity.empty())
-      overrides.insert(overrides.begin(), "data.connectivity=" + nlohmann::json(connectivity).dump());
+      overrides.insert(overrides.begin(),
+                       "data.connectivity=" + nlohmann::json(connectivity).dump());
     auto recipe = vln::train::load_recipe(recipe_path, overrides);
     vln::train::TrainOptions options;
-    options.run_dir = out_dir.empty()
-                          ? "runs/" + std::filesystem::path(recipe_path).stem().string()
-                          : out_dir;
+    options.run_dir =
+        out_dir.empty() ? "runs/" + std::filesystem::path(recipe_path).stem().string() : out_dir;
     options.resume = resume;
     options.progress = !no_progress;
     options.stop_after = stop_after;
@@ -53,8 +54,11 @@ int main(int argc, char** argv) {
     std::cout << "trained " << summary.iterations << " iterations in " << summary.seconds
               << " s; run dir " << options.run_dir << "\n";
     if (summary.best_sr >= 0)
-      std::cout << "best val SR " << summary.best_sr << " at iteration " << summary.best_iteration
-                << " (checkpoints/best_val_unseen.pt)\n";
+      std::cout << "selected val SR " << summary.best_sr << " at iteration "
+                << summary.best_iteration
+                << " (checkpoints/best_val_unseen.pt; rule: " << vln::train::kSelectionRule << ")\n"
+                << "last validated SR " << summary.last_validated_sr << " at iteration "
+                << summary.last_validated_iteration << " (checkpoints/last.pt)\n";
     return 0;
   });
 }
