@@ -12,6 +12,7 @@
 // "{split}" is replaced by the split name. Every file is scored by vln::eval, the same code path
 // as vln_eval.
 #include <CLI/CLI.hpp>
+#include <boost/math/distributions/students_t.hpp>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
@@ -19,6 +20,7 @@
 #include <memory>
 #include <sstream>
 
+#include "common/cli_main.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
@@ -26,8 +28,6 @@
 #include "vln/eval/metrics.hpp"
 #include "vln/eval/results.hpp"
 #include "vln/graph/nav_graph.hpp"
-
-#include "common/cli_main.hpp"
 
 namespace {
 
@@ -92,13 +92,32 @@ double stddev(const std::vector<double>& v) {
   return std::sqrt(s / static_cast<double>(v.size() - 1));
 }
 
-std::string cell(const std::vector<double>& values, bool percent, bool signed_value) {
+/// Half-width of the two-sided 95 % confidence interval of a mean of n >= 2 values (Student's t
+/// with n - 1 degrees of freedom: seeds are few, so the normal 1.96 would be too narrow).
+double ci95_half_width(const std::vector<double>& v) {
+  const double n = static_cast<double>(v.size());
+  const boost::math::students_t t(n - 1);
+  return boost::math::quantile(boost::math::complement(t, 0.025)) * stddev(v) / std::sqrt(n);
+}
+
+enum class Spread { StandardDeviation, ConfidenceInterval };
+
+/// "mean ± sd" or "mean [low, high]" (95 % CI of the mean); a single value alone.
+std::string cell(const std::vector<double>& values, bool percent, bool signed_value,
+                 Spread spread) {
   std::ostringstream os;
   double scale = percent ? 100.0 : 1.0;
   os << std::fixed << std::setprecision(percent ? 1 : 2);
   if (signed_value) os << std::showpos;
-  os << mean(values) * scale;
-  if (values.size() > 1) os << std::noshowpos << " ± " << stddev(values) * scale;
+  const double m = mean(values);
+  os << m * scale;
+  if (values.size() < 2) return os.str();
+  if (spread == Spread::StandardDeviation) {
+    os << std::noshowpos << " ± " << stddev(values) * scale;
+  } else {
+    const double half = ci95_half_width(values);
+    os << " [" << (m - half) * scale << ", " << (m + half) * scale << "]";
+  }
   return os.str();
 }
 
@@ -107,10 +126,12 @@ std::string cell(const std::vector<double>& values, bool percent, bool signed_va
 int main(int argc, char** argv) {
   CLI::App app{
       "vln_compare - score groups of results files and print a comparison table (markdown): "
-      "mean ± sample standard deviation over the sources of each row, rates in percent, NE/TL "
-      "in metres, and paired differences (per-source, in order) between two rows."};
-  std::string data_dir = "data/synthetic_small", connectivity_dir, splits_text = "val_seen,val_unseen";
-  std::string metrics_text = "ne,osr,sr,spl", out_file, title;
+      "mean ± sample standard deviation (or, with --spread ci95, the mean's 95 % confidence "
+      "interval, Student's t) over the sources of each row, rates in percent, NE/TL in metres, "
+      "and paired differences (per-source, in order) between two rows."};
+  std::string data_dir = "data/synthetic_small", connectivity_dir,
+              splits_text = "val_seen,val_unseen";
+  std::string metrics_text = "ne,osr,sr,spl", out_file, title, spread_text = "sd";
   std::vector<std::string> row_specs, paired_specs;
   app.add_option("--data", data_dir, "dataset directory (R2R_<split>.json, connectivity/)")
       ->capture_default_str();
@@ -124,9 +145,16 @@ int main(int argc, char** argv) {
       ->required();
   app.add_option("--paired", paired_specs,
                  "A:B adds a row 'B - A' with the mean ± std of per-source differences");
+  app.add_option("--spread", spread_text,
+                 "sd: mean ± sample standard deviation; ci95: mean [95 % confidence interval "
+                 "of the mean] (Student's t, n - 1 degrees of freedom)")
+      ->check(CLI::IsMember({"sd", "ci95"}))
+      ->capture_default_str();
   app.add_option("--title", title, "heading printed above the table");
   app.add_option("--out", out_file, "also write the table to this file");
   return vln::tools::parse_and_run(app, argc, argv, "vln_compare", [&]() -> int {
+    const Spread spread =
+        spread_text == "ci95" ? Spread::ConfidenceInterval : Spread::StandardDeviation;
     std::vector<std::string> splits = split_list(splits_text, ',');
     std::vector<const Metric*> metrics;
     for (const auto& key : split_list(metrics_text, ',')) {
@@ -175,8 +203,8 @@ int main(int argc, char** argv) {
     for (const auto& row : rows) {
       table << "| " << row.label << " | " << row.sources.size() << " |";
       for (const auto& split : splits)
-        for (const auto* m : metrics) table << ' ' << cell(values_of(row, split, *m), m->percent,
-                                                           false) << " |";
+        for (const auto* m : metrics)
+          table << ' ' << cell(values_of(row, split, *m), m->percent, false, spread) << " |";
       table << '\n';
     }
     for (const auto& spec : paired_specs) {
@@ -187,8 +215,7 @@ int main(int argc, char** argv) {
         if (colon != std::string::npos && row.label == spec.substr(0, colon)) a = &row;
         if (colon != std::string::npos && row.label == spec.substr(colon + 1)) b = &row;
       }
-      if (!a || !b)
-        throw DataError("--paired", "", spec, "expected A:B naming two --row labels");
+      if (!a || !b) throw DataError("--paired", "", spec, "expected A:B naming two --row labels");
       if (a->sources.size() != b->sources.size())
         throw DataError("--paired", "", spec, "rows have different numbers of sources");
       table << "| " << b->label << " − " << a->label << " (paired) | " << a->sources.size() << " |";
@@ -197,7 +224,7 @@ int main(int argc, char** argv) {
           auto va = values_of(*a, split, *m), vb = values_of(*b, split, *m);
           std::vector<double> diff;
           for (std::size_t i = 0; i < va.size(); ++i) diff.push_back(vb[i] - va[i]);
-          table << ' ' << cell(diff, m->percent, true) << " |";
+          table << ' ' << cell(diff, m->percent, true, spread) << " |";
         }
       table << '\n';
     }

@@ -1,0 +1,88 @@
+#!/usr/bin/env bash
+# How far a rerun of one recipe on another machine may land: recipes/seq2seq.json (teacher
+# forcing) on the synthetic r2r preset, seeds 1-3, trained twice - with LibTorch's kernels for
+# this CPU (the default dispatch) and with ATEN_CPU_CAPABILITY=default (the portable kernels, as
+# a machine without AVX2/AVX-512 would run) - then every run's selected (best_val_unseen, chosen
+# on the full val_unseen split by the stated rule of docs/recipes.md) and last checkpoints
+# decoded greedily on val_seen, val_unseen and test. The table pairs the two "machines" seed by seed.
+#
+#   bash eval/run_rerun_spread.sh        (from the repository root, after scripts/setup.sh)
+# Environment: VLN_BUILD_DIR (default build), VLN_STUDY_JOBS (parallel runs, default 2).
+# Writes runs/spread/ (runs, results, table.md) and eval/artefacts/rerun_spread/ (each run's
+# resolved recipe, run.json, log.jsonl and the sha256 of every results file).
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+bin="${VLN_BUILD_DIR:-build}/bin"
+jobs="${VLN_STUDY_JOBS:-2}"
+world=data/synthetic_r2r
+runs=runs/spread
+artefacts=eval/artefacts/rerun_spread
+splits=(val_seen val_unseen test)
+
+[ -f "$world/R2R_train.json" ] || "$bin/vln_world" build --preset r2r --seed 1 --out "$world"
+mkdir -p "$runs" "$artefacts"
+
+# name|ATEN_CPU_CAPABILITY ("" = this CPU's own)|seed
+specs=()
+for seed in 1 2 3; do
+  specs+=("native_s$seed||$seed" "portable_s$seed|default|$seed")
+done
+
+train_and_decode() {
+  IFS='|' read -r name capability seed <<<"$1"
+  local out="$runs/$name"
+  local env_cap=()
+  [ -n "$capability" ] && env_cap=(ATEN_CPU_CAPABILITY="$capability")
+  # A finished run's log closes with its selection record; an interrupted one is resumed.
+  if ! grep -q '"type":"selection"' "$out/log.jsonl" 2>/dev/null; then
+    local resume=()
+    [ -f "$out/checkpoints/last.pt" ] && resume=(--resume)
+    env "${env_cap[@]}" "$bin/vln_train" --recipe recipes/seq2seq.json --data "$world" \
+      --out "$out" --set "train.seed=$seed" --no-progress "${resume[@]}" >> "$out.train.log" 2>&1
+  fi
+  mkdir -p "$out/decoded"
+  for checkpoint in best last; do
+    for split in "${splits[@]}"; do
+      local file="$out/decoded/${checkpoint}_${split}.json"
+      [ -f "$file" ] || env "${env_cap[@]}" "$bin/vln_eval" --run "$out" --checkpoint "$checkpoint" \
+        --split "$split" --data "$world" --out "$file" > "$out/decoded/${checkpoint}_${split}.txt" 2>&1
+    done
+  done
+  echo "done $name"
+}
+export -f train_and_decode
+export bin world runs
+export splits_list="${splits[*]}"
+printf '%s\n' "${specs[@]}" | xargs -P "$jobs" -I{} bash -c \
+  'splits=($splits_list); train_and_decode "$@"' _ {}
+
+# files CHECKPOINT NAME... : one row's results files (several seeds), {split} filled by vln_compare.
+files() {
+  local checkpoint=$1 name list=()
+  shift
+  for name in "$@"; do list+=("$runs/$name/decoded/${checkpoint}_{split}.json"); done
+  local IFS=,
+  echo "${list[*]}"
+}
+native=(native_s1 native_s2 native_s3)
+portable=(portable_s1 portable_s2 portable_s3)
+"$bin/vln_compare" --data "$world" --splits val_seen,val_unseen,test --metrics ne,osr,sr,spl \
+  --title "recipes/seq2seq.json, seeds 1-3, on two kinds of kernels" \
+  --row "selected, this CPU's kernels=$(files best "${native[@]}")" \
+  --row "selected, ATEN_CPU_CAPABILITY=default=$(files best "${portable[@]}")" \
+  --paired "selected, this CPU's kernels:selected, ATEN_CPU_CAPABILITY=default" \
+  --row "last, this CPU's kernels=$(files last "${native[@]}")" \
+  --row "last, ATEN_CPU_CAPABILITY=default=$(files last "${portable[@]}")" \
+  --paired "last, this CPU's kernels:last, ATEN_CPU_CAPABILITY=default" \
+  --paired "selected, this CPU's kernels:last, this CPU's kernels" \
+  --out "$runs/table.md"
+
+# Artefacts a reviewer can trace the table to (checkpoints stay out of git).
+for spec in "${specs[@]}"; do
+  name=${spec%%|*}
+  mkdir -p "$artefacts/$name"
+  cp "$runs/$name/recipe.json" "$runs/$name/run.json" "$runs/$name/log.jsonl" "$artefacts/$name/"
+  (cd "$runs/$name/decoded" && sha256sum ./*.json) > "$artefacts/$name/results.sha256"
+done
+cp "$runs/table.md" "$artefacts/table.md"
+echo "table: $runs/table.md (copied to $artefacts/)"
