@@ -1,25 +1,30 @@
 #!/usr/bin/env bash
-# How far a rerun of one recipe on another machine may land: recipes/seq2seq.json (teacher
-# forcing) on the synthetic r2r preset, seeds 1-3, trained twice - with LibTorch's kernels for
-# this CPU (the default dispatch) and with ATEN_CPU_CAPABILITY=default (the portable kernels, as
-# a machine without AVX2/AVX-512 would run) - then every run's selected (best_val_unseen, chosen
-# on the full val_unseen split by the stated rule of docs/recipes.md) and last checkpoints
-# decoded greedily on val_seen, val_unseen and test. The table pairs the two "machines" seed by seed.
+# How far a rerun of one recipe on another machine may land. One recipe (default
+# recipes/seq2seq.json, teacher forcing, on the synthetic r2r preset), seeds 1-3, trained twice:
+# with LibTorch's kernels for this CPU (the default dispatch) and with ATEN_CPU_CAPABILITY=default
+# (the portable kernels, as a machine without AVX2 would run them). Every run's selected
+# checkpoint (best_val_unseen, by the recipe's validation and the stated rule of
+# docs/recipes.md) and its last checkpoint are then decoded greedily on val_seen, val_unseen and
+# test. The table pairs the two "machines" seed by seed, and selected with last.
 #
-#   bash eval/run_rerun_spread.sh        (from the repository root, after scripts/setup.sh)
-# Environment: VLN_BUILD_DIR (default build), VLN_STUDY_JOBS (parallel runs, default 2).
-# Writes runs/spread/ (runs, results, table.md) and eval/artefacts/rerun_spread/ (each run's
-# resolved recipe, run.json, log.jsonl and the sha256 of every results file).
+#   bash eval/run_rerun_spread.sh                       seq2seq.json on the r2r preset (~1 h)
+#   VLN_SPREAD_RECIPE=seq2seq_quick VLN_SPREAD_PRESET=small bash eval/run_rerun_spread.sh
+# (from the repository root, after scripts/setup.sh). Environment: VLN_BUILD_DIR (default
+# build), VLN_STUDY_JOBS (parallel runs, default 2). Writes runs/spread_<recipe>/ (runs,
+# results, table.md) and eval/artefacts/rerun_spread_<recipe>/ (each run's resolved recipe,
+# run.json, log.jsonl and the sha256 of every results file).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bin="${VLN_BUILD_DIR:-build}/bin"
 jobs="${VLN_STUDY_JOBS:-2}"
-world=data/synthetic_r2r
-runs=runs/spread
-artefacts=eval/artefacts/rerun_spread
+recipe="${VLN_SPREAD_RECIPE:-seq2seq}"
+preset="${VLN_SPREAD_PRESET:-r2r}"
+world="data/synthetic_$preset"
+runs="runs/spread_$recipe"
+artefacts="eval/artefacts/rerun_spread_$recipe"
 splits=(val_seen val_unseen test)
 
-[ -f "$world/R2R_train.json" ] || "$bin/vln_world" build --preset r2r --seed 1 --out "$world"
+[ -f "$world/R2R_train.json" ] || "$bin/vln_world" build --preset "$preset" --seed 1 --out "$world"
 mkdir -p "$runs" "$artefacts"
 
 # name|ATEN_CPU_CAPABILITY ("" = this CPU's own)|seed
@@ -37,7 +42,7 @@ train_and_decode() {
   if ! grep -q '"type":"selection"' "$out/log.jsonl" 2>/dev/null; then
     local resume=()
     [ -f "$out/checkpoints/last.pt" ] && resume=(--resume)
-    env "${env_cap[@]}" "$bin/vln_train" --recipe recipes/seq2seq.json --data "$world" \
+    env "${env_cap[@]}" "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" \
       --out "$out" --set "train.seed=$seed" --no-progress "${resume[@]}" >> "$out.train.log" 2>&1
   fi
   mkdir -p "$out/decoded"
@@ -51,7 +56,7 @@ train_and_decode() {
   echo "done $name"
 }
 export -f train_and_decode
-export bin world runs
+export bin world runs recipe
 export splits_list="${splits[*]}"
 printf '%s\n' "${specs[@]}" | xargs -P "$jobs" -I{} bash -c \
   'splits=($splits_list); train_and_decode "$@"' _ {}
@@ -67,7 +72,7 @@ files() {
 native=(native_s1 native_s2 native_s3)
 portable=(portable_s1 portable_s2 portable_s3)
 "$bin/vln_compare" --data "$world" --splits val_seen,val_unseen,test --metrics ne,osr,sr,spl \
-  --title "recipes/seq2seq.json, seeds 1-3, on two kinds of kernels" \
+  --title "recipes/$recipe.json, seeds 1-3, on two kinds of kernels" --spread ci95 \
   --row "selected, this CPU's kernels=$(files best "${native[@]}")" \
   --row "selected, ATEN_CPU_CAPABILITY=default=$(files best "${portable[@]}")" \
   --paired "selected, this CPU's kernels:selected, ATEN_CPU_CAPABILITY=default" \
