@@ -5,8 +5,8 @@
 #include <embree3/rtcore.h>
 
 #include <chrono>
-#include <ctime>
 #include <cstring>
+#include <ctime>
 
 #include "vln/geom/angles.hpp"
 #include "vln/world/navigation.hpp"
@@ -23,17 +23,18 @@ double cpu_seconds() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
+House bench_house() {
+  vln::Rng rng(42);
+  return generate_house(HouseConfig{}, "bench", rng);
+}
+NavGraph bench_graph(const HouseScene& scene) {
+  vln::Rng nav(43);
+  return build_nav_graph(scene, NavConfig{}, nav);
+}
 struct BenchScene {
-  House house;
-  std::unique_ptr<HouseScene> scene;
-  NavGraph graph;
-  BenchScene() {
-    vln::Rng rng(42);
-    house = generate_house(HouseConfig{}, "bench", rng);
-    scene = std::make_unique<HouseScene>(house);
-    vln::Rng nav(43);
-    graph = build_nav_graph(*scene, NavConfig{}, nav);
-  }
+  House house = bench_house();
+  std::unique_ptr<HouseScene> scene = std::make_unique<HouseScene>(house);
+  NavGraph graph = bench_graph(*scene);
 };
 BenchScene& bench_scene() {
   static BenchScene s;
@@ -50,11 +51,13 @@ struct BareEmbree {
     scene = rtcNewScene(device);
     rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);
     RTCGeometry g = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
-    auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                                          3 * sizeof(float), mesh.vertices.size() / 3));
+    auto* v =
+        static_cast<float*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                    3 * sizeof(float), mesh.vertices.size() / 3));
     std::memcpy(v, mesh.vertices.data(), mesh.vertices.size() * sizeof(float));
-    auto* idx = static_cast<unsigned*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
-                                                               3 * sizeof(unsigned), mesh.triangle_count()));
+    auto* idx = static_cast<unsigned*>(
+        rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned),
+                                mesh.triangle_count()));
     std::memcpy(idx, mesh.indices.data(), mesh.indices.size() * sizeof(unsigned));
     rtcCommitGeometry(g);
     rtcAttachGeometry(scene, g);
@@ -81,7 +84,8 @@ struct BareEmbree {
 };
 
 // The rays of all 36 views of a set of viewpoints, as the renderer generates them.
-std::vector<RTCRayHit> make_rays(const BenchScene& s, const CameraConfig& cam, std::size_t viewpoints) {
+std::vector<RTCRayHit> make_rays(const BenchScene& s, const CameraConfig& cam,
+                                 std::size_t viewpoints) {
   std::vector<RTCRayHit> out;
   RayBatch batch;
   for (std::size_t v = 0; v < viewpoints; ++v)
@@ -135,9 +139,14 @@ void BM_WorldPanoramaVsBareEmbree(benchmark::State& state) {
   state.counters["renderer_rays_per_s"] = static_cast<double>(rays) / renderer_s;
   state.counters["bare_embree_rays_per_s"] = static_cast<double>(rays) / bare_s;
   state.counters["ratio_renderer_over_bare"] = bare_s / renderer_s;
-  state.counters["rays"] = benchmark::Counter(static_cast<double>(rays), benchmark::Counter::kIsRate);
+  state.counters["rays"] =
+      benchmark::Counter(static_cast<double>(rays), benchmark::Counter::kIsRate);
 }
-BENCHMARK(BM_WorldPanoramaVsBareEmbree)->Arg(32)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_WorldPanoramaVsBareEmbree)
+    ->Arg(32)
+    ->Arg(64)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 void BM_WorldScanBuild(benchmark::State& state) {
   // House + scene + navigation graph of one default-sized scan (no rendering).
@@ -150,7 +159,8 @@ void BM_WorldScanBuild(benchmark::State& state) {
     NavGraph g = build_nav_graph(scene, NavConfig{}, nav);
     benchmark::DoNotOptimize(g.viewpoints.data());
   }
-  state.counters["scans"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["scans"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_WorldScanBuild)->Unit(benchmark::kMillisecond);
 

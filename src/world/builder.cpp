@@ -8,6 +8,7 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 
+#include "preview.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
@@ -17,7 +18,6 @@
 #include "vln/data/features.hpp"
 #include "vln/geom/angles.hpp"
 #include "vln/graph/nav_graph.hpp"
-#include "preview.hpp"
 
 namespace vln::world {
 namespace {
@@ -28,7 +28,7 @@ struct ScanResult {
   std::string scan;
   std::vector<graph::Panorama> panoramas;
   std::vector<std::string> viewpoint_ids;
-  std::vector<float> features;  // viewpoints x 36 x dim
+  std::vector<float> features;                      // viewpoints x 36 x dim
   std::array<std::vector<data::R2RPath>, 4> paths;  // per split; path_id filled in later
   std::size_t rays = 0;
 };
@@ -62,9 +62,9 @@ void write_dataset_files(const std::string& out, const WorldConfig& config,
   store.write_tsv(tsv);
   struct stat st {};
   if (::stat(tsv.c_str(), &st) == 0)
-    store.write_cache(data::FeatureStore::cache_path(tsv), static_cast<std::uint64_t>(st.st_size),
-                      static_cast<std::int64_t>(st.st_mtim.tv_sec) * 1000000000LL +
-                          st.st_mtim.tv_nsec);
+    store.write_cache(
+        data::FeatureStore::cache_path(tsv), static_cast<std::uint64_t>(st.st_size),
+        static_cast<std::int64_t>(st.st_mtim.tv_sec) * 1000000000LL + st.st_mtim.tv_nsec);
 }
 
 std::vector<int> distribute(int total, int parts) {
@@ -83,7 +83,7 @@ ScanResult build_scan(const WorldConfig& config, std::size_t index, const std::s
   House house = generate_house(config.house, result.scan, house_rng);
   HouseScene scene(house);
   NavGraph graph = build_nav_graph(scene, config.nav, nav_rng);
-  result.panoramas = to_panoramas(graph);
+  result.panoramas = graph.connectivity.panoramas();
   const std::size_t n = graph.viewpoints.size();
 
   FeatureExtractor extractor(config.features);
@@ -91,8 +91,10 @@ ScanResult build_scan(const WorldConfig& config, std::size_t index, const std::s
   result.features.reserve(n * static_cast<std::size_t>(geom::kViewCount * config.features.dim));
   for (std::size_t v = 0; v < n; ++v) {
     result.viewpoint_ids.push_back(graph.viewpoints[v].id);
-    std::vector<ViewImage> views = scene.render_panorama(graph.viewpoints[v].position, config.camera);
-    result.rays += static_cast<std::size_t>(geom::kViewCount * config.camera.width * config.camera.height);
+    std::vector<ViewImage> views =
+        scene.render_panorama(graph.viewpoints[v].position, config.camera);
+    result.rays +=
+        static_cast<std::size_t>(geom::kViewCount * config.camera.width * config.camera.height);
     sightings[v] = sightings_from_panorama(views);
     Rng noise(feature_rng_root.engine()() ^ v);
     std::vector<float> f = extractor.extract(views, house, noise);
@@ -111,13 +113,14 @@ ScanResult build_scan(const WorldConfig& config, std::size_t index, const std::s
       const SampledPath& sp = sampled[next++];
       data::R2RPath p;
       p.scan = result.scan;
-      for (int node : sp.nodes) p.path.push_back(graph.viewpoints[static_cast<std::size_t>(node)].id);
+      for (int node : sp.nodes)
+        p.path.push_back(graph.viewpoints[static_cast<std::size_t>(node)].id);
       // R2R stores headings and distances with limited precision; round so the JSON is short.
       p.heading = std::round(sp.heading * 1e4) / 1e4;
       p.distance = std::round(sp.distance * 100) / 100;
-      for (const Instruction& ins : generate_instructions(house, graph, sightings, sp,
-                                                          config.instructions_per_path,
-                                                          config.instructions, text_rng))
+      for (const Instruction& ins :
+           generate_instructions(house, graph, sightings, sp, config.instructions_per_path,
+                                 config.instructions, text_rng))
         p.instructions.push_back(ins.text);
       result.paths[static_cast<std::size_t>(s)].push_back(std::move(p));
     }
@@ -131,14 +134,13 @@ ScanResult build_scan(const WorldConfig& config, std::size_t index, const std::s
   // Panoramas from the best-connected viewpoints (ties: lowest index).
   std::vector<std::size_t> order(n);
   for (std::size_t v = 0; v < n; ++v) order[v] = v;
-  auto degree = [&](std::size_t v) {
-    return std::count(graph.unobstructed[v].begin(), graph.unobstructed[v].end(), true);
-  };
+  auto degree = [&](std::size_t v) { return graph.connectivity.neighbors(v).size(); };
   std::stable_sort(order.begin(), order.end(),
                    [&](std::size_t a, std::size_t b) { return degree(a) > degree(b); });
   for (int k = 0; k < config.preview_panoramas && static_cast<std::size_t>(k) < n; ++k) {
     const Viewpoint& vp = graph.viewpoints[order[static_cast<std::size_t>(k)]];
-    ViewImage pano = scene.render_equirect(vp.position, config.preview_width, config.preview_width / 2);
+    ViewImage pano =
+        scene.render_equirect(vp.position, config.preview_width, config.preview_width / 2);
     write_rgb_png(dir + "/pano_" + vp.id + ".png", pano);
     result.rays += static_cast<std::size_t>(config.preview_width * config.preview_width / 2);
   }
@@ -147,33 +149,56 @@ ScanResult build_scan(const WorldConfig& config, std::size_t index, const std::s
 
 }  // namespace
 
-std::vector<std::string> preset_names() { return {"tiny", "small", "r2r"}; }
+std::vector<std::string> preset_names() {
+  return {"tiny", "small", "r2r"};
+}
 
 WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
   WorldConfig c;
   c.preset = name;
   c.seed = seed;
   if (name == "tiny") {
-    c.train_scans = 4; c.val_unseen_scans = 1; c.test_scans = 1;
-    c.train_paths = 48; c.val_seen_paths = 12; c.val_unseen_paths = 10; c.test_paths = 10;
-    c.house.min_width = 10; c.house.max_width = 12;
-    c.house.min_depth = 7.5; c.house.max_depth = 9.5;
+    c.train_scans = 4;
+    c.val_unseen_scans = 1;
+    c.test_scans = 1;
+    c.train_paths = 48;
+    c.val_seen_paths = 12;
+    c.val_unseen_paths = 10;
+    c.test_paths = 10;
+    c.house.min_width = 10;
+    c.house.max_width = 12;
+    c.house.min_depth = 7.5;
+    c.house.max_depth = 9.5;
     c.house.max_room_area = 20;
     c.preview_panoramas = 1;
     c.preview_width = 256;
   } else if (name == "small") {
-    c.train_scans = 14; c.val_unseen_scans = 3; c.test_scans = 3;
-    c.train_paths = 1000; c.val_seen_paths = 80; c.val_unseen_paths = 180; c.test_paths = 180;
-    c.house.min_width = 12; c.house.max_width = 17;
-    c.house.min_depth = 9; c.house.max_depth = 13;
+    c.train_scans = 14;
+    c.val_unseen_scans = 3;
+    c.test_scans = 3;
+    c.train_paths = 1000;
+    c.val_seen_paths = 80;
+    c.val_unseen_paths = 180;
+    c.test_paths = 180;
+    c.house.min_width = 12;
+    c.house.max_width = 17;
+    c.house.min_depth = 9;
+    c.house.max_depth = 13;
   } else if (name == "r2r") {
-    c.train_scans = 61; c.val_unseen_scans = 11; c.test_scans = 18;
-    c.train_paths = 4675; c.val_seen_paths = 340; c.val_unseen_paths = 783; c.test_paths = 1391;
-    c.house.min_width = 16; c.house.max_width = 27;
-    c.house.min_depth = 11; c.house.max_depth = 18;
+    c.train_scans = 61;
+    c.val_unseen_scans = 11;
+    c.test_scans = 18;
+    c.train_paths = 4675;
+    c.val_seen_paths = 340;
+    c.val_unseen_paths = 783;
+    c.test_paths = 1391;
+    c.house.min_width = 16;
+    c.house.max_width = 27;
+    c.house.min_depth = 11;
+    c.house.max_depth = 18;
   } else {
-    throw DataError("--preset", "", "preset", "unknown preset '" + name +
-                                                  "' (expected tiny, small or r2r)");
+    throw DataError("--preset", "", "preset",
+                    "unknown preset '" + name + "' (expected tiny, small or r2r)");
   }
   return c;
 }
@@ -206,12 +231,12 @@ BuildSummary build_world(const WorldConfig& config, const std::string& out_dir) 
   const std::string scene_dir = out_dir + "/scenes";
   io::ensure_writable_dir(scene_dir);
 
-  const std::size_t total = static_cast<std::size_t>(config.train_scans + config.val_unseen_scans +
-                                                     config.test_scans);
+  const std::size_t total =
+      static_cast<std::size_t>(config.train_scans + config.val_unseen_scans + config.test_scans);
   // Which scan index goes to which split: a seeded shuffle, so splits are not index ranges.
   std::vector<int> split_of(total);
   for (std::size_t i = 0; i < total; ++i)
-    split_of[i] = i < static_cast<std::size_t>(config.train_scans) ? 0
+    split_of[i] = i < static_cast<std::size_t>(config.train_scans)                             ? 0
                   : i < static_cast<std::size_t>(config.train_scans + config.val_unseen_scans) ? 2
                                                                                                : 3;
   Rng split_rng(stable_hash("splits/" + std::to_string(config.seed)));
@@ -280,11 +305,12 @@ BuildSummary build_world(const WorldConfig& config, const std::string& out_dir) 
     split_scans[s == 0 ? "train_and_val_seen" : kSplits[s]] = list;
   }
   info["split_scans"] = split_scans;
-  info["paths"] = {{"train", summary.train_paths}, {"val_seen", summary.val_seen_paths},
-                   {"val_unseen", summary.val_unseen_paths}, {"test", summary.test_paths}};
+  info["paths"] = {{"train", summary.train_paths},
+                   {"val_seen", summary.val_seen_paths},
+                   {"val_unseen", summary.val_unseen_paths},
+                   {"test", summary.test_paths}};
   io::write_file_atomic(out_dir + "/world.json", info.dump(2) + "\n");
-  summary.seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return summary;
 }
 

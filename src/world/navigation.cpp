@@ -1,8 +1,6 @@
 #include "vln/world/navigation.hpp"
 
 #include <algorithm>
-#include <boost/graph/adjacency_list.hpp>
-#include <boost/graph/dijkstra_shortest_paths.hpp>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -71,18 +69,52 @@ struct UnionFind {
   }
 };
 
+// Line of sight at camera height between every pair of viewpoints (symmetric; false on the
+// diagonal).
+std::vector<std::vector<bool>> line_of_sight(const HouseScene& scene,
+                                             const std::vector<Viewpoint>& viewpoints) {
+  const std::size_t m = viewpoints.size();
+  RayBatch rays;
+  std::vector<float> t_far;
+  for (std::size_t a = 0; a < m; ++a)
+    for (std::size_t b = a + 1; b < m; ++b) {
+      const auto& p = viewpoints[a].position;
+      const auto& q = viewpoints[b].position;
+      double len = dist3(p, q);
+      rays.add(static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2]),
+               static_cast<float>((q[0] - p[0]) / len), static_cast<float>((q[1] - p[1]) / len),
+               static_cast<float>((q[2] - p[2]) / len));
+      t_far.push_back(static_cast<float>(len));
+    }
+  std::vector<bool> blocked;
+  scene.caster().occluded(rays, t_far, blocked);
+  std::vector<std::vector<bool>> visible(m, std::vector<bool>(m, false));
+  std::size_t r = 0;
+  for (std::size_t a = 0; a < m; ++a)
+    for (std::size_t b = a + 1; b < m; ++b, ++r) visible[a][b] = visible[b][a] = !blocked[r];
+  return visible;
+}
+
+// MatterSim connectivity records of the viewpoints (see NavGraph).
+std::vector<graph::Panorama> connectivity_records(
+    const std::vector<Viewpoint>& viewpoints, const std::vector<std::vector<bool>>& unobstructed,
+    const std::vector<std::vector<bool>>& visible) {
+  std::vector<graph::Panorama> out;
+  for (std::size_t i = 0; i < viewpoints.size(); ++i) {
+    const Viewpoint& v = viewpoints[i];
+    graph::Panorama p;
+    p.image_id = v.id;
+    p.pose = {1, 0, 0, v.position[0], 0, 1, 0, v.position[1], 0, 0, 1, v.position[2], 0, 0, 0, 1};
+    p.included = true;
+    p.visible = visible[i];
+    p.unobstructed = unobstructed[i];
+    p.height = v.position[2];
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
 }  // namespace
-
-std::size_t NavGraph::edge_count() const {
-  std::size_t n = 0;
-  for (std::size_t i = 0; i < unobstructed.size(); ++i)
-    for (std::size_t j = i + 1; j < unobstructed.size(); ++j) n += unobstructed[i][j];
-  return n;
-}
-
-double NavGraph::edge_length(std::size_t a, std::size_t b) const {
-  return dist3(viewpoints[a].position, viewpoints[b].position);
-}
 
 NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& rng) {
   const House& house = scene.house();
@@ -105,7 +137,8 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
     for (const Object& o : house.objects)
       if (o.room == room.id && category(o.category).obstacle) blocked_area += o.sx * o.sy;
     double free_area = std::max(0.5, r.area() - blocked_area);
-    int target = std::max(1, static_cast<int>(std::ceil(free_area * config.density / (config.spacing * config.spacing))));
+    int target = std::max(1, static_cast<int>(std::ceil(free_area * config.density /
+                                                        (config.spacing * config.spacing))));
     int placed = 0;
     for (int attempt = 0; attempt < 400 && placed < target; ++attempt) {
       double inset = config.clearance;
@@ -158,10 +191,14 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
   for (std::size_t p = 0; p < pairs.size(); ++p) {
     bool any = false;
     for (std::size_t k = 0; k < kRaysPerPair; ++k) any = any || blocked[kRaysPerPair * p + k];
-    if (!any) candidate[pairs[p].first][pairs[p].second] = candidate[pairs[p].second][pairs[p].first] = true;
+    if (!any)
+      candidate[pairs[p].first][pairs[p].second] = candidate[pairs[p].second][pairs[p].first] =
+          true;
   }
 
-  auto d = [&](std::size_t i, std::size_t j) { return dist3(points[i].position, points[j].position); };
+  auto d = [&](std::size_t i, std::size_t j) {
+    return dist3(points[i].position, points[j].position);
+  };
   std::vector<std::vector<bool>> edge(n, std::vector<bool>(n, false));
   for (std::size_t i = 0; i < n; ++i)
     for (std::size_t j = i + 1; j < n; ++j) {
@@ -218,70 +255,29 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
       if (edge[i][j]) uf.unite(i, j);
   std::vector<std::size_t> component_size(n, 0);
   for (std::size_t i = 0; i < n; ++i) ++component_size[uf.find(i)];
-  std::size_t keep_root =
-      static_cast<std::size_t>(std::max_element(component_size.begin(), component_size.end()) -
-                               component_size.begin());
+  std::size_t keep_root = static_cast<std::size_t>(
+      std::max_element(component_size.begin(), component_size.end()) - component_size.begin());
   std::vector<std::size_t> kept;
   for (std::size_t i = 0; i < n; ++i)
     if (uf.find(i) == keep_root) kept.push_back(i);
 
-  NavGraph graph;
-  const std::size_t m = kept.size();
-  graph.unobstructed.assign(m, std::vector<bool>(m, false));
-  graph.visible.assign(m, std::vector<bool>(m, false));
-  for (std::size_t a = 0; a < m; ++a) {
-    Viewpoint v = points[kept[a]];
-    v.id = viewpoint_id(house.scan_id, a);
-    graph.viewpoints.push_back(v);
-    for (std::size_t b = 0; b < m; ++b) graph.unobstructed[a][b] = edge[kept[a]][kept[b]];
+  std::vector<Viewpoint> viewpoints;
+  for (std::size_t a = 0; a < kept.size(); ++a) {
+    viewpoints.push_back(points[kept[a]]);
+    viewpoints.back().id = viewpoint_id(house.scan_id, a);
   }
-  // Line of sight at camera height between every pair.
-  rays.clear();
-  t_far.clear();
-  for (std::size_t a = 0; a < m; ++a)
-    for (std::size_t b = a + 1; b < m; ++b) {
-      const auto& p = graph.viewpoints[a].position;
-      const auto& q = graph.viewpoints[b].position;
-      double len = dist3(p, q);
-      rays.add(static_cast<float>(p[0]), static_cast<float>(p[1]), static_cast<float>(p[2]),
-               static_cast<float>((q[0] - p[0]) / len), static_cast<float>((q[1] - p[1]) / len),
-               static_cast<float>((q[2] - p[2]) / len));
-      t_far.push_back(static_cast<float>(len));
-    }
-  scene.caster().occluded(rays, t_far, blocked);
-  std::size_t r = 0;
-  for (std::size_t a = 0; a < m; ++a) {
-    graph.visible[a][a] = false;
-    for (std::size_t b = a + 1; b < m; ++b, ++r) graph.visible[a][b] = graph.visible[b][a] = !blocked[r];
-  }
-  return graph;
-}
-
-std::vector<graph::Panorama> to_panoramas(const NavGraph& graph) {
-  std::vector<graph::Panorama> out;
-  for (std::size_t i = 0; i < graph.viewpoints.size(); ++i) {
-    const Viewpoint& v = graph.viewpoints[i];
-    graph::Panorama p;
-    p.image_id = v.id;
-    p.pose = {1, 0, 0, v.position[0], 0, 1, 0, v.position[1], 0, 0, 1, v.position[2], 0, 0, 0, 1};
-    p.included = true;
-    p.visible = graph.visible[i];
-    p.unobstructed = graph.unobstructed[i];
-    p.height = v.position[2];
-    out.push_back(std::move(p));
-  }
-  return out;
+  std::vector<std::vector<bool>> unobstructed(kept.size(), std::vector<bool>(kept.size(), false));
+  for (std::size_t a = 0; a < kept.size(); ++a)
+    for (std::size_t b = 0; b < kept.size(); ++b) unobstructed[a][b] = edge[kept[a]][kept[b]];
+  std::vector<graph::Panorama> records =
+      connectivity_records(viewpoints, unobstructed, line_of_sight(scene, viewpoints));
+  return NavGraph{std::move(viewpoints), graph::ScanGraph(house.scan_id, std::move(records))};
 }
 
 std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
                                       const PathConstraints& constraints, Rng& rng) {
-  using Graph = boost::adjacency_list<boost::vecS, boost::vecS, boost::undirectedS,
-                                      boost::no_property, boost::property<boost::edge_weight_t, double>>;
-  const std::size_t n = graph.viewpoints.size();
-  Graph g(n);
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::size_t j = i + 1; j < n; ++j)
-      if (graph.unobstructed[i][j]) boost::add_edge(i, j, graph.edge_length(i, j), g);
+  const graph::ScanGraph& g = graph.connectivity;
+  const std::size_t n = g.size();
   // Candidates grouped by hop count; each path first draws its hop count with R2R-like
   // weights (longer paths more common), so short paths do not dominate just by being numerous.
   struct Candidate {
@@ -290,17 +286,16 @@ std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
   };
   const int groups = constraints.max_edges - constraints.min_edges + 1;
   std::vector<std::vector<Candidate>> by_hops(static_cast<std::size_t>(std::max(groups, 1)));
-  std::vector<std::vector<std::size_t>> predecessors(n, std::vector<std::size_t>(n));
-  std::vector<std::vector<double>> distances(n, std::vector<double>(n));
   for (std::size_t s = 0; s < n; ++s) {
-    boost::dijkstra_shortest_paths(
-        g, s, boost::predecessor_map(predecessors[s].data()).distance_map(distances[s].data()));
+    const std::vector<double>& distance = g.distances_from(s);
     for (std::size_t t = 0; t < n; ++t) {
-      if (t == s || distances[s][t] < constraints.min_distance ||
-          distances[s][t] > constraints.max_distance)
+      if (t == s || distance[t] < constraints.min_distance ||
+          distance[t] > constraints.max_distance)
         continue;
+      // Hops back from t to s in the tree of shortest paths rooted at s.
       int hops = 0;
-      for (std::size_t v = t; v != s && hops <= constraints.max_edges; v = predecessors[s][v]) ++hops;
+      for (std::size_t v = t; v != s && hops <= constraints.max_edges; v = *g.next_hop(v, s))
+        ++hops;
       if (hops >= constraints.min_edges && hops <= constraints.max_edges)
         by_hops[static_cast<std::size_t>(hops - constraints.min_edges)].push_back({s, t});
     }
@@ -311,7 +306,7 @@ std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
   for (auto& group : by_hops) {
     for (Candidate& c : group)
       c.order_key = -std::log(1.0 - rng.uniform()) *
-                    std::exp(constraints.distance_decay * distances[c.start][c.goal]);
+                    std::exp(constraints.distance_decay * g.distance(c.start, c.goal));
     std::stable_sort(group.begin(), group.end(), [](const Candidate& a, const Candidate& b) {
       return a.order_key < b.order_key;
     });
@@ -326,12 +321,10 @@ std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
     std::size_t h = rng.categorical(weights);
     const Candidate& c = by_hops[h][taken[h]++];
     SampledPath p;
-    for (std::size_t v = c.goal;; v = predecessors[c.start][v]) {
-      p.nodes.push_back(static_cast<int>(v));
-      if (v == c.start) break;
-    }
+    // goal -> start walks the start's tree, the one the hops were counted in.
+    for (std::uint32_t v : g.shortest_path(c.goal, c.start)) p.nodes.push_back(static_cast<int>(v));
     std::reverse(p.nodes.begin(), p.nodes.end());
-    p.distance = distances[c.start][c.goal];
+    p.distance = g.distance(c.start, c.goal);
     p.heading = rng.uniform(0.0, geom::kTwoPi);
     out.push_back(std::move(p));
   }

@@ -8,7 +8,9 @@
 namespace vln::world {
 namespace {
 
-cv::Scalar bgr(const std::array<std::uint8_t, 3>& rgb) { return cv::Scalar(rgb[2], rgb[1], rgb[0]); }
+cv::Scalar bgr(const std::array<std::uint8_t, 3>& rgb) {
+  return cv::Scalar(rgb[2], rgb[1], rgb[0]);
+}
 
 cv::Scalar room_colour(RoomType type) {
   static const std::array<std::uint8_t, 3> colours[kRoomTypeCount] = {
@@ -23,8 +25,7 @@ void write_png(const std::string& path, const cv::Mat& image) {
 
 }  // namespace
 
-void write_map_png(const std::string& path, const House& house, const NavGraph& graph,
-                   double ppm) {
+void write_map_png(const std::string& path, const House& house, const NavGraph& graph, double ppm) {
   const double margin = 0.5;
   int w = static_cast<int>((house.footprint.width() + 2 * margin) * ppm);
   int h = static_cast<int>((house.footprint.height() + 2 * margin) * ppm);
@@ -51,8 +52,8 @@ void write_map_png(const std::string& path, const House& house, const NavGraph& 
   }
   const auto& vps = graph.viewpoints;
   for (std::size_t i = 0; i < vps.size(); ++i)
-    for (std::size_t j = i + 1; j < vps.size(); ++j)
-      if (graph.unobstructed[i][j])
+    for (std::uint32_t j : graph.connectivity.neighbors(i))  // ascending: each edge once, i < j
+      if (j > i)
         cv::line(img, px(vps[i].position[0], vps[i].position[1]),
                  px(vps[j].position[0], vps[j].position[1]), cv::Scalar(200, 90, 20), 2,
                  cv::LINE_AA);

@@ -33,7 +33,8 @@ namespace {
 
 std::string temp_root() {
   static std::string root = [] {
-    std::string dir = (fs::temp_directory_path() / ("vln_world_test_" + std::to_string(::getpid()))).string();
+    std::string dir =
+        (fs::temp_directory_path() / ("vln_world_test_" + std::to_string(::getpid()))).string();
     fs::create_directories(dir);
     return dir;
   }();
@@ -184,7 +185,8 @@ TEST(WorldEpisodes, EveryPathIsAShortestPath) {
         ASSERT_TRUE(g.adjacent(a, b)) << "path " << p.path_id << " step " << k;
         along += g.edge_length(a, b);
       }
-      double shortest = g.distance(g.index_or_throw(p.path.front()), g.index_or_throw(p.path.back()));
+      double shortest =
+          g.distance(g.index_or_throw(p.path.front()), g.index_or_throw(p.path.back()));
       EXPECT_NEAR(along, shortest, 1e-9) << "path " << p.path_id;
       EXPECT_NEAR(p.distance, along, 0.006);
       EXPECT_GE(along, 5.0);
@@ -197,6 +199,49 @@ TEST(WorldEpisodes, EveryPathIsAShortestPath) {
     }
   }
   EXPECT_GT(checked, 50u);
+}
+
+TEST(WorldEpisodes, PathDistancesAreTheEvaluatorsBitForBit) {
+  // Paths are sampled on the graph module's ScanGraph, the one the evaluator scores with: a
+  // path's distance is its Dijkstra distance there (edge lengths summed from the start with
+  // CPython's pow arithmetic), bit for bit, and its nodes are ScanGraph's shortest path. A
+  // private graph with sqrt edge lengths gave other bits on some paths.
+  // An r2r-sized house (seed found by search) with paths where sqrt and pow disagree.
+  Rng rng(10), nav_rng(11), path_rng(12);
+  House house = generate_house(preset_config("r2r", 1).house, "unit", rng);
+  HouseScene scene(house);
+  const NavGraph graph = build_nav_graph(scene, NavConfig{}, nav_rng);
+  const graph::ScanGraph& g = graph.connectivity;
+  ASSERT_EQ(g.size(), graph.viewpoints.size());
+  const std::vector<SampledPath> paths = sample_paths(graph, 100000, PathConstraints{}, path_rng);
+  ASSERT_GT(paths.size(), 3000u);
+  auto sqrt_length = [&](std::size_t a, std::size_t b) {
+    const graph::Position &p = g.position(a), &q = g.position(b);
+    return std::sqrt((p.x - q.x) * (p.x - q.x) + (p.y - q.y) * (p.y - q.y) +
+                     (p.z - q.z) * (p.z - q.z));
+  };
+  std::size_t formulas_differ = 0;
+  for (const SampledPath& p : paths) {
+    const std::size_t start = static_cast<std::size_t>(p.nodes.front());
+    const std::size_t goal = static_cast<std::size_t>(p.nodes.back());
+    double along = 0, along_sqrt = 0;
+    for (std::size_t k = 0; k + 1 < p.nodes.size(); ++k) {
+      const std::size_t a = static_cast<std::size_t>(p.nodes[k]),
+                        b = static_cast<std::size_t>(p.nodes[k + 1]);
+      ASSERT_TRUE(g.adjacent(a, b));
+      along += g.edge_length(a, b);
+      along_sqrt += sqrt_length(a, b);
+    }
+    EXPECT_EQ(p.distance, along);
+    EXPECT_EQ(p.distance, g.distance(start, goal));
+    std::vector<std::uint32_t> walk = g.shortest_path(goal, start);
+    std::reverse(walk.begin(), walk.end());
+    EXPECT_EQ(std::vector<int>(walk.begin(), walk.end()), p.nodes);
+    formulas_differ += along_sqrt != along;
+  }
+  // The house must have paths where the two formulas disagree, or this test cannot tell them
+  // apart.
+  EXPECT_GT(formulas_differ, 0u) << paths.size() << " paths";
 }
 
 TEST(WorldSplits, DisjointLikeR2R) {
@@ -273,12 +318,14 @@ TEST(WorldFeatures, ViewsDifferAndCarryContent) {
   ASSERT_EQ(views.size(), 36u);
   std::vector<float> d0 = view_descriptor(views[12], house), d6 = view_descriptor(views[18], house);
   double sum = 0;
-  for (int c = 0; c < category_count(); ++c) sum += d0[static_cast<std::size_t>(c)] * d0[static_cast<std::size_t>(c)];
+  for (int c = 0; c < category_count(); ++c)
+    sum += d0[static_cast<std::size_t>(c)] * d0[static_cast<std::size_t>(c)];
   EXPECT_NEAR(sum, 1.0, 1e-5);
   EXPECT_NE(d0, d6);
   // Looking down (row 0) sees more floor than looking up (row 2), which sees ceiling.
   auto frac = [&](const ViewImage& v, int cat) {
-    return std::count(v.category.begin(), v.category.end(), cat) / static_cast<double>(v.category.size());
+    return std::count(v.category.begin(), v.category.end(), cat) /
+           static_cast<double>(v.category.size());
   };
   EXPECT_GT(frac(views[0], category_floor()), frac(views[24], category_floor()));
   EXPECT_GT(frac(views[24], category_ceiling()), frac(views[0], category_ceiling()));
@@ -326,10 +373,12 @@ TEST(WorldRender, DoorFramesAreSeenStraightAhead) {
       std::array<double, 3> eye{d.cx, d.cy, 1.5};
       (d.along_x ? eye[1] : eye[0]) += side * 2.0;
       // MatterSim heading: 0 faces +y, turning right (towards +x) is positive.
-      double heading = d.along_x ? (side > 0 ? geom::kPi : 0.0) : (side > 0 ? 1.5 * geom::kPi : 0.5 * geom::kPi);
+      double heading =
+          d.along_x ? (side > 0 ? geom::kPi : 0.0) : (side > 0 ? 1.5 * geom::kPi : 0.5 * geom::kPi);
       ViewImage v = scene.render_view(eye, heading, 0.0, cam);
       std::vector<float> desc = view_descriptor(v, house);
-      int door_pixels = static_cast<int>(std::count(v.category.begin(), v.category.end(), door_index));
+      int door_pixels =
+          static_cast<int>(std::count(v.category.begin(), v.category.end(), door_index));
       if (door_pixels == 0) continue;  // an eye inside furniture or another wall: skip
       ++seen;
       EXPECT_GT(desc[centre_door], 0.0f) << "door " << d.id;
@@ -346,7 +395,8 @@ TEST(WorldRender, DoorFramesAreSeenStraightAhead) {
     }
     std::vector<RayHit> hit;
     scene.caster().intersect(ray, 0.6f, hit);
-    for (const RayHit& h : hit) EXPECT_EQ(h.triangle, kNoHit) << "door " << d.id << " is narrower than its width";
+    for (const RayHit& h : hit)
+      EXPECT_EQ(h.triangle, kNoHit) << "door " << d.id << " is narrower than its width";
   }
   EXPECT_GT(seen, 0);
 }
@@ -355,7 +405,8 @@ namespace {
 // Whether a path visits a doorway viewpoint (one stands at the centre of every door).
 bool path_has_doorway(const std::string& dir, const data::R2RPath& p) {
   const nlohmann::json scene = io::read_json(dir + "/scenes/" + p.scan + "/scene.json");
-  graph::ScanGraph g = graph::read_connectivity(dir + "/connectivity/" + p.scan + "_connectivity.json", p.scan);
+  graph::ScanGraph g =
+      graph::read_connectivity(dir + "/connectivity/" + p.scan + "_connectivity.json", p.scan);
   for (const std::string& id : p.path) {
     const graph::Position& at = g.position(g.index_or_throw(id));
     for (const auto& door : scene.at("doors"))
@@ -403,16 +454,17 @@ struct UnitRoutes {
 };
 
 UnitRoutes unit_routes(std::uint64_t seed, std::size_t path_count) {
-  UnitRoutes u;
   Rng rng(seed), nav_rng(seed + 1), path_rng(seed + 2);
-  u.house = generate_house(HouseConfig{}, "unit", rng);
-  u.scene = std::make_unique<HouseScene>(u.house);
-  u.graph = build_nav_graph(*u.scene, NavConfig{}, nav_rng);
-  for (const Viewpoint& v : u.graph.viewpoints)
-    u.sightings.push_back(
-        sightings_from_panorama(u.scene->render_panorama(v.position, CameraConfig{})));
-  u.paths = sample_paths(u.graph, path_count, PathConstraints{}, path_rng);
-  return u;
+  House house = generate_house(HouseConfig{}, "unit", rng);
+  auto scene = std::make_unique<HouseScene>(house);
+  NavGraph graph = build_nav_graph(*scene, NavConfig{}, nav_rng);
+  std::vector<std::vector<ObjectSighting>> sightings;
+  for (const Viewpoint& v : graph.viewpoints)
+    sightings.push_back(
+        sightings_from_panorama(scene->render_panorama(v.position, CameraConfig{})));
+  std::vector<SampledPath> paths = sample_paths(graph, path_count, PathConstraints{}, path_rng);
+  return UnitRoutes{std::move(house), std::move(scene), std::move(graph), std::move(sightings),
+                    std::move(paths)};
 }
 }  // namespace
 
@@ -434,18 +486,22 @@ TEST(WorldInstructions, LandmarksAreVisibleFromThePath) {
   for (const SampledPath& p : paths) {
     std::set<int> visible;
     for (int node : p.nodes)
-      for (const ViewImage& view : scene.render_panorama(g.viewpoints[static_cast<std::size_t>(node)].position, check))
+      for (const ViewImage& view :
+           scene.render_panorama(g.viewpoints[static_cast<std::size_t>(node)].position, check))
         for (int id : view.object) visible.insert(id);
-    for (const Instruction& ins : generate_instructions(house, g, sightings, p, 3, InstructionConfig{}, text_rng)) {
+    for (const Instruction& ins :
+         generate_instructions(house, g, sightings, p, 3, InstructionConfig{}, text_rng)) {
       for (int id : ins.landmarks) {
         EXPECT_TRUE(visible.count(id)) << "object " << id << " named in '" << ins.text << "'";
         // The text names the landmark's category (or a synonym of it).
-        EXPECT_TRUE(names_any(ins.text, category_words(house.objects[static_cast<std::size_t>(id)].category)))
+        EXPECT_TRUE(names_any(ins.text,
+                              category_words(house.objects[static_cast<std::size_t>(id)].category)))
             << "object " << id << " in '" << ins.text << "'";
         ++landmarks;
       }
       for (int room : ins.rooms)
-        EXPECT_TRUE(names_any(ins.text, room_type_words(house.rooms[static_cast<std::size_t>(room)].type)))
+        EXPECT_TRUE(
+            names_any(ins.text, room_type_words(house.rooms[static_cast<std::size_t>(room)].type)))
             << "room " << room << " in '" << ins.text << "'";
       std::istringstream in(ins.text);
       std::string w;
@@ -547,7 +603,8 @@ TEST(WorldErrors, BadPresetAndUnwritableDirectory) {
 #ifdef VLN_WORLD_TOOL
 namespace {
 int run_tool(const std::string& args) {
-  std::string cmd = std::string(VLN_WORLD_TOOL) + " " + args + " >/dev/null 2>" + temp_root() + "/stderr.txt";
+  std::string cmd =
+      std::string(VLN_WORLD_TOOL) + " " + args + " >/dev/null 2>" + temp_root() + "/stderr.txt";
   int status = std::system(cmd.c_str());
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
