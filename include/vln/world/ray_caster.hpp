@@ -1,6 +1,7 @@
 // Ray casting over a static triangle mesh. Embree 3 is an implementation detail (pimpl): no
 // Embree type appears here. Rays are cast in batches (streams of coherent rays), which is how
-// the panorama renderer reaches close to bare-Embree throughput (see bench/bench_world.cpp).
+// the panorama renderer reaches close to the throughput of casting bare, pre-generated rays
+// (see bench/bench_world.cpp).
 #pragma once
 
 #include <array>
