@@ -1,3 +1,9 @@
+// Instructions from what is visible along a path, in two steps. route_events() finds what happens
+// along the route, the same for every wording: the start (start_event), turns (turn_event),
+// landmarks passed (pass_event), doorways, room changes and the stop (stop_event). word_route()
+// then writes one wording: each event is worded or left out (word_start ... word_stop, with
+// the Writer's templates), optional clauses are dropped to a drawn length (trim_to_budget) and
+// the rest joined into sentences (join_sentences, assemble).
 #include "vln/world/instructions.hpp"
 
 #include <algorithm>
@@ -108,7 +114,7 @@ enum class Side { Left, Right, Ahead, Behind };
 
 struct Event {
   EventKind kind;
-  double angle = 0;        // relative turn (radians, right positive)
+  double angle = 0;  // relative turn (radians, right positive)
   int from_room = -1, to_room = -1;
   // Pass: the landmark; Turn: a landmark at the turning point; Start: an object that orients
   // the walker after the first turn; Stop: the landmark next to the goal. -1 when none.
@@ -116,9 +122,9 @@ struct Event {
   Side side = Side::Ahead;  // of `object`, relative to the direction walked
   int toward = -1;          // Turn: an object straight ahead once the turn is made
   bool through_door = false;
-  bool crossing = false;   // RoomChange: the path leaves that room again later
-  double run = 0;          // Start: metres walked before the first turn of over 30 degrees
-  int node = -1;           // Turn: its position in the path
+  bool crossing = false;  // RoomChange: the path leaves that room again later
+  double run = 0;         // Start: metres walked before the first turn of over 30 degrees
+  int node = -1;          // Turn: its position in the path
 };
 
 double heading_of(const std::array<double, 3>& a, const std::array<double, 3>& b) {
@@ -179,7 +185,8 @@ class Writer {
   // The first option with probability `first`, else a uniform pick of the others.
   std::string prefer(const std::vector<std::string>& options, double first) {
     if (options.size() == 1 || chance(first)) return options.front();
-    return options[static_cast<std::size_t>(rng_.uniform_int(1, static_cast<std::int64_t>(options.size()) - 1))];
+    return options[static_cast<std::size_t>(
+        rng_.uniform_int(1, static_cast<std::int64_t>(options.size()) - 1))];
   }
 
   std::string colour_word(int index) {
@@ -193,7 +200,10 @@ class Writer {
   std::string room_word(int id) {
     auto it = room_words_.find(id);
     if (it == room_words_.end())
-      it = room_words_.emplace(id, prefer(room_type_words(house_.rooms[static_cast<std::size_t>(id)].type), 0.7)).first;
+      it = room_words_
+               .emplace(id, prefer(room_type_words(house_.rooms[static_cast<std::size_t>(id)].type),
+                                   0.7))
+               .first;
     return it->second;
   }
   // "the kitchen", sometimes with a visible feature: "the kitchen with the green walls", or
@@ -202,16 +212,20 @@ class Writer {
     out_->rooms.push_back(id);
     const Room& r = house_.rooms[static_cast<std::size_t>(id)];
     double mean_area = 0;
-    for (const Room& other : house_.rooms) mean_area += other.bounds.area() / static_cast<double>(house_.rooms.size());
+    for (const Room& other : house_.rooms)
+      mean_area += other.bounds.area() / static_cast<double>(house_.rooms.size());
     std::string size;
     if (chance(0.2)) {
-      if (r.bounds.area() > 1.5 * mean_area) size = pick({"large ", "big ", "spacious "});
+      if (r.bounds.area() > 1.5 * mean_area)
+        size = pick({"large ", "big ", "spacious "});
       else if (r.bounds.area() < 0.6 * mean_area)
-        size = r.type == RoomType::Hallway ? pick({"narrow ", "small "}) : pick({"small ", "little ", "compact "});
+        size = r.type == RoomType::Hallway ? pick({"narrow ", "small "})
+                                           : pick({"small ", "little ", "compact "});
     }
     std::string text = "the " + size + room_word(id);
     if (chance(0.1)) {
-      text += pick({" with the ", " with "}) + colour_word(r.wall_colour) + pick({" walls", " painted walls"});
+      text += pick({" with the ", " with "}) + colour_word(r.wall_colour) +
+              pick({" walls", " painted walls"});
     } else if (chance(0.06)) {
       text += " with the " + colour_word(r.floor_colour) + pick({" floor", " flooring"});
     }
@@ -246,21 +260,30 @@ class Writer {
     if (with_colour) {
       std::string c = colour_word(o.colour);
       double form = rng_.uniform();
-      if (form < 0.55) text = "the " + size + c + " " + noun;
-      else if (form < 0.67) text = "the " + size + noun + " that is " + c;
-      else if (form < 0.76) text = "the " + size + noun + " which is " + c;
-      else if (form < 0.85) text = "the " + size + c + " colored " + noun;
-      else text = (size.empty() && !starts_with_vowel(c) ? "a " : "the ") + size + c + " " + noun;
+      if (form < 0.55)
+        text = "the " + size + c + " " + noun;
+      else if (form < 0.67)
+        text = "the " + size + noun + " that is " + c;
+      else if (form < 0.76)
+        text = "the " + size + noun + " which is " + c;
+      else if (form < 0.85)
+        text = "the " + size + c + " colored " + noun;
+      else
+        text = (size.empty() && !starts_with_vowel(c) ? "a " : "the ") + size + c + " " + noun;
     } else {
       text = (chance(0.8) ? "the " : (starts_with_vowel(size + noun) ? "an " : "a ")) + size + noun;
     }
     if (allow_detail && chance(0.25)) {
       std::vector<std::string> details;
-      if (facts.wall_mounted) details.insert(details.end(), {" on the wall", " hanging on the wall", " mounted on the wall"});
+      if (facts.wall_mounted)
+        details.insert(details.end(),
+                       {" on the wall", " hanging on the wall", " mounted on the wall"});
       if (facts.against_wall)
-        details.insert(details.end(), {" against the wall", " by the wall", " up against the wall", " along the wall"});
+        details.insert(details.end(), {" against the wall", " by the wall", " up against the wall",
+                                       " along the wall"});
       if (facts.in_corner)
-        details.insert(details.end(), {" in the corner", " in the corner of the room", " tucked in the corner"});
+        details.insert(details.end(),
+                       {" in the corner", " in the corner of the room", " tucked in the corner"});
       if (facts.mid_room)
         details.insert(details.end(), {" in the middle of the room", " in the centre of the room",
                                        " in the center of the room"});
@@ -292,13 +315,30 @@ class Writer {
   }
 
   std::string straight(bool first) {
-    return first ? pick({"walk forward", "go straight ahead", "head straight", "walk straight",
-                         "go forward", "move forward", "proceed straight ahead", "walk ahead",
-                         "head forward", "go straight", "walk straight ahead", "continue forward",
-                         "go ahead", "start walking forward", "proceed forward", "move ahead",
-                         "advance forward", "walk on ahead", "move straight ahead",
-                         "travel forward", "walk directly ahead", "go directly forward",
-                         "proceed ahead", "walk onward"})
+    return first ? pick({"walk forward",
+                         "go straight ahead",
+                         "head straight",
+                         "walk straight",
+                         "go forward",
+                         "move forward",
+                         "proceed straight ahead",
+                         "walk ahead",
+                         "head forward",
+                         "go straight",
+                         "walk straight ahead",
+                         "continue forward",
+                         "go ahead",
+                         "start walking forward",
+                         "proceed forward",
+                         "move ahead",
+                         "advance forward",
+                         "walk on ahead",
+                         "move straight ahead",
+                         "travel forward",
+                         "walk directly ahead",
+                         "go directly forward",
+                         "proceed ahead",
+                         "walk onward"})
                  : pick({"continue straight", "keep going straight", "go straight",
                          "walk straight ahead", "keep walking", "carry on straight",
                          "keep going forward", "continue walking", "keep heading straight",
@@ -320,14 +360,29 @@ class Writer {
                    "curve slightly " + dir, "turn a bit " + dir, "angle " + dir,
                    "step slightly to the " + dir});
     if (mag < 140) {
-      std::vector<std::string> options = {
-          "turn " + dir, "make a " + dir, "take a " + dir, "turn to your " + dir, "go " + dir,
-          "hang a " + dir, "swing " + dir, "go to the " + dir, "make a " + dir + " turn",
-          "take a " + dir + " turn", "turn to the " + dir, "head " + dir, "turn towards the " + dir,
-          "rotate to the " + dir, "pivot " + dir, "swing to the " + dir, "take the " + dir,
-          "turn " + dir + " here"};
-      if (mag > 100) options.insert(options.end(), {"make a sharp " + dir, "turn sharply " + dir, "take a hard " + dir});
-      if (!first && last_turn_ == dir) options.insert(options.end(), {"turn " + dir + " again", "make another " + dir});
+      std::vector<std::string> options = {"turn " + dir,
+                                          "make a " + dir,
+                                          "take a " + dir,
+                                          "turn to your " + dir,
+                                          "go " + dir,
+                                          "hang a " + dir,
+                                          "swing " + dir,
+                                          "go to the " + dir,
+                                          "make a " + dir + " turn",
+                                          "take a " + dir + " turn",
+                                          "turn to the " + dir,
+                                          "head " + dir,
+                                          "turn towards the " + dir,
+                                          "rotate to the " + dir,
+                                          "pivot " + dir,
+                                          "swing to the " + dir,
+                                          "take the " + dir,
+                                          "turn " + dir + " here"};
+      if (mag > 100)
+        options.insert(options.end(),
+                       {"make a sharp " + dir, "turn sharply " + dir, "take a hard " + dir});
+      if (!first && last_turn_ == dir)
+        options.insert(options.end(), {"turn " + dir + " again", "make another " + dir});
       last_turn_ = dir;
       return pick(options);
     }
@@ -341,13 +396,16 @@ class Writer {
 
   // "about three meters" for `metres` >= 1 (rounded; steps of 0.75 m now and then).
   std::string distance(double metres) {
-    static const std::vector<std::string> numbers = {"zero", "one", "two", "three", "four", "five", "six",
-                                                     "seven", "eight", "nine", "ten", "eleven", "twelve"};
+    static const std::vector<std::string> numbers = {"zero", "one",    "two",   "three", "four",
+                                                     "five", "six",    "seven", "eight", "nine",
+                                                     "ten",  "eleven", "twelve"};
     const bool steps = chance(0.35);
     const long n = std::lround(steps ? metres / 0.75 : metres);
     if (n < 1 || n >= static_cast<long>(numbers.size())) return "";
-    std::string unit = steps ? (n == 1 ? " step" : " steps") : (n == 1 ? pick({" meter", " metre"}) : pick({" meters", " metres"}));
-    return pick({"about ", "roughly ", "around ", "approximately ", "some "}) + numbers[static_cast<std::size_t>(n)] + unit;
+    std::string unit = steps ? (n == 1 ? " step" : " steps")
+                             : (n == 1 ? pick({" meter", " metre"}) : pick({" meters", " metres"}));
+    return pick({"about ", "roughly ", "around ", "approximately ", "some "}) +
+           numbers[static_cast<std::size_t>(n)] + unit;
   }
 
   std::string through_door() {
@@ -373,26 +431,61 @@ std::string capitalise(std::string s) {
   return s;
 }
 
-}  // namespace
+// ---- The route's events: what happens along a path, common to all its wordings --------------
 
-std::vector<Instruction> generate_instructions(
-    const House& house, const NavGraph& graph,
-    const std::vector<std::vector<ObjectSighting>>& sightings, const SampledPath& path, int count,
-    const InstructionConfig& config, Rng& rng) {
-  VLN_CHECK(path.nodes.size() >= 2, "path with " << path.nodes.size() << " nodes");
-  const auto& vps = graph.viewpoints;
-  auto pos = [&](std::size_t k) -> const std::array<double, 3>& {
-    return vps[static_cast<std::size_t>(path.nodes[k])].position;
-  };
-  auto node_sightings = [&](std::size_t k) -> const std::vector<ObjectSighting>& {
-    return sightings[static_cast<std::size_t>(path.nodes[k])];
-  };
-  auto object_at = [&](int id) -> const Object& { return house.objects[static_cast<std::size_t>(id)]; };
-  auto is_rug = [&](int id) { return category(object_at(id).category).name == std::string("rug"); };
-  auto distance_to = [&](const Object& o, std::size_t k) { return std::hypot(o.cx - pos(k)[0], o.cy - pos(k)[1]); };
+int total_pixels(const ObjectSighting& s) {
+  return s.total();
+}
+
+// Pixels in the horizon view nearest `heading` (what a walker facing it sees).
+auto seen_along(double heading) {
+  const auto step = static_cast<std::size_t>(geom::heading_step(heading));
+  return [step](const ObjectSighting& s) { return s.pixels[step]; };
+}
+
+// One path through a house: positions, headings and sightings by position in the path.
+class Route {
+ public:
+  Route(const House& house, const std::vector<Viewpoint>& viewpoints,
+        const std::vector<std::vector<ObjectSighting>>& sightings, const SampledPath& path,
+        const InstructionConfig& config)
+      : house(house), config(config), viewpoints_(viewpoints), sightings_(sightings), path_(path) {
+    edge_heading_.resize(edges());
+    for (std::size_t k = 0; k < edges(); ++k) edge_heading_[k] = heading_of(pos(k), pos(k + 1));
+  }
+
+  const House& house;
+  const InstructionConfig& config;
+
+  std::size_t edges() const { return path_.nodes.size() - 1; }
+  double start_heading() const { return path_.heading; }
+  const Viewpoint& viewpoint(std::size_t k) const {
+    return viewpoints_[static_cast<std::size_t>(path_.nodes[k])];
+  }
+  const std::array<double, 3>& pos(std::size_t k) const { return viewpoint(k).position; }
+  /// Heading of edge k, from path node k to k + 1.
+  double edge_heading(std::size_t k) const { return edge_heading_[k]; }
+  const std::vector<ObjectSighting>& node_sightings(std::size_t k) const {
+    return sightings_[static_cast<std::size_t>(path_.nodes[k])];
+  }
+  const Object& object_at(int id) const { return house.objects[static_cast<std::size_t>(id)]; }
+  bool is_rug(int id) const { return category(object_at(id).category).name == std::string("rug"); }
+  double distance_to(const Object& o, std::size_t k) const {
+    return std::hypot(o.cx - pos(k)[0], o.cy - pos(k)[1]);
+  }
+  /// Horizontal metres of edge k.
+  double edge_run(std::size_t k) const {
+    return std::hypot(pos(k + 1)[0] - pos(k)[0], pos(k + 1)[1] - pos(k)[1]);
+  }
+  /// Heading change at node k (k >= 1), right positive.
+  double turn_at(std::size_t k) const {
+    return geom::wrap_to_pi(edge_heading_[k] - edge_heading_[k - 1]);
+  }
+
   // The most visible object seen from path node k that `keep` accepts: the highest pixels(s),
   // at least `min_pixels`; ties keep the lowest object id. -1 if none.
-  auto most_visible = [&](std::size_t k, int min_pixels, auto pixels, auto keep) {
+  template <class Pixels, class Keep>
+  int most_visible(std::size_t k, int min_pixels, Pixels pixels, Keep keep) const {
     int best = -1, best_pixels = 0;
     for (const ObjectSighting& s : node_sightings(k)) {
       const int p = pixels(s);
@@ -401,400 +494,541 @@ std::vector<Instruction> generate_instructions(
       best_pixels = p;
     }
     return best;
-  };
-  auto total = [](const ObjectSighting& s) { return s.total(); };
-  // Pixels in the horizon view nearest `heading` (what a walker facing it sees).
-  auto seen_along = [](double heading) {
-    const auto step = static_cast<std::size_t>(geom::heading_step(heading));
-    return [step](const ObjectSighting& s) { return s.pixels[step]; };
-  };
-  const std::size_t edges = path.nodes.size() - 1;
-  std::vector<double> edge_heading(edges);
-  for (std::size_t k = 0; k < edges; ++k) edge_heading[k] = heading_of(pos(k), pos(k + 1));
-
-  // Events common to all wordings; each instruction then samples and words them.
-  std::vector<Event> events;
-  std::set<int> used_objects;
-  {
-    // An object that orients the walker after the first turn. Preferably what the first edge
-    // heads at, seen in the view along it (within 4.5 m), so that the end of the turn can be
-    // seen ("turn left to face the sofa") rather than guessed from "left"; else the most
-    // visible object within 3.5 m ("with the sofa on your left").
-    // The start is worded from the view the agent is given: discretized agents face the
-    // episode heading snapped to its 30-degree view (MatterSim newEpisode).
-    const double start_view =
-        geom::view_heading(geom::heading_step(geom::normalize_heading(path.heading)));
-    Event start{EventKind::Start, geom::wrap_to_pi(edge_heading[0] - start_view)};
-    start.object = most_visible(
-        0, 2 * config.min_landmark_pixels, seen_along(edge_heading[0]),
-        [&](int id, const Object& o) {
-          return !is_rug(id) && distance_to(o, 0) <= 4.5 &&
-                 side_of(pos(0), edge_heading[0], o.cx, o.cy, 20) == Side::Ahead;
-        });
-    if (start.object < 0)
-      start.object = most_visible(
-          0, 2 * config.min_landmark_pixels, total,
-          [&](int id, const Object& o) { return !is_rug(id) && distance_to(o, 0) <= 3.5; });
-    if (start.object >= 0) {
-      const Object& o = object_at(start.object);
-      start.side = side_of(pos(0), edge_heading[0], o.cx, o.cy, 20);
-    }
-    events.push_back(start);
   }
-  int current_room = vps[static_cast<std::size_t>(path.nodes[0])].room;
+
+ private:
+  const std::vector<Viewpoint>& viewpoints_;
+  const std::vector<std::vector<ObjectSighting>>& sightings_;
+  const SampledPath& path_;
+  std::vector<double> edge_heading_;
+};
+
+// An object that orients the walker after the first turn. Preferably what the first edge heads
+// at, seen in the view along it (within 4.5 m), so that the end of the turn can be seen ("turn
+// left to face the sofa") rather than guessed from "left"; else the most visible object within
+// 3.5 m ("with the sofa on your left"). The start is worded from the view the agent is given:
+// discretized agents face the episode heading snapped to its 30-degree view (MatterSim
+// newEpisode).
+Event start_event(const Route& r) {
+  const double heading = r.edge_heading(0);
+  const double start_view =
+      geom::view_heading(geom::heading_step(geom::normalize_heading(r.start_heading())));
+  Event start{EventKind::Start, geom::wrap_to_pi(heading - start_view)};
+  start.object = r.most_visible(0, 2 * r.config.min_landmark_pixels, seen_along(heading),
+                                [&](int id, const Object& o) {
+                                  return !r.is_rug(id) && r.distance_to(o, 0) <= 4.5 &&
+                                         side_of(r.pos(0), heading, o.cx, o.cy, 20) == Side::Ahead;
+                                });
+  if (start.object < 0)
+    start.object = r.most_visible(
+        0, 2 * r.config.min_landmark_pixels, total_pixels,
+        [&](int id, const Object& o) { return !r.is_rug(id) && r.distance_to(o, 0) <= 3.5; });
+  if (start.object >= 0) {
+    const Object& o = r.object_at(start.object);
+    start.side = side_of(r.pos(0), heading, o.cx, o.cy, 20);
+  }
+  // Metres walked before the first turn of over 30 degrees.
+  for (std::size_t k = 0; k < r.edges(); ++k) {
+    if (k > 0 && std::abs(r.turn_at(k)) > geom::deg2rad(30)) break;
+    start.run += r.edge_run(k);
+  }
+  return start;
+}
+
+// The turn at path node k after `run` metres without one; objects it names join `used`.
+Event turn_event(const Route& r, std::size_t k, double run, std::set<int>& used) {
+  Event e{EventKind::Turn, r.turn_at(k)};
+  e.node = static_cast<int>(k);
+  e.run = run;
+  // A landmark at the turning point: seen from there and within 1.8 m of it.
+  e.object =
+      r.most_visible(k, r.config.min_landmark_pixels, total_pixels, [&](int id, const Object& o) {
+        return !r.is_rug(id) && !used.count(id) && r.distance_to(o, k) <= 1.8;
+      });
+  if (e.object >= 0) used.insert(e.object);
+  // What the walker faces once turned: the most visible object in the view along the new edge,
+  // so the end of the turn can be seen rather than counted.
+  e.toward =
+      r.most_visible(k, 2 * r.config.min_landmark_pixels, seen_along(r.edge_heading(k)),
+                     [&](int id, const Object& o) {
+                       return !r.is_rug(id) && !used.count(id) && r.distance_to(o, k) <= 4.5 &&
+                              side_of(r.pos(k), r.edge_heading(k), o.cx, o.cy, 25) == Side::Ahead;
+                     });
+  if (e.toward >= 0) used.insert(e.toward);
+  return e;
+}
+
+// The landmark passed along edge k: seen from either end, close to the segment, not yet used.
+// `object` -1 if none.
+Event pass_event(const Route& r, std::size_t k, const std::set<int>& used) {
+  Event e{EventKind::Pass};
+  int best_pixels = 0;
+  for (std::size_t end : {k, k + 1}) {
+    for (const ObjectSighting& s : r.node_sightings(end)) {
+      const Object& o = r.object_at(s.object);
+      if (used.count(s.object)) continue;
+      if (s.total() < r.config.min_landmark_pixels) continue;
+      if (point_segment_distance(o.cx, o.cy, r.pos(k), r.pos(k + 1)) > r.config.landmark_reach)
+        continue;
+      if (r.is_rug(s.object)) continue;
+      if (s.total() > best_pixels) {
+        e.object = s.object;
+        best_pixels = s.total();
+        e.side = side_of(r.pos(k), r.edge_heading(k), o.cx, o.cy, 25);
+        if (e.side == Side::Behind) e.side = Side::Ahead;  // unreachable for nearby objects
+      }
+    }
+  }
+  return e;
+}
+
+// Stop: the most visible object near the goal, if any. "Next to X" stays in the goal's room.
+Event stop_event(const Route& r, int goal_room, const std::set<int>& used) {
+  const std::size_t goal = r.edges();
+  Event stop{EventKind::Stop};
+  stop.to_room = goal_room;
+  auto near_goal = [&](const Object& o, int id, double reach) {
+    return !used.count(id) && r.distance_to(o, goal) <= reach &&
+           (goal_room < 0 || o.room == goal_room);
+  };
+  // Prefer what the walker sees in front of them on arrival (the view along the last edge), as
+  // an annotator watching the walk would; else the most visible object around the goal.
+  stop.object =
+      r.most_visible(goal, r.config.min_landmark_pixels, seen_along(r.edge_heading(goal - 1)),
+                     [&](int id, const Object& o) {
+                       return !r.is_rug(id) && near_goal(o, id, r.config.goal_reach + 0.6);
+                     });
+  if (stop.object < 0)
+    stop.object = r.most_visible(
+        goal, r.config.min_landmark_pixels, total_pixels,
+        [&](int id, const Object& o) { return near_goal(o, id, r.config.goal_reach); });
+  stop.through_door = r.viewpoint(goal).door >= 0;
+  return stop;
+}
+
+// A room change is a crossing when the path leaves that room again later.
+void mark_crossings(std::vector<Event>& events) {
+  for (std::size_t a = 0; a < events.size(); ++a)
+    for (std::size_t b = a + 1; b < events.size(); ++b)
+      if (events[a].kind == EventKind::RoomChange && events[b].kind == EventKind::RoomChange &&
+          events[b].from_room == events[a].to_room)
+        events[a].crossing = true;
+}
+
+// Events common to all wordings, in path order; each instruction then samples and words them.
+// A landmark is used by one event at most.
+std::vector<Event> route_events(const Route& r) {
+  std::vector<Event> events{start_event(r)};
+  std::set<int> used_objects;  // the start's object is not among them: it may be named again
+  int current_room = r.viewpoint(0).room;
   double since_turn = 0;  // metres walked since the last turn event (or the start)
+  const std::size_t edges = r.edges();
   for (std::size_t k = 0; k < edges; ++k) {
-    if (k > 0) {
-      double turn = geom::wrap_to_pi(edge_heading[k] - edge_heading[k - 1]);
-      if (std::abs(turn) > geom::deg2rad(30)) {
-        Event e{EventKind::Turn, turn};
-        e.node = static_cast<int>(k);
-        e.run = since_turn;
-        since_turn = 0;
-        // A landmark at the turning point: seen from there and within 1.8 m of it.
-        e.object = most_visible(k, config.min_landmark_pixels, total, [&](int id, const Object& o) {
-          return !is_rug(id) && !used_objects.count(id) && distance_to(o, k) <= 1.8;
-        });
-        if (e.object >= 0) used_objects.insert(e.object);
-        // What the walker faces once turned: the most visible object in the view along the
-        // new edge, so the end of the turn can be seen rather than counted.
-        e.toward = most_visible(
-            k, 2 * config.min_landmark_pixels, seen_along(edge_heading[k]),
-            [&](int id, const Object& o) {
-              return !is_rug(id) && !used_objects.count(id) && distance_to(o, k) <= 4.5 &&
-                     side_of(pos(k), edge_heading[k], o.cx, o.cy, 25) == Side::Ahead;
-            });
-        if (e.toward >= 0) used_objects.insert(e.toward);
-        events.push_back(e);
-      }
+    if (k > 0 && std::abs(r.turn_at(k)) > geom::deg2rad(30)) {
+      events.push_back(turn_event(r, k, since_turn, used_objects));
+      since_turn = 0;
     }
-    since_turn += std::hypot(pos(k + 1)[0] - pos(k)[0], pos(k + 1)[1] - pos(k)[1]);
-    // Landmark passed along edge k: seen from either end, close to the segment.
-    int best = -1, best_pixels = 0;
-    Side best_side = Side::Ahead;
-    for (std::size_t end : {k, k + 1}) {
-      for (const ObjectSighting& s : node_sightings(end)) {
-        const Object& o = object_at(s.object);
-        if (used_objects.count(s.object)) continue;
-        if (s.total() < config.min_landmark_pixels) continue;
-        if (point_segment_distance(o.cx, o.cy, pos(k), pos(k + 1)) > config.landmark_reach) continue;
-        if (is_rug(s.object)) continue;
-        if (s.total() > best_pixels) {
-          best = s.object;
-          best_pixels = s.total();
-          best_side = side_of(pos(k), edge_heading[k], o.cx, o.cy, 25);
-          if (best_side == Side::Behind) best_side = Side::Ahead;  // unreachable for nearby objects
-        }
-      }
-    }
-    bool door_next = vps[static_cast<std::size_t>(path.nodes[k + 1])].door >= 0;
-    int next_room = vps[static_cast<std::size_t>(path.nodes[k + 1])].room;
-    if (best >= 0 && k + 1 < edges) {
-      used_objects.insert(best);
-      Event e{EventKind::Pass};
-      e.object = best;
-      e.side = best_side;
-      events.push_back(e);
+    since_turn += r.edge_run(k);
+    const bool door_next = r.viewpoint(k + 1).door >= 0;
+    const int next_room = r.viewpoint(k + 1).room;
+    Event pass = pass_event(r, k, used_objects);
+    if (pass.object >= 0 && k + 1 < edges) {
+      used_objects.insert(pass.object);
+      events.push_back(pass);
     }
     if (door_next && k + 1 < edges) events.push_back(Event{EventKind::Doorway});
     if (!door_next && next_room >= 0 && next_room != current_room) {
       Event e{EventKind::RoomChange};
       e.from_room = current_room;
       e.to_room = next_room;
-      e.through_door = vps[static_cast<std::size_t>(path.nodes[k])].door >= 0;
+      e.through_door = r.viewpoint(k).door >= 0;
       events.push_back(e);
       current_room = next_room;
     }
   }
-  // Stop: the most visible object near the goal, if any.
-  Event stop{EventKind::Stop};
-  stop.to_room = current_room;
-  {
-    // "Next to X" stays in the goal's room.
-    auto near_goal = [&](const Object& o, int id, double reach) {
-      return !used_objects.count(id) && distance_to(o, edges) <= reach &&
-             (current_room < 0 || o.room == current_room);
-    };
-    // Prefer what the walker sees in front of them on arrival (the view along the last edge),
-    // as an annotator watching the walk would; else the most visible object around the goal.
-    stop.object = most_visible(edges, config.min_landmark_pixels,
-                               seen_along(edge_heading[edges - 1]), [&](int id, const Object& o) {
-                                 return !is_rug(id) && near_goal(o, id, config.goal_reach + 0.6);
-                               });
-    if (stop.object < 0)
-      stop.object = most_visible(edges, config.min_landmark_pixels, total, [&](int id, const Object& o) {
-        return near_goal(o, id, config.goal_reach);
-      });
+  events.push_back(stop_event(r, current_room, used_objects));
+  mark_crossings(events);
+  return events;
+}
+
+// ---- Wording: each instruction samples the events, words them, trims and joins the clauses ---
+
+// A clause of an instruction with what it names; `drop_weight` 0 = always kept.
+struct Clause {
+  Instruction words;
+  double drop_weight = 0;
+};
+
+int word_count(const std::string& text) {
+  return static_cast<int>(std::count(text.begin(), text.end(), ' ')) + 1;
+}
+
+// One wording of a route in the making: its clauses so far and what they name.
+struct Draft {
+  Draft(const House& house, Rng& rng, std::size_t event_count)
+      : house(house), rng(rng), w(house, rng) {
+    clauses.reserve(event_count + 1);  // references to clauses stay valid while writing
+    max_passes = static_cast<int>(rng.uniform_int(1, 3));
   }
-  stop.through_door = vps[static_cast<std::size_t>(path.nodes[edges])].door >= 0;
-  events.push_back(stop);
-  for (std::size_t a = 0; a < events.size(); ++a)
-    for (std::size_t b = a + 1; b < events.size(); ++b)
-      if (events[a].kind == EventKind::RoomChange && events[b].kind == EventKind::RoomChange &&
-          events[b].from_room == events[a].to_room)
-        events[a].crossing = true;
-  for (std::size_t k = 0; k < edges; ++k) {
-    if (k > 0 &&
-        std::abs(geom::wrap_to_pi(edge_heading[k] - edge_heading[k - 1])) > geom::deg2rad(30))
-      break;
-    events[0].run += std::hypot(pos(k + 1)[0] - pos(k)[0], pos(k + 1)[1] - pos(k)[1]);
+  /// A new clause, into which the writer records what it names from now on.
+  Instruction& add_clause(double drop_weight) {
+    clauses.push_back({});
+    clauses.back().drop_weight = drop_weight;
+    w.into(clauses.back().words);
+    return clauses.back().words;
   }
 
-  // A clause of an instruction with what it names; `drop_weight` 0 = always kept.
-  struct Clause {
-    Instruction words;
-    double drop_weight = 0;
-  };
-  auto word_count = [](const std::string& text) {
-    return static_cast<int>(std::count(text.begin(), text.end(), ' ')) + 1;
-  };
-  std::vector<Instruction> out;
-  for (int variant = 0; variant < count; ++variant) {
-    Writer w(house, rng);
-    std::vector<Clause> clauses;
-    clauses.reserve(events.size() + 1);  // references to clauses stay valid while writing
-    auto add_clause = [&](double drop_weight) -> Instruction& {
-      clauses.push_back({});
-      clauses.back().drop_weight = drop_weight;
-      w.into(clauses.back().words);
-      return clauses.back().words;
-    };
-    int start_room = vps[static_cast<std::size_t>(path.nodes[0])].room;
-    int passes = 0;  // one or two landmarks passed per instruction keeps R2R's length
-    const int max_passes = static_cast<int>(rng.uniform_int(1, 3));
-    std::set<int> named;  // objects this wording names already
-    for (const Event& e : events) {
-      switch (e.kind) {
-        case EventKind::Start: {
-          Instruction& rec = add_clause(0);
-          const bool straight = std::abs(e.angle) <= geom::deg2rad(30);
-          rec.start_turn = straight ? 0 : (e.angle < 0 ? -1 : 1);
-          std::string c = w.turn(e.angle, true);
-          if (e.object >= 0 && rng.bernoulli(e.side == Side::Ahead ? 0.85 : 0.3)) {
-            named.insert(e.object);
-            if (e.side == Side::Ahead) {
-              c = straight ? w.pick({"walk towards ", "head towards ", "go toward ",
-                                     "make your way towards ", "walk in the direction of "}) + w.object(e.object, false)
-                           : c + w.pick({" to face ", " towards ", " and face "}) + w.object(e.object, false);
-            } else if (straight) {
-              c = "with " + w.object(e.object, false) + w.side(e.side) + ", " + c;
-            } else {
-              c += w.pick({" so that ", " so ", " until "}) + w.object(e.object, false) + " is" + w.side(e.side);
-            }
-          } else if (start_room >= 0 && rng.bernoulli(0.15)) {
-            c = w.pick({"starting in ", "from ", "standing in ", "beginning in "}) + w.room(start_room) + ", " + c;
-          }
-          if (straight && e.object < 0 && rng.bernoulli(0.25)) {
-            std::string d = w.distance(e.run);
-            if (!d.empty()) c += w.pick({" ", " for ", " forward "}) + d;
-          } else if (rng.bernoulli(0.06)) {
-            c += w.pick({" slowly", " a little", " a few steps", " a bit"});
-          }
-          if (rng.bernoulli(0.12))
-            c = w.pick({"first, ", "to begin, ", "okay, ", "please ", "first ", "alright, ",
-                        "to start, ", "ok, "}) + c;
-          rec.text = c;
-          break;
-        }
-        case EventKind::Turn: {
-          // Turns over 30 degrees (the low-level teacher turns at least once) are worded and
-          // never trimmed: a turn left out cannot be read off one forward view, and wording
-          // 30 % of slight and 75 % of sharp turns, trimmable, left agents guessing the route.
-          const bool slight = std::abs(e.angle) < geom::deg2rad(55);
-          if (!rng.bernoulli(slight ? 0.85 : 1.0)) break;
-          Instruction& rec = add_clause(0);
-          rec.turns.push_back(e.node);
-          std::string t = w.turn(e.angle, false);
-          if (e.object >= 0 && !slight && !named.count(e.object) && rng.bernoulli(0.4)) {
-            named.insert(e.object);
-            std::string obj = w.object(e.object, false);
-            double form = rng.uniform();
-            if (form < 0.35) t += w.pick({" at ", " by ", " next to "}) + obj;
-            else if (form < 0.6) t = w.pick({"when you reach ", "once you get to ", "when you get to ", "as you reach "}) + obj + ", " + t;
-            else if (form < 0.8) t = "at " + obj + ", " + t;
-            else t += w.pick({" just after ", " right after "}) + obj;
-          } else if (e.toward >= 0 && !named.count(e.toward) && rng.bernoulli(0.6)) {
-            named.insert(e.toward);
-            t += w.pick({" towards ", " to face ", " and head towards ", " and walk towards ",
-                         " and face ", " in the direction of "}) + w.object(e.toward, false);
-          } else if (rng.bernoulli(0.2)) {
-            std::string d = w.distance(e.run);
-            if (!d.empty()) t = rng.bernoulli(0.5) ? "after " + d + ", " + t : t + " after " + d;
-          }
-          rec.text = t;
-          break;
-        }
-        case EventKind::Pass: {
-          if (passes >= max_passes || named.count(e.object) || !rng.bernoulli(0.7)) break;
-          ++passes;
-          named.insert(e.object);
-          Instruction& rec = add_clause(1.5);
-          std::string obj = w.object(e.object);
-          if (e.side != Side::Ahead && rng.bernoulli(0.5)) {
-            double form = rng.uniform();
-            if (form < 0.6)
-              rec.text = w.pick({"walk past ", "go past ", "continue past ", "pass ", "walk by ",
-                                 "move past ", "keep walking past ", "head past ", "walk right past ",
-                                 "go straight past ", "pass right by ", "stroll past "}) + obj + w.side(e.side);
-            else if (form < 0.8)
-              rec.text = "keep " + obj + w.side(e.side) + w.pick({"", " as you walk", " as you go"});
-            else
-              rec.text = w.pick({"you will pass ", "you should pass ", "you will see "}) + obj + w.side(e.side);
-          } else if (e.side == Side::Ahead && rng.bernoulli(0.5)) {
-            rec.text = w.pick({"walk towards ", "head towards ", "go toward ", "move toward ",
-                               "make your way towards ", "walk in the direction of ",
-                               "aim for ", "walk straight towards ", "approach ", "head for ",
-                               "go in the direction of ", "move in the direction of ",
-                               "head over towards "}) + obj;
-          } else {
-            rec.text = w.pick({"walk past ", "go past ", "pass ", "walk by ", "go by ",
-                               "move past ", "head past ", "walk alongside ",
-                               "continue beyond ", "pass by ", "walk on past ", "go alongside ",
-                               "walk next to ", "go beyond "}) + obj;
-          }
-          break;
-        }
-        case EventKind::Doorway: {
-          // A doorway ahead on the route: seen as a door frame, so "through the door" can be
-          // followed by looking rather than counting.
-          if (!rng.bernoulli(0.8)) break;
-          add_clause(1.0).text =
-              w.pick({"go through the doorway", "walk through the door", "head through the doorway",
-                      "pass through the door", "exit through the doorway", "go out the door",
-                      "step through the doorway", "walk to the doorway and go through it",
-                      "make your way through the door", "go through the door", "walk through the doorway",
-                      "head for the doorway", "go to the door"});
-          break;
-        }
-        case EventKind::RoomChange: {
-          if (!rng.bernoulli(0.85)) break;
-          Instruction& rec = add_clause(1.0);
-          const bool hallway = house.rooms[static_cast<std::size_t>(e.to_room)].type == RoomType::Hallway;
-          const std::string door = e.through_door && rng.bernoulli(0.35) ? w.through_door() : "";
-          if (e.crossing && rng.bernoulli(0.3)) {
-            std::string to = w.next_room(e.from_room, e.to_room);
-            rec.text = w.pick({"walk through ", "go through ", "pass through ", "cross ", "walk across ",
-                               "go across ", "head through ", "make your way through "}) + to;
-          } else if (hallway && e.from_room >= 0 && rng.bernoulli(0.4)) {
-            std::string to = w.room(e.to_room);
-            rec.text = w.pick({"walk down ", "go along ", "head down ", "walk along ",
-                               "go down ", "follow ", "head along ", "proceed down ",
-                               "continue down ", "move along "}) + to;
-          } else if (e.from_room >= 0 && rng.bernoulli(0.3)) {
-            std::string from = w.room(e.from_room);
-            std::string to = w.next_room(e.from_room, e.to_room);
-            rec.text = w.pick({"walk out of " + from + door + " into " + to,
-                                      "leave " + from + " and enter " + to,
-                                      "exit " + from + door + " and go into " + to,
-                                      "go from " + from + door + " into " + to,
-                                      "step out of " + from + " and into " + to,
-                                      "head out of " + from + door + " into " + to,
-                                      "leave " + from + door + " and walk into " + to,
-                                      "get out of " + from + " and into " + to,
-                                      "go out of " + from + door + " and into " + to});
-          } else {
-            std::string to = w.next_room(e.from_room, e.to_room);
-            rec.text = w.pick({"enter ", "go into ", "walk into ", "head into ", "step into ",
-                               "proceed into ", "continue into ", "make your way into ",
-                               "move into ", "pass into ", "go inside ", "walk inside ",
-                               "come into ", "get into ", "head inside "}) + to + door;
-          }
-          break;
-        }
-        case EventKind::Stop: {
-          Instruction& rec = add_clause(0);
-          std::string c;
-          if (e.object >= 0 && rng.bernoulli(0.85)) {
-            std::string obj = w.object(e.object, false);
-            double form = rng.uniform();
-            if (form < 0.8) {
-              c = w.pick({"stop next to ", "wait by ", "stop in front of ", "stop when you reach ",
-                          "stop near ", "wait next to ", "stand beside ", "come to a halt by ",
-                          "your destination is next to ", "stop right by ", "end beside ",
-                          "stop beside ", "wait near ", "stop close to ", "halt by ",
-                          "stand next to ", "stop once you get to ", "stop as soon as you reach ",
-                          "come to a stop near ", "finish next to ", "wait right by ",
-                          "the goal is beside ", "stop just by ", "stand near ",
-                          "stop directly beside ", "position yourself next to ",
-                          "wait alongside ", "stop alongside ", "stand by ", "stop by ",
-                          "stop adjacent to ", "wait close to ", "stop just in front of ",
-                          "wait in front of ", "come to rest by "}) + obj;
-            } else {
-              c = w.pick({"stop when you are next to ", "wait once you are beside ",
-                          "stop when you are close to ", "stop as you come up to "}) + obj;
-            }
-            if (e.to_room >= 0 && rng.bernoulli(0.2)) c += " in " + w.room(e.to_room);
-            // (the stop landmark is always in the goal's room, so "in the <room>" is true)
-          } else if (e.through_door) {
-            c = w.pick({"stop in the doorway", "wait in the doorway", "stop at the door",
-                        "stand in the doorway", "stop in the door frame", "wait at the door",
-                        "stop at the entrance", "halt in the doorway"});
-          } else if (e.to_room >= 0) {
-            c = w.pick({"stop once you are in ", "wait in ", "stop inside ", "stop in ",
-                        "stop after entering ", "wait inside ", "stand in ", "halt in ",
-                        "stop as soon as you enter ", "come to a stop in ", "remain in ",
-                        "pause in ", "stay in "}) + w.room(e.to_room);
-          } else {
-            c = w.pick({"stop", "wait there", "stop there"});
-          }
-          rec.text = c;
-          if (rng.bernoulli(0.08))
-            add_clause(4.0).text = w.pick({"wait there", "that is your destination", "you are done",
-                                           "you have arrived", "that is the goal", "stay there",
-                                           "you have reached the end", "this is your stop",
-                                           "wait for further instructions", "your task is complete",
-                                           "you made it"});
-          break;
-        }
-      }
+  const House& house;
+  Rng& rng;
+  Writer w;
+  std::vector<Clause> clauses;
+  int passes = 0;  // one or two landmarks passed per instruction keeps R2R's length
+  int max_passes = 0;
+  std::set<int> named;  // objects this wording names already
+};
+
+// The first clause: the turn from the start view (or none), often with the object it faces or
+// passes, sometimes the start room or the distance to the first turn.
+void word_start(Draft& d, const Event& e, int start_room) {
+  Writer& w = d.w;
+  Rng& rng = d.rng;
+  std::set<int>& named = d.named;
+  Instruction& rec = d.add_clause(0);
+  const bool straight = std::abs(e.angle) <= geom::deg2rad(30);
+  rec.start_turn = straight ? 0 : (e.angle < 0 ? -1 : 1);
+  std::string c = w.turn(e.angle, true);
+  if (e.object >= 0 && rng.bernoulli(e.side == Side::Ahead ? 0.85 : 0.3)) {
+    named.insert(e.object);
+    if (e.side == Side::Ahead) {
+      c = straight
+              ? w.pick({"walk towards ", "head towards ", "go toward ", "make your way towards ",
+                        "walk in the direction of "}) +
+                    w.object(e.object, false)
+              : c + w.pick({" to face ", " towards ", " and face "}) + w.object(e.object, false);
+    } else if (straight) {
+      c = "with " + w.object(e.object, false) + w.side(e.side) + ", " + c;
+    } else {
+      c += w.pick({" so that ", " so ", " until "}) + w.object(e.object, false) + " is" +
+           w.side(e.side);
     }
-    // Length like R2R's (median about 25 words, long right tail): drop optional clauses at
-    // random until the wording fits a drawn word budget. Dropping only removes true statements.
-    const int budget = std::clamp(static_cast<int>(std::lround(std::exp(rng.normal(std::log(kMedianWords), 0.38)))), 10, 70);
-    for (;;) {
-      int words = 0;
-      std::vector<double> weights;
-      for (const Clause& c : clauses) {
-        words += word_count(c.words.text) + 1;  // + a joining word
-        weights.push_back(c.drop_weight);
-      }
-      if (words <= budget || std::all_of(weights.begin(), weights.end(), [](double x) { return x == 0; })) break;
-      clauses.erase(clauses.begin() + static_cast<std::ptrdiff_t>(rng.categorical(weights)));
-    }
-    // Join clauses into sentences of one to three clauses.
-    Instruction ins;
-    std::string text;
-    std::size_t i = 0;
-    while (i < clauses.size()) {
-      std::size_t len = std::min<std::size_t>(clauses.size() - i,
-                                              static_cast<std::size_t>(rng.uniform_int(1, 3)));
-      std::string sentence = clauses[i].words.text;
-      if (i > 0 && rng.bernoulli(0.15))
-        sentence = w.pick({"then ", "next, ", "after that, ", "now ", "from there, ", "afterwards, ",
-                           "from here, ", "at that point, ", "after this, ", "continuing on, "}) + sentence;
-      for (std::size_t k = 1; k < len; ++k) {
-        std::string joint = k + 1 == len ? w.pick({" and ", ", then ", " and then ", ", and ",
-                                                   ", and then ", " then "})
-                                         : w.pick({", ", ", then "});
-        sentence += joint + clauses[i + k].words.text;
-      }
-      if (!text.empty()) text += " ";
-      text += capitalise(sentence) + ".";
-      i += len;
-    }
-    for (const Clause& c : clauses) {
-      ins.landmarks.insert(ins.landmarks.end(), c.words.landmarks.begin(), c.words.landmarks.end());
-      ins.rooms.insert(ins.rooms.end(), c.words.rooms.begin(), c.words.rooms.end());
-      ins.turns.insert(ins.turns.end(), c.words.turns.begin(), c.words.turns.end());
-    }
-    ins.start_turn = clauses.front().words.start_turn;  // the start clause comes first, always kept
-    ins.text = text;
-    std::sort(ins.landmarks.begin(), ins.landmarks.end());
-    ins.landmarks.erase(std::unique(ins.landmarks.begin(), ins.landmarks.end()), ins.landmarks.end());
-    std::sort(ins.rooms.begin(), ins.rooms.end());
-    ins.rooms.erase(std::unique(ins.rooms.begin(), ins.rooms.end()), ins.rooms.end());
-    out.push_back(std::move(ins));
+  } else if (start_room >= 0 && rng.bernoulli(0.15)) {
+    c = w.pick({"starting in ", "from ", "standing in ", "beginning in "}) + w.room(start_room) +
+        ", " + c;
   }
+  if (straight && e.object < 0 && rng.bernoulli(0.25)) {
+    std::string d = w.distance(e.run);
+    if (!d.empty()) c += w.pick({" ", " for ", " forward "}) + d;
+  } else if (rng.bernoulli(0.06)) {
+    c += w.pick({" slowly", " a little", " a few steps", " a bit"});
+  }
+  if (rng.bernoulli(0.12))
+    c = w.pick({"first, ", "to begin, ", "okay, ", "please ", "first ", "alright, ", "to start, ",
+                "ok, "}) +
+        c;
+  rec.text = c;
+}
+
+// Turns over 30 degrees (the low-level teacher turns at least once) are worded and never
+// trimmed: a turn left out cannot be read off one forward view, and wording 30 % of slight and
+// 75 % of sharp turns, trimmable, left agents guessing the route.
+void word_turn(Draft& d, const Event& e) {
+  Writer& w = d.w;
+  Rng& rng = d.rng;
+  std::set<int>& named = d.named;
+  const bool slight = std::abs(e.angle) < geom::deg2rad(55);
+  if (!rng.bernoulli(slight ? 0.85 : 1.0)) return;
+  Instruction& rec = d.add_clause(0);
+  rec.turns.push_back(e.node);
+  std::string t = w.turn(e.angle, false);
+  if (e.object >= 0 && !slight && !named.count(e.object) && rng.bernoulli(0.4)) {
+    named.insert(e.object);
+    std::string obj = w.object(e.object, false);
+    double form = rng.uniform();
+    if (form < 0.35)
+      t += w.pick({" at ", " by ", " next to "}) + obj;
+    else if (form < 0.6)
+      t = w.pick({"when you reach ", "once you get to ", "when you get to ", "as you reach "}) +
+          obj + ", " + t;
+    else if (form < 0.8)
+      t = "at " + obj + ", " + t;
+    else
+      t += w.pick({" just after ", " right after "}) + obj;
+  } else if (e.toward >= 0 && !named.count(e.toward) && rng.bernoulli(0.6)) {
+    named.insert(e.toward);
+    t += w.pick({" towards ", " to face ", " and head towards ", " and walk towards ", " and face ",
+                 " in the direction of "}) +
+         w.object(e.toward, false);
+  } else if (rng.bernoulli(0.2)) {
+    std::string d = w.distance(e.run);
+    if (!d.empty()) t = rng.bernoulli(0.5) ? "after " + d + ", " + t : t + " after " + d;
+  }
+  rec.text = t;
+}
+
+// A landmark passed, with its side; at most `max_passes` of them per wording.
+void word_pass(Draft& d, const Event& e) {
+  Writer& w = d.w;
+  Rng& rng = d.rng;
+  std::set<int>& named = d.named;
+  if (d.passes >= d.max_passes || named.count(e.object) || !rng.bernoulli(0.7)) return;
+  ++d.passes;
+  named.insert(e.object);
+  Instruction& rec = d.add_clause(1.5);
+  std::string obj = w.object(e.object);
+  if (e.side != Side::Ahead && rng.bernoulli(0.5)) {
+    double form = rng.uniform();
+    if (form < 0.6)
+      rec.text = w.pick({"walk past ", "go past ", "continue past ", "pass ", "walk by ",
+                         "move past ", "keep walking past ", "head past ", "walk right past ",
+                         "go straight past ", "pass right by ", "stroll past "}) +
+                 obj + w.side(e.side);
+    else if (form < 0.8)
+      rec.text = "keep " + obj + w.side(e.side) + w.pick({"", " as you walk", " as you go"});
+    else
+      rec.text =
+          w.pick({"you will pass ", "you should pass ", "you will see "}) + obj + w.side(e.side);
+  } else if (e.side == Side::Ahead && rng.bernoulli(0.5)) {
+    rec.text =
+        w.pick({"walk towards ", "head towards ", "go toward ", "move toward ",
+                "make your way towards ", "walk in the direction of ", "aim for ",
+                "walk straight towards ", "approach ", "head for ", "go in the direction of ",
+                "move in the direction of ", "head over towards "}) +
+        obj;
+  } else {
+    rec.text = w.pick({"walk past ", "go past ", "pass ", "walk by ", "go by ", "move past ",
+                       "head past ", "walk alongside ", "continue beyond ", "pass by ",
+                       "walk on past ", "go alongside ", "walk next to ", "go beyond "}) +
+               obj;
+  }
+}
+
+// A doorway ahead on the route: seen as a door frame, so "through the door" can be followed by
+// looking rather than counting.
+void word_doorway(Draft& d) {
+  Writer& w = d.w;
+  Rng& rng = d.rng;
+  if (!rng.bernoulli(0.8)) return;
+  d.add_clause(1.0).text =
+      w.pick({"go through the doorway", "walk through the door", "head through the doorway",
+              "pass through the door", "exit through the doorway", "go out the door",
+              "step through the doorway", "walk to the doorway and go through it",
+              "make your way through the door", "go through the door", "walk through the doorway",
+              "head for the doorway", "go to the door"});
+}
+
+// Leaving one room for another: entering, crossing, walking down a hallway.
+void word_room_change(Draft& d, const Event& e) {
+  Writer& w = d.w;
+  Rng& rng = d.rng;
+  if (!rng.bernoulli(0.85)) return;
+  Instruction& rec = d.add_clause(1.0);
+  const bool hallway = d.house.rooms[static_cast<std::size_t>(e.to_room)].type == RoomType::Hallway;
+  const std::string door = e.through_door && rng.bernoulli(0.35) ? w.through_door() : "";
+  if (e.crossing && rng.bernoulli(0.3)) {
+    std::string to = w.next_room(e.from_room, e.to_room);
+    rec.text = w.pick({"walk through ", "go through ", "pass through ", "cross ", "walk across ",
+                       "go across ", "head through ", "make your way through "}) +
+               to;
+  } else if (hallway && e.from_room >= 0 && rng.bernoulli(0.4)) {
+    std::string to = w.room(e.to_room);
+    rec.text =
+        w.pick({"walk down ", "go along ", "head down ", "walk along ", "go down ", "follow ",
+                "head along ", "proceed down ", "continue down ", "move along "}) +
+        to;
+  } else if (e.from_room >= 0 && rng.bernoulli(0.3)) {
+    std::string from = w.room(e.from_room);
+    std::string to = w.next_room(e.from_room, e.to_room);
+    rec.text = w.pick(
+        {"walk out of " + from + door + " into " + to, "leave " + from + " and enter " + to,
+         "exit " + from + door + " and go into " + to, "go from " + from + door + " into " + to,
+         "step out of " + from + " and into " + to, "head out of " + from + door + " into " + to,
+         "leave " + from + door + " and walk into " + to, "get out of " + from + " and into " + to,
+         "go out of " + from + door + " and into " + to});
+  } else {
+    std::string to = w.next_room(e.from_room, e.to_room);
+    rec.text =
+        w.pick({"enter ", "go into ", "walk into ", "head into ", "step into ", "proceed into ",
+                "continue into ", "make your way into ", "move into ", "pass into ", "go inside ",
+                "walk inside ", "come into ", "get into ", "head inside "}) +
+        to + door;
+  }
+}
+
+// "Stop next to the sofa" (the stop landmark is always in the goal's room, so "in the <room>"
+// is true).
+std::string stop_by_landmark(Draft& d, const Event& e) {
+  Writer& w = d.w;
+  Rng& rng = d.rng;
+  static const std::vector<std::string> kNextTo = {"stop next to ",
+                                                   "wait by ",
+                                                   "stop in front of ",
+                                                   "stop when you reach ",
+                                                   "stop near ",
+                                                   "wait next to ",
+                                                   "stand beside ",
+                                                   "come to a halt by ",
+                                                   "your destination is next to ",
+                                                   "stop right by ",
+                                                   "end beside ",
+                                                   "stop beside ",
+                                                   "wait near ",
+                                                   "stop close to ",
+                                                   "halt by ",
+                                                   "stand next to ",
+                                                   "stop once you get to ",
+                                                   "stop as soon as you reach ",
+                                                   "come to a stop near ",
+                                                   "finish next to ",
+                                                   "wait right by ",
+                                                   "the goal is beside ",
+                                                   "stop just by ",
+                                                   "stand near ",
+                                                   "stop directly beside ",
+                                                   "position yourself next to ",
+                                                   "wait alongside ",
+                                                   "stop alongside ",
+                                                   "stand by ",
+                                                   "stop by ",
+                                                   "stop adjacent to ",
+                                                   "wait close to ",
+                                                   "stop just in front of ",
+                                                   "wait in front of ",
+                                                   "come to rest by "};
+  std::string c;
+  std::string obj = w.object(e.object, false);
+  double form = rng.uniform();
+  if (form < 0.8) {
+    c = w.pick(kNextTo) + obj;
+  } else {
+    c = w.pick({"stop when you are next to ", "wait once you are beside ",
+                "stop when you are close to ", "stop as you come up to "}) +
+        obj;
+  }
+  if (e.to_room >= 0 && rng.bernoulli(0.2)) c += " in " + w.room(e.to_room);
+  return c;
+}
+
+void word_stop(Draft& d, const Event& e) {
+  Writer& w = d.w;
+  Rng& rng = d.rng;
+  Instruction& rec = d.add_clause(0);
+  std::string c;
+  if (e.object >= 0 && rng.bernoulli(0.85)) {
+    c = stop_by_landmark(d, e);
+  } else if (e.through_door) {
+    c = w.pick({"stop in the doorway", "wait in the doorway", "stop at the door",
+                "stand in the doorway", "stop in the door frame", "wait at the door",
+                "stop at the entrance", "halt in the doorway"});
+  } else if (e.to_room >= 0) {
+    c = w.pick({"stop once you are in ", "wait in ", "stop inside ", "stop in ",
+                "stop after entering ", "wait inside ", "stand in ", "halt in ",
+                "stop as soon as you enter ", "come to a stop in ", "remain in ", "pause in ",
+                "stay in "}) +
+        w.room(e.to_room);
+  } else {
+    c = w.pick({"stop", "wait there", "stop there"});
+  }
+  rec.text = c;
+  if (rng.bernoulli(0.08))
+    d.add_clause(4.0).text =
+        w.pick({"wait there", "that is your destination", "you are done", "you have arrived",
+                "that is the goal", "stay there", "you have reached the end", "this is your stop",
+                "wait for further instructions", "your task is complete", "you made it"});
+}
+
+// Length like R2R's (median about 25 words, long right tail): drop optional clauses at random
+// until the wording fits a drawn word budget. Dropping only removes true statements.
+void trim_to_budget(std::vector<Clause>& clauses, Rng& rng) {
+  const int budget = std::clamp(
+      static_cast<int>(std::lround(std::exp(rng.normal(std::log(kMedianWords), 0.38)))), 10, 70);
+  for (;;) {
+    int words = 0;
+    std::vector<double> weights;
+    for (const Clause& c : clauses) {
+      words += word_count(c.words.text) + 1;  // + a joining word
+      weights.push_back(c.drop_weight);
+    }
+    if (words <= budget ||
+        std::all_of(weights.begin(), weights.end(), [](double x) { return x == 0; }))
+      break;
+    clauses.erase(clauses.begin() + static_cast<std::ptrdiff_t>(rng.categorical(weights)));
+  }
+}
+
+// The clauses joined into sentences of one to three clauses.
+std::string join_sentences(const std::vector<Clause>& clauses, Writer& w, Rng& rng) {
+  std::string text;
+  std::size_t i = 0;
+  while (i < clauses.size()) {
+    std::size_t len =
+        std::min<std::size_t>(clauses.size() - i, static_cast<std::size_t>(rng.uniform_int(1, 3)));
+    std::string sentence = clauses[i].words.text;
+    if (i > 0 && rng.bernoulli(0.15))
+      sentence = w.pick({"then ", "next, ", "after that, ", "now ", "from there, ", "afterwards, ",
+                         "from here, ", "at that point, ", "after this, ", "continuing on, "}) +
+                 sentence;
+    for (std::size_t k = 1; k < len; ++k) {
+      std::string joint =
+          k + 1 == len
+              ? w.pick({" and ", ", then ", " and then ", ", and ", ", and then ", " then "})
+              : w.pick({", ", ", then "});
+      sentence += joint + clauses[i + k].words.text;
+    }
+    if (!text.empty()) text += " ";
+    text += capitalise(sentence) + ".";
+    i += len;
+  }
+  return text;
+}
+
+// The instruction of the kept clauses: their text, and what they name (sorted, once each).
+Instruction assemble(const std::vector<Clause>& clauses, std::string text) {
+  Instruction ins;
+  for (const Clause& c : clauses) {
+    ins.landmarks.insert(ins.landmarks.end(), c.words.landmarks.begin(), c.words.landmarks.end());
+    ins.rooms.insert(ins.rooms.end(), c.words.rooms.begin(), c.words.rooms.end());
+    ins.turns.insert(ins.turns.end(), c.words.turns.begin(), c.words.turns.end());
+  }
+  ins.start_turn = clauses.front().words.start_turn;  // the start clause comes first, always kept
+  ins.text = std::move(text);
+  std::sort(ins.landmarks.begin(), ins.landmarks.end());
+  ins.landmarks.erase(std::unique(ins.landmarks.begin(), ins.landmarks.end()), ins.landmarks.end());
+  std::sort(ins.rooms.begin(), ins.rooms.end());
+  ins.rooms.erase(std::unique(ins.rooms.begin(), ins.rooms.end()), ins.rooms.end());
+  return ins;
+}
+
+// One wording of the route's events.
+Instruction word_route(const House& house, const std::vector<Event>& events, int start_room,
+                       Rng& rng) {
+  Draft d(house, rng, events.size());
+  for (const Event& e : events) {
+    switch (e.kind) {
+      case EventKind::Start: word_start(d, e, start_room); break;
+      case EventKind::Turn: word_turn(d, e); break;
+      case EventKind::Pass: word_pass(d, e); break;
+      case EventKind::Doorway: word_doorway(d); break;
+      case EventKind::RoomChange: word_room_change(d, e); break;
+      case EventKind::Stop: word_stop(d, e); break;
+    }
+  }
+  trim_to_budget(d.clauses, rng);
+  std::string text = join_sentences(d.clauses, d.w, rng);
+  return assemble(d.clauses, std::move(text));
+}
+
+}  // namespace
+
+std::vector<Instruction> generate_instructions(
+    const House& house, const NavGraph& graph,
+    const std::vector<std::vector<ObjectSighting>>& sightings, const SampledPath& path, int count,
+    const InstructionConfig& config, Rng& rng) {
+  VLN_CHECK(path.nodes.size() >= 2, "path with " << path.nodes.size() << " nodes");
+  const Route route(house, graph.viewpoints, sightings, path, config);
+  const std::vector<Event> events = route_events(route);
+  std::vector<Instruction> out;
+  for (int variant = 0; variant < count; ++variant)
+    out.push_back(word_route(house, events, route.viewpoint(0).room, rng));
   return out;
 }
 
