@@ -26,8 +26,8 @@ constexpr std::uint32_t kNoHit = std::numeric_limits<std::uint32_t>::max();
 /// Closest hit of one ray. `triangle` == kNoHit on a miss (then t is +inf).
 struct RayHit {
   float t = std::numeric_limits<float>::infinity();  ///< distance along the unit direction (m)
-  std::uint32_t triangle = kNoHit;                    ///< index into the mesh's triangles
-  float nx = 0, ny = 0, nz = 0;                       ///< unnormalised geometric normal
+  std::uint32_t triangle = kNoHit;                   ///< index into the mesh's triangles
+  float nx = 0, ny = 0, nz = 0;                      ///< unnormalised geometric normal
 };
 
 /// A batch of rays as structure-of-arrays-free plain arrays (xyz interleaved per ray).
@@ -51,8 +51,8 @@ struct RayBatch {
 struct PinholeRays {
   std::array<float, 3> origin{};
   std::array<float, 3> right{};
-  std::vector<float> column_offset;              ///< per column (tangent-plane units)
-  std::vector<std::array<float, 3>> row_base;    ///< per row: forward + y_row * up
+  std::vector<float> column_offset;            ///< per column (tangent-plane units)
+  std::vector<std::array<float, 3>> row_base;  ///< per row: forward + y_row * up
   std::size_t width() const { return column_offset.size(); }
   std::size_t height() const { return row_base.size(); }
   std::size_t size() const { return width() * height(); }
