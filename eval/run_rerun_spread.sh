@@ -89,5 +89,6 @@ for spec in "${specs[@]}"; do
   cp "$runs/$name/recipe.json" "$runs/$name/run.json" "$runs/$name/log.jsonl" "$artefacts/$name/"
   (cd "$runs/$name/decoded" && sha256sum ./*.json) > "$artefacts/$name/results.sha256"
 done
-cp "$runs/table.md" "$artefacts/table.md"
+python3 eval/spread_details.py "$runs" > "$runs/details.md"
+cp "$runs/table.md" "$runs/details.md" "$artefacts/"
 echo "table: $runs/table.md (copied to $artefacts/)"
