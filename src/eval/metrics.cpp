@@ -20,7 +20,9 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 
 ScanDistances::ScanDistances(const graph::ScanGraph& graph) : graph_(graph) {}
 
-std::size_t ScanDistances::sources_computed() const { return graph_.rows_computed(); }
+std::size_t ScanDistances::sources_computed() const {
+  return graph_.rows_computed();
+}
 
 const std::vector<double>& ScanDistances::from(std::uint32_t source) const {
   return graph_.distances_from(source);
@@ -184,11 +186,14 @@ EpisodeScore Evaluator::score(const data::Episode& episode,
     const std::string& vp = trajectory[k].viewpoint;
     auto ix = g.index(vp);
     const std::string field = "trajectory[" + std::to_string(k) + "]";
-    if (!ix) throw DataError(source, record, field, "unknown viewpoint " + vp + " (not in scan " + episode.scan + ")");
+    if (!ix)
+      throw DataError(source, record, field,
+                      "unknown viewpoint " + vp + " (not in scan " + episode.scan + ")");
     q[k] = static_cast<std::uint32_t>(*ix);
     if (k == 0 && vp != episode.path.front())
-      throw DataError(source, record, field,
-                      "expected the episode's start viewpoint " + episode.path.front() + ", got " + vp);
+      throw DataError(
+          source, record, field,
+          "expected the episode's start viewpoint " + episode.path.front() + ", got " + vp);
     if (k > 0 && options.require_edges && q[k] != q[k - 1] && !g.adjacent(q[k - 1], q[k]))
       throw DataError(source, record, field,
                       "viewpoint " + vp + " is not adjacent to the previous viewpoint " +
@@ -225,54 +230,91 @@ EpisodeScore Evaluator::score(const data::Episode& episode,
   return s;
 }
 
+namespace {
+
+// "a, b, c" of the first `limit` ids, then ", ..." if there are more.
+std::string first_ids(const std::vector<std::string>& ids, std::size_t total, std::size_t limit) {
+  std::string out;
+  for (std::size_t k = 0; k < ids.size() && k < limit; ++k) out += (k > 0 ? ", " : "") + ids[k];
+  return out + (total > limit ? ", ..." : "");
+}
+
+}  // namespace
+
+const char* instruction_rule_key(InstructionRule rule) {
+  return rule == InstructionRule::kOfficial ? "official" : "all";
+}
+
+const char* instruction_rule_text(InstructionRule rule) {
+  return rule == InstructionRule::kOfficial
+             ? "instructions <path_id>_0..2 of each path, as the official eval.py"
+             : "every instruction of the split";
+}
+
+bool is_scored(const data::Episode& episode, InstructionRule rule) {
+  return rule == InstructionRule::kAll || episode.instruction_index < kOfficialInstructionsPerPath;
+}
+
 EvalReport Evaluator::evaluate(const std::vector<AgentResult>& results, const std::string& source,
                                const EvalOptions& options) const {
-  std::unordered_map<std::string, std::size_t> wanted;  // instr_id -> episode index
-  wanted.reserve(episodes_.size());
-  for (std::size_t i = 0; i < episodes_.size(); ++i) wanted.emplace(episodes_[i].instr_id, i);
-  std::vector<std::ptrdiff_t> entry_of(episodes_.size(), -1);
+  std::unordered_map<std::string, std::size_t> known;  // instr_id -> episode index
+  known.reserve(episodes_.size());
+  for (std::size_t i = 0; i < episodes_.size(); ++i) known.emplace(episodes_[i].instr_id, i);
   EvalReport report;
   report.split = split_source_;
+  report.instructions = options.instructions;
+  std::vector<std::string> unscored;
+  for (const auto& e : episodes_)
+    if (!is_scored(e, options.instructions)) unscored.push_back(e.instr_id);
+  report.unscored_instructions = unscored.size();
+
+  std::vector<std::ptrdiff_t> entry_of(episodes_.size(), -1);
   std::vector<std::string> extra_examples;
   for (std::size_t n = 0; n < results.size(); ++n) {
-    auto it = wanted.find(results[n].instr_id);
-    if (it == wanted.end()) {
+    auto it = known.find(results[n].instr_id);
+    if (it == known.end()) {
       if (++report.extra_ids <= 3) extra_examples.push_back(results[n].instr_id);
-      continue;
-    }
-    if (entry_of[it->second] >= 0) {
+    } else if (!is_scored(episodes_[it->second], options.instructions)) {
+      ++report.unscored_results;
+    } else if (entry_of[it->second] >= 0) {
       ++report.duplicate_ids;
-      continue;
+    } else {
+      entry_of[it->second] = static_cast<std::ptrdiff_t>(n);
     }
-    entry_of[it->second] = static_cast<std::ptrdiff_t>(n);
   }
-  std::size_t missing = 0;
-  std::string missing_examples;
+  std::size_t missing = 0, wanted = 0;
+  std::vector<std::string> missing_examples;
   for (std::size_t i = 0; i < episodes_.size(); ++i) {
-    if (entry_of[i] >= 0) continue;
-    if (++missing <= 5) missing_examples += (missing > 1 ? ", " : "") + episodes_[i].instr_id;
+    if (!is_scored(episodes_[i], options.instructions)) continue;
+    ++wanted;
+    if (entry_of[i] < 0 && ++missing <= 5) missing_examples.push_back(episodes_[i].instr_id);
   }
   if (missing > 0)
     throw DataError(source, "", "instr_id",
-                    "missing " + std::to_string(missing) + " of " + std::to_string(episodes_.size()) +
-                        " instruction ids of " + split_source_ + " (first: " + missing_examples +
-                        (missing > 5 ? ", ..." : "") + ")");
-  if (report.extra_ids > 0) {
-    std::string ex;
-    for (const auto& id : extra_examples) ex += (ex.empty() ? "" : ", ") + id;
+                    "missing " + std::to_string(missing) + " of " + std::to_string(wanted) +
+                        " instruction ids of " + split_source_ +
+                        " (first: " + first_ids(missing_examples, missing, 5) + "); scored are " +
+                        instruction_rule_text(options.instructions));
+  if (!unscored.empty() && !warned_unscored_.exchange(true))
+    VLN_WARN(split_source_ << ": scoring " << instruction_rule_text(options.instructions)
+                           << "; ignoring " << unscored.size() << " other instruction(s) ("
+                           << first_ids(unscored, unscored.size(), 5)
+                           << "; vln_eval --all-instructions scores every instruction)");
+  if (report.extra_ids > 0)
     VLN_WARN(source << ": ignoring " << report.extra_ids << " result(s) whose instr_id is not in "
-                    << split_source_ << " (e.g. " << ex << ")");
-  }
+                    << split_source_ << " (e.g. " << first_ids(extra_examples, report.extra_ids, 3)
+                    << ")");
   if (report.duplicate_ids > 0)
     VLN_WARN(source << ": " << report.duplicate_ids
                     << " duplicated instr_id(s); only the first entry of each is scored");
-  report.episodes.reserve(episodes_.size());
+  report.episodes.reserve(wanted);
   for (std::size_t i = 0; i < episodes_.size(); ++i) {
+    if (entry_of[i] < 0) continue;
     const auto n = static_cast<std::size_t>(entry_of[i]);
-    report.episodes.push_back(score(episodes_[i], results[n].trajectory, source,
-                                    "entry " + std::to_string(n) + " (instr_id " +
-                                        results[n].instr_id + ")",
-                                    options));
+    report.episodes.push_back(
+        score(episodes_[i], results[n].trajectory, source,
+              "entry " + std::to_string(n) + " (instr_id " + results[n].instr_id + ")", options));
+    report.episodes.back().episode_index = i;
   }
   report.summary = summarize(report.episodes);
   return report;

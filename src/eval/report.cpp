@@ -7,7 +7,11 @@ namespace vln::eval {
 
 std::string format_table(const EvalReport& report) {
   const Summary& s = report.summary;
-  std::string out = report.split + ": " + std::to_string(s.episodes) + " episodes\n";
+  std::string out = report.split + ": " + std::to_string(s.episodes) + " episodes (" +
+                    instruction_rule_text(report.instructions);
+  if (report.unscored_instructions > 0)
+    out += "; " + std::to_string(report.unscored_instructions) + " other instruction(s) not scored";
+  out += ")\n";
   char line[128];
   auto row = [&](const char* name, double value, const char* what) {
     std::snprintf(line, sizeof(line), "  %-6s %9.4f  %s\n", name, value, what);
@@ -32,11 +36,18 @@ std::string format_json(const EvalReport& report, bool include_episodes) {
   j["episodes"] = s.episodes;
   j["extra_ids"] = report.extra_ids;
   j["duplicate_ids"] = report.duplicate_ids;
-  j["summary"] = {{"nav_error", s.nav_error},       {"oracle_error", s.oracle_error},
-                  {"steps", s.steps},               {"lengths", s.trajectory_length},
-                  {"success_rate", s.success_rate}, {"oracle_rate", s.oracle_rate},
-                  {"spl", s.spl},                   {"ndtw", s.ndtw},
-                  {"sdtw", s.sdtw},                 {"cls", s.cls}};
+  j["instructions"] = instruction_rule_key(report.instructions);
+  j["unscored_instructions"] = report.unscored_instructions;
+  j["summary"] = {{"nav_error", s.nav_error},
+                  {"oracle_error", s.oracle_error},
+                  {"steps", s.steps},
+                  {"lengths", s.trajectory_length},
+                  {"success_rate", s.success_rate},
+                  {"oracle_rate", s.oracle_rate},
+                  {"spl", s.spl},
+                  {"ndtw", s.ndtw},
+                  {"sdtw", s.sdtw},
+                  {"cls", s.cls}};
   if (include_episodes) {
     auto& list = j["per_episode"] = nlohmann::ordered_json::array();
     for (const auto& e : report.episodes)

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 #include <vector>
 
@@ -31,7 +32,8 @@ RunResult run(const std::string& args) {
 }
 
 std::string temp_file(const std::string& name, const std::string& text) {
-  auto path = std::filesystem::temp_directory_path() / ("vln_eval_cli_" + std::to_string(::getpid()) + "_" + name);
+  auto path = std::filesystem::temp_directory_path() /
+              ("vln_eval_cli_" + std::to_string(::getpid()) + "_" + name);
   std::ofstream(path) << text;
   return path.string();
 }
@@ -102,9 +104,13 @@ TEST(EvalCli, BadInputsExitWithCode2AndSayWhy) {
       {"missing", "[" + ok1 + "]", "missing 2 of 3 instruction ids"},
       {"start", "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpA", 0, 0]]}])",
        "expected the episode's start viewpoint vpC"},
-      {"unknown", "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpQ", 0, 0]]}])",
+      {"unknown",
+       "[" + ok1 + "," + ok2 +
+           R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpQ", 0, 0]]}])",
        "unknown viewpoint vpQ"},
-      {"jump", "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])",
+      {"jump",
+       "[" + ok1 + "," + ok2 +
+           R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])",
        "not adjacent"},
   };
   for (const auto& c : cases) {
@@ -115,16 +121,57 @@ TEST(EvalCli, BadInputsExitWithCode2AndSayWhy) {
     EXPECT_NE(r.output.find(c.expect), std::string::npos) << c.name << ": " << r.output;
     std::filesystem::remove(file);
   }
-  std::string jump = temp_file("jump_ok.json", "[" + ok1 + "," + ok2 +
-                                                   R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])");
+  std::string jump =
+      temp_file("jump_ok.json",
+                "[" + ok1 + "," + ok2 +
+                    R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])");
   EXPECT_EQ(run("--results " + jump + kArgs + " --allow-jumps").code, 0);
   std::filesystem::remove(jump);
 }
 
+// val_unseen of the fixture world: path 5 has a fourth instruction (5_3), as val_seen path 757.
+TEST(EvalCli, OfficialInstructionRuleByDefaultAllOnRequest) {
+  const std::string unseen = " --split val_unseen --data " + kWorld;
+  const std::string all = temp_file("all_instructions.json", "");
+  ASSERT_EQ(run("--agent shortest --all-instructions --out " + all + unseen).code, 0);
+  const std::string defaults = temp_file("shortest_default.json", "");
+  RunResult r = run("--agent shortest --out " + defaults + unseen);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("6 episodes (instructions <path_id>_0..2 of each path, as the official "
+                          "eval.py; 1 other instruction(s) not scored)"),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("ignoring 1 other instruction(s) (5_3;"), std::string::npos) << r.output;
+
+  // A file without 5_3 (as the official script accepts it): scored by default ...
+  std::string text;
+  {
+    std::ifstream in(all);
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  const auto cut = text.find(", {\"instr_id\": \"5_3\"");
+  ASSERT_NE(cut, std::string::npos) << text;
+  const std::string without = temp_file("without_5_3.json", text.substr(0, cut) + "]");
+  r = run("--results " + without + unseen + " --json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"episodes\": 6"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\"instructions\": \"official\""), std::string::npos) << r.output;
+  // ... and refused with --all-instructions, which scores all 7.
+  r = run("--results " + without + unseen + " --all-instructions");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("missing 1 of 7 instruction ids"), std::string::npos) << r.output;
+  r = run("--results " + all + unseen + " --all-instructions --json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"episodes\": 7"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\"instructions\": \"all\""), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("ignoring"), std::string::npos) << r.output;
+  for (const auto& f : {all, defaults, without}) std::filesystem::remove(f);
+}
+
 TEST(EvalCli, UsageErrors) {
   EXPECT_EQ(run("--help").code, 0);
-  EXPECT_EQ(run(kArgs).code, 2);                          // neither --results nor --agent
-  EXPECT_EQ(run("--agent fly" + kArgs).code, 2);           // not a known agent
+  EXPECT_EQ(run(kArgs).code, 2);                  // neither --results nor --agent
+  EXPECT_EQ(run("--agent fly" + kArgs).code, 2);  // not a known agent
   EXPECT_EQ(run("--results /nonexistent.json" + kArgs).code, 2);
   EXPECT_EQ(run("--results " + kHand + " --agent stop" + kArgs).code, 2);
   RunResult r = run("--agent stop --split train --data " + kWorld);

@@ -1,8 +1,10 @@
 // Reference agents on the real R2R val splits (../shared/data): oracle and stop baselines.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 
+#include "vln/core/error.hpp"
 #include "vln/data/dataset.hpp"
 #include "vln/eval/metrics.hpp"
 #include "vln/eval/reference_agents.hpp"
@@ -44,6 +46,30 @@ TEST(EvalR2R, ShortestAgentIsPerfect) {
   }
 }
 
+// val_seen path 757 has a fourth instruction; the official eval.py scores 757_0..2 only.
+TEST(EvalR2R, OfficialRuleScores1020OfValSeen) {
+  if (!have_data()) GTEST_SKIP() << "real R2R data not found under " << kData;
+  Real r;
+  auto episodes = r.dataset.load_episodes("val_seen");
+  ASSERT_EQ(episodes.size(), 1021u);
+  vln::eval::Evaluator ev(r.graphs, episodes, "val_seen");
+  auto results = vln::eval::stop_agent(episodes);
+  auto official = ev.evaluate(results, "stop");
+  EXPECT_EQ(official.summary.episodes, 1020u);
+  EXPECT_EQ(official.unscored_instructions, 1u);
+  for (const auto& e : official.episodes) ASSERT_NE(e.instr_id, "757_3");
+  vln::eval::EvalOptions all;
+  all.instructions = vln::eval::InstructionRule::kAll;
+  EXPECT_EQ(ev.evaluate(results, "stop", all).summary.episodes, 1021u);
+  // The official script accepts a file without 757_3.
+  results.erase(std::remove_if(results.begin(), results.end(),
+                               [](const auto& a) { return a.instr_id == "757_3"; }),
+                results.end());
+  ASSERT_EQ(results.size(), 1020u);
+  EXPECT_EQ(ev.evaluate(results, "stop").summary.episodes, 1020u);
+  EXPECT_THROW(ev.evaluate(results, "stop", all), vln::DataError);
+}
+
 TEST(EvalR2R, StopAgentNeverSucceedsOnValUnseen) {
   if (!have_data()) GTEST_SKIP() << "real R2R data not found under " << kData;
   Real r;
@@ -64,8 +90,10 @@ TEST(EvalR2R, RandomAgentIsDeterministicAndLikeThePaper) {
   Real r;
   auto episodes = r.dataset.load_episodes("val_unseen");
   auto a = vln::eval::random_agent(episodes, r.graphs, 1);
-  EXPECT_EQ(vln::eval::write_results(a), vln::eval::write_results(vln::eval::random_agent(episodes, r.graphs, 1)));
-  EXPECT_NE(vln::eval::write_results(a), vln::eval::write_results(vln::eval::random_agent(episodes, r.graphs, 2)));
+  EXPECT_EQ(vln::eval::write_results(a),
+            vln::eval::write_results(vln::eval::random_agent(episodes, r.graphs, 1)));
+  EXPECT_NE(vln::eval::write_results(a),
+            vln::eval::write_results(vln::eval::random_agent(episodes, r.graphs, 2)));
   vln::eval::Evaluator ev(r.graphs, episodes, "val_unseen");
   auto s = ev.evaluate(a, "random").summary;
   // Anderson et al. 2018 report SR 16.3%, NE 9.23 m, TL 9.77 m for the random agent.

@@ -140,26 +140,35 @@ TEST(EvalValidation, ErrorsNameEntryFieldAndProblem) {
   EXPECT_NE(e.find("missing 2 of 3 instruction ids"), std::string::npos) << e;
   EXPECT_NE(e.find("(first: 2_0, 3_0)"), std::string::npos) << e;
 
-  e = error_of(w, "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpD", 0, 0]]}])");
+  e = error_of(w,
+               "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpD", 0, 0]]}])");
   EXPECT_NE(e.find("entry 2 (instr_id 3_0)"), std::string::npos) << e;
   EXPECT_NE(e.find("trajectory[0]"), std::string::npos) << e;
   EXPECT_NE(e.find("expected the episode's start viewpoint vpC, got vpD"), std::string::npos) << e;
 
-  e = error_of(w, "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["nowhere", 0, 0]]}])");
+  e = error_of(w,
+               "[" + ok1 + "," + ok2 +
+                   R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["nowhere", 0, 0]]}])");
   EXPECT_NE(e.find("trajectory[1]"), std::string::npos) << e;
   EXPECT_NE(e.find("unknown viewpoint nowhere"), std::string::npos) << e;
 
-  e = error_of(w, "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpC", 1, 0], ["vpA", 0, 0]]}])");
+  e = error_of(
+      w,
+      "[" + ok1 + "," + ok2 +
+          R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpC", 1, 0], ["vpA", 0, 0]]}])");
   EXPECT_NE(e.find("trajectory[2]"), std::string::npos) << e;
   EXPECT_NE(e.find("vpA is not adjacent to the previous viewpoint vpC"), std::string::npos) << e;
 
   // The excluded panorama is never adjacent, though its file entry says unobstructed.
-  e = error_of(w, R"([{"instr_id": "1_0", "trajectory": [["vpA", 0, 0], ["vpX", 0, 0]]}, )" + ok2 + "," + ok3 + "]");
+  e = error_of(w, R"([{"instr_id": "1_0", "trajectory": [["vpA", 0, 0], ["vpX", 0, 0]]}, )" + ok2 +
+                      "," + ok3 + "]");
   EXPECT_NE(e.find("vpX is not adjacent"), std::string::npos) << e;
 
   // Jumps are allowed on request; they are scored with graph distances.
   auto jumps = vln::eval::parse_results(
-      "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])", "j");
+      "[" + ok1 + "," + ok2 +
+          R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])",
+      "j");
   vln::eval::EvalOptions lax;
   lax.require_edges = false;
   auto report = w.evaluator.evaluate(jumps, "j", lax);
@@ -168,12 +177,70 @@ TEST(EvalValidation, ErrorsNameEntryFieldAndProblem) {
 
   // Extra ids are ignored, duplicates scored once (the first).
   auto dup = vln::eval::parse_results(
-      "[" + ok1 + "," + ok2 + "," + ok3 + R"(, {"instr_id": "99_0", "trajectory": [["q", 0, 0]]}, )" +
-          R"({"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpD", 0, 0]]}])", "d");
+      "[" + ok1 + "," + ok2 + "," + ok3 +
+          R"(, {"instr_id": "99_0", "trajectory": [["q", 0, 0]]}, )" +
+          R"({"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpD", 0, 0]]}])",
+      "d");
   report = w.evaluator.evaluate(dup, "d");
   EXPECT_EQ(report.extra_ids, 1u);
   EXPECT_EQ(report.duplicate_ids, 1u);
   EXPECT_EQ(report.episodes[2].steps, 0);
+}
+
+// val_unseen of the line world: path 4 (A B E) has 3 instructions, path 5 (F D C) has 4, like
+// val_seen path 757. The official eval.py scores 4_0..2 and 5_0..2 only.
+TEST(EvalMetrics, OfficialRuleScoresInstructionsZeroToTwoOfEachPath) {
+  vln::data::Dataset dataset{kWorld};
+  vln::graph::NavGraphSet graphs{dataset.connectivity_dir()};
+  const auto episodes = dataset.load_episodes("val_unseen");
+  ASSERT_EQ(episodes.size(), 7u);
+  vln::eval::Evaluator evaluator{graphs, episodes, "R2R_val_unseen.json"};
+  // Every episode stays at its start (NE 4 on path 4, 6 on path 5) except 5_3, which walks
+  // to the goal: scoring it or not changes NE.
+  auto results = vln::eval::stop_agent(episodes);
+  ASSERT_EQ(results[6].instr_id, "5_3");
+  results[6] = vln::eval::shortest_agent({episodes[6]}, graphs)[0];
+
+  auto official = evaluator.evaluate(results, "r.json");
+  EXPECT_EQ(official.instructions, vln::eval::InstructionRule::kOfficial);
+  ASSERT_EQ(official.episodes.size(), 6u);
+  EXPECT_EQ(official.summary.episodes, 6u);
+  EXPECT_EQ(official.unscored_instructions, 1u);
+  EXPECT_EQ(official.unscored_results, 1u);
+  EXPECT_EQ(official.extra_ids, 0u);  // 5_3 is the split's, not an unknown id
+  EXPECT_EQ(official.summary.nav_error, 5.0);
+  EXPECT_EQ(official.episodes[5].instr_id, "5_2");
+  EXPECT_EQ(official.episodes[5].episode_index, 5u);
+  const std::string json = vln::eval::format_json(official, false);
+  EXPECT_NE(json.find("\"instructions\": \"official\""), std::string::npos) << json;
+  EXPECT_NE(json.find("\"unscored_instructions\": 1"), std::string::npos) << json;
+  EXPECT_NE(vln::eval::format_table(official).find("6 episodes (instructions <path_id>_0..2"),
+            std::string::npos);
+
+  vln::eval::EvalOptions all;
+  all.instructions = vln::eval::InstructionRule::kAll;
+  auto every = evaluator.evaluate(results, "r.json", all);
+  ASSERT_EQ(every.episodes.size(), 7u);
+  EXPECT_EQ(every.unscored_instructions, 0u);
+  EXPECT_DOUBLE_EQ(every.summary.nav_error, (3 * 4.0 + 3 * 6.0 + 0.0) / 7.0);
+  EXPECT_EQ(every.summary.success_rate, 1.0 / 7.0);
+  EXPECT_NE(vln::eval::format_table(every).find("7 episodes (every instruction of the split)"),
+            std::string::npos);
+
+  // Without 5_3: fine by the official rule, missing with every instruction.
+  results.pop_back();
+  EXPECT_EQ(evaluator.evaluate(results, "r.json").episodes.size(), 6u);
+  try {
+    evaluator.evaluate(results, "r.json", all);
+    ADD_FAILURE() << "5_3 is missing";
+  } catch (const vln::DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("missing 1 of 7 instruction ids"), std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("5_3"), std::string::npos) << e.what();
+  }
+  // Without 5_2: missing by either rule.
+  results.pop_back();
+  EXPECT_THROW(evaluator.evaluate(results, "r.json"), vln::DataError);
 }
 
 TEST(EvalResults, ParseErrors) {
@@ -185,7 +252,8 @@ TEST(EvalResults, ParseErrors) {
     }
     return "";
   };
-  std::string e = error_of_parse("[\n {\"instr_id\": \"1_0\",\n  \"trajectory\": [[\"a\", 0, 0]]\n ");
+  std::string e =
+      error_of_parse("[\n {\"instr_id\": \"1_0\",\n  \"trajectory\": [[\"a\", 0, 0]]\n ");
   EXPECT_NE(e.find("r.json: line 4 column 2: malformed JSON"), std::string::npos) << e;
   e = error_of_parse(R"({"instr_id": "1_0"})");
   EXPECT_NE(e.find("expected a list"), std::string::npos) << e;
@@ -202,14 +270,17 @@ TEST(EvalResults, ParseErrors) {
   e = error_of_parse(R"([{"instr_id": "1_0", "trajectory": [["a", 0, 0], ["b", "x", 0]]}])");
   EXPECT_NE(e.find("field 'trajectory[1][1]': expected a number"), std::string::npos) << e;
   e = error_of_parse(R"([{"instr_id": "1_0", "trajectory": [["a", 0]]}])");
-  EXPECT_NE(e.find("field 'trajectory[0]': expected [viewpoint, heading, elevation]"), std::string::npos) << e;
+  EXPECT_NE(e.find("field 'trajectory[0]': expected [viewpoint, heading, elevation]"),
+            std::string::npos)
+      << e;
   e = error_of_parse(R"([3])");
   EXPECT_NE(e.find("entry 0: expected an object"), std::string::npos) << e;
 }
 
 TEST(EvalResults, WriteMatchesPythonJsonDump) {
-  std::vector<vln::eval::AgentResult> r{{"1_0", {{"vpA", 1.5707963267948966, 0.0}, {"vpB", 3.0, -0.5235987755982988}}},
-                                        {"2_0", {{"vp\"E", 1e-05, 0.0}}}};
+  std::vector<vln::eval::AgentResult> r{
+      {"1_0", {{"vpA", 1.5707963267948966, 0.0}, {"vpB", 3.0, -0.5235987755982988}}},
+      {"2_0", {{"vp\"E", 1e-05, 0.0}}}};
   EXPECT_EQ(vln::eval::write_results(r),
             R"([{"instr_id": "1_0", "trajectory": [["vpA", 1.5707963267948966, 0.0], )"
             R"(["vpB", 3.0, -0.5235987755982988]]}, {"instr_id": "2_0", "trajectory": )"

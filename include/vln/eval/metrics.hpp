@@ -13,11 +13,15 @@
 //   CLS      PC * LS, Jain et al. 2019 (google-research r4r cls.py): PC = mean over r in R of
 //            exp(-min_q d(r, q) / 3), EPL = PC * PL(R), LS = EPL / (EPL + |EPL - PL(Q)|),
 //            PL = sum of d over consecutive points
-// Aggregates are means over episodes computed as numpy does (pairwise summation), so they match
-// np.average bit for bit. Degenerate cases the Python code divides by zero on: SPL = S when
+// Which episodes are scored (EvalOptions::instructions): by default the official rule of
+// tasks/R2R/eval.py, instr_ids <path_id>_0..2 (range(3)) of each path - other instructions
+// (val_seen path 757 has a fourth) are left out of every metric; InstructionRule::kAll scores them
+// all. Aggregates are means over episodes computed as numpy does (pairwise summation), so they
+// match np.average bit for bit. Degenerate cases the Python code divides by zero on: SPL = S when
 // l = TL = 0; LS = 1 when EPL = PL(Q) = 0.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -36,7 +40,6 @@ struct Position;
 namespace vln::eval {
 
 using data::kSuccessDistance;  ///< 3 m; success is d < 3 (strict); defined in data/trajectory.hpp
-
 
 /// The distances the metrics use: rows of the scan graph's lazily computed single-source
 /// Dijkstra (graph::ScanGraph::distances_from), so only the sources the metrics need (goals,
@@ -58,6 +61,7 @@ class ScanDistances {
 
 struct EpisodeScore {
   std::string instr_id;
+  std::size_t episode_index = 0;  ///< index into Evaluator::episodes()
   std::string scan;
   double nav_error = 0;          ///< m
   double oracle_error = 0;       ///< m
@@ -75,18 +79,37 @@ struct Summary {
   double success_rate = 0, oracle_rate = 0, spl = 0, ndtw = 0, sdtw = 0, cls = 0;
 };
 
+/// Which instructions of each path are scored.
+enum class InstructionRule {
+  kOfficial,  ///< <path_id>_0..2, as the official R2R eval.py (range(3)); others are ignored
+  kAll,       ///< every instruction of the split (the convention of later code bases)
+};
+/// Instructions per path the official evaluation scores.
+inline constexpr int kOfficialInstructionsPerPath = 3;
+/// "official" or "all" (the value of the "instructions" key in the JSON report).
+const char* instruction_rule_key(InstructionRule rule);
+/// A phrase for reports: "instructions <path_id>_0..2 of each path (official eval.py)" or
+/// "every instruction of the split".
+const char* instruction_rule_text(InstructionRule rule);
+/// Whether `rule` scores the episode.
+bool is_scored(const data::Episode& episode, InstructionRule rule);
+
 struct EvalOptions {
+  InstructionRule instructions = InstructionRule::kOfficial;
   /// Consecutive distinct viewpoints must be joined by a graph edge (the Matterport3DSimulator
   /// eval raises otherwise; Speaker-Follower/EnvDrop do not check). Repeats are always fine.
   bool require_edges = true;
 };
 
 struct EvalReport {
-  std::string split;             ///< name or file of the split scored
+  std::string split;  ///< name or file of the split scored
   Summary summary;
   std::vector<EpisodeScore> episodes;  ///< in split order
-  std::size_t extra_ids = 0;      ///< results whose instr_id is not in the split (ignored)
-  std::size_t duplicate_ids = 0;  ///< repeated instr_ids (only the first is scored)
+  std::size_t extra_ids = 0;           ///< results whose instr_id is not in the split (ignored)
+  std::size_t duplicate_ids = 0;       ///< repeated instr_ids (only the first is scored)
+  InstructionRule instructions = InstructionRule::kOfficial;  ///< the rule used
+  std::size_t unscored_instructions = 0;  ///< instructions of the split the rule leaves out
+  std::size_t unscored_results = 0;       ///< results for those instructions (ignored)
 };
 
 /// Scores results files against one split.
@@ -98,8 +121,10 @@ class Evaluator {
             std::string split_source);
   ~Evaluator();
 
-  /// Every episode must have a result (else DataError: how many are missing and the first few
-  /// ids); extra ids are ignored with a warning; a duplicated id is scored once, first entry
+  /// Every episode the rule scores (options.instructions) must have a result (else DataError:
+  /// how many are missing and the first few ids); the instructions the rule leaves out are
+  /// named in a warning (once per Evaluator) and results for them are ignored; other extra ids
+  /// are ignored with a warning; a duplicated id is scored once, first entry
   /// wins, with a warning. Each scored trajectory must start at the episode's start, name only
   /// viewpoints of its scan and (with require_edges) move along graph edges, else DataError
   /// naming `results_source`, "entry N (instr_id X)" and "trajectory[k]".
@@ -117,6 +142,7 @@ class Evaluator {
   const graph::NavGraphSet& graphs_;
   std::vector<data::Episode> episodes_;
   std::string split_source_;
+  mutable std::atomic<bool> warned_unscored_{false};
   mutable std::unordered_map<std::string, std::unique_ptr<ScanDistances>> distances_;
 };
 

@@ -8,10 +8,12 @@
 namespace vln::eval {
 
 /// Table of NE, OSR, SR, SPL, TL, steps, nDTW, SDTW, CLS (rates as fractions, metres for
-/// NE/TL), preceded by a header line naming the split and the number of episodes.
+/// NE/TL), preceded by a header line naming the split, the number of episodes and the
+/// instruction rule (with the number of instructions it leaves out).
 std::string format_table(const EvalReport& report);
 
-/// JSON: {"split", "episodes", "extra_ids", "duplicate_ids", "summary": {nav_error,
+/// JSON: {"split", "episodes", "extra_ids", "duplicate_ids", "instructions" ("official": ids
+/// <path_id>_0..2, or "all"), "unscored_instructions", "summary": {nav_error,
 /// oracle_error, steps, lengths, success_rate, oracle_rate, spl, ndtw, sdtw, cls},
 /// "per_episode": [{instr_id, scan, nav_error, oracle_error, trajectory_length,
 /// shortest_length, steps, success, oracle_success, spl, ndtw, sdtw, cls}, ...]} (numbers in

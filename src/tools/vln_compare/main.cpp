@@ -19,6 +19,7 @@
 #include <memory>
 #include <sstream>
 
+#include "common/cli_main.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
@@ -26,8 +27,6 @@
 #include "vln/eval/metrics.hpp"
 #include "vln/eval/results.hpp"
 #include "vln/graph/nav_graph.hpp"
-
-#include "common/cli_main.hpp"
 
 namespace {
 
@@ -109,9 +108,11 @@ int main(int argc, char** argv) {
       "vln_compare - score groups of results files and print a comparison table (markdown): "
       "mean ± sample standard deviation over the sources of each row, rates in percent, NE/TL "
       "in metres, and paired differences (per-source, in order) between two rows."};
-  std::string data_dir = "data/synthetic_small", connectivity_dir, splits_text = "val_seen,val_unseen";
+  std::string data_dir = "data/synthetic_small", connectivity_dir,
+              splits_text = "val_seen,val_unseen";
   std::string metrics_text = "ne,osr,sr,spl", out_file, title;
   std::vector<std::string> row_specs, paired_specs;
+  bool all_instructions = false;
   app.add_option("--data", data_dir, "dataset directory (R2R_<split>.json, connectivity/)")
       ->capture_default_str();
   app.add_option("--connectivity", connectivity_dir, "connectivity directory override");
@@ -124,6 +125,9 @@ int main(int argc, char** argv) {
       ->required();
   app.add_option("--paired", paired_specs,
                  "A:B adds a row 'B - A' with the mean ± std of per-source differences");
+  app.add_flag("--all-instructions", all_instructions,
+               "score every instruction of each split, not only <path_id>_0..2 as the official "
+               "eval.py (as vln_eval --all-instructions)");
   app.add_option("--title", title, "heading printed above the table");
   app.add_option("--out", out_file, "also write the table to this file");
   return vln::tools::parse_and_run(app, argc, argv, "vln_compare", [&]() -> int {
@@ -146,6 +150,9 @@ int main(int argc, char** argv) {
       rows.push_back(Row{spec.substr(0, eq), split_list(spec.substr(eq + 1), ','), {}});
     }
 
+    vln::eval::EvalOptions options;
+    options.instructions =
+        all_instructions ? vln::eval::InstructionRule::kAll : vln::eval::InstructionRule::kOfficial;
     vln::data::Dataset dataset(data_dir, connectivity_dir);
     vln::graph::NavGraphSet graphs(dataset.connectivity_dir());
     for (const auto& split : splits) {
@@ -154,7 +161,7 @@ int main(int argc, char** argv) {
       for (auto& row : rows)
         for (const auto& source : row.sources) {
           std::string path = results_path(source, split);
-          auto report = evaluator.evaluate(vln::eval::read_results(path), path);
+          auto report = evaluator.evaluate(vln::eval::read_results(path), path, options);
           row.summaries[split].push_back(report.summary);
         }
     }
@@ -175,8 +182,8 @@ int main(int argc, char** argv) {
     for (const auto& row : rows) {
       table << "| " << row.label << " | " << row.sources.size() << " |";
       for (const auto& split : splits)
-        for (const auto* m : metrics) table << ' ' << cell(values_of(row, split, *m), m->percent,
-                                                           false) << " |";
+        for (const auto* m : metrics)
+          table << ' ' << cell(values_of(row, split, *m), m->percent, false) << " |";
       table << '\n';
     }
     for (const auto& spec : paired_specs) {
@@ -187,8 +194,7 @@ int main(int argc, char** argv) {
         if (colon != std::string::npos && row.label == spec.substr(0, colon)) a = &row;
         if (colon != std::string::npos && row.label == spec.substr(colon + 1)) b = &row;
       }
-      if (!a || !b)
-        throw DataError("--paired", "", spec, "expected A:B naming two --row labels");
+      if (!a || !b) throw DataError("--paired", "", spec, "expected A:B naming two --row labels");
       if (a->sources.size() != b->sources.size())
         throw DataError("--paired", "", spec, "rows have different numbers of sources");
       table << "| " << b->label << " − " << a->label << " (paired) | " << a->sources.size() << " |";

@@ -47,6 +47,7 @@ struct Options {
   std::string out_file;
   bool json = false;
   bool allow_jumps = false;
+  bool all_instructions = false;
   std::string draw_dir;
   int draw_count = 8;
   std::string log_level = "info";
@@ -67,8 +68,7 @@ void draw_episodes(const Options& opt, const eval::Evaluator& evaluator,
   const std::size_t n = std::min(report.episodes.size(), static_cast<std::size_t>(opt.draw_count));
   for (std::size_t i = 0; i < n; ++i) {
     const auto& score = report.episodes[i];
-    const auto& episode = evaluator.episodes()[i];  // scores come in split order
-    VLN_CHECK(episode.instr_id == score.instr_id, episode.instr_id << " vs " << score.instr_id);
+    const auto& episode = evaluator.episodes()[score.episode_index];
     std::ostringstream head;
     head << std::fixed << std::setprecision(2) << score.instr_id << " | scan " << score.scan
          << " | NE " << score.nav_error << " m | " << (score.success ? "success" : "failure")
@@ -102,7 +102,8 @@ int run(const Options& opt) {
   } else if (!opt.agent.empty()) {
     if (opt.agent == "shortest")
       results = eval::shortest_agent(episodes, graphs());
-    else if (opt.agent == "stop") results = eval::stop_agent(episodes);
+    else if (opt.agent == "stop")
+      results = eval::stop_agent(episodes);
     else if (opt.agent == "teacher")
       results = eval::teacher_agent(episodes, graphs(), opt.teacher_steps);
     else
@@ -135,18 +136,24 @@ int run(const Options& opt) {
     // R2R test: only start viewpoints are public; results can be written, not scored.
     if (opt.out_file.empty())
       throw DataError(split_path, "", "path",
-                      "split '" + opt.split + "' has no goal viewpoints (like R2R test) and cannot "
-                      "be scored; use --out to write the results for submission");
-    std::cerr << "vln_eval: split '" << opt.split << "' has no goals; results written, not scored\n";
+                      "split '" + opt.split +
+                          "' has no goal viewpoints (like R2R test) and cannot "
+                          "be scored; use --out to write the results for submission");
+    std::cerr << "vln_eval: split '" << opt.split
+              << "' has no goals; results written, not scored\n";
     return 0;
   }
   eval::Evaluator evaluator(graphs(), std::move(episodes), split_path);
   eval::EvalOptions eval_options;
   eval_options.require_edges = !opt.allow_jumps;
+  eval_options.instructions =
+      opt.all_instructions ? eval::InstructionRule::kAll : eval::InstructionRule::kOfficial;
   eval::EvalReport report = evaluator.evaluate(results, source, eval_options);
   if (!opt.draw_dir.empty()) draw_episodes(opt, evaluator, report, results, graphs());
-  if (opt.json) std::cout << eval::format_json(report, true);
-  else std::cout << "results: " << source << "\n" << eval::format_table(report);
+  if (opt.json)
+    std::cout << eval::format_json(report, true);
+  else
+    std::cout << "results: " << source << "\n" << eval::format_table(report);
   return 0;
 }
 
@@ -157,14 +164,17 @@ int run_vln_eval(int argc, char** argv) {
       "vln_eval - score R2R results files exactly as the official evaluation (NE, OSR, SR, SPL, "
       "TL, steps, nDTW, SDTW, CLS), or run a reference agent and score it.\n\n"
       "Datasets: --data is a dataset directory (R2R_<split>.json, connectivity/, features/), "
-      "by default data/synthetic_small, the embedded synthetic world the quickstart builds. For the real benchmark:\n"
+      "by default data/synthetic_small, the embedded synthetic world the quickstart builds. For "
+      "the real benchmark:\n"
       "  vln_eval --results FILE --split val_unseen --data ../shared/data/r2r "
       "--connectivity ../shared/data/connectivity\n"
       "(R2R files are also found in <data>/r2r/, and connectivity defaults to <data>/connectivity "
       "or, if that is absent, <data>/../connectivity).\n\n"
       "Results files: [{\"instr_id\": \"<path_id>_<k>\", \"trajectory\": [[viewpoint, heading, "
-      "elevation], ...]}], first entry = the start. Every instr_id of the split must be present; "
-      "extra ids are ignored with a warning; a duplicated id is scored once (first entry). "
+      "elevation], ...]}], first entry = the start. As the official R2R eval.py, the instr_ids "
+      "<path_id>_0..2 of each path are scored and must be present; other instructions of the split "
+      "(val_seen path 757 has a fourth) are ignored with a warning, unless --all-instructions. "
+      "Other extra ids are ignored with a warning; a duplicated id is scored once (first entry). "
       "Trajectories must move along graph edges (repeats are fine) unless --allow-jumps.\n\n"
       "Exit codes: 0 ok, 2 usage or data error, 1 internal error."};
   Options opt;
@@ -184,7 +194,9 @@ int run_vln_eval(int argc, char** argv) {
       ->check(CLI::Range(0, 1000))
       ->capture_default_str();
   app.add_option("--split", opt.split, "split name: R2R_<split>.json")->capture_default_str();
-  app.add_option("--data", opt.data_dir, "dataset directory (with --run: the run's dataset unless given)")->capture_default_str();
+  app.add_option("--data", opt.data_dir,
+                 "dataset directory (with --run: the run's dataset unless given)")
+      ->capture_default_str();
   app.add_option("--connectivity", opt.connectivity_dir,
                  "connectivity directory (scans.txt + <scan>_connectivity.json)");
   app.add_option("--out", opt.out_file, "write the (agent's) results file here");
@@ -192,6 +204,9 @@ int run_vln_eval(int argc, char** argv) {
   app.add_flag("--allow-jumps", opt.allow_jumps,
                "do not require consecutive viewpoints to be graph neighbours (SF/EnvDrop do not "
                "check)");
+  app.add_flag("--all-instructions", opt.all_instructions,
+               "score every instruction of the split (the convention of later code bases), not "
+               "only <path_id>_0..2 as the official eval.py; the report names the rule used");
   app.add_option("--draw", opt.draw_dir,
                  "also draw the first --draw-count scored episodes (split order) as pictures "
                  "DIR/<instr_id>.png: the graph from above, the reference path, the trajectory, "
