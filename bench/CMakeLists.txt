@@ -16,3 +16,12 @@ if(vln_bench_sources)
     VLN_SHARED_DATA="${PROJECT_SOURCE_DIR}/../shared/data" VLN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   set_target_properties(vln_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 endif()
+
+# Whole-process scoring time (bench/eval_process.sh): `cmake --build build --target
+# bench_eval_process` builds vln_eval and vln_eval_full and prints the side-by-side medians.
+if(TARGET vln_eval_tool AND TARGET vln_eval_full)
+  add_custom_target(bench_eval_process
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/eval_process.sh --bin $<TARGET_FILE_DIR:vln_eval_tool>
+    DEPENDS vln_eval_tool vln_eval_full USES_TERMINAL
+    COMMENT "vln_eval process time (bench/eval_process.sh)")
+endif()

@@ -13,6 +13,7 @@
 namespace {
 
 const std::string kBin = VLN_EVAL_BIN;
+const std::string kFullBin = VLN_EVAL_FULL_BIN;
 const std::string kWorld = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/eval/world";
 const std::string kHand = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/eval/results_hand.json";
 
@@ -21,14 +22,17 @@ struct RunResult {
   std::string output;
 };
 
-RunResult run(const std::string& args) {
-  std::string cmd = kBin + " " + args + " 2>&1";
+RunResult run_command(const std::string& cmd) {
   FILE* pipe = ::popen(cmd.c_str(), "r");
   std::string out;
   char buf[4096];
   while (std::size_t n = std::fread(buf, 1, sizeof(buf), pipe)) out.append(buf, n);
   int status = ::pclose(pipe);
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+RunResult run(const std::string& args) {
+  return run_command(kBin + " " + args + " 2>&1");
 }
 
 std::string temp_file(const std::string& name, const std::string& text) {
@@ -166,6 +170,52 @@ TEST(EvalCli, OfficialInstructionRuleByDefaultAllOnRequest) {
   EXPECT_NE(r.output.find("\"instructions\": \"all\""), std::string::npos) << r.output;
   EXPECT_EQ(r.output.find("ignoring"), std::string::npos) << r.output;
   for (const auto& f : {all, defaults, without}) std::filesystem::remove(f);
+}
+
+// Scoring must not pay for loading LibTorch (0.45 s) or OpenCV's codecs: ldd lists every
+// shared library the loader maps, dependencies of dependencies included.
+TEST(EvalCli, ScoringBinaryLoadsNeitherLibTorchNorOpenCV) {
+  const RunResult light = run_command("ldd " + kBin);
+  ASSERT_EQ(light.code, 0) << light.output;
+  ASSERT_NE(light.output.find("libc.so"), std::string::npos) << light.output;
+  EXPECT_EQ(light.output.find("torch"), std::string::npos) << light.output;
+  EXPECT_EQ(light.output.find("opencv"), std::string::npos) << light.output;
+  const RunResult full = run_command("ldd " + kFullBin);
+  ASSERT_EQ(full.code, 0) << full.output;
+  EXPECT_NE(full.output.find("opencv"), std::string::npos) << full.output;
+#ifdef VLN_EVAL_FULL_HAS_TORCH
+  EXPECT_NE(full.output.find("libtorch"), std::string::npos) << full.output;
+#endif
+}
+
+// --run and --draw are carried out by vln_eval_full, which vln_eval starts from its own
+// directory with the same arguments; --help documents both.
+TEST(EvalCli, RunAndDrawGoOnToTheFullBinary) {
+  RunResult r = run("--help");
+  ASSERT_EQ(r.code, 0);
+  for (const char* text : {"--run", "--checkpoint", "--ablate", "--draw", "vln_eval_full"})
+    EXPECT_NE(r.output.find(text), std::string::npos) << text;
+  EXPECT_EQ(run_command(kFullBin + " --help").output, r.output);
+  r = run("--run /nonexistent/run" + kArgs);
+  EXPECT_EQ(r.code, 2) << r.output;
+#ifdef VLN_EVAL_FULL_HAS_TORCH
+  EXPECT_NE(r.output.find("/nonexistent/run: field '--run': not a training run"), std::string::npos)
+      << r.output;
+#else
+  EXPECT_NE(r.output.find("no LibTorch"), std::string::npos) << r.output;
+#endif
+  // Without its sibling, vln_eval still scores and says why --draw cannot run.
+  const auto alone =
+      std::filesystem::temp_directory_path() / ("vln_eval_alone_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(alone);
+  std::filesystem::copy_file(kBin, alone / "vln_eval");
+  const std::string lone = (alone / "vln_eval").string();
+  r = run_command(lone + " --results " + kHand + kArgs + " 2>&1");
+  EXPECT_EQ(r.code, 0) << r.output;
+  r = run_command(lone + " --results " + kHand + kArgs + " --draw " + alone.string() + " 2>&1");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("cannot start vln_eval_full"), std::string::npos) << r.output;
+  std::filesystem::remove_all(alone);
 }
 
 TEST(EvalCli, UsageErrors) {

@@ -1,12 +1,22 @@
-# The library target of the eval module is vln_eval, so the tool's target is vln_eval_tool; the
-# binary is still <build>/bin/vln_eval.
+# Two executables, one command line (eval_cli.cpp):
+#   vln_eval       (target vln_eval_tool: the library target of the eval module is vln_eval)
+#                  scores results files and reference agents; links neither LibTorch nor OpenCV,
+#                  so a scoring process starts in milliseconds (tests/eval checks its ELF NEEDED)
+#   vln_eval_full  adds --draw (viz, OpenCV) and, with the train module, --run (LibTorch);
+#                  vln_eval execs it from its own directory for those options.
 if(TARGET vln_eval)
-  vln_add_tool(vln_eval_tool SOURCES main.cpp eval_cli.cpp LIBS vln::eval vln::viz vln::data vln::graph)
+  vln_add_tool(vln_eval_tool SOURCES main.cpp eval_cli.cpp LIBS vln::eval vln::data vln::graph)
   set_target_properties(vln_eval_tool PROPERTIES OUTPUT_NAME vln_eval)
-  # Extension point: with the train module, vln_eval gains --run runs/NAME [--checkpoint ...]
-  # (see eval_cli.cpp).
+  set(vln_eval_full_sources full_main.cpp eval_cli.cpp draw.cpp)
+  set(vln_eval_full_libs vln::eval vln::viz vln::data vln::graph)
   if(TARGET vln_train)
-    target_link_libraries(vln_eval_tool PRIVATE vln::train)
-    target_compile_definitions(vln_eval_tool PRIVATE VLN_HAVE_TRAIN=1)
+    list(APPEND vln_eval_full_sources trained_run.cpp)
+    list(APPEND vln_eval_full_libs vln::train)
   endif()
+  vln_add_tool(vln_eval_full SOURCES ${vln_eval_full_sources} LIBS ${vln_eval_full_libs})
+  if(TARGET vln_train)
+    target_compile_definitions(vln_eval_full PRIVATE VLN_HAVE_TRAIN=1)
+  endif()
+  # `vln_eval --run/--draw` needs its sibling: build them together.
+  add_dependencies(vln_eval_tool vln_eval_full)
 endif()

@@ -1,23 +1,19 @@
-// vln_eval: score a results file, or run a reference agent and score it.
-//
-// Extension point for trained agents: when the train module is built, CMake defines
-// VLN_HAVE_TRAIN and links vln::train. The train engineer adds, in the marked block below,
-//   --run runs/NAME [--checkpoint FILE]
-// which rolls the checkpointed agent out on --split and hands the resulting
-// std::vector<vln::eval::AgentResult> to the same scoring path as --results and --agent
-// (`results` below), so every producer of trajectories is scored by one code path.
+// vln_eval: score a results file, run a reference agent and score it, or (through
+// vln_eval_full) decode a trained run and draw scored episodes. Every producer of trajectories
+// hands a std::vector<vln::eval::AgentResult> to one scoring path (`results` in run() below).
 #include "eval_cli.hpp"
 
-#include <CLI/CLI.hpp>
-#include <iomanip>
-#include <iostream>
-#include <optional>
-#include <sstream>
-#include <unordered_map>
+#include <unistd.h>
 
+#include <CLI/CLI.hpp>
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+
+#include "common/cli_main.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
-#include "vln/core/json.hpp"
 #include "vln/core/log.hpp"
 #include "vln/data/dataset.hpp"
 #include "vln/eval/metrics.hpp"
@@ -25,12 +21,6 @@
 #include "vln/eval/report.hpp"
 #include "vln/eval/results.hpp"
 #include "vln/graph/nav_graph.hpp"
-#include "vln/viz/pictures.hpp"
-#ifdef VLN_HAVE_TRAIN
-#include "vln/train/trainer.hpp"
-#endif
-
-#include "common/cli_main.hpp"
 
 namespace vln::tools {
 
@@ -51,38 +41,50 @@ struct Options {
   std::string draw_dir;
   int draw_count = 8;
   std::string log_level = "info";
-#ifdef VLN_HAVE_TRAIN
   std::string run_dir;
   std::string checkpoint;
   std::string ablate;
-#endif
 };
 
-// Pictures of the first --draw-count scored episodes (split order) into --draw DIR.
-void draw_episodes(const Options& opt, const eval::Evaluator& evaluator,
-                   const eval::EvalReport& report, const std::vector<eval::AgentResult>& results,
-                   const graph::NavGraphSet& graphs) {
-  io::ensure_writable_dir(opt.draw_dir);
-  std::unordered_map<std::string, const eval::AgentResult*> by_id;
-  for (const auto& r : results) by_id.emplace(r.instr_id, &r);
-  const std::size_t n = std::min(report.episodes.size(), static_cast<std::size_t>(opt.draw_count));
-  for (std::size_t i = 0; i < n; ++i) {
-    const auto& score = report.episodes[i];
-    const auto& episode = evaluator.episodes()[score.episode_index];
-    std::ostringstream head;
-    head << std::fixed << std::setprecision(2) << score.instr_id << " | scan " << score.scan
-         << " | NE " << score.nav_error << " m | " << (score.success ? "success" : "failure")
-         << (!score.success && score.oracle_success ? " (passed within 3 m)" : "") << " | TL "
-         << score.trajectory_length << " m | steps " << score.steps;
-    const std::vector<std::string> caption{head.str(), episode.instruction};
-    viz::write_trajectory_png(opt.draw_dir + "/" + score.instr_id + ".png",
-                              graphs.scan(episode.scan), episode,
-                              by_id.at(score.instr_id)->trajectory, caption);
-  }
-  VLN_INFO("drew " << n << " episodes into " << opt.draw_dir);
+// Replaces this process by vln_eval_full (beside this executable) with the same arguments;
+// returns only if that fails, with a DataError saying why.
+void exec_full(int argc, char** argv, const std::string& why) {
+  std::error_code ec;
+  const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
+  const std::string full = (self.parent_path() / kEvalFullName).string();
+  std::vector<char*> args(argv, argv + argc);
+  args[0] = const_cast<char*>(full.c_str());
+  args.push_back(nullptr);
+  std::cout.flush();
+  std::cerr.flush();
+  ::execv(full.c_str(), args.data());
+  throw DataError(full, "", why,
+                  std::string("cannot start ") + kEvalFullName + " (" + std::strerror(errno) +
+                      "): " + why + " is carried out by " + kEvalFullName +
+                      ", built and installed beside vln_eval");
 }
 
-int run(const Options& opt) {
+// "results_<split>.json", or "results_<split>_no_<input>.json" with --ablate.
+std::string run_results_name(const Options& opt) {
+  return "results_" + opt.split + (opt.ablate.empty() ? "" : "_no_" + opt.ablate) + ".json";
+}
+
+// Decodes --run on `episodes` (vln_eval_full with LibTorch) and writes the results into the run.
+std::vector<eval::AgentResult> decode_run(const Options& opt, const EvalExtensions& ext,
+                                          const std::vector<data::Episode>& episodes,
+                                          std::shared_ptr<const graph::NavGraphSet>& graphs,
+                                          std::string& source) {
+  RunDecode decoded = ext.decode(
+      {opt.run_dir, opt.checkpoint, opt.ablate, opt.data_dir, opt.connectivity_dir}, episodes);
+  graphs = decoded.graphs;
+  source = opt.run_dir + "/" + run_results_name(opt);
+  io::write_file_atomic(source, eval::write_results(decoded.results));
+  VLN_INFO("checkpoint " << decoded.checkpoint_path << " (iteration "
+                         << decoded.checkpoint_iteration << "); results written to " << source);
+  return std::move(decoded.results);
+}
+
+int run(const Options& opt, const EvalExtensions& ext) {
   data::Dataset dataset(opt.data_dir, opt.connectivity_dir);
   const std::string split_path = dataset.split_path(opt.split);
   std::vector<data::Episode> episodes = data::expand_episodes(data::read_r2r(split_path));
@@ -109,23 +111,9 @@ int run(const Options& opt) {
     else
       results = eval::random_agent(episodes, graphs(), opt.seed);
     source = opt.agent + " agent";
+  } else {
+    results = decode_run(opt, ext, episodes, graph_set, source);
   }
-#ifdef VLN_HAVE_TRAIN
-  else if (!opt.run_dir.empty()) {
-    // ---- extension point (train engineer): roll out opt.run_dir / opt.checkpoint on
-    // `episodes` and fill `results` and `source`. ----
-    // Greedy decoding with the run's checkpoint (best_val_unseen by default); features and
-    // graphs come from --data/--connectivity. The results file goes into the run dir.
-    auto decoded = train::decode_run(opt.run_dir, episodes, opt.checkpoint, opt.data_dir,
-                                     opt.connectivity_dir, true, opt.ablate);
-    results = std::move(decoded.results);
-    graph_set = decoded.graphs;
-    source = opt.run_dir + "/" + train::results_file_name(opt.split, opt.ablate);
-    io::write_file_atomic(source, eval::write_results(results));
-    VLN_INFO("checkpoint " << decoded.checkpoint_path << " (iteration "
-                           << decoded.checkpoint_iteration << "); results written to " << source);
-  }
-#endif
   if (!opt.out_file.empty()) {
     io::write_file_atomic(opt.out_file, eval::write_results(results));
     VLN_INFO("wrote " << results.size() << " trajectories to " << opt.out_file);
@@ -149,7 +137,8 @@ int run(const Options& opt) {
   eval_options.instructions =
       opt.all_instructions ? eval::InstructionRule::kAll : eval::InstructionRule::kOfficial;
   eval::EvalReport report = evaluator.evaluate(results, source, eval_options);
-  if (!opt.draw_dir.empty()) draw_episodes(opt, evaluator, report, results, graphs());
+  if (!opt.draw_dir.empty())
+    ext.draw({opt.draw_dir, opt.draw_count}, evaluator, report, results, graphs());
   if (opt.json)
     std::cout << eval::format_json(report, true);
   else
@@ -159,10 +148,11 @@ int run(const Options& opt) {
 
 }  // namespace
 
-int run_vln_eval(int argc, char** argv) {
+int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
   CLI::App app{
       "vln_eval - score R2R results files exactly as the official evaluation (NE, OSR, SR, SPL, "
-      "TL, steps, nDTW, SDTW, CLS), or run a reference agent and score it.\n\n"
+      "TL, steps, nDTW, SDTW, CLS), run a reference agent and score it, or decode a trained run "
+      "(--run) and score it.\n\n"
       "Datasets: --data is a dataset directory (R2R_<split>.json, connectivity/, features/), "
       "by default data/synthetic_small, the embedded synthetic world the quickstart builds. For "
       "the real benchmark:\n"
@@ -176,7 +166,11 @@ int run_vln_eval(int argc, char** argv) {
       "(val_seen path 757 has a fourth) are ignored with a warning, unless --all-instructions. "
       "Other extra ids are ignored with a warning; a duplicated id is scored once (first entry). "
       "Trajectories must move along graph edges (repeats are fine) unless --allow-jumps.\n\n"
-      "Exit codes: 0 ok, 2 usage or data error, 1 internal error."};
+      "Two executables, one command line: vln_eval scores without loading LibTorch or OpenCV "
+      "(milliseconds per call); for --run (LibTorch) and --draw (OpenCV) it hands the same "
+      "arguments on to vln_eval_full, installed beside it.\n\n"
+      "Exit codes: 0 ok, 2 usage or data error, 1 internal error.",
+      "vln_eval"};
   Options opt;
   auto* results_opt = app.add_option("--results", opt.results_file, "results JSON file to score")
                           ->check(CLI::ExistingFile);
@@ -215,11 +209,12 @@ int run_vln_eval(int argc, char** argv) {
       ->check(CLI::Range(1, 100000))
       ->capture_default_str();
   app.add_option("--log-level", opt.log_level, "debug|info|warn|error|off")->capture_default_str();
-#ifdef VLN_HAVE_TRAIN
-  // ---- extension point (train engineer): trained agents ----
-  auto* run_opt = app.add_option("--run", opt.run_dir, "score a trained run directory runs/NAME");
+  auto* run_opt = app.add_option("--run", opt.run_dir,
+                                 "decode a trained run directory runs/NAME greedily on --split "
+                                 "and score it (results go into the run directory)");
   app.add_option("--checkpoint", opt.checkpoint,
-                 "best (best_val_unseen, the default), last, or a checkpoint file");
+                 "with --run: best (best_val_unseen, the default), last, or a checkpoint file")
+      ->needs(run_opt);
   run_opt->excludes(results_opt)->excludes(agent_opt);
   app.add_option("--ablate", opt.ablate,
                  "with --run: decode with the view features zeroed (vision) or the instruction "
@@ -227,30 +222,28 @@ int run_vln_eval(int argc, char** argv) {
                  "on that input; results go to results_<split>_no_<input>.json")
       ->check(CLI::IsMember({"vision", "language"}))
       ->needs(run_opt);
-#endif
   return vln::tools::parse_and_run(app, argc, argv, "vln_eval", [&]() -> int {
     log::set_level(log::parse_level(opt.log_level, "--log-level"));
-    bool have_input = !opt.results_file.empty() || !opt.agent.empty();
-#ifdef VLN_HAVE_TRAIN
-    have_input = have_input || !opt.run_dir.empty();
+    const bool have_input = !opt.results_file.empty() || !opt.agent.empty() || !opt.run_dir.empty();
+    if (ext.hand_on_to_full && !opt.run_dir.empty()) exec_full(argc, argv, "--run");
+    if (ext.hand_on_to_full && !opt.draw_dir.empty()) exec_full(argc, argv, "--draw");
+    if (!opt.run_dir.empty() && !ext.decode)
+      throw DataError(opt.run_dir, "", "--run",
+                      "this build has no LibTorch (VLN_WITH_TORCH=OFF): trained runs cannot be "
+                      "decoded");
     if (!opt.run_dir.empty() && app.count("--data") == 0) {
-      // A run knows its dataset: default --data/--connectivity to the run's resolved recipe.
-      const std::string recipe_path = opt.run_dir + "/recipe.json";
-      const auto recipe = io::read_json(recipe_path);
-      const json::Context ctx{recipe_path, ""};
-      const auto data = json::get<nlohmann::json>(recipe, "data", ctx, "an object");
-      const json::Context data_ctx{recipe_path, "data"};
-      opt.data_dir = json::get<std::string>(data, "dir", data_ctx, "a string");
-      if (app.count("--connectivity") == 0 && data.contains("connectivity"))
-        opt.connectivity_dir = json::get<std::string>(data, "connectivity", data_ctx, "a string");
+      // A run knows its dataset: default --data/--connectivity to the run's recipe.
+      const RunDataset trained_on = ext.run_dataset(opt.run_dir);
+      opt.data_dir = trained_on.data_dir;
+      if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;
     }
-#endif
     if (!have_input) {
-      std::cerr
-          << "vln_eval: give --results FILE or --agent shortest|stop|random|teacher (see --help)\n";
+      std::cerr << "vln_eval: give --results FILE, --agent shortest|stop|random|teacher or --run "
+                   "DIR (see "
+                   "--help)\n";
       return 2;
     }
-    return run(opt);
+    return run(opt, ext);
   });
 }
 

@@ -1,11 +1,68 @@
-// vln_eval's command line as a function, so other front ends (and tests) can call it.
+// vln_eval's command line as a function, shared by its two executables:
+//   vln_eval       scores results files and reference agents; links eval/sim/data/graph only,
+//                  neither LibTorch nor OpenCV, so a scoring process starts in milliseconds
+//   vln_eval_full  the same command line plus what needs the heavy libraries: --run (decode a
+//                  trained run; LibTorch) and --draw (pictures; OpenCV). vln_eval starts it
+//                  (execv, same arguments) from its own directory when either is asked for.
 #pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "vln/data/episode.hpp"
+#include "vln/eval/metrics.hpp"
+#include "vln/eval/results.hpp"
+
+namespace vln::graph {
+class NavGraphSet;
+}
 
 namespace vln::tools {
 
+/// The executable vln_eval hands --run and --draw to, found beside vln_eval.
+inline constexpr const char* kEvalFullName = "vln_eval_full";
+
+/// The dataset a trained run was trained on (its recipe.json).
+struct RunDataset {
+  std::string data_dir, connectivity_dir;
+};
+
+/// --run: what to decode.
+struct RunRequest {
+  std::string run_dir, checkpoint, ablate, data_dir, connectivity_dir;
+};
+
+/// A trained run's greedy decode of a split.
+struct RunDecode {
+  std::vector<eval::AgentResult> results;            ///< one per episode, in episode order
+  std::shared_ptr<const graph::NavGraphSet> graphs;  ///< the graphs it decoded on
+  std::string checkpoint_path;
+  std::int64_t checkpoint_iteration = 0;
+};
+
+/// --draw: pictures of the first `count` scored episodes into `dir`.
+struct DrawRequest {
+  std::string dir;
+  int count = 0;
+};
+
+/// What an executable adds to the scoring core; an empty function means "not in this binary".
+struct EvalExtensions {
+  std::function<RunDataset(const std::string& run_dir)> run_dataset;
+  std::function<RunDecode(const RunRequest&, const std::vector<data::Episode>&)> decode;
+  std::function<void(const DrawRequest&, const eval::Evaluator&, const eval::EvalReport&,
+                     const std::vector<eval::AgentResult>&, const graph::NavGraphSet&)>
+      draw;
+  /// vln_eval: start vln_eval_full for what is missing here. vln_eval_full: say it is missing.
+  bool hand_on_to_full = false;
+};
+
 /// Runs vln_eval with the given arguments. Returns the process exit code: 0 on success (and
 /// for --help), 2 for usage errors and bad data (the message is printed to stderr), 1 for an
-/// internal error.
-int run_vln_eval(int argc, char** argv);
+/// internal error. With hand_on_to_full, --run / --draw replace the process by vln_eval_full.
+int run_vln_eval(int argc, char** argv, const EvalExtensions& extensions);
 
 }  // namespace vln::tools

@@ -1,0 +1,21 @@
+// The parts of vln_eval_full that need heavy libraries: pictures (viz, OpenCV) and trained runs
+// (train, LibTorch).
+#pragma once
+
+#include "eval_cli.hpp"
+
+namespace vln::tools {
+
+/// Pictures of the first request.count scored episodes (split order) into request.dir.
+void draw_episodes(const DrawRequest& request, const eval::Evaluator& evaluator,
+                   const eval::EvalReport& report, const std::vector<eval::AgentResult>& results,
+                   const graph::NavGraphSet& graphs);
+
+#ifdef VLN_HAVE_TRAIN
+/// The data directory and connectivity of the run's recipe.json (read by train::load_recipe).
+RunDataset trained_run_dataset(const std::string& run_dir);
+/// Greedy decode with the run's checkpoint (train::decode_run).
+RunDecode decode_trained_run(const RunRequest& request, const std::vector<data::Episode>& episodes);
+#endif
+
+}  // namespace vln::tools

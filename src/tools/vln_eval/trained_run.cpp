@@ -1,0 +1,30 @@
+#include "extensions.hpp"
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+#include "vln/train/recipe.hpp"
+#include "vln/train/trainer.hpp"
+
+namespace vln::tools {
+
+RunDataset trained_run_dataset(const std::string& run_dir) {
+  const std::string recipe_path = run_dir + "/recipe.json";
+  if (!io::exists(recipe_path))
+    throw DataError(run_dir, "", "--run", "not a training run (no recipe.json)");
+  const train::Recipe recipe = train::load_recipe(recipe_path);
+  return {recipe.data_dir, recipe.connectivity};
+}
+
+RunDecode decode_trained_run(const RunRequest& request,
+                             const std::vector<data::Episode>& episodes) {
+  train::DecodedRun decoded =
+      train::decode_run(request.run_dir, episodes, request.checkpoint, request.data_dir,
+                        request.connectivity_dir, true, request.ablate);
+  RunDecode out;
+  out.results = std::move(decoded.results);
+  out.graphs = std::move(decoded.graphs);
+  out.checkpoint_path = decoded.checkpoint_path;
+  out.checkpoint_iteration = decoded.checkpoint_iteration;
+  return out;
+}
+
+}  // namespace vln::tools
