@@ -12,4 +12,16 @@ if(TARGET vln_eval_tool)
   if(TARGET vln_train)
     target_compile_definitions(test_eval_cli PRIVATE VLN_EVAL_FULL_HAS_TORCH=1)
   endif()
+  vln_add_test(test_compare_cli LABEL integration SOURCES test_compare_cli.cpp LIBS vln::core)
+  target_compile_definitions(test_compare_cli PRIVATE VLN_EVAL_BIN="$<TARGET_FILE:vln_eval_tool>"
+    VLN_COMPARE_BIN="$<TARGET_FILE:vln_compare>")
+  add_dependencies(test_compare_cli vln_eval_tool vln_compare)
+  if(TARGET vln_train_cli)
+    # vln_eval --run end to end: vln_train trains a tiny run on the fixture world first.
+    vln_add_test(test_eval_run LABEL integration SOURCES test_eval_run.cpp LIBS vln::core
+      nlohmann_json::nlohmann_json)
+    target_compile_definitions(test_eval_run PRIVATE VLN_EVAL_BIN="$<TARGET_FILE:vln_eval_tool>"
+      VLN_TRAIN_BIN="$<TARGET_FILE:vln_train_cli>" VLN_COMPARE_BIN="$<TARGET_FILE:vln_compare>")
+    add_dependencies(test_eval_run vln_eval_tool vln_eval_full vln_train_cli vln_compare)
+  endif()
 endif()

@@ -8,11 +8,13 @@
 //     --row "+ CUM=runs/s2s_causal_s1,runs/s2s_causal_s2,runs/s2s_causal_s3"
 //     --paired "Seq2Seq:+ CUM" --out eval/report.md
 //
-// A source is a run directory (its results_<split>.json is scored) or a file path in which
+// A source is a run directory (its results_<split>.json, the results of its selected checkpoint,
+// is scored; vln_eval --run --checkpoint last|FILE writes other names) or a file path in which
 // "{split}" is replaced by the split name. Every file is scored by vln::eval, the same code path
 // as vln_eval.
 #include <CLI/CLI.hpp>
 #include <cmath>
+#include <filesystem>
 #include <iomanip>
 #include <iostream>
 #include <map>
@@ -61,6 +63,17 @@ std::vector<std::string> split_list(const std::string& text, char sep) {
   return out;
 }
 
+// A run's results that predate its selected checkpoint were decoded from an earlier one.
+void warn_if_older_than_checkpoint(const std::string& results, const std::string& checkpoint) {
+  std::error_code ec_results, ec_checkpoint;
+  const auto results_time = std::filesystem::last_write_time(results, ec_results);
+  const auto checkpoint_time = std::filesystem::last_write_time(checkpoint, ec_checkpoint);
+  if (!ec_results && !ec_checkpoint && results_time < checkpoint_time)
+    VLN_WARN(
+        results << " is older than " << checkpoint
+                << ": it may come from an earlier checkpoint; decode again with vln_eval --run");
+}
+
 struct Row {
   std::string label;
   std::vector<std::string> sources;
@@ -68,6 +81,9 @@ struct Row {
   std::map<std::string, std::vector<vln::eval::Summary>> summaries;
 };
 
+// The results file of `source` for `split`: "{split}" replaced, or a run directory's
+// results_<split>.json - the results of its selected checkpoint only (vln_eval --run names those
+// of `last` or of other checkpoints differently and never writes another run's there).
 std::string results_path(const std::string& source, const std::string& split) {
   auto pos = source.find("{split}");
   if (pos != std::string::npos) {
@@ -75,7 +91,13 @@ std::string results_path(const std::string& source, const std::string& split) {
     path.replace(pos, 7, split);
     return path;
   }
-  return source + "/results_" + split + ".json";
+  const std::string path = source + "/results_" + split + ".json";
+  if (!vln::io::exists(path))
+    throw DataError(path, "", "",
+                    "no results of the run's selected checkpoint for split '" + split +
+                        "'; write them with vln_eval --run " + source + " --split " + split);
+  warn_if_older_than_checkpoint(path, source + "/checkpoints/best_val_unseen.pt");
+  return path;
 }
 
 double mean(const std::vector<double>& v) {

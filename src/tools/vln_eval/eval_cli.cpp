@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
@@ -64,23 +65,64 @@ void exec_full(int argc, char** argv, const std::string& why) {
                       ", built and installed beside vln_eval");
 }
 
-// "results_<split>.json", or "results_<split>_no_<input>.json" with --ablate.
-std::string run_results_name(const Options& opt) {
-  return "results_" + opt.split + (opt.ablate.empty() ? "" : "_no_" + opt.ablate) + ".json";
+// Whether `path` lies inside `dir` (both made absolute, "." and ".." and symlinks resolved).
+bool is_inside(const std::filesystem::path& path, const std::filesystem::path& dir) {
+  const auto p = std::filesystem::weakly_canonical(path),
+             d = std::filesystem::weakly_canonical(dir);
+  auto [d_end, p_at] = std::mismatch(d.begin(), d.end(), p.begin(), p.end());
+  return d_end == d.end() && p_at != p.end();
 }
 
-// Decodes --run on `episodes` (vln_eval_full with LibTorch) and writes the results into the run.
+bool same_file(const std::filesystem::path& a, const std::filesystem::path& b) {
+  return std::filesystem::weakly_canonical(a) == std::filesystem::weakly_canonical(b);
+}
+
+// Where --run writes its results inside the run, named by checkpoint so that one checkpoint's
+// results are never taken for another's (vln_compare reads results_<split>.json as the run's):
+//   best (default) or checkpoints/best_val_unseen.pt   results_<split>.json
+//   last or checkpoints/last.pt                        results_<split>_last.json
+//   another file inside the run, e.g. ckpt/it_900.pt   results_<split>_checkpoint_it_900.json
+// each with _no_<input> for --ablate. A checkpoint outside the run has no name there: "" with
+// --out (the results go only there), else a DataError.
+std::string run_results_path(const Options& opt) {
+  namespace fs = std::filesystem;
+  const fs::path run(opt.run_dir), checkpoints = run / "checkpoints";
+  const std::string& ckpt = opt.checkpoint;
+  std::string tag;
+  if (ckpt.empty() || ckpt == "best" || same_file(ckpt, checkpoints / "best_val_unseen.pt")) {
+    tag = "";
+  } else if (ckpt == "last" || same_file(ckpt, checkpoints / "last.pt")) {
+    tag = "_last";
+  } else if (is_inside(ckpt, run)) {
+    tag = "_checkpoint_" + fs::path(ckpt).stem().string();
+  } else if (!opt.out_file.empty()) {
+    return "";
+  } else {
+    throw DataError(ckpt, "", "--checkpoint",
+                    "is not a checkpoint of the run " + opt.run_dir +
+                        ": its results would be taken for that run's; give --out FILE to write "
+                        "them elsewhere");
+  }
+  const std::string ablated = opt.ablate.empty() ? "" : "_no_" + opt.ablate;
+  return (run / ("results_" + opt.split + tag + ablated + ".json")).string();
+}
+
+// Decodes --run on `episodes` (vln_eval_full with LibTorch) and writes the results into the run
+// (run_results_path), or only to --out for a checkpoint from elsewhere.
 std::vector<eval::AgentResult> decode_run(const Options& opt, const EvalExtensions& ext,
                                           const std::vector<data::Episode>& episodes,
                                           std::shared_ptr<const graph::NavGraphSet>& graphs,
                                           std::string& source) {
+  const std::string in_run = run_results_path(opt);  // before decoding: refuse early
   RunDecode decoded = ext.decode(
       {opt.run_dir, opt.checkpoint, opt.ablate, opt.data_dir, opt.connectivity_dir}, episodes);
   graphs = decoded.graphs;
-  source = opt.run_dir + "/" + run_results_name(opt);
-  io::write_file_atomic(source, eval::write_results(decoded.results));
-  VLN_INFO("checkpoint " << decoded.checkpoint_path << " (iteration "
-                         << decoded.checkpoint_iteration << "); results written to " << source);
+  source = in_run.empty() ? opt.out_file : in_run;
+  if (!in_run.empty()) io::write_file_atomic(in_run, eval::write_results(decoded.results));
+  VLN_INFO(
+      "checkpoint " << decoded.checkpoint_path << " (iteration " << decoded.checkpoint_iteration
+                    << "); results "
+                    << (in_run.empty() ? "go to --out " + opt.out_file : "written to " + in_run));
   return std::move(decoded.results);
 }
 
@@ -193,7 +235,9 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       ->capture_default_str();
   app.add_option("--connectivity", opt.connectivity_dir,
                  "connectivity directory (scans.txt + <scan>_connectivity.json)");
-  app.add_option("--out", opt.out_file, "write the (agent's) results file here");
+  app.add_option("--out", opt.out_file,
+                 "write the results file here (with --run also into the run directory, unless "
+                 "the checkpoint is not the run's)");
   app.add_flag("--json", opt.json, "print every aggregate and per-episode value as JSON");
   app.add_flag("--allow-jumps", opt.allow_jumps,
                "do not require consecutive viewpoints to be graph neighbours (SF/EnvDrop do not "
@@ -211,9 +255,12 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
   app.add_option("--log-level", opt.log_level, "debug|info|warn|error|off")->capture_default_str();
   auto* run_opt = app.add_option("--run", opt.run_dir,
                                  "decode a trained run directory runs/NAME greedily on --split "
-                                 "and score it (results go into the run directory)");
+                                 "and score it (results go into the run directory, named by "
+                                 "checkpoint)");
   app.add_option("--checkpoint", opt.checkpoint,
-                 "with --run: best (best_val_unseen, the default), last, or a checkpoint file")
+                 "with --run: best (best_val_unseen, the default; results_<split>.json), last "
+                 "(results_<split>_last.json), or a checkpoint file (inside the run: "
+                 "results_<split>_checkpoint_<name>.json; from elsewhere: only with --out)")
       ->needs(run_opt);
   run_opt->excludes(results_opt)->excludes(agent_opt);
   app.add_option("--ablate", opt.ablate,

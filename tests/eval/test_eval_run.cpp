@@ -1,0 +1,123 @@
+// vln_eval --run end to end: a tiny run trained for 4 iterations by vln_train on the line
+// fixture world (no vision), decoded and scored through vln_eval (which starts vln_eval_full),
+// and the results files named by checkpoint.
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "cli_run.hpp"
+
+namespace {
+
+using vln::test::read_text;
+using vln::test::run_command;
+using vln::test::RunResult;
+namespace fs = std::filesystem;
+
+const std::string kEval = VLN_EVAL_BIN;
+const std::string kTrain = VLN_TRAIN_BIN;
+const std::string kCompare = VLN_COMPARE_BIN;
+const std::string kWorld = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/eval/world";
+
+// Trains on val_unseen (7 episodes), validates on both splits; once for the suite.
+class TrainedRun : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = vln::test::fresh_dir("eval_run");
+    const nlohmann::json recipe = {
+        {"name", "eval_run_tiny"},
+        {"data",
+         {{"dir", kWorld},
+          {"features", ""},
+          {"train_split", "val_unseen"},
+          {"val_splits", {"val_seen", "val_unseen"}}}},
+        {"tokenizer", {{"kind", "word"}, {"min_count", 1}}},
+        {"model", {{"word_embedding", 8}, {"action_embedding", 4}, {"hidden", 8}}},
+        {"train", {{"batch_size", 4}, {"iters", 4}, {"val_interval", 2}, {"threads", 1}}}};
+    vln::test::write_text(root_ / "recipe.json", recipe.dump(2));
+    run_ = (root_ / "run").string();
+    trained_ =
+        run_command(kTrain + " --recipe " + (root_ / "recipe.json").string() + " --out " + run_);
+  }
+  static void TearDownTestSuite() { fs::remove_all(root_); }
+  void SetUp() override { ASSERT_EQ(trained_.code, 0) << trained_.output; }
+
+  static fs::path root_;
+  static std::string run_;
+  static RunResult trained_;
+};
+fs::path TrainedRun::root_;
+std::string TrainedRun::run_;
+RunResult TrainedRun::trained_;
+
+TEST_F(TrainedRun, DecodesScoresAndWritesTheResultsFile) {
+  RunResult r = run_command(kEval + " --run " + run_ + " --split val_unseen");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const std::string results = run_ + "/results_val_unseen.json";
+  EXPECT_NE(r.output.find("results: " + results + "\n"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("best_val_unseen.pt (iteration "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("6 episodes (instructions <path_id>_0..2"), std::string::npos)
+      << r.output;
+  // One trajectory per instruction (5_3 too: it is decoded, just not scored), each from its
+  // episode's start.
+  const auto list = nlohmann::json::parse(read_text(results));
+  ASSERT_EQ(list.size(), 7u);
+  const char* ids[] = {"4_0", "4_1", "4_2", "5_0", "5_1", "5_2", "5_3"};
+  for (std::size_t i = 0; i < 7; ++i) {
+    EXPECT_EQ(list[i]["instr_id"], ids[i]);
+    EXPECT_EQ(list[i]["trajectory"][0][0], i < 3 ? "vpA" : "vpF");
+  }
+  // The file scores as the run did.
+  RunResult again =
+      run_command(kEval + " --results " + results + " --split val_unseen --data " + kWorld);
+  ASSERT_EQ(again.code, 0) << again.output;
+  EXPECT_EQ(again.output.substr(again.output.find("  NE")), r.output.substr(r.output.find("  NE")));
+  // The run's recipe names its dataset; --data is not needed. A missing run is an error.
+  r = run_command(kEval + " --run " + root_.string() + "/nope --split val_unseen");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("not a training run"), std::string::npos) << r.output;
+}
+
+TEST_F(TrainedRun, ResultsAreNamedByCheckpoint) {
+  const std::string split = " --split val_seen --log-level warn";
+  ASSERT_EQ(run_command(kEval + " --run " + run_ + split).code, 0);
+  const std::string selected = read_text(run_ + "/results_val_seen.json");
+  ASSERT_FALSE(selected.empty());
+  auto written_by = [&](const std::string& checkpoint, const std::string& name) {
+    fs::remove(run_ + "/" + name);
+    RunResult r = run_command(kEval + " --run " + run_ + split + " --checkpoint " + checkpoint);
+    EXPECT_EQ(r.code, 0) << checkpoint << ": " << r.output;
+    EXPECT_TRUE(fs::exists(run_ + "/" + name)) << checkpoint << ": " << r.output;
+  };
+  written_by("last", "results_val_seen_last.json");
+  written_by(run_ + "/checkpoints/last.pt", "results_val_seen_last.json");
+  written_by(run_ + "/checkpoints/best_val_unseen.pt", "results_val_seen.json");
+  fs::create_directories(run_ + "/kept");
+  fs::copy_file(run_ + "/checkpoints/last.pt", run_ + "/kept/it_4.pt");
+  written_by(run_ + "/kept/it_4.pt", "results_val_seen_checkpoint_it_4.json");
+  written_by("last --ablate vision", "results_val_seen_last_no_vision.json");
+
+  // Another run's checkpoint: refused unless --out, and never written into this run.
+  const std::string other = (root_ / "other.pt").string();
+  fs::copy_file(run_ + "/checkpoints/last.pt", other, fs::copy_options::overwrite_existing);
+  RunResult r = run_command(kEval + " --run " + run_ + split + " --checkpoint " + other);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(other + ": field '--checkpoint': is not a checkpoint of the run"),
+            std::string::npos)
+      << r.output;
+  const std::string out = (root_ / "other_val_seen.json").string();
+  r = run_command(kEval + " --run " + run_ + split + " --checkpoint " + other + " --out " + out);
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("results: " + out), std::string::npos) << r.output;
+  EXPECT_EQ(nlohmann::json::parse(read_text(out)).size(), 3u);
+  EXPECT_EQ(read_text(run_ + "/results_val_seen.json"), selected);
+  for (const auto& entry : fs::directory_iterator(run_))
+    EXPECT_EQ(entry.path().filename().string().find("other"), std::string::npos);
+
+  // vln_compare scores the run by its selected checkpoint's file.
+  r = run_command(kCompare + " --data " + kWorld +
+                  " --splits val_seen --metrics sr --row 'R=" + run_ + "'");
+  EXPECT_EQ(r.code, 0) << r.output;
+}
+
+}  // namespace
