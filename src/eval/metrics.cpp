@@ -142,6 +142,27 @@ Summary summarize(const std::vector<EpisodeScore>& scores) {
 
 // ---- Evaluator ----------------------------------------------------------------------------
 
+namespace {
+
+// An episode's path must be walkable: known viewpoints of its scan that MatterSim navigates
+// (included). A path that breaks this is the split's fault, not a results file's.
+void check_path(const data::Episode& e, const graph::ScanGraph& g, const std::string& split,
+                const std::string& record) {
+  for (std::size_t k = 0; k < e.path.size(); ++k) {
+    const std::string field = "path[" + std::to_string(k) + "]";
+    const auto ix = g.index(e.path[k]);
+    if (!ix)
+      throw DataError(split, record, field, "viewpoint " + e.path[k] + " is not in scan " + e.scan);
+    if (!g.included(*ix))
+      throw DataError(split, record, field,
+                      "viewpoint " + e.path[k] + " is excluded (\"included\": false) in " +
+                          (g.source().empty() ? "scan " + e.scan : g.source()) +
+                          ": agents never stand there, so no episode can start, pass or end there");
+  }
+}
+
+}  // namespace
+
 Evaluator::Evaluator(const graph::NavGraphSet& graphs, std::vector<data::Episode> episodes,
                      std::string split_source)
     : graphs_(graphs), episodes_(std::move(episodes)), split_source_(std::move(split_source)) {
@@ -151,11 +172,7 @@ Evaluator::Evaluator(const graph::NavGraphSet& graphs, std::vector<data::Episode
     if (!graphs_.has_scan(e.scan))
       throw DataError(split_source_, record, "scan",
                       "scan " + e.scan + " is not in the connectivity directory " + graphs_.dir());
-    const graph::ScanGraph& g = graphs_.scan(e.scan);
-    for (std::size_t k = 0; k < e.path.size(); ++k)
-      if (!g.index(e.path[k]))
-        throw DataError(split_source_, record, "path[" + std::to_string(k) + "]",
-                        "viewpoint " + e.path[k] + " is not in scan " + e.scan);
+    check_path(e, graphs_.scan(e.scan), split_source_, record);
     any_goal = any_goal || e.path.size() >= 2;
   }
   if (!episodes_.empty() && !any_goal)
@@ -179,6 +196,15 @@ EpisodeScore Evaluator::score(const data::Episode& episode,
                               const EvalOptions& options) const {
   const graph::ScanGraph& g = graphs_.scan(episode.scan);
   const ScanDistances& d = distances(episode.scan);
+  std::vector<std::uint32_t> reference(episode.path.size());
+  for (std::size_t k = 0; k < episode.path.size(); ++k)
+    reference[k] = static_cast<std::uint32_t>(*g.index(episode.path[k]));
+  const std::uint32_t start = reference.front(), goal = reference.back();
+  if (!std::isfinite(d(start, goal)))
+    throw DataError(split_source_, "instr_id " + episode.instr_id, "path",
+                    "the goal " + episode.path.back() + " cannot be reached from the start " +
+                        episode.path.front() + " over the navigation graph of " +
+                        (g.source().empty() ? "scan " + episode.scan : g.source()));
   if (trajectory.empty())
     throw DataError(source, record, "trajectory", "empty (must start with the start viewpoint)");
   std::vector<std::uint32_t> q(trajectory.size());
@@ -200,10 +226,6 @@ EpisodeScore Evaluator::score(const data::Episode& episode,
                           trajectory[k - 1].viewpoint + " in scan " + episode.scan +
                           " (agents move along navigation-graph edges; repeats are fine)");
   }
-  std::vector<std::uint32_t> reference(episode.path.size());
-  for (std::size_t k = 0; k < episode.path.size(); ++k)
-    reference[k] = static_cast<std::uint32_t>(*g.index(episode.path[k]));
-  const std::uint32_t start = reference.front(), goal = reference.back();
 
   EpisodeScore s;
   s.instr_id = episode.instr_id;

@@ -218,6 +218,32 @@ TEST(EvalCli, RunAndDrawGoOnToTheFullBinary) {
   std::filesystem::remove_all(alone);
 }
 
+// A split whose path starts at an excluded viewpoint: exit 2 blaming the split file (record,
+// field, and the connectivity file that excludes it), not the results file.
+TEST(EvalCli, ExcludedStartBlamesTheSplitFile) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("vln_eval_cli_excluded_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string split = (dir / "R2R_val_seen.json").string();
+  std::ofstream(split)
+      << R"([{"distance": 2.0, "scan": "line", "path_id": 8, "path": ["vpX", "vpA"],
+                               "heading": 0.0, "instructions": ["Step out of the closet."]}])";
+  const std::string results =
+      temp_file("excluded_start.json", R"([{"instr_id": "8_0", "trajectory": [["vpX", 0, 0]]}])");
+  RunResult r = run("--results " + results + " --split val_seen --data " + dir.string() +
+                    " --connectivity " + kWorld + "/connectivity");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("vln_eval: error: " + split +
+                          ": instr_id 8_0: field 'path[0]': viewpoint vpX is excluded"),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find(kWorld + "/connectivity/line_connectivity.json"), std::string::npos)
+      << r.output;
+  EXPECT_EQ(r.output.find(results), std::string::npos) << r.output;
+  std::filesystem::remove_all(dir);
+  std::filesystem::remove(results);
+}
+
 TEST(EvalCli, UsageErrors) {
   EXPECT_EQ(run("--help").code, 0);
   EXPECT_EQ(run(kArgs).code, 2);                  // neither --results nor --agent

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
@@ -241,6 +242,76 @@ TEST(EvalMetrics, OfficialRuleScoresInstructionsZeroToTwoOfEachPath) {
   // Without 5_2: missing by either rule.
   results.pop_back();
   EXPECT_THROW(evaluator.evaluate(results, "r.json"), vln::DataError);
+}
+
+std::string constructor_error(const vln::graph::NavGraphSet& graphs,
+                              const std::vector<vln::data::Episode>& episodes) {
+  try {
+    vln::eval::Evaluator evaluator{graphs, episodes, "R2R_x.json"};
+  } catch (const vln::DataError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// An episode that starts at (or passes) an excluded viewpoint is the split's fault: the error
+// names the split file, the instruction, path[k] and the connectivity file - never a results
+// file, which is not even read.
+TEST(EvalValidation, ExcludedViewpointInAPathBlamesTheSplit) {
+  World w;
+  vln::data::Episode bad = w.episodes[0];
+  bad.instr_id = "9_0";
+  bad.path = {"vpX", "vpA", "vpB"};
+  std::string e = constructor_error(w.graphs, {w.episodes[0], bad});
+  EXPECT_EQ(e.rfind("R2R_x.json: instr_id 9_0: field 'path[0]': viewpoint vpX is excluded", 0), 0u)
+      << e;
+  EXPECT_NE(e.find("line_connectivity.json"), std::string::npos) << e;
+  bad.path = {"vpA", "vpX", "vpB"};
+  e = constructor_error(w.graphs, {bad});
+  EXPECT_NE(e.find("field 'path[1]': viewpoint vpX is excluded"), std::string::npos) << e;
+  bad.path = {"vpA", "vpQ"};
+  e = constructor_error(w.graphs, {bad});
+  EXPECT_NE(e.find("field 'path[1]': viewpoint vpQ is not in scan line"), std::string::npos) << e;
+}
+
+// A goal in another connected component than the start: the split's fault, named with the
+// connectivity file, whatever the results say.
+TEST(EvalValidation, UnreachableGoalBlamesTheSplit) {
+  namespace fs = std::filesystem;
+  const fs::path dir =
+      fs::temp_directory_path() / ("vln_eval_islands_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  vln::io::write_file_atomic((dir / "scans.txt").string(), "islands\n");
+  const std::string pose0 = "[1,0,0,0,0,1,0,0,0,0,1,1.5,0,0,0,1]";
+  const std::string pose1 = "[1,0,0,9,0,1,0,0,0,0,1,1.5,0,0,0,1]";
+  vln::io::write_file_atomic(
+      (dir / "islands_connectivity.json").string(),
+      R"([{"image_id":"p","pose":)" + pose0 +
+          R"(,"included":true,"visible":[false,false],"unobstructed":[false,false],"height":1.5},)" +
+          R"({"image_id":"q","pose":)" + pose1 +
+          R"(,"included":true,"visible":[false,false],"unobstructed":[false,false],"height":1.5}])");
+  vln::graph::NavGraphSet graphs{dir.string()};
+  vln::data::Episode island;
+  island.instr_id = "1_0";
+  island.scan = "islands";
+  island.path = {"p", "q"};
+  vln::eval::Evaluator evaluator{graphs, {island}, "R2R_islands.json"};
+  try {
+    evaluator.evaluate(
+        vln::eval::parse_results(R"([{"instr_id": "1_0", "trajectory": [["p", 0, 0]]}])", "r.json"),
+        "r.json");
+    ADD_FAILURE() << "q cannot be reached from p";
+  } catch (const vln::DataError& e) {
+    const std::string what = e.what();
+    EXPECT_EQ(
+        what.rfind("R2R_islands.json: instr_id 1_0: field 'path': the goal q cannot be reached "
+                   "from the start p",
+                   0),
+        0u)
+        << what;
+    EXPECT_NE(what.find("islands_connectivity.json"), std::string::npos) << what;
+  }
+  fs::remove_all(dir);
 }
 
 TEST(EvalResults, ParseErrors) {

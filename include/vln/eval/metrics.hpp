@@ -116,7 +116,8 @@ struct EvalReport {
 class Evaluator {
  public:
   /// `graphs` must outlive the evaluator. `split_source` names the split file in errors.
-  /// Episode paths must be known viewpoints of their scans (else DataError naming the split).
+  /// Episode paths must be known, included viewpoints of their scans (else DataError naming the
+  /// split, "instr_id X" and "path[k]", and the connectivity file for an excluded viewpoint).
   Evaluator(const graph::NavGraphSet& graphs, std::vector<data::Episode> episodes,
             std::string split_source);
   ~Evaluator();
@@ -127,7 +128,9 @@ class Evaluator {
   /// are ignored with a warning; a duplicated id is scored once, first entry
   /// wins, with a warning. Each scored trajectory must start at the episode's start, name only
   /// viewpoints of its scan and (with require_edges) move along graph edges, else DataError
-  /// naming `results_source`, "entry N (instr_id X)" and "trajectory[k]".
+  /// naming `results_source`, "entry N (instr_id X)" and "trajectory[k]". An episode whose goal
+  /// cannot be reached from its start is the split's fault: DataError naming the split,
+  /// "instr_id X", "path" and the connectivity file.
   EvalReport evaluate(const std::vector<AgentResult>& results, const std::string& results_source,
                       const EvalOptions& options = {}) const;
   /// Score a single trajectory for `episode` (same checks; `record` is used in errors).
