@@ -69,15 +69,15 @@ TEST(VlnSimReplay, MatchesPythonReference) {
   }
 }
 
+// On the checked-in six-viewpoint graph (tests/fixtures/graph), so it runs without real data.
 TEST(VlnSimReplay, MalformedInputExitsWithCode2) {
-  if (!vln::io::exists(kConnectivity + "/scans.txt"))
-    GTEST_SKIP() << "real data not found at " << kConnectivity;
+  const std::string fixture = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/graph";
   const std::string dir = ::testing::TempDir();
   const std::string in_path = dir + "/vln_sim_bad_in.json";
   const std::string err_path = dir + "/vln_sim_bad_err.txt";
-  std::ofstream(in_path) << R"([{"scanId": "8194nk5LbLH", "viewpointId": "nope", "heading": 0,
+  std::ofstream(in_path) << R"([{"scanId": "six", "viewpointId": "nope", "heading": 0,
                                  "elevation": 0, "actions": []}])";
-  EXPECT_EQ(run("replay --connectivity " + kConnectivity + " --input " + in_path +
+  EXPECT_EQ(run("replay --connectivity " + fixture + " --input " + in_path +
                 " --output " + dir + "/unused.json 2> " + err_path),
             2);
   const std::string err = vln::io::read_file(err_path);
