@@ -52,6 +52,10 @@ struct Options {
 void exec_full(int argc, char** argv, const std::string& why) {
   std::error_code ec;
   const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (ec)
+    throw DataError("/proc/self/exe", "", why,
+                    "cannot find this executable's directory (" + ec.message() + "), where " +
+                        kEvalFullName + " is expected");
   const std::string full = (self.parent_path() / kEvalFullName).string();
   std::vector<char*> args(argv, argv + argc);
   args[0] = const_cast<char*>(full.c_str());
