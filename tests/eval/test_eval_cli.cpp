@@ -6,12 +6,14 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 #include <vector>
 
 namespace {
 
 const std::string kBin = VLN_EVAL_BIN;
+const std::string kFullBin = VLN_EVAL_FULL_BIN;
 const std::string kWorld = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/eval/world";
 const std::string kHand = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/eval/results_hand.json";
 
@@ -20,8 +22,7 @@ struct RunResult {
   std::string output;
 };
 
-RunResult run(const std::string& args) {
-  std::string cmd = kBin + " " + args + " 2>&1";
+RunResult run_command(const std::string& cmd) {
   FILE* pipe = ::popen(cmd.c_str(), "r");
   std::string out;
   char buf[4096];
@@ -30,8 +31,13 @@ RunResult run(const std::string& args) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
 }
 
+RunResult run(const std::string& args) {
+  return run_command(kBin + " " + args + " 2>&1");
+}
+
 std::string temp_file(const std::string& name, const std::string& text) {
-  auto path = std::filesystem::temp_directory_path() / ("vln_eval_cli_" + std::to_string(::getpid()) + "_" + name);
+  auto path = std::filesystem::temp_directory_path() /
+              ("vln_eval_cli_" + std::to_string(::getpid()) + "_" + name);
   std::ofstream(path) << text;
   return path.string();
 }
@@ -102,9 +108,13 @@ TEST(EvalCli, BadInputsExitWithCode2AndSayWhy) {
       {"missing", "[" + ok1 + "]", "missing 2 of 3 instruction ids"},
       {"start", "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpA", 0, 0]]}])",
        "expected the episode's start viewpoint vpC"},
-      {"unknown", "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpQ", 0, 0]]}])",
+      {"unknown",
+       "[" + ok1 + "," + ok2 +
+           R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpQ", 0, 0]]}])",
        "unknown viewpoint vpQ"},
-      {"jump", "[" + ok1 + "," + ok2 + R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])",
+      {"jump",
+       "[" + ok1 + "," + ok2 +
+           R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])",
        "not adjacent"},
   };
   for (const auto& c : cases) {
@@ -115,16 +125,129 @@ TEST(EvalCli, BadInputsExitWithCode2AndSayWhy) {
     EXPECT_NE(r.output.find(c.expect), std::string::npos) << c.name << ": " << r.output;
     std::filesystem::remove(file);
   }
-  std::string jump = temp_file("jump_ok.json", "[" + ok1 + "," + ok2 +
-                                                   R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])");
+  std::string jump =
+      temp_file("jump_ok.json",
+                "[" + ok1 + "," + ok2 +
+                    R"(, {"instr_id": "3_0", "trajectory": [["vpC", 0, 0], ["vpF", 0, 0]]}])");
   EXPECT_EQ(run("--results " + jump + kArgs + " --allow-jumps").code, 0);
   std::filesystem::remove(jump);
 }
 
+// val_unseen of the fixture world: path 5 has a fourth instruction (5_3), as val_seen path 757.
+TEST(EvalCli, OfficialInstructionRuleByDefaultAllOnRequest) {
+  const std::string unseen = " --split val_unseen --data " + kWorld;
+  const std::string all = temp_file("all_instructions.json", "");
+  ASSERT_EQ(run("--agent shortest --all-instructions --out " + all + unseen).code, 0);
+  const std::string defaults = temp_file("shortest_default.json", "");
+  RunResult r = run("--agent shortest --out " + defaults + unseen);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("6 episodes (instructions <path_id>_0..2 of each path, as the official "
+                          "eval.py; 1 other instruction(s) not scored)"),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("ignoring 1 other instruction(s) (5_3;"), std::string::npos) << r.output;
+
+  // A file without 5_3 (as the official script accepts it): scored by default ...
+  std::string text;
+  {
+    std::ifstream in(all);
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  const auto cut = text.find(", {\"instr_id\": \"5_3\"");
+  ASSERT_NE(cut, std::string::npos) << text;
+  const std::string without = temp_file("without_5_3.json", text.substr(0, cut) + "]");
+  r = run("--results " + without + unseen + " --json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"episodes\": 6"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\"instructions\": \"official\""), std::string::npos) << r.output;
+  // ... and refused with --all-instructions, which scores all 7.
+  r = run("--results " + without + unseen + " --all-instructions");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("missing 1 of 7 instruction ids"), std::string::npos) << r.output;
+  r = run("--results " + all + unseen + " --all-instructions --json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"episodes\": 7"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\"instructions\": \"all\""), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("ignoring"), std::string::npos) << r.output;
+  for (const auto& f : {all, defaults, without}) std::filesystem::remove(f);
+}
+
+// Scoring must not pay for loading LibTorch (0.45 s) or OpenCV's codecs: ldd lists every
+// shared library the loader maps, dependencies of dependencies included.
+TEST(EvalCli, ScoringBinaryLoadsNeitherLibTorchNorOpenCV) {
+  const RunResult light = run_command("ldd " + kBin);
+  ASSERT_EQ(light.code, 0) << light.output;
+  ASSERT_NE(light.output.find("libc.so"), std::string::npos) << light.output;
+  EXPECT_EQ(light.output.find("torch"), std::string::npos) << light.output;
+  EXPECT_EQ(light.output.find("opencv"), std::string::npos) << light.output;
+  const RunResult full = run_command("ldd " + kFullBin);
+  ASSERT_EQ(full.code, 0) << full.output;
+  EXPECT_NE(full.output.find("opencv"), std::string::npos) << full.output;
+#ifdef VLN_EVAL_FULL_HAS_TORCH
+  EXPECT_NE(full.output.find("libtorch"), std::string::npos) << full.output;
+#endif
+}
+
+// --run and --draw are carried out by vln_eval_full, which vln_eval starts from its own
+// directory with the same arguments; --help documents both.
+TEST(EvalCli, RunAndDrawGoOnToTheFullBinary) {
+  RunResult r = run("--help");
+  ASSERT_EQ(r.code, 0);
+  for (const char* text : {"--run", "--checkpoint", "--ablate", "--draw", "vln_eval_full"})
+    EXPECT_NE(r.output.find(text), std::string::npos) << text;
+  EXPECT_EQ(run_command(kFullBin + " --help").output, r.output);
+  r = run("--run /nonexistent/run" + kArgs);
+  EXPECT_EQ(r.code, 2) << r.output;
+#ifdef VLN_EVAL_FULL_HAS_TORCH
+  EXPECT_NE(r.output.find("/nonexistent/run: field '--run': not a training run"), std::string::npos)
+      << r.output;
+#else
+  EXPECT_NE(r.output.find("no LibTorch"), std::string::npos) << r.output;
+#endif
+  // Without its sibling, vln_eval still scores and says why --draw cannot run.
+  const auto alone =
+      std::filesystem::temp_directory_path() / ("vln_eval_alone_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(alone);
+  std::filesystem::copy_file(kBin, alone / "vln_eval");
+  const std::string lone = (alone / "vln_eval").string();
+  r = run_command(lone + " --results " + kHand + kArgs + " 2>&1");
+  EXPECT_EQ(r.code, 0) << r.output;
+  r = run_command(lone + " --results " + kHand + kArgs + " --draw " + alone.string() + " 2>&1");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("cannot start vln_eval_full"), std::string::npos) << r.output;
+  std::filesystem::remove_all(alone);
+}
+
+// A split whose path starts at an excluded viewpoint: exit 2 blaming the split file (record,
+// field, and the connectivity file that excludes it), not the results file.
+TEST(EvalCli, ExcludedStartBlamesTheSplitFile) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("vln_eval_cli_excluded_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string split = (dir / "R2R_val_seen.json").string();
+  std::ofstream(split)
+      << R"([{"distance": 2.0, "scan": "line", "path_id": 8, "path": ["vpX", "vpA"],
+                               "heading": 0.0, "instructions": ["Step out of the closet."]}])";
+  const std::string results =
+      temp_file("excluded_start.json", R"([{"instr_id": "8_0", "trajectory": [["vpX", 0, 0]]}])");
+  RunResult r = run("--results " + results + " --split val_seen --data " + dir.string() +
+                    " --connectivity " + kWorld + "/connectivity");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("vln_eval: error: " + split +
+                          ": instr_id 8_0: field 'path[0]': viewpoint vpX is excluded"),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find(kWorld + "/connectivity/line_connectivity.json"), std::string::npos)
+      << r.output;
+  EXPECT_EQ(r.output.find(results), std::string::npos) << r.output;
+  std::filesystem::remove_all(dir);
+  std::filesystem::remove(results);
+}
+
 TEST(EvalCli, UsageErrors) {
   EXPECT_EQ(run("--help").code, 0);
-  EXPECT_EQ(run(kArgs).code, 2);                          // neither --results nor --agent
-  EXPECT_EQ(run("--agent fly" + kArgs).code, 2);           // not a known agent
+  EXPECT_EQ(run(kArgs).code, 2);                  // neither --results nor --agent
+  EXPECT_EQ(run("--agent fly" + kArgs).code, 2);  // not a known agent
   EXPECT_EQ(run("--results /nonexistent.json" + kArgs).code, 2);
   EXPECT_EQ(run("--results " + kHand + " --agent stop" + kArgs).code, 2);
   RunResult r = run("--agent stop --split train --data " + kWorld);

@@ -8,12 +8,14 @@
 //     --row "+ CUM=runs/s2s_causal_s1,runs/s2s_causal_s2,runs/s2s_causal_s3"
 //     --paired "Seq2Seq:+ CUM" --out eval/report.md
 //
-// A source is a run directory (its results_<split>.json is scored) or a file path in which
+// A source is a run directory (its results_<split>.json, the results of its selected checkpoint,
+// is scored; vln_eval --run --checkpoint last|FILE writes other names) or a file path in which
 // "{split}" is replaced by the split name. Every file is scored by vln::eval, the same code path
 // as vln_eval.
 #include <CLI/CLI.hpp>
 #include <boost/math/distributions/students_t.hpp>
 #include <cmath>
+#include <filesystem>
 #include <iomanip>
 #include <iostream>
 #include <map>
@@ -62,6 +64,17 @@ std::vector<std::string> split_list(const std::string& text, char sep) {
   return out;
 }
 
+// A run's results that predate its selected checkpoint were decoded from an earlier one.
+void warn_if_older_than_checkpoint(const std::string& results, const std::string& checkpoint) {
+  std::error_code ec_results, ec_checkpoint;
+  const auto results_time = std::filesystem::last_write_time(results, ec_results);
+  const auto checkpoint_time = std::filesystem::last_write_time(checkpoint, ec_checkpoint);
+  if (!ec_results && !ec_checkpoint && results_time < checkpoint_time)
+    VLN_WARN(
+        results << " is older than " << checkpoint
+                << ": it may come from an earlier checkpoint; decode again with vln_eval --run");
+}
+
 struct Row {
   std::string label;
   std::vector<std::string> sources;
@@ -69,6 +82,9 @@ struct Row {
   std::map<std::string, std::vector<vln::eval::Summary>> summaries;
 };
 
+// The results file of `source` for `split`: "{split}" replaced, or a run directory's
+// results_<split>.json - the results of its selected checkpoint only (vln_eval --run names those
+// of `last` or of other checkpoints differently and never writes another run's there).
 std::string results_path(const std::string& source, const std::string& split) {
   auto pos = source.find("{split}");
   if (pos != std::string::npos) {
@@ -76,7 +92,13 @@ std::string results_path(const std::string& source, const std::string& split) {
     path.replace(pos, 7, split);
     return path;
   }
-  return source + "/results_" + split + ".json";
+  const std::string path = source + "/results_" + split + ".json";
+  if (!vln::io::exists(path))
+    throw DataError(path, "", "",
+                    "no results of the run's selected checkpoint for split '" + split +
+                        "'; write them with vln_eval --run " + source + " --split " + split);
+  warn_if_older_than_checkpoint(path, source + "/checkpoints/best_val_unseen.pt");
+  return path;
 }
 
 double mean(const std::vector<double>& v) {
@@ -133,6 +155,7 @@ int main(int argc, char** argv) {
               splits_text = "val_seen,val_unseen";
   std::string metrics_text = "ne,osr,sr,spl", out_file, title, spread_text = "sd";
   std::vector<std::string> row_specs, paired_specs;
+  bool all_instructions = false;
   app.add_option("--data", data_dir, "dataset directory (R2R_<split>.json, connectivity/)")
       ->capture_default_str();
   app.add_option("--connectivity", connectivity_dir, "connectivity directory override");
@@ -150,6 +173,9 @@ int main(int argc, char** argv) {
                  "of the mean] (Student's t, n - 1 degrees of freedom)")
       ->check(CLI::IsMember({"sd", "ci95"}))
       ->capture_default_str();
+  app.add_flag("--all-instructions", all_instructions,
+               "score every instruction of each split, not only <path_id>_0..2 as the official "
+               "eval.py (as vln_eval --all-instructions)");
   app.add_option("--title", title, "heading printed above the table");
   app.add_option("--out", out_file, "also write the table to this file");
   return vln::tools::parse_and_run(app, argc, argv, "vln_compare", [&]() -> int {
@@ -174,6 +200,9 @@ int main(int argc, char** argv) {
       rows.push_back(Row{spec.substr(0, eq), split_list(spec.substr(eq + 1), ','), {}});
     }
 
+    vln::eval::EvalOptions options;
+    options.instructions =
+        all_instructions ? vln::eval::InstructionRule::kAll : vln::eval::InstructionRule::kOfficial;
     vln::data::Dataset dataset(data_dir, connectivity_dir);
     vln::graph::NavGraphSet graphs(dataset.connectivity_dir());
     for (const auto& split : splits) {
@@ -182,7 +211,7 @@ int main(int argc, char** argv) {
       for (auto& row : rows)
         for (const auto& source : row.sources) {
           std::string path = results_path(source, split);
-          auto report = evaluator.evaluate(vln::eval::read_results(path), path);
+          auto report = evaluator.evaluate(vln::eval::read_results(path), path, options);
           row.summaries[split].push_back(report.summary);
         }
     }

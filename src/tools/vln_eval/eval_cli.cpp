@@ -1,23 +1,20 @@
-// vln_eval: score a results file, or run a reference agent and score it.
-//
-// Extension point for trained agents: when the train module is built, CMake defines
-// VLN_HAVE_TRAIN and links vln::train. The train engineer adds, in the marked block below,
-//   --run runs/NAME [--checkpoint FILE]
-// which rolls the checkpointed agent out on --split and hands the resulting
-// std::vector<vln::eval::AgentResult> to the same scoring path as --results and --agent
-// (`results` below), so every producer of trajectories is scored by one code path.
+// vln_eval: score a results file, run a reference agent and score it, or (through
+// vln_eval_full) decode a trained run and draw scored episodes. Every producer of trajectories
+// hands a std::vector<vln::eval::AgentResult> to one scoring path (`results` in run() below).
 #include "eval_cli.hpp"
 
-#include <CLI/CLI.hpp>
-#include <iomanip>
-#include <iostream>
-#include <optional>
-#include <sstream>
-#include <unordered_map>
+#include <unistd.h>
 
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+
+#include "common/cli_main.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
-#include "vln/core/json.hpp"
 #include "vln/core/log.hpp"
 #include "vln/data/dataset.hpp"
 #include "vln/eval/metrics.hpp"
@@ -25,12 +22,6 @@
 #include "vln/eval/report.hpp"
 #include "vln/eval/results.hpp"
 #include "vln/graph/nav_graph.hpp"
-#include "vln/viz/pictures.hpp"
-#ifdef VLN_HAVE_TRAIN
-#include "vln/train/trainer.hpp"
-#endif
-
-#include "common/cli_main.hpp"
 
 namespace vln::tools {
 
@@ -47,42 +38,99 @@ struct Options {
   std::string out_file;
   bool json = false;
   bool allow_jumps = false;
+  bool all_instructions = false;
   std::string draw_dir;
   int draw_count = 8;
   std::string log_level = "info";
-#ifdef VLN_HAVE_TRAIN
   std::string run_dir;
   std::string checkpoint;
   std::string ablate;
-#endif
 };
 
-// Pictures of the first --draw-count scored episodes (split order) into --draw DIR.
-void draw_episodes(const Options& opt, const eval::Evaluator& evaluator,
-                   const eval::EvalReport& report, const std::vector<eval::AgentResult>& results,
-                   const graph::NavGraphSet& graphs) {
-  io::ensure_writable_dir(opt.draw_dir);
-  std::unordered_map<std::string, const eval::AgentResult*> by_id;
-  for (const auto& r : results) by_id.emplace(r.instr_id, &r);
-  const std::size_t n = std::min(report.episodes.size(), static_cast<std::size_t>(opt.draw_count));
-  for (std::size_t i = 0; i < n; ++i) {
-    const auto& score = report.episodes[i];
-    const auto& episode = evaluator.episodes()[i];  // scores come in split order
-    VLN_CHECK(episode.instr_id == score.instr_id, episode.instr_id << " vs " << score.instr_id);
-    std::ostringstream head;
-    head << std::fixed << std::setprecision(2) << score.instr_id << " | scan " << score.scan
-         << " | NE " << score.nav_error << " m | " << (score.success ? "success" : "failure")
-         << (!score.success && score.oracle_success ? " (passed within 3 m)" : "") << " | TL "
-         << score.trajectory_length << " m | steps " << score.steps;
-    const std::vector<std::string> caption{head.str(), episode.instruction};
-    viz::write_trajectory_png(opt.draw_dir + "/" + score.instr_id + ".png",
-                              graphs.scan(episode.scan), episode,
-                              by_id.at(score.instr_id)->trajectory, caption);
-  }
-  VLN_INFO("drew " << n << " episodes into " << opt.draw_dir);
+// Replaces this process by vln_eval_full (beside this executable) with the same arguments;
+// returns only if that fails, with a DataError saying why.
+void exec_full(int argc, char** argv, const std::string& why) {
+  std::error_code ec;
+  const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (ec)
+    throw DataError("/proc/self/exe", "", why,
+                    "cannot find this executable's directory (" + ec.message() + "), where " +
+                        kEvalFullName + " is expected");
+  const std::string full = (self.parent_path() / kEvalFullName).string();
+  std::vector<char*> args(argv, argv + argc);
+  args[0] = const_cast<char*>(full.c_str());
+  args.push_back(nullptr);
+  std::cout.flush();
+  std::cerr.flush();
+  ::execv(full.c_str(), args.data());
+  throw DataError(full, "", why,
+                  std::string("cannot start ") + kEvalFullName + " (" + std::strerror(errno) +
+                      "): " + why + " is carried out by " + kEvalFullName +
+                      ", built and installed beside vln_eval");
 }
 
-int run(const Options& opt) {
+// Whether `path` lies inside `dir` (both made absolute, "." and ".." and symlinks resolved).
+bool is_inside(const std::filesystem::path& path, const std::filesystem::path& dir) {
+  const auto p = std::filesystem::weakly_canonical(path),
+             d = std::filesystem::weakly_canonical(dir);
+  auto [d_end, p_at] = std::mismatch(d.begin(), d.end(), p.begin(), p.end());
+  return d_end == d.end() && p_at != p.end();
+}
+
+bool same_file(const std::filesystem::path& a, const std::filesystem::path& b) {
+  return std::filesystem::weakly_canonical(a) == std::filesystem::weakly_canonical(b);
+}
+
+// Where --run writes its results inside the run, named by checkpoint so that one checkpoint's
+// results are never taken for another's (vln_compare reads results_<split>.json as the run's):
+//   best (default) or checkpoints/best_val_unseen.pt   results_<split>.json
+//   last or checkpoints/last.pt                        results_<split>_last.json
+//   another file inside the run, e.g. ckpt/it_900.pt   results_<split>_checkpoint_it_900.json
+// each with _no_<input> for --ablate. A checkpoint outside the run has no name there: "" with
+// --out (the results go only there), else a DataError.
+std::string run_results_path(const Options& opt) {
+  namespace fs = std::filesystem;
+  const fs::path run(opt.run_dir), checkpoints = run / "checkpoints";
+  const std::string& ckpt = opt.checkpoint;
+  std::string tag;
+  if (ckpt.empty() || ckpt == "best" || same_file(ckpt, checkpoints / "best_val_unseen.pt")) {
+    tag = "";
+  } else if (ckpt == "last" || same_file(ckpt, checkpoints / "last.pt")) {
+    tag = "_last";
+  } else if (is_inside(ckpt, run)) {
+    tag = "_checkpoint_" + fs::path(ckpt).stem().string();
+  } else if (!opt.out_file.empty()) {
+    return "";
+  } else {
+    throw DataError(ckpt, "", "--checkpoint",
+                    "is not a checkpoint of the run " + opt.run_dir +
+                        ": its results would be taken for that run's; give --out FILE to write "
+                        "them elsewhere");
+  }
+  const std::string ablated = opt.ablate.empty() ? "" : "_no_" + opt.ablate;
+  return (run / ("results_" + opt.split + tag + ablated + ".json")).string();
+}
+
+// Decodes --run on `episodes` (vln_eval_full with LibTorch) and writes the results into the run
+// (run_results_path), or only to --out for a checkpoint from elsewhere.
+std::vector<eval::AgentResult> decode_run(const Options& opt, const EvalExtensions& ext,
+                                          const std::vector<data::Episode>& episodes,
+                                          std::shared_ptr<const graph::NavGraphSet>& graphs,
+                                          std::string& source) {
+  const std::string in_run = run_results_path(opt);  // before decoding: refuse early
+  RunDecode decoded = ext.decode(
+      {opt.run_dir, opt.checkpoint, opt.ablate, opt.data_dir, opt.connectivity_dir}, episodes);
+  graphs = decoded.graphs;
+  source = in_run.empty() ? opt.out_file : in_run;
+  if (!in_run.empty()) io::write_file_atomic(in_run, eval::write_results(decoded.results));
+  VLN_INFO(
+      "checkpoint " << decoded.checkpoint_path << " (iteration " << decoded.checkpoint_iteration
+                    << "); results "
+                    << (in_run.empty() ? "go to --out " + opt.out_file : "written to " + in_run));
+  return std::move(decoded.results);
+}
+
+int run(const Options& opt, const EvalExtensions& ext) {
   data::Dataset dataset(opt.data_dir, opt.connectivity_dir);
   const std::string split_path = dataset.split_path(opt.split);
   std::vector<data::Episode> episodes = data::expand_episodes(data::read_r2r(split_path));
@@ -102,29 +150,16 @@ int run(const Options& opt) {
   } else if (!opt.agent.empty()) {
     if (opt.agent == "shortest")
       results = eval::shortest_agent(episodes, graphs());
-    else if (opt.agent == "stop") results = eval::stop_agent(episodes);
+    else if (opt.agent == "stop")
+      results = eval::stop_agent(episodes);
     else if (opt.agent == "teacher")
       results = eval::teacher_agent(episodes, graphs(), opt.teacher_steps);
     else
       results = eval::random_agent(episodes, graphs(), opt.seed);
     source = opt.agent + " agent";
+  } else {
+    results = decode_run(opt, ext, episodes, graph_set, source);
   }
-#ifdef VLN_HAVE_TRAIN
-  else if (!opt.run_dir.empty()) {
-    // ---- extension point (train engineer): roll out opt.run_dir / opt.checkpoint on
-    // `episodes` and fill `results` and `source`. ----
-    // Greedy decoding with the run's checkpoint (best_val_unseen by default); features and
-    // graphs come from --data/--connectivity. The results file goes into the run dir.
-    auto decoded = train::decode_run(opt.run_dir, episodes, opt.checkpoint, opt.data_dir,
-                                     opt.connectivity_dir, true, opt.ablate);
-    results = std::move(decoded.results);
-    graph_set = decoded.graphs;
-    source = opt.run_dir + "/" + train::results_file_name(opt.split, opt.ablate);
-    io::write_file_atomic(source, eval::write_results(results));
-    VLN_INFO("checkpoint " << decoded.checkpoint_path << " (iteration "
-                           << decoded.checkpoint_iteration << "); results written to " << source);
-  }
-#endif
   if (!opt.out_file.empty()) {
     io::write_file_atomic(opt.out_file, eval::write_results(results));
     VLN_INFO("wrote " << results.size() << " trajectories to " << opt.out_file);
@@ -135,38 +170,53 @@ int run(const Options& opt) {
     // R2R test: only start viewpoints are public; results can be written, not scored.
     if (opt.out_file.empty())
       throw DataError(split_path, "", "path",
-                      "split '" + opt.split + "' has no goal viewpoints (like R2R test) and cannot "
-                      "be scored; use --out to write the results for submission");
-    std::cerr << "vln_eval: split '" << opt.split << "' has no goals; results written, not scored\n";
+                      "split '" + opt.split +
+                          "' has no goal viewpoints (like R2R test) and cannot "
+                          "be scored; use --out to write the results for submission");
+    std::cerr << "vln_eval: split '" << opt.split
+              << "' has no goals; results written, not scored\n";
     return 0;
   }
   eval::Evaluator evaluator(graphs(), std::move(episodes), split_path);
   eval::EvalOptions eval_options;
   eval_options.require_edges = !opt.allow_jumps;
+  eval_options.instructions =
+      opt.all_instructions ? eval::InstructionRule::kAll : eval::InstructionRule::kOfficial;
   eval::EvalReport report = evaluator.evaluate(results, source, eval_options);
-  if (!opt.draw_dir.empty()) draw_episodes(opt, evaluator, report, results, graphs());
-  if (opt.json) std::cout << eval::format_json(report, true);
-  else std::cout << "results: " << source << "\n" << eval::format_table(report);
+  if (!opt.draw_dir.empty())
+    ext.draw({opt.draw_dir, opt.draw_count}, evaluator, report, results, graphs());
+  if (opt.json)
+    std::cout << eval::format_json(report, true);
+  else
+    std::cout << "results: " << source << "\n" << eval::format_table(report);
   return 0;
 }
 
 }  // namespace
 
-int run_vln_eval(int argc, char** argv) {
+int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
   CLI::App app{
       "vln_eval - score R2R results files exactly as the official evaluation (NE, OSR, SR, SPL, "
-      "TL, steps, nDTW, SDTW, CLS), or run a reference agent and score it.\n\n"
+      "TL, steps, nDTW, SDTW, CLS), run a reference agent and score it, or decode a trained run "
+      "(--run) and score it.\n\n"
       "Datasets: --data is a dataset directory (R2R_<split>.json, connectivity/, features/), "
-      "by default data/synthetic_small, the embedded synthetic world the quickstart builds. For the real benchmark:\n"
+      "by default data/synthetic_small, the embedded synthetic world the quickstart builds. For "
+      "the real benchmark:\n"
       "  vln_eval --results FILE --split val_unseen --data ../shared/data/r2r "
       "--connectivity ../shared/data/connectivity\n"
       "(R2R files are also found in <data>/r2r/, and connectivity defaults to <data>/connectivity "
       "or, if that is absent, <data>/../connectivity).\n\n"
       "Results files: [{\"instr_id\": \"<path_id>_<k>\", \"trajectory\": [[viewpoint, heading, "
-      "elevation], ...]}], first entry = the start. Every instr_id of the split must be present; "
-      "extra ids are ignored with a warning; a duplicated id is scored once (first entry). "
+      "elevation], ...]}], first entry = the start. As the official R2R eval.py, the instr_ids "
+      "<path_id>_0..2 of each path are scored and must be present; other instructions of the split "
+      "(val_seen path 757 has a fourth) are ignored with a warning, unless --all-instructions. "
+      "Other extra ids are ignored with a warning; a duplicated id is scored once (first entry). "
       "Trajectories must move along graph edges (repeats are fine) unless --allow-jumps.\n\n"
-      "Exit codes: 0 ok, 2 usage or data error, 1 internal error."};
+      "Two executables, one command line: vln_eval scores without loading LibTorch or OpenCV "
+      "(milliseconds per call); for --run (LibTorch) and --draw (OpenCV) it hands the same "
+      "arguments on to vln_eval_full, installed beside it.\n\n"
+      "Exit codes: 0 ok, 2 usage or data error, 1 internal error.",
+      "vln_eval"};
   Options opt;
   auto* results_opt = app.add_option("--results", opt.results_file, "results JSON file to score")
                           ->check(CLI::ExistingFile);
@@ -184,14 +234,21 @@ int run_vln_eval(int argc, char** argv) {
       ->check(CLI::Range(0, 1000))
       ->capture_default_str();
   app.add_option("--split", opt.split, "split name: R2R_<split>.json")->capture_default_str();
-  app.add_option("--data", opt.data_dir, "dataset directory (with --run: the run's dataset unless given)")->capture_default_str();
+  app.add_option("--data", opt.data_dir,
+                 "dataset directory (with --run: the run's dataset unless given)")
+      ->capture_default_str();
   app.add_option("--connectivity", opt.connectivity_dir,
                  "connectivity directory (scans.txt + <scan>_connectivity.json)");
-  app.add_option("--out", opt.out_file, "write the (agent's) results file here");
+  app.add_option("--out", opt.out_file,
+                 "write the results file here (with --run also into the run directory, unless "
+                 "the checkpoint is not the run's)");
   app.add_flag("--json", opt.json, "print every aggregate and per-episode value as JSON");
   app.add_flag("--allow-jumps", opt.allow_jumps,
                "do not require consecutive viewpoints to be graph neighbours (SF/EnvDrop do not "
                "check)");
+  app.add_flag("--all-instructions", opt.all_instructions,
+               "score every instruction of the split (the convention of later code bases), not "
+               "only <path_id>_0..2 as the official eval.py; the report names the rule used");
   app.add_option("--draw", opt.draw_dir,
                  "also draw the first --draw-count scored episodes (split order) as pictures "
                  "DIR/<instr_id>.png: the graph from above, the reference path, the trajectory, "
@@ -200,11 +257,15 @@ int run_vln_eval(int argc, char** argv) {
       ->check(CLI::Range(1, 100000))
       ->capture_default_str();
   app.add_option("--log-level", opt.log_level, "debug|info|warn|error|off")->capture_default_str();
-#ifdef VLN_HAVE_TRAIN
-  // ---- extension point (train engineer): trained agents ----
-  auto* run_opt = app.add_option("--run", opt.run_dir, "score a trained run directory runs/NAME");
+  auto* run_opt = app.add_option("--run", opt.run_dir,
+                                 "decode a trained run directory runs/NAME greedily on --split "
+                                 "and score it (results go into the run directory, named by "
+                                 "checkpoint)");
   app.add_option("--checkpoint", opt.checkpoint,
-                 "best (best_val_unseen, the default), last, or a checkpoint file");
+                 "with --run: best (best_val_unseen, the default; results_<split>.json), last "
+                 "(results_<split>_last.json), or a checkpoint file (inside the run: "
+                 "results_<split>_checkpoint_<name>.json; from elsewhere: only with --out)")
+      ->needs(run_opt);
   run_opt->excludes(results_opt)->excludes(agent_opt);
   app.add_option("--ablate", opt.ablate,
                  "with --run: decode with the view features zeroed (vision) or the instruction "
@@ -212,30 +273,28 @@ int run_vln_eval(int argc, char** argv) {
                  "on that input; results go to results_<split>_no_<input>.json")
       ->check(CLI::IsMember({"vision", "language"}))
       ->needs(run_opt);
-#endif
   return vln::tools::parse_and_run(app, argc, argv, "vln_eval", [&]() -> int {
     log::set_level(log::parse_level(opt.log_level, "--log-level"));
-    bool have_input = !opt.results_file.empty() || !opt.agent.empty();
-#ifdef VLN_HAVE_TRAIN
-    have_input = have_input || !opt.run_dir.empty();
+    const bool have_input = !opt.results_file.empty() || !opt.agent.empty() || !opt.run_dir.empty();
+    if (ext.hand_on_to_full && !opt.run_dir.empty()) exec_full(argc, argv, "--run");
+    if (ext.hand_on_to_full && !opt.draw_dir.empty()) exec_full(argc, argv, "--draw");
+    if (!opt.run_dir.empty() && !ext.decode)
+      throw DataError(opt.run_dir, "", "--run",
+                      "this build has no LibTorch (VLN_WITH_TORCH=OFF): trained runs cannot be "
+                      "decoded");
     if (!opt.run_dir.empty() && app.count("--data") == 0) {
-      // A run knows its dataset: default --data/--connectivity to the run's resolved recipe.
-      const std::string recipe_path = opt.run_dir + "/recipe.json";
-      const auto recipe = io::read_json(recipe_path);
-      const json::Context ctx{recipe_path, ""};
-      const auto data = json::get<nlohmann::json>(recipe, "data", ctx, "an object");
-      const json::Context data_ctx{recipe_path, "data"};
-      opt.data_dir = json::get<std::string>(data, "dir", data_ctx, "a string");
-      if (app.count("--connectivity") == 0 && data.contains("connectivity"))
-        opt.connectivity_dir = json::get<std::string>(data, "connectivity", data_ctx, "a string");
+      // A run knows its dataset: default --data/--connectivity to the run's recipe.
+      const RunDataset trained_on = ext.run_dataset(opt.run_dir);
+      opt.data_dir = trained_on.data_dir;
+      if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;
     }
-#endif
     if (!have_input) {
-      std::cerr
-          << "vln_eval: give --results FILE or --agent shortest|stop|random|teacher (see --help)\n";
+      std::cerr << "vln_eval: give --results FILE, --agent shortest|stop|random|teacher or --run "
+                   "DIR (see "
+                   "--help)\n";
       return 2;
     }
-    return run(opt);
+    return run(opt, ext);
   });
 }
 
