@@ -23,7 +23,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   libtorch-dev libopenblas-dev            # OpenBLAS: without it LibTorch uses the reference BLAS (~20x slower)
   libembree-dev libopencv-dev libeigen3-dev nlohmann-json3-dev
-  libsentencepiece-dev libboost-graph-dev libcli11-dev
+  libsentencepiece-dev libboost-graph-dev libcli11-dev libxxhash-dev
   libgtest-dev libgmock-dev libbenchmark-dev
 )
 

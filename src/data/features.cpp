@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "vln/core/error.hpp"
+#include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
 #include "vln/core/progress.hpp"
@@ -22,7 +23,8 @@ const std::array<std::int8_t, 256>& decode_table() {
   static const std::array<std::int8_t, 256> table = [] {
     std::array<std::int8_t, 256> t{};
     t.fill(-1);
-    for (int i = 0; i < 64; ++i) t[static_cast<unsigned char>(kAlphabet[i])] = static_cast<std::int8_t>(i);
+    for (int i = 0; i < 64; ++i)
+      t[static_cast<unsigned char>(kAlphabet[i])] = static_cast<std::int8_t>(i);
     return t;
   }();
   return table;
@@ -38,8 +40,7 @@ std::ptrdiff_t decoded_size(const char* s, std::size_t n) {
 
 /// Decode into `out` (capacity >= decoded_size). Returns "" or a problem naming the offset.
 std::string decode_into(const char* s, std::size_t n, std::uint8_t* out) {
-  if (n % 4 != 0)
-    return "base64 length " + std::to_string(n) + " is not a multiple of 4";
+  if (n % 4 != 0) return "base64 length " + std::to_string(n) + " is not a multiple of 4";
   const auto& table = decode_table();
   std::size_t o = 0;
   for (std::size_t i = 0; i < n; i += 4) {
@@ -55,16 +56,18 @@ std::string decode_into(const char* s, std::size_t n, std::uint8_t* out) {
       if (pad > 0 || table[c] < 0) {
         std::ostringstream msg;
         msg << "invalid base64 character ";
-        if (c >= 0x20 && c < 0x7f) msg << "'" << static_cast<char>(c) << "'";
-        else msg << "0x" << std::hex << static_cast<int>(c) << std::dec;
+        if (c >= 0x20 && c < 0x7f)
+          msg << "'" << static_cast<char>(c) << "'";
+        else
+          msg << "0x" << std::hex << static_cast<int>(c) << std::dec;
         msg << " at offset " << i + static_cast<std::size_t>(k);
         return msg.str();
       }
       v[k] = table[c];
     }
-    std::uint32_t triple = (static_cast<std::uint32_t>(v[0]) << 18) |
-                           (static_cast<std::uint32_t>(v[1]) << 12) |
-                           (static_cast<std::uint32_t>(v[2]) << 6) | static_cast<std::uint32_t>(v[3]);
+    std::uint32_t triple =
+        (static_cast<std::uint32_t>(v[0]) << 18) | (static_cast<std::uint32_t>(v[1]) << 12) |
+        (static_cast<std::uint32_t>(v[2]) << 6) | static_cast<std::uint32_t>(v[3]);
     out[o++] = static_cast<std::uint8_t>(triple >> 16);
     if (pad < 2) out[o++] = static_cast<std::uint8_t>(triple >> 8);
     if (pad < 1) out[o++] = static_cast<std::uint8_t>(triple);
@@ -90,25 +93,38 @@ bool parse_plain_int(const std::string& text, int& value) {
 }
 
 constexpr char kCacheMagic[8] = {'V', 'L', 'N', 'F', 'E', 'A', 'T', 'C'};
-constexpr std::uint32_t kCacheVersion = 1;
+// 2: keyed by the TSV's size and content hash (1 used its mtime), checksum trailer.
+constexpr std::uint32_t kCacheVersion = 2;
 
+// Everything here depends only on the TSV's bytes (no path, no time stamp), so identical TSVs
+// give identical caches and a copied dataset keeps its cache.
 struct CacheHeader {
   char magic[8];
   std::uint32_t version;
   std::uint32_t dim;
   std::uint64_t count;
   std::uint64_t tsv_size;
-  std::int64_t tsv_mtime_ns;
+  std::uint64_t tsv_hash;  ///< XXH3_64 of the TSV's bytes
   std::int32_t image_w, image_h, vfov;
   std::uint32_t crlf;
 };
+static_assert(sizeof(CacheHeader) == 56, "cache header must have no padding");
+// The file ends in the XXH3_64 of all bytes before it (header, keys, floats).
+constexpr std::size_t kChecksumBytes = sizeof(std::uint64_t);
 
-bool stat_file(const std::string& path, std::uint64_t& size, std::int64_t& mtime_ns) {
-  struct stat st{};
-  if (::stat(path.c_str(), &st) != 0) return false;
-  size = static_cast<std::uint64_t>(st.st_size);
-  mtime_ns = static_cast<std::int64_t>(st.st_mtim.tv_sec) * 1000000000LL + st.st_mtim.tv_nsec;
-  return true;
+std::optional<std::uint64_t> file_size(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) return std::nullopt;
+  return static_cast<std::uint64_t>(st.st_size);
+}
+
+std::optional<CacheHeader> read_cache_header(const std::string& cache) {
+  std::ifstream in(cache, std::ios::binary);
+  CacheHeader h{};
+  if (!in || !in.read(reinterpret_cast<char*>(&h), sizeof(h))) return std::nullopt;
+  if (std::memcmp(h.magic, kCacheMagic, sizeof(h.magic)) != 0 || h.version != kCacheVersion)
+    return std::nullopt;
+  return h;
 }
 
 /// Parses TSV rows one line at a time (so a multi-GB file never sits in memory twice).
@@ -134,7 +150,8 @@ class TsvParser {
     if (col != 6)
       fail(line_no, static_cast<int>(col) + 1, kNames[col],
            "expected 6 tab-separated columns (scanId, viewpointId, image_w, image_h, vfov, "
-           "features), found " + std::to_string(col));
+           "features), found " +
+               std::to_string(col));
     auto field = [&](int c) { return text.substr(begin[c], end[c] - begin[c]); };
     std::string scan = field(0), viewpoint = field(1);
     if (scan.empty()) fail(line_no, 1, kNames[0], "expected a non-empty scan id");
@@ -142,7 +159,8 @@ class TsvParser {
     int hdr[3];
     for (int c = 2; c < 5; ++c)
       if (!parse_plain_int(field(c), hdr[c - 2]))
-        fail(line_no, c + 1, kNames[c], "expected a plain non-negative integer, got '" + field(c) + "'");
+        fail(line_no, c + 1, kNames[c],
+             "expected a plain non-negative integer, got '" + field(c) + "'");
     if (rows_ == 0) {
       store_.header.image_w = hdr[0];
       store_.header.image_h = hdr[1];
@@ -219,6 +237,59 @@ class TsvParser {
   std::vector<std::uint8_t> buffer_;
   std::vector<float> floats_;
 };
+
+/// Parses the TSV at `path` block by block (a multi-GB file never sits in memory whole) and
+/// hashes its bytes on the way, for the cache key.
+FeatureStore parse_tsv_file(const std::string& path, std::uint64_t size, std::uint64_t& tsv_hash) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw DataError(path, "", "", "cannot open feature TSV");
+  FeatureStore store;
+  TsvParser parser(store, path);
+  hash::Hasher hasher;
+  ProgressBar bar("features " + path, static_cast<std::int64_t>(size >> 20), "MB",
+                  size > (64u << 20));
+  std::vector<char> block(std::size_t{4} << 20);
+  std::string line;
+  std::size_t line_no = 0;
+  std::uint64_t consumed = 0;
+  while (in) {
+    in.read(block.data(), static_cast<std::streamsize>(block.size()));
+    const auto got = static_cast<std::size_t>(in.gcount());
+    hasher.update(block.data(), got);
+    consumed += got;
+    for (std::size_t pos = 0; pos < got;) {
+      const void* nl = std::memchr(block.data() + pos, '\n', got - pos);
+      const std::size_t end =
+          nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - block.data()) : got;
+      line.append(block.data() + pos, end - pos);
+      pos = end + 1;
+      if (nl == nullptr) break;  // the line continues in the next block
+      parser.line(line, ++line_no);
+      line.clear();
+    }
+    bar.set(static_cast<std::int64_t>(consumed >> 20));
+  }
+  if (in.bad()) throw DataError(path, "", "", "read failed");
+  if (!line.empty()) parser.line(line, ++line_no);  // last line without a newline
+  bar.finish();
+  if (parser.rows() == 0) throw DataError(path, "", "", "no feature rows (empty TSV)");
+  tsv_hash = hasher.digest();
+  return store;
+}
+
+/// The cache beside `tsv` if it was built from a TSV with these bytes and its checksum holds;
+/// a corrupt cache is reported and left to be rebuilt, a stale one rebuilt quietly.
+std::optional<FeatureStore> read_matching_cache(const std::string& tsv, std::uint64_t tsv_size,
+                                                const std::string& cache) {
+  const std::optional<CacheHeader> h = read_cache_header(cache);
+  if (!h || h->tsv_size != tsv_size || h->tsv_hash != hash::file_hash(tsv)) return std::nullopt;
+  try {
+    return FeatureStore::read_cache(cache);
+  } catch (const DataError& e) {
+    VLN_WARN("ignoring the corrupt feature cache (" << e.what() << "); rebuilding it from " << tsv);
+    return std::nullopt;
+  }
+}
 
 }  // namespace
 
@@ -304,39 +375,21 @@ FeatureStore FeatureStore::parse_tsv(const std::string& text, const std::string&
 }
 
 FeatureStore FeatureStore::read_tsv(const std::string& path, bool use_cache) {
-  std::uint64_t size = 0;
-  std::int64_t mtime = 0;
-  if (!stat_file(path, size, mtime)) throw DataError(path, "", "", "cannot open feature TSV");
-  std::string cache = cache_path(path);
-  if (use_cache && cache_is_fresh(path, cache)) {
-    try {
-      FeatureStore store = read_cache(cache);
-      store.source_ = path;
-      return store;
-    } catch (const DataError& e) {
-      VLN_WARN("ignoring unreadable feature cache: " << e.what());
+  const std::optional<std::uint64_t> size = file_size(path);
+  if (!size) throw DataError(path, "", "", "cannot open feature TSV");
+  const std::string cache = cache_path(path);
+  if (use_cache) {
+    if (std::optional<FeatureStore> cached = read_matching_cache(path, *size, cache)) {
+      cached->source_ = path;
+      return std::move(*cached);
     }
   }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw DataError(path, "", "", "cannot open feature TSV");
-  FeatureStore store;
-  TsvParser parser(store, path);
-  ProgressBar bar("features " + path, static_cast<std::int64_t>(size >> 20), "MB",
-                  size > (64u << 20));
-  std::string line;
-  std::size_t line_no = 0;
-  std::uint64_t consumed = 0;
-  while (std::getline(in, line)) {
-    consumed += line.size() + 1;
-    parser.line(line, ++line_no);
-    if ((line_no & 255) == 0) bar.set(static_cast<std::int64_t>(consumed >> 20));
-  }
-  bar.finish();
-  if (parser.rows() == 0) throw DataError(path, "", "", "no feature rows (empty TSV)");
+  std::uint64_t tsv_hash = 0;
+  FeatureStore store = parse_tsv_file(path, *size, tsv_hash);
   store.source_ = path;
   if (use_cache) {
     try {
-      store.write_cache(cache, size, mtime);
+      store.write_cache(cache, *size, tsv_hash);
     } catch (const DataError& e) {
       VLN_WARN("feature cache not written (" << e.what() << "); the TSV will be parsed again");
     }
@@ -372,17 +425,25 @@ std::string FeatureStore::to_tsv() const {
   return out;
 }
 
-void FeatureStore::write_tsv(const std::string& path) const { io::write_file_atomic(path, to_tsv()); }
+void FeatureStore::write_tsv(const std::string& path) const {
+  io::write_file_atomic(path, to_tsv());
+}
+
+void FeatureStore::write_tsv_and_cache(const std::string& path) const {
+  const std::string text = to_tsv();
+  io::write_file_atomic(path, text);
+  write_cache(cache_path(path), text.size(), hash::content_hash(text));
+}
 
 void FeatureStore::write_cache(const std::string& path, std::uint64_t tsv_size,
-                               std::int64_t tsv_mtime_ns) const {
+                               std::uint64_t tsv_hash) const {
   CacheHeader h{};
   std::memcpy(h.magic, kCacheMagic, sizeof(h.magic));
   h.version = kCacheVersion;
   h.dim = static_cast<std::uint32_t>(dim_);
   h.count = keys_.size();
   h.tsv_size = tsv_size;
-  h.tsv_mtime_ns = tsv_mtime_ns;
+  h.tsv_hash = tsv_hash;
   h.image_w = header.image_w;
   h.image_h = header.image_h;
   h.vfov = header.vfov;
@@ -399,6 +460,8 @@ void FeatureStore::write_cache(const std::string& path, std::uint64_t tsv_size,
   }
   bytes.append((8 - bytes.size() % 8) % 8, '\0');  // float block 8-byte aligned
   bytes.append(reinterpret_cast<const char*>(values_.data()), values_.size() * sizeof(float));
+  const std::uint64_t checksum = hash::content_hash(bytes);
+  bytes.append(reinterpret_cast<const char*>(&checksum), sizeof(checksum));
   io::write_file_atomic(path, bytes);
 }
 
@@ -408,8 +471,16 @@ FeatureStore FeatureStore::read_cache(const std::string& path) {
   in.seekg(0, std::ios::end);
   const auto file_size = static_cast<std::uint64_t>(in.tellg());
   in.seekg(0);
+  // Every byte read goes through the checksum, compared with the trailer at the end.
+  hash::Hasher hasher;
+  auto read_hashed = [&](void* out, std::uint64_t n) {
+    if (n == 0) return true;
+    if (!in.read(static_cast<char*>(out), static_cast<std::streamsize>(n))) return false;
+    hasher.update(out, static_cast<std::size_t>(n));
+    return true;
+  };
   CacheHeader h{};
-  if (file_size < sizeof(h) || !in.read(reinterpret_cast<char*>(&h), sizeof(h)) ||
+  if (file_size < sizeof(h) + kChecksumBytes || !read_hashed(&h, sizeof(h)) ||
       std::memcmp(h.magic, kCacheMagic, sizeof(h.magic)) != 0)
     throw DataError(path, "", "header", "not a vln feature cache (bad magic)");
   if (h.version != kCacheVersion)
@@ -422,45 +493,58 @@ FeatureStore FeatureStore::read_cache(const std::string& path) {
   store.header.image_h = h.image_h;
   store.header.vfov = h.vfov;
   store.header.line_ending = h.crlf ? "\r\n" : "\n";
+  const std::uint64_t payload_end = file_size - kChecksumBytes;
   std::uint64_t offset = sizeof(h);
   auto get_string = [&](std::string& s) {
     std::uint32_t n = 0;
-    if (!in.read(reinterpret_cast<char*>(&n), sizeof(n)) || offset + 4 + n > file_size)
+    if (offset + 4 > payload_end || !read_hashed(&n, sizeof(n)) || offset + 4 + n > payload_end)
       throw DataError(path, "", "keys", "truncated cache");
     s.resize(n);
-    if (n > 0 && !in.read(s.data(), n)) throw DataError(path, "", "keys", "truncated cache");
+    if (!read_hashed(s.data(), n)) throw DataError(path, "", "keys", "truncated cache");
     offset += 4 + n;
   };
   std::string scan, viewpoint;
   for (std::uint64_t r = 0; r < h.count; ++r) {
     get_string(scan);
     get_string(viewpoint);
+    if (store.index_.count(scan + "_" + viewpoint) != 0)
+      throw DataError(path, "", "keys", "duplicate key " + scan + "_" + viewpoint);
     store.add_key(scan, viewpoint);
   }
-  offset += (8 - offset % 8) % 8;
-  const std::uint64_t value_bytes = h.count * FeatureStore::kViews * h.dim * sizeof(float);
-  if (offset + value_bytes != file_size)
-    throw DataError(path, "", "values",
-                    "cache size mismatch: expected " + std::to_string(offset + value_bytes) +
-                        " bytes, file has " + std::to_string(file_size));
-  in.seekg(static_cast<std::streamoff>(offset));
-  store.values_.resize(value_bytes / sizeof(float));
-  if (!in.read(reinterpret_cast<char*>(store.values_.data()),
-               static_cast<std::streamsize>(value_bytes)))
+  char padding[8];
+  const std::uint64_t pad = (8 - offset % 8) % 8;
+  if (offset + pad > payload_end || !read_hashed(padding, pad))
     throw DataError(path, "", "values", "truncated cache");
+  offset += pad;
+  const std::uint64_t value_bytes = h.count * FeatureStore::kViews * h.dim * sizeof(float);
+  if (offset + value_bytes != payload_end)
+    throw DataError(path, "", "values",
+                    "cache size mismatch: expected " +
+                        std::to_string(offset + value_bytes + kChecksumBytes) +
+                        " bytes, file has " + std::to_string(file_size));
+  store.values_.resize(value_bytes / sizeof(float));
+  std::uint64_t stored = 0;
+  if (!read_hashed(store.values_.data(), value_bytes) ||
+      !in.read(reinterpret_cast<char*>(&stored), sizeof(stored)))
+    throw DataError(path, "", "values", "truncated cache");
+  if (stored != hasher.digest())
+    throw DataError(path, "", "checksum",
+                    "the contents do not match the stored checksum (expected " +
+                        hash::to_hex(stored) + ", computed " + hash::to_hex(hasher.digest()) +
+                        "): the cache is corrupt");
   store.source_ = path;
   return store;
 }
 
 bool FeatureStore::cache_is_fresh(const std::string& tsv_path, const std::string& cache) {
-  std::uint64_t size = 0;
-  std::int64_t mtime = 0;
-  if (!stat_file(tsv_path, size, mtime)) return false;
-  std::ifstream in(cache, std::ios::binary);
-  CacheHeader h{};
-  if (!in || !in.read(reinterpret_cast<char*>(&h), sizeof(h))) return false;
-  return std::memcmp(h.magic, kCacheMagic, sizeof(h.magic)) == 0 && h.version == kCacheVersion &&
-         h.tsv_size == size && h.tsv_mtime_ns == mtime;
+  const std::optional<std::uint64_t> size = file_size(tsv_path);
+  const std::optional<CacheHeader> h = read_cache_header(cache);
+  if (!size || !h || h->tsv_size != *size) return false;
+  try {
+    return h->tsv_hash == hash::file_hash(tsv_path);
+  } catch (const DataError&) {
+    return false;
+  }
 }
 
 }  // namespace vln::data

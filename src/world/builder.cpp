@@ -1,7 +1,5 @@
 #include "vln/world/builder.hpp"
 
-#include <sys/stat.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -59,12 +57,7 @@ void write_dataset_files(const std::string& out, const WorldConfig& config,
     for (std::size_t v = 0; v < r.viewpoint_ids.size(); ++v)
       store.add(r.scan, r.viewpoint_ids[v], r.features.data() + v * row);
   std::string tsv = out + "/features/" + config.feature_name + ".tsv";
-  store.write_tsv(tsv);
-  struct stat st {};
-  if (::stat(tsv.c_str(), &st) == 0)
-    store.write_cache(data::FeatureStore::cache_path(tsv), static_cast<std::uint64_t>(st.st_size),
-                      static_cast<std::int64_t>(st.st_mtim.tv_sec) * 1000000000LL +
-                          st.st_mtim.tv_nsec);
+  store.write_tsv_and_cache(tsv);
 }
 
 std::vector<int> distribute(int total, int parts) {

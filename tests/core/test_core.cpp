@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "vln/core/error.hpp"
+#include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/json.hpp"
 #include "vln/core/progress.hpp"
@@ -50,6 +51,18 @@ TEST(Rng, ShuffleIsAPermutation) {
 TEST(StableHash, KnownValue) {
   // FNV-1a 64 of "a" is a published constant.
   EXPECT_EQ(vln::stable_hash("a"), 0xaf63dc4c8601ec8cULL);
+}
+
+TEST(Hash, Xxh3KnownValueAndStreamingAgree) {
+  EXPECT_EQ(vln::hash::content_hash(""), 0x2D06800538D394C2ull);  // XXH3_64 test vector
+  std::string text(10000, 'x');
+  for (std::size_t i = 0; i < text.size(); ++i) text[i] = static_cast<char>(i * 31 % 251);
+  vln::hash::Hasher h;
+  h.update(text.substr(0, 17));
+  h.update(text.substr(17));
+  EXPECT_EQ(h.digest(), vln::hash::content_hash(text));
+  EXPECT_NE(vln::hash::content_hash(text.substr(1)), vln::hash::content_hash(text));
+  EXPECT_EQ(vln::hash::to_hex(0x2D06800538D394C2ull), "2d06800538d394c2");
 }
 
 TEST(Io, AtomicWriteAndRead) {

@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "vln/core/error.hpp"
+#include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/data/features.hpp"
 
@@ -89,7 +90,8 @@ TEST(FeatureStore, WriteIsByteIdentical) {
   // Built in memory and written, then read back: identical again.
   TempDir tmp;
   vln::data::FeatureStore built(3);
-  for (std::size_t r = 0; r < store.size(); ++r) built.add(store.scan(r), store.viewpoint(r), store.row(r));
+  for (std::size_t r = 0; r < store.size(); ++r)
+    built.add(store.scan(r), store.viewpoint(r), store.row(r));
   built.write_tsv(tmp.path() + "/f.tsv");
   EXPECT_EQ(vln::io::read_file(tmp.path() + "/f.tsv"), text);
 }
@@ -113,24 +115,110 @@ TEST(FeatureStore, CacheIsUsedWhenFreshAndEqual) {
     EXPECT_EQ(std::memcmp(cached.row(r), parsed.row(r), 36 * 3 * sizeof(float)), 0);
   EXPECT_EQ(cached.to_tsv(), vln::io::read_file(tsv));
 
-  // Prove the second read comes from the cache: corrupt the cache's float block, keep it fresh.
-  {
-    std::string bytes = vln::io::read_file(cache);
-    bytes[bytes.size() - 1] ^= 0x01;
-    auto t = fs::last_write_time(tsv);
-    vln::io::write_file_atomic(cache, bytes);
-    fs::last_write_time(tsv, t);
+  // Prove the second read comes from the cache: a cache of other values that claims this TSV
+  // (its size and content hash) is what read_tsv returns.
+  vln::data::FeatureStore other(3);
+  std::vector<float> shifted(36 * 3);
+  for (std::size_t r = 0; r < parsed.size(); ++r) {
+    for (std::size_t i = 0; i < shifted.size(); ++i) shifted[i] = parsed.row(r)[i] + 1.0f;
+    other.add(parsed.scan(r), parsed.viewpoint(r), shifted.data());
   }
+  const std::string tsv_bytes = vln::io::read_file(tsv);
+  other.write_cache(cache, tsv_bytes.size(), vln::hash::content_hash(tsv_bytes));
   auto again = vln::data::FeatureStore::read_tsv(tsv);
-  EXPECT_NE(std::memcmp(again.row(2), parsed.row(2), 36 * 3 * sizeof(float)), 0);
+  EXPECT_EQ(again.row(2)[5], parsed.row(2)[5] + 1.0f);
   EXPECT_EQ(again.source(), tsv);
 
-  // Touching the TSV makes the cache stale: the TSV is parsed again and the cache refreshed.
-  fs::last_write_time(tsv, fs::last_write_time(tsv) + std::chrono::seconds(5));
+  // Changing the TSV's bytes makes the cache stale: the TSV is parsed again, the cache refreshed.
+  vln::io::write_file_atomic(tsv, tsv_bytes + "\r\n");
   EXPECT_FALSE(vln::data::FeatureStore::cache_is_fresh(tsv, cache));
   auto fresh = vln::data::FeatureStore::read_tsv(tsv);
   EXPECT_EQ(std::memcmp(fresh.row(2), parsed.row(2), 36 * 3 * sizeof(float)), 0);
   EXPECT_TRUE(vln::data::FeatureStore::cache_is_fresh(tsv, cache));
+}
+
+namespace {
+// A copy of the fixture TSV with a cache built by read_tsv, in `dir`.
+std::string tsv_with_cache(const std::string& dir) {
+  std::string tsv = dir + "/f.tsv";
+  fs::copy_file(kFixtures + "/features_tiny.tsv", tsv);
+  vln::data::FeatureStore::read_tsv(tsv);
+  return tsv;
+}
+}  // namespace
+
+TEST(FeatureStore, EditKeepingSizeAndMtimeIsSeen) {
+  TempDir tmp;
+  std::string tsv = tsv_with_cache(tmp.path());
+  std::string text = vln::io::read_file(tsv);
+  // Row 2's first base64 character 'w' -> 'x': the same size, another float.
+  std::size_t line2 = text.find('\n') + 1;
+  std::size_t b64 = text.rfind('\t', text.find('\n', line2)) + 1;
+  ASSERT_NE(text[b64], 'x');
+  text[b64] = 'x';
+  auto stamp = fs::last_write_time(tsv);
+  {
+    std::fstream f(tsv, std::ios::in | std::ios::out | std::ios::binary);
+    f.write(text.data(), static_cast<std::streamsize>(text.size()));
+  }
+  fs::last_write_time(tsv, stamp);
+  ASSERT_EQ(fs::file_size(tsv), text.size());
+  auto edited = vln::data::FeatureStore::parse_tsv(text, "edited");
+  auto read = vln::data::FeatureStore::read_tsv(tsv);
+  ASSERT_NE(edited.row(1)[0], expected_value(1, 0, 0));
+  EXPECT_EQ(read.row(1)[0], edited.row(1)[0]);
+  EXPECT_EQ(std::memcmp(read.row(1), edited.row(1), 36 * 3 * sizeof(float)), 0);
+}
+
+TEST(FeatureStore, FlippedCacheByteIsDetectedAndRebuilt) {
+  TempDir tmp;
+  std::string tsv = tsv_with_cache(tmp.path());
+  std::string cache = vln::data::FeatureStore::cache_path(tsv);
+  const std::string good = vln::io::read_file(cache);
+  // Flip a bit in the last float (before the 8-byte checksum), and one in a key.
+  for (std::size_t at : {good.size() - 9, std::size_t{60}}) {
+    std::string bad = good;
+    bad[at] ^= 0x01;
+    vln::io::write_file_atomic(cache, bad);
+    try {
+      vln::data::FeatureStore::read_cache(cache);
+      ADD_FAILURE() << "flipped byte " << at << " not detected";
+    } catch (const vln::DataError& e) {
+      EXPECT_NE(std::string(e.what()).find("checksum"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(cache), std::string::npos) << e.what();
+    }
+    auto store = vln::data::FeatureStore::read_tsv(tsv);  // warns, parses the TSV
+    EXPECT_EQ(store.row(2)[36 * 3 - 1], expected_value(2, 35, 2));
+    EXPECT_EQ(vln::io::read_file(cache), good) << "cache not rebuilt";
+  }
+  // The TSV gone: a DataError naming it, never the cache's contents.
+  fs::remove(tsv);
+  try {
+    vln::data::FeatureStore::read_tsv(tsv);
+    FAIL() << "expected DataError";
+  } catch (const vln::DataError& e) {
+    EXPECT_NE(std::string(e.what()).find(tsv), std::string::npos) << e.what();
+  }
+}
+
+TEST(FeatureStore, CopiedDatasetReusesItsCacheUnchanged) {
+  TempDir tmp;
+  fs::create_directories(tmp.path() + "/a/features");
+  std::string tsv = tsv_with_cache(tmp.path() + "/a/features");
+  const std::string cache_bytes = vln::io::read_file(tsv + ".cache");
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));  // copies get newer time stamps
+  fs::copy(tmp.path() + "/a", tmp.path() + "/b", fs::copy_options::recursive);
+  std::string copied = tmp.path() + "/b/features/f.tsv";
+  ASSERT_NE(fs::last_write_time(copied), fs::last_write_time(tsv));
+  auto stamp = fs::last_write_time(copied + ".cache");
+  EXPECT_TRUE(vln::data::FeatureStore::cache_is_fresh(copied, copied + ".cache"));
+  auto store = vln::data::FeatureStore::read_tsv(copied);
+  EXPECT_EQ(store.size(), 3u);
+  EXPECT_EQ(vln::io::read_file(copied + ".cache"), cache_bytes);
+  EXPECT_EQ(fs::last_write_time(copied + ".cache"), stamp) << "cache was rewritten";
+  // And the cache written beside the TSV by write_tsv_and_cache is the same bytes.
+  store.write_tsv_and_cache(tmp.path() + "/c.tsv");
+  EXPECT_EQ(vln::io::read_file(tmp.path() + "/c.tsv.cache"), cache_bytes);
 }
 
 TEST(FeatureStore, BadCacheIsRejected) {
@@ -160,8 +248,8 @@ TEST(FeatureStore, ErrorsNameLineAndColumn) {
   // Row 3 with D = 2 while row 1 set D = 3.
   std::size_t line3 = text.find('\n', line2) + 1;
   std::vector<float> two(72, 1.0f);
-  std::string short_row = "scanB\tb9\t640\t480\t60\t" +
-                          vln::data::base64_encode(two.data(), two.size() * 4) + "\r\n";
+  std::string short_row =
+      "scanB\tb9\t640\t480\t60\t" + vln::data::base64_encode(two.data(), two.size() * 4) + "\r\n";
   e = error_of(text.substr(0, line3) + short_row);
   EXPECT_NE(e.find("line 3"), std::string::npos) << e;
   EXPECT_NE(e.find("float32[36][3]"), std::string::npos) << e;

@@ -63,7 +63,6 @@ std::map<std::string, std::string> files_of(const std::string& dir) {
   for (const auto& entry : fs::recursive_directory_iterator(dir)) {
     if (!entry.is_regular_file()) continue;
     std::string rel = fs::relative(entry.path(), dir).string();
-    if (rel.size() > 6 && rel.substr(rel.size() - 6) == ".cache") continue;  // records the mtime
     out[rel] = io::read_file(entry.path().string());
   }
   return out;

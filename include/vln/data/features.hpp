@@ -5,9 +5,12 @@
 // csv writer (files with "\n" are read too and written back the way they were read).
 //
 // Binary cache: "<tsv>.cache" beside the TSV (header: magic, version, dim, count, the TSV's size
-// and mtime, image header; then the keys and the raw float block), read with one read. It is
-// used only while the TSV's size and mtime match; otherwise the TSV is parsed and the cache
-// rewritten (a read-only directory just skips the cache, with a warning).
+// and XXH3_64 content hash, image header; then the keys, the raw float block and an XXH3_64
+// checksum of everything before it). It is used only while the TSV's size and content hash match
+// (an edit that keeps size and time stamp is seen) and its checksum holds; a stale cache is
+// rebuilt from the TSV, a corrupt one too, with a warning (a read-only directory just skips the
+// cache, with a warning). Nothing in it depends on the path or the time stamps, so a copied
+// dataset keeps using its cache and identical TSVs give byte-identical caches.
 #pragma once
 
 #include <cstdint>
@@ -55,14 +58,18 @@ class FeatureStore {
   std::string to_tsv() const;
   /// Write the TSV atomically.
   void write_tsv(const std::string& path) const;
-  /// Write the binary cache; tsv_size/tsv_mtime_ns identify the TSV it was built from.
+  /// Write the TSV and its cache (keyed by the text just written, without reading it back).
+  void write_tsv_and_cache(const std::string& path) const;
+  /// Write the binary cache; tsv_size/tsv_hash (hash::content_hash of the TSV's bytes) identify
+  /// the TSV it was built from.
   void write_cache(const std::string& path, std::uint64_t tsv_size = 0,
-                   std::int64_t tsv_mtime_ns = 0) const;
-  /// Read a cache file (any freshness); malformed -> DataError naming it.
+                   std::uint64_t tsv_hash = 0) const;
+  /// Read a cache file (any freshness); malformed or checksum mismatch -> DataError naming it.
   static FeatureStore read_cache(const std::string& path);
   /// "<tsv>.cache"
   static std::string cache_path(const std::string& tsv_path) { return tsv_path + ".cache"; }
-  /// True if `cache` exists, is a valid cache header and matches the TSV's size and mtime.
+  /// True if `cache` exists, has a current header and matches the TSV's size and content hash
+  /// (reads the whole TSV to hash it; does not verify the cache's checksum).
   static bool cache_is_fresh(const std::string& tsv_path, const std::string& cache);
 
  private:
