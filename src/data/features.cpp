@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 
 #include <array>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -214,6 +215,7 @@ class TsvParser {
     }
     if (store_.find(scan, viewpoint) != nullptr)
       fail(line_no, 2, kNames[1], "duplicate row for scan " + scan + " viewpoint " + viewpoint);
+    check_finite(line_no, scan, viewpoint);
     if (rows_ == 0) first_line_ = line_no;
     store_.add(scan, viewpoint, floats_.data());
     ++rows_;
@@ -227,6 +229,22 @@ class TsvParser {
     std::string field = "column " + std::to_string(column);
     if (!name.empty()) field += " (" + name + ")";
     throw DataError(source_, "line " + std::to_string(line_no), field, problem);
+  }
+
+  // NaN or Inf would flow silently into every score: refuse them with the row and the element.
+  void check_finite(std::size_t line_no, const std::string& scan,
+                    const std::string& viewpoint) const {
+    for (std::size_t i = 0; i < floats_.size(); ++i) {
+      if (std::isfinite(floats_[i])) continue;
+      const std::size_t dim = static_cast<std::size_t>(store_.dim());
+      std::ostringstream problem;
+      problem << "view " << i / dim << ", element " << i % dim
+              << ": expected a finite float32, got " << floats_[i];
+      throw DataError(
+          source_,
+          "line " + std::to_string(line_no) + " (scan " + scan + ", viewpoint " + viewpoint + ")",
+          "column 6 (features)", problem.str());
+    }
   }
 
   static constexpr const char* kNames[7] = {"scanId", "viewpointId", "image_w", "image_h",

@@ -1,12 +1,13 @@
 // ScanGraph: flat arrays, O(1) id look-up, adjacency as the R2R tasks build it, lazy APSP.
 #include "vln/graph/nav_graph.hpp"
 
+#include <atomic>
 #include <boost/graph/adjacency_list.hpp>
 #include <boost/graph/dijkstra_shortest_paths_no_color_map.hpp>
-#include <atomic>
 #include <cmath>
 #include <limits>
 #include <mutex>
+#include <sstream>
 #include <utility>
 
 #include "vln/core/error.hpp"
@@ -45,6 +46,20 @@ std::string record_name(std::size_t i, const std::string& image_id) {
 
 constexpr std::uint32_t kNoVertex = std::numeric_limits<std::uint32_t>::max();
 
+// MatterSim reads poses as float32: a finite double beyond float range (1e308) would become inf
+// there and in our float32 positions, and be written out as null.
+void check_pose(const std::string& file, std::size_t i, const Panorama& p) {
+  constexpr double kFloatMax = std::numeric_limits<float>::max();
+  for (std::size_t k = 0; k < p.pose.size(); ++k) {
+    if (std::isfinite(p.pose[k]) && std::fabs(p.pose[k]) <= kFloatMax) continue;
+    std::ostringstream problem;
+    problem << "element " << k
+            << ": expected a finite number within float32 range (|x| <= " << kFloatMax << "), got "
+            << p.pose[k];
+    throw DataError(file, record_name(i, p.image_id), "pose", problem.str());
+  }
+}
+
 }  // namespace
 
 ScanGraph::ScanGraph(std::string scan_id, std::vector<Panorama> panoramas, std::string source)
@@ -70,9 +85,10 @@ ScanGraph::ScanGraph(std::string scan_id, std::vector<Panorama> panoramas, std::
                       "expected " + std::to_string(n) + " entries (one per record), got " +
                           std::to_string(p.unobstructed.size()));
     if (!index_.emplace(p.image_id, static_cast<std::uint32_t>(i)).second)
-      throw DataError(file, record_name(i, p.image_id), "image_id",
-                      "duplicate viewpoint id (also record " +
-                          std::to_string(index_.at(p.image_id)) + ")");
+      throw DataError(
+          file, record_name(i, p.image_id), "image_id",
+          "duplicate viewpoint id (also record " + std::to_string(index_.at(p.image_id)) + ")");
+    check_pose(file, i, p);
     positions_[i] = Position{p.pose[3], p.pose[7], p.pose[11]};
     // MatterSim reads the pose as float (jsoncpp asFloat) and computes with glm::vec3.
     positions_f_[i] = PositionF{static_cast<float>(p.pose[3]), static_cast<float>(p.pose[7]),
@@ -182,7 +198,9 @@ void ScanGraph::ensure_shortest_paths() const {
   for (std::size_t s = 0; s < size(); ++s) row(s);
 }
 
-std::size_t ScanGraph::rows_computed() const { return rows_->computed.load(); }
+std::size_t ScanGraph::rows_computed() const {
+  return rows_->computed.load();
+}
 
 const std::vector<double>& ScanGraph::distances_from(std::size_t source) const {
   return row(source).dist;

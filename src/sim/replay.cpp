@@ -1,5 +1,7 @@
 #include "vln/sim/replay.hpp"
 
+#include <limits>
+
 #include "vln/core/error.hpp"
 #include "vln/core/json.hpp"
 
@@ -24,6 +26,23 @@ double number_field(const nlohmann::json& entry, const char* key, const json::Co
   return json::get<double>(entry, key, ctx, "a number (radians)");
 }
 
+// The index as an int without wrapping (2^32 must not become 0); out-of-list indices that fit
+// are left to makeAction, which records them as a rejected action, as MatterSim throws.
+int action_index(const nlohmann::json& value, const std::string& source, const std::string& record,
+                 const std::string& field) {
+  constexpr std::int64_t kMin = std::numeric_limits<int>::min(),
+                         kMax = std::numeric_limits<int>::max();
+  const bool fits = value.is_number_unsigned()
+                        ? value.get<std::uint64_t>() <= static_cast<std::uint64_t>(kMax)
+                        : value.get<std::int64_t>() >= kMin && value.get<std::int64_t>() <= kMax;
+  if (!fits)
+    throw DataError(source, record, field,
+                    "action index " + value.dump() + " is out of range (expected 0.." +
+                        std::to_string(std::numeric_limits<int>::max()) +
+                        ", an index into navigableLocations)");
+  return value.get<int>();
+}
+
 }  // namespace
 
 nlohmann::ordered_json state_to_json(const SimState& state) {
@@ -43,8 +62,9 @@ nlohmann::ordered_json state_to_json(const SimState& state) {
 nlohmann::ordered_json replay_episodes(std::shared_ptr<const NavigableCache> cache,
                                        const nlohmann::json& input, const std::string& source) {
   if (!input.is_array())
-    throw DataError(source, "", "", std::string("expected a JSON array of episodes, got ") +
-                                        json::type_name(input));
+    throw DataError(
+        source, "", "",
+        std::string("expected a JSON array of episodes, got ") + json::type_name(input));
   struct Action {
     int index;
     double heading, elevation;
@@ -71,10 +91,11 @@ nlohmann::ordered_json replay_episodes(std::shared_ptr<const NavigableCache> cac
       const std::string field = "actions[" + std::to_string(a) + "]";
       if (!act.is_array() || act.size() != 3 || !act[0].is_number_integer() ||
           !act[1].is_number() || !act[2].is_number())
-        throw DataError(source, ctx.record, field,
-                        "expected [index (integer), heading (number), elevation (number)], got " +
-                            act.dump());
-      actions[e].push_back({act[0].get<int>(), act[1].get<double>(), act[2].get<double>()});
+        throw DataError(
+            source, ctx.record, field,
+            "expected [index (integer), heading (number), elevation (number)], got " + act.dump());
+      actions[e].push_back({action_index(act[0], source, ctx.record, field + "[0]"),
+                            act[1].get<double>(), act[2].get<double>()});
     }
   }
 
@@ -86,9 +107,9 @@ nlohmann::ordered_json replay_episodes(std::shared_ptr<const NavigableCache> cac
     const std::string scan = entry.at("scanId").get<std::string>();
     const std::string viewpoint = entry.at("viewpointId").get<std::string>();
     if (!sim.cache().graphs().has_scan(scan))
-      throw DataError(source, record, "scanId",
-                      "unknown scan '" + scan + "' (not in " + sim.cache().graphs().dir() +
-                          "/scans.txt)");
+      throw DataError(
+          source, record, "scanId",
+          "unknown scan '" + scan + "' (not in " + sim.cache().graphs().dir() + "/scans.txt)");
     const graph::ScanGraph& graph = sim.cache().graphs().scan(scan);
     const auto ix = graph.index(viewpoint);
     if (!ix)

@@ -4,6 +4,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <string>
 #include <thread>
 
@@ -274,3 +275,24 @@ TEST(FeatureStore, ErrorsNameLineAndColumn) {
 }
 
 }  // namespace
+
+TEST(FeatureStore, NonFiniteValuesNameFileRowAndElement) {
+  std::string text = vln::io::read_file(kFixtures + "/features_tiny.tsv");
+  auto store = vln::data::FeatureStore::parse_tsv(text, "fixture");
+  const float bad_values[] = {std::numeric_limits<float>::quiet_NaN(),
+                              std::numeric_limits<float>::infinity(),
+                              -std::numeric_limits<float>::infinity()};
+  for (float bad : bad_values) {
+    vln::data::FeatureStore edited(3);
+    for (std::size_t r = 0; r < store.size(); ++r) {
+      std::vector<float> row(store.row(r), store.row(r) + 36 * 3);
+      if (r == 1) row[3 * 3 + 1] = bad;  // view 3, element 1 of the second row
+      edited.add(store.scan(r), store.viewpoint(r), row.data());
+    }
+    std::string e = error_of(edited.to_tsv());
+    EXPECT_NE(e.find("bad.tsv: line 2 (scan scanA, viewpoint a1): field 'column 6 (features)'"),
+              std::string::npos)
+        << e;
+    EXPECT_NE(e.find("view 3, element 1: expected a finite float32"), std::string::npos) << e;
+  }
+}

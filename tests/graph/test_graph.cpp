@@ -160,9 +160,9 @@ TEST_F(BadConnectivity, MissingField) {
 }
 
 TEST_F(BadConnectivity, WrongType) {
-  std::string err = error_of(
-      R"([{"image_id":"x0","pose":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],"included":"yes",)"
-      R"("visible":[false],"unobstructed":[false]}])");
+  std::string err =
+      error_of(R"([{"image_id":"x0","pose":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],"included":"yes",)"
+               R"("visible":[false],"unobstructed":[false]}])");
   EXPECT_NE(err.find("field=included"), std::string::npos) << err;
   EXPECT_NE(err.find("expected a boolean, got a string"), std::string::npos) << err;
   err = error_of(R"([{"image_id":7}])");
@@ -176,10 +176,24 @@ TEST_F(BadConnectivity, PoseNotSixteenNumbers) {
   EXPECT_NE(err.find("field=pose"), std::string::npos) << err;
   EXPECT_NE(err.find("16 numbers"), std::string::npos) << err;
   EXPECT_NE(err.find("got 3 elements"), std::string::npos) << err;
-  err = error_of(
-      R"([{"image_id":"x0","pose":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,"1"],"included":true,)"
-      R"("visible":[false],"unobstructed":[false]}])");
+  err = error_of(R"([{"image_id":"x0","pose":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,"1"],"included":true,)"
+                 R"("visible":[false],"unobstructed":[false]}])");
   EXPECT_NE(err.find("element 15"), std::string::npos) << err;
+}
+
+TEST_F(BadConnectivity, PoseBeyondFloatRangeIsRefused) {
+  // 1e308 is a finite double but inf as MatterSim's float32 (and was written out as null).
+  for (const char* value : {"1e308", "-3.5e38"}) {
+    std::string err =
+        error_of(std::string("[") + kGoodRecord0 + R"(,{"image_id":"x1","pose":[1,0,0,)" + value +
+                 R"(,0,1,0,0,0,0,1,0,0,0,0,1],"included":true,)"
+                 R"("visible":[false,false],"unobstructed":[true,false]}])");
+    EXPECT_NE(err.find("record=record 1 (image_id x1)"), std::string::npos) << err;
+    EXPECT_NE(err.find("field=pose"), std::string::npos) << err;
+    EXPECT_NE(err.find("element 3: expected a finite number within float32 range"),
+              std::string::npos)
+        << err;
+  }
 }
 
 TEST_F(BadConnectivity, ArrayLengthMustMatchRecordCount) {

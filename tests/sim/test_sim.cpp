@@ -35,10 +35,10 @@ class SixNode : public ::testing::Test {
 TEST_F(SixNode, DiscreteMotionVectors) {
   Simulator sim(graphs, SimConfig{}, 1);
   sim.newEpisode({"six"}, {"a0"}, {deg2rad(10)}, {deg2rad(10)});
-  const double deltas[][2] = {{-20, 0},   {-360, -36}, {371, -30}, {89, -10},  {90, 0},
-                              {-90, 90},  {-180, 5},   {-180, -10}, {-180, -40}};
-  const double expected[][3] = {{0, 0, 12},   {330, 0, 23},  {300, -30, 10}, {330, -30, 11},
-                                {0, -30, 0},  {30, -30, 1},  {0, 0, 12},     {330, 30, 35},
+  const double deltas[][2] = {{-20, 0},  {-360, -36}, {371, -30},  {89, -10},  {90, 0},
+                              {-90, 90}, {-180, 5},   {-180, -10}, {-180, -40}};
+  const double expected[][3] = {{0, 0, 12},   {330, 0, 23}, {300, -30, 10}, {330, -30, 11},
+                                {0, -30, 0},  {30, -30, 1}, {0, 0, 12},     {330, 30, 35},
                                 {300, 0, 22}, {270, -30, 9}};
   auto check = [&](int k) {
     const SimState& s = sim.getState()[0];
@@ -218,10 +218,18 @@ TEST_F(SixNode, PanoramaCandidatesAndExecutors) {
   EXPECT_NEAR(r[0].heading, std::atan2(3.0, 4.0) - deg2rad(90), 1e-6);
   EXPECT_EQ(&pano.absolute("six", 0), &pano.absolute("six", 0));  // cached
 
-  EXPECT_EQ(envdrop_actions(27, 13, 1),
-            (std::vector<ActionTuple>{{0, 0, -1}, {0, 1, 0}, {0, 1, 0}, {0, 1, 0}, {0, 1, 0},
-                                      {0, 1, 0}, {0, 1, 0}, {0, 1, 0}, {0, 1, 0}, {0, 1, 0},
-                                      {0, 1, 0}, {1, 0, 0}}));
+  EXPECT_EQ(envdrop_actions(27, 13, 1), (std::vector<ActionTuple>{{0, 0, -1},
+                                                                  {0, 1, 0},
+                                                                  {0, 1, 0},
+                                                                  {0, 1, 0},
+                                                                  {0, 1, 0},
+                                                                  {0, 1, 0},
+                                                                  {0, 1, 0},
+                                                                  {0, 1, 0},
+                                                                  {0, 1, 0},
+                                                                  {0, 1, 0},
+                                                                  {0, 1, 0},
+                                                                  {1, 0, 0}}));
   EXPECT_EQ(speaker_follower_actions(27, 13, 1),
             (std::vector<ActionTuple>{{0, -1, 0}, {0, -1, 0}, {0, 0, -1}, {1, 0, 0}}));
   EXPECT_EQ(speaker_follower_actions(0, 6, 2).size(), 7u);  // 180 deg: -6 steps (left)
@@ -273,14 +281,42 @@ TEST_F(SixNode, ReplayRecordsStatesAndErrors) {
     return "no error";
   };
   EXPECT_EQ(error_of(R"([{"scanId":"six","viewpointId":"a0","heading":0,"elevation":0,
-                         "actions":[[1,0]]}])"), "entry 0|actions[0]");
+                         "actions":[[1,0]]}])"),
+            "entry 0|actions[0]");
   EXPECT_EQ(error_of(R"([{"scanId":"six","viewpointId":"a0","heading":"x","elevation":0,
-                         "actions":[]}])"), "entry 0|heading");
+                         "actions":[]}])"),
+            "entry 0|heading");
   EXPECT_EQ(error_of(R"([{"scanId":"six","viewpointId":"a0","heading":0,"elevation":0,
                          "actions":[]}, {"scanId":"six","viewpointId":"a9","heading":0,
-                         "elevation":0,"actions":[]}])"), "entry 1|viewpointId");
+                         "elevation":0,"actions":[]}])"),
+            "entry 1|viewpointId");
   EXPECT_EQ(error_of(R"([{"scanId":"six","heading":0,"elevation":0,"actions":[]}])"),
             "entry 0|viewpointId");
+}
+
+TEST_F(SixNode, ReplayRefusesActionIndicesBeyondInt) {
+  auto cache = std::make_shared<NavigableCache>(graphs, SimConfig{});
+  // 2^32 used to be truncated to 0 (a valid "stay" action); 2^31 and -2^31-1 do not fit either.
+  for (const char* index : {"4294967296", "2147483648", "-2147483649", "18446744073709551615"}) {
+    const std::string text = std::string(R"([{"scanId":"six","viewpointId":"a0","heading":0,)") +
+                             R"("elevation":0,"actions":[[1,0,0],[)" + index + ",0,0]]}]";
+    try {
+      replay_episodes(cache, nlohmann::json::parse(text), "in.json");
+      ADD_FAILURE() << "index " << index << " accepted";
+    } catch (const vln::DataError& e) {
+      EXPECT_EQ(e.file(), "in.json");
+      EXPECT_EQ(e.record(), "entry 0");
+      EXPECT_EQ(e.field(), "actions[1][0]");
+      EXPECT_NE(std::string(e.what()).find(index), std::string::npos) << e.what();
+    }
+  }
+  // In range but not a navigable location: recorded as a rejected action, as before.
+  auto out = replay_episodes(
+      cache, nlohmann::json::parse(R"([{"scanId":"six","viewpointId":"a0","heading":0,"elevation":0,
+                                 "actions":[[2147483647,0,0],[-1,0,0]]}])"),
+      "in.json");
+  EXPECT_TRUE(out[0]["states"][1].contains("error"));
+  EXPECT_TRUE(out[0]["states"][2].contains("error"));
 }
 
 }  // namespace

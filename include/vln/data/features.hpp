@@ -1,8 +1,9 @@
 // Per-view image features in the official precomputed TSV layout (reference digest 2.3):
 // tab-separated, no header, columns scanId, viewpointId, image_w, image_h, vfov, features, where
 // features = base64 (RFC 4648, padded) of little-endian float32[36][D] (row r = view index r).
-// D is inferred from the first row and checked on every row. Rows end in "\r\n" like Python's
-// csv writer (files with "\n" are read too and written back the way they were read).
+// D is inferred from the first row and checked on every row; every value must be finite (NaN or
+// Inf -> DataError naming the line, scan, viewpoint, view and element). Rows end in "\r\n" like
+// Python's csv writer (files with "\n" are read too and written back the way they were read).
 //
 // Binary cache: "<tsv>.cache" beside the TSV (header: magic, version, dim, count, the TSV's size
 // and XXH3_64 content hash, image header; then the keys, the raw float block and an XXH3_64

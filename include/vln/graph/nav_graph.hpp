@@ -23,12 +23,13 @@ namespace vln::graph {
 
 /// One record of <scan>_connectivity.json.
 struct Panorama {
-  std::string image_id;              ///< viewpoint id (32 hex chars on Matterport3D)
-  std::array<double, 16> pose{};     ///< row-major 4x4 camera-to-world, z-up, metres
-  bool included = true;              ///< false for duplicate panoramas
-  std::vector<bool> visible;         ///< per record: line of sight (unused by the simulator)
-  std::vector<bool> unobstructed;    ///< per record: navigable edge
-  std::optional<double> height;      ///< camera height above floor (m), if the file has it
+  std::string image_id;            ///< viewpoint id (32 hex chars on Matterport3D)
+  std::array<double, 16> pose{};   ///< row-major 4x4 camera-to-world, z-up, metres; finite
+                                   ///< and within float32 range (MatterSim reads floats)
+  bool included = true;            ///< false for duplicate panoramas
+  std::vector<bool> visible;       ///< per record: line of sight (unused by the simulator)
+  std::vector<bool> unobstructed;  ///< per record: navigable edge
+  std::optional<double> height;    ///< camera height above floor (m), if the file has it
 };
 
 struct Position {
@@ -44,7 +45,8 @@ double r2r_distance(const Position& a, const Position& b);
 
 class ScanGraph {
  public:
-  /// Builds adjacency from the records; `source` (a path) is used in error messages.
+  /// Builds adjacency from the records; `source` (a path) is used in error messages. A pose
+  /// element that is not finite or beyond float32 range -> DataError naming the image_id.
   ScanGraph(std::string scan_id, std::vector<Panorama> panoramas, std::string source = "");
   ~ScanGraph();
   ScanGraph(ScanGraph&&) noexcept;

@@ -4,15 +4,17 @@
 //   vln_world stats DIR [--against ../shared/data/connectivity]
 // Exit codes: 0 ok, 2 bad arguments or data (the message names the file/flag), 1 internal error.
 #include <CLI/CLI.hpp>
+#include <charconv>
+#include <cstdint>
 #include <iostream>
+#include <limits>
 
+#include "common/cli_main.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
 #include "vln/data/episode.hpp"
 #include "vln/world/builder.hpp"
-
-#include "common/cli_main.hpp"
 
 namespace {
 
@@ -30,20 +32,36 @@ std::vector<std::pair<std::string, vln::world::EpisodeStats>> split_stats(
   return out;
 }
 
+// CLI11 reads unsigned options with strtoull, which wraps "-1" to 2^64-1 and saturates 2^64 without
+// a word, so the seed is read as text and converted strictly here.
+std::uint64_t parse_seed(const std::string& text) {
+  std::uint64_t value = 0;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
+  if (text.empty() || ec != std::errc() || ptr != end)
+    throw vln::DataError("--seed", "", "seed",
+                         "expected a decimal integer 0.." +
+                             std::to_string(std::numeric_limits<std::uint64_t>::max()) + ", got '" +
+                             text + "'");
+  return value;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"vln_world: synthetic VLN world builder (houses, panoramas, features, instructions)"};
+  CLI::App app{
+      "vln_world: synthetic VLN world builder (houses, panoramas, features, instructions)"};
   app.require_subcommand(1);
-  std::string preset = "tiny", out_dir, log_level = "info";
-  std::uint64_t seed = 1;
+  std::string preset = "tiny", out_dir, log_level = "info", seed = "1";
   int threads = 0, dim = 0;
   bool no_progress = false;
   app.add_option("--log", log_level, "log level: debug|info|warn|error|off");
   CLI::App* build = app.add_subcommand("build", "generate a dataset directory");
   build->add_option("--preset", preset, "tiny (tests), small (quickstart) or r2r (R2R-sized)")
       ->capture_default_str();
-  build->add_option("--seed", seed, "world seed (same seed -> byte-identical files)")
+  build
+      ->add_option("--seed", seed,
+                   "world seed, 0..18446744073709551615 (same seed -> byte-identical files)")
       ->capture_default_str();
   build->add_option("--out", out_dir, "output dataset directory")->required();
   build->add_option("--threads", threads, "worker threads (0 = VLN_NUM_THREADS or all cores)");
@@ -60,19 +78,20 @@ int main(int argc, char** argv) {
   return vln::tools::parse_and_run(app, argc, argv, "vln_world", [&]() -> int {
     vln::log::set_level(vln::log::parse_level(log_level, "--log"));
     if (*build) {
-      vln::world::WorldConfig config = vln::world::preset_config(preset, seed);
+      vln::world::WorldConfig config = vln::world::preset_config(preset, parse_seed(seed));
       config.threads = threads;
       config.progress = !no_progress;
       if (dim != 0) {
-        if (dim < 1 || dim > 512) throw vln::DataError("--dim", "", "dim", "expected 1..512, got " + std::to_string(dim));
+        if (dim < 1 || dim > 512)
+          throw vln::DataError("--dim", "", "dim", "expected 1..512, got " + std::to_string(dim));
         config.features.dim = dim;
       }
       if (threads < 0) throw vln::DataError("--threads", "", "threads", "expected >= 0");
       vln::world::BuildSummary s = vln::world::build_world(config, out_dir);
       std::cout << "built " << s.scans << " scans, " << s.viewpoints << " viewpoints, paths train "
                 << s.train_paths << " / val_seen " << s.val_seen_paths << " / val_unseen "
-                << s.val_unseen_paths << " / test " << s.test_paths << ", " << s.rays
-                << " rays in " << s.seconds << " s -> " << out_dir << "\n";
+                << s.val_unseen_paths << " / test " << s.test_paths << ", " << s.rays << " rays in "
+                << s.seconds << " s -> " << out_dir << "\n";
       return 0;
     }
     std::string connectivity = stats_dir + "/connectivity";
