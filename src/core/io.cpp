@@ -10,6 +10,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <vector>
 
 #include "vln/core/error.hpp"
 #include "vln/core/json.hpp"
@@ -18,14 +19,13 @@ namespace vln::io {
 
 std::string read_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary | std::ios::ate);
-  if (!in) throw DataError(path, "", "", std::string("cannot open for reading: ") +
-                                             std::strerror(errno));
+  if (!in)
+    throw DataError(path, "", "", std::string("cannot open for reading: ") + std::strerror(errno));
   // One pre-sized read: no stream-to-stream copy.
   const std::streamoff size = in.tellg();
   std::string bytes(static_cast<std::size_t>(std::max<std::streamoff>(size, 0)), '\0');
   in.seekg(0);
-  if (size > 0 && !in.read(bytes.data(), size))
-    throw DataError(path, "", "", "read failed");
+  if (size > 0 && !in.read(bytes.data(), size)) throw DataError(path, "", "", "read failed");
   return bytes;
 }
 
@@ -53,27 +53,115 @@ void write_file_atomic(const std::string& path, std::string_view bytes) {
   }
 }
 
+namespace {
+
+/// "line L column C" of a 0-based byte offset.
+std::string line_and_column(const std::string& text, std::size_t byte) {
+  std::size_t line = 1, col = 1;
+  for (std::size_t i = 0; i < byte && i < text.size(); ++i) {
+    if (text[i] == '\n') {
+      ++line;
+      col = 1;
+    } else {
+      ++col;
+    }
+  }
+  return "line " + std::to_string(line) + " column " + std::to_string(col);
+}
+
+// Where a parse stopped, as a key path ("train.lr", "[12].heading"): a SAX pass that only tracks
+// the containers it is in. Run only after the fast DOM parse has failed.
+class KeyPathTracker {
+ public:
+  bool null() { return value(); }
+  bool boolean(bool /*v*/) { return value(); }
+  bool number_integer(std::int64_t /*v*/) { return value(); }
+  bool number_unsigned(std::uint64_t /*v*/) { return value(); }
+  bool number_float(double /*v*/, const std::string& /*text*/) { return value(); }
+  bool string(std::string& /*v*/) { return value(); }
+  bool binary(nlohmann::json::binary_t& /*v*/) { return value(); }
+  bool start_object(std::size_t /*n*/) { return open(false); }
+  bool start_array(std::size_t /*n*/) { return open(true); }
+  bool end_object() { return close(); }
+  bool end_array() { return close(); }
+  bool key(std::string& name) {
+    frames_.back().key = name;
+    return true;
+  }
+  bool parse_error(std::size_t byte, const std::string& token,
+                   const nlohmann::json::exception& /*error*/) {
+    error_byte_ = byte;
+    token_ = token;
+    path_ = render();
+    return false;
+  }
+
+  std::size_t error_byte() const { return error_byte_; }  ///< 1-based end of the bad token
+  const std::string& token() const { return token_; }
+  const std::string& path() const { return path_; }
+
+ private:
+  struct Frame {
+    bool array = false;
+    std::size_t index = 0;
+    std::string key;
+  };
+  bool value() {
+    if (!frames_.empty() && frames_.back().array) ++frames_.back().index;
+    return true;
+  }
+  bool open(bool array) {
+    frames_.push_back(Frame{array, 0, ""});
+    return true;
+  }
+  bool close() {
+    frames_.pop_back();
+    return value();
+  }
+  std::string render() const {
+    std::string out;
+    for (const Frame& f : frames_) {
+      if (f.array) {
+        out += "[" + std::to_string(f.index) + "]";
+      } else if (!f.key.empty()) {
+        out += (out.empty() ? "" : ".") + f.key;
+      }
+    }
+    return out;
+  }
+
+  std::vector<Frame> frames_;
+  std::size_t error_byte_ = 0;
+  std::string token_, path_;
+};
+
+}  // namespace
+
 nlohmann::json parse_json(const std::string& text, const std::string& source) {
   try {
     return nlohmann::json::parse(text);
   } catch (const nlohmann::json::parse_error& e) {
     // e.byte is 1-based; derive line/column for a message people can act on.
-    std::size_t byte = e.byte > 0 ? e.byte - 1 : 0;
-    std::size_t line = 1, col = 1;
-    for (std::size_t i = 0; i < byte && i < text.size(); ++i) {
-      if (text[i] == '\n') {
-        ++line;
-        col = 1;
-      } else {
-        ++col;
-      }
-    }
-    throw DataError(source, "line " + std::to_string(line) + " column " + std::to_string(col), "",
+    throw DataError(source, line_and_column(text, e.byte > 0 ? e.byte - 1 : 0), "",
                     "malformed JSON");
+  } catch (const nlohmann::json::exception& e) {
+    // A number beyond double range (1e999, out_of_range 406) or anything else the parser
+    // refuses: name the key and the place, never an internal error.
+    KeyPathTracker tracker;
+    nlohmann::json::sax_parse(text, &tracker);
+    const std::size_t end = tracker.error_byte();
+    const std::size_t start = end > tracker.token().size() ? end - tracker.token().size() : 0;
+    std::string problem = e.id == 406 ? "number " + tracker.token() +
+                                            " overflows (expected a finite number within double "
+                                            "range)"
+                                      : std::string("malformed JSON: ") + e.what();
+    throw DataError(source, line_and_column(text, start), tracker.path(), problem);
   }
 }
 
-nlohmann::json read_json(const std::string& path) { return parse_json(read_file(path), path); }
+nlohmann::json read_json(const std::string& path) {
+  return parse_json(read_file(path), path);
+}
 
 void ensure_writable_dir(const std::string& dir) {
   std::error_code ec;
@@ -84,7 +172,9 @@ void ensure_writable_dir(const std::string& dir) {
     throw DataError(dir, "", "", "output directory is not writable");
 }
 
-bool exists(const std::string& path) { return std::filesystem::exists(path); }
+bool exists(const std::string& path) {
+  return std::filesystem::exists(path);
+}
 
 }  // namespace vln::io
 

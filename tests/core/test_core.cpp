@@ -87,6 +87,34 @@ TEST(Io, MalformedJsonNamesLineAndColumn) {
   fs::remove(path);
 }
 
+TEST(Io, NumberOverflowNamesFileKeyAndLine) {
+  auto error_of = [](const std::string& text) -> vln::DataError {
+    try {
+      vln::io::parse_json(text, "x.json");
+    } catch (const vln::DataError& e) {
+      return e;
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << "not a DataError: " << e.what();
+    }
+    ADD_FAILURE() << "no error for " << text;
+    return vln::DataError("", "", "", "");
+  };
+  vln::DataError e = error_of("{\"train\": {\"iters\": 3,\n  \"lr\": 1e999}}");
+  EXPECT_EQ(e.file(), "x.json");
+  EXPECT_EQ(e.field(), "train.lr");
+  EXPECT_EQ(e.record(), "line 2 column 9");
+  EXPECT_NE(std::string(e.what()).find("number 1e999 overflows"), std::string::npos) << e.what();
+  e = error_of("[{\"path\": [\"a\"]}, {\"heading\": -2e400, \"path\": []}]");
+  EXPECT_EQ(e.field(), "[1].heading");
+  e = error_of("[[1, 2], [3, 1E+999]]");
+  EXPECT_EQ(e.field(), "[1][1]");
+  e = error_of("1e999");
+  EXPECT_EQ(e.field(), "");
+  EXPECT_EQ(e.record(), "line 1 column 1");
+  // Big but finite numbers and huge integers (read as doubles) are fine.
+  EXPECT_NO_THROW(vln::io::parse_json("[1e308, 123456789012345678901234567890]", "x.json"));
+}
+
 TEST(Io, MissingFileIsDataError) {
   EXPECT_THROW(vln::io::read_file("/nonexistent/vln/file"), vln::DataError);
 }

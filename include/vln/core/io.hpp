@@ -11,9 +11,11 @@ namespace vln::io {
 std::string read_file(const std::string& path);
 /// Write atomically: to "<path>.tmp.<pid>", fsync, then rename over `path`. Creates no dirs.
 void write_file_atomic(const std::string& path, std::string_view bytes);
-/// Parse JSON text; a syntax error -> DataError naming `source`, the line and the column.
+/// Parse JSON text; a syntax error -> DataError naming `source`, the line and the column; a number
+/// beyond double range (1e999) -> DataError naming `source`, line, column and the key path as
+/// field ("train.lr", "[12].heading"). Every nlohmann parse failure becomes a DataError.
 nlohmann::json parse_json(const std::string& text, const std::string& source);
-/// Parse a JSON file; a syntax error names the file, line and column.
+/// Parse a JSON file; errors as parse_json, naming the file.
 nlohmann::json read_json(const std::string& path);
 /// Create a directory (and parents) or throw DataError naming it if impossible/unwritable.
 void ensure_writable_dir(const std::string& dir);
