@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "vln/core/error.hpp"
+#include "vln/core/log.hpp"
 
 namespace vln::graph {
 
@@ -60,6 +61,41 @@ void check_pose(const std::string& file, std::size_t i, const Panorama& p) {
   }
 }
 
+// Asymmetric unobstructed pairs and self-loops are absent from the distributed files but accepted
+// by both references: MatterSim follows each record's own list (directed, never i -> i), R2R's
+// eval.py adds an undirected networkx edge for either direction (its symmetry assert aside) and
+// a zero-length self-loop changes no distance. Keep both semantics and say so, once per file.
+void warn_irregular_edges(const std::string& file, const std::vector<Panorama>& panoramas) {
+  const std::size_t n = panoramas.size();
+  std::size_t asymmetric = 0, loops = 0;
+  std::string first_pair, first_loop;
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& row = panoramas[i].unobstructed;
+    if (row[i] && loops++ == 0) first_loop = panoramas[i].image_id;
+    for (std::size_t j = i + 1; j < n; ++j) {
+      if (row[j] == panoramas[j].unobstructed[i]) continue;
+      if (asymmetric++ == 0) {
+        const std::size_t from = row[j] ? i : j, to = row[j] ? j : i;
+        first_pair = panoramas[from].image_id + " -> " + panoramas[to].image_id +
+                     " is unobstructed, " + panoramas[to].image_id + " -> " +
+                     panoramas[from].image_id + " is not";
+      }
+    }
+  }
+  if (asymmetric == 0 && loops == 0) return;
+  std::ostringstream msg;
+  msg << file << ":";
+  if (asymmetric > 0)
+    msg << " " << asymmetric << " asymmetric unobstructed pair(s), first: " << first_pair
+        << " (the simulator moves only where a record's own list allows, as MatterSim; distances "
+           "and shortest paths use the edge both ways, as eval.py's undirected graph)"
+        << (loops > 0 ? ";" : "");
+  if (loops > 0)
+    msg << " " << loops << " self-loop(s), first: " << first_loop
+        << " (ignored: never a navigable location, as MatterSim; no distance changes, as eval.py)";
+  VLN_WARN(msg.str());
+}
+
 }  // namespace
 
 ScanGraph::ScanGraph(std::string scan_id, std::vector<Panorama> panoramas, std::string source)
@@ -94,8 +130,10 @@ ScanGraph::ScanGraph(std::string scan_id, std::vector<Panorama> panoramas, std::
     positions_f_[i] = PositionF{static_cast<float>(p.pose[3]), static_cast<float>(p.pose[7]),
                                 static_cast<float>(p.pose[11])};
   }
-  // Undirected edge when both ends are included and either record marks it unobstructed (the
-  // distributed files are symmetric, so "either" and "both" agree there).
+  warn_irregular_edges(file, panoramas_);
+  // Undirected edge when both ends are included and either record marks it unobstructed, as
+  // networkx's add_edge in R2R's load_nav_graphs builds it (the distributed files are symmetric,
+  // so "either" and "both" agree there). The simulator reads each record's own list (directed).
   std::vector<std::vector<bool>> edge(n, std::vector<bool>(n, false));
   for (std::size_t i = 0; i < n; ++i) {
     if (!panoramas_[i].included) continue;

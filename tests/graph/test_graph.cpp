@@ -11,6 +11,7 @@
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
+#include "vln/core/log.hpp"
 #include "vln/graph/nav_graph.hpp"
 
 namespace {
@@ -109,6 +110,42 @@ TEST(ShortestPaths, ConcurrentFirstUseIsSafe) {
   for (int t = 0; t < 8; ++t) threads.emplace_back([&, t] { got[t] = g.distance(0, 3); });
   for (auto& th : threads) th.join();
   for (double d : got) EXPECT_EQ(d, 8.0);
+}
+
+// Asymmetric pair b0 -> b1 and self-loop b2 (fixtures/graph/README.md): one warning per file
+// naming the counts and the first offenders; distances are eval.py's undirected union.
+TEST(IrregularEdges, WarnOnceAndUseTheUndirectedUnionForDistances) {
+  std::vector<std::string> warnings;
+  vln::log::set_sink([&](vln::log::Level level, const std::string& message) {
+    if (level == vln::log::Level::Warn) warnings.push_back(message);
+  });
+  NavGraphSet set(kFixtureDir + "/asym");
+  const ScanGraph& g = set.scan("asym");
+  set.scan("asym");
+  vln::log::set_sink(nullptr);
+  ASSERT_EQ(warnings.size(), 1u);
+  const std::string& w = warnings[0];
+  EXPECT_NE(w.find(kFixtureDir + "/asym/asym_connectivity.json: 1 asymmetric unobstructed pair(s), "
+                                 "first: b0 -> b1 is unobstructed, b1 -> b0 is not"),
+            std::string::npos)
+      << w;
+  EXPECT_NE(w.find("1 self-loop(s), first: b2"), std::string::npos) << w;
+  // networkx all_pairs_dijkstra_path_length on R2R's load_nav_graphs graph (assert disabled).
+  EXPECT_EQ(g.distance(0, 1), 3.0);
+  EXPECT_EQ(g.distance(1, 0), 3.0);
+  EXPECT_EQ(g.distance(0, 2), 5.0);
+  EXPECT_EQ(g.distance(1, 2), 4.0);
+  EXPECT_EQ(g.distance(2, 2), 0.0);
+  EXPECT_EQ(g.shortest_path(1, 0), (std::vector<std::uint32_t>{1, 0}));
+  EXPECT_EQ(g.neighbors(2), (std::vector<std::uint32_t>{0, 1}));  // no self-loop
+  EXPECT_EQ(g.edge_count(), 3u);
+
+  // The distributed-style symmetric fixture warns nothing.
+  vln::log::set_sink(
+      [&](vln::log::Level, const std::string& message) { warnings.push_back(message); });
+  read_connectivity(kSixFile, "six");
+  vln::log::set_sink(nullptr);
+  EXPECT_EQ(warnings.size(), 1u);
 }
 
 TEST(NavGraphSet, LoadsLazilyAndRejectsUnknownScans) {

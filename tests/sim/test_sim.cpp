@@ -1,6 +1,7 @@
 // sim unit tests on the 6-node fixture (tests/fixtures/graph/README.md has the layout).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <string>
@@ -292,6 +293,29 @@ TEST_F(SixNode, ReplayRecordsStatesAndErrors) {
             "entry 1|viewpointId");
   EXPECT_EQ(error_of(R"([{"scanId":"six","heading":0,"elevation":0,"actions":[]}])"),
             "entry 0|viewpointId");
+}
+
+// MatterSim reads each record's own unobstructed list: b0 -> b1 is navigable, b1 -> b0 is not
+// (fixtures/graph/asym), and the self-loop at b2 never lists b2 beside the stay entry.
+TEST(IrregularEdges, SimulatorIsDirectedAsMatterSim) {
+  vln::graph::NavGraphSet asym(std::string(VLN_SOURCE_DIR) + "/tests/fixtures/graph/asym");
+  Simulator sim(asym, SimConfig{}, 1);
+  auto navigable_ids = [&] {
+    std::vector<std::string> out;
+    for (const auto& v : sim.getState()[0].navigableLocations) out.push_back(v.viewpointId);
+    return out;
+  };
+  sim.newEpisode({"asym"}, {"b0"}, {deg2rad(90)}, {0.0});  // facing +x, toward b1
+  EXPECT_EQ(navigable_ids(), (std::vector<std::string>{"b0", "b1"}));
+  sim.makeAction({1}, {0.0}, {0.0});
+  EXPECT_EQ(sim.getState()[0].location.viewpointId, "b1");
+  sim.newEpisode({"asym"}, {"b1"}, {deg2rad(270)}, {0.0});  // facing -x, toward b0
+  EXPECT_EQ(navigable_ids(), (std::vector<std::string>{"b1"}));
+  for (int heading = 0; heading < 360; heading += 30) {
+    sim.newEpisode({"asym"}, {"b2"}, {deg2rad(heading)}, {0.0});
+    auto ids = navigable_ids();
+    EXPECT_EQ(std::count(ids.begin(), ids.end(), "b2"), 1) << heading;
+  }
 }
 
 TEST_F(SixNode, ReplayRefusesActionIndicesBeyondInt) {

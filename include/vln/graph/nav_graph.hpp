@@ -4,8 +4,11 @@
 // file's record array, MatterSim's `ix`), an id -> index hash map (O(1) look-up), and the
 // adjacency exactly as the R2R tasks build it: an undirected edge (i, j) whenever both ends are
 // `included` and unobstructed[i][j] is set, weighted by the 3-D Euclidean distance of the pose
-// translations. Positions are kept in both float32 (what MatterSim's C++ simulator computes
-// with) and float64 (what the official Python evaluation computes with).
+// translations (either direction makes the edge, as networkx's add_edge; the simulator reads
+// each record's own unobstructed list instead, directed like MatterSim; asymmetric pairs and
+// self-loops get one warning per file, see docs/DESIGN.md section 3). Positions are kept in both
+// float32 (what MatterSim's C++ simulator computes with) and float64 (what the official Python
+// evaluation computes with).
 //
 // Shortest-path distances/paths (Dijkstra, Boost.Graph) are computed lazily, one source row at
 // a time on first use (all pairs on request); a NavGraphSet loads each scan's file lazily too.
