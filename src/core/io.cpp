@@ -163,6 +163,26 @@ nlohmann::json read_json(const std::string& path) {
   return parse_json(read_file(path), path);
 }
 
+std::vector<std::string> read_id_list(const std::string& path) {
+  std::istringstream in(read_file(path));
+  std::vector<std::string> ids;
+  std::string line;
+  std::size_t line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    // Tolerate CRLF and surrounding blanks; skip empty lines.
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos) continue;
+    const auto last = line.find_last_not_of(" \t\r");
+    std::string id = line.substr(first, last - first + 1);
+    if (id.find_first_of(" \t") != std::string::npos)
+      throw DataError(path, "line " + std::to_string(line_no), "",
+                      "expected one id per line, got '" + id + "'");
+    ids.push_back(std::move(id));
+  }
+  return ids;
+}
+
 void ensure_writable_dir(const std::string& dir) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);

@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <unordered_set>
 
 #include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
 
 namespace fs = std::filesystem;
 
@@ -35,8 +37,9 @@ std::string Dataset::split_path(const std::string& split) const {
   if (fs::is_regular_file(direct)) return direct;
   std::string nested = split_file(dir_ + "/r2r", split);
   if (fs::is_regular_file(nested)) return nested;
-  throw DataError(direct, "", "", "split '" + split + "' not found (also tried " + nested +
-                                      "); splits present: " + join_names(splits()));
+  throw DataError(direct, "", "",
+                  "split '" + split + "' not found (also tried " + nested +
+                      "); splits present: " + join_names(splits()));
 }
 
 bool Dataset::has_split(const std::string& split) const {
@@ -62,7 +65,32 @@ std::vector<std::string> Dataset::splits() const {
 }
 
 std::vector<R2RPath> Dataset::load_split(const std::string& split) const {
-  return read_r2r(split_path(split));
+  const std::string path = split_path(split);
+  std::vector<R2RPath> paths = read_r2r(path);
+  check_scans(paths, path);
+  return paths;
+}
+
+void Dataset::check_scans(const std::vector<R2RPath>& paths, const std::string& source) const {
+  const std::string scans_file = connectivity_dir_ + "/scans.txt";
+  if (!fs::is_regular_file(scans_file)) return;  // the graph loader names the missing scans.txt
+  const std::vector<std::string> listed = io::read_id_list(scans_file);
+  const std::unordered_set<std::string> known(listed.begin(), listed.end());
+  std::unordered_set<std::string> with_file;
+  for (std::size_t n = 0; n < paths.size(); ++n) {
+    const std::string& scan = paths[n].scan;
+    if (with_file.count(scan) != 0) continue;
+    const std::string record =
+        "entry " + std::to_string(n) + " (path_id " + std::to_string(paths[n].path_id) + ")";
+    if (known.count(scan) == 0)
+      throw DataError(source, record, "scan",
+                      "scan '" + scan + "' is not in " + scans_file + " (no connectivity)");
+    const std::string graph = connectivity_dir_ + "/" + scan + "_connectivity.json";
+    if (!fs::is_regular_file(graph))
+      throw DataError(source, record, "scan",
+                      "scan '" + scan + "' has no connectivity file (" + graph + " is missing)");
+    with_file.insert(scan);
+  }
 }
 
 std::vector<Episode> Dataset::load_episodes(const std::string& split) const {
@@ -86,7 +114,8 @@ std::string Dataset::feature_file(const std::string& name) const {
   if (fs::is_regular_file(path)) return path;
   std::vector<std::string> names;
   for (const auto& f : feature_files()) names.push_back(fs::path(f).stem().string());
-  throw DataError(path, "", "", "feature file '" + name + "' not found; present: " + join_names(names));
+  throw DataError(path, "", "",
+                  "feature file '" + name + "' not found; present: " + join_names(names));
 }
 
 }  // namespace vln::data

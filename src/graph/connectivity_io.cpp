@@ -24,7 +24,8 @@ std::string record_name(std::size_t i, const std::string& image_id) {
 std::vector<bool> read_bool_array(const nlohmann::json& rec, const char* key,
                                   const std::string& file, const std::string& record) {
   auto it = rec.find(key);
-  if (it == rec.end()) throw DataError(file, record, key, "missing (expected an array of booleans)");
+  if (it == rec.end())
+    throw DataError(file, record, key, "missing (expected an array of booleans)");
   if (!it->is_array())
     throw DataError(file, record, key,
                     std::string("expected an array of booleans, got ") + json::type_name(*it));
@@ -33,9 +34,9 @@ std::vector<bool> read_bool_array(const nlohmann::json& rec, const char* key,
   for (std::size_t k = 0; k < it->size(); ++k) {
     const auto& v = (*it)[k];
     if (!v.is_boolean())
-      throw DataError(file, record, key,
-                      "element " + std::to_string(k) + ": expected a boolean, got " +
-                          json::type_name(v));
+      throw DataError(
+          file, record, key,
+          "element " + std::to_string(k) + ": expected a boolean, got " + json::type_name(v));
     out.push_back(v.get<bool>());
   }
   return out;
@@ -43,8 +44,9 @@ std::vector<bool> read_bool_array(const nlohmann::json& rec, const char* key,
 
 std::vector<Panorama> parse_records(const nlohmann::json& root, const std::string& file) {
   if (!root.is_array())
-    throw DataError(file, "", "", std::string("expected a JSON array of panorama records, got ") +
-                                      json::type_name(root));
+    throw DataError(
+        file, "", "",
+        std::string("expected a JSON array of panorama records, got ") + json::type_name(root));
   std::vector<Panorama> out;
   out.reserve(root.size());
   for (std::size_t i = 0; i < root.size(); ++i) {
@@ -64,9 +66,9 @@ std::vector<Panorama> parse_records(const nlohmann::json& root, const std::strin
     for (std::size_t k = 0; k < 16; ++k) {
       const auto& v = (*pose)[k];
       if (!v.is_number())
-        throw DataError(file, record, "pose",
-                        "element " + std::to_string(k) + ": expected a number, got " +
-                            json::type_name(v));
+        throw DataError(
+            file, record, "pose",
+            "element " + std::to_string(k) + ": expected a number, got " + json::type_name(v));
       p.pose[k] = v.get<double>();
     }
     p.included = json::get<bool>(rec, "included", ctx, "a boolean");
@@ -134,8 +136,7 @@ class ConnectivitySax {
         seen_ = 0;
         state_ = State::kRecord;
         return true;
-      default:
-        return false;
+      default: return false;
     }
   }
 
@@ -177,9 +178,7 @@ class ConnectivitySax {
   bool start_array(std::size_t /*elements*/) {
     if (skip_.active()) return skip_open();
     switch (state_) {
-      case State::kStart:
-        state_ = State::kList;
-        return true;
+      case State::kStart: state_ = State::kList; return true;
       case State::kValue:
         if (field_ == kPose) {
           pose_size_ = 0;
@@ -191,17 +190,14 @@ class ConnectivitySax {
           return false;
         }
         return true;
-      default:
-        return false;
+      default: return false;
     }
   }
 
   bool end_array() {
     if (skip_.active()) return skip_close();
     switch (state_) {
-      case State::kList:
-        state_ = State::kDone;
-        return true;
+      case State::kList: state_ = State::kDone; return true;
       case State::kPose:
         if (pose_size_ != 16) return false;
         state_ = State::kRecord;
@@ -211,20 +207,19 @@ class ConnectivitySax {
             .assign(bools_.begin(), bools_.end());
         state_ = State::kRecord;
         return true;
-      default:
-        return false;
+      default: return false;
     }
   }
 
  private:
   enum class State {
-    kStart,      // before the top-level list
-    kList,       // in the list, between records
-    kRecord,     // in a record object, between keys
-    kValue,      // the value of field_ comes next
-    kPose,       // inside the pose list
-    kBools,      // inside the boolean list of field_ (visible or unobstructed)
-    kDone,       // the top-level list has ended
+    kStart,   // before the top-level list
+    kList,    // in the list, between records
+    kRecord,  // in a record object, between keys
+    kValue,   // the value of field_ comes next
+    kPose,    // inside the pose list
+    kBools,   // inside the boolean list of field_ (visible or unobstructed)
+    kDone,    // the top-level list has ended
   };
   // Keys of a record, as bits of seen_.
   static constexpr unsigned kImageId = 1, kPose = 2, kIncluded = 4, kVisible = 8,
@@ -374,23 +369,7 @@ ScanGraph read_connectivity(const std::string& path, const std::string& scan_id)
 }
 
 std::vector<std::string> read_scans_txt(const std::string& path) {
-  std::istringstream in(io::read_file(path));
-  std::vector<std::string> scans;
-  std::string line;
-  std::size_t line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    // Tolerate CRLF and surrounding blanks; skip empty lines.
-    const auto first = line.find_first_not_of(" \t\r");
-    if (first == std::string::npos) continue;
-    const auto last = line.find_last_not_of(" \t\r");
-    std::string id = line.substr(first, last - first + 1);
-    if (id.find_first_of(" \t") != std::string::npos)
-      throw DataError(path, "line " + std::to_string(line_no), "",
-                      "expected one scan id per line, got '" + id + "'");
-    scans.push_back(std::move(id));
-  }
-  return scans;
+  return io::read_id_list(path);
 }
 
 // ---- NavGraphSet -----------------------------------------------------------------------------
@@ -427,10 +406,26 @@ const ScanGraph& NavGraphSet::scan(const std::string& scan) const {
     throw DataError(dir_ + "/scans.txt", "", "scanId", "unknown scan '" + scan + "'");
   Impl::Slot& slot = *it->second;
   std::call_once(slot.once, [&] {
-    slot.graph = std::make_unique<ScanGraph>(
-        read_connectivity(dir_ + "/" + scan + "_connectivity.json", scan));
+    slot.graph = std::make_unique<ScanGraph>(read_connectivity(connectivity_file(scan), scan));
   });
   return *slot.graph;
+}
+
+const ScanGraph& NavGraphSet::scan_for(const std::string& scan, const std::string& file,
+                                       const std::string& record) const {
+  if (!has_scan(scan))
+    throw DataError(file, record, "scan",
+                    "scan '" + scan + "' is not in " + dir_ + "/scans.txt (no connectivity)");
+  const std::string connectivity = connectivity_file(scan);
+  if (!io::exists(connectivity))
+    throw DataError(
+        file, record, "scan",
+        "scan '" + scan + "' has no connectivity file (" + connectivity + " is missing)");
+  return this->scan(scan);
+}
+
+std::string NavGraphSet::connectivity_file(const std::string& scan) const {
+  return dir_ + "/" + scan + "_connectivity.json";
 }
 
 }  // namespace vln::graph

@@ -14,7 +14,8 @@ namespace {
 const std::string kFixtures = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/data";
 
 struct TempTree {
-  std::string root = (fs::temp_directory_path() / ("vln_dataset_" + std::to_string(::getpid()))).string();
+  std::string root =
+      (fs::temp_directory_path() / ("vln_dataset_" + std::to_string(::getpid()))).string();
   TempTree() {
     fs::remove_all(root);
     fs::create_directories(root + "/world/connectivity");
@@ -76,3 +77,42 @@ TEST(Dataset, MissingDirectoryIsADataError) {
 }
 
 }  // namespace
+
+// A scan an R2R entry names without a graph is the entry's fault: the error names the R2R file,
+// the entry and field 'scan' (it used to blame scans.txt, or a simulator call in training).
+TEST(Dataset, EntryWithUnknownScanIsBlamedOnTheR2RFile) {
+  TempTree t;
+  const std::string conn = t.root + "/world/connectivity";
+  const std::string split = t.root + "/world/R2R_val_seen.json";
+  auto error_of = [&]() -> vln::DataError {
+    try {
+      vln::data::Dataset(t.root + "/world").load_episodes("val_seen");
+    } catch (const vln::DataError& e) {
+      return e;
+    }
+    ADD_FAILURE() << "no DataError";
+    return vln::DataError("", "", "", "");
+  };
+  std::ofstream(conn + "/scans.txt") << "scanA\n";
+  std::ofstream(conn + "/scanA_connectivity.json") << "[]";
+  vln::DataError e = error_of();
+  EXPECT_EQ(e.file(), split);
+  EXPECT_EQ(e.record(), "entry 2 (path_id 2)");
+  EXPECT_EQ(e.field(), "scan");
+  EXPECT_NE(std::string(e.what()).find("scan 'scanB' is not in " + conn + "/scans.txt"),
+            std::string::npos)
+      << e.what();
+
+  std::ofstream(conn + "/scans.txt") << "scanA\nscanB\n";
+  e = error_of();
+  EXPECT_EQ(e.file(), split);
+  EXPECT_EQ(e.record(), "entry 2 (path_id 2)");
+  EXPECT_EQ(e.field(), "scan");
+  EXPECT_NE(std::string(e.what()).find("has no connectivity file (" + conn +
+                                       "/scanB_connectivity.json is missing)"),
+            std::string::npos)
+      << e.what();
+
+  std::ofstream(conn + "/scanB_connectivity.json") << "[]";
+  EXPECT_EQ(vln::data::Dataset(t.root + "/world").load_episodes("val_seen").size(), 10u);
+}

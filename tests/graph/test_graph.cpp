@@ -159,6 +159,36 @@ TEST(NavGraphSet, LoadsLazilyAndRejectsUnknownScans) {
   EXPECT_THROW(NavGraphSet("/nonexistent/dir"), vln::DataError);
 }
 
+TEST(NavGraphSet, ScanForBlamesTheNamingRecord) {
+  NavGraphSet set(kFixtureDir);
+  EXPECT_EQ(set.scan_for("six", "R2R_x.json", "entry 3").size(), 6u);
+  try {
+    set.scan_for("seven", "R2R_x.json", "entry 3 (path_id 9)");
+    FAIL() << "expected DataError";
+  } catch (const vln::DataError& e) {
+    EXPECT_EQ(e.file(), "R2R_x.json");
+    EXPECT_EQ(e.record(), "entry 3 (path_id 9)");
+    EXPECT_EQ(e.field(), "scan");
+    EXPECT_NE(std::string(e.what()).find("not in " + kFixtureDir + "/scans.txt"), std::string::npos)
+        << e.what();
+  }
+  // Listed in scans.txt but without a connectivity file.
+  const std::string dir = ::testing::TempDir() + "/vln_scan_for";
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir + "/scans.txt") << "ghost\n";
+  NavGraphSet ghosts(dir);
+  try {
+    ghosts.scan_for("ghost", "R2R_x.json", "instr_id 9_0");
+    FAIL() << "expected DataError";
+  } catch (const vln::DataError& e) {
+    EXPECT_EQ(e.file(), "R2R_x.json");
+    EXPECT_EQ(e.field(), "scan");
+    EXPECT_NE(std::string(e.what()).find(dir + "/ghost_connectivity.json is missing"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 // ---- error messages name the file, the record and the field --------------------------------
 
 class BadConnectivity : public ::testing::Test {

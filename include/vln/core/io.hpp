@@ -4,6 +4,7 @@
 #include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace vln::io {
 
@@ -17,6 +18,9 @@ void write_file_atomic(const std::string& path, std::string_view bytes);
 nlohmann::json parse_json(const std::string& text, const std::string& source);
 /// Parse a JSON file; errors as parse_json, naming the file.
 nlohmann::json read_json(const std::string& path);
+/// One id per line (scans.txt): blanks around ids, CRLF and empty lines are tolerated; a line
+/// with two words -> DataError naming the file and line.
+std::vector<std::string> read_id_list(const std::string& path);
 /// Create a directory (and parents) or throw DataError naming it if impossible/unwritable.
 void ensure_writable_dir(const std::string& dir);
 bool exists(const std::string& path);

@@ -30,6 +30,9 @@ class Dataset {
   bool has_split(const std::string& split) const;
   /// Splits with an R2R_<split>.json in either location, sorted.
   std::vector<std::string> splits() const;
+  /// The split's entries; an entry whose scan is not in <connectivity>/scans.txt or has no
+  /// <scan>_connectivity.json -> DataError naming the R2R file, the entry (path_id) and 'scan'
+  /// (checked only when scans.txt exists; the graph loader reports a missing one).
   std::vector<R2RPath> load_split(const std::string& split) const;
   std::vector<Episode> load_episodes(const std::string& split) const;
 
@@ -39,6 +42,7 @@ class Dataset {
   std::string feature_file(const std::string& name) const;
 
  private:
+  void check_scans(const std::vector<R2RPath>& paths, const std::string& source) const;
   std::string dir_, connectivity_dir_;
 };
 

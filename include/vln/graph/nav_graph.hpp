@@ -123,6 +123,12 @@ class NavGraphSet {
   bool has_scan(const std::string& scan) const;
   /// Loads on first use (thread-safe); unknown scan -> DataError naming dir and scan.
   const ScanGraph& scan(const std::string& scan) const;
+  /// The same for a scan named by a record of another file (an R2R entry): unknown or without
+  /// a connectivity file -> DataError naming that file, record and field 'scan'.
+  const ScanGraph& scan_for(const std::string& scan, const std::string& file,
+                            const std::string& record) const;
+  /// <dir>/<scan>_connectivity.json
+  std::string connectivity_file(const std::string& scan) const;
 
  private:
   struct Impl;
