@@ -1,10 +1,12 @@
 #include "vln/core/io.hpp"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
+#include <csignal>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -29,10 +31,58 @@ std::string read_file(const std::string& path) {
   return bytes;
 }
 
+namespace {
+
+/// The file a write to `path` must change: symlinks followed (also dangling ones, whose target
+/// is created), so the link stays a link. More than 40 hops is a loop.
+std::string resolve_write_target(const std::string& path) {
+  std::filesystem::path target(path);
+  std::error_code ec;
+  for (int hops = 0; std::filesystem::is_symlink(target, ec); ++hops) {
+    if (hops == 40) throw DataError(path, "", "", "too many levels of symbolic links");
+    const std::filesystem::path link = std::filesystem::read_symlink(target, ec);
+    if (ec) throw DataError(path, "", "", "cannot read symbolic link: " + ec.message());
+    target = link.is_absolute() ? link : target.parent_path() / link;
+  }
+  return target.string();
+}
+
+/// Removes "<name>.tmp.<pid>" files beside `target` whose process is gone (a killed writer's
+/// leftovers); those of live processes (maybe writing right now) stay.
+void remove_stale_temp_files(const std::filesystem::path& target) {
+  const std::string prefix = target.filename().string() + ".tmp.";
+  std::filesystem::path dir = target.parent_path();
+  if (dir.empty()) dir = ".";
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) continue;
+    const std::string digits = name.substr(prefix.size());
+    if (digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) continue;
+    const pid_t pid = static_cast<pid_t>(std::stol(digits));
+    const bool alive = pid > 0 && (::kill(pid, 0) == 0 || errno == EPERM);
+    std::error_code ignored;
+    if (!alive && entry.is_regular_file(ignored)) std::filesystem::remove(entry.path(), ignored);
+  }
+}
+
+}  // namespace
+
 void write_file_atomic(const std::string& path, std::string_view bytes) {
-  std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  const std::string target = resolve_write_target(path);
+  struct stat st {};
+  const bool exists = ::stat(target.c_str(), &st) == 0;
+  // Renaming over a device, FIFO or directory would replace it (as root even /dev/full).
+  if (exists && !S_ISREG(st.st_mode))
+    throw DataError(path, "", "",
+                    "exists and is not a regular file (a device, directory, FIFO or socket): "
+                    "refusing to replace it");
+  remove_stale_temp_files(target);
+  const std::string tmp = target + ".tmp." + std::to_string(::getpid());
+  const mode_t mode = exists ? (st.st_mode & 07777) : 0644;
+  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, mode);
   if (fd < 0) throw DataError(path, "", "", std::string("cannot write: ") + std::strerror(errno));
+  if (exists) ::fchmod(fd, mode);  // the umask must not change an existing file's mode
   std::size_t off = 0;
   while (off < bytes.size()) {
     ssize_t n = ::write(fd, bytes.data() + off, bytes.size() - off);
@@ -46,7 +96,7 @@ void write_file_atomic(const std::string& path, std::string_view bytes) {
   }
   ::fsync(fd);
   ::close(fd);
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+  if (::rename(tmp.c_str(), target.c_str()) != 0) {
     int err = errno;
     ::unlink(tmp.c_str());
     throw DataError(path, "", "", std::string("rename failed: ") + std::strerror(err));

@@ -1,4 +1,7 @@
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -72,6 +75,95 @@ TEST(Io, AtomicWriteAndRead) {
   vln::io::write_file_atomic(path, "hello\n");
   EXPECT_EQ(vln::io::read_file(path), "hello\n");
   fs::remove_all(dir);
+}
+
+namespace {
+struct ScratchDir {
+  std::string path = (fs::temp_directory_path() /
+                      ("vln_core_" + std::to_string(::getpid()) + "_" +
+                       ::testing::UnitTest::GetInstance()->current_test_info()->name()))
+                         .string();
+  ScratchDir() {
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~ScratchDir() { fs::remove_all(path); }
+};
+
+std::string atomic_write_error(const std::string& path) {
+  try {
+    vln::io::write_file_atomic(path, "new\n");
+  } catch (const vln::DataError& e) {
+    return e.what();
+  }
+  return "";
+}
+}  // namespace
+
+TEST(Io, AtomicWriteGoesThroughSymlinks) {
+  ScratchDir d;
+  fs::create_directories(d.path + "/real");
+  vln::io::write_file_atomic(d.path + "/real/file.txt", "old\n");
+  fs::permissions(d.path + "/real/file.txt", fs::perms::owner_read | fs::perms::owner_write);
+  fs::create_symlink("real/file.txt", d.path + "/link.txt");        // relative
+  fs::create_symlink(d.path + "/link.txt", d.path + "/link2.txt");  // a chain
+  vln::io::write_file_atomic(d.path + "/link2.txt", "new\n");
+  EXPECT_TRUE(fs::is_symlink(d.path + "/link2.txt"));
+  EXPECT_TRUE(fs::is_symlink(d.path + "/link.txt"));
+  EXPECT_EQ(vln::io::read_file(d.path + "/real/file.txt"), "new\n");
+  EXPECT_EQ(fs::status(d.path + "/real/file.txt").permissions() & fs::perms::all,
+            fs::perms::owner_read | fs::perms::owner_write);
+  // A dangling link: its target is created, the link stays.
+  fs::create_symlink("real/later.txt", d.path + "/dangling.txt");
+  vln::io::write_file_atomic(d.path + "/dangling.txt", "x");
+  EXPECT_TRUE(fs::is_symlink(d.path + "/dangling.txt"));
+  EXPECT_EQ(vln::io::read_file(d.path + "/real/later.txt"), "x");
+  // No temp files left anywhere.
+  std::size_t entries = 0;
+  for (const auto& e : fs::recursive_directory_iterator(d.path))
+    entries += e.path().empty() ? 0 : 1;
+  EXPECT_EQ(entries, 6u);  // real/, file.txt, later.txt, link.txt, link2.txt, dangling.txt
+}
+
+TEST(Io, AtomicWriteRefusesTargetsThatAreNotRegularFiles) {
+  ScratchDir d;
+  const std::string fifo = d.path + "/fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  std::string e = atomic_write_error(fifo);
+  EXPECT_NE(e.find(fifo + ": exists and is not a regular file"), std::string::npos) << e;
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  fs::create_symlink("fifo", d.path + "/to_fifo");  // through a link too
+  EXPECT_NE(atomic_write_error(d.path + "/to_fifo").find("not a regular file"), std::string::npos);
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  fs::create_directories(d.path + "/dir");
+  EXPECT_NE(atomic_write_error(d.path + "/dir").find("not a regular file"), std::string::npos);
+  EXPECT_TRUE(fs::is_directory(d.path + "/dir"));
+  // A character device like /dev/full (made here, never the real one): as root it was replaced.
+  const std::string device = d.path + "/full";
+  if (::mknod(device.c_str(), S_IFCHR | 0666, makedev(1, 7)) == 0) {
+    EXPECT_NE(atomic_write_error(device).find("not a regular file"), std::string::npos);
+    EXPECT_TRUE(fs::is_character_file(device));
+  }
+  EXPECT_EQ(std::distance(fs::directory_iterator(d.path), fs::directory_iterator()),
+            fs::exists(device) ? 4 : 3);  // nothing else written
+}
+
+TEST(Io, AtomicWriteRemovesStaleTempFilesOfDeadProcesses) {
+  ScratchDir d;
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ASSERT_GT(child, 0);
+  ASSERT_EQ(::waitpid(child, nullptr, 0), child);  // now a PID without a process
+  const std::string target = d.path + "/out.json";
+  const std::string dead = target + ".tmp." + std::to_string(child);
+  const std::string live = target + ".tmp." + std::to_string(::getppid());
+  const std::string other = d.path + "/other.json.tmp." + std::to_string(child);
+  for (const std::string& f : {dead, live, other}) std::ofstream(f) << "partial";
+  vln::io::write_file_atomic(target, "{}");
+  EXPECT_FALSE(fs::exists(dead));
+  EXPECT_TRUE(fs::exists(live));   // its writer may still be running
+  EXPECT_TRUE(fs::exists(other));  // another target's: left to its own writes
+  EXPECT_EQ(vln::io::read_file(target), "{}");
 }
 
 TEST(Io, MalformedJsonNamesLineAndColumn) {

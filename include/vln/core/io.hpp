@@ -10,7 +10,11 @@ namespace vln::io {
 
 /// Whole file as bytes; throws vln::DataError("cannot open") naming the path.
 std::string read_file(const std::string& path);
-/// Write atomically: to "<path>.tmp.<pid>", fsync, then rename over `path`. Creates no dirs.
+/// Write atomically: to "<target>.tmp.<pid>", fsync, then rename over the target. The target is
+/// `path` with symlinks followed (the link stays a link; an existing file keeps its mode); a
+/// target that exists and is not a regular file (device, FIFO, directory) -> DataError naming
+/// `path`, nothing written. Stale "<target>.tmp.<pid>" files of dead processes are removed
+/// first. Creates no dirs.
 void write_file_atomic(const std::string& path, std::string_view bytes);
 /// Parse JSON text; a syntax error -> DataError naming `source`, the line and the column; a number
 /// beyond double range (1e999) -> DataError naming `source`, line, column and the key path as
