@@ -70,7 +70,7 @@ quickstart() {
   local runs="runs/quickstart"
   rm -rf "$runs"
   mkdir -p "$runs"
-  "$bin/vln_world" build --preset small --seed 1 --out "$world"
+  "$bin/vln_world" build --preset small --seed 1 --out "$world" --force
   for recipe in seq2seq_quick seq2seq_causal_quick; do
     "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$runs/$recipe"
   done

@@ -5,7 +5,12 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <set>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include "vln/core/io.hpp"
 
@@ -52,4 +57,72 @@ TEST(VlnWorldCli, SeedOutsideUint64IsRefusedWithExit2) {
   EXPECT_NE(o.err.find("expected a decimal integer 0..18446744073709551615, got '-1'"),
             std::string::npos)
       << o.err;
+}
+
+namespace {
+std::set<std::string> scans_of(const std::string& dir) {
+  std::set<std::string> out;
+  std::istringstream in(vln::io::read_file(dir + "/scans.txt"));
+  for (std::string line; std::getline(in, line);) out.insert(line);
+  return out;
+}
+}  // namespace
+
+TEST(VlnWorldCli, NonEmptyOutNeedsForceWhichClearsAnEarlierWorld) {
+  const std::string dir = temp_root() + "/world";
+  const std::string build = "build --preset tiny --no-progress --threads 2 --out " + dir;
+  fs::create_directories(dir);  // empty: fine without --force
+  ASSERT_EQ(run_tool(build + " --seed 3").code, 0);
+  const std::set<std::string> old_scans = scans_of(dir);
+  const std::string old_train = vln::io::read_file(dir + "/R2R_train.json");
+
+  Outcome o = run_tool(build + " --seed 4");
+  EXPECT_EQ(o.code, 2);
+  EXPECT_NE(o.err.find(dir + ": field '--out': directory is not empty; use --force"),
+            std::string::npos)
+      << o.err;
+  EXPECT_EQ(vln::io::read_file(dir + "/R2R_train.json"), old_train);  // untouched
+
+  ASSERT_EQ(run_tool(build + " --seed 4 --force").code, 0);
+  const std::set<std::string> new_scans = scans_of(dir);
+  EXPECT_NE(new_scans, old_scans);
+  // Nothing of the old world is left: every connectivity file and scene is a new scan's.
+  for (const auto& e : fs::directory_iterator(dir + "/connectivity")) {
+    const std::string name = e.path().filename().string();
+    if (name == "scans.txt") continue;
+    EXPECT_TRUE(new_scans.count(name.substr(0, name.find('_')))) << name << " left behind";
+  }
+  for (const auto& e : fs::directory_iterator(dir + "/scenes"))
+    EXPECT_TRUE(new_scans.count(e.path().filename().string())) << e.path() << " left behind";
+  // A build stopped before world.json (written last) can still be cleared.
+  fs::remove(dir + "/world.json");
+  EXPECT_EQ(run_tool(build + " --seed 5 --force").code, 0);
+  EXPECT_TRUE(fs::exists(dir + "/world.json"));
+}
+
+TEST(VlnWorldCli, ForceRefusesToClearWhatIsNotAVlnWorld) {
+  struct Case {
+    std::vector<std::pair<std::string, std::string>> files;
+    std::string why;
+  };
+  const std::vector<Case> cases = {
+      {{{"notes.txt", "mine"}}, "it has neither world.json nor scans.txt"},
+      {{{"scans.txt", "a\n"}, {"thesis.pdf", "x"}}, "'thesis.pdf' is not part of a vln dataset"},
+      {{{"world.json", "{\"generator\": \"someone\"}"}}, "was not written by vln_world"},
+  };
+  int k = 0;
+  for (const Case& c : cases) {
+    const std::string dir = temp_root() + "/foreign" + std::to_string(k++);
+    fs::create_directories(dir);
+    for (const auto& [name, text] : c.files) std::ofstream(dir + "/" + name) << text;
+    Outcome o = run_tool("build --preset tiny --no-progress --force --out " + dir);
+    EXPECT_EQ(o.code, 2) << o.err;
+    EXPECT_NE(o.err.find(dir + ": field '--force': refusing to clear it: "), std::string::npos)
+        << o.err;
+    EXPECT_NE(o.err.find(c.why), std::string::npos) << o.err;
+    for (const auto& [name, text] : c.files)
+      EXPECT_EQ(vln::io::read_file(dir + "/" + name), text) << name;
+    EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()),
+              static_cast<std::ptrdiff_t>(c.files.size()));
+  }
 }

@@ -1,13 +1,16 @@
 // vln_world: build the synthetic world dataset, or compare a dataset's statistics with
 // Matterport3D/R2R.
-//   vln_world build --preset tiny|small|r2r --seed N --out DIR [--threads T] [--dim D]
+//   vln_world build --preset tiny|small|r2r --seed N --out DIR [--threads T] [--dim D] [--force]
+//     (a non-empty DIR is refused unless --force, which clears an earlier vln world first)
 //   vln_world stats DIR [--against ../shared/data/connectivity]
 // Exit codes: 0 ok, 2 bad arguments or data (the message names the file/flag), 1 internal error.
 #include <CLI/CLI.hpp>
 #include <charconv>
 #include <cstdint>
+#include <filesystem>
 #include <iostream>
 #include <limits>
+#include <nlohmann/json.hpp>
 
 #include "common/cli_main.hpp"
 #include "vln/core/error.hpp"
@@ -15,6 +18,8 @@
 #include "vln/core/log.hpp"
 #include "vln/data/episode.hpp"
 #include "vln/world/builder.hpp"
+
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -46,6 +51,60 @@ std::uint64_t parse_seed(const std::string& text) {
   return value;
 }
 
+// What a vln dataset directory may hold at its top level (docs/DESIGN.md section 1).
+bool is_dataset_entry(const std::string& name) {
+  static const char* const kNames[] = {"scans.txt", "world.json", "connectivity", "features",
+                                       "scenes",    "previews",   "tokenizers"};
+  for (const char* known : kNames)
+    if (name == known) return true;
+  return name.rfind("R2R_", 0) == 0 && name.size() > 9 &&
+         name.compare(name.size() - 5, 5, ".json") == 0;
+}
+
+// Why `dir` may not be cleared by --force ("" if it may): only an earlier vln world - its
+// world.json says so, or (a build that was stopped before writing world.json) it has scans.txt
+// and nothing but dataset entries. Anything else may be someone's data.
+std::string why_not_a_world(const fs::path& dir) {
+  const fs::path info = dir / "world.json";
+  if (fs::is_regular_file(info)) {
+    const auto json = nlohmann::json::parse(vln::io::read_file(info.string()), nullptr, false);
+    if (json.is_object() && json.value("generator", std::string()) == "vln_world") return "";
+    return info.string() + " was not written by vln_world";
+  }
+  if (!fs::is_regular_file(dir / "scans.txt"))
+    return "it has neither world.json nor scans.txt, so it is not a vln world";
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    if (!is_dataset_entry(name))
+      return "'" + name +
+             "' is not part of a vln dataset (expected only scans.txt, world.json, "
+             "R2R_*.json, connectivity/, features/, scenes/, previews/, tokenizers/)";
+  }
+  return "";
+}
+
+// A build into an existing directory would mix old scans' files with the new ones: refuse a
+// non-empty `out` unless --force, which clears it first (an earlier vln world only).
+void prepare_output_dir(const std::string& out, bool force) {
+  std::error_code ec;
+  if (!fs::exists(out, ec)) return;
+  if (!fs::is_directory(out, ec))
+    throw vln::DataError(out, "", "--out", "exists and is not a directory");
+  if (fs::is_empty(out, ec)) return;
+  if (!force)
+    throw vln::DataError(out, "", "--out",
+                         "directory is not empty; use --force to clear it and build again (an "
+                         "earlier vln world only), or choose another --out");
+  const std::string why = why_not_a_world(out);
+  if (!why.empty()) throw vln::DataError(out, "", "--force", "refusing to clear it: " + why);
+  for (const auto& entry : fs::directory_iterator(out)) {
+    fs::remove_all(entry.path(), ec);
+    if (ec)
+      throw vln::DataError(entry.path().string(), "", "--force",
+                           "cannot remove it: " + ec.message());
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -54,7 +113,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   std::string preset = "tiny", out_dir, log_level = "info", seed = "1";
   int threads = 0, dim = 0;
-  bool no_progress = false;
+  bool no_progress = false, force = false;
   app.add_option("--log", log_level, "log level: debug|info|warn|error|off");
   CLI::App* build = app.add_subcommand("build", "generate a dataset directory");
   build->add_option("--preset", preset, "tiny (tests), small (quickstart) or r2r (R2R-sized)")
@@ -67,6 +126,9 @@ int main(int argc, char** argv) {
   build->add_option("--threads", threads, "worker threads (0 = VLN_NUM_THREADS or all cores)");
   build->add_option("--dim", dim, "feature dimension (default 128, at most 512)");
   build->add_flag("--no-progress", no_progress, "no progress bar");
+  build->add_flag("--force", force,
+                  "build even if --out is not empty: clear it first (only an earlier vln world: "
+                  "world.json from vln_world, or scans.txt and only dataset files)");
 
   std::string stats_dir, against;
   CLI::App* stats = app.add_subcommand("stats", "print graph and instruction statistics");
@@ -87,6 +149,7 @@ int main(int argc, char** argv) {
         config.features.dim = dim;
       }
       if (threads < 0) throw vln::DataError("--threads", "", "threads", "expected >= 0");
+      prepare_output_dir(out_dir, force);
       vln::world::BuildSummary s = vln::world::build_world(config, out_dir);
       std::cout << "built " << s.scans << " scans, " << s.viewpoints << " viewpoints, paths train "
                 << s.train_paths << " / val_seen " << s.val_seen_paths << " / val_unseen "
