@@ -10,8 +10,11 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "vln/core/error.hpp"
@@ -47,23 +50,59 @@ std::string resolve_write_target(const std::string& path) {
   return target.string();
 }
 
-/// Removes "<name>.tmp.<pid>" files beside `target` whose process is gone (a killed writer's
-/// leftovers); those of live processes (maybe writing right now) stay.
-void remove_stale_temp_files(const std::filesystem::path& target) {
-  const std::string prefix = target.filename().string() + ".tmp.";
-  std::filesystem::path dir = target.parent_path();
-  if (dir.empty()) dir = ".";
-  std::error_code ec;
-  for (const auto& entry : std::filesystem::directory_iterator(dir, ec)) {
-    const std::string name = entry.path().filename().string();
-    if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) continue;
-    const std::string digits = name.substr(prefix.size());
-    if (digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) continue;
-    const pid_t pid = static_cast<pid_t>(std::stol(digits));
-    const bool alive = pid > 0 && (::kill(pid, 0) == 0 || errno == EPERM);
-    std::error_code ignored;
-    if (!alive && entry.is_regular_file(ignored)) std::filesystem::remove(entry.path(), ignored);
+bool process_alive(pid_t pid) {
+  return pid > 0 && (::kill(pid, 0) == 0 || errno == EPERM);
+}
+
+// "<name>.tmp.<pid>" files whose process is gone (a killed writer's leftovers), found with one
+// listing per directory and process (so writing many files into one directory does not list it
+// again for each) and removed when <name> is written. Those of live processes stay.
+class StaleTempFiles {
+ public:
+  void remove_for(const std::filesystem::path& target) {
+    std::filesystem::path dir = target.parent_path();
+    if (dir.empty()) dir = ".";
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto [listed, fresh] = by_dir_.try_emplace(dir.string());
+    if (fresh) listed->second = list(dir);
+    auto found = listed->second.find(target.filename().string());
+    if (found == listed->second.end()) return;
+    for (const auto& [name, pid] : found->second) {
+      std::error_code ignored;
+      if (!process_alive(pid)) std::filesystem::remove(dir / name, ignored);
+    }
+    listed->second.erase(found);
   }
+
+ private:
+  using ByTarget = std::unordered_map<std::string, std::vector<std::pair<std::string, pid_t>>>;
+
+  static ByTarget list(const std::filesystem::path& dir) {
+    ByTarget out;
+    std::error_code ec;
+    for (const auto& entry : std::filesystem::directory_iterator(dir, ec)) {
+      const std::string name = entry.path().filename().string();
+      const std::size_t at = name.rfind(".tmp.");
+      if (at == std::string::npos || at == 0) continue;
+      const std::string digits = name.substr(at + 5);
+      if (digits.empty() || digits.size() > 9 ||
+          digits.find_first_not_of("0123456789") != std::string::npos)
+        continue;
+      const auto pid = static_cast<pid_t>(std::stol(digits));
+      std::error_code ignored;
+      if (!process_alive(pid) && entry.is_regular_file(ignored))
+        out[name.substr(0, at)].emplace_back(name, pid);
+    }
+    return out;
+  }
+
+  std::mutex mutex_;
+  std::unordered_map<std::string, ByTarget> by_dir_;
+};
+
+void remove_stale_temp_files(const std::filesystem::path& target) {
+  static StaleTempFiles stale;
+  stale.remove_for(target);
 }
 
 }  // namespace

@@ -164,6 +164,11 @@ TEST(Io, AtomicWriteRemovesStaleTempFilesOfDeadProcesses) {
   EXPECT_TRUE(fs::exists(live));   // its writer may still be running
   EXPECT_TRUE(fs::exists(other));  // another target's: left to its own writes
   EXPECT_EQ(vln::io::read_file(target), "{}");
+  // The directory is listed once per process; the other target's leftover goes when it is
+  // written.
+  vln::io::write_file_atomic(d.path + "/other.json", "[]");
+  EXPECT_FALSE(fs::exists(other));
+  EXPECT_TRUE(fs::exists(live));
 }
 
 TEST(Io, MalformedJsonNamesLineAndColumn) {
