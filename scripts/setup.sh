@@ -23,7 +23,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   libtorch-dev libopenblas-dev            # OpenBLAS: without it LibTorch uses the reference BLAS (~20x slower)
   libembree-dev libopencv-dev libeigen3-dev nlohmann-json3-dev
-  libsentencepiece-dev libboost-graph-dev libcli11-dev
+  libsentencepiece-dev libboost-graph-dev libcli11-dev libxxhash-dev
   libgtest-dev libgmock-dev libbenchmark-dev
 )
 
@@ -70,7 +70,7 @@ quickstart() {
   local runs="runs/quickstart"
   rm -rf "$runs"
   mkdir -p "$runs"
-  "$bin/vln_world" build --preset small --seed 1 --out "$world"
+  "$bin/vln_world" build --preset small --seed 1 --out "$world" --force
   for recipe in seq2seq_quick seq2seq_causal_quick; do
     "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$runs/$recipe"
   done

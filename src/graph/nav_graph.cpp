@@ -1,15 +1,17 @@
 // ScanGraph: flat arrays, O(1) id look-up, adjacency as the R2R tasks build it, lazy APSP.
 #include "vln/graph/nav_graph.hpp"
 
+#include <atomic>
 #include <boost/graph/adjacency_list.hpp>
 #include <boost/graph/dijkstra_shortest_paths_no_color_map.hpp>
-#include <atomic>
 #include <cmath>
 #include <limits>
 #include <mutex>
+#include <sstream>
 #include <utility>
 
 #include "vln/core/error.hpp"
+#include "vln/core/log.hpp"
 
 namespace vln::graph {
 
@@ -45,6 +47,55 @@ std::string record_name(std::size_t i, const std::string& image_id) {
 
 constexpr std::uint32_t kNoVertex = std::numeric_limits<std::uint32_t>::max();
 
+// MatterSim reads poses as float32: a finite double beyond float range (1e308) would become inf
+// there and in our float32 positions, and be written out as null.
+void check_pose(const std::string& file, std::size_t i, const Panorama& p) {
+  constexpr double kFloatMax = std::numeric_limits<float>::max();
+  for (std::size_t k = 0; k < p.pose.size(); ++k) {
+    if (std::isfinite(p.pose[k]) && std::fabs(p.pose[k]) <= kFloatMax) continue;
+    std::ostringstream problem;
+    problem << "element " << k
+            << ": expected a finite number within float32 range (|x| <= " << kFloatMax << "), got "
+            << p.pose[k];
+    throw DataError(file, record_name(i, p.image_id), "pose", problem.str());
+  }
+}
+
+// Asymmetric unobstructed pairs and self-loops are absent from the distributed files but accepted
+// by both references: MatterSim follows each record's own list (directed, never i -> i), R2R's
+// eval.py adds an undirected networkx edge for either direction (its symmetry assert aside) and
+// a zero-length self-loop changes no distance. Keep both semantics and say so, once per file.
+void warn_irregular_edges(const std::string& file, const std::vector<Panorama>& panoramas) {
+  const std::size_t n = panoramas.size();
+  std::size_t asymmetric = 0, loops = 0;
+  std::string first_pair, first_loop;
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& row = panoramas[i].unobstructed;
+    if (row[i] && loops++ == 0) first_loop = panoramas[i].image_id;
+    for (std::size_t j = i + 1; j < n; ++j) {
+      if (row[j] == panoramas[j].unobstructed[i]) continue;
+      if (asymmetric++ == 0) {
+        const std::size_t from = row[j] ? i : j, to = row[j] ? j : i;
+        first_pair = panoramas[from].image_id + " -> " + panoramas[to].image_id +
+                     " is unobstructed, " + panoramas[to].image_id + " -> " +
+                     panoramas[from].image_id + " is not";
+      }
+    }
+  }
+  if (asymmetric == 0 && loops == 0) return;
+  std::ostringstream msg;
+  msg << file << ":";
+  if (asymmetric > 0)
+    msg << " " << asymmetric << " asymmetric unobstructed pair(s), first: " << first_pair
+        << " (the simulator moves only where a record's own list allows, as MatterSim; distances "
+           "and shortest paths use the edge both ways, as eval.py's undirected graph)"
+        << (loops > 0 ? ";" : "");
+  if (loops > 0)
+    msg << " " << loops << " self-loop(s), first: " << first_loop
+        << " (ignored: never a navigable location, as MatterSim; no distance changes, as eval.py)";
+  VLN_WARN(msg.str());
+}
+
 }  // namespace
 
 ScanGraph::ScanGraph(std::string scan_id, std::vector<Panorama> panoramas, std::string source)
@@ -70,16 +121,19 @@ ScanGraph::ScanGraph(std::string scan_id, std::vector<Panorama> panoramas, std::
                       "expected " + std::to_string(n) + " entries (one per record), got " +
                           std::to_string(p.unobstructed.size()));
     if (!index_.emplace(p.image_id, static_cast<std::uint32_t>(i)).second)
-      throw DataError(file, record_name(i, p.image_id), "image_id",
-                      "duplicate viewpoint id (also record " +
-                          std::to_string(index_.at(p.image_id)) + ")");
+      throw DataError(
+          file, record_name(i, p.image_id), "image_id",
+          "duplicate viewpoint id (also record " + std::to_string(index_.at(p.image_id)) + ")");
+    check_pose(file, i, p);
     positions_[i] = Position{p.pose[3], p.pose[7], p.pose[11]};
     // MatterSim reads the pose as float (jsoncpp asFloat) and computes with glm::vec3.
     positions_f_[i] = PositionF{static_cast<float>(p.pose[3]), static_cast<float>(p.pose[7]),
                                 static_cast<float>(p.pose[11])};
   }
-  // Undirected edge when both ends are included and either record marks it unobstructed (the
-  // distributed files are symmetric, so "either" and "both" agree there).
+  warn_irregular_edges(file, panoramas_);
+  // Undirected edge when both ends are included and either record marks it unobstructed, as
+  // networkx's add_edge in R2R's load_nav_graphs builds it (the distributed files are symmetric,
+  // so "either" and "both" agree there). The simulator reads each record's own list (directed).
   std::vector<std::vector<bool>> edge(n, std::vector<bool>(n, false));
   for (std::size_t i = 0; i < n; ++i) {
     if (!panoramas_[i].included) continue;
@@ -182,7 +236,9 @@ void ScanGraph::ensure_shortest_paths() const {
   for (std::size_t s = 0; s < size(); ++s) row(s);
 }
 
-std::size_t ScanGraph::rows_computed() const { return rows_->computed.load(); }
+std::size_t ScanGraph::rows_computed() const {
+  return rows_->computed.load();
+}
 
 const std::vector<double>& ScanGraph::distances_from(std::size_t source) const {
   return row(source).dist;

@@ -1,4 +1,7 @@
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -6,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "vln/core/error.hpp"
+#include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/json.hpp"
 #include "vln/core/progress.hpp"
@@ -52,6 +56,18 @@ TEST(StableHash, KnownValue) {
   EXPECT_EQ(vln::stable_hash("a"), 0xaf63dc4c8601ec8cULL);
 }
 
+TEST(Hash, Xxh3KnownValueAndStreamingAgree) {
+  EXPECT_EQ(vln::hash::content_hash(""), 0x2D06800538D394C2ull);  // XXH3_64 test vector
+  std::string text(10000, 'x');
+  for (std::size_t i = 0; i < text.size(); ++i) text[i] = static_cast<char>(i * 31 % 251);
+  vln::hash::Hasher h;
+  h.update(text.substr(0, 17));
+  h.update(text.substr(17));
+  EXPECT_EQ(h.digest(), vln::hash::content_hash(text));
+  EXPECT_NE(vln::hash::content_hash(text.substr(1)), vln::hash::content_hash(text));
+  EXPECT_EQ(vln::hash::to_hex(0x2D06800538D394C2ull), "2d06800538d394c2");
+}
+
 TEST(Io, AtomicWriteAndRead) {
   auto dir = fs::temp_directory_path() / ("vln_core_" + std::to_string(::getpid()));
   vln::io::ensure_writable_dir(dir.string());
@@ -59,6 +75,100 @@ TEST(Io, AtomicWriteAndRead) {
   vln::io::write_file_atomic(path, "hello\n");
   EXPECT_EQ(vln::io::read_file(path), "hello\n");
   fs::remove_all(dir);
+}
+
+namespace {
+struct ScratchDir {
+  std::string path = (fs::temp_directory_path() /
+                      ("vln_core_" + std::to_string(::getpid()) + "_" +
+                       ::testing::UnitTest::GetInstance()->current_test_info()->name()))
+                         .string();
+  ScratchDir() {
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~ScratchDir() { fs::remove_all(path); }
+};
+
+std::string atomic_write_error(const std::string& path) {
+  try {
+    vln::io::write_file_atomic(path, "new\n");
+  } catch (const vln::DataError& e) {
+    return e.what();
+  }
+  return "";
+}
+}  // namespace
+
+TEST(Io, AtomicWriteGoesThroughSymlinks) {
+  ScratchDir d;
+  fs::create_directories(d.path + "/real");
+  vln::io::write_file_atomic(d.path + "/real/file.txt", "old\n");
+  fs::permissions(d.path + "/real/file.txt", fs::perms::owner_read | fs::perms::owner_write);
+  fs::create_symlink("real/file.txt", d.path + "/link.txt");        // relative
+  fs::create_symlink(d.path + "/link.txt", d.path + "/link2.txt");  // a chain
+  vln::io::write_file_atomic(d.path + "/link2.txt", "new\n");
+  EXPECT_TRUE(fs::is_symlink(d.path + "/link2.txt"));
+  EXPECT_TRUE(fs::is_symlink(d.path + "/link.txt"));
+  EXPECT_EQ(vln::io::read_file(d.path + "/real/file.txt"), "new\n");
+  EXPECT_EQ(fs::status(d.path + "/real/file.txt").permissions() & fs::perms::all,
+            fs::perms::owner_read | fs::perms::owner_write);
+  // A dangling link: its target is created, the link stays.
+  fs::create_symlink("real/later.txt", d.path + "/dangling.txt");
+  vln::io::write_file_atomic(d.path + "/dangling.txt", "x");
+  EXPECT_TRUE(fs::is_symlink(d.path + "/dangling.txt"));
+  EXPECT_EQ(vln::io::read_file(d.path + "/real/later.txt"), "x");
+  // No temp files left anywhere.
+  std::size_t entries = 0;
+  for (const auto& e : fs::recursive_directory_iterator(d.path))
+    entries += e.path().empty() ? 0 : 1;
+  EXPECT_EQ(entries, 6u);  // real/, file.txt, later.txt, link.txt, link2.txt, dangling.txt
+}
+
+TEST(Io, AtomicWriteRefusesTargetsThatAreNotRegularFiles) {
+  ScratchDir d;
+  const std::string fifo = d.path + "/fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  std::string e = atomic_write_error(fifo);
+  EXPECT_NE(e.find(fifo + ": exists and is not a regular file"), std::string::npos) << e;
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  fs::create_symlink("fifo", d.path + "/to_fifo");  // through a link too
+  EXPECT_NE(atomic_write_error(d.path + "/to_fifo").find("not a regular file"), std::string::npos);
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  fs::create_directories(d.path + "/dir");
+  EXPECT_NE(atomic_write_error(d.path + "/dir").find("not a regular file"), std::string::npos);
+  EXPECT_TRUE(fs::is_directory(d.path + "/dir"));
+  // A character device like /dev/full (made here, never the real one): as root it was replaced.
+  const std::string device = d.path + "/full";
+  if (::mknod(device.c_str(), S_IFCHR | 0666, makedev(1, 7)) == 0) {
+    EXPECT_NE(atomic_write_error(device).find("not a regular file"), std::string::npos);
+    EXPECT_TRUE(fs::is_character_file(device));
+  }
+  EXPECT_EQ(std::distance(fs::directory_iterator(d.path), fs::directory_iterator()),
+            fs::exists(device) ? 4 : 3);  // nothing else written
+}
+
+TEST(Io, AtomicWriteRemovesStaleTempFilesOfDeadProcesses) {
+  ScratchDir d;
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ASSERT_GT(child, 0);
+  ASSERT_EQ(::waitpid(child, nullptr, 0), child);  // now a PID without a process
+  const std::string target = d.path + "/out.json";
+  const std::string dead = target + ".tmp." + std::to_string(child);
+  const std::string live = target + ".tmp." + std::to_string(::getppid());
+  const std::string other = d.path + "/other.json.tmp." + std::to_string(child);
+  for (const std::string& f : {dead, live, other}) std::ofstream(f) << "partial";
+  vln::io::write_file_atomic(target, "{}");
+  EXPECT_FALSE(fs::exists(dead));
+  EXPECT_TRUE(fs::exists(live));   // its writer may still be running
+  EXPECT_TRUE(fs::exists(other));  // another target's: left to its own writes
+  EXPECT_EQ(vln::io::read_file(target), "{}");
+  // The directory is listed once per process; the other target's leftover goes when it is
+  // written.
+  vln::io::write_file_atomic(d.path + "/other.json", "[]");
+  EXPECT_FALSE(fs::exists(other));
+  EXPECT_TRUE(fs::exists(live));
 }
 
 TEST(Io, MalformedJsonNamesLineAndColumn) {
@@ -72,6 +182,34 @@ TEST(Io, MalformedJsonNamesLineAndColumn) {
     EXPECT_NE(std::string(e.what()).find("malformed JSON"), std::string::npos);
   }
   fs::remove(path);
+}
+
+TEST(Io, NumberOverflowNamesFileKeyAndLine) {
+  auto error_of = [](const std::string& text) -> vln::DataError {
+    try {
+      vln::io::parse_json(text, "x.json");
+    } catch (const vln::DataError& e) {
+      return e;
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << "not a DataError: " << e.what();
+    }
+    ADD_FAILURE() << "no error for " << text;
+    return vln::DataError("", "", "", "");
+  };
+  vln::DataError e = error_of("{\"train\": {\"iters\": 3,\n  \"lr\": 1e999}}");
+  EXPECT_EQ(e.file(), "x.json");
+  EXPECT_EQ(e.field(), "train.lr");
+  EXPECT_EQ(e.record(), "line 2 column 9");
+  EXPECT_NE(std::string(e.what()).find("number 1e999 overflows"), std::string::npos) << e.what();
+  e = error_of("[{\"path\": [\"a\"]}, {\"heading\": -2e400, \"path\": []}]");
+  EXPECT_EQ(e.field(), "[1].heading");
+  e = error_of("[[1, 2], [3, 1E+999]]");
+  EXPECT_EQ(e.field(), "[1][1]");
+  e = error_of("1e999");
+  EXPECT_EQ(e.field(), "");
+  EXPECT_EQ(e.record(), "line 1 column 1");
+  // Big but finite numbers and huge integers (read as doubles) are fine.
+  EXPECT_NO_THROW(vln::io::parse_json("[1e308, 123456789012345678901234567890]", "x.json"));
 }
 
 TEST(Io, MissingFileIsDataError) {

@@ -11,6 +11,7 @@
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
+#include "vln/core/log.hpp"
 #include "vln/graph/nav_graph.hpp"
 
 namespace {
@@ -111,6 +112,42 @@ TEST(ShortestPaths, ConcurrentFirstUseIsSafe) {
   for (double d : got) EXPECT_EQ(d, 8.0);
 }
 
+// Asymmetric pair b0 -> b1 and self-loop b2 (fixtures/graph/README.md): one warning per file
+// naming the counts and the first offenders; distances are eval.py's undirected union.
+TEST(IrregularEdges, WarnOnceAndUseTheUndirectedUnionForDistances) {
+  std::vector<std::string> warnings;
+  vln::log::set_sink([&](vln::log::Level level, const std::string& message) {
+    if (level == vln::log::Level::Warn) warnings.push_back(message);
+  });
+  NavGraphSet set(kFixtureDir + "/asym");
+  const ScanGraph& g = set.scan("asym");
+  set.scan("asym");
+  vln::log::set_sink(nullptr);
+  ASSERT_EQ(warnings.size(), 1u);
+  const std::string& w = warnings[0];
+  EXPECT_NE(w.find(kFixtureDir + "/asym/asym_connectivity.json: 1 asymmetric unobstructed pair(s), "
+                                 "first: b0 -> b1 is unobstructed, b1 -> b0 is not"),
+            std::string::npos)
+      << w;
+  EXPECT_NE(w.find("1 self-loop(s), first: b2"), std::string::npos) << w;
+  // networkx all_pairs_dijkstra_path_length on R2R's load_nav_graphs graph (assert disabled).
+  EXPECT_EQ(g.distance(0, 1), 3.0);
+  EXPECT_EQ(g.distance(1, 0), 3.0);
+  EXPECT_EQ(g.distance(0, 2), 5.0);
+  EXPECT_EQ(g.distance(1, 2), 4.0);
+  EXPECT_EQ(g.distance(2, 2), 0.0);
+  EXPECT_EQ(g.shortest_path(1, 0), (std::vector<std::uint32_t>{1, 0}));
+  EXPECT_EQ(g.neighbors(2), (std::vector<std::uint32_t>{0, 1}));  // no self-loop
+  EXPECT_EQ(g.edge_count(), 3u);
+
+  // The distributed-style symmetric fixture warns nothing.
+  vln::log::set_sink(
+      [&](vln::log::Level, const std::string& message) { warnings.push_back(message); });
+  read_connectivity(kSixFile, "six");
+  vln::log::set_sink(nullptr);
+  EXPECT_EQ(warnings.size(), 1u);
+}
+
 TEST(NavGraphSet, LoadsLazilyAndRejectsUnknownScans) {
   NavGraphSet set(kFixtureDir);
   EXPECT_EQ(set.scans(), (std::vector<std::string>{"six"}));
@@ -120,6 +157,36 @@ TEST(NavGraphSet, LoadsLazilyAndRejectsUnknownScans) {
   EXPECT_EQ(&set.scan("six"), &set.scan("six"));
   EXPECT_THROW(set.scan("seven"), vln::DataError);
   EXPECT_THROW(NavGraphSet("/nonexistent/dir"), vln::DataError);
+}
+
+TEST(NavGraphSet, ScanForBlamesTheNamingRecord) {
+  NavGraphSet set(kFixtureDir);
+  EXPECT_EQ(set.scan_for("six", "R2R_x.json", "entry 3").size(), 6u);
+  try {
+    set.scan_for("seven", "R2R_x.json", "entry 3 (path_id 9)");
+    FAIL() << "expected DataError";
+  } catch (const vln::DataError& e) {
+    EXPECT_EQ(e.file(), "R2R_x.json");
+    EXPECT_EQ(e.record(), "entry 3 (path_id 9)");
+    EXPECT_EQ(e.field(), "scan");
+    EXPECT_NE(std::string(e.what()).find("not in " + kFixtureDir + "/scans.txt"), std::string::npos)
+        << e.what();
+  }
+  // Listed in scans.txt but without a connectivity file.
+  const std::string dir = ::testing::TempDir() + "/vln_scan_for";
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir + "/scans.txt") << "ghost\n";
+  NavGraphSet ghosts(dir);
+  try {
+    ghosts.scan_for("ghost", "R2R_x.json", "instr_id 9_0");
+    FAIL() << "expected DataError";
+  } catch (const vln::DataError& e) {
+    EXPECT_EQ(e.file(), "R2R_x.json");
+    EXPECT_EQ(e.field(), "scan");
+    EXPECT_NE(std::string(e.what()).find(dir + "/ghost_connectivity.json is missing"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 // ---- error messages name the file, the record and the field --------------------------------
@@ -160,9 +227,9 @@ TEST_F(BadConnectivity, MissingField) {
 }
 
 TEST_F(BadConnectivity, WrongType) {
-  std::string err = error_of(
-      R"([{"image_id":"x0","pose":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],"included":"yes",)"
-      R"("visible":[false],"unobstructed":[false]}])");
+  std::string err =
+      error_of(R"([{"image_id":"x0","pose":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],"included":"yes",)"
+               R"("visible":[false],"unobstructed":[false]}])");
   EXPECT_NE(err.find("field=included"), std::string::npos) << err;
   EXPECT_NE(err.find("expected a boolean, got a string"), std::string::npos) << err;
   err = error_of(R"([{"image_id":7}])");
@@ -176,10 +243,24 @@ TEST_F(BadConnectivity, PoseNotSixteenNumbers) {
   EXPECT_NE(err.find("field=pose"), std::string::npos) << err;
   EXPECT_NE(err.find("16 numbers"), std::string::npos) << err;
   EXPECT_NE(err.find("got 3 elements"), std::string::npos) << err;
-  err = error_of(
-      R"([{"image_id":"x0","pose":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,"1"],"included":true,)"
-      R"("visible":[false],"unobstructed":[false]}])");
+  err = error_of(R"([{"image_id":"x0","pose":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,"1"],"included":true,)"
+                 R"("visible":[false],"unobstructed":[false]}])");
   EXPECT_NE(err.find("element 15"), std::string::npos) << err;
+}
+
+TEST_F(BadConnectivity, PoseBeyondFloatRangeIsRefused) {
+  // 1e308 is a finite double but inf as MatterSim's float32 (and was written out as null).
+  for (const char* value : {"1e308", "-3.5e38"}) {
+    std::string err =
+        error_of(std::string("[") + kGoodRecord0 + R"(,{"image_id":"x1","pose":[1,0,0,)" + value +
+                 R"(,0,1,0,0,0,0,1,0,0,0,0,1],"included":true,)"
+                 R"("visible":[false,false],"unobstructed":[true,false]}])");
+    EXPECT_NE(err.find("record=record 1 (image_id x1)"), std::string::npos) << err;
+    EXPECT_NE(err.find("field=pose"), std::string::npos) << err;
+    EXPECT_NE(err.find("element 3: expected a finite number within float32 range"),
+              std::string::npos)
+        << err;
+  }
 }
 
 TEST_F(BadConnectivity, ArrayLengthMustMatchRecordCount) {

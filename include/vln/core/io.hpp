@@ -4,17 +4,27 @@
 #include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace vln::io {
 
 /// Whole file as bytes; throws vln::DataError("cannot open") naming the path.
 std::string read_file(const std::string& path);
-/// Write atomically: to "<path>.tmp.<pid>", fsync, then rename over `path`. Creates no dirs.
+/// Write atomically: to "<target>.tmp.<pid>", fsync, then rename over the target. The target is
+/// `path` with symlinks followed (the link stays a link; an existing file keeps its mode); a
+/// target that exists and is not a regular file (device, FIFO, directory) -> DataError naming
+/// `path`, nothing written. Stale "<target>.tmp.<pid>" files of dead processes are removed
+/// first. Creates no dirs.
 void write_file_atomic(const std::string& path, std::string_view bytes);
-/// Parse JSON text; a syntax error -> DataError naming `source`, the line and the column.
+/// Parse JSON text; a syntax error -> DataError naming `source`, the line and the column; a number
+/// beyond double range (1e999) -> DataError naming `source`, line, column and the key path as
+/// field ("train.lr", "[12].heading"). Every nlohmann parse failure becomes a DataError.
 nlohmann::json parse_json(const std::string& text, const std::string& source);
-/// Parse a JSON file; a syntax error names the file, line and column.
+/// Parse a JSON file; errors as parse_json, naming the file.
 nlohmann::json read_json(const std::string& path);
+/// One id per line (scans.txt): blanks around ids, CRLF and empty lines are tolerated; a line
+/// with two words -> DataError naming the file and line.
+std::vector<std::string> read_id_list(const std::string& path);
 /// Create a directory (and parents) or throw DataError naming it if impossible/unwritable.
 void ensure_writable_dir(const std::string& dir);
 bool exists(const std::string& path);

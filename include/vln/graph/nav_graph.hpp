@@ -4,8 +4,11 @@
 // file's record array, MatterSim's `ix`), an id -> index hash map (O(1) look-up), and the
 // adjacency exactly as the R2R tasks build it: an undirected edge (i, j) whenever both ends are
 // `included` and unobstructed[i][j] is set, weighted by the 3-D Euclidean distance of the pose
-// translations. Positions are kept in both float32 (what MatterSim's C++ simulator computes
-// with) and float64 (what the official Python evaluation computes with).
+// translations (either direction makes the edge, as networkx's add_edge; the simulator reads
+// each record's own unobstructed list instead, directed like MatterSim; asymmetric pairs and
+// self-loops get one warning per file, see docs/DESIGN.md section 3). Positions are kept in both
+// float32 (what MatterSim's C++ simulator computes with) and float64 (what the official Python
+// evaluation computes with).
 //
 // Shortest-path distances/paths (Dijkstra, Boost.Graph) are computed lazily, one source row at
 // a time on first use (all pairs on request); a NavGraphSet loads each scan's file lazily too.
@@ -23,12 +26,13 @@ namespace vln::graph {
 
 /// One record of <scan>_connectivity.json.
 struct Panorama {
-  std::string image_id;              ///< viewpoint id (32 hex chars on Matterport3D)
-  std::array<double, 16> pose{};     ///< row-major 4x4 camera-to-world, z-up, metres
-  bool included = true;              ///< false for duplicate panoramas
-  std::vector<bool> visible;         ///< per record: line of sight (unused by the simulator)
-  std::vector<bool> unobstructed;    ///< per record: navigable edge
-  std::optional<double> height;      ///< camera height above floor (m), if the file has it
+  std::string image_id;            ///< viewpoint id (32 hex chars on Matterport3D)
+  std::array<double, 16> pose{};   ///< row-major 4x4 camera-to-world, z-up, metres; finite
+                                   ///< and within float32 range (MatterSim reads floats)
+  bool included = true;            ///< false for duplicate panoramas
+  std::vector<bool> visible;       ///< per record: line of sight (unused by the simulator)
+  std::vector<bool> unobstructed;  ///< per record: navigable edge
+  std::optional<double> height;    ///< camera height above floor (m), if the file has it
 };
 
 struct Position {
@@ -44,7 +48,8 @@ double r2r_distance(const Position& a, const Position& b);
 
 class ScanGraph {
  public:
-  /// Builds adjacency from the records; `source` (a path) is used in error messages.
+  /// Builds adjacency from the records; `source` (a path) is used in error messages. A pose
+  /// element that is not finite or beyond float32 range -> DataError naming the image_id.
   ScanGraph(std::string scan_id, std::vector<Panorama> panoramas, std::string source = "");
   ~ScanGraph();
   ScanGraph(ScanGraph&&) noexcept;
@@ -118,6 +123,12 @@ class NavGraphSet {
   bool has_scan(const std::string& scan) const;
   /// Loads on first use (thread-safe); unknown scan -> DataError naming dir and scan.
   const ScanGraph& scan(const std::string& scan) const;
+  /// The same for a scan named by a record of another file (an R2R entry): unknown or without
+  /// a connectivity file -> DataError naming that file, record and field 'scan'.
+  const ScanGraph& scan_for(const std::string& scan, const std::string& file,
+                            const std::string& record) const;
+  /// <dir>/<scan>_connectivity.json
+  std::string connectivity_file(const std::string& scan) const;
 
  private:
   struct Impl;

@@ -1,18 +1,25 @@
 // vln_world: build the synthetic world dataset, or compare a dataset's statistics with
 // Matterport3D/R2R.
-//   vln_world build --preset tiny|small|r2r --seed N --out DIR [--threads T] [--dim D]
+//   vln_world build --preset tiny|small|r2r --seed N --out DIR [--threads T] [--dim D] [--force]
+//     (a non-empty DIR is refused unless --force, which clears an earlier vln world first)
 //   vln_world stats DIR [--against ../shared/data/connectivity]
 // Exit codes: 0 ok, 2 bad arguments or data (the message names the file/flag), 1 internal error.
 #include <CLI/CLI.hpp>
+#include <charconv>
+#include <cstdint>
+#include <filesystem>
 #include <iostream>
+#include <limits>
+#include <nlohmann/json.hpp>
 
+#include "common/cli_main.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
 #include "vln/data/episode.hpp"
 #include "vln/world/builder.hpp"
 
-#include "common/cli_main.hpp"
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -30,25 +37,98 @@ std::vector<std::pair<std::string, vln::world::EpisodeStats>> split_stats(
   return out;
 }
 
+// CLI11 reads unsigned options with strtoull, which wraps "-1" to 2^64-1 and saturates 2^64 without
+// a word, so the seed is read as text and converted strictly here.
+std::uint64_t parse_seed(const std::string& text) {
+  std::uint64_t value = 0;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
+  if (text.empty() || ec != std::errc() || ptr != end)
+    throw vln::DataError("--seed", "", "seed",
+                         "expected a decimal integer 0.." +
+                             std::to_string(std::numeric_limits<std::uint64_t>::max()) + ", got '" +
+                             text + "'");
+  return value;
+}
+
+// What a vln dataset directory may hold at its top level (docs/DESIGN.md section 1).
+bool is_dataset_entry(const std::string& name) {
+  static const char* const kNames[] = {"scans.txt", "world.json", "connectivity", "features",
+                                       "scenes",    "previews",   "tokenizers"};
+  for (const char* known : kNames)
+    if (name == known) return true;
+  return name.rfind("R2R_", 0) == 0 && name.size() > 9 &&
+         name.compare(name.size() - 5, 5, ".json") == 0;
+}
+
+// Why `dir` may not be cleared by --force ("" if it may): only an earlier vln world - its
+// world.json says so, or (a build that was stopped before writing world.json) it has scans.txt
+// and nothing but dataset entries. Anything else may be someone's data.
+std::string why_not_a_world(const fs::path& dir) {
+  const fs::path info = dir / "world.json";
+  if (fs::is_regular_file(info)) {
+    const auto json = nlohmann::json::parse(vln::io::read_file(info.string()), nullptr, false);
+    if (json.is_object() && json.value("generator", std::string()) == "vln_world") return "";
+    return info.string() + " was not written by vln_world";
+  }
+  if (!fs::is_regular_file(dir / "scans.txt"))
+    return "it has neither world.json nor scans.txt, so it is not a vln world";
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    if (!is_dataset_entry(name))
+      return "'" + name +
+             "' is not part of a vln dataset (expected only scans.txt, world.json, "
+             "R2R_*.json, connectivity/, features/, scenes/, previews/, tokenizers/)";
+  }
+  return "";
+}
+
+// A build into an existing directory would mix old scans' files with the new ones: refuse a
+// non-empty `out` unless --force, which clears it first (an earlier vln world only).
+void prepare_output_dir(const std::string& out, bool force) {
+  std::error_code ec;
+  if (!fs::exists(out, ec)) return;
+  if (!fs::is_directory(out, ec))
+    throw vln::DataError(out, "", "--out", "exists and is not a directory");
+  if (fs::is_empty(out, ec)) return;
+  if (!force)
+    throw vln::DataError(out, "", "--out",
+                         "directory is not empty; use --force to clear it and build again (an "
+                         "earlier vln world only), or choose another --out");
+  const std::string why = why_not_a_world(out);
+  if (!why.empty()) throw vln::DataError(out, "", "--force", "refusing to clear it: " + why);
+  for (const auto& entry : fs::directory_iterator(out)) {
+    fs::remove_all(entry.path(), ec);
+    if (ec)
+      throw vln::DataError(entry.path().string(), "", "--force",
+                           "cannot remove it: " + ec.message());
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"vln_world: synthetic VLN world builder (houses, panoramas, features, instructions)"};
+  CLI::App app{
+      "vln_world: synthetic VLN world builder (houses, panoramas, features, instructions)"};
   app.require_subcommand(1);
-  std::string preset = "tiny", out_dir, log_level = "info";
-  std::uint64_t seed = 1;
+  std::string preset = "tiny", out_dir, log_level = "info", seed = "1";
   int threads = 0, dim = 0;
-  bool no_progress = false;
+  bool no_progress = false, force = false;
   app.add_option("--log", log_level, "log level: debug|info|warn|error|off");
   CLI::App* build = app.add_subcommand("build", "generate a dataset directory");
   build->add_option("--preset", preset, "tiny (tests), small (quickstart) or r2r (R2R-sized)")
       ->capture_default_str();
-  build->add_option("--seed", seed, "world seed (same seed -> byte-identical files)")
+  build
+      ->add_option("--seed", seed,
+                   "world seed, 0..18446744073709551615 (same seed -> byte-identical files)")
       ->capture_default_str();
   build->add_option("--out", out_dir, "output dataset directory")->required();
   build->add_option("--threads", threads, "worker threads (0 = VLN_NUM_THREADS or all cores)");
   build->add_option("--dim", dim, "feature dimension (default 128, at most 512)");
   build->add_flag("--no-progress", no_progress, "no progress bar");
+  build->add_flag("--force", force,
+                  "build even if --out is not empty: clear it first (only an earlier vln world: "
+                  "world.json from vln_world, or scans.txt and only dataset files)");
 
   std::string stats_dir, against;
   CLI::App* stats = app.add_subcommand("stats", "print graph and instruction statistics");
@@ -60,19 +140,21 @@ int main(int argc, char** argv) {
   return vln::tools::parse_and_run(app, argc, argv, "vln_world", [&]() -> int {
     vln::log::set_level(vln::log::parse_level(log_level, "--log"));
     if (*build) {
-      vln::world::WorldConfig config = vln::world::preset_config(preset, seed);
+      vln::world::WorldConfig config = vln::world::preset_config(preset, parse_seed(seed));
       config.threads = threads;
       config.progress = !no_progress;
       if (dim != 0) {
-        if (dim < 1 || dim > 512) throw vln::DataError("--dim", "", "dim", "expected 1..512, got " + std::to_string(dim));
+        if (dim < 1 || dim > 512)
+          throw vln::DataError("--dim", "", "dim", "expected 1..512, got " + std::to_string(dim));
         config.features.dim = dim;
       }
       if (threads < 0) throw vln::DataError("--threads", "", "threads", "expected >= 0");
+      prepare_output_dir(out_dir, force);
       vln::world::BuildSummary s = vln::world::build_world(config, out_dir);
       std::cout << "built " << s.scans << " scans, " << s.viewpoints << " viewpoints, paths train "
                 << s.train_paths << " / val_seen " << s.val_seen_paths << " / val_unseen "
-                << s.val_unseen_paths << " / test " << s.test_paths << ", " << s.rays
-                << " rays in " << s.seconds << " s -> " << out_dir << "\n";
+                << s.val_unseen_paths << " / test " << s.test_paths << ", " << s.rays << " rays in "
+                << s.seconds << " s -> " << out_dir << "\n";
       return 0;
     }
     std::string connectivity = stats_dir + "/connectivity";
