@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # How far a rerun of one recipe on another machine may land. One recipe (default
-# recipes/seq2seq.json, teacher forcing, on the synthetic r2r preset), seeds 1-3, trained twice:
+# recipes/seq2seq.json, teacher forcing, on the synthetic r2r preset), seeds 1-3, trained three times:
 # with LibTorch's kernels for this CPU (the default dispatch) and with ATEN_CPU_CAPABILITY=default
-# (the portable kernels, as a machine without AVX2 would run them). Every run's selected
+# (the portable kernels, as a machine without AVX2 would run them), and a third time with
+# OpenBLAS's generic kernels as well (OPENBLAS_CORETYPE=Prescott). Every run's selected
 # checkpoint (best_val_unseen, by the recipe's validation and the stated rule of
 # docs/recipes.md) and its last checkpoint are then decoded greedily on val_seen, val_unseen and
-# test. The table pairs the two "machines" seed by seed, and selected with last.
+# test. The table pairs each emulated machine with this one seed by seed, and selected with last.
 #
 #   bash eval/run_rerun_spread.sh                       seq2seq.json on the r2r preset (~1 h)
 #   VLN_SPREAD_RECIPE=seq2seq_quick VLN_SPREAD_PRESET=small bash eval/run_rerun_spread.sh
@@ -27,17 +28,22 @@ splits=(val_seen val_unseen test)
 [ -f "$world/R2R_train.json" ] || "$bin/vln_world" build --preset "$preset" --seed 1 --out "$world"
 mkdir -p "$runs" "$artefacts"
 
-# name|ATEN_CPU_CAPABILITY ("" = this CPU's own)|seed
+# name|environment (space-separated VAR=VALUE; empty = this machine as it is)|seed
+#   native:   LibTorch's kernels for this CPU, OpenBLAS's kernels for this CPU
+#   portable: ATEN_CPU_CAPABILITY=default (LibTorch's kernels without AVX2)
+#   generic:  the portable kernels and OpenBLAS's generic x86-64 (Prescott, SSE3) kernels, the
+#             furthest from this machine that one binary can emulate
 specs=()
 for seed in 1 2 3; do
-  specs+=("native_s$seed||$seed" "portable_s$seed|default|$seed")
+  specs+=("native_s$seed||$seed" "portable_s$seed|ATEN_CPU_CAPABILITY=default|$seed"
+    "generic_s$seed|ATEN_CPU_CAPABILITY=default OPENBLAS_CORETYPE=Prescott|$seed")
 done
 
 train_and_decode() {
-  IFS='|' read -r name capability seed <<<"$1"
+  IFS='|' read -r name environment seed <<<"$1"
   local out="$runs/$name"
   local env_cap=()
-  [ -n "$capability" ] && env_cap=(ATEN_CPU_CAPABILITY="$capability")
+  read -r -a env_cap <<<"$environment"
   # A finished run's log closes with its selection record; an interrupted one is resumed.
   if ! grep -q '"type":"selection"' "$out/log.jsonl" 2>/dev/null; then
     local resume=()
@@ -71,14 +77,17 @@ files() {
 }
 native=(native_s1 native_s2 native_s3)
 portable=(portable_s1 portable_s2 portable_s3)
+generic=(generic_s1 generic_s2 generic_s3)
 "$bin/vln_compare" --data "$world" --splits val_seen,val_unseen,test --metrics ne,osr,sr,spl \
-  --title "recipes/$recipe.json, seeds 1-3, on two kinds of kernels" --spread ci95 \
+  --title "recipes/$recipe.json, seeds 1-3, on three kinds of kernels" --spread ci95 \
   --row "selected, this CPU's kernels=$(files best "${native[@]}")" \
-  --row "selected, ATEN_CPU_CAPABILITY=default=$(files best "${portable[@]}")" \
-  --paired "selected, this CPU's kernels:selected, ATEN_CPU_CAPABILITY=default" \
+  --row "selected, portable kernels (ATEN_CPU_CAPABILITY default)=$(files best "${portable[@]}")" \
+  --paired "selected, this CPU's kernels:selected, portable kernels (ATEN_CPU_CAPABILITY default)" \
+  --row "selected, generic kernels (portable + OPENBLAS_CORETYPE Prescott)=$(files best "${generic[@]}")" \
+  --paired "selected, this CPU's kernels:selected, generic kernels (portable + OPENBLAS_CORETYPE Prescott)" \
   --row "last, this CPU's kernels=$(files last "${native[@]}")" \
-  --row "last, ATEN_CPU_CAPABILITY=default=$(files last "${portable[@]}")" \
-  --paired "last, this CPU's kernels:last, ATEN_CPU_CAPABILITY=default" \
+  --row "last, portable kernels (ATEN_CPU_CAPABILITY default)=$(files last "${portable[@]}")" \
+  --paired "last, this CPU's kernels:last, portable kernels (ATEN_CPU_CAPABILITY default)" \
   --paired "selected, this CPU's kernels:last, this CPU's kernels" \
   --out "$runs/table.md"
 

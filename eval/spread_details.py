@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
-"""Per-seed details of eval/run_rerun_spread.sh (stdlib only): where the two kernel builds'
-training first diverges, which checkpoint each run selected, and each decoded SR.
+"""Per-seed details of eval/run_rerun_spread.sh (stdlib only): where each emulated machine's
+training first diverges from this machine's, which checkpoint each run selected, and each
+decoded SR.
 
     python3 eval/spread_details.py RUNS_DIR > details.md
-RUNS_DIR holds native_s<seed>/ and portable_s<seed>/ runs with decoded/<checkpoint>_<split>.txt
+RUNS_DIR holds native_s<seed>/, portable_s<seed>/ and generic_s<seed>/ runs with decoded/<checkpoint>_<split>.txt
 (vln_eval's printed report)."""
 import json
 import pathlib
@@ -48,23 +49,27 @@ def first_divergence(a, b):
 def main():
     runs = pathlib.Path(sys.argv[1])
     seeds = sorted(int(p.name.split("_s")[1]) for p in runs.glob("native_s*") if p.is_dir())
-    header = ["seed", "losses first differ at iter (relative gap)",
-              "selected iter native / portable"]
+    others = [c for c in ("portable", "generic") if (runs / f"{c}_s{seeds[0]}").is_dir()]
+    configs = ["native"] + others
+    names = " / ".join(configs)
+    header = ["seed"] + [f"{c}: losses first differ from native at iter (relative gap)"
+                         for c in others] + [f"selected iter {names}"]
     for split in SPLITS:
-        header.append(f"{split} SR selected native / portable")
-        header.append(f"{split} SR last native / portable")
+        header.append(f"{split} SR selected {names}")
+        header.append(f"{split} SR last {names}")
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     for seed in seeds:
-        native, portable = runs / f"native_s{seed}", runs / f"portable_s{seed}"
-        it, gap = first_divergence(train_losses(native), train_losses(portable))
-        cells = [str(seed), "never" if it is None else f"{it} ({gap:.1e})",
-                 f"{selection(native)['selected']['iteration']} / "
-                 f"{selection(portable)['selected']['iteration']}"]
+        run = {c: runs / f"{c}_s{seed}" for c in configs}
+        cells = [str(seed)]
+        for c in others:
+            it, gap = first_divergence(train_losses(run["native"]), train_losses(run[c]))
+            cells.append("never" if it is None else f"{it} ({gap:.1e})")
+        cells.append(" / ".join(str(selection(run[c])["selected"]["iteration"]) for c in configs))
         for split in SPLITS:
             for checkpoint in ("best", "last"):
-                cells.append(f"{100 * decoded_sr(native, checkpoint, split):.1f} / "
-                             f"{100 * decoded_sr(portable, checkpoint, split):.1f}")
+                cells.append(" / ".join(f"{100 * decoded_sr(run[c], checkpoint, split):.1f}"
+                                        for c in configs))
         print("| " + " | ".join(cells) + " |")
 
 
