@@ -244,6 +244,25 @@ TEST(EvalCli, ExcludedStartBlamesTheSplitFile) {
   std::filesystem::remove(results);
 }
 
+// A split entry whose scan has no graph is the split file's fault, whichever agent scores it.
+TEST(EvalCli, UnknownScanInTheSplitBlamesTheSplitFile) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("vln_eval_cli_scan_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string split = (dir / "R2R_val_seen.json").string();
+  std::ofstream(split) << R"([{"distance": 2.0, "scan": "nowhere", "path_id": 8,
+                               "path": ["vpA", "vpB"], "heading": 0.0,
+                               "instructions": ["Walk on."]}])";
+  for (const std::string agent : {"shortest", "random", "teacher"}) {
+    RunResult r = run("--agent " + agent + " --split val_seen --data " + dir.string() +
+                      " --connectivity " + kWorld + "/connectivity");
+    EXPECT_EQ(r.code, 2) << agent << ": " << r.output;
+    EXPECT_NE(r.output.find(split + ": entry 0 (path_id 8): field 'scan'"), std::string::npos)
+        << agent << ": " << r.output;
+  }
+  std::filesystem::remove_all(dir);
+}
+
 TEST(EvalCli, UsageErrors) {
   EXPECT_EQ(run("--help").code, 0);
   EXPECT_EQ(run(kArgs).code, 2);                  // neither --results nor --agent

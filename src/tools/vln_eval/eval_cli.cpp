@@ -133,7 +133,8 @@ std::vector<eval::AgentResult> decode_run(const Options& opt, const EvalExtensio
 int run(const Options& opt, const EvalExtensions& ext) {
   data::Dataset dataset(opt.data_dir, opt.connectivity_dir);
   const std::string split_path = dataset.split_path(opt.split);
-  std::vector<data::Episode> episodes = data::expand_episodes(data::read_r2r(split_path));
+  // Through the dataset, so an entry whose scan has no graph is blamed on the split file.
+  std::vector<data::Episode> episodes = dataset.load_episodes(opt.split);
   // A trained run decodes on graphs of its own and hands them on; everything else reads them here.
   std::shared_ptr<const graph::NavGraphSet> graph_set;
   auto graphs = [&]() -> const graph::NavGraphSet& {
