@@ -1,9 +1,11 @@
 #include "vln/train/checkpoint.hpp"
 
+#include <cstring>
 #include <sstream>
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
+#include "vln/core/log.hpp"
 
 namespace vln::train {
 namespace {
@@ -14,7 +16,71 @@ std::string hex(std::uint64_t v) {
   out << std::hex << v;
   return out.str();
 }
+
+// FNV-1a over 64-bit words: every step is a bijection of the state, so any change to one word
+// changes the result; one multiply per 8 bytes, cheap beside reading the file.
+class PayloadHash {
+ public:
+  void add(const void* data, std::size_t size) {
+    const auto* bytes = static_cast<const unsigned char*>(data);
+    std::size_t at = 0;
+    for (; at + 8 <= size; at += 8) {
+      std::uint64_t word;
+      std::memcpy(&word, bytes + at, 8);
+      mix(word);
+    }
+    for (; at < size; ++at) mix(bytes[at]);
+    mix(size);
+  }
+  void add(const std::string& text) { add(text.data(), text.size()); }
+  void add(const torch::Tensor& tensor) {
+    if (!tensor.defined()) return add("undefined");
+    auto cpu = tensor.detach().to(torch::kCPU).contiguous();
+    add(std::string(c10::toString(cpu.scalar_type())));
+    add(cpu.sizes().data(), cpu.sizes().size() * sizeof(std::int64_t));
+    add(cpu.data_ptr(), cpu.numel() * cpu.element_size());
+  }
+  std::string hex_value() const { return hex(state_); }
+
+ private:
+  void mix(std::uint64_t word) {
+    state_ ^= word;
+    state_ *= 0x100000001b3ULL;
+  }
+  std::uint64_t state_ = 0xcbf29ce484222325ULL;
+};
+
+constexpr const char* kChecksumAlgorithm = "fnv1a-64 over 64-bit words";
 }  // namespace
+
+std::string model_checksum(torch::nn::Module& model) {
+  PayloadHash hash;
+  for (const auto& p : model.named_parameters()) hash.add(p.key()), hash.add(p.value());
+  for (const auto& b : model.named_buffers()) hash.add(b.key()), hash.add(b.value());
+  return hash.hex_value();
+}
+
+std::string optimizer_checksum(torch::optim::Optimizer& optimizer) {
+  PayloadHash hash;
+  auto& state = optimizer.state();
+  for (auto& group : optimizer.param_groups()) {
+    for (auto& param : group.params()) {
+      auto it = state.find(c10::guts::to_string(param.unsafeGetTensorImpl()));
+      if (it == state.end()) {
+        hash.add("no state");
+        continue;
+      }
+      auto* adam = dynamic_cast<torch::optim::AdamParamState*>(it->second.get());
+      VLN_CHECK(adam, "optimizer_checksum knows only Adam's state");
+      std::int64_t step = adam->step();
+      hash.add(&step, sizeof step);
+      hash.add(adam->exp_avg());
+      hash.add(adam->exp_avg_sq());
+      hash.add(adam->max_exp_avg_sq());
+    }
+  }
+  return hash.hex_value();
+}
 
 nlohmann::json ModelSignature::to_json() const {
   return {{"vocab_size", vocab_size},
@@ -32,7 +98,8 @@ ModelSignature ModelSignature::from_json(const nlohmann::json& j, const std::str
   try {
     ModelSignature s;
     s.vocab_size = j.at("vocab_size");
-    s.tokenizer_fingerprint = std::stoull(j.at("tokenizer_fingerprint").get<std::string>(), nullptr, 16);
+    s.tokenizer_fingerprint =
+        std::stoull(j.at("tokenizer_fingerprint").get<std::string>(), nullptr, 16);
     s.tokenizer_kind = j.at("tokenizer_kind");
     s.feature_dim = j.at("feature_dim");
     s.word_embedding = j.at("word_embedding");
@@ -63,9 +130,9 @@ void ModelSignature::check_matches(const ModelSignature& expected,
   for (const auto& [key, what] : explain) {
     if (have[key] != want[key])
       throw DataError(source, "checkpoint", key,
-                      std::string("does not match the recipe/dataset: ") + what +
-                          " is " + have[key].dump() + " in the checkpoint but " +
-                          want[key].dump() + " for this run");
+                      std::string("does not match the recipe/dataset: ") + what + " is " +
+                          have[key].dump() + " in the checkpoint but " + want[key].dump() +
+                          " for this run");
   }
 }
 
@@ -80,11 +147,16 @@ void save_checkpoint(const std::string& path, torch::nn::Module& model,
     optimizer->save(optimizer_archive);
     archive.write("optimizer", optimizer_archive);
   }
-  nlohmann::json meta = {{"format", kFormat},
-                         {"iteration", state.iteration},
-                         {"signature", state.signature.to_json()},
-                         {"trainer", state.trainer},
-                         {"recipe", state.recipe}};
+  using nlohmann::json;
+  json meta = {{"format", kFormat},
+               {"iteration", state.iteration},
+               {"signature", state.signature.to_json()},
+               {"trainer", state.trainer},
+               {"recipe", state.recipe},
+               {"checksums",
+                {{"algorithm", kChecksumAlgorithm},
+                 {"model", model_checksum(model)},
+                 {"optimizer", optimizer ? json(optimizer_checksum(*optimizer)) : json(nullptr)}}}};
   archive.write("meta", c10::IValue(meta.dump()));
   std::ostringstream bytes;
   archive.save_to(bytes);
@@ -104,7 +176,30 @@ CheckpointState parse_state(torch::serialize::InputArchive& archive, const std::
   state.signature = ModelSignature::from_json(meta.at("signature"), path);
   state.trainer = meta.at("trainer");
   state.recipe = meta.at("recipe");
+  state.checksums = meta.value("checksums", nlohmann::json());
   return state;
+}
+
+// Compare a checksum recorded at save time with the one of what was loaded.
+void verify_checksum(const CheckpointState& state, const char* part, const std::string& loaded,
+                     const std::string& path) {
+  const auto& sums = state.checksums;
+  if (!sums.is_object()) {
+    VLN_WARN(path << ": checkpoint written before checksums were recorded; its " << part
+                  << " tensors are loaded unverified");
+    return;
+  }
+  auto it = sums.find(part);
+  if (it == sums.end() || !it->is_string())
+    throw DataError(path, "checkpoint", std::string("checksums.") + part,
+                    "missing: the checkpoint records checksums but none for its " +
+                        std::string(part) + " tensors");
+  if (it->get<std::string>() != loaded)
+    throw DataError(path, "checkpoint", std::string("checksums.") + part,
+                    "the " + std::string(part) + " tensors' bytes do not match the checksum " +
+                        "stored when the checkpoint was saved (stored " + it->get<std::string>() +
+                        ", read " + loaded +
+                        "): the file is corrupted; use another checkpoint or retrain");
 }
 
 torch::serialize::InputArchive open_archive(const std::string& path, std::string& bytes) {
@@ -131,19 +226,32 @@ CheckpointState load_checkpoint(const std::string& path, const ModelSignature& e
   auto archive = open_archive(path, bytes);
   auto state = parse_state(archive, path);
   state.signature.check_matches(expected, path);
+  // A corrupted archive fails inside LibTorch with c10::Error or std::runtime_error (a size
+  // tensor that no longer matches its entries); either way the file is refused by name.
+  const char* part = "model";
   try {
     torch::serialize::InputArchive model_archive;
     archive.read("model", model_archive);
     model.load(model_archive);
     if (optimizer) {
+      part = "optimizer";
       torch::serialize::InputArchive optimizer_archive;
       archive.read("optimizer", optimizer_archive);
       optimizer->load(optimizer_archive);
     }
   } catch (const c10::Error& e) {
-    throw DataError(path, "checkpoint", "model",
-                    std::string("parameters do not fit the model: ") + e.what_without_backtrace());
+    throw DataError(path, "checkpoint", part,
+                    std::string("cannot load the tensors (the file is corrupted or does not fit "
+                                "this model): ") +
+                        e.what_without_backtrace());
+  } catch (const std::exception& e) {
+    throw DataError(path, "checkpoint", part,
+                    std::string("cannot load the tensors (the file is corrupted or does not fit "
+                                "this model): ") +
+                        e.what());
   }
+  verify_checksum(state, "model", model_checksum(model), path);
+  if (optimizer) verify_checksum(state, "optimizer", optimizer_checksum(*optimizer), path);
   return state;
 }
 

@@ -384,6 +384,100 @@ TEST_F(TinyWorld, CheckpointThatDoesNotMatchIsRefused) {
   fs::remove_all(dir);
 }
 
+namespace {
+// The tensor payloads of a torch archive: its zip entries named ".../data/N" (stored
+// uncompressed), as (offset, size) of the bytes inside the file. The local headers leave the
+// sizes to a trailing descriptor, so the entries are read from the central directory.
+std::vector<std::pair<std::size_t, std::size_t>> tensor_payloads(const std::string& zip) {
+  auto u16 = [&](std::size_t at) {
+    return static_cast<std::size_t>(static_cast<unsigned char>(zip[at]) |
+                                    static_cast<unsigned char>(zip[at + 1]) << 8);
+  };
+  auto u32 = [&](std::size_t at) { return u16(at) | u16(at + 2) << 16; };
+  const std::size_t end_record = zip.rfind("PK\x05\x06");
+  if (end_record == std::string::npos) return {};
+  std::vector<std::pair<std::size_t, std::size_t>> out;
+  std::size_t at = u32(end_record + 16);  // first central directory entry
+  for (std::size_t n = u16(end_record + 10); n > 0; --n) {
+    const std::size_t size = u32(at + 20), name_length = u16(at + 28);
+    const std::size_t header = u32(at + 42);
+    const std::string name = zip.substr(at + 46, name_length);
+    const std::size_t data = header + 30 + u16(header + 26) + u16(header + 28);
+    if (name.find("/data/") != std::string::npos && size > 0) out.emplace_back(data, size);
+    at += 46 + name_length + u16(at + 30) + u16(at + 32);
+  }
+  return out;
+}
+}  // namespace
+
+// A checkpoint whose tensor bytes were changed after saving is refused, naming the file and the
+// part that differs; the intact file loads.
+TEST_F(TinyWorld, CorruptedCheckpointTensorsAreRefused) {
+  auto dir = run_dir("corrupt");
+  auto r = recipe({"train.iters=4"});
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  train::train_run(r, o);
+  const std::string last = dir + "/checkpoints/last.pt";
+  const std::string intact = io::read_file(last);
+  EXPECT_TRUE(train::read_checkpoint_state(last).checksums.contains("model"));
+  train::Workspace ws(r, dir + "/tokenizer.txt");
+  train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
+  torch::optim::Adam optimizer(agent.model()->parameters(), torch::optim::AdamOptions(1e-3));
+  EXPECT_NO_THROW(train::load_checkpoint(last, ws.signature(), *agent.model(), &optimizer));
+  {  // A checkpoint written before checksums were recorded still loads (with a warning).
+    auto state = train::read_checkpoint_state(last);
+    torch::serialize::OutputArchive archive, model_archive;
+    agent.model()->save(model_archive);
+    archive.write("model", model_archive);
+    json meta = {{"format", "vln-checkpoint-1"},
+                 {"iteration", state.iteration},
+                 {"signature", state.signature.to_json()},
+                 {"trainer", state.trainer},
+                 {"recipe", state.recipe}};
+    archive.write("meta", c10::IValue(meta.dump()));
+    archive.save_to(dir + "/checkpoints/old.pt");
+    auto old = train::load_checkpoint(dir + "/checkpoints/old.pt", ws.signature(), *agent.model(),
+                                      nullptr);
+    EXPECT_TRUE(old.checksums.is_null());
+  }
+
+  const auto payloads = tensor_payloads(intact);
+  ASSERT_GE(payloads.size(), 10u);  // parameters and Adam moments
+  std::map<std::string, int> refused;
+  for (const auto& [offset, size] : payloads) {
+    std::string corrupted = intact;
+    corrupted[offset + size / 2] ^= 0x40;  // one bit of one float
+    const std::string path = dir + "/checkpoints/corrupted.pt";
+    io::write_file_atomic(path, corrupted);
+    try {
+      train::load_checkpoint(path, ws.signature(), *agent.model(), &optimizer);
+      ADD_FAILURE() << "accepted a checkpoint with a flipped byte at " << offset + size / 2;
+    } catch (const DataError& e) {
+      EXPECT_EQ(e.file(), path);
+      EXPECT_NE(std::string(e.what()).find("corrupted"), std::string::npos) << e.what();
+      ++refused[e.field()];
+    }
+  }
+  std::cout << payloads.size() << " tensor payloads corrupted one at a time, refused by:";
+  for (const auto& [field, count] : refused) std::cout << " " << field << " " << count;
+  std::cout << "\n";
+  EXPECT_GT(refused["checksums.model"], 0);
+  EXPECT_GT(refused["checksums.optimizer"], 0);
+  // Decoding loads the model only: a flipped parameter byte is refused there too.
+  std::string corrupted = intact;
+  corrupted[payloads.front().first] ^= 0x01;
+  io::write_file_atomic(dir + "/checkpoints/last.pt", corrupted);
+  try {
+    train::evaluate_run(dir, "val_seen", "last", "", "", false);
+    FAIL() << "evaluated a corrupted checkpoint";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.file(), last);
+  }
+  fs::remove_all(dir);
+}
+
 TEST_F(TinyWorld, NoVisionAndAblationsRun) {
   for (auto extra : std::vector<std::vector<std::string>>{
            {"data.features=\"\""},

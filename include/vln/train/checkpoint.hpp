@@ -1,13 +1,13 @@
 // Checkpoints: one file (torch serialize archive) holding the model parameters, the optimiser
 // state, the trainer's RNG/batching state, the iteration, and metadata used to refuse a
-// checkpoint that does not fit the recipe or the dataset. Written atomically (temp + rename).
+// checkpoint that does not fit the recipe or the dataset, and checksums of the tensors' bytes
+// that refuse a corrupted file. Written atomically (temp + rename).
 #pragma once
 
 #include <torch/torch.h>
 
-#include <nlohmann/json.hpp>
-
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <string>
 
 namespace vln::train {
@@ -17,7 +17,7 @@ struct ModelSignature {
   int vocab_size = 0;
   std::uint64_t tokenizer_fingerprint = 0;  ///< Tokenizer::fingerprint()
   std::string tokenizer_kind;
-  int feature_dim = 0;       ///< 0 = no-vision
+  int feature_dim = 0;  ///< 0 = no-vision
   int word_embedding = 0, action_embedding = 0, hidden = 0;
   bool causal = false;
   std::string dataset_fingerprint;  ///< see dataset_fingerprint() in trainer.hpp
@@ -30,11 +30,21 @@ struct ModelSignature {
 };
 
 struct CheckpointState {
-  std::int64_t iteration = 0;       ///< iterations completed
+  std::int64_t iteration = 0;  ///< iterations completed
   ModelSignature signature;
-  nlohmann::json trainer;           ///< batching cursor, RNG state, best score, ...
-  nlohmann::json recipe;            ///< resolved recipe at save time
+  nlohmann::json trainer;  ///< batching cursor, RNG state, best score, ...
+  nlohmann::json recipe;   ///< resolved recipe at save time
+  /// {"algorithm", "model", "optimizer"}: hashes of the tensors' bytes at save time; null in
+  /// checkpoints written before checksums were recorded.
+  nlohmann::json checksums;
 };
+
+/// Hash of every parameter's and buffer's name, dtype, shape and bytes (metadata
+/// checksums.model).
+std::string model_checksum(torch::nn::Module& model);
+/// Hash of the Adam state (step, moments) of every parameter, in parameter order
+/// (checksums.optimizer).
+std::string optimizer_checksum(torch::optim::Optimizer& optimizer);
 
 /// Save model (+ optimiser if non-null) and state to `path` atomically.
 void save_checkpoint(const std::string& path, torch::nn::Module& model,
@@ -44,7 +54,10 @@ void save_checkpoint(const std::string& path, torch::nn::Module& model,
 CheckpointState read_checkpoint_state(const std::string& path);
 
 /// Check the signature against `expected`, then load parameters (and the optimiser state if
-/// non-null) into the given objects, which must already have the right shapes.
+/// non-null) into the given objects, which must already have the right shapes, and verify
+/// them against the stored checksums: a mismatch -> DataError(path, "checkpoint",
+/// "checksums.model" | "checksums.optimizer"); a checkpoint without checksums (written before
+/// they were recorded) loads with a warning.
 CheckpointState load_checkpoint(const std::string& path, const ModelSignature& expected,
                                 torch::nn::Module& model, torch::optim::Optimizer* optimizer);
 
