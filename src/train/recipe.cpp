@@ -1,6 +1,12 @@
 #include "vln/train/recipe.hpp"
 
 #include <algorithm>
+#include <cerrno>
+#include <cfloat>
+#include <climits>
+#include <cmath>
+#include <cstdlib>
+#include <map>
 #include <sstream>
 
 #include "vln/core/error.hpp"
@@ -24,55 +30,97 @@ struct Field {
 const std::vector<Field>& schema() {
   static const std::vector<Field> fields = {
       {"name", Type::String, "", {}, "Run name (informative; the run dir is --out)."},
-      {"data.dir", Type::String, "data/synthetic_r2r", {},
+      {"data.dir",
+       Type::String,
+       "data/synthetic_r2r",
+       {},
        "Dataset directory (synthetic world or R2R). `vln_train --data` overrides it."},
-      {"data.connectivity", Type::String, "", {},
+      {"data.connectivity",
+       Type::String,
+       "",
+       {},
        "Connectivity directory; empty = `<dir>/connectivity`, else `<dir>/../connectivity`."},
-      {"data.features", Type::String, "", {},
+      {"data.features",
+       Type::String,
+       "",
+       {},
        "Feature name (`<dir>/features/<name>.tsv`) or a path to a .tsv; empty = no-vision mode "
        "(the decoder sees only the previous action)."},
       {"data.train_split", Type::String, "train", {}, "Split trained on."},
-      {"data.val_splits", Type::StringList, json::array({"val_seen", "val_unseen"}), {},
+      {"data.val_splits",
+       Type::StringList,
+       json::array({"val_seen", "val_unseen"}),
+       {},
        "Splits evaluated greedily every `train.val_interval` iterations; the selected checkpoint "
        "is chosen on `val_unseen` (else the last split listed): higher SR by more than one "
        "standard error, else within it lower NE."},
       {"data.max_train_episodes", Type::Int, 0, {}, "0 = all; else the first N train episodes."},
-      {"data.max_val_episodes", Type::Int, 0, {},
+      {"data.max_val_episodes",
+       Type::Int,
+       0,
+       {},
        "0 = all (the default: selection on the full split); else the first N episodes of "
        "each validation split, a speed choice that makes selection noisier."},
-      {"tokenizer.kind", Type::String, "word", {"word", "sentencepiece"},
+      {"tokenizer.kind",
+       Type::String,
+       "word",
+       {"word", "sentencepiece"},
        "`word`: the R2R vocabulary (train words with count >= min_count); `sentencepiece`: a "
        "unigram model trained on the train instructions, stored with the dataset."},
-      {"tokenizer.vocab_size", Type::Int, 1000, {},
+      {"tokenizer.vocab_size",
+       Type::Int,
+       1000,
+       {},
        "sentencepiece vocabulary size, specials included (ignored by `word`)."},
       {"tokenizer.min_count", Type::Int, 5, {}, "word tokenizer: minimum train count (R2R: 5)."},
-      {"tokenizer.max_length", Type::Int, 80, {},
+      {"tokenizer.max_length",
+       Type::Int,
+       80,
+       {},
        "Instruction length cap in tokens, EOS included (reference 80)."},
       {"model.word_embedding", Type::Int, 256, {}, "Word embedding size (reference 256)."},
       {"model.action_embedding", Type::Int, 32, {}, "Action embedding size (reference 32)."},
       {"model.hidden", Type::Int, 512, {}, "LSTM hidden size (reference 512)."},
       {"model.dropout", Type::Float, 0.5, {}, "Dropout probability (reference 0.5)."},
-      {"causal.enabled", Type::Bool, false, {},
+      {"causal.enabled",
+       Type::Bool,
+       false,
+       {},
        "Attach the Causal Understanding Module (needs features)."},
       {"causal.alpha", Type::Float, 1.0, {}, "Weight of the causal MSE in the loss (paper: 1)."},
-      {"train.feedback", Type::String, "teacher", {"teacher", "sample"},
+      {"train.feedback",
+       Type::String,
+       "teacher",
+       {"teacher", "sample"},
        "`teacher` forcing or `sample` (student forcing)."},
       {"train.optimizer", Type::String, "adam", {"adam"}, "Optimiser."},
       {"train.lr", Type::Float, 1e-4, {}, "Learning rate (reference 1e-4)."},
-      {"train.lr_schedule", Type::String, "constant", {"constant", "linear"},
+      {"train.lr_schedule",
+       Type::String,
+       "constant",
+       {"constant", "linear"},
        "`linear` decays the learning rate linearly to 0 at the last iteration."},
       {"train.weight_decay", Type::Float, 5e-4, {}, "Adam L2 weight decay (reference 5e-4)."},
       {"train.batch_size", Type::Int, 100, {}, "Episodes per iteration (reference 100)."},
       {"train.iters", Type::Int, 5000, {}, "Training iterations (reference: teacher 5000)."},
-      {"train.val_interval", Type::Int, 100, {},
+      {"train.val_interval",
+       Type::Int,
+       100,
+       {},
        "Iterations between validations and `last` checkpoints."},
       {"train.max_episode_len", Type::Int, 20, {}, "Decoder steps per episode (reference 20)."},
       {"train.seed", Type::Int, 1, {}, "Seed for initialisation, shuffling, dropout, sampling."},
-      {"train.threads", Type::Int, 1, {},
+      {"train.threads",
+       Type::Int,
+       1,
+       {},
        "LibTorch intra-op threads (OpenBLAS is pinned to 1 to avoid oversubscription)."},
       {"train.device", Type::String, "cpu", {}, "`cpu`, `cuda` or `cuda:N`."},
       {"ablation.zero_vision", Type::Bool, false, {}, "Feed all-zero view features."},
-      {"ablation.empty_instruction", Type::Bool, false, {},
+      {"ablation.empty_instruction",
+       Type::Bool,
+       false,
+       {},
        "Replace every instruction by the empty one (only `<EOS>`)."},
   };
   return fields;
@@ -102,7 +150,8 @@ bool type_matches(Type t, const json& v) {
     case Type::Bool: return v.is_boolean();
     case Type::String: return v.is_string();
     case Type::StringList:
-      return v.is_array() && std::all_of(v.begin(), v.end(), [](const json& e) { return e.is_string(); });
+      return v.is_array() &&
+             std::all_of(v.begin(), v.end(), [](const json& e) { return e.is_string(); });
   }
   return false;
 }
@@ -132,30 +181,78 @@ std::string known_keys_hint(const std::string& section) {
   return out;
 }
 
+// The range of the C++ field an integer key is read into: train.seed is 64-bit, the rest int.
+std::pair<std::int64_t, std::int64_t> integer_range(const std::string& key) {
+  if (key == "train.seed") return {0, INT64_MAX};
+  return {INT_MIN, INT_MAX};
+}
+
+// A number that its field cannot hold (an int past 2^31, a float past FLT_MAX, where the
+// tensors would see inf) is refused rather than wrapped or rounded.
+void check_range(const Field& field, const json& value, const std::string& source,
+                 const std::string& record) {
+  if (field.type == Type::Int) {
+    auto [low, high] = integer_range(field.key);
+    const bool fits = value.is_number_unsigned()
+                          ? value.get<std::uint64_t>() <= static_cast<std::uint64_t>(high)
+                          : value.get<std::int64_t>() >= low && value.get<std::int64_t>() <= high;
+    if (!fits)
+      throw DataError(source, record, field.key,
+                      "integer " + value.dump() + " out of range (expected " + std::to_string(low) +
+                          " to " + std::to_string(high) + ")");
+  }
+  if (field.type == Type::Float) {
+    const double v = value.get<double>();
+    if (!std::isfinite(v) || std::fabs(v) > FLT_MAX)
+      throw DataError(
+          source, record, field.key,
+          "number " + value.dump() + " is beyond the float range (magnitude at most 3.4e38)");
+  }
+}
+
 void check_value(const Field& field, const json& value, const std::string& source,
                  const std::string& record) {
   if (!type_matches(field.type, value))
-    throw DataError(source, record, field.key,
-                    std::string("expected ") + type_label(field.type) + ", got " +
-                        value.type_name());
+    throw DataError(
+        source, record, field.key,
+        std::string("expected ") + type_label(field.type) + ", got " + value.type_name());
+  check_range(field, value, source, record);
   if (!field.allowed.empty() && field.type == Type::String &&
       std::find(field.allowed.begin(), field.allowed.end(), value.get<std::string>()) ==
           field.allowed.end()) {
     std::string options;
-    for (const auto& a : field.allowed) options += (options.empty() ? "" : ", ") + ("\"" + a + "\"");
+    for (const auto& a : field.allowed)
+      options += (options.empty() ? "" : ", ") + ("\"" + a + "\"");
     throw DataError(source, record, field.key,
                     "expected one of " + options + ", got \"" + value.get<std::string>() + "\"");
   }
 }
 
-void require(bool ok, const std::string& source, const char* key, const std::string& problem) {
-  if (!ok) throw DataError(source, "", key, problem);
+// A number the command line gives that a double cannot hold (1e999, 1e-400) is an error of
+// that --set, not a string value or a silent 0.
+void check_number_text(const std::string& text, const std::string& assignment,
+                       const std::string& key) {
+  errno = 0;
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (end == text.c_str() || *end != '\0' || errno != ERANGE) return;
+  if (std::fabs(v) >= 1)
+    throw DataError("--set", assignment, key,
+                    "number " + text + " overflows (magnitude at most 1.8e308)");
+  if (v == 0)
+    throw DataError("--set", assignment, key,
+                    "number " + text + " underflows to 0 (smallest magnitude 2.2e-308)");
 }
 
-Recipe to_struct(const json& doc, const std::string& source) {
+Recipe to_struct(const json& doc, const std::string& source,
+                 const std::map<std::string, std::string>& set_by) {
   Recipe r;
   r.resolved = doc;
   r.source = source;
+  r.set_by = set_by;
+  auto require = [&r](bool ok, const char* key, const std::string& problem) {
+    if (!ok) throw recipe_error(r, key, problem);
+  };
   r.name = doc["name"];
   const auto& d = doc["data"];
   r.data_dir = d["dir"];
@@ -193,33 +290,39 @@ Recipe to_struct(const json& doc, const std::string& source) {
   r.zero_vision = doc["ablation"]["zero_vision"];
   r.empty_instruction = doc["ablation"]["empty_instruction"];
 
-  require(seed >= 0, source, "train.seed", "expected >= 0");
+  require(seed >= 0, "train.seed", "expected >= 0");
   r.seed = static_cast<std::uint64_t>(seed);
-  require(r.batch_size >= 1, source, "train.batch_size", "expected >= 1");
-  require(r.iters >= 0, source, "train.iters", "expected >= 0");
-  require(r.val_interval >= 1, source, "train.val_interval", "expected >= 1");
-  require(r.max_episode_len >= 1, source, "train.max_episode_len", "expected >= 1");
-  require(r.threads >= 1, source, "train.threads", "expected >= 1");
-  require(r.lr > 0, source, "train.lr", "expected > 0");
-  require(r.weight_decay >= 0, source, "train.weight_decay", "expected >= 0");
-  require(r.dropout >= 0 && r.dropout < 1, source, "model.dropout", "expected a value in [0, 1)");
-  require(r.causal_alpha >= 0, source, "causal.alpha", "expected >= 0");
-  require(r.max_instruction_length >= 1, source, "tokenizer.max_length", "expected >= 1");
-  require(r.min_count >= 1, source, "tokenizer.min_count", "expected >= 1");
-  require(r.tokenizer_kind != "sentencepiece" || r.vocab_size >= 8, source,
-          "tokenizer.vocab_size", "expected >= 8 for sentencepiece");
-  require(r.max_train_episodes >= 0, source, "data.max_train_episodes", "expected >= 0");
-  require(r.max_val_episodes >= 0, source, "data.max_val_episodes", "expected >= 0");
-  require(!r.data_dir.empty(), source, "data.dir", "expected a dataset directory");
-  require(r.device == "cpu" || r.device == "cuda" || r.device.rfind("cuda:", 0) == 0, source,
+  require(r.batch_size >= 1, "train.batch_size", "expected >= 1");
+  require(r.iters >= 0, "train.iters", "expected >= 0");
+  require(r.val_interval >= 1, "train.val_interval", "expected >= 1");
+  require(r.max_episode_len >= 1, "train.max_episode_len", "expected >= 1");
+  require(r.threads >= 1, "train.threads", "expected >= 1");
+  require(r.lr > 0, "train.lr", "expected > 0");
+  require(r.weight_decay >= 0, "train.weight_decay", "expected >= 0");
+  require(r.dropout >= 0 && r.dropout < 1, "model.dropout", "expected a value in [0, 1)");
+  require(r.causal_alpha >= 0, "causal.alpha", "expected >= 0");
+  require(r.max_instruction_length >= 1, "tokenizer.max_length", "expected >= 1");
+  require(r.min_count >= 1, "tokenizer.min_count", "expected >= 1");
+  require(r.tokenizer_kind != "sentencepiece" || r.vocab_size >= 8, "tokenizer.vocab_size",
+          "expected >= 8 for sentencepiece");
+  require(r.max_train_episodes >= 0, "data.max_train_episodes", "expected >= 0");
+  require(r.max_val_episodes >= 0, "data.max_val_episodes", "expected >= 0");
+  require(!r.data_dir.empty(), "data.dir", "expected a dataset directory");
+  require(r.device == "cpu" || r.device == "cuda" || r.device.rfind("cuda:", 0) == 0,
           "train.device", "expected \"cpu\", \"cuda\" or \"cuda:N\", got \"" + r.device + "\"");
-  require(!(r.causal && r.features.empty()), source, "causal.enabled",
+  require(!(r.causal && r.features.empty()), "causal.enabled",
           "the causal module predicts the next view feature, so it needs data.features "
           "(no-vision mode has none)");
   return r;
 }
 
 }  // namespace
+
+DataError recipe_error(const Recipe& recipe, const std::string& key, const std::string& problem) {
+  auto it = recipe.set_by.find(key);
+  if (it != recipe.set_by.end()) return DataError("--set", it->second, key, problem);
+  return DataError(recipe.source, "", key, problem);
+}
 
 json default_recipe() {
   json doc = json::object();
@@ -237,8 +340,10 @@ void apply_override(json& doc, const std::string& assignment) {
     auto [section, name] = split_key(key);
     std::string hint = known_keys_hint(section);
     throw DataError("--set", assignment, key,
-                    "unknown recipe key" + (hint.empty() ? std::string("") : "; known in this section: " + hint));
+                    "unknown recipe key" +
+                        (hint.empty() ? std::string("") : "; known in this section: " + hint));
   }
+  check_number_text(text, assignment, key);
   json value = json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (value.is_discarded()) value = text;  // bare words are strings: train.feedback=sample
   if (field->type == Type::String && !value.is_string()) value = text;  // name=123 is a string
@@ -249,8 +354,7 @@ void apply_override(json& doc, const std::string& assignment) {
 Recipe parse_recipe(const json& user, const std::string& source,
                     const std::vector<std::string>& overrides) {
   if (!user.is_object())
-    throw DataError(source, "", "", std::string("expected a JSON object, got ") +
-                                        user.type_name());
+    throw DataError(source, "", "", std::string("expected a JSON object, got ") + user.type_name());
   json doc = default_recipe();
   for (const auto& [top, value] : user.items()) {
     if (find_field(top)) {  // top-level scalar key ("name")
@@ -263,8 +367,7 @@ Recipe parse_recipe(const json& user, const std::string& source,
                       "unknown recipe section (expected name, data, tokenizer, model, causal, "
                       "train, ablation)");
     if (!value.is_object())
-      throw DataError(source, "", top, std::string("expected an object, got ") +
-                                           value.type_name());
+      throw DataError(source, "", top, std::string("expected an object, got ") + value.type_name());
     for (const auto& [name, v] : value.items()) {
       std::string key = top + "." + name;
       const Field* field = find_field(key);
@@ -274,11 +377,15 @@ Recipe parse_recipe(const json& user, const std::string& source,
       doc[top][name] = v;
     }
   }
-  for (const auto& o : overrides) apply_override(doc, o);
+  std::map<std::string, std::string> set_by;
+  for (const auto& o : overrides) {
+    apply_override(doc, o);
+    set_by[o.substr(0, o.find('='))] = o;
+  }
   // Integers given for float fields stay numbers; normalise so the resolved file is stable.
   for (const auto& f : schema())
     if (f.type == Type::Float) slot(doc, f.key) = lookup(doc, f.key).get<double>();
-  return to_struct(doc, source);
+  return to_struct(doc, source, set_by);
 }
 
 Recipe load_recipe(const std::string& path, const std::vector<std::string>& overrides) {

@@ -46,11 +46,11 @@ torch::Device parse_device(const Recipe& recipe) {
   try {
     device = torch::Device(recipe.device);
   } catch (const c10::Error&) {
-    throw DataError(recipe.source, "", "train.device", "not a device: \"" + recipe.device + "\"");
+    throw recipe_error(recipe, "train.device", "not a device: \"" + recipe.device + "\"");
   }
   if (device.is_cuda() && !torch::cuda::is_available())
-    throw DataError(recipe.source, "", "train.device",
-                    "\"" + recipe.device + "\" requested but this LibTorch has no usable CUDA");
+    throw recipe_error(recipe, "train.device",
+                       "\"" + recipe.device + "\" requested but this LibTorch has no usable CUDA");
   return device;
 }
 

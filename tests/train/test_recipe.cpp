@@ -120,3 +120,43 @@ TEST(Recipe, ShippedRecipesParseAndTwinsDifferOnlyInTheModule) {
   EXPECT_EQ(ref.batch_size, 100);
   EXPECT_EQ(ref.iters, 5000);
 }
+
+// A number its field cannot hold is an error naming where the value came from: the recipe file
+// and key, or the --set assignment.
+TEST(Recipe, NumbersOutOfRangeBlameTheirSource) {
+  auto big = expect_error([] { parse_recipe(json{{"train", {{"lr", 1e39}}}}, "big.json"); });
+  EXPECT_EQ(big.file(), "big.json");
+  EXPECT_EQ(big.field(), "train.lr");
+  EXPECT_NE(std::string(big.what()).find("float range"), std::string::npos) << big.what();
+  auto wide = expect_error([] {
+    parse_recipe(json{{"train", {{"iters", 99999999999LL}}}}, "wide.json");
+  });
+  EXPECT_EQ(wide.file(), "wide.json");
+  EXPECT_EQ(wide.field(), "train.iters");
+  auto seed = expect_error([] {
+    parse_recipe(json{{"train", {{"seed", 18446744073709551615ULL}}}}, "seed.json");
+  });
+  EXPECT_EQ(seed.field(), "train.seed");
+
+  for (const std::string set : {"train.lr=1e-400", "train.lr=1e999", "train.lr=1e39",
+                                "train.iters=1e999", "train.iters=4294967296"}) {
+    auto e = expect_error([&] { parse_recipe(json::object(), "ok.json", {set}); });
+    EXPECT_EQ(e.file(), "--set") << set << ": " << e.what();
+    EXPECT_EQ(e.record(), set) << e.what();
+    EXPECT_EQ(e.field(), set.substr(0, set.find('='))) << e.what();
+  }
+  auto under = expect_error([] { parse_recipe(json::object(), "ok.json", {"train.lr=1e-400"}); });
+  EXPECT_NE(std::string(under.what()).find("underflows"), std::string::npos) << under.what();
+  auto over = expect_error([] { parse_recipe(json::object(), "ok.json", {"train.lr=1e999"}); });
+  EXPECT_NE(std::string(over.what()).find("overflows"), std::string::npos) << over.what();
+  // Semantic checks blame the --set that gave the value, and the file otherwise.
+  auto zero = expect_error([] { parse_recipe(json::object(), "ok.json", {"train.lr=0"}); });
+  EXPECT_EQ(zero.file(), "--set");
+  EXPECT_EQ(zero.record(), "train.lr=0");
+  auto file_zero = expect_error([] { parse_recipe(json{{"train", {{"lr", 0}}}}, "zero.json"); });
+  EXPECT_EQ(file_zero.file(), "zero.json");
+  EXPECT_EQ(file_zero.field(), "train.lr");
+  // The last --set of a key is the one blamed; a file value replaced by --set is not.
+  EXPECT_NO_THROW(parse_recipe(json{{"train", {{"lr", 0}}}}, "zero.json", {"train.lr=0.1"}));
+  EXPECT_DOUBLE_EQ(parse_recipe(json::object(), "ok.json", {"train.lr=3e38"}).lr, 3e38);
+}

@@ -16,7 +16,8 @@ struct Result {
 };
 Result run(const std::string& args) {
   auto out = (fs::temp_directory_path() / ("vln_train_cli_" + std::to_string(::getpid()))).string();
-  int status = std::system((std::string(VLN_TRAIN_BIN) + " " + args + " > " + out + " 2>&1").c_str());
+  int status =
+      std::system((std::string(VLN_TRAIN_BIN) + " " + args + " > " + out + " 2>&1").c_str());
   std::ifstream in(out);
   std::stringstream text;
   text << in.rdbuf();
@@ -24,7 +25,9 @@ Result run(const std::string& args) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text.str()};
 }
 std::string write_recipe(const std::string& body) {
-  auto path = (fs::temp_directory_path() / ("vln_bad_recipe_" + std::to_string(::getpid()) + ".json")).string();
+  auto path =
+      (fs::temp_directory_path() / ("vln_bad_recipe_" + std::to_string(::getpid()) + ".json"))
+          .string();
   std::ofstream(path) << body;
   return path;
 }
@@ -64,4 +67,18 @@ TEST(TrainCli, UsageErrorsExit2AndSchemaPrints) {
   auto schema = run("--schema");
   EXPECT_EQ(schema.code, 0);
   EXPECT_NE(schema.output.find("`causal.alpha`"), std::string::npos);
+}
+
+TEST(TrainCli, NumbersOutOfRangeExit2NamingTheirSource) {
+  auto big = write_recipe(R"({"train": {"lr": 1e39}})");
+  auto r = run("--recipe " + big);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(big + ": field 'train.lr'"), std::string::npos) << r.output;
+  auto ok = write_recipe("{}");
+  auto s = run("--recipe " + ok + " --set train.lr=1e-400");
+  EXPECT_EQ(s.code, 2) << s.output;
+  EXPECT_NE(s.output.find("--set: train.lr=1e-400: field 'train.lr'"), std::string::npos)
+      << s.output;
+  EXPECT_EQ(s.output.find(ok), std::string::npos) << s.output;
+  fs::remove(ok);
 }

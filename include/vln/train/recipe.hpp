@@ -8,29 +8,31 @@
 // This header is torch-free: the CLI and eval tools can read recipes without LibTorch.
 #pragma once
 
-#include <nlohmann/json.hpp>
-
 #include <cstdint>
+#include <map>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
+
+#include "vln/core/error.hpp"
 
 namespace vln::train {
 
 struct Recipe {
   // ---- data
-  std::string name;             ///< run name (informative)
-  std::string data_dir;         ///< dataset directory (relative paths: to the current dir)
-  std::string connectivity;     ///< connectivity dir; "" = resolved by vln::data::Dataset
-  std::string features;         ///< feature name (<data>/features/<name>.tsv) or a .tsv path;
-                                ///< "" = no-vision mode (the decoder sees actions only)
-  std::string train_split;      ///< default "train"
+  std::string name;          ///< run name (informative)
+  std::string data_dir;      ///< dataset directory (relative paths: to the current dir)
+  std::string connectivity;  ///< connectivity dir; "" = resolved by vln::data::Dataset
+  std::string features;      ///< feature name (<data>/features/<name>.tsv) or a .tsv path;
+                             ///< "" = no-vision mode (the decoder sees actions only)
+  std::string train_split;   ///< default "train"
   std::vector<std::string> val_splits;  ///< default ["val_seen", "val_unseen"]
-  int max_train_episodes = 0;   ///< 0 = all; else the first N episodes (file order)
-  int max_val_episodes = 0;     ///< 0 = all; else the first N episodes of each val split
+  int max_train_episodes = 0;           ///< 0 = all; else the first N episodes (file order)
+  int max_val_episodes = 0;             ///< 0 = all; else the first N episodes of each val split
   // ---- tokenizer
-  std::string tokenizer_kind;   ///< "word" (R2R vocabulary) | "sentencepiece"
-  int vocab_size = 0;           ///< sentencepiece vocabulary size (specials included)
-  int min_count = 5;            ///< word tokenizer: minimum train count
+  std::string tokenizer_kind;       ///< "word" (R2R vocabulary) | "sentencepiece"
+  int vocab_size = 0;               ///< sentencepiece vocabulary size (specials included)
+  int min_count = 5;                ///< word tokenizer: minimum train count
   int max_instruction_length = 80;  ///< tokens, EOS included (reference 80)
   // ---- model
   int word_embedding = 256, action_embedding = 32, hidden = 512;
@@ -39,25 +41,31 @@ struct Recipe {
   bool causal = false;
   double causal_alpha = 1.0;
   // ---- optimisation
-  std::string feedback;         ///< "teacher" | "sample" (student forcing)
-  std::string optimizer;        ///< "adam"
+  std::string feedback;   ///< "teacher" | "sample" (student forcing)
+  std::string optimizer;  ///< "adam"
   double lr = 1e-4;
-  std::string lr_schedule;      ///< "constant" | "linear" (linear decay to 0 at the last iter)
+  std::string lr_schedule;  ///< "constant" | "linear" (linear decay to 0 at the last iter)
   double weight_decay = 5e-4;
   int batch_size = 100;
   int iters = 5000;
-  int val_interval = 100;       ///< iterations between validations (and `last` checkpoints)
-  int max_episode_len = 20;     ///< decoder steps per episode
+  int val_interval = 100;    ///< iterations between validations (and `last` checkpoints)
+  int max_episode_len = 20;  ///< decoder steps per episode
   std::uint64_t seed = 1;
-  int threads = 1;              ///< torch intra-op threads (OpenBLAS is pinned to 1)
-  std::string device;           ///< "cpu" | "cuda" | "cuda:N"
+  int threads = 1;     ///< torch intra-op threads (OpenBLAS is pinned to 1)
+  std::string device;  ///< "cpu" | "cuda" | "cuda:N"
   // ---- ablations
-  bool zero_vision = false;     ///< feed all-zero view features
+  bool zero_vision = false;        ///< feed all-zero view features
   bool empty_instruction = false;  ///< feed only <EOS> as the instruction
 
-  nlohmann::json resolved;      ///< the full resolved recipe (every key), as saved in run dirs
-  std::string source;           ///< the recipe file (for error messages)
+  nlohmann::json resolved;  ///< the full resolved recipe (every key), as saved in run dirs
+  std::string source;       ///< the recipe file (for error messages)
+  /// key -> the --set assignment that gave its value, so errors blame the command line.
+  std::map<std::string, std::string> set_by;
 };
+
+/// The error for a bad value of `key`: blamed on "--set key=value" when the value came from
+/// the command line, else on the recipe file.
+DataError recipe_error(const Recipe& recipe, const std::string& key, const std::string& problem);
 
 /// Defaults for every key, as a nested JSON object.
 nlohmann::json default_recipe();
@@ -67,7 +75,9 @@ nlohmann::json default_recipe();
 void apply_override(nlohmann::json& doc, const std::string& assignment);
 
 /// Validate a user recipe object against the schema and fill defaults; then apply the
-/// overrides. `source` names the file in errors.
+/// overrides. `source` names the file in errors; a value given by an override is blamed on
+/// that override. Numbers a field cannot hold (an integer past its C++ type, a float beyond
+/// FLT_MAX, a --set number a double cannot hold) are errors, never wrapped or rounded.
 Recipe parse_recipe(const nlohmann::json& user, const std::string& source,
                     const std::vector<std::string>& overrides = {});
 /// Read a recipe file (JSON syntax errors name line and column) and parse it.
