@@ -108,13 +108,21 @@ const std::vector<Field>& schema() {
        100,
        {},
        "Iterations between validations and `last` checkpoints."},
-      {"train.max_episode_len", Type::Int, 20, {}, "Decoder steps per episode (reference 20)."},
+      {"train.max_episode_len",
+       Type::Int,
+       20,
+       {},
+       "Decoder steps per episode (reference 20), 1 to 1000: a training rollout keeps every "
+       "step's activations for the backward pass, so memory grows with it (1000 is 50x the "
+       "reference)."},
       {"train.seed", Type::Int, 1, {}, "Seed for initialisation, shuffling, dropout, sampling."},
       {"train.threads",
        Type::Int,
        1,
        {},
-       "LibTorch intra-op threads (OpenBLAS is pinned to 1 to avoid oversubscription)."},
+       "LibTorch intra-op threads (OpenBLAS is pinned to 1 to avoid oversubscription), 1 to "
+       "256: each is an OS thread in LibTorch's pool, and more than the cores only adds "
+       "contention (a warning says so at start)."},
       {"train.device", Type::String, "cpu", {}, "`cpu`, `cuda` or `cuda:N`."},
       {"ablation.zero_vision", Type::Bool, false, {}, "Feed all-zero view features."},
       {"ablation.empty_instruction",
@@ -295,8 +303,13 @@ Recipe to_struct(const json& doc, const std::string& source,
   require(r.batch_size >= 1, "train.batch_size", "expected >= 1");
   require(r.iters >= 0, "train.iters", "expected >= 0");
   require(r.val_interval >= 1, "train.val_interval", "expected >= 1");
-  require(r.max_episode_len >= 1, "train.max_episode_len", "expected >= 1");
-  require(r.threads >= 1, "train.threads", "expected >= 1");
+  require(r.max_episode_len >= 1 && r.max_episode_len <= kMaxEpisodeLen, "train.max_episode_len",
+          "expected 1 to " + std::to_string(kMaxEpisodeLen) +
+              " decoder steps (memory grows with every step kept for the backward pass), got " +
+              std::to_string(r.max_episode_len));
+  require(r.threads >= 1 && r.threads <= kMaxThreads, "train.threads",
+          "expected 1 to " + std::to_string(kMaxThreads) + " threads, got " +
+              std::to_string(r.threads));
   require(r.lr > 0, "train.lr", "expected > 0");
   require(r.weight_decay >= 0, "train.weight_decay", "expected >= 0");
   require(r.dropout >= 0 && r.dropout < 1, "model.dropout", "expected a value in [0, 1)");

@@ -19,6 +19,7 @@
 #include <map>
 #include <optional>
 #include <sstream>
+#include <thread>
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
@@ -233,6 +234,10 @@ void configure_runtime(int threads) {
   mallopt(M_MMAP_THRESHOLD, 256 << 20);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
 #endif
+  const unsigned cores = std::thread::hardware_concurrency();
+  if (cores > 0 && static_cast<unsigned>(threads) > cores)
+    VLN_WARN("train.threads " << threads << " is more than the " << cores
+                              << " hardware threads: the extra ones only contend");
   torch::set_num_threads(std::max(1, threads));
   // OpenBLAS (used by LibTorch's CPU BLAS on Debian) keeps its own pool; two pools on two
   // cores oversubscribe (measured ~2x slower). Looked up dynamically: absent under MKL/CUDA.

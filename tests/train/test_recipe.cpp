@@ -160,3 +160,23 @@ TEST(Recipe, NumbersOutOfRangeBlameTheirSource) {
   EXPECT_NO_THROW(parse_recipe(json{{"train", {{"lr", 0}}}}, "zero.json", {"train.lr=0.1"}));
   EXPECT_DOUBLE_EQ(parse_recipe(json::object(), "ok.json", {"train.lr=3e38"}).lr, 3e38);
 }
+
+// Episode length and threads are bounded (memory per kept step; one OS thread each).
+TEST(Recipe, EpisodeLengthAndThreadsAreBounded) {
+  auto r =
+      parse_recipe(json::object(), "ok.json", {"train.max_episode_len=1000", "train.threads=256"});
+  EXPECT_EQ(r.max_episode_len, vln::train::kMaxEpisodeLen);
+  EXPECT_EQ(r.threads, vln::train::kMaxThreads);
+  auto len = expect_error([] {
+    parse_recipe(json{{"train", {{"max_episode_len", 1000000000}}}}, "len.json");
+  });
+  EXPECT_EQ(len.file(), "len.json");
+  EXPECT_EQ(len.field(), "train.max_episode_len");
+  EXPECT_NE(std::string(len.what()).find("1 to 1000"), std::string::npos) << len.what();
+  auto threads =
+      expect_error([] { parse_recipe(json::object(), "ok.json", {"train.threads=100000"}); });
+  EXPECT_EQ(threads.file(), "--set");
+  EXPECT_EQ(threads.field(), "train.threads");
+  EXPECT_NE(std::string(threads.what()).find("1 to 256"), std::string::npos) << threads.what();
+  EXPECT_NE(vln::train::recipe_schema_markdown().find("1 to 1000"), std::string::npos);
+}

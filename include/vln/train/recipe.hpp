@@ -67,6 +67,11 @@ struct Recipe {
 /// the command line, else on the recipe file.
 DataError recipe_error(const Recipe& recipe, const std::string& key, const std::string& problem);
 
+/// Upper bounds of train.max_episode_len (each step's activations are kept for the backward
+/// pass) and train.threads (LibTorch's pool; beyond the cores only contention).
+constexpr int kMaxEpisodeLen = 1000;
+constexpr int kMaxThreads = 256;
+
 /// Defaults for every key, as a nested JSON object.
 nlohmann::json default_recipe();
 
