@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -158,6 +159,40 @@ json selection_record(const std::string& split, const ValidationScore& selected,
           {"last", last.to_json()},
           {"selected_sr_standard_error",
            success_rate_standard_error(selected.success_rate, selected.episodes)}};
+}
+
+// Training diverged at `iteration`: the error names the iteration, the learning rate and what
+// became of the checkpoints, blamed on train.lr where the recipe (or --set) gave it.
+DataError divergence_error(const Recipe& recipe, std::int64_t iteration, const std::string& what,
+                           double lr, std::int64_t last_checkpoint) {
+  std::ostringstream problem;
+  problem << "training diverged at iteration " << iteration << ": " << what << " (learning rate "
+          << lr << ", train.lr " << recipe.lr << "); "
+          << (last_checkpoint >= 0 ? "checkpoints/last.pt (iteration " +
+                                         std::to_string(last_checkpoint) + ") is left as it was"
+                                   : std::string("no checkpoint was written"))
+          << "; lower train.lr and train again";
+  return recipe_error(recipe, "train.lr", problem.str());
+}
+
+bool all_finite(const RolloutLosses& losses) {
+  return std::isfinite(losses.total.item<double>()) && std::isfinite(losses.il.item<double>()) &&
+         std::isfinite(losses.causal.item<double>());
+}
+
+bool parameters_finite(models::Seq2SeqModel& model) {
+  for (const auto& p : model->parameters())
+    if (!torch::isfinite(p).all().item<bool>()) return false;
+  return true;
+}
+
+// An empty validation split would score 0/0; refuse it before training, naming the file.
+std::vector<data::Episode> validation_episodes(const Workspace& ws, const std::string& split) {
+  auto episodes = ws.split_episodes(split);
+  if (episodes.empty())
+    throw DataError(ws.split_path(split), "", split,
+                    "the validation split has no episodes (data.val_splits)");
+  return episodes;
 }
 
 // Append-only JSONL log. On resume, lines after the checkpoint's iteration (written by the
@@ -533,11 +568,20 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
       model->parameters(), torch::optim::AdamOptions(recipe.lr).weight_decay(recipe.weight_decay));
   EpisodeBatcher batcher(ws.train_episodes.size(), recipe.seed);
 
-  std::int64_t start_iter = 0;
+  // Validation splits, loaded once (before anything is written: an empty one is refused).
+  std::string selection_split = recipe.val_splits.empty() ? "" : recipe.val_splits.back();
+  for (const auto& s : recipe.val_splits)
+    if (s == "val_unseen") selection_split = s;
+  std::vector<std::pair<std::string, std::unique_ptr<eval::Evaluator>>> validators;
+  for (const auto& split : recipe.val_splits)
+    validators.emplace_back(
+        split, std::make_unique<eval::Evaluator>(*ws.graphs, validation_episodes(ws, split),
+                                                 ws.split_path(split)));
+  std::int64_t start_iter = 0, last_checkpoint = -1;  // iteration in checkpoints/last.pt
   std::optional<ValidationScore> selected, last_validation;
   if (options.resume) {
     auto state = load_checkpoint(last_path, ws.signature(), *model, &optimizer);
-    start_iter = state.iteration;
+    start_iter = last_checkpoint = state.iteration;
     batcher.restore(state.trainer.at("batcher"));
     selected = restore_selected(state.trainer);
     VLN_INFO("resuming " << options.run_dir << " at iteration " << start_iter);
@@ -563,18 +607,19 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
   }
   JsonlLog log(options.run_dir + "/log.jsonl", options.resume, start_iter);
 
-  // Validation splits, loaded once.
-  std::string selection_split = recipe.val_splits.empty() ? "" : recipe.val_splits.back();
-  for (const auto& s : recipe.val_splits)
-    if (s == "val_unseen") selection_split = s;
-  std::vector<std::pair<std::string, std::unique_ptr<eval::Evaluator>>> validators;
-  for (const auto& split : recipe.val_splits)
-    validators.emplace_back(split, std::make_unique<eval::Evaluator>(
-                                       *ws.graphs, ws.split_episodes(split), ws.split_path(split)));
   std::size_t capacity = static_cast<std::size_t>(recipe.batch_size);
   EnvBatch env(ws.nav_cache, ws.features.get(), capacity);
 
+  double lr = recipe.lr;
+  // A step can overflow the parameters while the loss that led to it was finite: checked
+  // before a validation or checkpoint uses them.
+  auto check_parameters = [&](std::int64_t iteration) {
+    if (!parameters_finite(model))
+      throw divergence_error(recipe, iteration, "the parameters are no longer finite", lr,
+                             last_checkpoint);
+  };
   auto save_state = [&](const std::string& path, std::int64_t iteration) {
+    if (path == last_path) last_checkpoint = iteration;
     CheckpointState state;
     state.iteration = iteration;
     state.signature = ws.signature();
@@ -596,7 +641,7 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
   model->train();
   for (std::int64_t iter = start_iter; iter < end_iter; ++iter) {
     torch::manual_seed(iteration_seed(recipe.seed, iter));
-    double lr = recipe.lr;
+    lr = recipe.lr;
     if (recipe.lr_schedule == "linear")
       lr = recipe.lr * (1.0 - static_cast<double>(iter) / static_cast<double>(recipe.iters));
     for (auto& group : optimizer.param_groups())
@@ -606,9 +651,19 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
     std::vector<const data::Episode*> batch;
     for (auto i : indices) batch.push_back(&ws.train_episodes[i]);
     auto losses = agent.train_rollout(env, batch, recipe.feedback);
+    if (!all_finite(losses))
+      throw divergence_error(recipe, iter + 1,
+                             "the loss is " + std::to_string(losses.total.item<double>()), lr,
+                             last_checkpoint);
     optimizer.zero_grad();
     losses.total.backward();
-    optimizer.step();
+    try {
+      optimizer.step();
+    } catch (const c10::Error& e) {  // e.g. a step size beyond the float range
+      throw divergence_error(
+          recipe, iter + 1, std::string("the optimizer step failed: ") + e.what_without_backtrace(),
+          lr, last_checkpoint);
+    }
 
     double total = losses.total.item<double>(), il = losses.il.item<double>(),
            causal = losses.causal.item<double>();
@@ -630,6 +685,7 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
 
     const std::int64_t done = iter + 1;
     if (done % recipe.val_interval == 0 || done == recipe.iters) {
+      check_parameters(done);
       for (auto& [split, evaluator] : validators) {
         auto results = decode_split(agent, env, evaluator->episodes(), capacity, nullptr);
         auto report = evaluator->evaluate(results, "validation " + split);
@@ -656,8 +712,10 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
   }
   std::int64_t completed = std::max(start_iter, end_iter);
   // An interrupted (stop_after) run checkpoints where it stopped, so --resume continues there.
-  if (end_iter < recipe.iters && end_iter > start_iter && end_iter % recipe.val_interval != 0)
+  if (end_iter < recipe.iters && end_iter > start_iter && end_iter % recipe.val_interval != 0) {
+    check_parameters(end_iter);
     save_state(last_path, end_iter);
+  }
   bar.finish();
   if (selected && last_validation && end_iter > start_iter)
     log.write(selection_record(selection_split, *selected, *last_validation));
