@@ -1,6 +1,6 @@
 # Training: recipes (torch-free), checkpoints, environment batches, the Seq2Seq trainer.
 vln_add_module(train
-  SOURCES recipe.cpp checkpoint.cpp env.cpp selection.cpp trainer.cpp
+  SOURCES recipe.cpp checkpoint.cpp env.cpp run_lock.cpp selection.cpp trainer.cpp
   PUBLIC_DEPS vln::core vln::data vln::sim vln::eval vln::viz vln::models nlohmann_json::nlohmann_json
               ${TORCH_LIBRARIES}
   PRIVATE_DEPS ${CMAKE_DL_LIBS})

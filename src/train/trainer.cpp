@@ -28,6 +28,7 @@
 #include "vln/core/progress.hpp"
 #include "vln/core/rng.hpp"
 #include "vln/data/dataset.hpp"
+#include "vln/train/run_lock.hpp"
 #include "vln/train/selection.hpp"
 #include "vln/viz/pictures.hpp"
 
@@ -524,6 +525,7 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
   VLN_CHECK(!options.run_dir.empty(), "no run dir");
   io::ensure_writable_dir(options.run_dir);
   io::ensure_writable_dir(options.run_dir + "/checkpoints");
+  RunLock lock(options.run_dir);  // one trainer per run dir, held to the end
   const std::string last_path = options.run_dir + "/checkpoints/last.pt";
   const std::string best_path = options.run_dir + "/checkpoints/best_val_unseen.pt";
   const std::string recipe_path = options.run_dir + "/recipe.json";

@@ -15,6 +15,7 @@
 #include "vln/data/dataset.hpp"
 #include "vln/eval/reference_agents.hpp"
 #include "vln/train/checkpoint.hpp"
+#include "vln/train/run_lock.hpp"
 #include "vln/train/selection.hpp"
 #include "vln/train/trainer.hpp"
 #include "vln/world/builder.hpp"
@@ -579,6 +580,38 @@ TEST_F(TinyWorld, EmptySplitsAreRefusedBeforeTraining) {
   }
   fs::remove_all(dir);
   fs::remove_all(data);
+}
+
+// A run dir another trainer holds is refused, for a new run and for --resume, naming the pid;
+// once released it trains. flock is per open file description, so a lock taken here blocks
+// train_run in the same process as it blocks a second vln_train.
+TEST_F(TinyWorld, LockedRunDirIsRefused) {
+  auto dir = run_dir("locked");
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  auto r = recipe({"train.iters=4"});
+  const std::string in_use = "run dir is in use by pid " + std::to_string(::getpid());
+  {
+    fs::create_directories(dir);
+    train::RunLock holder(dir);
+    EXPECT_THROW(train::RunLock second(dir), DataError);
+    for (bool resume : {false, true}) {
+      o.resume = resume;
+      try {
+        train::train_run(r, o);
+        FAIL() << "trained in a locked run dir (resume " << resume << ")";
+      } catch (const DataError& e) {
+        EXPECT_EQ(e.file(), dir);
+        EXPECT_NE(std::string(e.what()).find(in_use), std::string::npos) << e.what();
+      }
+    }
+    EXPECT_FALSE(fs::exists(dir + "/checkpoints/last.pt"));
+  }
+  o.resume = false;
+  EXPECT_EQ(train::train_run(r, o).iterations, 4);
+  train::RunLock after(dir);  // train_run released it
+  fs::remove_all(dir);
 }
 
 TEST(EpisodeBatcher, DeterministicWrapAroundAndRestore) {
