@@ -196,6 +196,74 @@ std::vector<data::Episode> validation_episodes(const Workspace& ws, const std::s
   return episodes;
 }
 
+struct RecipeChange {
+  std::string key;
+  json old_value, new_value;
+};
+
+// Accepted changes are kept: recipe.json becomes the new resolved recipe, and run.json's
+// "resume_changes" lists every change with the iteration it took effect at.
+void record_changes(const std::string& run_dir, const Recipe& recipe,
+                    const std::vector<RecipeChange>& changes, std::int64_t iteration) {
+  io::write_file_atomic(run_dir + "/recipe.json", recipe.resolved.dump(2) + "\n");
+  const std::string run_path = run_dir + "/run.json";
+  json run = io::exists(run_path) ? io::read_json(run_path) : json::object();
+  if (!run.contains("resume_changes") || !run["resume_changes"].is_array())
+    run["resume_changes"] = json::array();
+  for (const auto& change : changes) {
+    run["resume_changes"].push_back({{"key", change.key},
+                                     {"old", change.old_value},
+                                     {"new", change.new_value},
+                                     {"iteration", iteration}});
+    VLN_INFO("--allow-change " << change.key << ": " << change.old_value.dump() << " -> "
+                               << change.new_value.dump() << " from iteration " << iteration);
+  }
+  io::write_file_atomic(run_path, run.dump(2) + "\n");
+}
+
+// Every key whose value differs between the run's recipe.json and the recipe given to --resume.
+std::vector<RecipeChange> recipe_changes(const json& saved, const json& now) {
+  std::vector<RecipeChange> out;
+  for (const auto& [section, values] : now.items()) {
+    if (!values.is_object()) {
+      if (saved.value(section, json()) != values)
+        out.push_back({section, saved.value(section, json()), values});
+      continue;
+    }
+    const json old_values = saved.value(section, json::object());
+    for (const auto& [key, v] : values.items())
+      if (old_values.value(key, json()) != v)
+        out.push_back({section + "." + key, old_values.value(key, json()), v});
+  }
+  return out;
+}
+
+// The changes --resume may make: only those the user named with --allow-change (which must be
+// recipe keys); any other changed key is refused, naming it and both values.
+std::vector<RecipeChange> accepted_changes(const json& saved, const json& now,
+                                           const std::vector<std::string>& allowed,
+                                           const std::string& recipe_path) {
+  const json defaults = default_recipe();
+  for (const auto& key : allowed) {
+    auto dot = key.find('.');
+    const bool known = dot == std::string::npos
+                           ? defaults.contains(key) && !defaults[key].is_object()
+                           : defaults.contains(key.substr(0, dot)) &&
+                                 defaults[key.substr(0, dot)].contains(key.substr(dot + 1));
+    if (!known)
+      throw DataError("--allow-change", key, key, "not a recipe key (vln_train --schema)");
+  }
+  auto changes = recipe_changes(saved, now);
+  for (const auto& change : changes)
+    if (std::find(allowed.begin(), allowed.end(), change.key) == allowed.end())
+      throw DataError(recipe_path, "", change.key,
+                      "is " + change.old_value.dump() + " in the run but " +
+                          change.new_value.dump() +
+                          " in the recipe/--set given to --resume; pass --allow-change " +
+                          change.key + " to resume with the new value");
+  return changes;
+}
+
 // Append-only JSONL log. On resume, lines after the checkpoint's iteration (written by the
 // interrupted run after its last checkpoint) are dropped so the log reads as one clean run.
 class JsonlLog {
@@ -534,27 +602,12 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
     throw DataError(options.run_dir, "", "--out",
                     "already holds a trained run (checkpoints/last.pt); pass --resume to continue "
                     "it or choose another --out");
+  std::vector<RecipeChange> changes;
   if (options.resume) {
     if (!io::exists(last_path))
       throw DataError(options.run_dir, "", "--resume", "no checkpoints/last.pt to resume from");
-    // The recipe must be the one the run was started with (train.iters may grow).
-    json saved = io::read_json(recipe_path), now = recipe_in.resolved;
-    saved["train"].erase("iters");
-    now["train"].erase("iters");
-    if (saved != now) {
-      for (auto& [section, values] : now.items()) {
-        if (!values.is_object()) {
-          if (saved[section] != values)
-            throw DataError(recipe_path, "", section, "differs from the recipe being resumed with");
-          continue;
-        }
-        for (auto& [key, v] : values.items())
-          if (saved[section][key] != v)
-            throw DataError(recipe_path, "", section + "." + key,
-                            "is " + saved[section][key].dump() + " in the run but " + v.dump() +
-                                " in the recipe/--set given to --resume");
-      }
-    }
+    changes = accepted_changes(io::read_json(recipe_path), recipe_in.resolved, options.allow_change,
+                               recipe_path);
   }
 
   configure_runtime(recipe_in.threads);
@@ -587,6 +640,7 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
     batcher.restore(state.trainer.at("batcher"));
     selected = restore_selected(state.trainer);
     VLN_INFO("resuming " << options.run_dir << " at iteration " << start_iter);
+    if (!changes.empty()) record_changes(options.run_dir, recipe, changes, start_iter);
   } else {
     io::write_file_atomic(recipe_path, recipe.resolved.dump(2) + "\n");
     ws.tokenizer->save(tokenizer_path);
@@ -608,6 +662,12 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
     io::write_file_atomic(options.run_dir + "/run.json", run.dump(2) + "\n");
   }
   JsonlLog log(options.run_dir + "/log.jsonl", options.resume, start_iter);
+  for (const auto& change : changes)
+    log.write({{"type", "recipe_change"},
+               {"iter", start_iter},
+               {"key", change.key},
+               {"old", change.old_value},
+               {"new", change.new_value}});
 
   std::size_t capacity = static_cast<std::size_t>(recipe.batch_size);
   EnvBatch env(ws.nav_cache, ws.features.get(), capacity);

@@ -358,6 +358,64 @@ TEST_F(TinyWorld, ResumeGivesTheUninterruptedResult) {
   fs::remove_all(resumed);
 }
 
+// --resume refuses any changed key (train.iters too: its linear schedule would jump) unless
+// --allow-change names it; an accepted change updates recipe.json and is recorded in run.json
+// and log.jsonl with the iteration it took effect at.
+TEST_F(TinyWorld, ResumeRefusesChangedKeysUnlessAllowed) {
+  auto dir = run_dir("changed");
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  o.stop_after = 4;
+  train::train_run(recipe({"train.iters=8", "train.lr_schedule=linear"}), o);
+  o.stop_after = -1;
+  o.resume = true;
+  auto longer = recipe({"train.iters=12", "train.lr_schedule=linear"});
+  try {
+    train::train_run(longer, o);
+    FAIL() << "resumed with a changed train.iters";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.field(), "train.iters");
+    EXPECT_NE(std::string(e.what()).find("--allow-change train.iters"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(io::read_json(dir + "/recipe.json")["train"]["iters"], 8);
+  o.allow_change = {"train.iters"};
+  auto two_changes = recipe({"train.iters=12", "train.lr_schedule=linear", "train.lr=0.002"});
+  try {
+    train::train_run(two_changes, o);
+    FAIL() << "resumed with a changed train.lr that was not allowed";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.field(), "train.lr");
+  }
+  o.allow_change = {"train.iterz"};
+  EXPECT_THROW(train::train_run(longer, o), DataError);
+
+  o.allow_change = {"train.iters"};
+  EXPECT_EQ(train::train_run(longer, o).iterations, 12);
+  EXPECT_EQ(io::read_json(dir + "/recipe.json"), longer.resolved);
+  const auto run = io::read_json(dir + "/run.json");
+  ASSERT_EQ(run["resume_changes"].size(), 1u) << run.dump();
+  EXPECT_EQ(run["resume_changes"][0],
+            (json{{"key", "train.iters"}, {"old", 8}, {"new", 12}, {"iteration", 4}}));
+  int recorded = 0;
+  std::int64_t previous = 0;
+  for (const auto& line : read_log(dir)) {
+    if (line["type"] == "recipe_change") {
+      ++recorded;
+      EXPECT_EQ(line["iter"], 4);
+      EXPECT_EQ(line["key"], "train.iters");
+      EXPECT_EQ(line["new"], 12);
+    }
+    if (line["type"] != "train") continue;
+    EXPECT_EQ(line["iter"].get<std::int64_t>(), previous + 1);
+    previous = line["iter"];
+  }
+  EXPECT_EQ(recorded, 1);
+  EXPECT_EQ(previous, 12);
+  fs::remove_all(dir);
+}
+
 TEST_F(TinyWorld, CheckpointThatDoesNotMatchIsRefused) {
   auto dir = run_dir("mismatch");
   auto r = recipe({"train.iters=4"});

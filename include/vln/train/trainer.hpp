@@ -34,9 +34,9 @@ namespace vln::train {
 
 /// Loss terms of one training rollout. total = il + alpha * causal is what is optimised.
 struct RolloutLosses {
-  torch::Tensor total, il, causal;   ///< 0-dim; il = sum over steps of the batch-mean CE
+  torch::Tensor total, il, causal;  ///< 0-dim; il = sum over steps of the batch-mean CE
   std::int64_t causal_transitions = 0;
-  int steps = 0;                     ///< decoder steps taken (<= max_episode_len)
+  int steps = 0;  ///< decoder steps taken (<= max_episode_len)
 };
 
 /// The Seq2Seq agent: model + the reference rollout (teacher / sample / argmax feedback).
@@ -102,21 +102,25 @@ struct Workspace {
 };
 
 struct TrainOptions {
-  std::string run_dir;        ///< created if needed
-  bool resume = false;        ///< continue from run_dir/checkpoints/last.pt
-  bool progress = true;       ///< show a progress bar
+  std::string run_dir;  ///< created if needed
+  bool resume = false;  ///< continue from run_dir/checkpoints/last.pt
+  /// Recipe keys --resume may change ("train.iters"); any other difference from the run's
+  /// recipe.json is refused. Accepted changes update recipe.json and are recorded in run.json
+  /// ("resume_changes": key, old, new, iteration) and log.jsonl ({"type":"recipe_change"}).
+  std::vector<std::string> allow_change;
+  bool progress = true;  ///< show a progress bar
   /// Stop (after checkpointing) once this many iterations are done, as if interrupted; -1 =
   /// run to recipe.iters. Used to test that resuming gives the uninterrupted result.
   std::int64_t stop_after = -1;
-  std::string command_line;   ///< recorded in run.json
+  std::string command_line;  ///< recorded in run.json
 };
 
 struct TrainSummary {
-  std::int64_t iterations = 0;            ///< completed at exit
+  std::int64_t iterations = 0;  ///< completed at exit
   double last_loss_total = 0, first_loss_total = 0;
-  double best_sr = -1;                    ///< best validation SR on the selection split
+  double best_sr = -1;  ///< best validation SR on the selection split
   std::int64_t best_iteration = 0;
-  double last_validated_sr = -1;          ///< the last validation's SR on the selection split
+  double last_validated_sr = -1;  ///< the last validation's SR on the selection split
   std::int64_t last_validated_iteration = 0;
   double seconds = 0;
 };

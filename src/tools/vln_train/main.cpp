@@ -23,6 +23,11 @@ int main(int argc, char** argv) {
                  "Connectivity directory (overrides data.connectivity)");
   app.add_option("--out", out_dir, "Run directory (default runs/<recipe file name>)");
   app.add_flag("--resume", resume, "Continue the run in --out from checkpoints/last.pt");
+  std::vector<std::string> allow_change;
+  app.add_option("--allow-change", allow_change,
+                 "With --resume: accept a changed value of this recipe key (repeatable, e.g. "
+                 "--allow-change train.iters); any other changed key is refused. Recorded in "
+                 "run.json (resume_changes) and log.jsonl; recipe.json gets the new value");
   app.add_option("--set", overrides, "Override a recipe key: --set train.iters=200 (repeatable)");
   app.add_option("--stop-after", stop_after,
                  "Stop after this many iterations (checkpointed, resumable), as if interrupted");
@@ -47,6 +52,10 @@ int main(int argc, char** argv) {
     options.run_dir =
         out_dir.empty() ? "runs/" + std::filesystem::path(recipe_path).stem().string() : out_dir;
     options.resume = resume;
+    if (!allow_change.empty() && !resume)
+      throw vln::DataError("--allow-change", "", "--allow-change",
+                           "only makes sense with --resume");
+    options.allow_change = allow_change;
     options.progress = !no_progress;
     options.stop_after = stop_after;
     for (int i = 0; i < argc; ++i) options.command_line += (i ? " " : "") + std::string(argv[i]);
