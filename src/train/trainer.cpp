@@ -701,7 +701,12 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
   ProgressBar bar("train", recipe.iters, "it", options.progress);
   bar.start_at(start_iter);
   model->train();
+  std::int64_t completed = start_iter;
   for (std::int64_t iter = start_iter; iter < end_iter; ++iter) {
+    if (options.stop_signal && options.stop_signal->load() != 0) {
+      summary.stopped_by_signal = options.stop_signal->load();
+      break;  // checked between iterations: the last one finished is checkpointed below
+    }
     torch::manual_seed(iteration_seed(recipe.seed, iter));
     lr = recipe.lr;
     if (recipe.lr_schedule == "linear")
@@ -771,15 +776,16 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
       save_state(last_path, done);
       write_training_curves(options.run_dir + "/log.jsonl", options.run_dir + "/curves.png");
     }
+    completed = done;
   }
-  std::int64_t completed = std::max(start_iter, end_iter);
-  // An interrupted (stop_after) run checkpoints where it stopped, so --resume continues there.
-  if (end_iter < recipe.iters && end_iter > start_iter && end_iter % recipe.val_interval != 0) {
-    check_parameters(end_iter);
-    save_state(last_path, end_iter);
+  // A run stopped early (--stop-after, a signal) checkpoints where it stopped, so --resume
+  // continues there.
+  if (completed > start_iter && completed < recipe.iters && completed != last_checkpoint) {
+    check_parameters(completed);
+    save_state(last_path, completed);
   }
   bar.finish();
-  if (selected && last_validation && end_iter > start_iter)
+  if (selected && last_validation && completed > start_iter)
     log.write(selection_record(selection_split, *selected, *last_validation));
   summary.iterations = completed;
   summary.best_sr = selected ? selected->success_rate : -1.0;

@@ -9,4 +9,10 @@ if(TARGET vln_train_cli)
   vln_add_test(test_train_cli LABEL integration SOURCES test_train_cli.cpp LIBS)
   target_compile_definitions(test_train_cli PRIVATE VLN_TRAIN_BIN="$<TARGET_FILE:vln_train_cli>")
   add_dependencies(test_train_cli vln_train_cli)
+  # The signal test trains on a tiny world built by the vln_world tool.
+  if(TARGET vln_world_tool)
+    target_compile_definitions(test_train_cli PRIVATE
+      VLN_WORLD_BIN="$<TARGET_FILE:vln_world_tool>")
+    add_dependencies(test_train_cli vln_world_tool)
+  endif()
 endif()

@@ -18,6 +18,7 @@
 
 #include <torch/torch.h>
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -113,6 +114,9 @@ struct TrainOptions {
   /// run to recipe.iters. Used to test that resuming gives the uninterrupted result.
   std::int64_t stop_after = -1;
   std::string command_line;  ///< recorded in run.json
+  /// Set (to the signal number) by a signal handler: training stops before the next iteration
+  /// and checkpoints the last one finished, as --stop-after does. Null = not watched.
+  const std::atomic<int>* stop_signal = nullptr;
 };
 
 struct TrainSummary {
@@ -123,6 +127,7 @@ struct TrainSummary {
   double last_validated_sr = -1;  ///< the last validation's SR on the selection split
   std::int64_t last_validated_iteration = 0;
   double seconds = 0;
+  int stopped_by_signal = 0;  ///< the signal that stopped the run, 0 = none
 };
 
 /// Train per the recipe into options.run_dir. Errors are vln::DataError (bad data/recipe).

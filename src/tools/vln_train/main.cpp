@@ -1,6 +1,11 @@
 // vln_train: train a Seq2Seq agent (optionally with the Causal Understanding Module) from a
-// recipe. See docs/recipes.md. Exit codes: 0 ok, 2 usage/data error, 1 internal error.
+// recipe. See docs/recipes.md. Exit codes: 0 ok, 2 usage/data error, 1 internal error, 130 / 143
+// stopped by SIGINT / SIGTERM (after checkpointing the last finished iteration).
+#include <signal.h>
+
 #include <CLI/CLI.hpp>
+#include <atomic>
+#include <csignal>
 #include <filesystem>
 #include <iostream>
 
@@ -10,6 +15,27 @@
 #include "vln/train/recipe.hpp"
 #include "vln/train/selection.hpp"
 #include "vln/train/trainer.hpp"
+
+namespace {
+// Set by SIGINT / SIGTERM, read by the training loop between iterations. The handler does
+// nothing else (a lock-free atomic store is async-signal-safe) and resets itself, so a second
+// signal ends the process at once.
+std::atomic<int> g_stop_signal{0};
+static_assert(std::atomic<int>::is_always_lock_free);
+
+extern "C" void request_stop(int signal) {
+  g_stop_signal.store(signal);
+}
+
+void watch_stop_signals() {
+  struct sigaction action {};
+  action.sa_handler = request_stop;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = SA_RESETHAND;
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+}
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"Train a Seq2Seq VLN agent from a recipe (docs/recipes.md)."};
@@ -34,6 +60,11 @@ int main(int argc, char** argv) {
   app.add_flag("--no-progress", no_progress, "No progress bar");
   app.add_flag("--schema", schema, "Print the recipe schema (Markdown) and exit");
   app.add_option("--log-level", log_level, "debug|info|warn|error|off");
+  app.footer(
+      "Exit codes: 0 trained; 2 bad recipe, data or arguments (the message names the file and "
+      "key); 1 internal error; 130 (SIGINT) / 143 (SIGTERM): stopped after checkpointing the "
+      "last finished iteration into checkpoints/last.pt, which --resume continues to the "
+      "uninterrupted result.");
   return vln::tools::parse_and_run(app, argc, argv, "vln_train", [&]() -> int {
     vln::log::set_level(vln::log::parse_level(log_level, "--log-level"));
     if (schema) {
@@ -59,7 +90,17 @@ int main(int argc, char** argv) {
     options.progress = !no_progress;
     options.stop_after = stop_after;
     for (int i = 0; i < argc; ++i) options.command_line += (i ? " " : "") + std::string(argv[i]);
+    watch_stop_signals();
+    options.stop_signal = &g_stop_signal;
     auto summary = vln::train::train_run(recipe, options);
+    if (summary.stopped_by_signal != 0) {
+      const bool sigint = summary.stopped_by_signal == SIGINT;
+      std::cerr << "vln_train: stopped by " << (sigint ? "SIGINT" : "SIGTERM")
+                << " after iteration " << summary.iterations
+                << "; checkpoints/last.pt holds it: continue with --resume --out "
+                << options.run_dir << "\n";
+      return 128 + summary.stopped_by_signal;  // 130 for SIGINT, 143 for SIGTERM
+    }
     std::cout << "trained " << summary.iterations << " iterations in " << summary.seconds
               << " s; run dir " << options.run_dir << "\n";
     if (summary.best_sr >= 0)
