@@ -66,7 +66,8 @@ const std::vector<Field>& schema() {
        "word",
        {"word", "sentencepiece"},
        "`word`: the R2R vocabulary (train words with count >= min_count); `sentencepiece`: a "
-       "unigram model trained on the train instructions, stored with the dataset."},
+       "unigram model trained on the train instructions, kept in the run dir (the dataset is "
+       "never written)."},
       {"tokenizer.vocab_size",
        Type::Int,
        1000,

@@ -542,22 +542,10 @@ Workspace::Workspace(const Recipe& r, const std::string& tokenizer_file) : recip
     tokenizer = std::make_unique<data::WordTokenizer>(
         data::WordTokenizer::build(sentences, recipe.min_count));
   } else {
-    std::string model_path =
-        data_dir + "/tokenizers/sentencepiece_" + std::to_string(recipe.vocab_size) + ".model";
-    if (io::exists(model_path)) {
-      tokenizer = data::load_tokenizer("sentencepiece", model_path);
-    } else {
-      tokenizer = std::make_unique<data::SentencePieceTokenizer>(
-          data::SentencePieceTokenizer::train(sentences, recipe.vocab_size));
-      try {
-        io::ensure_writable_dir(data_dir + "/tokenizers");
-        tokenizer->save(model_path);
-        VLN_INFO("sentencepiece model stored with the dataset: " << model_path);
-      } catch (const Error& e) {
-        VLN_WARN("cannot store the sentencepiece model with the dataset ("
-                 << e.what() << "); the run dir keeps its copy");
-      }
-    }
+    // Trained afresh (deterministic: single-threaded, unshuffled) and kept only in the run dir:
+    // the dataset stays read-only and byte-identical.
+    tokenizer = std::make_unique<data::SentencePieceTokenizer>(
+        data::SentencePieceTokenizer::train(sentences, recipe.vocab_size));
   }
 }
 

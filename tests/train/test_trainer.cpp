@@ -12,6 +12,7 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
+#include "vln/core/rng.hpp"
 #include "vln/data/dataset.hpp"
 #include "vln/eval/reference_agents.hpp"
 #include "vln/train/checkpoint.hpp"
@@ -669,6 +670,37 @@ TEST_F(TinyWorld, LockedRunDirIsRefused) {
   o.resume = false;
   EXPECT_EQ(train::train_run(r, o).iterations, 4);
   train::RunLock after(dir);  // train_run released it
+  fs::remove_all(dir);
+}
+
+namespace {
+// Every file under `dir` (relative path -> content hash).
+std::map<std::string, std::uint64_t> file_hashes(const std::string& dir) {
+  std::map<std::string, std::uint64_t> out;
+  for (const auto& entry : fs::recursive_directory_iterator(dir))
+    if (entry.is_regular_file())
+      out[fs::relative(entry.path(), dir).string()] =
+          stable_hash(io::read_file(entry.path().string()));
+  return out;
+}
+}  // namespace
+
+// Training writes nothing into the dataset: with a sentencepiece tokenizer (which used to be
+// stored in <data>/tokenizers/) every file of the world is unchanged, and the run dir keeps the
+// tokenizer, with which the run evaluates.
+TEST_F(TinyWorld, TrainingLeavesTheDatasetUnchanged) {
+  const auto before = file_hashes(g_world);
+  auto dir = run_dir("readonly_data");
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  auto r = recipe({"train.iters=4", "tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"});
+  train::train_run(r, o);
+  EXPECT_EQ(file_hashes(g_world), before);
+  EXPECT_FALSE(fs::exists(g_world + "/tokenizers"));
+  ASSERT_TRUE(fs::exists(dir + "/tokenizer.model"));
+  EXPECT_NO_THROW(train::evaluate_run(dir, "val_seen", "last", "", "", false));
+  EXPECT_EQ(file_hashes(g_world), before);
   fs::remove_all(dir);
 }
 

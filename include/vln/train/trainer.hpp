@@ -80,9 +80,9 @@ class Seq2SeqAgent {
 /// Everything a recipe needs from disk: dataset, graphs, features, tokenizer, episodes.
 struct Workspace {
   /// Loads the dataset named by the recipe. The tokenizer: `tokenizer_file` if non-empty
-  /// (a run's saved tokenizer), else built from the train split (word) or loaded from /
-  /// trained into "<data>/tokenizers/sentencepiece_<vocab>.model" (kept with the dataset; if
-  /// the directory is read-only it is only kept in the run dir).
+  /// (a run's saved tokenizer), else built (word) or trained (sentencepiece) from the train
+  /// split. Nothing is written: train_run keeps the tokenizer in the run dir, and the dataset
+  /// stays read-only.
   Workspace(const Recipe& recipe, const std::string& tokenizer_file = "");
 
   Recipe recipe;
