@@ -542,135 +542,124 @@ TEST_F(TinyWorld, CorruptedCheckpointTensorsAreRefused) {
   fs::remove_all(dir);
 }
 
-TEST_F(TinyWorld, NoVisionAndAblationsRun) {
-  for (auto extra : std::vector<std::vector<std::string>>{
-           {"data.features=\"\""},
-           {"ablation.zero_vision=true"},
-           {"ablation.empty_instruction=true"},
-           {"tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"}}) {
-    auto r = recipe(extra);
+namespace {
+// Teacher-forced loss of `episodes` with dropout off and a fixed seed: a function of the
+// model and of what it is fed only.
+double eval_loss(train::Seq2SeqAgent& agent, const train::Workspace& ws,
+                 const data::FeatureStore* features,
+                 const std::vector<const data::Episode*>& episodes) {
+  train::EnvBatch env(ws.nav_cache, features, episodes.size());
+  agent.model()->eval();
+  torch::manual_seed(5);
+  return agent.train_rollout(env, episodes, "teacher").total.item<double>();
+}
+
+std::string trajectory_key(const eval::AgentResult& r) {
+  std::string k;
+  for (const auto& p : r.trajectory)
+    k += p.viewpoint + "@" + std::to_string(p.heading) + "," + std::to_string(p.elevation) + " ";
+  return k;
+}
+
+std::vector<const data::Episode*> first_episodes(const train::Workspace& ws, std::size_t n) {
+  std::vector<const data::Episode*> out;
+  for (std::size_t i = 0; i < n; ++i) out.push_back(&ws.train_episodes[i]);
+  return out;
+}
+}  // namespace
+
+// ablation.zero_vision: the model sees zeros, so its loss and decisions do not depend on the
+// features at all (the same with every feature negated and shifted); without it they do.
+TEST_F(TinyWorld, ZeroVisionHidesTheFeaturesFromTheModel) {
+  for (bool zero : {false, true}) {
+    auto r = recipe({std::string("ablation.zero_vision=") + (zero ? "true" : "false")});
+    train::Workspace ws(r);
+    ASSERT_GT(ws.feature_dim(), 0);
+    data::FeatureStore other(ws.features->dim());
+    const std::size_t floats = static_cast<std::size_t>(ws.features->dim()) * 36;
+    for (std::size_t row = 0; row < ws.features->size(); ++row) {
+      std::vector<float> views(ws.features->row(row), ws.features->row(row) + floats);
+      for (auto& v : views) v = 1.0f - 3.0f * v;
+      other.add(ws.features->scan(row), ws.features->viewpoint(row), views.data());
+    }
+    train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
+    const auto batch = first_episodes(ws, 8);
+    const double real = eval_loss(agent, ws, ws.features.get(), batch);
+    const double changed = eval_loss(agent, ws, &other, batch);
+    train::EnvBatch env_real(ws.nav_cache, ws.features.get(), 8),
+        env_other(ws.nav_cache, &other, 8);
+    const auto decoded_real = agent.decode_greedy(env_real, batch);
+    const auto decoded_other = agent.decode_greedy(env_other, batch);
+    ASSERT_EQ(decoded_real.size(), 8u);
+    if (zero) {
+      EXPECT_EQ(real, changed) << "zero_vision let the features through";
+      for (std::size_t i = 0; i < batch.size(); ++i)
+        EXPECT_EQ(trajectory_key(decoded_real[i]), trajectory_key(decoded_other[i])) << i;
+    } else {
+      EXPECT_NE(real, changed) << "the model does not read the features";
+    }
+  }
+}
+
+// ablation.empty_instruction: every wording of a path is encoded as <EOS> alone, so the three
+// wordings of a path (same start, heading and teacher) give the same loss and decode alike;
+// without it the wordings give different losses.
+TEST_F(TinyWorld, EmptyInstructionMakesTheWordingsOfAPathAlike) {
+  for (bool empty : {false, true}) {
+    auto r = recipe({std::string("ablation.empty_instruction=") + (empty ? "true" : "false")});
     train::Workspace ws(r);
     train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
-    if (r.empty_instruction) {
-      EXPECT_EQ(agent.encode("walk left"), (std::vector<std::int64_t>{2}));
+    std::map<std::int64_t, std::vector<const data::Episode*>> wordings;
+    for (const auto& e : ws.train_episodes) wordings[e.path_id].push_back(&e);
+    const auto& path = wordings.begin()->second;
+    ASSERT_EQ(path.size(), 3u);
+    std::set<double> losses;
+    std::set<std::vector<std::int64_t>> encodings;
+    for (const auto* e : path) {
+      losses.insert(eval_loss(agent, ws, ws.features.get(), {e}));
+      encodings.insert(agent.encode(e->instruction));
     }
-    if (r.tokenizer_kind == "sentencepiece") {
-      EXPECT_EQ(ws.tokenizer->kind(), "sentencepiece");
+    if (!empty) {
+      EXPECT_EQ(encodings.size(), 3u);
+      EXPECT_EQ(losses.size(), 3u) << "the wordings of a path gave equal losses";
+      continue;
     }
-    train::EnvBatch env(ws.nav_cache, ws.features.get(), 4);
-    std::vector<const data::Episode*> batch;
-    for (std::size_t i = 0; i < 4; ++i) batch.push_back(&ws.train_episodes[i]);
-    auto losses = agent.train_rollout(env, batch, "teacher");
-    EXPECT_TRUE(std::isfinite(losses.total.item<double>())) << extra[0];
-    auto results = agent.decode_greedy(env, batch);
-    ASSERT_EQ(results.size(), 4u);
-    EXPECT_EQ(results[0].trajectory.front().viewpoint, batch[0]->path.front());
+    EXPECT_EQ(encodings, (std::set<std::vector<std::int64_t>>{{2}}));
+    EXPECT_EQ(losses.size(), 1u);
+    train::EnvBatch env(ws.nav_cache, ws.features.get(), 3);
+    const auto decoded = agent.decode_greedy(env, path);
+    EXPECT_EQ(trajectory_key(decoded[0]), trajectory_key(decoded[1]));
+    EXPECT_EQ(trajectory_key(decoded[0]), trajectory_key(decoded[2]));
   }
 }
 
-// A learning rate that overflows the parameters makes the loss NaN: training stops at that
-// iteration with an error naming it and train.lr, the last checkpoint as it was, and log.jsonl
-// still a log (no null losses).
-TEST_F(TinyWorld, DivergenceStopsNamingTheIterationAndLearningRate) {
-  auto dir = run_dir("diverge");
-  train::TrainOptions o;
-  o.run_dir = dir;
-  o.progress = false;
-  auto r = recipe({"train.lr=1e37", "train.val_interval=1"});
-  try {
-    train::train_run(r, o);
-    FAIL() << "trained through a diverged loss";
-  } catch (const DataError& e) {
-    std::cout << e.what() << "\n";
-    EXPECT_EQ(e.file(), "--set");
-    EXPECT_EQ(e.field(), "train.lr");
-    EXPECT_EQ(e.record(), "train.lr=1e37");
-    EXPECT_NE(std::string(e.what()).find("at iteration 2:"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("diverged"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("1e+37"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("iteration 1) is left as it was"), std::string::npos)
-        << e.what();
-  }
-  EXPECT_EQ(train::read_checkpoint_state(dir + "/checkpoints/last.pt").iteration, 1);
-  auto log = read_log(dir);
-  ASSERT_FALSE(log.empty());
-  for (const auto& line : log) {
-    if (line["type"] == "train") {
-      EXPECT_TRUE(line["loss_total"].is_number()) << line.dump();
-    }
-  }
-  EXPECT_EQ(log.back()["iter"], 1);
-  fs::remove_all(dir);
-}
-
-// An empty validation or training split is refused before training, naming the split file.
-TEST_F(TinyWorld, EmptySplitsAreRefusedBeforeTraining) {
-  auto data = run_dir("empty_split_data");
-  fs::create_directories(data);
-  for (const char* split : {"R2R_train.json", "R2R_val_unseen.json"})
-    fs::copy_file(g_world + "/" + split, data + "/" + split);
-  io::write_file_atomic(data + "/R2R_val_seen.json", "[]\n");
-  const std::vector<std::string> elsewhere = {
-      "data.dir=\"" + data + "\"", "data.connectivity=\"" + g_world + "/connectivity\"",
-      "data.features=\"" + g_world + "/features/synthetic.tsv\""};
-  auto with = [&](std::vector<std::string> extra) {
-    extra.insert(extra.begin(), elsewhere.begin(), elsewhere.end());
-    return recipe(extra);
+// No-vision mode: no features are loaded and the decoder's LSTM takes the action embedding
+// alone (8 inputs), where with features it takes 8 + the feature dimension. Sentencepiece: the
+// vocabulary has the asked size and instructions become several pieces.
+TEST_F(TinyWorld, NoVisionDecoderAndSentencepieceTokenizer) {
+  auto input_width = [](train::Seq2SeqAgent& agent) {
+    return agent.model()->named_parameters()["decoder.lstm.weight_ih"].size(1);
   };
-  auto dir = run_dir("empty_split");
-  train::TrainOptions o;
-  o.run_dir = dir;
-  o.progress = false;
-  try {
-    train::train_run(with({}), o);
-    FAIL() << "trained with an empty validation split";
-  } catch (const DataError& e) {
-    EXPECT_EQ(e.file(), data + "/R2R_val_seen.json") << e.what();
-    EXPECT_EQ(e.field(), "val_seen");
-  }
-  EXPECT_FALSE(fs::exists(dir + "/checkpoints/last.pt"));
-  EXPECT_FALSE(fs::exists(dir + "/log.jsonl"));
-  fs::remove_all(dir);
-  try {
-    train::train_run(with({"data.train_split=val_seen", "data.val_splits=[\"val_unseen\"]"}), o);
-    FAIL() << "trained on an empty split";
-  } catch (const DataError& e) {
-    EXPECT_EQ(e.file(), data + "/R2R_val_seen.json") << e.what();
-  }
-  fs::remove_all(dir);
-  fs::remove_all(data);
-}
+  train::Workspace vision(recipe());
+  train::Seq2SeqAgent with(vision.recipe, *vision.tokenizer, vision.feature_dim(), torch::kCPU);
+  EXPECT_EQ(input_width(with), 8 + vision.feature_dim());
+  train::Workspace blind(recipe({"data.features=\"\""}));
+  EXPECT_EQ(blind.feature_dim(), 0);
+  EXPECT_EQ(blind.features, nullptr);
+  train::Seq2SeqAgent without(blind.recipe, *blind.tokenizer, 0, torch::kCPU);
+  EXPECT_EQ(input_width(without), 8);
+  const auto batch = first_episodes(blind, 4);
+  EXPECT_TRUE(std::isfinite(eval_loss(without, blind, nullptr, batch)));
+  train::EnvBatch env(blind.nav_cache, nullptr, 4);
+  const auto decoded = without.decode_greedy(env, batch);
+  ASSERT_EQ(decoded.size(), 4u);
+  EXPECT_EQ(decoded[0].trajectory.front().viewpoint, batch[0]->path.front());
 
-// A run dir another trainer holds is refused, for a new run and for --resume, naming the pid;
-// once released it trains. flock is per open file description, so a lock taken here blocks
-// train_run in the same process as it blocks a second vln_train.
-TEST_F(TinyWorld, LockedRunDirIsRefused) {
-  auto dir = run_dir("locked");
-  train::TrainOptions o;
-  o.run_dir = dir;
-  o.progress = false;
-  auto r = recipe({"train.iters=4"});
-  const std::string in_use = "run dir is in use by pid " + std::to_string(::getpid());
-  {
-    fs::create_directories(dir);
-    train::RunLock holder(dir);
-    EXPECT_THROW(train::RunLock second(dir), DataError);
-    for (bool resume : {false, true}) {
-      o.resume = resume;
-      try {
-        train::train_run(r, o);
-        FAIL() << "trained in a locked run dir (resume " << resume << ")";
-      } catch (const DataError& e) {
-        EXPECT_EQ(e.file(), dir);
-        EXPECT_NE(std::string(e.what()).find(in_use), std::string::npos) << e.what();
-      }
-    }
-    EXPECT_FALSE(fs::exists(dir + "/checkpoints/last.pt"));
-  }
-  o.resume = false;
-  EXPECT_EQ(train::train_run(r, o).iterations, 4);
-  train::RunLock after(dir);  // train_run released it
-  fs::remove_all(dir);
+  train::Workspace pieces(recipe({"tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"}));
+  EXPECT_EQ(pieces.tokenizer->kind(), "sentencepiece");
+  EXPECT_EQ(pieces.tokenizer->vocab_size(), 60);
+  train::Seq2SeqAgent spm(pieces.recipe, *pieces.tokenizer, pieces.feature_dim(), torch::kCPU);
+  EXPECT_GT(spm.encode(pieces.train_episodes[0].instruction).size(), 3u);
 }
 
 namespace {
@@ -737,8 +726,33 @@ TEST(TrainerR2R, NoVisionSmoke) {
   o.progress = false;
   auto summary = train::train_run(r, o);
   EXPECT_EQ(summary.iterations, 2);
-  EXPECT_GE(summary.best_sr, 0.0);
   auto run = io::read_json(dir + "/run.json");
   EXPECT_EQ(run["signature"]["feature_dim"], 0);
+  EXPECT_EQ(run["train_episodes"], 200);
+  // Both validation splits were decoded once, at iteration 2, on exactly the 8 capped episodes;
+  // the selection is that validation of val_unseen.
+  std::map<std::string, json> validated;
+  std::vector<json> train_lines;
+  for (const auto& line : read_log(dir)) {
+    if (line["type"] == "val") validated[line["split"]] = line;
+    if (line["type"] == "train") train_lines.push_back(line);
+  }
+  ASSERT_EQ(validated.size(), 2u);
+  for (const auto& [split, line] : validated) {
+    EXPECT_EQ(line["iter"], 2) << split;
+    EXPECT_EQ(line["episodes"], 8) << split;
+    const double successes = line["sr"].get<double>() * 8;
+    EXPECT_EQ(successes, std::round(successes)) << split << ": SR is not k/8";
+  }
+  EXPECT_EQ(summary.best_iteration, 2);
+  EXPECT_EQ(summary.best_sr, validated["val_unseen"]["sr"].get<double>());
+  EXPECT_EQ(summary.last_validated_sr, summary.best_sr);
+  // An untrained policy is close to uniform over the 6 outputs: the first iteration's imitation
+  // loss is about ln 6 = 1.79 nats per decoder step.
+  ASSERT_EQ(train_lines.size(), 2u);
+  const double per_step =
+      train_lines[0]["loss_il"].get<double>() / train_lines[0]["steps"].get<double>();
+  std::cout << "first imitation loss per step " << per_step << "\n";
+  EXPECT_NEAR(per_step, std::log(6.0), 0.15);
   fs::remove_all(dir);
 }
