@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -19,6 +20,7 @@
 #include <map>
 #include <optional>
 #include <sstream>
+#include <thread>
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
@@ -26,6 +28,7 @@
 #include "vln/core/progress.hpp"
 #include "vln/core/rng.hpp"
 #include "vln/data/dataset.hpp"
+#include "vln/train/run_lock.hpp"
 #include "vln/train/selection.hpp"
 #include "vln/viz/pictures.hpp"
 
@@ -46,11 +49,11 @@ torch::Device parse_device(const Recipe& recipe) {
   try {
     device = torch::Device(recipe.device);
   } catch (const c10::Error&) {
-    throw DataError(recipe.source, "", "train.device", "not a device: \"" + recipe.device + "\"");
+    throw recipe_error(recipe, "train.device", "not a device: \"" + recipe.device + "\"");
   }
   if (device.is_cuda() && !torch::cuda::is_available())
-    throw DataError(recipe.source, "", "train.device",
-                    "\"" + recipe.device + "\" requested but this LibTorch has no usable CUDA");
+    throw recipe_error(recipe, "train.device",
+                       "\"" + recipe.device + "\" requested but this LibTorch has no usable CUDA");
   return device;
 }
 
@@ -159,6 +162,108 @@ json selection_record(const std::string& split, const ValidationScore& selected,
            success_rate_standard_error(selected.success_rate, selected.episodes)}};
 }
 
+// Training diverged at `iteration`: the error names the iteration, the learning rate and what
+// became of the checkpoints, blamed on train.lr where the recipe (or --set) gave it.
+DataError divergence_error(const Recipe& recipe, std::int64_t iteration, const std::string& what,
+                           double lr, std::int64_t last_checkpoint) {
+  std::ostringstream problem;
+  problem << "training diverged at iteration " << iteration << ": " << what << " (learning rate "
+          << lr << ", train.lr " << recipe.lr << "); "
+          << (last_checkpoint >= 0 ? "checkpoints/last.pt (iteration " +
+                                         std::to_string(last_checkpoint) + ") is left as it was"
+                                   : std::string("no checkpoint was written"))
+          << "; lower train.lr and train again";
+  return recipe_error(recipe, "train.lr", problem.str());
+}
+
+bool all_finite(const RolloutLosses& losses) {
+  return std::isfinite(losses.total.item<double>()) && std::isfinite(losses.il.item<double>()) &&
+         std::isfinite(losses.causal.item<double>());
+}
+
+bool parameters_finite(models::Seq2SeqModel& model) {
+  for (const auto& p : model->parameters())
+    if (!torch::isfinite(p).all().item<bool>()) return false;
+  return true;
+}
+
+// An empty validation split would score 0/0; refuse it before training, naming the file.
+std::vector<data::Episode> validation_episodes(const Workspace& ws, const std::string& split) {
+  auto episodes = ws.split_episodes(split);
+  if (episodes.empty())
+    throw DataError(ws.split_path(split), "", split,
+                    "the validation split has no episodes (data.val_splits)");
+  return episodes;
+}
+
+struct RecipeChange {
+  std::string key;
+  json old_value, new_value;
+};
+
+// Accepted changes are kept: recipe.json becomes the new resolved recipe, and run.json's
+// "resume_changes" lists every change with the iteration it took effect at.
+void record_changes(const std::string& run_dir, const Recipe& recipe,
+                    const std::vector<RecipeChange>& changes, std::int64_t iteration) {
+  io::write_file_atomic(run_dir + "/recipe.json", recipe.resolved.dump(2) + "\n");
+  const std::string run_path = run_dir + "/run.json";
+  json run = io::exists(run_path) ? io::read_json(run_path) : json::object();
+  if (!run.contains("resume_changes") || !run["resume_changes"].is_array())
+    run["resume_changes"] = json::array();
+  for (const auto& change : changes) {
+    run["resume_changes"].push_back({{"key", change.key},
+                                     {"old", change.old_value},
+                                     {"new", change.new_value},
+                                     {"iteration", iteration}});
+    VLN_INFO("--allow-change " << change.key << ": " << change.old_value.dump() << " -> "
+                               << change.new_value.dump() << " from iteration " << iteration);
+  }
+  io::write_file_atomic(run_path, run.dump(2) + "\n");
+}
+
+// Every key whose value differs between the run's recipe.json and the recipe given to --resume.
+std::vector<RecipeChange> recipe_changes(const json& saved, const json& now) {
+  std::vector<RecipeChange> out;
+  for (const auto& [section, values] : now.items()) {
+    if (!values.is_object()) {
+      if (saved.value(section, json()) != values)
+        out.push_back({section, saved.value(section, json()), values});
+      continue;
+    }
+    const json old_values = saved.value(section, json::object());
+    for (const auto& [key, v] : values.items())
+      if (old_values.value(key, json()) != v)
+        out.push_back({section + "." + key, old_values.value(key, json()), v});
+  }
+  return out;
+}
+
+// The changes --resume may make: only those the user named with --allow-change (which must be
+// recipe keys); any other changed key is refused, naming it and both values.
+std::vector<RecipeChange> accepted_changes(const json& saved, const json& now,
+                                           const std::vector<std::string>& allowed,
+                                           const std::string& recipe_path) {
+  const json defaults = default_recipe();
+  for (const auto& key : allowed) {
+    auto dot = key.find('.');
+    const bool known = dot == std::string::npos
+                           ? defaults.contains(key) && !defaults[key].is_object()
+                           : defaults.contains(key.substr(0, dot)) &&
+                                 defaults[key.substr(0, dot)].contains(key.substr(dot + 1));
+    if (!known)
+      throw DataError("--allow-change", key, key, "not a recipe key (vln_train --schema)");
+  }
+  auto changes = recipe_changes(saved, now);
+  for (const auto& change : changes)
+    if (std::find(allowed.begin(), allowed.end(), change.key) == allowed.end())
+      throw DataError(recipe_path, "", change.key,
+                      "is " + change.old_value.dump() + " in the run but " +
+                          change.new_value.dump() +
+                          " in the recipe/--set given to --resume; pass --allow-change " +
+                          change.key + " to resume with the new value");
+  return changes;
+}
+
 // Append-only JSONL log. On resume, lines after the checkpoint's iteration (written by the
 // interrupted run after its last checkpoint) are dropped so the log reads as one clean run.
 class JsonlLog {
@@ -233,6 +338,10 @@ void configure_runtime(int threads) {
   mallopt(M_MMAP_THRESHOLD, 256 << 20);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
 #endif
+  const unsigned cores = std::thread::hardware_concurrency();
+  if (cores > 0 && static_cast<unsigned>(threads) > cores)
+    VLN_WARN("train.threads " << threads << " is more than the " << cores
+                              << " hardware threads: the extra ones only contend");
   torch::set_num_threads(std::max(1, threads));
   // OpenBLAS (used by LibTorch's CPU BLAS on Debian) keeps its own pool; two pools on two
   // cores oversubscribe (measured ~2x slower). Looked up dynamically: absent under MKL/CUDA.
@@ -433,22 +542,10 @@ Workspace::Workspace(const Recipe& r, const std::string& tokenizer_file) : recip
     tokenizer = std::make_unique<data::WordTokenizer>(
         data::WordTokenizer::build(sentences, recipe.min_count));
   } else {
-    std::string model_path =
-        data_dir + "/tokenizers/sentencepiece_" + std::to_string(recipe.vocab_size) + ".model";
-    if (io::exists(model_path)) {
-      tokenizer = data::load_tokenizer("sentencepiece", model_path);
-    } else {
-      tokenizer = std::make_unique<data::SentencePieceTokenizer>(
-          data::SentencePieceTokenizer::train(sentences, recipe.vocab_size));
-      try {
-        io::ensure_writable_dir(data_dir + "/tokenizers");
-        tokenizer->save(model_path);
-        VLN_INFO("sentencepiece model stored with the dataset: " << model_path);
-      } catch (const Error& e) {
-        VLN_WARN("cannot store the sentencepiece model with the dataset ("
-                 << e.what() << "); the run dir keeps its copy");
-      }
-    }
+    // Trained afresh (deterministic: single-threaded, unshuffled) and kept only in the run dir:
+    // the dataset stays read-only and byte-identical.
+    tokenizer = std::make_unique<data::SentencePieceTokenizer>(
+        data::SentencePieceTokenizer::train(sentences, recipe.vocab_size));
   }
 }
 
@@ -484,6 +581,7 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
   VLN_CHECK(!options.run_dir.empty(), "no run dir");
   io::ensure_writable_dir(options.run_dir);
   io::ensure_writable_dir(options.run_dir + "/checkpoints");
+  RunLock lock(options.run_dir);  // one trainer per run dir, held to the end
   const std::string last_path = options.run_dir + "/checkpoints/last.pt";
   const std::string best_path = options.run_dir + "/checkpoints/best_val_unseen.pt";
   const std::string recipe_path = options.run_dir + "/recipe.json";
@@ -492,27 +590,12 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
     throw DataError(options.run_dir, "", "--out",
                     "already holds a trained run (checkpoints/last.pt); pass --resume to continue "
                     "it or choose another --out");
+  std::vector<RecipeChange> changes;
   if (options.resume) {
     if (!io::exists(last_path))
       throw DataError(options.run_dir, "", "--resume", "no checkpoints/last.pt to resume from");
-    // The recipe must be the one the run was started with (train.iters may grow).
-    json saved = io::read_json(recipe_path), now = recipe_in.resolved;
-    saved["train"].erase("iters");
-    now["train"].erase("iters");
-    if (saved != now) {
-      for (auto& [section, values] : now.items()) {
-        if (!values.is_object()) {
-          if (saved[section] != values)
-            throw DataError(recipe_path, "", section, "differs from the recipe being resumed with");
-          continue;
-        }
-        for (auto& [key, v] : values.items())
-          if (saved[section][key] != v)
-            throw DataError(recipe_path, "", section + "." + key,
-                            "is " + saved[section][key].dump() + " in the run but " + v.dump() +
-                                " in the recipe/--set given to --resume");
-      }
-    }
+    changes = accepted_changes(io::read_json(recipe_path), recipe_in.resolved, options.allow_change,
+                               recipe_path);
   }
 
   configure_runtime(recipe_in.threads);
@@ -528,14 +611,24 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
       model->parameters(), torch::optim::AdamOptions(recipe.lr).weight_decay(recipe.weight_decay));
   EpisodeBatcher batcher(ws.train_episodes.size(), recipe.seed);
 
-  std::int64_t start_iter = 0;
+  // Validation splits, loaded once (before anything is written: an empty one is refused).
+  std::string selection_split = recipe.val_splits.empty() ? "" : recipe.val_splits.back();
+  for (const auto& s : recipe.val_splits)
+    if (s == "val_unseen") selection_split = s;
+  std::vector<std::pair<std::string, std::unique_ptr<eval::Evaluator>>> validators;
+  for (const auto& split : recipe.val_splits)
+    validators.emplace_back(
+        split, std::make_unique<eval::Evaluator>(*ws.graphs, validation_episodes(ws, split),
+                                                 ws.split_path(split)));
+  std::int64_t start_iter = 0, last_checkpoint = -1;  // iteration in checkpoints/last.pt
   std::optional<ValidationScore> selected, last_validation;
   if (options.resume) {
     auto state = load_checkpoint(last_path, ws.signature(), *model, &optimizer);
-    start_iter = state.iteration;
+    start_iter = last_checkpoint = state.iteration;
     batcher.restore(state.trainer.at("batcher"));
     selected = restore_selected(state.trainer);
     VLN_INFO("resuming " << options.run_dir << " at iteration " << start_iter);
+    if (!changes.empty()) record_changes(options.run_dir, recipe, changes, start_iter);
   } else {
     io::write_file_atomic(recipe_path, recipe.resolved.dump(2) + "\n");
     ws.tokenizer->save(tokenizer_path);
@@ -557,19 +650,26 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
     io::write_file_atomic(options.run_dir + "/run.json", run.dump(2) + "\n");
   }
   JsonlLog log(options.run_dir + "/log.jsonl", options.resume, start_iter);
+  for (const auto& change : changes)
+    log.write({{"type", "recipe_change"},
+               {"iter", start_iter},
+               {"key", change.key},
+               {"old", change.old_value},
+               {"new", change.new_value}});
 
-  // Validation splits, loaded once.
-  std::string selection_split = recipe.val_splits.empty() ? "" : recipe.val_splits.back();
-  for (const auto& s : recipe.val_splits)
-    if (s == "val_unseen") selection_split = s;
-  std::vector<std::pair<std::string, std::unique_ptr<eval::Evaluator>>> validators;
-  for (const auto& split : recipe.val_splits)
-    validators.emplace_back(split, std::make_unique<eval::Evaluator>(
-                                       *ws.graphs, ws.split_episodes(split), ws.split_path(split)));
   std::size_t capacity = static_cast<std::size_t>(recipe.batch_size);
   EnvBatch env(ws.nav_cache, ws.features.get(), capacity);
 
+  double lr = recipe.lr;
+  // A step can overflow the parameters while the loss that led to it was finite: checked
+  // before a validation or checkpoint uses them.
+  auto check_parameters = [&](std::int64_t iteration) {
+    if (!parameters_finite(model))
+      throw divergence_error(recipe, iteration, "the parameters are no longer finite", lr,
+                             last_checkpoint);
+  };
   auto save_state = [&](const std::string& path, std::int64_t iteration) {
+    if (path == last_path) last_checkpoint = iteration;
     CheckpointState state;
     state.iteration = iteration;
     state.signature = ws.signature();
@@ -589,9 +689,14 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
   ProgressBar bar("train", recipe.iters, "it", options.progress);
   bar.start_at(start_iter);
   model->train();
+  std::int64_t completed = start_iter;
   for (std::int64_t iter = start_iter; iter < end_iter; ++iter) {
+    if (options.stop_signal && options.stop_signal->load() != 0) {
+      summary.stopped_by_signal = options.stop_signal->load();
+      break;  // checked between iterations: the last one finished is checkpointed below
+    }
     torch::manual_seed(iteration_seed(recipe.seed, iter));
-    double lr = recipe.lr;
+    lr = recipe.lr;
     if (recipe.lr_schedule == "linear")
       lr = recipe.lr * (1.0 - static_cast<double>(iter) / static_cast<double>(recipe.iters));
     for (auto& group : optimizer.param_groups())
@@ -601,9 +706,19 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
     std::vector<const data::Episode*> batch;
     for (auto i : indices) batch.push_back(&ws.train_episodes[i]);
     auto losses = agent.train_rollout(env, batch, recipe.feedback);
+    if (!all_finite(losses))
+      throw divergence_error(recipe, iter + 1,
+                             "the loss is " + std::to_string(losses.total.item<double>()), lr,
+                             last_checkpoint);
     optimizer.zero_grad();
     losses.total.backward();
-    optimizer.step();
+    try {
+      optimizer.step();
+    } catch (const c10::Error& e) {  // e.g. a step size beyond the float range
+      throw divergence_error(
+          recipe, iter + 1, std::string("the optimizer step failed: ") + e.what_without_backtrace(),
+          lr, last_checkpoint);
+    }
 
     double total = losses.total.item<double>(), il = losses.il.item<double>(),
            causal = losses.causal.item<double>();
@@ -625,6 +740,7 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
 
     const std::int64_t done = iter + 1;
     if (done % recipe.val_interval == 0 || done == recipe.iters) {
+      check_parameters(done);
       for (auto& [split, evaluator] : validators) {
         auto results = decode_split(agent, env, evaluator->episodes(), capacity, nullptr);
         auto report = evaluator->evaluate(results, "validation " + split);
@@ -648,13 +764,16 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
       save_state(last_path, done);
       write_training_curves(options.run_dir + "/log.jsonl", options.run_dir + "/curves.png");
     }
+    completed = done;
   }
-  std::int64_t completed = std::max(start_iter, end_iter);
-  // An interrupted (stop_after) run checkpoints where it stopped, so --resume continues there.
-  if (end_iter < recipe.iters && end_iter > start_iter && end_iter % recipe.val_interval != 0)
-    save_state(last_path, end_iter);
+  // A run stopped early (--stop-after, a signal) checkpoints where it stopped, so --resume
+  // continues there.
+  if (completed > start_iter && completed < recipe.iters && completed != last_checkpoint) {
+    check_parameters(completed);
+    save_state(last_path, completed);
+  }
   bar.finish();
-  if (selected && last_validation && end_iter > start_iter)
+  if (selected && last_validation && completed > start_iter)
     log.write(selection_record(selection_split, *selected, *last_validation));
   summary.iterations = completed;
   summary.best_sr = selected ? selected->success_rate : -1.0;

@@ -12,9 +12,11 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
+#include "vln/core/rng.hpp"
 #include "vln/data/dataset.hpp"
 #include "vln/eval/reference_agents.hpp"
 #include "vln/train/checkpoint.hpp"
+#include "vln/train/run_lock.hpp"
 #include "vln/train/selection.hpp"
 #include "vln/train/trainer.hpp"
 #include "vln/world/builder.hpp"
@@ -39,6 +41,10 @@ class TinyWorld : public ::testing::Test {
     config.preview_panoramas = 0;
     log::set_level(log::Level::Warn);
     world::build_world(config, g_world);
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(g_world);
+    g_world.clear();
   }
 
   static std::string run_dir(const std::string& name) {
@@ -353,6 +359,64 @@ TEST_F(TinyWorld, ResumeGivesTheUninterruptedResult) {
   fs::remove_all(resumed);
 }
 
+// --resume refuses any changed key (train.iters too: its linear schedule would jump) unless
+// --allow-change names it; an accepted change updates recipe.json and is recorded in run.json
+// and log.jsonl with the iteration it took effect at.
+TEST_F(TinyWorld, ResumeRefusesChangedKeysUnlessAllowed) {
+  auto dir = run_dir("changed");
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  o.stop_after = 4;
+  train::train_run(recipe({"train.iters=8", "train.lr_schedule=linear"}), o);
+  o.stop_after = -1;
+  o.resume = true;
+  auto longer = recipe({"train.iters=12", "train.lr_schedule=linear"});
+  try {
+    train::train_run(longer, o);
+    FAIL() << "resumed with a changed train.iters";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.field(), "train.iters");
+    EXPECT_NE(std::string(e.what()).find("--allow-change train.iters"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(io::read_json(dir + "/recipe.json")["train"]["iters"], 8);
+  o.allow_change = {"train.iters"};
+  auto two_changes = recipe({"train.iters=12", "train.lr_schedule=linear", "train.lr=0.002"});
+  try {
+    train::train_run(two_changes, o);
+    FAIL() << "resumed with a changed train.lr that was not allowed";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.field(), "train.lr");
+  }
+  o.allow_change = {"train.iterz"};
+  EXPECT_THROW(train::train_run(longer, o), DataError);
+
+  o.allow_change = {"train.iters"};
+  EXPECT_EQ(train::train_run(longer, o).iterations, 12);
+  EXPECT_EQ(io::read_json(dir + "/recipe.json"), longer.resolved);
+  const auto run = io::read_json(dir + "/run.json");
+  ASSERT_EQ(run["resume_changes"].size(), 1u) << run.dump();
+  EXPECT_EQ(run["resume_changes"][0],
+            (json{{"key", "train.iters"}, {"old", 8}, {"new", 12}, {"iteration", 4}}));
+  int recorded = 0;
+  std::int64_t previous = 0;
+  for (const auto& line : read_log(dir)) {
+    if (line["type"] == "recipe_change") {
+      ++recorded;
+      EXPECT_EQ(line["iter"], 4);
+      EXPECT_EQ(line["key"], "train.iters");
+      EXPECT_EQ(line["new"], 12);
+    }
+    if (line["type"] != "train") continue;
+    EXPECT_EQ(line["iter"].get<std::int64_t>(), previous + 1);
+    previous = line["iter"];
+  }
+  EXPECT_EQ(recorded, 1);
+  EXPECT_EQ(previous, 12);
+  fs::remove_all(dir);
+}
+
 TEST_F(TinyWorld, CheckpointThatDoesNotMatchIsRefused) {
   auto dir = run_dir("mismatch");
   auto r = recipe({"train.iters=4"});
@@ -384,30 +448,249 @@ TEST_F(TinyWorld, CheckpointThatDoesNotMatchIsRefused) {
   fs::remove_all(dir);
 }
 
-TEST_F(TinyWorld, NoVisionAndAblationsRun) {
-  for (auto extra : std::vector<std::vector<std::string>>{
-           {"data.features=\"\""},
-           {"ablation.zero_vision=true"},
-           {"ablation.empty_instruction=true"},
-           {"tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"}}) {
-    auto r = recipe(extra);
+namespace {
+// The tensor payloads of a torch archive: its zip entries named ".../data/N" (stored
+// uncompressed), as (offset, size) of the bytes inside the file. The local headers leave the
+// sizes to a trailing descriptor, so the entries are read from the central directory.
+std::vector<std::pair<std::size_t, std::size_t>> tensor_payloads(const std::string& zip) {
+  auto u16 = [&](std::size_t at) {
+    return static_cast<std::size_t>(static_cast<unsigned char>(zip[at]) |
+                                    static_cast<unsigned char>(zip[at + 1]) << 8);
+  };
+  auto u32 = [&](std::size_t at) { return u16(at) | u16(at + 2) << 16; };
+  const std::size_t end_record = zip.rfind("PK\x05\x06");
+  if (end_record == std::string::npos) return {};
+  std::vector<std::pair<std::size_t, std::size_t>> out;
+  std::size_t at = u32(end_record + 16);  // first central directory entry
+  for (std::size_t n = u16(end_record + 10); n > 0; --n) {
+    const std::size_t size = u32(at + 20), name_length = u16(at + 28);
+    const std::size_t header = u32(at + 42);
+    const std::string name = zip.substr(at + 46, name_length);
+    const std::size_t data = header + 30 + u16(header + 26) + u16(header + 28);
+    if (name.find("/data/") != std::string::npos && size > 0) out.emplace_back(data, size);
+    at += 46 + name_length + u16(at + 30) + u16(at + 32);
+  }
+  return out;
+}
+}  // namespace
+
+// A checkpoint whose tensor bytes were changed after saving is refused, naming the file and the
+// part that differs; the intact file loads.
+TEST_F(TinyWorld, CorruptedCheckpointTensorsAreRefused) {
+  auto dir = run_dir("corrupt");
+  auto r = recipe({"train.iters=4"});
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  train::train_run(r, o);
+  const std::string last = dir + "/checkpoints/last.pt";
+  const std::string intact = io::read_file(last);
+  EXPECT_TRUE(train::read_checkpoint_state(last).checksums.contains("model"));
+  train::Workspace ws(r, dir + "/tokenizer.txt");
+  train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
+  torch::optim::Adam optimizer(agent.model()->parameters(), torch::optim::AdamOptions(1e-3));
+  EXPECT_NO_THROW(train::load_checkpoint(last, ws.signature(), *agent.model(), &optimizer));
+  {  // A checkpoint written before checksums were recorded still loads (with a warning).
+    auto state = train::read_checkpoint_state(last);
+    torch::serialize::OutputArchive archive, model_archive;
+    agent.model()->save(model_archive);
+    archive.write("model", model_archive);
+    json meta = {{"format", "vln-checkpoint-1"},
+                 {"iteration", state.iteration},
+                 {"signature", state.signature.to_json()},
+                 {"trainer", state.trainer},
+                 {"recipe", state.recipe}};
+    archive.write("meta", c10::IValue(meta.dump()));
+    archive.save_to(dir + "/checkpoints/old.pt");
+    auto old = train::load_checkpoint(dir + "/checkpoints/old.pt", ws.signature(), *agent.model(),
+                                      nullptr);
+    EXPECT_TRUE(old.checksums.is_null());
+  }
+
+  const auto payloads = tensor_payloads(intact);
+  ASSERT_GE(payloads.size(), 10u);  // parameters and Adam moments
+  std::map<std::string, int> refused;
+  for (const auto& [offset, size] : payloads) {
+    std::string corrupted = intact;
+    corrupted[offset + size / 2] ^= 0x40;  // one bit of one float
+    const std::string path = dir + "/checkpoints/corrupted.pt";
+    io::write_file_atomic(path, corrupted);
+    try {
+      train::load_checkpoint(path, ws.signature(), *agent.model(), &optimizer);
+      ADD_FAILURE() << "accepted a checkpoint with a flipped byte at " << offset + size / 2;
+    } catch (const DataError& e) {
+      EXPECT_EQ(e.file(), path);
+      EXPECT_NE(std::string(e.what()).find("corrupted"), std::string::npos) << e.what();
+      ++refused[e.field()];
+    }
+  }
+  std::cout << payloads.size() << " tensor payloads corrupted one at a time, refused by:";
+  for (const auto& [field, count] : refused) std::cout << " " << field << " " << count;
+  std::cout << "\n";
+  EXPECT_GT(refused["checksums.model"], 0);
+  EXPECT_GT(refused["checksums.optimizer"], 0);
+  // Decoding loads the model only: a flipped parameter byte is refused there too.
+  std::string corrupted = intact;
+  corrupted[payloads.front().first] ^= 0x01;
+  io::write_file_atomic(dir + "/checkpoints/last.pt", corrupted);
+  try {
+    train::evaluate_run(dir, "val_seen", "last", "", "", false);
+    FAIL() << "evaluated a corrupted checkpoint";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.file(), last);
+  }
+  fs::remove_all(dir);
+}
+
+namespace {
+// Teacher-forced loss of `episodes` with dropout off and a fixed seed: a function of the
+// model and of what it is fed only.
+double eval_loss(train::Seq2SeqAgent& agent, const train::Workspace& ws,
+                 const data::FeatureStore* features,
+                 const std::vector<const data::Episode*>& episodes) {
+  train::EnvBatch env(ws.nav_cache, features, episodes.size());
+  agent.model()->eval();
+  torch::manual_seed(5);
+  return agent.train_rollout(env, episodes, "teacher").total.item<double>();
+}
+
+std::string trajectory_key(const eval::AgentResult& r) {
+  std::string k;
+  for (const auto& p : r.trajectory)
+    k += p.viewpoint + "@" + std::to_string(p.heading) + "," + std::to_string(p.elevation) + " ";
+  return k;
+}
+
+std::vector<const data::Episode*> first_episodes(const train::Workspace& ws, std::size_t n) {
+  std::vector<const data::Episode*> out;
+  for (std::size_t i = 0; i < n; ++i) out.push_back(&ws.train_episodes[i]);
+  return out;
+}
+}  // namespace
+
+// ablation.zero_vision: the model sees zeros, so its loss and decisions do not depend on the
+// features at all (the same with every feature negated and shifted); without it they do.
+TEST_F(TinyWorld, ZeroVisionHidesTheFeaturesFromTheModel) {
+  for (bool zero : {false, true}) {
+    auto r = recipe({std::string("ablation.zero_vision=") + (zero ? "true" : "false")});
+    train::Workspace ws(r);
+    ASSERT_GT(ws.feature_dim(), 0);
+    data::FeatureStore other(ws.features->dim());
+    const std::size_t floats = static_cast<std::size_t>(ws.features->dim()) * 36;
+    for (std::size_t row = 0; row < ws.features->size(); ++row) {
+      std::vector<float> views(ws.features->row(row), ws.features->row(row) + floats);
+      for (auto& v : views) v = 1.0f - 3.0f * v;
+      other.add(ws.features->scan(row), ws.features->viewpoint(row), views.data());
+    }
+    train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
+    const auto batch = first_episodes(ws, 8);
+    const double real = eval_loss(agent, ws, ws.features.get(), batch);
+    const double changed = eval_loss(agent, ws, &other, batch);
+    train::EnvBatch env_real(ws.nav_cache, ws.features.get(), 8),
+        env_other(ws.nav_cache, &other, 8);
+    const auto decoded_real = agent.decode_greedy(env_real, batch);
+    const auto decoded_other = agent.decode_greedy(env_other, batch);
+    ASSERT_EQ(decoded_real.size(), 8u);
+    if (zero) {
+      EXPECT_EQ(real, changed) << "zero_vision let the features through";
+      for (std::size_t i = 0; i < batch.size(); ++i)
+        EXPECT_EQ(trajectory_key(decoded_real[i]), trajectory_key(decoded_other[i])) << i;
+    } else {
+      EXPECT_NE(real, changed) << "the model does not read the features";
+    }
+  }
+}
+
+// ablation.empty_instruction: every wording of a path is encoded as <EOS> alone, so the three
+// wordings of a path (same start, heading and teacher) give the same loss and decode alike;
+// without it the wordings give different losses.
+TEST_F(TinyWorld, EmptyInstructionMakesTheWordingsOfAPathAlike) {
+  for (bool empty : {false, true}) {
+    auto r = recipe({std::string("ablation.empty_instruction=") + (empty ? "true" : "false")});
     train::Workspace ws(r);
     train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
-    if (r.empty_instruction) {
-      EXPECT_EQ(agent.encode("walk left"), (std::vector<std::int64_t>{2}));
+    std::map<std::int64_t, std::vector<const data::Episode*>> wordings;
+    for (const auto& e : ws.train_episodes) wordings[e.path_id].push_back(&e);
+    const auto& path = wordings.begin()->second;
+    ASSERT_EQ(path.size(), 3u);
+    std::set<double> losses;
+    std::set<std::vector<std::int64_t>> encodings;
+    for (const auto* e : path) {
+      losses.insert(eval_loss(agent, ws, ws.features.get(), {e}));
+      encodings.insert(agent.encode(e->instruction));
     }
-    if (r.tokenizer_kind == "sentencepiece") {
-      EXPECT_EQ(ws.tokenizer->kind(), "sentencepiece");
+    if (!empty) {
+      EXPECT_EQ(encodings.size(), 3u);
+      EXPECT_EQ(losses.size(), 3u) << "the wordings of a path gave equal losses";
+      continue;
     }
-    train::EnvBatch env(ws.nav_cache, ws.features.get(), 4);
-    std::vector<const data::Episode*> batch;
-    for (std::size_t i = 0; i < 4; ++i) batch.push_back(&ws.train_episodes[i]);
-    auto losses = agent.train_rollout(env, batch, "teacher");
-    EXPECT_TRUE(std::isfinite(losses.total.item<double>())) << extra[0];
-    auto results = agent.decode_greedy(env, batch);
-    ASSERT_EQ(results.size(), 4u);
-    EXPECT_EQ(results[0].trajectory.front().viewpoint, batch[0]->path.front());
+    EXPECT_EQ(encodings, (std::set<std::vector<std::int64_t>>{{2}}));
+    EXPECT_EQ(losses.size(), 1u);
+    train::EnvBatch env(ws.nav_cache, ws.features.get(), 3);
+    const auto decoded = agent.decode_greedy(env, path);
+    EXPECT_EQ(trajectory_key(decoded[0]), trajectory_key(decoded[1]));
+    EXPECT_EQ(trajectory_key(decoded[0]), trajectory_key(decoded[2]));
   }
+}
+
+// No-vision mode: no features are loaded and the decoder's LSTM takes the action embedding
+// alone (8 inputs), where with features it takes 8 + the feature dimension. Sentencepiece: the
+// vocabulary has the asked size and instructions become several pieces.
+TEST_F(TinyWorld, NoVisionDecoderAndSentencepieceTokenizer) {
+  auto input_width = [](train::Seq2SeqAgent& agent) {
+    return agent.model()->named_parameters()["decoder.lstm.weight_ih"].size(1);
+  };
+  train::Workspace vision(recipe());
+  train::Seq2SeqAgent with(vision.recipe, *vision.tokenizer, vision.feature_dim(), torch::kCPU);
+  EXPECT_EQ(input_width(with), 8 + vision.feature_dim());
+  train::Workspace blind(recipe({"data.features=\"\""}));
+  EXPECT_EQ(blind.feature_dim(), 0);
+  EXPECT_EQ(blind.features, nullptr);
+  train::Seq2SeqAgent without(blind.recipe, *blind.tokenizer, 0, torch::kCPU);
+  EXPECT_EQ(input_width(without), 8);
+  const auto batch = first_episodes(blind, 4);
+  EXPECT_TRUE(std::isfinite(eval_loss(without, blind, nullptr, batch)));
+  train::EnvBatch env(blind.nav_cache, nullptr, 4);
+  const auto decoded = without.decode_greedy(env, batch);
+  ASSERT_EQ(decoded.size(), 4u);
+  EXPECT_EQ(decoded[0].trajectory.front().viewpoint, batch[0]->path.front());
+
+  train::Workspace pieces(recipe({"tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"}));
+  EXPECT_EQ(pieces.tokenizer->kind(), "sentencepiece");
+  EXPECT_EQ(pieces.tokenizer->vocab_size(), 60);
+  train::Seq2SeqAgent spm(pieces.recipe, *pieces.tokenizer, pieces.feature_dim(), torch::kCPU);
+  EXPECT_GT(spm.encode(pieces.train_episodes[0].instruction).size(), 3u);
+}
+
+namespace {
+// Every file under `dir` (relative path -> content hash).
+std::map<std::string, std::uint64_t> file_hashes(const std::string& dir) {
+  std::map<std::string, std::uint64_t> out;
+  for (const auto& entry : fs::recursive_directory_iterator(dir))
+    if (entry.is_regular_file())
+      out[fs::relative(entry.path(), dir).string()] =
+          stable_hash(io::read_file(entry.path().string()));
+  return out;
+}
+}  // namespace
+
+// Training writes nothing into the dataset: with a sentencepiece tokenizer (which used to be
+// stored in <data>/tokenizers/) every file of the world is unchanged, and the run dir keeps the
+// tokenizer, with which the run evaluates.
+TEST_F(TinyWorld, TrainingLeavesTheDatasetUnchanged) {
+  const auto before = file_hashes(g_world);
+  auto dir = run_dir("readonly_data");
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  auto r = recipe({"train.iters=4", "tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"});
+  train::train_run(r, o);
+  EXPECT_EQ(file_hashes(g_world), before);
+  EXPECT_FALSE(fs::exists(g_world + "/tokenizers"));
+  ASSERT_TRUE(fs::exists(dir + "/tokenizer.model"));
+  EXPECT_NO_THROW(train::evaluate_run(dir, "val_seen", "last", "", "", false));
+  EXPECT_EQ(file_hashes(g_world), before);
+  fs::remove_all(dir);
 }
 
 TEST(EpisodeBatcher, DeterministicWrapAroundAndRestore) {
@@ -443,8 +726,33 @@ TEST(TrainerR2R, NoVisionSmoke) {
   o.progress = false;
   auto summary = train::train_run(r, o);
   EXPECT_EQ(summary.iterations, 2);
-  EXPECT_GE(summary.best_sr, 0.0);
   auto run = io::read_json(dir + "/run.json");
   EXPECT_EQ(run["signature"]["feature_dim"], 0);
+  EXPECT_EQ(run["train_episodes"], 200);
+  // Both validation splits were decoded once, at iteration 2, on exactly the 8 capped episodes;
+  // the selection is that validation of val_unseen.
+  std::map<std::string, json> validated;
+  std::vector<json> train_lines;
+  for (const auto& line : read_log(dir)) {
+    if (line["type"] == "val") validated[line["split"]] = line;
+    if (line["type"] == "train") train_lines.push_back(line);
+  }
+  ASSERT_EQ(validated.size(), 2u);
+  for (const auto& [split, line] : validated) {
+    EXPECT_EQ(line["iter"], 2) << split;
+    EXPECT_EQ(line["episodes"], 8) << split;
+    const double successes = line["sr"].get<double>() * 8;
+    EXPECT_EQ(successes, std::round(successes)) << split << ": SR is not k/8";
+  }
+  EXPECT_EQ(summary.best_iteration, 2);
+  EXPECT_EQ(summary.best_sr, validated["val_unseen"]["sr"].get<double>());
+  EXPECT_EQ(summary.last_validated_sr, summary.best_sr);
+  // An untrained policy is close to uniform over the 6 outputs: the first iteration's imitation
+  // loss is about ln 6 = 1.79 nats per decoder step.
+  ASSERT_EQ(train_lines.size(), 2u);
+  const double per_step =
+      train_lines[0]["loss_il"].get<double>() / train_lines[0]["steps"].get<double>();
+  std::cout << "first imitation loss per step " << per_step << "\n";
+  EXPECT_NEAR(per_step, std::log(6.0), 0.15);
   fs::remove_all(dir);
 }

@@ -18,6 +18,7 @@
 
 #include <torch/torch.h>
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -34,9 +35,9 @@ namespace vln::train {
 
 /// Loss terms of one training rollout. total = il + alpha * causal is what is optimised.
 struct RolloutLosses {
-  torch::Tensor total, il, causal;   ///< 0-dim; il = sum over steps of the batch-mean CE
+  torch::Tensor total, il, causal;  ///< 0-dim; il = sum over steps of the batch-mean CE
   std::int64_t causal_transitions = 0;
-  int steps = 0;                     ///< decoder steps taken (<= max_episode_len)
+  int steps = 0;  ///< decoder steps taken (<= max_episode_len)
 };
 
 /// The Seq2Seq agent: model + the reference rollout (teacher / sample / argmax feedback).
@@ -79,9 +80,9 @@ class Seq2SeqAgent {
 /// Everything a recipe needs from disk: dataset, graphs, features, tokenizer, episodes.
 struct Workspace {
   /// Loads the dataset named by the recipe. The tokenizer: `tokenizer_file` if non-empty
-  /// (a run's saved tokenizer), else built from the train split (word) or loaded from /
-  /// trained into "<data>/tokenizers/sentencepiece_<vocab>.model" (kept with the dataset; if
-  /// the directory is read-only it is only kept in the run dir).
+  /// (a run's saved tokenizer), else built (word) or trained (sentencepiece) from the train
+  /// split. Nothing is written: train_run keeps the tokenizer in the run dir, and the dataset
+  /// stays read-only.
   Workspace(const Recipe& recipe, const std::string& tokenizer_file = "");
 
   Recipe recipe;
@@ -102,23 +103,31 @@ struct Workspace {
 };
 
 struct TrainOptions {
-  std::string run_dir;        ///< created if needed
-  bool resume = false;        ///< continue from run_dir/checkpoints/last.pt
-  bool progress = true;       ///< show a progress bar
+  std::string run_dir;  ///< created if needed
+  bool resume = false;  ///< continue from run_dir/checkpoints/last.pt
+  /// Recipe keys --resume may change ("train.iters"); any other difference from the run's
+  /// recipe.json is refused. Accepted changes update recipe.json and are recorded in run.json
+  /// ("resume_changes": key, old, new, iteration) and log.jsonl ({"type":"recipe_change"}).
+  std::vector<std::string> allow_change;
+  bool progress = true;  ///< show a progress bar
   /// Stop (after checkpointing) once this many iterations are done, as if interrupted; -1 =
   /// run to recipe.iters. Used to test that resuming gives the uninterrupted result.
   std::int64_t stop_after = -1;
-  std::string command_line;   ///< recorded in run.json
+  std::string command_line;  ///< recorded in run.json
+  /// Set (to the signal number) by a signal handler: training stops before the next iteration
+  /// and checkpoints the last one finished, as --stop-after does. Null = not watched.
+  const std::atomic<int>* stop_signal = nullptr;
 };
 
 struct TrainSummary {
-  std::int64_t iterations = 0;            ///< completed at exit
+  std::int64_t iterations = 0;  ///< completed at exit
   double last_loss_total = 0, first_loss_total = 0;
-  double best_sr = -1;                    ///< best validation SR on the selection split
+  double best_sr = -1;  ///< best validation SR on the selection split
   std::int64_t best_iteration = 0;
-  double last_validated_sr = -1;          ///< the last validation's SR on the selection split
+  double last_validated_sr = -1;  ///< the last validation's SR on the selection split
   std::int64_t last_validated_iteration = 0;
   double seconds = 0;
+  int stopped_by_signal = 0;  ///< the signal that stopped the run, 0 = none
 };
 
 /// Train per the recipe into options.run_dir. Errors are vln::DataError (bad data/recipe).
