@@ -662,6 +662,111 @@ TEST_F(TinyWorld, NoVisionDecoderAndSentencepieceTokenizer) {
   EXPECT_GT(spm.encode(pieces.train_episodes[0].instruction).size(), 3u);
 }
 
+// A learning rate that overflows the parameters makes the loss NaN: training stops at that
+// iteration with an error naming it and train.lr, the last checkpoint as it was, and log.jsonl
+// still a log (no null losses).
+TEST_F(TinyWorld, DivergenceStopsNamingTheIterationAndLearningRate) {
+  auto dir = run_dir("diverge");
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  auto r = recipe({"train.lr=1e37", "train.val_interval=1"});
+  try {
+    train::train_run(r, o);
+    FAIL() << "trained through a diverged loss";
+  } catch (const DataError& e) {
+    std::cout << e.what() << "\n";
+    EXPECT_EQ(e.file(), "--set");
+    EXPECT_EQ(e.field(), "train.lr");
+    EXPECT_EQ(e.record(), "train.lr=1e37");
+    EXPECT_NE(std::string(e.what()).find("at iteration 2:"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("diverged"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("1e+37"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("iteration 1) is left as it was"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(train::read_checkpoint_state(dir + "/checkpoints/last.pt").iteration, 1);
+  auto log = read_log(dir);
+  ASSERT_FALSE(log.empty());
+  for (const auto& line : log) {
+    if (line["type"] == "train") {
+      EXPECT_TRUE(line["loss_total"].is_number()) << line.dump();
+    }
+  }
+  EXPECT_EQ(log.back()["iter"], 1);
+  fs::remove_all(dir);
+}
+
+// An empty validation or training split is refused before training, naming the split file.
+TEST_F(TinyWorld, EmptySplitsAreRefusedBeforeTraining) {
+  auto data = run_dir("empty_split_data");
+  fs::create_directories(data);
+  for (const char* split : {"R2R_train.json", "R2R_val_unseen.json"})
+    fs::copy_file(g_world + "/" + split, data + "/" + split);
+  io::write_file_atomic(data + "/R2R_val_seen.json", "[]\n");
+  const std::vector<std::string> elsewhere = {
+      "data.dir=\"" + data + "\"", "data.connectivity=\"" + g_world + "/connectivity\"",
+      "data.features=\"" + g_world + "/features/synthetic.tsv\""};
+  auto with = [&](std::vector<std::string> extra) {
+    extra.insert(extra.begin(), elsewhere.begin(), elsewhere.end());
+    return recipe(extra);
+  };
+  auto dir = run_dir("empty_split");
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  try {
+    train::train_run(with({}), o);
+    FAIL() << "trained with an empty validation split";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.file(), data + "/R2R_val_seen.json") << e.what();
+    EXPECT_EQ(e.field(), "val_seen");
+  }
+  EXPECT_FALSE(fs::exists(dir + "/checkpoints/last.pt"));
+  EXPECT_FALSE(fs::exists(dir + "/log.jsonl"));
+  fs::remove_all(dir);
+  try {
+    train::train_run(with({"data.train_split=val_seen", "data.val_splits=[\"val_unseen\"]"}), o);
+    FAIL() << "trained on an empty split";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.file(), data + "/R2R_val_seen.json") << e.what();
+  }
+  fs::remove_all(dir);
+  fs::remove_all(data);
+}
+
+// A run dir another trainer holds is refused, for a new run and for --resume, naming the pid;
+// once released it trains. flock is per open file description, so a lock taken here blocks
+// train_run in the same process as it blocks a second vln_train.
+TEST_F(TinyWorld, LockedRunDirIsRefused) {
+  auto dir = run_dir("locked");
+  train::TrainOptions o;
+  o.run_dir = dir;
+  o.progress = false;
+  auto r = recipe({"train.iters=4"});
+  const std::string in_use = "run dir is in use by pid " + std::to_string(::getpid());
+  {
+    fs::create_directories(dir);
+    train::RunLock holder(dir);
+    EXPECT_THROW(train::RunLock second(dir), DataError);
+    for (bool resume : {false, true}) {
+      o.resume = resume;
+      try {
+        train::train_run(r, o);
+        FAIL() << "trained in a locked run dir (resume " << resume << ")";
+      } catch (const DataError& e) {
+        EXPECT_EQ(e.file(), dir);
+        EXPECT_NE(std::string(e.what()).find(in_use), std::string::npos) << e.what();
+      }
+    }
+    EXPECT_FALSE(fs::exists(dir + "/checkpoints/last.pt"));
+  }
+  o.resume = false;
+  EXPECT_EQ(train::train_run(r, o).iterations, 4);
+  train::RunLock after(dir);  // train_run released it
+  fs::remove_all(dir);
+}
+
 namespace {
 // Every file under `dir` (relative path -> content hash).
 std::map<std::string, std::uint64_t> file_hashes(const std::string& dir) {
