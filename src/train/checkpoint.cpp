@@ -169,13 +169,24 @@ CheckpointState parse_state(torch::serialize::InputArchive& archive, const std::
   if (!archive.try_read("meta", meta_value) || !meta_value.isString())
     throw DataError(path, "checkpoint", "meta", "not a vln checkpoint (no metadata)");
   auto meta = nlohmann::json::parse(meta_value.toStringRef(), nullptr, false);
-  if (meta.is_discarded() || meta.value("format", "") != kFormat)
+  if (meta.is_discarded() || !meta.is_object() || meta.value("format", "") != kFormat)
     throw DataError(path, "checkpoint", "format", std::string("expected ") + kFormat);
+  // A metadata record without a field (or with one of another type) is a DataError naming it.
+  auto field = [&](const char* key, bool (nlohmann::json::*is_type)() const noexcept,
+                   const char* expected) -> const nlohmann::json& {
+    auto it = meta.find(key);
+    if (it == meta.end() || !((*it).*is_type)())
+      throw DataError(path, "checkpoint", std::string("meta.") + key,
+                      std::string("expected ") + expected);
+    return *it;
+  };
   CheckpointState state;
-  state.iteration = meta.at("iteration");
-  state.signature = ModelSignature::from_json(meta.at("signature"), path);
-  state.trainer = meta.at("trainer");
-  state.recipe = meta.at("recipe");
+  state.iteration =
+      field("iteration", &nlohmann::json::is_number_integer, "an integer").get<std::int64_t>();
+  state.signature =
+      ModelSignature::from_json(field("signature", &nlohmann::json::is_object, "an object"), path);
+  state.trainer = field("trainer", &nlohmann::json::is_object, "an object");
+  state.recipe = field("recipe", &nlohmann::json::is_object, "an object");
   state.checksums = meta.value("checksums", nlohmann::json());
   return state;
 }
@@ -184,7 +195,9 @@ CheckpointState parse_state(torch::serialize::InputArchive& archive, const std::
 void verify_checksum(const CheckpointState& state, const char* part, const std::string& loaded,
                      const std::string& path) {
   const auto& sums = state.checksums;
-  if (!sums.is_object()) {
+  if (!sums.is_null() && !sums.is_object())
+    throw DataError(path, "checkpoint", "checksums", "expected an object");
+  if (sums.is_null()) {
     VLN_WARN(path << ": checkpoint written before checksums were recorded; its " << part
                   << " tensors are loaded unverified");
     return;
