@@ -2,6 +2,7 @@
 // term) and greedy evaluation of a trained run.
 //
 // Run directory layout (written by train_run):
+//   .lock                  flock held by the running trainer (its pid): one trainer per run
 //   recipe.json            the fully resolved recipe (every key)
 //   run.json               seed, git revision, build info (compiler, build type, torch
 //                          version, threads, device), command line, tokenizer and dataset ids
@@ -9,8 +10,9 @@
 //   log.jsonl              one line per iteration ({"type":"train", loss_total, loss_il,
 //                          loss_causal, lr, ...}) and per validation ({"type":"val", split, sr,
 //                          spl, ne, osr, tl, ndtw, ...})
-//   checkpoints/last.pt    model + optimiser + batching state + iteration (every val interval
-//                          and at the end); checkpoints/best_val_unseen.pt (best SR)
+//   checkpoints/last.pt    model + optimiser + batching state + iteration + tensor checksums
+//                          (every val interval, at the end, and where --stop-after or a signal
+//                          stopped the run); checkpoints/best_val_unseen.pt (selected)
 //   curves.png             training loss and validation SR/SPL over iterations, redrawn from
 //                          log.jsonl at every validation
 //   results_<split>.json   written by evaluate_run (official results format)
@@ -130,7 +132,8 @@ struct TrainSummary {
   int stopped_by_signal = 0;  ///< the signal that stopped the run, 0 = none
 };
 
-/// Train per the recipe into options.run_dir. Errors are vln::DataError (bad data/recipe).
+/// Train per the recipe into options.run_dir, holding its lock. Errors are vln::DataError (bad
+/// data/recipe, a run dir in use, a changed key on --resume, an empty split, divergence).
 TrainSummary train_run(const Recipe& recipe, const TrainOptions& options);
 
 struct RunEvaluation {
