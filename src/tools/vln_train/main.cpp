@@ -95,10 +95,13 @@ int main(int argc, char** argv) {
     auto summary = vln::train::train_run(recipe, options);
     if (summary.stopped_by_signal != 0) {
       const bool sigint = summary.stopped_by_signal == SIGINT;
-      std::cerr << "vln_train: stopped by " << (sigint ? "SIGINT" : "SIGTERM")
-                << " after iteration " << summary.iterations
-                << "; checkpoints/last.pt holds it: continue with --resume --out "
-                << options.run_dir << "\n";
+      std::cerr << "vln_train: stopped by " << (sigint ? "SIGINT" : "SIGTERM");
+      if (std::filesystem::exists(options.run_dir + "/checkpoints/last.pt"))
+        std::cerr << " after iteration " << summary.iterations
+                  << "; checkpoints/last.pt holds it: continue with --resume --out "
+                  << options.run_dir << "\n";
+      else
+        std::cerr << " before the first iteration finished; nothing was trained\n";
       return 128 + summary.stopped_by_signal;  // 130 for SIGINT, 143 for SIGTERM
     }
     std::cout << "trained " << summary.iterations << " iterations in " << summary.seconds
