@@ -6,11 +6,12 @@
 #                                        vln_eval --split val_unseen, print the table
 #   bash scripts/setup.sh --test         install, build, run the whole test suite (unit, integration,
 #                                        r2r), then the sanitizer job (ASan+UBSan, modules without
-#                                        LibTorch)
+#                                        LibTorch) and the fuzz step (libFuzzer, every parser)
 #   bash scripts/setup.sh                install and build only
 #
 # Non-interactive and idempotent; run as root (or with sudo) on Debian 12. Environment:
-#   VLN_BUILD_DIR (default build), VLN_JOBS (default nproc), VLN_SKIP_INSTALL=1 to skip apt.
+#   VLN_BUILD_DIR (default build), VLN_JOBS (default nproc), VLN_SKIP_INSTALL=1 to skip apt,
+#   VLN_FUZZ_SECONDS (default 30: each fuzz target's time in --test).
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -25,6 +26,7 @@ packages=(
   libembree-dev libopencv-dev libeigen3-dev nlohmann-json3-dev
   libsentencepiece-dev libboost-graph-dev libcli11-dev libxxhash-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  clang libfuzzer-14-dev libclang-rt-14-dev   # the fuzz step of --test (libFuzzer, ASan, UBSan)
 )
 
 install_packages() {
@@ -50,16 +52,33 @@ build() {
 }
 
 run_tests() {
-  # Unit, integration and r2r tests (r2r skip cleanly when ../shared/data is absent).
+  # Unit, integration and r2r tests (r2r skip visibly when ../shared/data is absent).
   (cd "$build_dir" && ctest --output-on-failure -j "$jobs" --timeout 900)
-  # Sanitizer job: modules that do not link LibTorch, under AddressSanitizer + UBSan.
+  sanitizer_tests
+  fuzz_parsers
+}
+
+# Sanitizer job: every module that does not link LibTorch (the world builder and its Embree ray
+# caster included) under AddressSanitizer + UBSan, with their unit tests.
+sanitizer_tests() {
   local asan_dir="${build_dir}-asan"
   cmake -S . -B "$asan_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DVLN_WITH_TORCH=OFF -DVLN_WITH_EMBREE=OFF -DVLN_BUILD_BENCH=OFF -DVLN_BUILD_TOOLS=OFF \
+    -DVLN_WITH_TORCH=OFF -DVLN_WITH_EMBREE=ON -DVLN_BUILD_BENCH=OFF -DVLN_BUILD_TOOLS=OFF \
     -DVLN_SANITIZE=address,undefined
   cmake --build "$asan_dir" -j "$jobs"
   (cd "$asan_dir" && ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=print_stacktrace=1 \
     ctest --output-on-failure -j "$jobs" -L unit --timeout 900)
+}
+
+# Fuzz step: every parser's libFuzzer target (clang, ASan + UBSan) for a bounded time each
+# (VLN_FUZZ_SECONDS, default 30); any crash, leak, timeout or out-of-memory fails the job.
+fuzz_parsers() {
+  local fuzz_dir="${build_dir}-fuzz"
+  CC=clang CXX=clang++ cmake -S . -B "$fuzz_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DVLN_FUZZ=ON -DVLN_BUILD_TESTS=OFF -DVLN_BUILD_BENCH=OFF -DVLN_BUILD_TOOLS=OFF \
+    -DVLN_WITH_EMBREE=OFF
+  cmake --build "$fuzz_dir" -j "$jobs" --target vln_fuzzers
+  bash fuzz/run.sh "$fuzz_dir" "${VLN_FUZZ_SECONDS:-30}" "$jobs"
 }
 
 quickstart() {

@@ -1,5 +1,7 @@
 #include "vln/eval/results.hpp"
 
+#include <algorithm>
+#include <filesystem>
 #include <iterator>
 #include <nlohmann/json.hpp>
 
@@ -26,9 +28,11 @@ std::vector<AgentResult> parse_results_checked(const std::string& text, const st
     const auto& entry = doc[n];
     std::string record = "entry " + std::to_string(n);
     if (!entry.is_object())
-      throw DataError(source, record, "", std::string("expected an object, got ") + json::type_name(entry));
+      throw DataError(source, record, "",
+                      std::string("expected an object, got ") + json::type_name(entry));
     AgentResult r;
-    r.instr_id = json::get<std::string>(entry, "instr_id", {source, record}, "a string \"<path_id>_<k>\"");
+    r.instr_id =
+        json::get<std::string>(entry, "instr_id", {source, record}, "a string \"<path_id>_<k>\"");
     record += " (instr_id " + r.instr_id + ")";
     auto traj = json::get<nlohmann::json>(entry, "trajectory", {source, record},
                                           "a list of [viewpoint, heading, elevation]");
@@ -48,14 +52,16 @@ std::vector<AgentResult> parse_results_checked(const std::string& text, const st
                             (point.is_array() ? "a list of " + std::to_string(point.size())
                                               : std::string(json::type_name(point))));
       if (!point[0].is_string())
-        throw DataError(source, record, field + "[0]",
-                        std::string("expected a viewpoint id string, got ") + json::type_name(point[0]));
+        throw DataError(
+            source, record, field + "[0]",
+            std::string("expected a viewpoint id string, got ") + json::type_name(point[0]));
       for (int c = 1; c < 3; ++c)
         if (!point[static_cast<std::size_t>(c)].is_number())
           throw DataError(source, record, field + "[" + std::to_string(c) + "]",
                           std::string("expected a number (radians), got ") +
                               json::type_name(point[static_cast<std::size_t>(c)]));
-      r.trajectory.push_back({point[0].get<std::string>(), point[1].get<double>(), point[2].get<double>()});
+      r.trajectory.push_back(
+          {point[0].get<std::string>(), point[1].get<double>(), point[2].get<double>()});
     }
     out.push_back(std::move(r));
   }
@@ -98,8 +104,7 @@ class ResultsSax {
         points_.back().viewpoint = value;
         ++coordinate_;
         return true;
-      default:
-        return false;
+      default: return false;
     }
   }
 
@@ -111,8 +116,7 @@ class ResultsSax {
         has_instr_id_ = has_trajectory_ = false;
         state_ = State::kEntry;
         return true;
-      default:
-        return false;
+      default: return false;
     }
   }
 
@@ -143,9 +147,7 @@ class ResultsSax {
   bool start_array(std::size_t /*elements*/) {
     if (skip_.active()) return skip_open();
     switch (state_) {
-      case State::kStart:
-        state_ = State::kList;
-        return true;
+      case State::kStart: state_ = State::kList; return true;
       case State::kTrajectoryValue:
         points_.clear();
         state_ = State::kTrajectory;
@@ -155,17 +157,14 @@ class ResultsSax {
         coordinate_ = 0;
         state_ = State::kPoint;
         return true;
-      default:
-        return false;
+      default: return false;
     }
   }
 
   bool end_array() {
     if (skip_.active()) return skip_close();
     switch (state_) {
-      case State::kList:
-        state_ = State::kDone;
-        return true;
+      case State::kList: state_ = State::kDone; return true;
       case State::kTrajectory:
         if (points_.empty()) return false;
         out_.back().trajectory.assign(std::make_move_iterator(points_.begin()),
@@ -176,8 +175,7 @@ class ResultsSax {
         if (coordinate_ != 3) return false;
         state_ = State::kTrajectory;
         return true;
-      default:
-        return false;
+      default: return false;
     }
   }
 
@@ -264,6 +262,39 @@ std::string write_results(const std::vector<AgentResult>& results) {
   }
   out += "]";
   return out;
+}
+
+namespace {
+namespace fs = std::filesystem;
+
+// Whether `path` lies inside `dir` (both made absolute, "." and ".." and symlinks resolved).
+bool is_inside(const fs::path& path, const fs::path& dir) {
+  const auto p = fs::weakly_canonical(path), d = fs::weakly_canonical(dir);
+  auto [d_end, p_at] = std::mismatch(d.begin(), d.end(), p.begin(), p.end());
+  return d_end == d.end() && p_at != p.end();
+}
+
+bool same_file(const fs::path& a, const fs::path& b) {
+  return fs::weakly_canonical(a) == fs::weakly_canonical(b);
+}
+}  // namespace
+
+std::optional<std::string> run_results_path(const std::string& run_dir, const std::string& split,
+                                            const std::string& checkpoint,
+                                            const std::string& ablate) {
+  const fs::path run(run_dir), checkpoints = run / "checkpoints";
+  std::string tag;
+  if (checkpoint.empty() || checkpoint == "best" ||
+      same_file(checkpoint, checkpoints / "best_val_unseen.pt"))
+    tag = "";
+  else if (checkpoint == "last" || same_file(checkpoint, checkpoints / "last.pt"))
+    tag = "_last";
+  else if (is_inside(checkpoint, run))
+    tag = "_checkpoint_" + fs::path(checkpoint).stem().string();
+  else
+    return std::nullopt;
+  const std::string ablated = ablate.empty() ? "" : "_no_" + ablate;
+  return (run / ("results_" + split + tag + ablated + ".json")).string();
 }
 
 }  // namespace vln::eval

@@ -138,15 +138,20 @@ json build_info(const Recipe& recipe) {
 
 // The selected validation of a checkpoint's trainer state; checkpoints written before the
 // selection rule kept only the SR, which then wins ties on nothing (NE unknown).
-std::optional<ValidationScore> restore_selected(const json& trainer) {
-  auto it = trainer.find("selected");
-  if (it != trainer.end() && it->is_object()) return ValidationScore::from_json(*it);
-  if (trainer.value("best_sr", -1.0) < 0) return std::nullopt;
-  ValidationScore old;
-  old.iteration = trainer.value("best_iteration", std::int64_t{0});
-  old.success_rate = trainer.value("best_sr", -1.0);
-  old.nav_error = std::numeric_limits<double>::infinity();
-  return old;
+std::optional<ValidationScore> restore_selected(const json& trainer, const std::string& path) {
+  try {
+    auto it = trainer.find("selected");
+    if (it != trainer.end() && it->is_object()) return ValidationScore::from_json(*it);
+    if (trainer.value("best_sr", -1.0) < 0) return std::nullopt;
+    ValidationScore old;
+    old.iteration = trainer.value("best_iteration", std::int64_t{0});
+    old.success_rate = trainer.value("best_sr", -1.0);
+    old.nav_error = std::numeric_limits<double>::infinity();
+    return old;
+  } catch (const json::exception& e) {
+    throw DataError(path, "checkpoint", "trainer.selected",
+                    std::string("malformed selection state: ") + e.what());
+  }
 }
 
 // log.jsonl's closing record: the selected checkpoint beside the last validated one, and why.
@@ -625,8 +630,11 @@ TrainSummary train_run(const Recipe& recipe_in, const TrainOptions& options) {
   if (options.resume) {
     auto state = load_checkpoint(last_path, ws.signature(), *model, &optimizer);
     start_iter = last_checkpoint = state.iteration;
-    batcher.restore(state.trainer.at("batcher"));
-    selected = restore_selected(state.trainer);
+    if (!state.trainer.contains("batcher"))
+      throw DataError(last_path, "checkpoint", "trainer.batcher",
+                      "missing: cannot resume the episode order");
+    batcher.restore(state.trainer["batcher"]);
+    selected = restore_selected(state.trainer, last_path);
     VLN_INFO("resuming " << options.run_dir << " at iteration " << start_iter);
     if (!changes.empty()) record_changes(options.run_dir, recipe, changes, start_iter);
   } else {
@@ -907,14 +915,15 @@ DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episod
   return out;
 }
 
-std::string results_file_name(const std::string& split, const std::string& ablate) {
-  return "results_" + split + (ablate.empty() ? "" : "_no_" + ablate) + ".json";
-}
-
 RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
                            const std::string& checkpoint, const std::string& data_dir,
                            const std::string& connectivity, bool progress,
                            const std::string& ablate) {
+  const auto results_path = eval::run_results_path(run_dir, split, checkpoint, ablate);
+  if (!results_path)
+    throw DataError(checkpoint, "", "checkpoint",
+                    "is not a checkpoint of the run " + run_dir +
+                        ": its results would be taken for that run's");
   Recipe recipe =
       load_recipe(run_dir + "/recipe.json",
                   data_dir.empty() ? std::vector<std::string>{}
@@ -925,7 +934,7 @@ RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
       decode_run(run_dir, episodes, checkpoint, data_dir, connectivity, progress, ablate);
   eval::Evaluator evaluator(*decoded.graphs, episodes, dataset.split_path(split));
   RunEvaluation out;
-  out.results_path = run_dir + "/" + results_file_name(split, ablate);
+  out.results_path = *results_path;
   io::write_file_atomic(out.results_path, eval::write_results(decoded.results));
   out.report = evaluator.evaluate(decoded.results, out.results_path);
   out.checkpoint_path = decoded.checkpoint_path;

@@ -444,3 +444,23 @@ TEST(ReferenceAgents, TeacherActsOutTheLowLevelTeacher) {
 }
 
 }  // namespace
+
+// A run's results are named by the checkpoint that made them; one from elsewhere has no name.
+TEST(EvalResults, RunResultsAreNamedByCheckpoint) {
+  const auto run =
+      std::filesystem::temp_directory_path() / ("vln_results_names_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(run / "checkpoints");
+  const std::string r = run.string();
+  using vln::eval::run_results_path;
+  EXPECT_EQ(run_results_path(r, "val_unseen", "best", ""), r + "/results_val_unseen.json");
+  EXPECT_EQ(run_results_path(r, "val_unseen", "", ""), r + "/results_val_unseen.json");
+  EXPECT_EQ(run_results_path(r, "val_unseen", r + "/checkpoints/best_val_unseen.pt", ""),
+            r + "/results_val_unseen.json");
+  EXPECT_EQ(run_results_path(r, "test", "last", "vision"), r + "/results_test_last_no_vision.json");
+  EXPECT_EQ(run_results_path(r, "test", r + "/./checkpoints/last.pt", ""),
+            r + "/results_test_last.json");
+  EXPECT_EQ(run_results_path(r, "test", r + "/kept/it_900.pt", ""),
+            r + "/results_test_checkpoint_it_900.json");
+  EXPECT_FALSE(run_results_path(r, "test", r + "_other/checkpoints/last.pt", ""));
+  std::filesystem::remove_all(run);
+}

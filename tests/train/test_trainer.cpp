@@ -196,6 +196,10 @@ TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
   // Greedy SR on the (48-path) training split beats the random agent's mean SR over 5 seeds:
   // the tiny world is too small to generalise from, but the agent must learn what it saw.
   auto eval_run = train::evaluate_run(dir, "train", "last", "", "", false);
+  // Named by checkpoint: the last one's results never pass for the selected one's.
+  EXPECT_EQ(eval_run.results_path, dir + "/results_train_last.json");
+  EXPECT_FALSE(fs::exists(dir + "/results_train.json"));
+  EXPECT_THROW(train::evaluate_run(dir, "train", "/tmp/elsewhere.pt", "", "", false), DataError);
   data::Dataset dataset(g_world);
   graph::NavGraphSet graphs(dataset.connectivity_dir());
   auto episodes = dataset.load_episodes("train");
@@ -231,7 +235,7 @@ TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
   const auto as_trained = eval::read_results(eval_run.results_path);
   for (const std::string input : {"vision", "language"}) {
     auto ablated = train::evaluate_run(dir, "train", "last", "", "", false, input);
-    EXPECT_EQ(ablated.results_path, dir + "/results_train_no_" + input + ".json");
+    EXPECT_EQ(ablated.results_path, dir + "/results_train_last_no_" + input + ".json");
     const auto results = eval::read_results(ablated.results_path);
     ASSERT_EQ(results.size(), as_trained.size());
     int changed = 0;

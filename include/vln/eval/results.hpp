@@ -3,6 +3,7 @@
 // whose first trajectory entry is the episode's start viewpoint.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,5 +27,17 @@ std::vector<AgentResult> read_results(const std::string& path);
 /// Serialise as Python's json.dump(results) does (", " and ": " separators, one line, Python
 /// float repr), so files match those written by the reference codebases' write_results().
 std::string write_results(const std::vector<AgentResult>& results);
+
+/// Where a decode of a training run's checkpoint is written inside the run, named by checkpoint
+/// so that one checkpoint's results are never taken for another's (vln_compare reads
+/// results_<split>.json as the run's):
+///   "best" / "" / checkpoints/best_val_unseen.pt   <run>/results_<split>.json
+///   "last" / checkpoints/last.pt                   <run>/results_<split>_last.json
+///   another file inside the run (e.g. it_900.pt)   <run>/results_<split>_checkpoint_it_900.json
+/// each with _no_<input> when `ablate` names an input. A checkpoint outside the run has no
+/// place there: nullopt.
+std::optional<std::string> run_results_path(const std::string& run_dir, const std::string& split,
+                                            const std::string& checkpoint,
+                                            const std::string& ablate);
 
 }  // namespace vln::eval

@@ -15,7 +15,8 @@
 //                          stopped the run); checkpoints/best_val_unseen.pt (selected)
 //   curves.png             training loss and validation SR/SPL over iterations, redrawn from
 //                          log.jsonl at every validation
-//   results_<split>.json   written by evaluate_run (official results format)
+//   results_<split>[_last].json  written by evaluate_run / vln_eval --run (official results
+//                          format), named by checkpoint (eval::run_results_path)
 #pragma once
 
 #include <torch/torch.h>
@@ -165,12 +166,10 @@ DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episod
                       const std::string& connectivity = "", bool progress = true,
                       const std::string& ablate = "");
 
-/// The results file name of a decode: results_<split>.json, or results_<split>_no_<ablate>.json.
-std::string results_file_name(const std::string& split, const std::string& ablate = "");
-
 /// Greedy-decode `split` with a trained run's checkpoint ("best", "last" or a path) and score
 /// it with vln::eval. data_dir/connectivity override the run's recipe when non-empty. Writes
-/// <run>/results_file_name(split, ablate). A checkpoint that does not match the
+/// eval::run_results_path(run, split, checkpoint, ablate), named by checkpoint; a checkpoint
+/// from outside the run -> DataError. A checkpoint that does not match the
 /// recipe/dataset -> DataError.
 RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
                            const std::string& checkpoint = "best", const std::string& data_dir = "",

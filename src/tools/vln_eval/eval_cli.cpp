@@ -69,46 +69,17 @@ void exec_full(int argc, char** argv, const std::string& why) {
                       ", built and installed beside vln_eval");
 }
 
-// Whether `path` lies inside `dir` (both made absolute, "." and ".." and symlinks resolved).
-bool is_inside(const std::filesystem::path& path, const std::filesystem::path& dir) {
-  const auto p = std::filesystem::weakly_canonical(path),
-             d = std::filesystem::weakly_canonical(dir);
-  auto [d_end, p_at] = std::mismatch(d.begin(), d.end(), p.begin(), p.end());
-  return d_end == d.end() && p_at != p.end();
-}
-
-bool same_file(const std::filesystem::path& a, const std::filesystem::path& b) {
-  return std::filesystem::weakly_canonical(a) == std::filesystem::weakly_canonical(b);
-}
-
-// Where --run writes its results inside the run, named by checkpoint so that one checkpoint's
-// results are never taken for another's (vln_compare reads results_<split>.json as the run's):
-//   best (default) or checkpoints/best_val_unseen.pt   results_<split>.json
-//   last or checkpoints/last.pt                        results_<split>_last.json
-//   another file inside the run, e.g. ckpt/it_900.pt   results_<split>_checkpoint_it_900.json
-// each with _no_<input> for --ablate. A checkpoint outside the run has no name there: "" with
-// --out (the results go only there), else a DataError.
+// Where --run writes its results inside the run (eval::run_results_path: named by checkpoint).
+// A checkpoint outside the run has no name there: "" with --out (the results go only there),
+// else a DataError.
 std::string run_results_path(const Options& opt) {
-  namespace fs = std::filesystem;
-  const fs::path run(opt.run_dir), checkpoints = run / "checkpoints";
-  const std::string& ckpt = opt.checkpoint;
-  std::string tag;
-  if (ckpt.empty() || ckpt == "best" || same_file(ckpt, checkpoints / "best_val_unseen.pt")) {
-    tag = "";
-  } else if (ckpt == "last" || same_file(ckpt, checkpoints / "last.pt")) {
-    tag = "_last";
-  } else if (is_inside(ckpt, run)) {
-    tag = "_checkpoint_" + fs::path(ckpt).stem().string();
-  } else if (!opt.out_file.empty()) {
-    return "";
-  } else {
-    throw DataError(ckpt, "", "--checkpoint",
-                    "is not a checkpoint of the run " + opt.run_dir +
-                        ": its results would be taken for that run's; give --out FILE to write "
-                        "them elsewhere");
-  }
-  const std::string ablated = opt.ablate.empty() ? "" : "_no_" + opt.ablate;
-  return (run / ("results_" + opt.split + tag + ablated + ".json")).string();
+  if (auto path = eval::run_results_path(opt.run_dir, opt.split, opt.checkpoint, opt.ablate))
+    return *path;
+  if (!opt.out_file.empty()) return "";
+  throw DataError(opt.checkpoint, "", "--checkpoint",
+                  "is not a checkpoint of the run " + opt.run_dir +
+                      ": its results would be taken for that run's; give --out FILE to write "
+                      "them elsewhere");
 }
 
 // Decodes --run on `episodes` (vln_eval_full with LibTorch) and writes the results into the run
