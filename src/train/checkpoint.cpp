@@ -169,7 +169,9 @@ CheckpointState parse_state(torch::serialize::InputArchive& archive, const std::
   if (!archive.try_read("meta", meta_value) || !meta_value.isString())
     throw DataError(path, "checkpoint", "meta", "not a vln checkpoint (no metadata)");
   auto meta = nlohmann::json::parse(meta_value.toStringRef(), nullptr, false);
-  if (meta.is_discarded() || !meta.is_object() || meta.value("format", "") != kFormat)
+  const auto format = meta.is_object() ? meta.find("format") : meta.end();
+  if (meta.is_discarded() || !meta.is_object() || format == meta.end() || !format->is_string() ||
+      *format != kFormat)
     throw DataError(path, "checkpoint", "format", std::string("expected ") + kFormat);
   // A metadata record without a field (or with one of another type) is a DataError naming it.
   auto field = [&](const char* key, bool (nlohmann::json::*is_type)() const noexcept,
