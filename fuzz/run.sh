@@ -36,7 +36,8 @@ done < "$manifest"
 run_one() {
   local name="$1" work="$2" seconds="$3"
   local start=$SECONDS
-  if ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
+  if ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS="suppressions=$here/fuzz/lsan.supp" \
+    UBSAN_OPTIONS=print_stacktrace=1 \
     "$work/fuzz_$name" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
     -print_final_stats=1 -artifact_prefix="$work/artifacts/$name-" "$work/corpus/$name" \
     > "$work/logs/$name.log" 2>&1; then
@@ -49,4 +50,5 @@ run_one() {
   fi
 }
 export -f run_one
+export here
 cut -d' ' -f1 "$manifest" | xargs -P "$parallel" -I{} bash -c 'run_one "$@"' _ {} "$work" "$seconds"

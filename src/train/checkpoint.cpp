@@ -4,12 +4,60 @@
 #include <sstream>
 
 #include "vln/core/error.hpp"
+#include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
 
 namespace vln::train {
 namespace {
 constexpr const char* kFormat = "vln-checkpoint-1";
+
+// The file is a short envelope around LibTorch's zip archive: magic, the archive's length and
+// its XXH3-64, then the archive. A damaged file is refused here, before LibTorch parses it
+// (its archive reader crashes on some damaged inputs). Files without the envelope (written
+// before it) are read as bare archives with a warning.
+constexpr char kEnvelopeMagic[8] = {'V', 'L', 'N', 'C', 'K', 'P', 'T', '1'};
+constexpr std::size_t kEnvelopeSize = 24;
+
+void put_u64(std::string& out, std::uint64_t v) {
+  for (int i = 0; i < 8; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+}
+
+std::uint64_t get_u64(const std::string& in, std::size_t at) {
+  std::uint64_t v = 0;
+  for (int i = 0; i < 8; ++i)
+    v |= static_cast<std::uint64_t>(static_cast<unsigned char>(in[at + i])) << (8 * i);
+  return v;
+}
+
+std::string with_envelope(const std::string& archive) {
+  std::string out(kEnvelopeMagic, sizeof kEnvelopeMagic);
+  put_u64(out, archive.size());
+  put_u64(out, hash::content_hash(archive));
+  return out + archive;
+}
+
+// The archive inside `bytes` (its offset), after checking the envelope.
+std::size_t archive_offset(const std::string& bytes, const std::string& path) {
+  if (bytes.size() < kEnvelopeSize ||
+      std::memcmp(bytes.data(), kEnvelopeMagic, sizeof kEnvelopeMagic) != 0) {
+    VLN_WARN(path << ": checkpoint without a checksummed envelope (written by an older vln); "
+                     "read as a bare archive");
+    return 0;
+  }
+  const std::uint64_t length = get_u64(bytes, 8), checksum = get_u64(bytes, 16);
+  if (length != bytes.size() - kEnvelopeSize)
+    throw DataError(path, "checkpoint", "length",
+                    "the envelope says " + std::to_string(length) +
+                        " archive bytes, the file has " +
+                        std::to_string(bytes.size() - kEnvelopeSize) + ": truncated or damaged");
+  const std::string_view archive(bytes.data() + kEnvelopeSize, bytes.size() - kEnvelopeSize);
+  if (hash::content_hash(archive) != checksum)
+    throw DataError(path, "checkpoint", "checksum",
+                    "the archive's bytes do not match the checksum stored when it was saved: "
+                    "the file is corrupted; use another checkpoint or retrain");
+  return kEnvelopeSize;
+}
 
 std::string hex(std::uint64_t v) {
   std::ostringstream out;
@@ -160,7 +208,7 @@ void save_checkpoint(const std::string& path, torch::nn::Module& model,
   archive.write("meta", c10::IValue(meta.dump()));
   std::ostringstream bytes;
   archive.save_to(bytes);
-  io::write_file_atomic(path, bytes.str());
+  io::write_file_atomic(path, with_envelope(bytes.str()));
 }
 
 namespace {
@@ -219,10 +267,12 @@ void verify_checksum(const CheckpointState& state, const char* part, const std::
 
 torch::serialize::InputArchive open_archive(const std::string& path, std::string& bytes) {
   bytes = io::read_file(path);
+  const std::size_t offset = archive_offset(bytes, path);
   torch::serialize::InputArchive archive;
   try {
-    archive.load_from(bytes.data(), bytes.size());
-  } catch (const c10::Error& e) {
+    archive.load_from(bytes.data() + offset, bytes.size() - offset);
+  } catch (const std::exception&) {
+    // c10::Error for a broken zip, torch::jit::ErrorReport for broken TorchScript inside it.
     throw DataError(path, "checkpoint", "", "not a readable checkpoint archive");
   }
   return archive;

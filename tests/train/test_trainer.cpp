@@ -488,7 +488,26 @@ TEST_F(TinyWorld, CorruptedCheckpointTensorsAreRefused) {
   o.progress = false;
   train::train_run(r, o);
   const std::string last = dir + "/checkpoints/last.pt";
-  const std::string intact = io::read_file(last);
+  const std::string file = io::read_file(last);
+  // The file: a 24-byte envelope (magic, archive length, XXH3 of the archive), then the archive.
+  ASSERT_EQ(file.substr(0, 8), "VLNCKPT1");
+  const std::string intact = file.substr(24);
+  {  // Any flipped byte of the file is refused by the envelope, before LibTorch reads it.
+    for (std::size_t at : {std::size_t{30}, file.size() / 2, file.size() - 1}) {
+      std::string damaged = file;
+      damaged[at] ^= 0x10;
+      io::write_file_atomic(dir + "/checkpoints/damaged.pt", damaged);
+      try {
+        train::read_checkpoint_state(dir + "/checkpoints/damaged.pt");
+        ADD_FAILURE() << "accepted a checkpoint with a flipped byte at " << at;
+      } catch (const DataError& e) {
+        EXPECT_EQ(e.field(), "checksum") << e.what();
+      }
+    }
+    io::write_file_atomic(dir + "/checkpoints/damaged.pt", file.substr(0, file.size() - 7));
+    EXPECT_THROW(train::read_checkpoint_state(dir + "/checkpoints/damaged.pt"), DataError);
+  }
+  // Below, bare archives (as files written before the envelope): the per-tensor checksums.
   EXPECT_TRUE(train::read_checkpoint_state(last).checksums.contains("model"));
   train::Workspace ws(r, dir + "/tokenizer.txt");
   train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
