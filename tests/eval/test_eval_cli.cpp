@@ -246,8 +246,8 @@ TEST(EvalCli, ExcludedStartBlamesTheSplitFile) {
 
 // A split entry whose scan has no graph is the split file's fault, whichever agent scores it.
 TEST(EvalCli, UnknownScanInTheSplitBlamesTheSplitFile) {
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("vln_eval_cli_scan_" + std::to_string(::getpid()));
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("vln_eval_cli_scan_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   const std::string split = (dir / "R2R_val_seen.json").string();
   std::ofstream(split) << R"([{"distance": 2.0, "scan": "nowhere", "path_id": 8,
@@ -261,6 +261,17 @@ TEST(EvalCli, UnknownScanInTheSplitBlamesTheSplitFile) {
         << agent << ": " << r.output;
   }
   std::filesystem::remove_all(dir);
+}
+
+// CLI11 alone would wrap -1 to 2^64-1 and saturate 2^64: the random agent's seed is strict.
+TEST(EvalCli, SeedOutOfRangeExitsWithCode2) {
+  for (const std::string seed : {"-1", "18446744073709551616", "1.5", "x"}) {
+    RunResult r = run("--agent random --seed " + seed + kArgs);
+    EXPECT_EQ(r.code, 2) << seed << ": " << r.output;
+    EXPECT_NE(r.output.find("--seed: field 'seed': expected a decimal integer"), std::string::npos)
+        << r.output;
+  }
+  EXPECT_EQ(run("--agent random --seed 18446744073709551615" + kArgs).code, 0);
 }
 
 TEST(EvalCli, UsageErrors) {

@@ -13,6 +13,7 @@
 #include <iostream>
 
 #include "common/cli_main.hpp"
+#include "common/cli_numbers.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
@@ -30,7 +31,7 @@ namespace {
 struct Options {
   std::string results_file;
   std::string agent;
-  std::uint64_t seed = 0;
+  std::string seed = "0";  ///< text: converted strictly (common/cli_numbers.hpp)
   int teacher_steps = 20;
   std::string split = "val_unseen";
   std::string data_dir = "data/synthetic_small";
@@ -127,7 +128,7 @@ int run(const Options& opt, const EvalExtensions& ext) {
     else if (opt.agent == "teacher")
       results = eval::teacher_agent(episodes, graphs(), opt.teacher_steps);
     else
-      results = eval::random_agent(episodes, graphs(), opt.seed);
+      results = eval::random_agent(episodes, graphs(), tools::parse_u64(opt.seed, "--seed"));
     source = opt.agent + " agent";
   } else {
     results = decode_run(opt, ext, episodes, graph_set, source);
@@ -200,7 +201,8 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
                                    "ceiling of a perfect imitator)")
                         ->check(CLI::IsMember({"shortest", "stop", "random", "teacher"}));
   results_opt->excludes(agent_opt);
-  app.add_option("--seed", opt.seed, "seed of the random agent")->capture_default_str();
+  app.add_option("--seed", opt.seed, "seed of the random agent, 0..18446744073709551615")
+      ->capture_default_str();
   app.add_option("--teacher-steps", opt.teacher_steps,
                  "episode budget of the teacher agent (the Seq2Seq recipes' train.max_episode_len)")
       ->check(CLI::Range(0, 1000))

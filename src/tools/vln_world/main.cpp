@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/cli_main.hpp"
+#include "common/cli_numbers.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
@@ -35,20 +36,6 @@ std::vector<std::pair<std::string, vln::world::EpisodeStats>> split_stats(
     }
   }
   return out;
-}
-
-// CLI11 reads unsigned options with strtoull, which wraps "-1" to 2^64-1 and saturates 2^64 without
-// a word, so the seed is read as text and converted strictly here.
-std::uint64_t parse_seed(const std::string& text) {
-  std::uint64_t value = 0;
-  const char* end = text.data() + text.size();
-  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
-  if (text.empty() || ec != std::errc() || ptr != end)
-    throw vln::DataError("--seed", "", "seed",
-                         "expected a decimal integer 0.." +
-                             std::to_string(std::numeric_limits<std::uint64_t>::max()) + ", got '" +
-                             text + "'");
-  return value;
 }
 
 // What a vln dataset directory may hold at its top level (docs/DESIGN.md section 1).
@@ -140,7 +127,8 @@ int main(int argc, char** argv) {
   return vln::tools::parse_and_run(app, argc, argv, "vln_world", [&]() -> int {
     vln::log::set_level(vln::log::parse_level(log_level, "--log"));
     if (*build) {
-      vln::world::WorldConfig config = vln::world::preset_config(preset, parse_seed(seed));
+      vln::world::WorldConfig config =
+          vln::world::preset_config(preset, vln::tools::parse_u64(seed, "--seed"));
       config.threads = threads;
       config.progress = !no_progress;
       if (dim != 0) {
