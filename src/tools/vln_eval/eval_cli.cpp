@@ -10,6 +10,7 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <future>
 #include <iostream>
 
 #include "common/cli_main.hpp"
@@ -102,7 +103,15 @@ std::vector<eval::AgentResult> decode_run(const Options& opt, const EvalExtensio
   return std::move(decoded.results);
 }
 
+// Parsing a results file is half of scoring one (2,349 val_unseen trajectories); it runs on a
+// second core while the split and its graphs load.
+std::future<std::vector<eval::AgentResult>> read_results_async(const std::string& path) {
+  if (path.empty()) return {};
+  return std::async(std::launch::async, [path] { return eval::read_results(path); });
+}
+
 int run(const Options& opt, const EvalExtensions& ext) {
+  auto pending_results = read_results_async(opt.results_file);
   data::Dataset dataset(opt.data_dir, opt.connectivity_dir);
   const std::string split_path = dataset.split_path(opt.split);
   // Through the dataset, so an entry whose scan has no graph is blamed on the split file.
@@ -118,7 +127,8 @@ int run(const Options& opt, const EvalExtensions& ext) {
   std::vector<eval::AgentResult> results;
   std::string source;
   if (!opt.results_file.empty()) {
-    results = eval::read_results(opt.results_file);
+    for (const auto& e : episodes) graphs().scan_for(e.scan, split_path, e.instr_id);
+    results = pending_results.get();
     source = opt.results_file;
   } else if (!opt.agent.empty()) {
     if (opt.agent == "shortest")
