@@ -1,6 +1,7 @@
 #include "vln/core/io.hpp"
 
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -145,7 +146,7 @@ void write_file_atomic(const std::string& path, std::string_view bytes) {
 namespace {
 
 /// "line L column C" of a 0-based byte offset.
-std::string line_and_column(const std::string& text, std::size_t byte) {
+std::string line_and_column(std::string_view text, std::size_t byte) {
   std::size_t line = 1, col = 1;
   for (std::size_t i = 0; i < byte && i < text.size(); ++i) {
     if (text[i] == '\n') {
@@ -226,9 +227,9 @@ class KeyPathTracker {
 
 }  // namespace
 
-nlohmann::json parse_json(const std::string& text, const std::string& source) {
+nlohmann::json parse_json(std::string_view text, const std::string& source) {
   try {
-    return nlohmann::json::parse(text);
+    return nlohmann::json::parse(text.begin(), text.end());
   } catch (const nlohmann::json::parse_error& e) {
     // e.byte is 1-based; derive line/column for a message people can act on.
     throw DataError(source, line_and_column(text, e.byte > 0 ? e.byte - 1 : 0), "",
@@ -237,7 +238,7 @@ nlohmann::json parse_json(const std::string& text, const std::string& source) {
     // A number beyond double range (1e999, out_of_range 406) or anything else the parser
     // refuses: name the key and the place, never an internal error.
     KeyPathTracker tracker;
-    nlohmann::json::sax_parse(text, &tracker);
+    nlohmann::json::sax_parse(text.begin(), text.end(), &tracker);
     const std::size_t end = tracker.error_byte();
     const std::size_t start = end > tracker.token().size() ? end - tracker.token().size() : 0;
     std::string problem = e.id == 406 ? "number " + tracker.token() +
@@ -249,7 +250,29 @@ nlohmann::json parse_json(const std::string& text, const std::string& source) {
 }
 
 nlohmann::json read_json(const std::string& path) {
-  return parse_json(read_file(path), path);
+  const FileBytes bytes(path);
+  return parse_json(bytes.view(), path);
+}
+
+FileBytes::FileBytes(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0)
+    throw DataError(path, "", "", std::string("cannot open for reading: ") + std::strerror(errno));
+  struct stat st {};
+  if (::fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size > 0) {
+    void* p = ::mmap(nullptr, static_cast<std::size_t>(st.st_size), PROT_READ,
+                     MAP_PRIVATE | MAP_POPULATE, fd, 0);
+    if (p != MAP_FAILED) {
+      mapped_ = static_cast<const char*>(p);
+      size_ = static_cast<std::size_t>(st.st_size);
+    }
+  }
+  ::close(fd);
+  if (!mapped_) owned_ = read_file(path);
+}
+
+FileBytes::~FileBytes() {
+  if (mapped_) ::munmap(const_cast<char*>(mapped_), size_);
 }
 
 std::vector<std::string> read_id_list(const std::string& path) {

@@ -42,7 +42,7 @@ double number_field(const nlohmann::json& obj, const std::string& key, const jso
 
 // The validating reader: builds a DOM and checks it. It is the specification of every error
 // message; parse_r2r() only runs it when the fast reader below declines a file.
-std::vector<R2RPath> parse_r2r_checked(const std::string& text, const std::string& source) {
+std::vector<R2RPath> parse_r2r_checked(std::string_view text, const std::string& source) {
   nlohmann::json doc = io::parse_json(text, source);
   if (!doc.is_array())
     throw DataError(source, "", "",
@@ -128,8 +128,7 @@ class R2RSax {
         seen_ = 0;
         state_ = State::kEntry;
         return true;
-      default:
-        return false;
+      default: return false;
     }
   }
 
@@ -174,25 +173,20 @@ class R2RSax {
   bool start_array(std::size_t /*elements*/) {
     if (skip_.active()) return skip_open();
     switch (state_) {
-      case State::kStart:
-        state_ = State::kList;
-        return true;
+      case State::kStart: state_ = State::kList; return true;
       case State::kValue:
         if (field_ != kPath && field_ != kInstructions) return false;
         strings_.clear();
         state_ = State::kStrings;
         return true;
-      default:
-        return false;
+      default: return false;
     }
   }
 
   bool end_array() {
     if (skip_.active()) return skip_close();
     switch (state_) {
-      case State::kList:
-        state_ = State::kDone;
-        return true;
+      case State::kList: state_ = State::kDone; return true;
       case State::kStrings:
         if (field_ == kPath && strings_.empty()) return false;
         (field_ == kPath ? out_.back().path : out_.back().instructions)
@@ -200,19 +194,18 @@ class R2RSax {
                     std::make_move_iterator(strings_.end()));
         state_ = State::kEntry;
         return true;
-      default:
-        return false;
+      default: return false;
     }
   }
 
  private:
   enum class State {
-    kStart,      // before the top-level list
-    kList,       // in the list, between entries
-    kEntry,      // in an entry object, between keys
-    kValue,      // the value of field_ comes next
-    kStrings,    // inside the string list of field_ (path or instructions)
-    kDone,       // the top-level list has ended
+    kStart,    // before the top-level list
+    kList,     // in the list, between entries
+    kEntry,    // in an entry object, between keys
+    kValue,    // the value of field_ comes next
+    kStrings,  // inside the string list of field_ (path or instructions)
+    kDone,     // the top-level list has ended
   };
   // Keys of an entry, as bits of seen_.
   static constexpr unsigned kPathId = 1, kScan = 2, kPath = 4, kHeading = 8, kDistance = 16,
@@ -265,14 +258,17 @@ class R2RSax {
 
 }  // namespace
 
-std::vector<R2RPath> parse_r2r(const std::string& text, const std::string& source) {
+std::vector<R2RPath> parse_r2r(std::string_view text, const std::string& source) {
   std::vector<R2RPath> out;
   R2RSax sax(out);
-  if (nlohmann::json::sax_parse(text, &sax) && sax.complete()) return out;
+  if (nlohmann::json::sax_parse(text.begin(), text.end(), &sax) && sax.complete()) return out;
   return parse_r2r_checked(text, source);
 }
 
-std::vector<R2RPath> read_r2r(const std::string& path) { return parse_r2r(io::read_file(path), path); }
+std::vector<R2RPath> read_r2r(const std::string& path) {
+  const io::FileBytes bytes(path);
+  return parse_r2r(bytes.view(), path);
+}
 
 std::string write_r2r(const std::vector<R2RPath>& paths) {
   // Python 2 json.dump(indent=2): item separator ", " (so lines end in ", "), key separator ": ".

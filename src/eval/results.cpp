@@ -16,7 +16,7 @@ namespace {
 
 // The validating reader: builds a DOM and checks it. It is the specification of every error
 // message; parse_results() only runs it when the fast reader below declines a file.
-std::vector<AgentResult> parse_results_checked(const std::string& text, const std::string& source) {
+std::vector<AgentResult> parse_results_checked(std::string_view text, const std::string& source) {
   nlohmann::json doc = io::parse_json(text, source);
   if (!doc.is_array())
     throw DataError(source, "", "",
@@ -232,15 +232,16 @@ class ResultsSax {
 
 }  // namespace
 
-std::vector<AgentResult> parse_results(const std::string& text, const std::string& source) {
+std::vector<AgentResult> parse_results(std::string_view text, const std::string& source) {
   std::vector<AgentResult> out;
   ResultsSax sax(out);
-  if (nlohmann::json::sax_parse(text, &sax) && sax.complete()) return out;
+  if (nlohmann::json::sax_parse(text.begin(), text.end(), &sax) && sax.complete()) return out;
   return parse_results_checked(text, source);
 }
 
 std::vector<AgentResult> read_results(const std::string& path) {
-  return parse_results(io::read_file(path), path);
+  const io::FileBytes bytes(path);
+  return parse_results(bytes.view(), path);
 }
 
 std::string write_results(const std::vector<AgentResult>& results) {

@@ -357,9 +357,10 @@ std::string write_connectivity(const std::vector<Panorama>& panoramas) {
 ScanGraph read_connectivity(const std::string& path, const std::string& scan_id) {
   std::vector<Panorama> panoramas;
   {
-    const std::string text = io::read_file(path);
+    const io::FileBytes bytes(path);
+    const std::string_view text = bytes.view();
     ConnectivitySax sax(panoramas);
-    if (!nlohmann::json::sax_parse(text, &sax) || !sax.complete()) {
+    if (!nlohmann::json::sax_parse(text.begin(), text.end(), &sax) || !sax.complete()) {
       // The checked DOM reader gives the exact error (io::read_json: line and column of
       // malformed JSON; parse_records: the record and field), or reads what the fast one declined.
       panoramas = parse_records(io::read_json(path), path);

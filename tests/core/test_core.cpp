@@ -244,3 +244,28 @@ TEST(Progress, FormatDuration) {
   EXPECT_EQ(vln::ProgressBar::format_duration(65), "1:05");
   EXPECT_EQ(vln::ProgressBar::format_duration(3725), "1:02:05");
 }
+
+// FileBytes maps a regular file (the same bytes read_file gives), reads what it does not map (an
+// empty file) and names a missing file.
+TEST(IoFileBytes, MapsFilesReadsTheRestAndNamesMissingOnes) {
+  const fs::path file =
+      fs::temp_directory_path() / ("vln_file_bytes_" + std::to_string(::getpid()));
+  std::string text(100000, 'x');
+  for (std::size_t i = 0; i < text.size(); i += 7) text[i] = static_cast<char>('a' + i % 26);
+  vln::io::write_file_atomic(file.string(), text);
+  {
+    const vln::io::FileBytes bytes(file.string());
+    EXPECT_EQ(bytes.view(), text);
+  }
+  const fs::path empty = file.string() + "_empty";
+  vln::io::write_file_atomic(empty.string(), "");
+  EXPECT_TRUE(vln::io::FileBytes(empty.string()).view().empty());
+  try {
+    vln::io::FileBytes missing(file.string() + "_missing");
+    ADD_FAILURE() << "opened a missing file";
+  } catch (const vln::DataError& e) {
+    EXPECT_EQ(e.file(), file.string() + "_missing");
+  }
+  fs::remove(file);
+  fs::remove(empty);
+}

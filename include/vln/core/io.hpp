@@ -10,6 +10,23 @@ namespace vln::io {
 
 /// Whole file as bytes; throws vln::DataError("cannot open") naming the path.
 std::string read_file(const std::string& path);
+/// A file's bytes for parsing, mapped read-only with MAP_POPULATE: one system call instead of a
+/// page fault per 4 KiB of a copied buffer (most of the time of reading a few MB on a VM). A file
+/// that is not mapped (empty, not a regular file, or mmap refused) is read with read_file.
+/// Errors as read_file.
+class FileBytes {
+ public:
+  explicit FileBytes(const std::string& path);
+  ~FileBytes();
+  FileBytes(const FileBytes&) = delete;
+  FileBytes& operator=(const FileBytes&) = delete;
+  std::string_view view() const { return mapped_ ? std::string_view(mapped_, size_) : owned_; }
+
+ private:
+  const char* mapped_ = nullptr;
+  std::size_t size_ = 0;
+  std::string owned_;
+};
 /// Write atomically: to "<target>.tmp.<pid>", fsync, then rename over the target. The target is
 /// `path` with symlinks followed (the link stays a link; an existing file keeps its mode); a
 /// target that exists and is not a regular file (device, FIFO, directory) -> DataError naming
@@ -19,7 +36,7 @@ void write_file_atomic(const std::string& path, std::string_view bytes);
 /// Parse JSON text; a syntax error -> DataError naming `source`, the line and the column; a number
 /// beyond double range (1e999) -> DataError naming `source`, line, column and the key path as
 /// field ("train.lr", "[12].heading"). Every nlohmann parse failure becomes a DataError.
-nlohmann::json parse_json(const std::string& text, const std::string& source);
+nlohmann::json parse_json(std::string_view text, const std::string& source);
 /// Parse a JSON file; errors as parse_json, naming the file.
 nlohmann::json read_json(const std::string& path);
 /// One id per line (scans.txt): blanks around ids, CRLF and empty lines are tolerated; a line

@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace vln::data {
@@ -36,7 +37,7 @@ struct Episode {
 /// of strings) and, if present, distance (number). Unknown keys are ignored.
 std::vector<R2RPath> read_r2r(const std::string& path);
 /// Same, from JSON text; `source` is the name used in errors.
-std::vector<R2RPath> parse_r2r(const std::string& text, const std::string& source);
+std::vector<R2RPath> parse_r2r(std::string_view text, const std::string& source);
 /// Serialise in the R2R layout (keys: distance, scan, path_id, path, heading, instructions),
 /// byte-identical to the distributed files: Python json.dump(indent=2) with ", " / ": "
 /// separators, ASCII-only strings, Python float repr, no trailing newline.

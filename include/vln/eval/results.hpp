@@ -5,6 +5,7 @@
 
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "vln/data/trajectory.hpp"
@@ -22,7 +23,7 @@ struct AgentResult {
 /// line and column; not a list, an entry that is not an object, a missing/ill-typed instr_id or
 /// trajectory, an empty trajectory, or a point that is not [string, number, number] -> DataError
 /// naming "entry N (instr_id X)" and the field (e.g. "trajectory[3][1]").
-std::vector<AgentResult> parse_results(const std::string& text, const std::string& source);
+std::vector<AgentResult> parse_results(std::string_view text, const std::string& source);
 std::vector<AgentResult> read_results(const std::string& path);
 /// Serialise as Python's json.dump(results) does (", " and ": " separators, one line, Python
 /// float repr), so files match those written by the reference codebases' write_results().
