@@ -10,7 +10,8 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   static const vln::graph::NavGraphSet graphs(VLN_FUZZ_CONNECTIVITY);
-  static const auto cache = std::make_shared<vln::sim::NavigableCache>(graphs, vln::sim::SimConfig{});
+  static const auto cache =
+      std::make_shared<vln::sim::NavigableCache>(graphs, vln::sim::SimConfig{});
   vln::fuzz::expect_data_error_at_most([&] {
     auto input = vln::io::parse_json(vln::fuzz::as_text(data, size), "fuzz_replay.json");
     (void)vln::sim::replay_episodes(cache, input, "fuzz_replay.json").dump();

@@ -1,6 +1,6 @@
-// End-to-end test of `vln_sim replay` on real data and on the fixture graph. Expected states come from an independent
-// stdlib-Python re-implementation of MatterSim's arithmetic (float32 emulated with struct),
-// stored in tests/fixtures/graph/replay_expected.json.
+// End-to-end test of `vln_sim replay` on real data and on the fixture graph. Expected states come
+// from an independent stdlib-Python re-implementation of MatterSim's arithmetic (float32 emulated
+// with struct), stored in tests/fixtures/graph/replay_expected.json.
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -15,7 +15,8 @@ namespace {
 const std::string kData = VLN_SHARED_DATA;
 const std::string kConnectivity = kData + "/connectivity";
 const std::string kFixtureGraph = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/graph";
-const std::string kExpected = std::string(VLN_SOURCE_DIR) + "/tests/fixtures/graph/replay_expected.json";
+const std::string kExpected =
+    std::string(VLN_SOURCE_DIR) + "/tests/fixtures/graph/replay_expected.json";
 
 int run(const std::string& args) {
   const std::string cmd = std::string(VLN_SIM_BINARY) + " " + args;
@@ -78,8 +79,8 @@ TEST(VlnSimReplay, MalformedInputExitsWithCode2) {
   const std::string err_path = dir + "/vln_sim_bad_err.txt";
   std::ofstream(in_path) << R"([{"scanId": "six", "viewpointId": "nope", "heading": 0,
                                  "elevation": 0, "actions": []}])";
-  EXPECT_EQ(run("replay --connectivity " + kFixtureGraph + " --input " + in_path +
-                " --output " + dir + "/unused.json 2> " + err_path),
+  EXPECT_EQ(run("replay --connectivity " + kFixtureGraph + " --input " + in_path + " --output " +
+                dir + "/unused.json 2> " + err_path),
             2);
   const std::string err = vln::io::read_file(err_path);
   EXPECT_NE(err.find("entry 0"), std::string::npos) << err;

@@ -42,7 +42,7 @@ struct Series {
 
 struct Chart {
   std::string title, x_label, y_label;  ///< the y label is shown after the title
-  std::vector<Series> series;  ///< drawn in a fixed colour order, with a legend
+  std::vector<Series> series;           ///< drawn in a fixed colour order, with a legend
   /// The x axis range; NaN = from the data. Stacked panels of one run share it this way.
   double x_min = std::numeric_limits<double>::quiet_NaN();
   double x_max = std::numeric_limits<double>::quiet_NaN();
