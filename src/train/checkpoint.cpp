@@ -9,6 +9,18 @@
 #include "vln/core/log.hpp"
 
 namespace vln::train {
+
+std::string checkpoint_file_bytes(const std::string& archive) {
+  std::string out("VLNCKPT1", 8);
+  for (std::uint64_t v : {static_cast<std::uint64_t>(archive.size()), hash::content_hash(archive)})
+    for (int i = 0; i < 8; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+  return out + archive;
+}
+
+bool has_checkpoint_envelope(std::string_view bytes) {
+  return bytes.substr(0, 8) == "VLNCKPT1";
+}
+
 namespace {
 constexpr const char* kFormat = "vln-checkpoint-1";
 
@@ -16,12 +28,7 @@ constexpr const char* kFormat = "vln-checkpoint-1";
 // its XXH3-64, then the archive. A damaged file is refused here, before LibTorch parses it
 // (its archive reader crashes on some damaged inputs). Files without the envelope (written
 // before it) are read as bare archives with a warning.
-constexpr char kEnvelopeMagic[8] = {'V', 'L', 'N', 'C', 'K', 'P', 'T', '1'};
 constexpr std::size_t kEnvelopeSize = 24;
-
-void put_u64(std::string& out, std::uint64_t v) {
-  for (int i = 0; i < 8; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
-}
 
 std::uint64_t get_u64(const std::string& in, std::size_t at) {
   std::uint64_t v = 0;
@@ -30,17 +37,9 @@ std::uint64_t get_u64(const std::string& in, std::size_t at) {
   return v;
 }
 
-std::string with_envelope(const std::string& archive) {
-  std::string out(kEnvelopeMagic, sizeof kEnvelopeMagic);
-  put_u64(out, archive.size());
-  put_u64(out, hash::content_hash(archive));
-  return out + archive;
-}
-
 // The archive inside `bytes` (its offset), after checking the envelope.
 std::size_t archive_offset(const std::string& bytes, const std::string& path) {
-  if (bytes.size() < kEnvelopeSize ||
-      std::memcmp(bytes.data(), kEnvelopeMagic, sizeof kEnvelopeMagic) != 0) {
+  if (bytes.size() < kEnvelopeSize || !has_checkpoint_envelope(bytes)) {
     VLN_WARN(path << ": checkpoint without a checksummed envelope (written by an older vln); "
                      "read as a bare archive");
     return 0;
@@ -208,7 +207,7 @@ void save_checkpoint(const std::string& path, torch::nn::Module& model,
   archive.write("meta", c10::IValue(meta.dump()));
   std::ostringstream bytes;
   archive.save_to(bytes);
-  io::write_file_atomic(path, with_envelope(bytes.str()));
+  io::write_file_atomic(path, checkpoint_file_bytes(bytes.str()));
 }
 
 namespace {

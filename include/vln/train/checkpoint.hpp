@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <string_view>
 
 namespace vln::train {
 
@@ -49,6 +50,13 @@ std::string optimizer_checksum(torch::optim::Optimizer& optimizer);
 /// Save model (+ optimiser if non-null) and state to `path` atomically.
 void save_checkpoint(const std::string& path, torch::nn::Module& model,
                      torch::optim::Optimizer* optimizer, const CheckpointState& state);
+
+/// A checkpoint file's bytes: the checksummed envelope (magic "VLNCKPT1", the archive's length
+/// and XXH3-64, little-endian) followed by LibTorch's `archive` bytes; what save_checkpoint
+/// writes and the readers check before LibTorch parses anything.
+std::string checkpoint_file_bytes(const std::string& archive);
+/// Whether `bytes` start with the envelope's magic (files written before it do not).
+bool has_checkpoint_envelope(std::string_view bytes);
 
 /// Read only the state (cheap: no tensors are copied into a model). Errors name the path.
 CheckpointState read_checkpoint_state(const std::string& path);
