@@ -8,7 +8,9 @@
 #include <filesystem>
 #include <unistd.h>
 
+#include "vln/agents/seq2seq/seq2seq_agent.hpp"
 #include "vln/core/log.hpp"
+#include "vln/train/batcher.hpp"
 #include "vln/train/trainer.hpp"
 #include "vln/world/builder.hpp"
 
@@ -39,17 +41,17 @@ void BM_TrainIteration(benchmark::State& state) {
   const int torch_threads = static_cast<int>(state.range(0));
   const int blas_threads = static_cast<int>(state.range(1));
   const bool causal = state.range(2) != 0;
-  auto recipe = vln::train::load_recipe(
+  auto recipe = vln::agents::load_recipe(
       std::string(VLN_SOURCE_DIR) + "/recipes/seq2seq_causal.json",
       {"data.dir=\"" + tiny_world() + "\"", "tokenizer.min_count=1",
        std::string("causal.enabled=") + (causal ? "true" : "false")});
-  vln::train::Workspace ws(recipe);
+  vln::agents::Workspace ws(recipe);
   vln::train::configure_runtime(torch_threads);  // as the trainer: allocator settings too
   set_openblas_threads(blas_threads);
-  vln::train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
-  torch::optim::Adam optimizer(agent.model()->parameters(), torch::optim::AdamOptions(1e-3));
+  vln::agents::Seq2SeqAgent agent(ws, torch::kCPU);
+  auto& optimizer = agent.optimizer();
   const auto batch_size = static_cast<std::size_t>(recipe.batch_size);
-  vln::train::EnvBatch env(ws.nav_cache, ws.features.get(), batch_size);
+  vln::agents::EnvBatch env(ws.nav_cache, ws.features.get(), batch_size);
   vln::train::EpisodeBatcher batcher(ws.train_episodes.size(), 1);
   agent.model()->train();
   auto iteration = [&] {

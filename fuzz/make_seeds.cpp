@@ -33,13 +33,13 @@ int main(int argc, char** argv) {
     state.trainer = {{"best_sr", 0.25}};
     state.recipe = {{"name", "seed"}};
     const std::string ckpt = (out / "checkpoint" / "model.pt").string();
-    vln::train::save_checkpoint(ckpt, *model, nullptr, state);
+    vln::train::save_checkpoint(ckpt, {{"model", model.get()}}, {}, state);
     vln::io::write_file_atomic((out / "checkpoint" / "archive.bin").string(),
                                std::string(1, '\0') + vln::io::read_file(ckpt));
     fs::remove(ckpt);
-    nlohmann::json meta = {{"format", "vln-checkpoint-1"},
+    nlohmann::json meta = {{"format", "vln-checkpoint-2"},
                            {"iteration", state.iteration},
-                           {"signature", state.signature.to_json()},
+                           {"signature", nlohmann::json::object()},
                            {"trainer", state.trainer},
                            {"recipe", state.recipe}};
     vln::io::write_file_atomic((out / "checkpoint" / "meta.bin").string(),

@@ -1,6 +1,10 @@
 #include "vln/train/checkpoint.hpp"
 
+#include <ATen/CPUGeneratorImpl.h>
+
+#include <algorithm>
 #include <cstring>
+#include <mutex>
 #include <sstream>
 
 #include "vln/core/error.hpp"
@@ -22,7 +26,9 @@ bool has_checkpoint_envelope(std::string_view bytes) {
 }
 
 namespace {
-constexpr const char* kFormat = "vln-checkpoint-1";
+constexpr const char* kFormat = "vln-checkpoint-2";
+// Checkpoints of one Seq2Seq model + Adam, written before the agent interface.
+constexpr const char* kOldFormat = "vln-checkpoint-1";
 
 // The file is a short envelope around LibTorch's zip archive: magic, the archive's length and
 // its XXH3-64, then the archive. A damaged file is refused here, before LibTorch parses it
@@ -100,12 +106,34 @@ class PayloadHash {
 constexpr const char* kChecksumAlgorithm = "fnv1a-64 over 64-bit words";
 }  // namespace
 
-std::string model_checksum(torch::nn::Module& model) {
+std::string module_checksum(torch::nn::Module& module) {
   PayloadHash hash;
-  for (const auto& p : model.named_parameters()) hash.add(p.key()), hash.add(p.value());
-  for (const auto& b : model.named_buffers()) hash.add(b.key()), hash.add(b.value());
+  for (const auto& p : module.named_parameters()) hash.add(p.key()), hash.add(p.value());
+  for (const auto& b : module.named_buffers()) hash.add(b.key()), hash.add(b.value());
   return hash.hex_value();
 }
+
+namespace {
+void add_state(PayloadHash& hash, torch::optim::OptimizerParamState& state) {
+  if (auto* adam = dynamic_cast<torch::optim::AdamParamState*>(&state)) {
+    std::int64_t step = adam->step();
+    hash.add(&step, sizeof step);
+    hash.add(adam->exp_avg());
+    hash.add(adam->exp_avg_sq());
+    hash.add(adam->max_exp_avg_sq());
+  } else if (auto* rms = dynamic_cast<torch::optim::RMSpropParamState*>(&state)) {
+    std::int64_t step = rms->step();
+    hash.add(&step, sizeof step);
+    hash.add(rms->square_avg());
+    hash.add(rms->momentum_buffer());
+    hash.add(rms->grad_avg());
+  } else if (auto* sgd = dynamic_cast<torch::optim::SGDParamState*>(&state)) {
+    hash.add(sgd->momentum_buffer());
+  } else {
+    VLN_CHECK(false, "optimizer_checksum knows Adam, RMSprop and SGD states only");
+  }
+}
+}  // namespace
 
 std::string optimizer_checksum(torch::optim::Optimizer& optimizer) {
   PayloadHash hash;
@@ -117,93 +145,89 @@ std::string optimizer_checksum(torch::optim::Optimizer& optimizer) {
         hash.add("no state");
         continue;
       }
-      auto* adam = dynamic_cast<torch::optim::AdamParamState*>(it->second.get());
-      VLN_CHECK(adam, "optimizer_checksum knows only Adam's state");
-      std::int64_t step = adam->step();
-      hash.add(&step, sizeof step);
-      hash.add(adam->exp_avg());
-      hash.add(adam->exp_avg_sq());
-      hash.add(adam->max_exp_avg_sq());
+      add_state(hash, *it->second);
     }
   }
   return hash.hex_value();
 }
 
-nlohmann::json ModelSignature::to_json() const {
-  return {{"vocab_size", vocab_size},
-          {"tokenizer_fingerprint", hex(tokenizer_fingerprint)},
-          {"tokenizer_kind", tokenizer_kind},
-          {"feature_dim", feature_dim},
-          {"word_embedding", word_embedding},
-          {"action_embedding", action_embedding},
-          {"hidden", hidden},
-          {"causal", causal},
-          {"dataset_fingerprint", dataset_fingerprint}};
+namespace {
+std::string tensor_checksum(const torch::Tensor& tensor) {
+  PayloadHash hash;
+  hash.add(tensor);
+  return hash.hex_value();
 }
 
-ModelSignature ModelSignature::from_json(const nlohmann::json& j, const std::string& source) {
-  try {
-    ModelSignature s;
-    s.vocab_size = j.at("vocab_size");
-    s.tokenizer_fingerprint =
-        std::stoull(j.at("tokenizer_fingerprint").get<std::string>(), nullptr, 16);
-    s.tokenizer_kind = j.at("tokenizer_kind");
-    s.feature_dim = j.at("feature_dim");
-    s.word_embedding = j.at("word_embedding");
-    s.action_embedding = j.at("action_embedding");
-    s.hidden = j.at("hidden");
-    s.causal = j.at("causal");
-    s.dataset_fingerprint = j.at("dataset_fingerprint");
-    return s;
-  } catch (const std::exception& e) {
-    throw DataError(source, "checkpoint", "signature", std::string("malformed: ") + e.what());
-  }
+torch::Tensor cpu_rng_state() {
+  auto generator = at::detail::getDefaultCPUGenerator();
+  std::lock_guard<std::mutex> lock(generator.mutex());
+  return generator.get_state();
 }
 
-void ModelSignature::check_matches(const ModelSignature& expected,
-                                   const std::string& source) const {
-  auto have = to_json(), want = expected.to_json();
-  const char* explain[][2] = {
-      {"vocab_size", "tokenizer vocabulary size"},
-      {"tokenizer_kind", "tokenizer kind"},
-      {"tokenizer_fingerprint", "tokenizer vocabulary (different words or model)"},
-      {"feature_dim", "feature dimension (0 = no-vision)"},
-      {"word_embedding", "model.word_embedding"},
-      {"action_embedding", "model.action_embedding"},
-      {"hidden", "model.hidden"},
-      {"causal", "causal.enabled"},
-      {"dataset_fingerprint", "dataset (train split / features)"},
-  };
-  for (const auto& [key, what] : explain) {
-    if (have[key] != want[key])
-      throw DataError(source, "checkpoint", key,
-                      std::string("does not match the recipe/dataset: ") + what + " is " +
-                          have[key].dump() + " in the checkpoint but " + want[key].dump() +
-                          " for this run");
-  }
+void set_cpu_rng_state(const torch::Tensor& state) {
+  auto generator = at::detail::getDefaultCPUGenerator();
+  std::lock_guard<std::mutex> lock(generator.mutex());
+  generator.set_state(state);
 }
 
-void save_checkpoint(const std::string& path, torch::nn::Module& model,
-                     torch::optim::Optimizer* optimizer, const CheckpointState& state) {
-  torch::serialize::OutputArchive archive;
-  torch::serialize::OutputArchive model_archive;
-  model.save(model_archive);
-  archive.write("model", model_archive);
-  if (optimizer) {
-    torch::serialize::OutputArchive optimizer_archive;
-    optimizer->save(optimizer_archive);
-    archive.write("optimizer", optimizer_archive);
+void flatten_differences(const nlohmann::json& have, const nlohmann::json& want,
+                         const std::string& prefix, const std::string& source) {
+  if (have.is_object() && want.is_object()) {
+    for (const auto& [key, value] : want.items())
+      flatten_differences(have.contains(key) ? have[key] : nlohmann::json(), value,
+                          prefix + "." + key, source);
+    for (const auto& [key, value] : have.items())
+      if (!want.contains(key)) flatten_differences(value, nlohmann::json(), prefix + "." + key,
+                                                   source);
+    return;
   }
+  if (have != want)
+    throw DataError(source, "checkpoint", prefix,
+                    "does not match the recipe/dataset: the checkpoint has " + have.dump() +
+                        ", this run expects " + want.dump());
+}
+}  // namespace
+
+void check_signature(const nlohmann::json& stored, const nlohmann::json& expected,
+                     const std::string& source) {
+  flatten_differences(stored, expected, "signature", source);
+}
+
+void save_checkpoint(const std::string& path, const std::vector<agents::NamedModule>& modules,
+                     const std::vector<agents::NamedOptimizer>& optimizers,
+                     const CheckpointState& state) {
   using nlohmann::json;
+  torch::serialize::OutputArchive archive;
+  json module_names = json::array(), optimizer_names = json::array();
+  json module_sums = json::object(), optimizer_sums = json::object();
+  for (const auto& m : modules) {
+    torch::serialize::OutputArchive part;
+    m.module->save(part);
+    archive.write("module." + m.name, part);
+    module_names.push_back(m.name);
+    module_sums[m.name] = module_checksum(*m.module);
+  }
+  for (const auto& o : optimizers) {
+    torch::serialize::OutputArchive part;
+    o.optimizer->save(part);
+    archive.write("optimizer." + o.name, part);
+    optimizer_names.push_back(o.name);
+    optimizer_sums[o.name] = optimizer_checksum(*o.optimizer);
+  }
+  const auto rng = cpu_rng_state();
+  archive.write("rng.cpu", rng);
   json meta = {{"format", kFormat},
                {"iteration", state.iteration},
-               {"signature", state.signature.to_json()},
+               {"signature", state.signature},
                {"trainer", state.trainer},
                {"recipe", state.recipe},
+               {"modules", module_names},
+               {"optimizers", optimizer_names},
                {"checksums",
                 {{"algorithm", kChecksumAlgorithm},
-                 {"model", model_checksum(model)},
-                 {"optimizer", optimizer ? json(optimizer_checksum(*optimizer)) : json(nullptr)}}}};
+                 {"modules", module_sums},
+                 {"optimizers", optimizer_sums},
+                 {"rng", tensor_checksum(rng)}}}};
   archive.write("meta", c10::IValue(meta.dump()));
   std::ostringstream bytes;
   archive.save_to(bytes);
@@ -211,56 +235,65 @@ void save_checkpoint(const std::string& path, torch::nn::Module& model,
 }
 
 namespace {
+using nlohmann::json;
+
 CheckpointState parse_state(torch::serialize::InputArchive& archive, const std::string& path) {
   c10::IValue meta_value;
   if (!archive.try_read("meta", meta_value) || !meta_value.isString())
     throw DataError(path, "checkpoint", "meta", "not a vln checkpoint (no metadata)");
-  auto meta = nlohmann::json::parse(meta_value.toStringRef(), nullptr, false);
+  auto meta = json::parse(meta_value.toStringRef(), nullptr, false);
   const auto format = meta.is_object() ? meta.find("format") : meta.end();
+  if (!meta.is_discarded() && meta.is_object() && format != meta.end() && *format == kOldFormat)
+    throw DataError(path, "checkpoint", "format",
+                    std::string(kOldFormat) +
+                        " was written by vln before the agent interface (one model, one "
+                        "optimiser); this vln reads " + kFormat + ": retrain the run");
   if (meta.is_discarded() || !meta.is_object() || format == meta.end() || !format->is_string() ||
       *format != kFormat)
     throw DataError(path, "checkpoint", "format", std::string("expected ") + kFormat);
   // A metadata record without a field (or with one of another type) is a DataError naming it.
-  auto field = [&](const char* key, bool (nlohmann::json::*is_type)() const noexcept,
-                   const char* expected) -> const nlohmann::json& {
+  auto field = [&](const char* key, bool (json::*is_type)() const noexcept,
+                   const char* expected) -> const json& {
     auto it = meta.find(key);
     if (it == meta.end() || !((*it).*is_type)())
       throw DataError(path, "checkpoint", std::string("meta.") + key,
                       std::string("expected ") + expected);
     return *it;
   };
+  auto names = [&](const char* key) {
+    std::vector<std::string> out;
+    for (const auto& name : field(key, &json::is_array, "an array of names")) {
+      if (!name.is_string())
+        throw DataError(path, "checkpoint", std::string("meta.") + key, "expected names");
+      out.push_back(name.get<std::string>());
+    }
+    return out;
+  };
   CheckpointState state;
-  state.iteration =
-      field("iteration", &nlohmann::json::is_number_integer, "an integer").get<std::int64_t>();
-  state.signature =
-      ModelSignature::from_json(field("signature", &nlohmann::json::is_object, "an object"), path);
-  state.trainer = field("trainer", &nlohmann::json::is_object, "an object");
-  state.recipe = field("recipe", &nlohmann::json::is_object, "an object");
-  state.checksums = meta.value("checksums", nlohmann::json());
+  state.iteration = field("iteration", &json::is_number_integer, "an integer").get<std::int64_t>();
+  state.signature = field("signature", &json::is_object, "an object");
+  state.trainer = field("trainer", &json::is_object, "an object");
+  state.recipe = field("recipe", &json::is_object, "an object");
+  state.modules = names("modules");
+  state.optimizers = names("optimizers");
+  state.checksums = field("checksums", &json::is_object, "an object");
   return state;
 }
 
 // Compare a checksum recorded at save time with the one of what was loaded.
-void verify_checksum(const CheckpointState& state, const char* part, const std::string& loaded,
+void verify_checksum(const CheckpointState& state, const std::string& group,
+                     const std::string& name, const std::string& loaded,
                      const std::string& path) {
-  const auto& sums = state.checksums;
-  if (!sums.is_null() && !sums.is_object())
-    throw DataError(path, "checkpoint", "checksums", "expected an object");
-  if (sums.is_null()) {
-    VLN_WARN(path << ": checkpoint written before checksums were recorded; its " << part
-                  << " tensors are loaded unverified");
-    return;
-  }
-  auto it = sums.find(part);
-  if (it == sums.end() || !it->is_string())
-    throw DataError(path, "checkpoint", std::string("checksums.") + part,
-                    "missing: the checkpoint records checksums but none for its " +
-                        std::string(part) + " tensors");
-  if (it->get<std::string>() != loaded)
-    throw DataError(path, "checkpoint", std::string("checksums.") + part,
-                    "the " + std::string(part) + " tensors' bytes do not match the checksum " +
-                        "stored when the checkpoint was saved (stored " + it->get<std::string>() +
-                        ", read " + loaded +
+  const std::string key = "checksums." + group + (name.empty() ? "" : "." + name);
+  const json* stored = &state.checksums;
+  if (stored->contains(group)) stored = &(*stored)[group];
+  if (!name.empty() && stored->is_object() && stored->contains(name)) stored = &(*stored)[name];
+  if (!stored->is_string())
+    throw DataError(path, "checkpoint", key, "missing: no checksum for these tensors");
+  if (stored->get<std::string>() != loaded)
+    throw DataError(path, "checkpoint", key,
+                    "the tensors' bytes do not match the checksum stored when the checkpoint was "
+                    "saved (stored " + stored->get<std::string>() + ", read " + loaded +
                         "): the file is corrupted; use another checkpoint or retrain");
 }
 
@@ -276,6 +309,31 @@ torch::serialize::InputArchive open_archive(const std::string& path, std::string
   }
   return archive;
 }
+
+void require_stored(const std::vector<std::string>& stored, const std::string& name,
+                    const std::string& group, const std::string& path) {
+  if (std::find(stored.begin(), stored.end(), name) == stored.end())
+    throw DataError(path, "checkpoint", group + "." + name,
+                    "not in the checkpoint (it holds " + json(stored).dump() +
+                        "): written by another agent or configuration");
+}
+
+// Runs `load`; LibTorch's failures on a damaged or foreign archive become a DataError naming
+// the part being read.
+template <typename Load>
+void load_part(const std::string& path, const std::string& part, Load&& load) {
+  try {
+    load();
+  } catch (const c10::Error& e) {
+    throw DataError(path, "checkpoint", part,
+                    std::string("cannot load the tensors (the file is corrupted or does not fit "
+                                "this agent): ") + e.what_without_backtrace());
+  } catch (const std::exception& e) {
+    throw DataError(path, "checkpoint", part,
+                    std::string("cannot load the tensors (the file is corrupted or does not fit "
+                                "this agent): ") + e.what());
+  }
+}
 }  // namespace
 
 CheckpointState read_checkpoint_state(const std::string& path) {
@@ -284,38 +342,38 @@ CheckpointState read_checkpoint_state(const std::string& path) {
   return parse_state(archive, path);
 }
 
-CheckpointState load_checkpoint(const std::string& path, const ModelSignature& expected,
-                                torch::nn::Module& model, torch::optim::Optimizer* optimizer) {
+CheckpointState load_checkpoint(const std::string& path, const nlohmann::json& expected,
+                                const std::vector<agents::NamedModule>& modules,
+                                const std::vector<agents::NamedOptimizer>& optimizers,
+                                bool restore_rng) {
   std::string bytes;
   auto archive = open_archive(path, bytes);
   auto state = parse_state(archive, path);
-  state.signature.check_matches(expected, path);
-  // A corrupted archive fails inside LibTorch with c10::Error or std::runtime_error (a size
-  // tensor that no longer matches its entries); either way the file is refused by name.
-  const char* part = "model";
-  try {
-    torch::serialize::InputArchive model_archive;
-    archive.read("model", model_archive);
-    model.load(model_archive);
-    if (optimizer) {
-      part = "optimizer";
-      torch::serialize::InputArchive optimizer_archive;
-      archive.read("optimizer", optimizer_archive);
-      optimizer->load(optimizer_archive);
-    }
-  } catch (const c10::Error& e) {
-    throw DataError(path, "checkpoint", part,
-                    std::string("cannot load the tensors (the file is corrupted or does not fit "
-                                "this model): ") +
-                        e.what_without_backtrace());
-  } catch (const std::exception& e) {
-    throw DataError(path, "checkpoint", part,
-                    std::string("cannot load the tensors (the file is corrupted or does not fit "
-                                "this model): ") +
-                        e.what());
+  check_signature(state.signature, expected, path);
+  for (const auto& m : modules) {
+    require_stored(state.modules, m.name, "modules", path);
+    load_part(path, "modules." + m.name, [&] {
+      torch::serialize::InputArchive part;
+      archive.read("module." + m.name, part);
+      m.module->load(part);
+    });
+    verify_checksum(state, "modules", m.name, module_checksum(*m.module), path);
   }
-  verify_checksum(state, "model", model_checksum(model), path);
-  if (optimizer) verify_checksum(state, "optimizer", optimizer_checksum(*optimizer), path);
+  for (const auto& o : optimizers) {
+    require_stored(state.optimizers, o.name, "optimizers", path);
+    load_part(path, "optimizers." + o.name, [&] {
+      torch::serialize::InputArchive part;
+      archive.read("optimizer." + o.name, part);
+      o.optimizer->load(part);
+    });
+    verify_checksum(state, "optimizers", o.name, optimizer_checksum(*o.optimizer), path);
+  }
+  if (restore_rng) {
+    torch::Tensor rng;
+    load_part(path, "rng.cpu", [&] { archive.read("rng.cpu", rng); });
+    verify_checksum(state, "rng", "", tensor_checksum(rng), path);
+    load_part(path, "rng.cpu", [&] { set_cpu_rng_state(rng); });
+  }
   return state;
 }
 

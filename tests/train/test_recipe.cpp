@@ -4,10 +4,10 @@
 #include <filesystem>
 
 #include "vln/core/error.hpp"
-#include "vln/train/recipe.hpp"
+#include "vln/agents/recipe.hpp"
 
 using nlohmann::json;
-using vln::train::parse_recipe;
+using vln::agents::parse_recipe;
 
 namespace {
 vln::DataError expect_error(const std::function<void()>& fn) {
@@ -93,7 +93,7 @@ TEST(Recipe, ShippedRecipesParseAndTwinsDifferOnlyInTheModule) {
   int count = 0;
   for (const auto& entry : fs::directory_iterator(dir)) {
     if (entry.path().extension() != ".json") continue;
-    EXPECT_NO_THROW(vln::train::load_recipe(entry.path().string())) << entry.path();
+    EXPECT_NO_THROW(vln::agents::load_recipe(entry.path().string())) << entry.path();
     ++count;
   }
   EXPECT_GE(count, 7);
@@ -105,17 +105,17 @@ TEST(Recipe, ShippedRecipesParseAndTwinsDifferOnlyInTheModule) {
   for (auto [a, b] : {std::pair{"seq2seq", "seq2seq_causal"},
                       {"seq2seq_student", "seq2seq_student_causal"},
                       {"seq2seq_quick", "seq2seq_causal_quick"}}) {
-    auto ra = vln::train::load_recipe((dir / (std::string(a) + ".json")).string());
-    auto rb = vln::train::load_recipe((dir / (std::string(b) + ".json")).string());
+    auto ra = vln::agents::load_recipe((dir / (std::string(a) + ".json")).string());
+    auto rb = vln::agents::load_recipe((dir / (std::string(b) + ".json")).string());
     EXPECT_FALSE(ra.causal);
     EXPECT_TRUE(rb.causal);
     EXPECT_EQ(strip(ra.resolved), strip(rb.resolved)) << a << " vs " << b;
   }
-  auto tf = vln::train::load_recipe((dir / "seq2seq.json").string());
-  auto sf = vln::train::load_recipe((dir / "seq2seq_student.json").string());
+  auto tf = vln::agents::load_recipe((dir / "seq2seq.json").string());
+  auto sf = vln::agents::load_recipe((dir / "seq2seq_student.json").string());
   EXPECT_EQ(tf.feedback, "teacher");
   EXPECT_EQ(sf.feedback, "sample");
-  auto ref = vln::train::load_recipe((dir / "seq2seq_r2r_reference.json").string());
+  auto ref = vln::agents::load_recipe((dir / "seq2seq_r2r_reference.json").string());
   EXPECT_EQ(ref.hidden, 512);
   EXPECT_EQ(ref.batch_size, 100);
   EXPECT_EQ(ref.iters, 5000);
@@ -165,8 +165,8 @@ TEST(Recipe, NumbersOutOfRangeBlameTheirSource) {
 TEST(Recipe, EpisodeLengthAndThreadsAreBounded) {
   auto r =
       parse_recipe(json::object(), "ok.json", {"train.max_episode_len=1000", "train.threads=256"});
-  EXPECT_EQ(r.max_episode_len, vln::train::kMaxEpisodeLen);
-  EXPECT_EQ(r.threads, vln::train::kMaxThreads);
+  EXPECT_EQ(r.max_episode_len, vln::agents::kMaxEpisodeLen);
+  EXPECT_EQ(r.threads, vln::agents::kMaxThreads);
   auto len = expect_error([] {
     parse_recipe(json{{"train", {{"max_episode_len", 1000000000}}}}, "len.json");
   });
@@ -178,5 +178,5 @@ TEST(Recipe, EpisodeLengthAndThreadsAreBounded) {
   EXPECT_EQ(threads.file(), "--set");
   EXPECT_EQ(threads.field(), "train.threads");
   EXPECT_NE(std::string(threads.what()).find("1 to 256"), std::string::npos) << threads.what();
-  EXPECT_NE(vln::train::recipe_schema_markdown().find("1 to 1000"), std::string::npos);
+  EXPECT_NE(vln::agents::recipe_schema_markdown().find("1 to 1000"), std::string::npos);
 }

@@ -15,6 +15,8 @@
 #include "vln/core/rng.hpp"
 #include "vln/data/dataset.hpp"
 #include "vln/eval/reference_agents.hpp"
+#include "vln/agents/seq2seq/seq2seq_agent.hpp"
+#include "vln/train/batcher.hpp"
 #include "vln/train/checkpoint.hpp"
 #include "vln/train/run_lock.hpp"
 #include "vln/train/selection.hpp"
@@ -54,7 +56,7 @@ class TinyWorld : public ::testing::Test {
   }
 
   // A small, fast recipe on the tiny world.
-  static train::Recipe recipe(std::vector<std::string> extra = {}) {
+  static agents::Recipe recipe(std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"",
                                      "data.features=synthetic",
                                      "model.word_embedding=16",
@@ -66,7 +68,7 @@ class TinyWorld : public ::testing::Test {
                                      "train.lr=0.003",
                                      "tokenizer.min_count=1"};
     sets.insert(sets.end(), extra.begin(), extra.end());
-    return train::parse_recipe(json::object(), "test recipe", sets);
+    return agents::parse_recipe(json::object(), "test recipe", sets);
   }
 };
 
@@ -78,11 +80,11 @@ std::vector<json> read_log(const std::string& dir) {
   return lines;
 }
 
-std::vector<torch::Tensor> parameters_of(const std::string& checkpoint, const train::Recipe& r) {
-  train::Workspace ws(r,
+std::vector<torch::Tensor> parameters_of(const std::string& checkpoint, const agents::Recipe& r) {
+  agents::Workspace ws(r,
                       fs::path(checkpoint).parent_path().parent_path().string() + "/tokenizer.txt");
-  train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
-  train::load_checkpoint(checkpoint, ws.signature(), *agent.model(), nullptr);
+  agents::Seq2SeqAgent agent(ws, torch::kCPU);
+  train::load_checkpoint(checkpoint, agent.signature(), agent.modules(), {}, false);
   std::vector<torch::Tensor> out;
   for (const auto& p : agent.model()->parameters()) out.push_back(p.detach().clone());
   return out;
@@ -92,8 +94,8 @@ std::vector<torch::Tensor> parameters_of(const std::string& checkpoint, const tr
 
 TEST_F(TinyWorld, TeacherActionsReachTheGoal) {
   auto r = recipe();
-  train::Workspace ws(r);
-  train::EnvBatch env(ws.nav_cache, ws.features.get(), ws.train_episodes.size());
+  agents::Workspace ws(r);
+  agents::EnvBatch env(ws.nav_cache, ws.features.get(), ws.train_episodes.size());
   std::vector<const data::Episode*> all;
   for (const auto& e : ws.train_episodes) all.push_back(&e);
   env.reset(all);
@@ -140,9 +142,9 @@ TEST_F(TinyWorld, TeacherActionsReachTheGoal) {
 TEST_F(TinyWorld, CausalLossZeroWhenDisabledPositiveAndTrainableWhenEnabled) {
   for (bool causal : {false, true}) {
     auto r = recipe({std::string("causal.enabled=") + (causal ? "true" : "false")});
-    train::Workspace ws(r);
-    train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
-    train::EnvBatch env(ws.nav_cache, ws.features.get(), 8);
+    agents::Workspace ws(r);
+    agents::Seq2SeqAgent agent(ws, torch::kCPU);
+    agents::EnvBatch env(ws.nav_cache, ws.features.get(), 8);
     std::vector<const data::Episode*> batch;
     for (std::size_t i = 0; i < 8; ++i) batch.push_back(&ws.train_episodes[i]);
     torch::manual_seed(5);
@@ -508,26 +510,41 @@ TEST_F(TinyWorld, CorruptedCheckpointTensorsAreRefused) {
     EXPECT_THROW(train::read_checkpoint_state(dir + "/checkpoints/damaged.pt"), DataError);
   }
   // Below, bare archives (as files written before the envelope): the per-tensor checksums.
-  EXPECT_TRUE(train::read_checkpoint_state(last).checksums.contains("model"));
-  train::Workspace ws(r, dir + "/tokenizer.txt");
-  train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
-  torch::optim::Adam optimizer(agent.model()->parameters(), torch::optim::AdamOptions(1e-3));
-  EXPECT_NO_THROW(train::load_checkpoint(last, ws.signature(), *agent.model(), &optimizer));
-  {  // A checkpoint written before checksums were recorded still loads (with a warning).
+  EXPECT_TRUE(train::read_checkpoint_state(last).checksums["modules"].contains("model"));
+  agents::Workspace ws(r, dir + "/tokenizer.txt");
+  agents::Seq2SeqAgent agent(ws, torch::kCPU);
+  EXPECT_NO_THROW(
+      train::load_checkpoint(last, agent.signature(), agent.modules(), agent.optimizers(), true));
+  {  // A checkpoint of the format before the agent interface is refused, naming the format.
     auto state = train::read_checkpoint_state(last);
     torch::serialize::OutputArchive archive, model_archive;
     agent.model()->save(model_archive);
     archive.write("model", model_archive);
     json meta = {{"format", "vln-checkpoint-1"},
                  {"iteration", state.iteration},
-                 {"signature", state.signature.to_json()},
+                 {"signature", state.signature},
                  {"trainer", state.trainer},
                  {"recipe", state.recipe}};
     archive.write("meta", c10::IValue(meta.dump()));
     archive.save_to(dir + "/checkpoints/old.pt");
-    auto old = train::load_checkpoint(dir + "/checkpoints/old.pt", ws.signature(), *agent.model(),
-                                      nullptr);
-    EXPECT_TRUE(old.checksums.is_null());
+    try {
+      train::load_checkpoint(dir + "/checkpoints/old.pt", agent.signature(), agent.modules(), {},
+                             false);
+      ADD_FAILURE() << "accepted a vln-checkpoint-1 file";
+    } catch (const DataError& e) {
+      EXPECT_EQ(e.field(), "format");
+      EXPECT_NE(std::string(e.what()).find("retrain"), std::string::npos) << e.what();
+    }
+  }
+  {  // A checkpoint of another agent configuration is refused, naming the differing key.
+    auto other = agent.signature();
+    other["model"]["hidden"] = 7;
+    try {
+      train::load_checkpoint(last, other, agent.modules(), {}, false);
+      ADD_FAILURE() << "accepted a checkpoint with another signature";
+    } catch (const DataError& e) {
+      EXPECT_EQ(e.field(), "signature.model.hidden") << e.what();
+    }
   }
 
   const auto payloads = tensor_payloads(intact);
@@ -539,7 +556,7 @@ TEST_F(TinyWorld, CorruptedCheckpointTensorsAreRefused) {
     const std::string path = dir + "/checkpoints/corrupted.pt";
     io::write_file_atomic(path, corrupted);
     try {
-      train::load_checkpoint(path, ws.signature(), *agent.model(), &optimizer);
+      train::load_checkpoint(path, agent.signature(), agent.modules(), agent.optimizers(), true);
       ADD_FAILURE() << "accepted a checkpoint with a flipped byte at " << offset + size / 2;
     } catch (const DataError& e) {
       EXPECT_EQ(e.file(), path);
@@ -550,8 +567,8 @@ TEST_F(TinyWorld, CorruptedCheckpointTensorsAreRefused) {
   std::cout << payloads.size() << " tensor payloads corrupted one at a time, refused by:";
   for (const auto& [field, count] : refused) std::cout << " " << field << " " << count;
   std::cout << "\n";
-  EXPECT_GT(refused["checksums.model"], 0);
-  EXPECT_GT(refused["checksums.optimizer"], 0);
+  EXPECT_GT(refused["checksums.modules.model"], 0);
+  EXPECT_GT(refused["checksums.optimizers.optimizer"], 0);
   // Decoding loads the model only: a flipped parameter byte is refused there too.
   std::string corrupted = intact;
   corrupted[payloads.front().first] ^= 0x01;
@@ -568,10 +585,10 @@ TEST_F(TinyWorld, CorruptedCheckpointTensorsAreRefused) {
 namespace {
 // Teacher-forced loss of `episodes` with dropout off and a fixed seed: a function of the
 // model and of what it is fed only.
-double eval_loss(train::Seq2SeqAgent& agent, const train::Workspace& ws,
+double eval_loss(agents::Seq2SeqAgent& agent, const agents::Workspace& ws,
                  const data::FeatureStore* features,
                  const std::vector<const data::Episode*>& episodes) {
-  train::EnvBatch env(ws.nav_cache, features, episodes.size());
+  agents::EnvBatch env(ws.nav_cache, features, episodes.size());
   agent.model()->eval();
   torch::manual_seed(5);
   return agent.train_rollout(env, episodes, "teacher").total.item<double>();
@@ -584,7 +601,7 @@ std::string trajectory_key(const eval::AgentResult& r) {
   return k;
 }
 
-std::vector<const data::Episode*> first_episodes(const train::Workspace& ws, std::size_t n) {
+std::vector<const data::Episode*> first_episodes(const agents::Workspace& ws, std::size_t n) {
   std::vector<const data::Episode*> out;
   for (std::size_t i = 0; i < n; ++i) out.push_back(&ws.train_episodes[i]);
   return out;
@@ -596,7 +613,7 @@ std::vector<const data::Episode*> first_episodes(const train::Workspace& ws, std
 TEST_F(TinyWorld, ZeroVisionHidesTheFeaturesFromTheModel) {
   for (bool zero : {false, true}) {
     auto r = recipe({std::string("ablation.zero_vision=") + (zero ? "true" : "false")});
-    train::Workspace ws(r);
+    agents::Workspace ws(r);
     ASSERT_GT(ws.feature_dim(), 0);
     data::FeatureStore other(ws.features->dim());
     const std::size_t floats = static_cast<std::size_t>(ws.features->dim()) * 36;
@@ -605,11 +622,11 @@ TEST_F(TinyWorld, ZeroVisionHidesTheFeaturesFromTheModel) {
       for (auto& v : views) v = 1.0f - 3.0f * v;
       other.add(ws.features->scan(row), ws.features->viewpoint(row), views.data());
     }
-    train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
+    agents::Seq2SeqAgent agent(ws, torch::kCPU);
     const auto batch = first_episodes(ws, 8);
     const double real = eval_loss(agent, ws, ws.features.get(), batch);
     const double changed = eval_loss(agent, ws, &other, batch);
-    train::EnvBatch env_real(ws.nav_cache, ws.features.get(), 8),
+    agents::EnvBatch env_real(ws.nav_cache, ws.features.get(), 8),
         env_other(ws.nav_cache, &other, 8);
     const auto decoded_real = agent.decode_greedy(env_real, batch);
     const auto decoded_other = agent.decode_greedy(env_other, batch);
@@ -630,8 +647,8 @@ TEST_F(TinyWorld, ZeroVisionHidesTheFeaturesFromTheModel) {
 TEST_F(TinyWorld, EmptyInstructionMakesTheWordingsOfAPathAlike) {
   for (bool empty : {false, true}) {
     auto r = recipe({std::string("ablation.empty_instruction=") + (empty ? "true" : "false")});
-    train::Workspace ws(r);
-    train::Seq2SeqAgent agent(ws.recipe, *ws.tokenizer, ws.feature_dim(), torch::kCPU);
+    agents::Workspace ws(r);
+    agents::Seq2SeqAgent agent(ws, torch::kCPU);
     std::map<std::int64_t, std::vector<const data::Episode*>> wordings;
     for (const auto& e : ws.train_episodes) wordings[e.path_id].push_back(&e);
     const auto& path = wordings.begin()->second;
@@ -649,7 +666,7 @@ TEST_F(TinyWorld, EmptyInstructionMakesTheWordingsOfAPathAlike) {
     }
     EXPECT_EQ(encodings, (std::set<std::vector<std::int64_t>>{{2}}));
     EXPECT_EQ(losses.size(), 1u);
-    train::EnvBatch env(ws.nav_cache, ws.features.get(), 3);
+    agents::EnvBatch env(ws.nav_cache, ws.features.get(), 3);
     const auto decoded = agent.decode_greedy(env, path);
     EXPECT_EQ(trajectory_key(decoded[0]), trajectory_key(decoded[1]));
     EXPECT_EQ(trajectory_key(decoded[0]), trajectory_key(decoded[2]));
@@ -660,28 +677,28 @@ TEST_F(TinyWorld, EmptyInstructionMakesTheWordingsOfAPathAlike) {
 // alone (8 inputs), where with features it takes 8 + the feature dimension. Sentencepiece: the
 // vocabulary has the asked size and instructions become several pieces.
 TEST_F(TinyWorld, NoVisionDecoderAndSentencepieceTokenizer) {
-  auto input_width = [](train::Seq2SeqAgent& agent) {
+  auto input_width = [](agents::Seq2SeqAgent& agent) {
     return agent.model()->named_parameters()["decoder.lstm.weight_ih"].size(1);
   };
-  train::Workspace vision(recipe());
-  train::Seq2SeqAgent with(vision.recipe, *vision.tokenizer, vision.feature_dim(), torch::kCPU);
+  agents::Workspace vision(recipe());
+  agents::Seq2SeqAgent with(vision, torch::kCPU);
   EXPECT_EQ(input_width(with), 8 + vision.feature_dim());
-  train::Workspace blind(recipe({"data.features=\"\""}));
+  agents::Workspace blind(recipe({"data.features=\"\""}));
   EXPECT_EQ(blind.feature_dim(), 0);
   EXPECT_EQ(blind.features, nullptr);
-  train::Seq2SeqAgent without(blind.recipe, *blind.tokenizer, 0, torch::kCPU);
+  agents::Seq2SeqAgent without(blind, torch::kCPU);
   EXPECT_EQ(input_width(without), 8);
   const auto batch = first_episodes(blind, 4);
   EXPECT_TRUE(std::isfinite(eval_loss(without, blind, nullptr, batch)));
-  train::EnvBatch env(blind.nav_cache, nullptr, 4);
+  agents::EnvBatch env(blind.nav_cache, nullptr, 4);
   const auto decoded = without.decode_greedy(env, batch);
   ASSERT_EQ(decoded.size(), 4u);
   EXPECT_EQ(decoded[0].trajectory.front().viewpoint, batch[0]->path.front());
 
-  train::Workspace pieces(recipe({"tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"}));
+  agents::Workspace pieces(recipe({"tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"}));
   EXPECT_EQ(pieces.tokenizer->kind(), "sentencepiece");
   EXPECT_EQ(pieces.tokenizer->vocab_size(), 60);
-  train::Seq2SeqAgent spm(pieces.recipe, *pieces.tokenizer, pieces.feature_dim(), torch::kCPU);
+  agents::Seq2SeqAgent spm(pieces, torch::kCPU);
   EXPECT_GT(spm.encode(pieces.train_episodes[0].instruction).size(), 3u);
 }
 
@@ -840,7 +857,7 @@ TEST(EpisodeBatcher, DeterministicWrapAroundAndRestore) {
 TEST(TrainerR2R, NoVisionSmoke) {
   std::string r2r = std::string(VLN_SHARED_DATA) + "/r2r";
   if (!fs::exists(r2r + "/R2R_train.json")) GTEST_SKIP() << "real R2R data not found at " << r2r;
-  auto r = train::parse_recipe(
+  auto r = agents::parse_recipe(
       json::object(), "r2r smoke",
       {"data.dir=\"" + r2r + "\"",
        "data.connectivity=\"" + std::string(VLN_SHARED_DATA) + "/connectivity\"",

@@ -1,7 +1,7 @@
 #include "extensions.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
-#include "vln/train/recipe.hpp"
+#include "vln/agents/recipe.hpp"
 #include "vln/train/trainer.hpp"
 
 namespace vln::tools {
@@ -10,7 +10,7 @@ RunDataset trained_run_dataset(const std::string& run_dir) {
   const std::string recipe_path = run_dir + "/recipe.json";
   if (!io::exists(recipe_path))
     throw DataError(run_dir, "", "--run", "not a training run (no recipe.json)");
-  const train::Recipe recipe = train::load_recipe(recipe_path);
+  const agents::Recipe recipe = agents::load_recipe(recipe_path);
   return {recipe.data_dir, recipe.connectivity};
 }
 

@@ -12,7 +12,7 @@
 #include "common/cli_main.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
-#include "vln/train/recipe.hpp"
+#include "vln/agents/recipe.hpp"
 #include "vln/train/selection.hpp"
 #include "vln/train/trainer.hpp"
 
@@ -68,7 +68,7 @@ int main(int argc, char** argv) {
   return vln::tools::parse_and_run(app, argc, argv, "vln_train", [&]() -> int {
     vln::log::set_level(vln::log::parse_level(log_level, "--log-level"));
     if (schema) {
-      std::cout << vln::train::recipe_schema_markdown();
+      std::cout << vln::agents::recipe_schema_markdown();
       return 0;
     }
     if (recipe_path.empty())
@@ -78,7 +78,7 @@ int main(int argc, char** argv) {
     if (!connectivity.empty())
       overrides.insert(overrides.begin(),
                        "data.connectivity=" + nlohmann::json(connectivity).dump());
-    auto recipe = vln::train::load_recipe(recipe_path, overrides);
+    auto recipe = vln::agents::load_recipe(recipe_path, overrides);
     vln::train::TrainOptions options;
     options.run_dir =
         out_dir.empty() ? "runs/" + std::filesystem::path(recipe_path).stem().string() : out_dir;

@@ -1,4 +1,4 @@
-#include "vln/train/recipe.hpp"
+#include "vln/agents/recipe.hpp"
 
 #include <algorithm>
 #include <cerrno>
@@ -12,7 +12,7 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 
-namespace vln::train {
+namespace vln::agents {
 namespace {
 
 using nlohmann::json;
@@ -30,6 +30,12 @@ struct Field {
 const std::vector<Field>& schema() {
   static const std::vector<Field> fields = {
       {"name", Type::String, "", {}, "Run name (informative; the run dir is --out)."},
+      {"agent.kind",
+       Type::String,
+       "seq2seq",
+       {"seq2seq"},
+       "The agent trained and decoded (`vln::agents::make_agent`): `seq2seq` (Anderson et al. "
+       "2018, low-level actions)."},
       {"data.dir",
        Type::String,
        "data/synthetic_r2r",
@@ -83,25 +89,69 @@ const std::vector<Field>& schema() {
       {"model.action_embedding", Type::Int, 32, {}, "Action embedding size (reference 32)."},
       {"model.hidden", Type::Int, 512, {}, "LSTM hidden size (reference 512)."},
       {"model.dropout", Type::Float, 0.5, {}, "Dropout probability (reference 0.5)."},
+      {"model.visual_projection",
+       Type::Int,
+       0,
+       {},
+       "0: the decoder consumes the view feature f_t (reference); N > 0: it consumes a learned "
+       "projection g_t = LayerNorm(ReLU(W f_t)) of size N (needed by `causal.attach` "
+       "`visual_projection`; with the module off it is that attachment's architecture-only "
+       "control)."},
       {"causal.enabled",
        Type::Bool,
        false,
        {},
        "Attach the Causal Understanding Module (needs features)."},
-      {"causal.alpha", Type::Float, 1.0, {}, "Weight of the causal MSE in the loss (paper: 1)."},
+      {"causal.alpha",
+       Type::Float,
+       1.0,
+       {},
+       "Weight of the causal term in the loss (paper: 1). The term is the standardised MSE "
+       "summed over steps like the imitation loss, so 1 gives the two comparable weight."},
+      {"causal.attach",
+       Type::String,
+       "input_feature",
+       {"input_feature", "visual_projection", "attended_context"},
+       "Where the module sits (Seq2Seq). `input_feature`: predict f_{t+1} from [f_t ; E_a(a_t)] "
+       "(a fixed input: the loss cannot reach the policy, kept as the control); "
+       "`visual_projection`: predict g_{t+1} from [g_t ; E_a(a_t)] (needs "
+       "`model.visual_projection`); `attended_context`: predict the next view feature from "
+       "[h~_t ; E_a(a_t)], the decoder's attended context."},
+      {"causal.target",
+       Type::String,
+       "detached",
+       {"detached", "live"},
+       "`detached`: no gradient flows through the target (it cannot be collapsed to fit the "
+       "prediction); `live`: it does (only matters for learned targets)."},
+      {"causal.diagnostic_interval",
+       Type::Int,
+       50,
+       {},
+       "Iterations between measurements of the causal/imitation gradient-norm ratio on the "
+       "parameters both terms reach (each costs one extra backward pass per term)."},
       {"train.feedback",
        Type::String,
        "teacher",
        {"teacher", "sample"},
        "`teacher` forcing or `sample` (student forcing)."},
-      {"train.optimizer", Type::String, "adam", {"adam"}, "Optimiser."},
+      {"train.optimizer",
+       Type::String,
+       "adam",
+       {"adam", "rmsprop", "sgd"},
+       "Optimiser: `adam` (Seq2Seq, Speaker-Follower), `rmsprop` (EnvDrop), `sgd`; "
+       "`train.weight_decay` applies to each, `train.momentum` to rmsprop and sgd."},
+      {"train.momentum",
+       Type::Float,
+       0.0,
+       {},
+       "Momentum of `rmsprop` and `sgd` (ignored by adam)."},
       {"train.lr", Type::Float, 1e-4, {}, "Learning rate (reference 1e-4)."},
       {"train.lr_schedule",
        Type::String,
        "constant",
        {"constant", "linear"},
        "`linear` decays the learning rate linearly to 0 at the last iteration."},
-      {"train.weight_decay", Type::Float, 5e-4, {}, "Adam L2 weight decay (reference 5e-4)."},
+      {"train.weight_decay", Type::Float, 5e-4, {}, "L2 weight decay (reference 5e-4)."},
       {"train.batch_size", Type::Int, 100, {}, "Episodes per iteration (reference 100)."},
       {"train.iters", Type::Int, 5000, {}, "Training iterations (reference: teacher 5000)."},
       {"train.val_interval",
@@ -263,6 +313,7 @@ Recipe to_struct(const json& doc, const std::string& source,
     if (!ok) throw recipe_error(r, key, problem);
   };
   r.name = doc["name"];
+  r.agent_kind = doc["agent"]["kind"];
   const auto& d = doc["data"];
   r.data_dir = d["dir"];
   r.connectivity = d["connectivity"];
@@ -281,11 +332,17 @@ Recipe to_struct(const json& doc, const std::string& source,
   r.action_embedding = m["action_embedding"];
   r.hidden = m["hidden"];
   r.dropout = m["dropout"];
-  r.causal = doc["causal"]["enabled"];
-  r.causal_alpha = doc["causal"]["alpha"];
+  r.visual_projection = m["visual_projection"];
+  const auto& c = doc["causal"];
+  r.causal = c["enabled"];
+  r.causal_alpha = c["alpha"];
+  r.causal_attach = c["attach"];
+  r.causal_target = c["target"];
+  r.causal_diagnostic_interval = c["diagnostic_interval"];
   const auto& o = doc["train"];
   r.feedback = o["feedback"];
   r.optimizer = o["optimizer"];
+  r.momentum = o["momentum"];
   r.lr = o["lr"];
   r.lr_schedule = o["lr_schedule"];
   r.weight_decay = o["weight_decay"];
@@ -315,6 +372,12 @@ Recipe to_struct(const json& doc, const std::string& source,
   require(r.weight_decay >= 0, "train.weight_decay", "expected >= 0");
   require(r.dropout >= 0 && r.dropout < 1, "model.dropout", "expected a value in [0, 1)");
   require(r.causal_alpha >= 0, "causal.alpha", "expected >= 0");
+  require(r.momentum >= 0, "train.momentum", "expected >= 0");
+  require(r.visual_projection >= 0, "model.visual_projection", "expected >= 0 (0 = off)");
+  require(r.causal_diagnostic_interval >= 1, "causal.diagnostic_interval", "expected >= 1");
+  require(!(r.causal && r.causal_attach == "visual_projection" && r.visual_projection == 0),
+          "model.visual_projection",
+          "causal.attach \"visual_projection\" needs a projection size > 0");
   require(r.max_instruction_length >= 1, "tokenizer.max_length", "expected >= 1");
   require(r.min_count >= 1, "tokenizer.min_count", "expected >= 1");
   require(r.tokenizer_kind != "sentencepiece" || r.vocab_size >= 8, "tokenizer.vocab_size",
@@ -422,4 +485,4 @@ std::string recipe_schema_markdown() {
   return out.str();
 }
 
-}  // namespace vln::train
+}  // namespace vln::agents

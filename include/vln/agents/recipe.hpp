@@ -1,6 +1,6 @@
 // Training recipes: JSON files in recipes/ (schema documented in docs/recipes.md, generated from
 // the table in recipe.cpp, `vln_train --schema`). A recipe is a JSON object of sections
-// ("data", "tokenizer", "model", "causal", "train", "ablation") whose keys all have defaults;
+// ("agent", "data", "tokenizer", "model", "causal", "train", "ablation") whose keys all have defaults;
 // a file only states what differs. Unknown keys and wrong types are errors naming the key and
 // the file. Every key can be overridden from the command line: "train.iters=200" (the value is
 // parsed as JSON when it parses, else taken as a string).
@@ -16,11 +16,12 @@
 
 #include "vln/core/error.hpp"
 
-namespace vln::train {
+namespace vln::agents {
 
 struct Recipe {
-  // ---- data
   std::string name;          ///< run name (informative)
+  std::string agent_kind;    ///< "seq2seq" (agents::make_agent)
+  // ---- data
   std::string data_dir;      ///< dataset directory (relative paths: to the current dir)
   std::string connectivity;  ///< connectivity dir; "" = resolved by vln::data::Dataset
   std::string features;      ///< feature name (<data>/features/<name>.tsv) or a .tsv path;
@@ -37,12 +38,17 @@ struct Recipe {
   // ---- model
   int word_embedding = 256, action_embedding = 32, hidden = 512;
   double dropout = 0.5;
+  int visual_projection = 0;  ///< 0 = off; else g_t = LayerNorm(ReLU(W f_t)) of this size
   // ---- causal understanding module
   bool causal = false;
   double causal_alpha = 1.0;
+  std::string causal_attach;  ///< "input_feature" | "visual_projection" | "attended_context"
+  std::string causal_target;  ///< "detached" | "live"
+  int causal_diagnostic_interval = 50;  ///< iterations between gradient-ratio measurements
   // ---- optimisation
   std::string feedback;   ///< "teacher" | "sample" (student forcing)
-  std::string optimizer;  ///< "adam"
+  std::string optimizer;  ///< "adam" | "rmsprop" | "sgd"
+  double momentum = 0;    ///< rmsprop / sgd
   double lr = 1e-4;
   std::string lr_schedule;  ///< "constant" | "linear" (linear decay to 0 at the last iter)
   double weight_decay = 5e-4;
@@ -91,4 +97,4 @@ Recipe load_recipe(const std::string& path, const std::vector<std::string>& over
 /// The schema as a Markdown table (key, type, default, meaning) for docs/recipes.md.
 std::string recipe_schema_markdown();
 
-}  // namespace vln::train
+}  // namespace vln::agents

@@ -1,9 +1,7 @@
 // An environment batch for low-level (Seq2Seq) agents: R2R episodes + vln::sim::Simulator +
 // FeatureStore -> per-agent observations (current view feature, navigable count, shortest-path
-// teacher action, distance to goal), plus deterministic episode batching. Torch-free.
+// teacher action, distance to goal). Torch-free.
 #pragma once
-
-#include <nlohmann/json.hpp>
 
 #include <cstdint>
 #include <memory>
@@ -15,7 +13,7 @@
 #include "vln/eval/results.hpp"
 #include "vln/sim/simulator.hpp"
 
-namespace vln::train {
+namespace vln::agents {
 
 struct Observation {
   std::string scan, viewpoint;
@@ -60,28 +58,9 @@ class EnvBatch {
   std::vector<Observation> observations_;
 };
 
-/// Deterministic episode order: each epoch is a fresh permutation of [0, n) derived from (seed,
-/// epoch); a batch that runs past the end continues in the next epoch (as the reference's
-/// wrap-around with reshuffle). The state is (epoch, cursor), so resuming is exact.
-class EpisodeBatcher {
- public:
-  EpisodeBatcher(std::size_t n, std::uint64_t seed);
-  std::vector<std::size_t> next(std::size_t batch_size);
-  nlohmann::json state() const;
-  void restore(const nlohmann::json& state);  ///< throws DataError("checkpoint", ...) if bad
-
- private:
-  void shuffle_epoch();
-  std::size_t n_;
-  std::uint64_t seed_;
-  std::uint64_t epoch_ = 0;
-  std::size_t cursor_ = 0;
-  std::vector<std::size_t> order_;
-};
-
 /// Trajectory point for the results file from an observation.
 inline eval::TrajectoryPoint trajectory_point(const Observation& o) {
   return {o.viewpoint, o.heading, o.elevation};
 }
 
-}  // namespace vln::train
+}  // namespace vln::agents

@@ -1,0 +1,88 @@
+// The agent interface the generic trainer (vln::train) hosts: one implementation per folder
+// (agents/seq2seq, ...), picked by the recipe key `agent.kind` (make_agent).
+//
+// An agent owns its networks, its optimisers (from the recipe: train.optimizer) and its
+// environment batches. The trainer only asks it for a training step (named loss terms it sums,
+// logs and draws), for decoding, for what a checkpoint holds, and for a signature a checkpoint
+// must match.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "vln/agents/recipe.hpp"
+#include "vln/agents/workspace.hpp"
+#include "vln/data/episode.hpp"
+#include "vln/eval/results.hpp"
+
+namespace vln::agents {
+
+/// One training step's loss. `total` is what the trainer differentiates; `terms` are the
+/// named parts (0-dim, logged as loss_<name> in log.jsonl and drawn in curves.png, in this
+/// order); `stats` are numbers logged beside them (steps, transitions, R^2, ...).
+struct StepLosses {
+  torch::Tensor total;
+  std::vector<std::pair<std::string, torch::Tensor>> terms;
+  nlohmann::json stats = nlohmann::json::object();
+};
+
+/// How to decode. Greedy is every agent's; an agent without beam search refuses "beam" with a
+/// DataError naming the option.
+struct DecodeOptions {
+  std::string mode = "greedy";  ///< "greedy" | "beam"
+  int beam_size = 1;
+};
+
+struct NamedModule {
+  std::string name;
+  torch::nn::Module* module = nullptr;
+};
+struct NamedOptimizer {
+  std::string name;
+  torch::optim::Optimizer* optimizer = nullptr;
+};
+
+class Agent {
+ public:
+  virtual ~Agent() = default;
+  virtual std::string kind() const = 0;
+
+  /// One training rollout on `episodes` (at most recipe.batch_size), with the modules in train
+  /// mode; gradients are the trainer's business (it calls total.backward()).
+  /// `diagnose` asks for the costlier diagnostics (gradient ratios) this iteration.
+  virtual StepLosses train_step(const std::vector<const data::Episode*>& episodes,
+                                bool diagnose) = 0;
+  /// Decode `episodes` (at most recipe.batch_size) in eval mode without gradients: one results
+  /// entry per episode, in order.
+  virtual std::vector<eval::AgentResult> decode(const std::vector<const data::Episode*>& episodes,
+                                                const DecodeOptions& options) = 0;
+
+  /// Everything a checkpoint saves and loads, by stable names.
+  virtual std::vector<NamedModule> modules() = 0;
+  virtual std::vector<NamedOptimizer> optimizers() = 0;
+  /// What must match between a checkpoint and the agent that loads it (architecture sizes,
+  /// attachments, tokenizer and dataset ids).
+  virtual nlohmann::json signature() const = 0;
+
+  /// Every parameter of every module (for finiteness checks and counts).
+  std::vector<torch::Tensor> parameters();
+  /// Put every module in train (true) or eval (false) mode.
+  void set_training(bool on);
+};
+
+/// The agent named by recipe.agent_kind, built on `workspace` (which must outlive it) with its
+/// parameters initialised from recipe.seed on `device`.
+std::unique_ptr<Agent> make_agent(const Workspace& workspace, torch::Device device);
+
+/// The optimiser named by recipe.optimizer ("adam" | "rmsprop" | "sgd") over `parameters`, with
+/// recipe.lr, recipe.weight_decay and (rmsprop, sgd) recipe.momentum. An unknown name ->
+/// DataError naming train.optimizer.
+std::unique_ptr<torch::optim::Optimizer> make_optimizer(const Recipe& recipe,
+                                                        std::vector<torch::Tensor> parameters);
+
+}  // namespace vln::agents

@@ -1,0 +1,76 @@
+// The Seq2Seq agent (Anderson et al. 2018; reference digest section 4; paper Section 3 for the
+// causal term): the networks of vln::models::Seq2SeqModel, the low-level environment batch, the
+// reference rollout (teacher / sample / argmax feedback) and its losses.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "vln/agents/agent.hpp"
+#include "vln/agents/env.hpp"
+#include "vln/models/seq2seq.hpp"
+
+namespace vln::agents {
+
+/// Loss terms of one Seq2Seq rollout. total = il + alpha * causal is what is optimised.
+struct RolloutLosses {
+  torch::Tensor total, il, causal;  ///< 0-dim; il = sum over steps of the batch-mean CE
+  std::int64_t causal_transitions = 0;
+  int steps = 0;  ///< decoder steps taken (<= max_episode_len)
+};
+
+class Seq2SeqAgent : public Agent {
+ public:
+  /// Builds the model from the recipe sizes (torch::manual_seed(recipe.seed) first, so the
+  /// initialisation is deterministic) on `device`, its optimiser, and an environment batch of
+  /// recipe.batch_size agents. `workspace` must outlive the agent.
+  Seq2SeqAgent(const Workspace& workspace, torch::Device device);
+
+  std::string kind() const override { return "seq2seq"; }
+  StepLosses train_step(const std::vector<const data::Episode*>& episodes,
+                        bool diagnose) override;
+  /// Greedy only (the reference's Seq2Seq has no beam search).
+  std::vector<eval::AgentResult> decode(const std::vector<const data::Episode*>& episodes,
+                                        const DecodeOptions& options) override;
+  std::vector<NamedModule> modules() override;
+  std::vector<NamedOptimizer> optimizers() override;
+  nlohmann::json signature() const override;
+
+  models::Seq2SeqModel& model() { return model_; }
+  torch::optim::Optimizer& optimizer() { return *optimizer_; }
+  torch::Device device() const { return device_; }
+
+  /// Training rollout on a caller's environment (model must be in train mode for dropout): CE
+  /// against the teacher at every visited state, next input by `feedback` ("teacher" |
+  /// "sample"), plus the causal loss when the module is on. Trajectories are not recorded.
+  RolloutLosses train_rollout(EnvBatch& env, const std::vector<const data::Episode*>& episodes,
+                              const std::string& feedback);
+  /// Greedy decoding (eval mode, no grad) on a caller's environment -> one results entry per
+  /// episode: the start state, then the state after every step until <end> (not appended) or
+  /// max_episode_len.
+  std::vector<eval::AgentResult> decode_greedy(EnvBatch& env,
+                                               const std::vector<const data::Episode*>& episodes);
+
+  /// The encoder input of one instruction (Seq2Seq convention; ablations applied).
+  std::vector<std::int64_t> encode(const std::string& instruction) const;
+
+ private:
+  RolloutLosses rollout(EnvBatch& env, const std::vector<const data::Episode*>& episodes,
+                        const std::string& feedback, bool train,
+                        std::vector<eval::AgentResult>* results);
+  torch::Tensor features(const EnvBatch& env) const;
+
+  const Workspace& workspace_;
+  const Recipe& recipe_;
+  int feature_dim_;
+  torch::Device device_;
+  models::Seq2SeqModel model_{nullptr};
+  std::unique_ptr<torch::optim::Optimizer> optimizer_;
+  EnvBatch env_;
+};
+
+}  // namespace vln::agents

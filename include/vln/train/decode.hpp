@@ -1,0 +1,62 @@
+// Decoding with a trained run's checkpoint, and scoring it: what `vln_eval --run` does.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "vln/agents/agent.hpp"
+#include "vln/core/progress.hpp"
+#include "vln/data/episode.hpp"
+#include "vln/eval/metrics.hpp"
+#include "vln/graph/nav_graph.hpp"
+
+namespace vln::train {
+
+/// Decode `episodes` in batches of `batch_size` with `agent` (greedy), ticking `bar` if given.
+std::vector<eval::AgentResult> decode_episodes(agents::Agent& agent,
+                                               const std::vector<data::Episode>& episodes,
+                                               std::size_t batch_size, ProgressBar* bar);
+
+struct RunEvaluation {
+  eval::EvalReport report;
+  std::string results_path;
+  std::string checkpoint_path;
+  std::int64_t checkpoint_iteration = 0;
+};
+
+struct DecodedRun {
+  std::vector<eval::AgentResult> results;  ///< one per episode, in episode order
+  std::string checkpoint_path;
+  std::int64_t checkpoint_iteration = 0;
+  int batch_size = 0;
+  /// The graphs the episodes were decoded on, for scoring them without reading the
+  /// connectivity again.
+  std::shared_ptr<const graph::NavGraphSet> graphs;
+};
+
+/// Greedy-decode `episodes` with a trained run's checkpoint: "best" (or "") =
+/// checkpoints/best_val_unseen.pt, "last", or a path. data_dir/connectivity override the run's
+/// recipe when non-empty (the features and graphs are loaded from there). The run's saved
+/// tokenizer is used; a checkpoint that does not match the recipe/dataset -> DataError.
+/// `ablate` = "vision" (features zeroed) or "language" (empty instruction) decodes the trained
+/// model with that input removed at test time only (a diagnostic: how much the trained policy
+/// leans on it); "" = as trained. Anything else -> DataError naming --ablate.
+DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episode>& episodes,
+                      const std::string& checkpoint = "best", const std::string& data_dir = "",
+                      const std::string& connectivity = "", bool progress = true,
+                      const std::string& ablate = "");
+
+/// Greedy-decode `split` with a trained run's checkpoint ("best", "last" or a path) and score
+/// it with vln::eval. data_dir/connectivity override the run's recipe when non-empty. Writes
+/// eval::run_results_path(run, split, checkpoint, ablate), named by checkpoint; a checkpoint
+/// from outside the run -> DataError. A checkpoint that does not match the
+/// recipe/dataset -> DataError.
+RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
+                           const std::string& checkpoint = "best", const std::string& data_dir = "",
+                           const std::string& connectivity = "", bool progress = true,
+                           const std::string& ablate = "");
+
+}  // namespace vln::train

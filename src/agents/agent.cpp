@@ -1,0 +1,46 @@
+#include "vln/agents/agent.hpp"
+
+#include "vln/agents/seq2seq/seq2seq_agent.hpp"
+#include "vln/core/error.hpp"
+
+namespace vln::agents {
+
+std::vector<torch::Tensor> Agent::parameters() {
+  std::vector<torch::Tensor> out;
+  for (const auto& m : modules())
+    for (const auto& p : m.module->parameters()) out.push_back(p);
+  return out;
+}
+
+void Agent::set_training(bool on) {
+  for (const auto& m : modules()) m.module->train(on);
+}
+
+std::unique_ptr<Agent> make_agent(const Workspace& workspace, torch::Device device) {
+  const auto& kind = workspace.recipe.agent_kind;
+  if (kind == "seq2seq") return std::make_unique<Seq2SeqAgent>(workspace, device);
+  throw recipe_error(workspace.recipe, "agent.kind", "unknown agent \"" + kind + "\"");
+}
+
+std::unique_ptr<torch::optim::Optimizer> make_optimizer(const Recipe& recipe,
+                                                        std::vector<torch::Tensor> parameters) {
+  const auto& name = recipe.optimizer;
+  if (name == "adam")
+    return std::make_unique<torch::optim::Adam>(
+        std::move(parameters),
+        torch::optim::AdamOptions(recipe.lr).weight_decay(recipe.weight_decay));
+  if (name == "rmsprop")
+    return std::make_unique<torch::optim::RMSprop>(
+        std::move(parameters), torch::optim::RMSpropOptions(recipe.lr)
+                                   .weight_decay(recipe.weight_decay)
+                                   .momentum(recipe.momentum));
+  if (name == "sgd")
+    return std::make_unique<torch::optim::SGD>(std::move(parameters),
+                                               torch::optim::SGDOptions(recipe.lr)
+                                                   .weight_decay(recipe.weight_decay)
+                                                   .momentum(recipe.momentum));
+  throw recipe_error(recipe, "train.optimizer",
+                     "unknown optimiser \"" + name + "\" (expected adam, rmsprop or sgd)");
+}
+
+}  // namespace vln::agents

@@ -1,0 +1,91 @@
+#include "vln/agents/workspace.hpp"
+
+#include <iomanip>
+#include <sstream>
+
+#include "vln/core/error.hpp"
+#include "vln/core/hash.hpp"
+#include "vln/core/io.hpp"
+#include "vln/core/rng.hpp"
+#include "vln/data/dataset.hpp"
+
+namespace vln::agents {
+namespace {
+
+std::string hex64(std::uint64_t v) {
+  std::ostringstream out;
+  out << std::hex << std::setw(16) << std::setfill('0') << v;
+  return out.str();
+}
+
+}  // namespace
+
+Workspace::Workspace(const Recipe& r, const std::string& tokenizer_file) : recipe(r) {
+  data::Dataset dataset(recipe.data_dir, recipe.connectivity);
+  data_dir = dataset.dir();
+  connectivity_dir = dataset.connectivity_dir();
+  graphs = std::make_shared<const graph::NavGraphSet>(connectivity_dir);
+  nav_cache = std::make_shared<sim::NavigableCache>(*graphs, sim::SimConfig{});
+  if (!recipe.features.empty()) {
+    feature_file = recipe.features.size() > 4 &&
+                           recipe.features.compare(recipe.features.size() - 4, 4, ".tsv") == 0
+                       ? recipe.features
+                       : dataset.feature_file(recipe.features);
+    features = std::make_unique<data::FeatureStore>(data::FeatureStore::read_tsv(feature_file));
+  }
+  std::string train_path = dataset.split_path(recipe.train_split);
+  train_episodes = dataset.load_episodes(recipe.train_split);
+  if (recipe.max_train_episodes > 0 &&
+      train_episodes.size() > static_cast<std::size_t>(recipe.max_train_episodes))
+    train_episodes.resize(static_cast<std::size_t>(recipe.max_train_episodes));
+  if (train_episodes.empty())
+    throw DataError(train_path, "", recipe.train_split, "the training split has no episodes");
+  dataset_fingerprint = hex64(stable_hash(io::read_file(train_path))) + "/" +
+                        std::to_string(recipe.max_train_episodes) + "/" +
+                        (recipe.features.empty() ? "no-vision" : recipe.features) + "/" +
+                        std::to_string(feature_dim());
+
+  if (!tokenizer_file.empty()) {
+    tokenizer = data::load_tokenizer(recipe.tokenizer_kind, tokenizer_file);
+    return;
+  }
+  std::vector<std::string> sentences;
+  for (const auto& ep : train_episodes) sentences.push_back(ep.instruction);
+  if (recipe.tokenizer_kind == "word") {
+    tokenizer = std::make_unique<data::WordTokenizer>(
+        data::WordTokenizer::build(sentences, recipe.min_count));
+  } else {
+    // Trained afresh (deterministic: single-threaded, unshuffled) and kept only in the run dir:
+    // the dataset stays read-only and byte-identical.
+    tokenizer = std::make_unique<data::SentencePieceTokenizer>(
+        data::SentencePieceTokenizer::train(sentences, recipe.vocab_size));
+  }
+}
+
+nlohmann::json Workspace::data_signature() const {
+  std::ostringstream fingerprint;
+  fingerprint << std::hex << tokenizer->fingerprint();
+  return {{"vocab_size", tokenizer->vocab_size()},
+          {"tokenizer_kind", tokenizer->kind()},
+          {"tokenizer_fingerprint", fingerprint.str()},
+          {"feature_dim", feature_dim()},
+          {"dataset_fingerprint", dataset_fingerprint}};
+}
+
+std::string tokenizer_file_name(const std::string& tokenizer_kind) {
+  return tokenizer_kind == "word" ? "tokenizer.txt" : "tokenizer.model";
+}
+
+std::string Workspace::split_path(const std::string& split) const {
+  return data::Dataset(data_dir, connectivity_dir).split_path(split);
+}
+
+std::vector<data::Episode> Workspace::split_episodes(const std::string& split) const {
+  auto episodes = data::Dataset(data_dir, connectivity_dir).load_episodes(split);
+  if (recipe.max_val_episodes > 0 &&
+      episodes.size() > static_cast<std::size_t>(recipe.max_val_episodes))
+    episodes.resize(static_cast<std::size_t>(recipe.max_val_episodes));
+  return episodes;
+}
+
+}  // namespace vln::agents

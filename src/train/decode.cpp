@@ -1,0 +1,113 @@
+#include "vln/train/decode.hpp"
+
+#include <algorithm>
+
+#include "vln/agents/recipe.hpp"
+#include "vln/agents/workspace.hpp"
+#include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
+#include "vln/data/dataset.hpp"
+#include "vln/eval/results.hpp"
+#include "vln/train/checkpoint.hpp"
+#include "vln/train/runtime.hpp"
+
+namespace vln::train {
+
+using agents::load_recipe;
+using agents::Recipe;
+using nlohmann::json;
+
+namespace {
+
+std::vector<const data::Episode*> pointers(const std::vector<data::Episode>& episodes,
+                                           std::size_t begin, std::size_t end) {
+  std::vector<const data::Episode*> out;
+  for (std::size_t i = begin; i < end; ++i) out.push_back(&episodes[i]);
+  return out;
+}
+
+}  // namespace
+
+std::vector<eval::AgentResult> decode_episodes(agents::Agent& agent,
+                                               const std::vector<data::Episode>& episodes,
+                                               std::size_t batch_size, ProgressBar* bar) {
+  std::vector<eval::AgentResult> results;
+  results.reserve(episodes.size());
+  for (std::size_t begin = 0; begin < episodes.size(); begin += batch_size) {
+    std::size_t end = std::min(episodes.size(), begin + batch_size);
+    auto batch = agent.decode(pointers(episodes, begin, end), agents::DecodeOptions{});
+    for (auto& r : batch) results.push_back(std::move(r));
+    if (bar) bar->tick(static_cast<std::int64_t>(end - begin));
+  }
+  return results;
+}
+
+DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episode>& episodes,
+                      const std::string& checkpoint, const std::string& data_dir,
+                      const std::string& connectivity, bool progress, const std::string& ablate) {
+  const std::string recipe_path = run_dir + "/recipe.json";
+  if (!io::exists(recipe_path))
+    throw DataError(run_dir, "", "--run", "not a training run (no recipe.json)");
+  std::vector<std::string> overrides;
+  if (!data_dir.empty()) overrides.push_back("data.dir=" + json(data_dir).dump());
+  if (!connectivity.empty()) overrides.push_back("data.connectivity=" + json(connectivity).dump());
+  // The ablation flags are not part of the model signature, so the checkpoint loads as is.
+  if (ablate == "vision")
+    overrides.push_back("ablation.zero_vision=true");
+  else if (ablate == "language")
+    overrides.push_back("ablation.empty_instruction=true");
+  else if (!ablate.empty())
+    throw DataError(run_dir, "", "--ablate", "expected vision or language, got '" + ablate + "'");
+  Recipe recipe = load_recipe(recipe_path, overrides);
+  DecodedRun out;
+  out.checkpoint_path = checkpoint;
+  if (checkpoint.empty() || checkpoint == "best")
+    out.checkpoint_path = run_dir + "/checkpoints/best_val_unseen.pt";
+  if (checkpoint == "last") out.checkpoint_path = run_dir + "/checkpoints/last.pt";
+  if (!io::exists(out.checkpoint_path))
+    throw DataError(out.checkpoint_path, "", "--checkpoint", "no such checkpoint");
+  configure_runtime(recipe.threads);
+  torch::Device device = parse_device(recipe);
+  agents::Workspace ws(recipe, run_dir + "/" + agents::tokenizer_file_name(recipe.tokenizer_kind));
+  auto agent = agents::make_agent(ws, device);
+  auto state = load_checkpoint(out.checkpoint_path, agent->signature(), agent->modules(), {},
+                               /*restore_rng=*/false);
+  out.checkpoint_iteration = state.iteration;
+  out.batch_size = recipe.batch_size;
+  ProgressBar bar("decode", static_cast<std::int64_t>(episodes.size()), "episodes", progress);
+  out.results =
+      decode_episodes(*agent, episodes, static_cast<std::size_t>(recipe.batch_size), &bar);
+  bar.finish();
+  out.graphs = ws.graphs;
+  return out;
+}
+
+RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
+                           const std::string& checkpoint, const std::string& data_dir,
+                           const std::string& connectivity, bool progress,
+                           const std::string& ablate) {
+  const auto results_path = eval::run_results_path(run_dir, split, checkpoint, ablate);
+  if (!results_path)
+    throw DataError(checkpoint, "", "checkpoint",
+                    "is not a checkpoint of the run " + run_dir +
+                        ": its results would be taken for that run's");
+  Recipe recipe =
+      load_recipe(run_dir + "/recipe.json",
+                  data_dir.empty() ? std::vector<std::string>{}
+                                   : std::vector<std::string>{"data.dir=" + json(data_dir).dump()});
+  data::Dataset dataset(recipe.data_dir, connectivity.empty() ? recipe.connectivity : connectivity);
+  auto episodes = dataset.load_episodes(split);
+  auto decoded =
+      decode_run(run_dir, episodes, checkpoint, data_dir, connectivity, progress, ablate);
+  eval::Evaluator evaluator(*decoded.graphs, episodes, dataset.split_path(split));
+  RunEvaluation out;
+  out.results_path = *results_path;
+  io::write_file_atomic(out.results_path, eval::write_results(decoded.results));
+  out.report = evaluator.evaluate(decoded.results, out.results_path);
+  out.checkpoint_path = decoded.checkpoint_path;
+  out.checkpoint_iteration = decoded.checkpoint_iteration;
+  return out;
+}
+
+}  // namespace vln::train
+
