@@ -1,4 +1,4 @@
 # sim never links LibTorch (DESIGN.md section 2).
 vln_add_module(sim
-  SOURCES simulator.cpp panorama.cpp teacher.cpp replay.cpp
-  PUBLIC_DEPS vln::graph vln::geom vln::core)
+  SOURCES simulator.cpp panorama.cpp panoramic_env.cpp teacher.cpp replay.cpp
+  PUBLIC_DEPS vln::graph vln::geom vln::data vln::core)

@@ -43,6 +43,42 @@ int action_index(const nlohmann::json& value, const std::string& source, const s
   return value.get<int>();
 }
 
+// Index of an included viewpoint of a known scan; otherwise a DataError naming the field.
+std::size_t checked_viewpoint(const graph::NavGraphSet& graphs, const std::string& scan,
+                              const std::string& viewpoint, const json::Context& ctx) {
+  if (!graphs.has_scan(scan))
+    throw DataError(ctx.file, ctx.record, "scanId",
+                    "unknown scan '" + scan + "' (not in " + graphs.dir() + "/scans.txt)");
+  const graph::ScanGraph& graph = graphs.scan(scan);
+  const auto ix = graph.index(viewpoint);
+  if (!ix)
+    throw DataError(ctx.file, ctx.record, "viewpointId",
+                    "unknown viewpoint '" + viewpoint + "' in scan " + scan);
+  if (!graph.included(*ix))
+    throw DataError(ctx.file, ctx.record, "viewpointId",
+                    "viewpoint '" + viewpoint + "' is excluded from the connectivity graph");
+  return *ix;
+}
+
+void require_array(const nlohmann::json& input, const std::string& source, const char* what) {
+  if (!input.is_array())
+    throw DataError(source, "", "",
+                    std::string("expected a JSON array of ") + what + ", got " +
+                        json::type_name(input));
+}
+
+nlohmann::ordered_json candidate_to_json(const PanoramaCandidate& c) {
+  nlohmann::ordered_json j;
+  j["viewpointId"] = c.viewpointId;
+  j["pointId"] = c.pointId;
+  j["idx"] = c.idx;
+  j["heading"] = c.heading;
+  j["elevation"] = c.elevation;
+  j["normalized_heading"] = c.normalized_heading;
+  j["distance"] = c.angular_distance;  // EnvDrop's 'distance' is the angular one
+  return j;
+}
+
 }  // namespace
 
 nlohmann::ordered_json state_to_json(const SimState& state) {
@@ -61,10 +97,7 @@ nlohmann::ordered_json state_to_json(const SimState& state) {
 
 nlohmann::ordered_json replay_episodes(std::shared_ptr<const NavigableCache> cache,
                                        const nlohmann::json& input, const std::string& source) {
-  if (!input.is_array())
-    throw DataError(
-        source, "", "",
-        std::string("expected a JSON array of episodes, got ") + json::type_name(input));
+  require_array(input, source, "episodes");
   struct Action {
     int index;
     double heading, elevation;
@@ -106,18 +139,7 @@ nlohmann::ordered_json replay_episodes(std::shared_ptr<const NavigableCache> cac
     const std::string record = "entry " + std::to_string(e);
     const std::string scan = entry.at("scanId").get<std::string>();
     const std::string viewpoint = entry.at("viewpointId").get<std::string>();
-    if (!sim.cache().graphs().has_scan(scan))
-      throw DataError(
-          source, record, "scanId",
-          "unknown scan '" + scan + "' (not in " + sim.cache().graphs().dir() + "/scans.txt)");
-    const graph::ScanGraph& graph = sim.cache().graphs().scan(scan);
-    const auto ix = graph.index(viewpoint);
-    if (!ix)
-      throw DataError(source, record, "viewpointId",
-                      "unknown viewpoint '" + viewpoint + "' in scan " + scan);
-    if (!graph.included(*ix))
-      throw DataError(source, record, "viewpointId",
-                      "viewpoint '" + viewpoint + "' is excluded from the connectivity graph");
+    checked_viewpoint(sim.cache().graphs(), scan, viewpoint, {source, record});
     sim.newEpisode(0, scan, viewpoint, entry.at("heading").get<double>(),
                    entry.at("elevation").get<double>());
     nlohmann::ordered_json result = nlohmann::ordered_json::parse(entry.dump());
@@ -134,6 +156,44 @@ nlohmann::ordered_json replay_episodes(std::shared_ptr<const NavigableCache> cac
       }
     }
     result["states"] = std::move(states);
+    out.push_back(std::move(result));
+  }
+  return out;
+}
+
+nlohmann::ordered_json candidate_lists(const PanoramaCache& panorama, const nlohmann::json& input,
+                                       const std::string& source) {
+  require_array(input, source, "{\"scanId\", \"viewpointId\", \"viewIndex\"} entries");
+  struct Query {
+    std::string scan;
+    std::size_t ix;
+    int view;
+  };
+  std::vector<Query> queries;
+  for (std::size_t e = 0; e < input.size(); ++e) {
+    const auto& entry = input[e];
+    const json::Context ctx{source, "entry " + std::to_string(e)};
+    Query q;
+    q.scan = json::get<std::string>(entry, "scanId", ctx, "a string");
+    const auto viewpoint = json::get<std::string>(entry, "viewpointId", ctx, "a string");
+    const auto view = entry.find("viewIndex");
+    if (view == entry.end() || !view->is_number_integer() || view->get<std::int64_t>() < 0 ||
+        view->get<std::int64_t>() >= geom::kViewCount)
+      throw DataError(source, ctx.record, "viewIndex",
+                      std::string("expected an integer view index 0..35, got ") +
+                          (view == entry.end() ? "nothing" : view->dump()));
+    q.view = view->get<int>();
+    q.ix = checked_viewpoint(panorama.navigable().graphs(), q.scan, viewpoint, ctx);
+    queries.push_back(std::move(q));
+  }
+  nlohmann::ordered_json out = nlohmann::ordered_json::array();
+  std::vector<PanoramaCandidate> candidates;
+  for (std::size_t e = 0; e < input.size(); ++e) {
+    panorama.candidates(queries[e].scan, queries[e].ix, queries[e].view, candidates);
+    nlohmann::ordered_json result = nlohmann::ordered_json::parse(input[e].dump());
+    auto list = nlohmann::ordered_json::array();
+    for (const auto& c : candidates) list.push_back(candidate_to_json(c));
+    result["candidates"] = std::move(list);
     out.push_back(std::move(result));
   }
   return out;

@@ -49,6 +49,7 @@ class PanoramaCache {
   std::vector<PanoramaCandidate> candidates(const std::string& scan_id, std::size_t ix,
                                             int view_index) const;
   const NavigableCache& navigable() const { return *cache_; }
+  std::shared_ptr<const NavigableCache> navigable_ptr() const { return cache_; }
 
  private:
   struct Impl;

@@ -1,9 +1,11 @@
-// Replay of scripted episodes (the engine behind `vln_sim replay`).
+// The engines behind `vln_sim replay` (scripted episodes) and `vln_sim candidates` (EnvDrop
+// candidate lists).
 #pragma once
 
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "vln/sim/panorama.hpp"
 #include "vln/sim/simulator.hpp"
 
 namespace vln::sim {
@@ -21,5 +23,17 @@ nlohmann::ordered_json state_to_json(const SimState& state);
 /// "entry N" and the field.
 nlohmann::ordered_json replay_episodes(std::shared_ptr<const NavigableCache> cache,
                                        const nlohmann::json& input, const std::string& source);
+
+/// input: a JSON array of {"scanId", "viewpointId", "viewIndex" (0..35)}. Returns the same
+/// entries (their fields kept) plus "candidates": EnvDrop's make_candidate list for an agent at
+/// that viewpoint looking at that view, each {"viewpointId", "pointId", "idx", "heading",
+/// "elevation", "normalized_heading", "distance"}: heading relative to the view (the cached
+/// form, normalized_heading - (viewIndex % 12) * radians(30), not wrapped), elevation and
+/// normalized_heading absolute, distance = EnvDrop's 'distance', the angular offset
+/// sqrt(rel_heading^2 + rel_elevation^2) of the candidate in view pointId (radians). Malformed
+/// input, unknown scans or viewpoints, excluded viewpoints -> vln::DataError naming `source`,
+/// "entry N" and the field; nothing is computed before the whole input is checked.
+nlohmann::ordered_json candidate_lists(const PanoramaCache& panorama, const nlohmann::json& input,
+                                       const std::string& source);
 
 }  // namespace vln::sim
