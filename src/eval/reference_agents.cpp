@@ -1,11 +1,13 @@
 #include "vln/eval/reference_agents.hpp"
 
 #include <cmath>
+#include <memory>
 
 #include "vln/core/error.hpp"
 #include "vln/core/rng.hpp"
 #include "vln/geom/angles.hpp"
 #include "vln/graph/nav_graph.hpp"
+#include "vln/sim/panoramic_env.hpp"
 #include "vln/sim/simulator.hpp"
 #include "vln/sim/teacher.hpp"
 
@@ -106,6 +108,24 @@ std::vector<AgentResult> teacher_agent(const std::vector<data::Episode>& episode
       append_state(sim, r);
     }
     out.push_back(std::move(r));
+  }
+  return out;
+}
+
+std::vector<AgentResult> panoramic_teacher_agent(const std::vector<data::Episode>& episodes,
+                                                 const graph::NavGraphSet& graphs,
+                                                 int max_steps) {
+  if (max_steps < 0)
+    throw DataError("panoramic teacher agent", "", "max_steps",
+                    "expected >= 0 decisions, got " + std::to_string(max_steps));
+  auto navigable = std::make_shared<const sim::NavigableCache>(graphs, sim::SimConfig{});
+  sim::PanoramicEnv env(std::make_shared<const sim::PanoramaCache>(navigable), nullptr, 1);
+  std::vector<AgentResult> out;
+  out.reserve(episodes.size());
+  for (const auto& e : episodes) {
+    env.reset({&e});
+    for (int t = 0; t < max_steps && !env.ended(0); ++t) env.step(env.teacher_choices());
+    out.push_back({e.instr_id, env.trajectory(0)});
   }
   return out;
 }

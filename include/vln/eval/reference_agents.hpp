@@ -44,4 +44,14 @@ std::vector<AgentResult> random_agent(const std::vector<data::Episode>& episodes
 std::vector<AgentResult> teacher_agent(const std::vector<data::Episode>& episodes,
                                        const graph::NavGraphSet& graphs, int max_steps = 20);
 
+/// EnvDrop's candidate teacher (the next viewpoint on the shortest path, STOP at the goal) acted
+/// out through vln::sim::PanoramicEnv: every move is EnvDrop's make_equiv_action (up/down to
+/// the candidate's row, right turns to its view, then the move), and the trajectory is the
+/// executor's, one entry per low-level action after the start, as EnvDrop records it. At most
+/// `max_steps` panoramic decisions (the STOP included, as EnvDrop's maxAction loop); SR 1 by
+/// construction whenever the budget covers the shortest path. max_steps < 0 -> DataError.
+std::vector<AgentResult> panoramic_teacher_agent(const std::vector<data::Episode>& episodes,
+                                                 const graph::NavGraphSet& graphs,
+                                                 int max_steps = 20);
+
 }  // namespace vln::eval

@@ -34,6 +34,7 @@ struct Options {
   std::string agent;
   std::string seed = "0";  ///< text: converted strictly (common/cli_numbers.hpp)
   int teacher_steps = 20;
+  std::string action_space = "low-level";
   std::string split = "val_unseen";
   std::string data_dir = "data/synthetic_small";
   std::string connectivity_dir;
@@ -135,11 +136,13 @@ int run(const Options& opt, const EvalExtensions& ext) {
       results = eval::shortest_agent(episodes, graphs());
     else if (opt.agent == "stop")
       results = eval::stop_agent(episodes);
+    else if (opt.agent == "teacher" && opt.action_space == "panoramic")
+      results = eval::panoramic_teacher_agent(episodes, graphs(), opt.teacher_steps);
     else if (opt.agent == "teacher")
       results = eval::teacher_agent(episodes, graphs(), opt.teacher_steps);
     else
       results = eval::random_agent(episodes, graphs(), tools::parse_u64(opt.seed, "--seed"));
-    source = opt.agent + " agent";
+    source = opt.agent + (opt.action_space == "panoramic" ? " (panoramic) agent" : " agent");
   } else {
     results = decode_run(opt, ext, episodes, graph_set, source);
   }
@@ -214,9 +217,19 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
   app.add_option("--seed", opt.seed, "seed of the random agent, 0..18446744073709551615")
       ->capture_default_str();
   app.add_option("--teacher-steps", opt.teacher_steps,
-                 "episode budget of the teacher agent (the Seq2Seq recipes' train.max_episode_len)")
+                 "episode budget of the teacher agent: low-level actions (the Seq2Seq recipes' "
+                 "train.max_episode_len) or, with --action-space panoramic, panoramic decisions "
+                 "(EnvDrop's maxAction)")
       ->check(CLI::Range(0, 1000))
       ->capture_default_str();
+  auto* action_space_opt =
+      app.add_option("--action-space", opt.action_space,
+                     "action space of --agent teacher: low-level (the Seq2Seq teacher) or "
+                     "panoramic (EnvDrop's candidate teacher: the next viewpoint on the shortest "
+                     "path, reached by make_equiv_action's turns and move; the trajectory has "
+                     "one entry per low-level action, as EnvDrop records it)")
+          ->check(CLI::IsMember({"low-level", "panoramic"}))
+          ->capture_default_str();
   app.add_option("--split", opt.split, "split name: R2R_<split>.json")->capture_default_str();
   app.add_option("--data", opt.data_dir,
                  "dataset directory (with --run: the run's dataset unless given)")
@@ -272,6 +285,9 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       opt.data_dir = trained_on.data_dir;
       if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;
     }
+    if (action_space_opt->count() > 0 && opt.agent != "teacher")
+      throw DataError("--action-space", "", "action-space",
+                      "applies to --agent teacher only");
     if (!have_input) {
       std::cerr << "vln_eval: give --results FILE, --agent shortest|stop|random|teacher or --run "
                    "DIR (see "

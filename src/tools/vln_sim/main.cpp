@@ -1,6 +1,7 @@
 // vln_sim: command-line access to the simulator.
 //   vln_sim replay --connectivity DIR --input FILE.json --output OUT.json
 //                  [--width 640 --height 480 --vfov 60]
+//   vln_sim candidates --connectivity DIR --input FILE.json --output OUT.json
 #include <CLI/CLI.hpp>
 #include <iostream>
 #include <memory>
@@ -9,6 +10,7 @@
 #include "vln/core/io.hpp"
 #include "vln/geom/angles.hpp"
 #include "vln/graph/nav_graph.hpp"
+#include "vln/sim/panorama.hpp"
 #include "vln/sim/replay.hpp"
 #include "vln/sim/simulator.hpp"
 
@@ -41,7 +43,33 @@ int main(int argc, char** argv) {
   replay->add_flag("--continuous", continuous,
                    "Continuous viewing angles instead of 30-degree views (default: discretized)");
 
+  auto* candidates = app.add_subcommand(
+      "candidates",
+      "EnvDrop's panoramic candidates (r2r_src/env.py make_candidate, R2R settings: 640x480, "
+      "vfov 60, discretized). Input: a JSON list of {\"scanId\", \"viewpointId\", "
+      "\"viewIndex\" (0..35)}. Output: the same list with \"candidates\": [{\"viewpointId\", "
+      "\"pointId\", \"idx\", \"heading\", \"elevation\", \"normalized_heading\", "
+      "\"distance\"}, ...] in order of first discovery (sweep from view 0); heading is relative "
+      "to the given view (normalized_heading - (viewIndex % 12) * 30 deg, not wrapped), "
+      "elevation and normalized_heading are absolute, distance is EnvDrop's angular offset of "
+      "the candidate in view pointId; all in radians. STOP is not listed.");
+  candidates
+      ->add_option("--connectivity", connectivity,
+                   "Directory with scans.txt and <scan>_connectivity.json")
+      ->capture_default_str();
+  candidates->add_option("--input", input, "Viewpoints and views (JSON)")->required();
+  candidates->add_option("--output", output, "Where to write the candidate lists (JSON)")
+      ->required();
+
   return vln::tools::parse_and_run(app, argc, argv, "vln_sim", [&]() -> int {
+    if (candidates->parsed()) {
+      vln::graph::NavGraphSet graphs(connectivity);
+      auto cache = std::make_shared<vln::sim::NavigableCache>(graphs, vln::sim::SimConfig{});
+      const vln::sim::PanoramaCache panorama(cache);
+      const auto queries = vln::io::read_json(input);
+      const auto result = vln::sim::candidate_lists(panorama, queries, input);
+      vln::io::write_file_atomic(output, result.dump(1) + "\n");
+    }
     if (replay->parsed()) {
       vln::sim::SimConfig cfg;
       cfg.width = width;
