@@ -56,6 +56,7 @@ vln_add_fuzzer(r2r LIBS vln::data SEEDS
 vln_add_fuzzer(features_tsv LIBS vln::data SEEDS ${fixtures}/data/features_tiny.tsv)
 vln_add_fuzzer(feature_cache LIBS vln::data SEEDS ${VLN_FUZZ_SEED_OUT}/feature_cache)
 vln_add_fuzzer(sim_replay LIBS vln::sim)
+vln_add_fuzzer(sim_candidates LIBS vln::sim)
 if(TARGET vln_eval)
   vln_add_fuzzer(results LIBS vln::eval SEEDS ${fixtures}/eval/results_hand.json)
 endif()

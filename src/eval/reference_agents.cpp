@@ -113,8 +113,7 @@ std::vector<AgentResult> teacher_agent(const std::vector<data::Episode>& episode
 }
 
 std::vector<AgentResult> panoramic_teacher_agent(const std::vector<data::Episode>& episodes,
-                                                 const graph::NavGraphSet& graphs,
-                                                 int max_steps) {
+                                                 const graph::NavGraphSet& graphs, int max_steps) {
   if (max_steps < 0)
     throw DataError("panoramic teacher agent", "", "max_steps",
                     "expected >= 0 decisions, got " + std::to_string(max_steps));

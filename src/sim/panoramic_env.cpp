@@ -13,15 +13,18 @@ namespace {
 // Python's math.radians(30): 30 * (pi / 180), the base heading step of EnvDrop.
 const double kRadians30 = 30.0 * (geom::kPi / 180.0);
 
-double base_heading(int view_index) { return (view_index % geom::kHeadingCount) * kRadians30; }
+double base_heading(int view_index) {
+  return (view_index % geom::kHeadingCount) * kRadians30;
+}
 
 std::vector<float> build_point_angle_table() {
   const std::size_t row = kAngleFeatureSize;
   std::vector<float> table(static_cast<std::size_t>(geom::kViewCount) * geom::kViewCount * row);
   for (int base = 0; base < geom::kViewCount; ++base)
     for (int view = 0; view < geom::kViewCount; ++view)
-      angle_feature(discrete_heading(view) - base_heading(base), discrete_elevation(view),
-                    table.data() + (static_cast<std::size_t>(base) * geom::kViewCount + view) * row);
+      angle_feature(
+          discrete_heading(view) - base_heading(base), discrete_elevation(view),
+          table.data() + (static_cast<std::size_t>(base) * geom::kViewCount + view) * row);
   return table;
 }
 
@@ -34,10 +37,9 @@ std::shared_ptr<const NavigableCache> navigable_of(
 }  // namespace
 
 void angle_feature(double heading, double elevation, float* out) {
-  const float block[4] = {static_cast<float>(std::sin(heading)),
-                          static_cast<float>(std::cos(heading)),
-                          static_cast<float>(std::sin(elevation)),
-                          static_cast<float>(std::cos(elevation))};
+  const float block[4] = {
+      static_cast<float>(std::sin(heading)), static_cast<float>(std::cos(heading)),
+      static_cast<float>(std::sin(elevation)), static_cast<float>(std::cos(elevation))};
   for (int k = 0; k < kAngleFeatureSize; ++k) out[k] = block[k % 4];
 }
 
@@ -57,9 +59,7 @@ const float* point_angle_features(int view_index) {
 
 PanoramicEnv::PanoramicEnv(std::shared_ptr<const PanoramaCache> panorama,
                            const data::FeatureStore* features, std::size_t capacity)
-    : panorama_(std::move(panorama)),
-      features_(features),
-      sim_(navigable_of(panorama_), capacity) {
+    : panorama_(std::move(panorama)), features_(features), sim_(navigable_of(panorama_), capacity) {
   VLN_CHECK(panorama_->navigable().config().discretized,
             "the panoramic environment needs a discretized simulator");
 }
@@ -85,8 +85,8 @@ void PanoramicEnv::start(std::size_t i) {
   s.ix = sim_.location_index(i);
   s.view_index = sim_.view_index(i);
   if (!g.next_hop(s.ix, s.goal_ix))
-    throw DataError(g.source().empty() ? g.scan_id() : g.source(), "episode " + ep.instr_id,
-                    "path", "goal " + ep.path.back() + " is unreachable from " + ep.path.front());
+    throw DataError(g.source().empty() ? g.scan_id() : g.source(), "episode " + ep.instr_id, "path",
+                    "goal " + ep.path.back() + " is unreachable from " + ep.path.front());
   const SimState& state = sim_.state(i);
   s.trajectory = {PathEntry{s.ix, state.heading, state.elevation}};
   s.ended = false;
@@ -116,7 +116,8 @@ void PanoramicEnv::observe(std::size_t i) {
     throw DataError(g.source().empty() ? g.scan_id() : g.source(), "scan " + g.scan_id(),
                     "unobstructed",
                     "the shortest path to " + g.id(s.goal_ix) + " goes from " + o.viewpoint +
-                        " to " + g.id(next) + ", which the simulator cannot move to (an "
+                        " to " + g.id(next) +
+                        ", which the simulator cannot move to (an "
                         "asymmetric unobstructed pair)");
   o.teacher = static_cast<int>(it - o.candidates.begin());
 }
@@ -192,7 +193,8 @@ std::vector<data::TrajectoryPoint> PanoramicEnv::trajectory(std::size_t i) const
   const graph::ScanGraph& g = sim_.graph(i);
   std::vector<data::TrajectoryPoint> out;
   out.reserve(states_.at(i).trajectory.size());
-  for (const PathEntry& e : states_[i].trajectory) out.push_back({g.id(e.ix), e.heading, e.elevation});
+  for (const PathEntry& e : states_[i].trajectory)
+    out.push_back({g.id(e.ix), e.heading, e.elevation});
   return out;
 }
 

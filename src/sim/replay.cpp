@@ -62,9 +62,9 @@ std::size_t checked_viewpoint(const graph::NavGraphSet& graphs, const std::strin
 
 void require_array(const nlohmann::json& input, const std::string& source, const char* what) {
   if (!input.is_array())
-    throw DataError(source, "", "",
-                    std::string("expected a JSON array of ") + what + ", got " +
-                        json::type_name(input));
+    throw DataError(
+        source, "", "",
+        std::string("expected a JSON array of ") + what + ", got " + json::type_name(input));
 }
 
 nlohmann::ordered_json candidate_to_json(const PanoramaCandidate& c) {

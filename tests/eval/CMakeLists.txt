@@ -2,10 +2,12 @@ if(NOT TARGET vln_eval)
   return()
 endif()
 vln_add_test(test_eval_metrics LABEL unit SOURCES test_metrics.cpp LIBS vln::eval vln::graph vln::data)
-vln_add_test(test_eval_r2r LABEL r2r SOURCES test_eval_r2r.cpp LIBS vln::eval vln::graph vln::data)
+vln_add_test(test_eval_r2r LABEL r2r SOURCES test_eval_r2r.cpp LIBS vln::eval vln::sim vln::graph
+  vln::data)
 if(TARGET vln_eval_tool)
   # vln_eval end to end; --run and --draw go through vln_eval_full, which vln_eval starts.
-  vln_add_test(test_eval_cli LABEL integration SOURCES test_eval_cli.cpp LIBS vln::core)
+  # Suite EvalCliR2R runs the panoramic teacher on the real val splits (test_eval_cli_r2r).
+  vln_add_test(test_eval_cli LABEL integration SOURCES test_eval_cli.cpp LIBS vln::core R2R_SUITES)
   target_compile_definitions(test_eval_cli PRIVATE VLN_EVAL_BIN="$<TARGET_FILE:vln_eval_tool>"
     VLN_EVAL_FULL_BIN="$<TARGET_FILE:vln_eval_full>")
   add_dependencies(test_eval_cli vln_eval_tool vln_eval_full)

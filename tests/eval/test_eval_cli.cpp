@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -69,6 +70,60 @@ TEST(EvalCli, AgentsWriteAndScore) {
   EXPECT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("\"success_rate\": 0.0"), std::string::npos) << r.output;
   std::filesystem::remove(out);
+}
+
+// EnvDrop's candidate teacher through the panoramic executor on the fixture world: 2_0 (E B C,
+// heading 180 deg) turns right 9 times at B before moving to C (the executor always turns
+// right), 3_0 (C D F, heading 0) turns right 3 times at C; STOP adds no entry.
+TEST(EvalCli, PanoramicTeacherRecordsTheExecutorsEntries) {
+  std::string out = temp_file("panoramic.json", "");
+  RunResult r = run("--agent teacher --action-space panoramic --out " + out + kArgs);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("teacher (panoramic) agent"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("SR        1.0000"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("SPL       1.0000"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("steps     6.3333"), std::string::npos) << r.output;  // (3 + 11 + 5) / 3
+  std::ifstream in(out);
+  const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  const std::string e2 = R"(["vpE", 3.141592653589793, 0.0], ["vpB", 3.141592653589793, 0.0], )"
+                         R"(["vpB", 3.665191429188092, 0.0])";
+  EXPECT_NE(text.find(e2), std::string::npos) << text;
+  EXPECT_NE(text.find(R"(["vpB", 1.5707963267948966, 0.0], ["vpC", 1.5707963267948966, 0.0]]})"),
+            std::string::npos)
+      << text;
+  EXPECT_NE(text.find(R"(["vpC", 0.0, 0.0], ["vpC", 0.5235987755982988, 0.0])"), std::string::npos)
+      << text;
+  // The default stays the low-level teacher.
+  const RunResult low = run("--agent teacher" + kArgs);
+  ASSERT_EQ(low.code, 0) << low.output;
+  EXPECT_EQ(low.output, run("--agent teacher --action-space low-level" + kArgs).output);
+  EXPECT_EQ(low.output.find("panoramic"), std::string::npos) << low.output;
+  r = run("--agent shortest --action-space panoramic" + kArgs);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("applies to --agent teacher only"), std::string::npos) << r.output;
+  EXPECT_EQ(run("--agent teacher --action-space sideways" + kArgs).code, 2);
+  std::filesystem::remove(out);
+}
+
+// Real val_seen and val_unseen: the panoramic teacher succeeds everywhere, along shortest paths,
+// with EnvDrop's trajectory granularity (~25 entries per episode, digest 2.5).
+TEST(EvalCliR2R, PanoramicTeacherSucceedsOnValSeenAndUnseen) {
+  const std::string data = VLN_SHARED_DATA;
+  if (!std::filesystem::exists(data + "/connectivity/scans.txt"))
+    GTEST_SKIP() << "real data not found at " << data << " (../shared/data); r2r tests skipped";
+  for (const std::string split : {"val_seen", "val_unseen"}) {
+    RunResult r = run("--agent teacher --action-space panoramic --json --split " + split +
+                      " --data " + data + "/r2r --connectivity " + data + "/connectivity");
+    ASSERT_EQ(r.code, 0) << r.output.substr(0, 2000);
+    const auto report = nlohmann::json::parse(r.output.substr(r.output.find('{')));
+    const auto& summary = report.at("summary");
+    EXPECT_EQ(report.at("episodes"), split == "val_seen" ? 1020 : 2349);
+    EXPECT_EQ(summary.at("success_rate").get<double>(), 1.0) << split;
+    EXPECT_EQ(summary.at("nav_error").get<double>(), 0.0) << split;
+    EXPECT_GT(summary.at("spl").get<double>(), 0.9999) << split;
+    EXPECT_GT(summary.at("steps").get<double>(), 20.0) << split;
+    EXPECT_LT(summary.at("steps").get<double>(), 32.0) << split;
+  }
 }
 
 TEST(EvalCli, DrawsTheFirstEpisodesAsPictures) {

@@ -10,6 +10,7 @@
 #include "vln/eval/reference_agents.hpp"
 #include "vln/eval/results.hpp"
 #include "vln/graph/nav_graph.hpp"
+#include "vln/sim/panoramic_env.hpp"
 
 namespace {
 
@@ -118,6 +119,41 @@ TEST(EvalR2R, TeacherAgentCeilingOnValUnseen) {
   EXPECT_LT(t20.spl, t20.success_rate);
   EXPECT_GT(t60.success_rate, t20.success_rate);
   EXPECT_LE(t20.steps, 20.0);
+}
+
+// The panoramic teacher's trajectories are exactly the executor's (PanoramicEnv driven by its
+// teacher here, one episode in 7), and it succeeds on every val_unseen episode along a
+// shortest path; with no budget it stays at the start.
+TEST(EvalR2R, PanoramicTeacherIsTheExecutorAndSucceedsEverywhere) {
+  if (!have_data()) GTEST_SKIP() << "real R2R data not found under " << kData;
+  Real r;
+  auto episodes = r.dataset.load_episodes("val_unseen");
+  const auto results = vln::eval::panoramic_teacher_agent(episodes, r.graphs, 20);
+  ASSERT_EQ(results.size(), episodes.size());
+  auto navigable = std::make_shared<vln::sim::NavigableCache>(r.graphs, vln::sim::SimConfig{});
+  vln::sim::PanoramicEnv env(std::make_shared<vln::sim::PanoramaCache>(navigable), nullptr, 1);
+  for (std::size_t e = 0; e < episodes.size(); e += 7) {
+    env.reset({&episodes[e]});
+    while (!env.ended(0)) env.step(env.teacher_choices());
+    const auto expected = env.trajectory(0);
+    const auto& got = results[e].trajectory;
+    ASSERT_EQ(got.size(), expected.size()) << episodes[e].instr_id;
+    for (std::size_t k = 0; k < got.size(); ++k) {
+      EXPECT_EQ(got[k].viewpoint, expected[k].viewpoint);
+      EXPECT_EQ(got[k].heading, expected[k].heading);
+      EXPECT_EQ(got[k].elevation, expected[k].elevation);
+    }
+  }
+  vln::eval::Evaluator ev(r.graphs, episodes, "val_unseen");
+  const auto s = ev.evaluate(results, "panoramic teacher").summary;
+  EXPECT_EQ(s.success_rate, 1.0);
+  EXPECT_EQ(s.nav_error, 0.0);
+  EXPECT_GT(s.spl, 0.9999);
+  EXPECT_GT(s.steps, 20.0);  // every 30-degree turn is an entry (EnvDrop, digest 2.5)
+  const auto zero = ev.evaluate(vln::eval::panoramic_teacher_agent(episodes, r.graphs, 0), "t0");
+  EXPECT_EQ(zero.summary.success_rate, 0.0);
+  EXPECT_EQ(zero.summary.steps, 0.0);
+  EXPECT_THROW(vln::eval::panoramic_teacher_agent(episodes, r.graphs, -1), vln::DataError);
 }
 
 }  // namespace

@@ -2,14 +2,13 @@
 // (tests/fixtures/eval/README.md) and the six-node graph, and (suites *R2R*) on the real graphs.
 #include <gtest/gtest.h>
 
-#include "../common/shared_data.hpp"
-
 #include <cmath>
 #include <map>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "../common/shared_data.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/rng.hpp"
 #include "vln/data/dataset.hpp"
@@ -354,8 +353,8 @@ std::vector<RealCandidate> envdrop_sweep(Simulator& sim, const std::string& scan
     EXPECT_EQ(state.viewIndex, ix);
     for (std::size_t j = 1; j < state.navigableLocations.size(); ++j) {
       const Viewpoint& loc = state.navigableLocations[j];
-      const double distance = std::sqrt(loc.rel_heading * loc.rel_heading +
-                                        loc.rel_elevation * loc.rel_elevation);
+      const double distance =
+          std::sqrt(loc.rel_heading * loc.rel_heading + loc.rel_elevation * loc.rel_elevation);
       auto it = slot.find(loc.viewpointId);
       if (it != slot.end() && !(distance < found[it->second].distance)) continue;
       if (it == slot.end()) {

@@ -2,14 +2,13 @@
 // graphs: field names and values, errors with exit code 2.
 #include <gtest/gtest.h>
 
-#include "../common/shared_data.hpp"
-
 #include <cstdlib>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "../common/shared_data.hpp"
 #include "vln/core/io.hpp"
 #include "vln/geom/angles.hpp"
 #include "vln/graph/nav_graph.hpp"
@@ -32,8 +31,8 @@ std::string temp_path(const std::string& name) {
 nlohmann::json run_candidates(const std::string& connectivity, const nlohmann::json& input) {
   const std::string in = temp_path("in.json"), out = temp_path("out.json");
   std::ofstream(in) << input.dump();
-  EXPECT_EQ(run("candidates --connectivity " + connectivity + " --input " + in + " --output " + out),
-            0);
+  EXPECT_EQ(
+      run("candidates --connectivity " + connectivity + " --input " + in + " --output " + out), 0);
   return vln::io::read_json(out);
 }
 

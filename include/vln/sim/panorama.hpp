@@ -15,17 +15,18 @@ namespace vln::sim {
 
 /// One EnvDrop candidate (r2r_src/env.py make_candidate).
 struct PanoramaCandidate {
-  std::uint32_t ix = 0;      ///< neighbour's index in the scan
-  std::string viewpointId;   ///< neighbour's id
-  int pointId = 0;           ///< absolute view index (0..35) it is seen best from
-  int idx = 0;               ///< its index in that view's navigableLocations (>= 1)
+  std::uint32_t ix = 0;     ///< neighbour's index in the scan
+  std::string viewpointId;  ///< neighbour's id
+  int pointId = 0;          ///< absolute view index (0..35) it is seen best from
+  int idx = 0;              ///< its index in that view's navigableLocations (>= 1)
   /// Heading relative to the agent's current view heading (radians, NOT wrapped): EnvDrop's
   /// cached form normalized_heading - (viewIndex % 12) * radians(30).
   double heading = 0;
   double elevation = 0;           ///< absolute elevation from the horizon (radians)
   double normalized_heading = 0;  ///< absolute: view heading + rel_heading in that view
-  double angular_distance = 0;    ///< sqrt(rel_heading^2 + rel_elevation^2) in view pointId
-  double distance = 0;            ///< metres (MatterSim rel_distance)
+  /// sqrt(rel_heading^2 + rel_elevation^2) in view pointId: EnvDrop's 'distance' field
+  double angular_distance = 0;
+  double distance = 0;  ///< metres (MatterSim rel_distance; not EnvDrop's 'distance')
 };
 
 /// EnvDrop's sweep (views 0..35 from heading 0, elevation -30 deg): per neighbour the view with
@@ -61,9 +62,9 @@ class PanoramaCache {
 struct SfCandidate {
   std::uint32_t ix = 0;
   std::string viewpointId;
-  int absViewIndex = 0;   ///< absolute view it is seen best from
-  double rel_heading = 0;     ///< relative to the agent's heading, wrapped to [-pi, pi]
-  double rel_elevation = 0;   ///< absolute elevation from the horizon
+  int absViewIndex = 0;      ///< absolute view it is seen best from
+  double rel_heading = 0;    ///< relative to the agent's heading, wrapped to [-pi, pi]
+  double rel_elevation = 0;  ///< absolute elevation from the horizon
   double angular_distance = 0;
 };
 /// SF's sweep from the agent's view (rows from looking down, headings from the agent's):

@@ -34,7 +34,7 @@ const float* point_angle_features(int view_index);
 
 /// One trajectory entry, compact so that copying a state is cheap (no strings).
 struct PathEntry {
-  std::uint32_t ix = 0;  ///< viewpoint index in the scan
+  std::uint32_t ix = 0;               ///< viewpoint index in the scan
   double heading = 0, elevation = 0;  ///< radians, as the simulator state holds them
 };
 

@@ -286,8 +286,7 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;
     }
     if (action_space_opt->count() > 0 && opt.agent != "teacher")
-      throw DataError("--action-space", "", "action-space",
-                      "applies to --agent teacher only");
+      throw DataError("--action-space", "", "action-space", "applies to --agent teacher only");
     if (!have_input) {
       std::cerr << "vln_eval: give --results FILE, --agent shortest|stop|random|teacher or --run "
                    "DIR (see "

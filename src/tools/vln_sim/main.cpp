@@ -6,6 +6,7 @@
 #include <iostream>
 #include <memory>
 
+#include "common/cli_main.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/geom/angles.hpp"
@@ -13,8 +14,6 @@
 #include "vln/sim/panorama.hpp"
 #include "vln/sim/replay.hpp"
 #include "vln/sim/simulator.hpp"
-
-#include "common/cli_main.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"vln_sim: MatterSim-compatible simulator (discretized views, rendering off)"};
@@ -30,8 +29,9 @@ int main(int argc, char** argv) {
       "\"elevation\", \"actions\": [[index, heading, elevation], ...]} (radians). Output: the same "
       "list with \"states\": the state after newEpisode and after each action, with MatterSim "
       "field names (radians, metres); a rejected action gets \"error\" and the unchanged state.");
-  replay->add_option("--connectivity", connectivity,
-                     "Directory with scans.txt and <scan>_connectivity.json")
+  replay
+      ->add_option("--connectivity", connectivity,
+                   "Directory with scans.txt and <scan>_connectivity.json")
       ->capture_default_str();
   replay->add_option("--input", input, "Episodes to replay (JSON)")->required();
   replay->add_option("--output", output, "Where to write the states (JSON)")->required();
