@@ -7,10 +7,52 @@
 namespace vln::models {
 
 const char* action_name(std::int64_t action) {
-  static const char* names[] = {"left",  "right", "up",      "down",
+  static const char* names[] = {"left",    "right", "up",      "down",
                                 "forward", "<end>", "<start>", "<ignore>"};
   VLN_CHECK(action >= 0 && action < kNumActionInputs, "action " << action);
   return names[action];
+}
+
+const char* attachment_name(CausalAttachment attachment) {
+  switch (attachment) {
+    case CausalAttachment::kInputFeature: return "input_feature";
+    case CausalAttachment::kVisualProjection: return "visual_projection";
+    case CausalAttachment::kAttendedContext: return "attended_context";
+  }
+  VLN_CHECK(false, "attachment " << static_cast<int>(attachment));
+  return "";
+}
+
+CausalAttachment parse_causal_attachment(const std::string& name) {
+  for (auto a : {CausalAttachment::kInputFeature, CausalAttachment::kVisualProjection,
+                 CausalAttachment::kAttendedContext})
+    if (name == attachment_name(a)) return a;
+  throw DataError(
+      "recipe", "", "causal.attach",
+      "expected input_feature, visual_projection or attended_context, got '" + name + "'");
+}
+
+CausalModuleConfig causal_module_config(const Seq2SeqConfig& config) {
+  CausalModuleConfig c;
+  c.action_dim = config.action_embedding;
+  c.alpha = config.causal_alpha;
+  c.detach_target = config.causal_detach_target;
+  switch (config.causal_attach) {
+    case CausalAttachment::kInputFeature:
+      c.visual_dim = config.feature_dim;  // the raw f_t, also when the projection is on
+      c.target_dim = config.feature_dim;
+      break;
+    case CausalAttachment::kVisualProjection:
+      c.visual_dim = config.visual_projection;
+      c.target_dim = config.visual_projection;
+      c.statistics = TargetStatistics::kRunning;
+      break;
+    case CausalAttachment::kAttendedContext:
+      c.visual_dim = config.hidden;
+      c.target_dim = config.feature_dim;
+      break;
+  }
+  return c;
 }
 
 void Seq2SeqConfig::validate() const {
@@ -27,18 +69,35 @@ void Seq2SeqConfig::validate() const {
   if (!(dropout >= 0.0 && dropout < 1.0))
     throw DataError("recipe", "", "model.dropout",
                     "expected a probability in [0, 1), got " + std::to_string(dropout));
-  if (causal) CausalModuleConfig{feature_dim, action_embedding, causal_alpha, true}.validate();
+  if (visual_projection < 0)
+    throw DataError("recipe", "", "model.visual_projection",
+                    "expected >= 0 (0 = off), got " + std::to_string(visual_projection));
+  if (visual_projection > 0 && feature_dim == 0)
+    throw DataError("recipe", "", "model.visual_projection",
+                    "the projection needs visual features; the recipe runs in no-vision mode "
+                    "(data.features empty) - set model.visual_projection 0 or give features");
+  if (causal) validate_causal();
+}
+
+void Seq2SeqConfig::validate_causal() const {
+  if (feature_dim == 0)  // every attachment predicts from or towards the view features
+    throw DataError("recipe", "", "causal.enabled",
+                    "the causal module needs visual features; the recipe runs in no-vision "
+                    "mode (data.features empty) - disable causal or give features");
+  if (causal_attach == CausalAttachment::kVisualProjection && visual_projection == 0)
+    throw DataError("recipe", "", "causal.attach",
+                    "visual_projection needs model.visual_projection > 0 (the projection size)");
+  causal_module_config(*this).validate();
 }
 
 // ---- Encoder ------------------------------------------------------------------------------
 EncoderLSTMImpl::EncoderLSTMImpl(const Seq2SeqConfig& config) : hidden_(config.hidden) {
   embedding_ = register_module(
-      "embedding", torch::nn::Embedding(torch::nn::EmbeddingOptions(config.vocab_size,
-                                                                    config.word_embedding)
-                                            .padding_idx(0)));
+      "embedding",
+      torch::nn::Embedding(
+          torch::nn::EmbeddingOptions(config.vocab_size, config.word_embedding).padding_idx(0)));
   dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
-  lstm_ = register_module(
-      "lstm", torch::nn::LSTMCell(config.word_embedding, config.hidden));
+  lstm_ = register_module("lstm", torch::nn::LSTMCell(config.word_embedding, config.hidden));
   encoder2decoder_ =
       register_module("encoder2decoder", torch::nn::Linear(config.hidden, config.hidden));
 }
@@ -87,26 +146,42 @@ std::pair<torch::Tensor, torch::Tensor> SoftDotAttentionImpl::forward(
     const torch::Tensor& h, const torch::Tensor& context, const torch::Tensor& pad_mask) {
   // Batched dot products as broadcast multiply + sum: LibTorch's CPU bmm runs one tiny GEMM
   // per batch row for these [1 x D] x [D x L] shapes, several times slower (forward + backward).
-  auto target = linear_in_->forward(h).unsqueeze(1);                 // [B, 1, D]
-  auto scores = (context * target).sum(2);                           // [B, L]
+  auto target = linear_in_->forward(h).unsqueeze(1);  // [B, 1, D]
+  auto scores = (context * target).sum(2);            // [B, L]
   scores = scores.masked_fill(pad_mask, -std::numeric_limits<float>::infinity());
   auto weights = torch::softmax(scores, 1);
-  auto weighted = (context * weights.unsqueeze(2)).sum(1);           // [B, D]
+  auto weighted = (context * weights.unsqueeze(2)).sum(1);  // [B, D]
   auto h_tilde = torch::tanh(linear_out_->forward(torch::cat({weighted, h}, 1)));
   return {h_tilde, weights};
 }
 
 // ---- Decoder ------------------------------------------------------------------------------
 AttnDecoderLSTMImpl::AttnDecoderLSTMImpl(const Seq2SeqConfig& config)
-    : feature_dim_(config.feature_dim) {
+    : feature_dim_(config.feature_dim),
+      visual_input_dim_(config.visual_projection > 0 ? config.visual_projection
+                                                     : config.feature_dim) {
   action_embedding_ = register_module(
       "action_embedding", torch::nn::Embedding(kNumActionInputs, config.action_embedding));
   dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
   lstm_ = register_module(
-      "lstm", torch::nn::LSTMCell(config.action_embedding + config.feature_dim, config.hidden));
+      "lstm", torch::nn::LSTMCell(config.action_embedding + visual_input_dim_, config.hidden));
   attention_ = register_module("attention", SoftDotAttention(config.hidden));
   decoder2action_ =
       register_module("decoder2action", torch::nn::Linear(config.hidden, kNumActionOutputs));
+  if (config.visual_projection > 0) {
+    projection_ = register_module("projection",
+                                  torch::nn::Linear(config.feature_dim, config.visual_projection));
+    projection_norm_ = register_module(
+        "projection_norm",
+        torch::nn::LayerNorm(torch::nn::LayerNormOptions({config.visual_projection})));
+  }
+}
+
+torch::Tensor AttnDecoderLSTMImpl::project(const torch::Tensor& feature) {
+  if (!projection_) return feature;
+  VLN_CHECK(feature.dim() == 2 && feature.size(1) == feature_dim_,
+            "feature " << feature.sizes() << " vs feature_dim " << feature_dim_);
+  return projection_norm_->forward(torch::relu(projection_->forward(feature)));
 }
 
 torch::Tensor AttnDecoderLSTMImpl::embed_action(const torch::Tensor& actions) {
@@ -114,13 +189,14 @@ torch::Tensor AttnDecoderLSTMImpl::embed_action(const torch::Tensor& actions) {
 }
 
 DecoderOutput AttnDecoderLSTMImpl::forward(const torch::Tensor& prev_action,
-                                           const torch::Tensor& feature, const torch::Tensor& h,
-                                           const torch::Tensor& c, const EncoderOutput& encoded) {
+                                           const torch::Tensor& visual_input,
+                                           const torch::Tensor& h, const torch::Tensor& c,
+                                           const EncoderOutput& encoded) {
   auto input = embed_action(prev_action);
-  if (feature_dim_ > 0) {
-    VLN_CHECK(feature.dim() == 2 && feature.size(1) == feature_dim_,
-              "feature " << feature.sizes() << " vs feature_dim " << feature_dim_);
-    input = torch::cat({input, feature}, 1);
+  if (visual_input_dim_ > 0) {
+    VLN_CHECK(visual_input.dim() == 2 && visual_input.size(1) == visual_input_dim_,
+              "visual input " << visual_input.sizes() << " vs " << visual_input_dim_);
+    input = torch::cat({input, visual_input}, 1);
   }
   auto [h1, c1] = lstm_->forward(dropout_->forward(input), std::make_tuple(h, c));
   auto [h_tilde, weights] =
@@ -129,6 +205,7 @@ DecoderOutput AttnDecoderLSTMImpl::forward(const torch::Tensor& prev_action,
   out.h = h1;
   out.c = c1;
   out.attention = weights;
+  out.h_tilde = h_tilde;
   out.logits = decoder2action_->forward(h_tilde);
   return out;
 }
@@ -139,9 +216,7 @@ Seq2SeqModelImpl::Seq2SeqModelImpl(const Seq2SeqConfig& config) : config_(config
   encoder = register_module("encoder", EncoderLSTM(config_));
   decoder = register_module("decoder", AttnDecoderLSTM(config_));
   if (config_.causal) {
-    causal = register_module(
-        "causal", CausalModule(CausalModuleConfig{config_.feature_dim, config_.action_embedding,
-                                                  config_.causal_alpha, true}));
+    causal = register_module("causal", CausalModule(causal_module_config(config_)));
   }
 }
 
