@@ -1,6 +1,9 @@
 #include "vln/agents/workspace.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <iomanip>
+#include <set>
 #include <sstream>
 
 #include "vln/core/error.hpp"
@@ -70,6 +73,35 @@ nlohmann::json Workspace::data_signature() const {
           {"tokenizer_fingerprint", fingerprint.str()},
           {"feature_dim", feature_dim()},
           {"dataset_fingerprint", dataset_fingerprint}};
+}
+
+std::pair<std::vector<float>, std::vector<float>> Workspace::train_feature_statistics() const {
+  VLN_CHECK(features, "train_feature_statistics without features");
+  std::set<std::string> scans;
+  for (const auto& ep : train_episodes) scans.insert(ep.scan);
+  const auto dim = static_cast<std::size_t>(features->dim());
+  std::vector<double> sum(dim, 0.0), sum_sq(dim, 0.0);
+  std::size_t count = 0;
+  for (std::size_t row = 0; row < features->size(); ++row) {
+    if (!scans.count(features->scan(row))) continue;
+    const float* views = features->row(row);
+    for (int v = 0; v < data::FeatureStore::kViews; ++v, ++count)
+      for (std::size_t d = 0; d < dim; ++d) {
+        const double x = views[static_cast<std::size_t>(v) * dim + d];
+        sum[d] += x;
+        sum_sq[d] += x * x;
+      }
+  }
+  if (count == 0)
+    throw DataError(feature_file, "", "features",
+                    "no feature rows for the scans of the train split");
+  std::vector<float> mean(dim), std(dim);
+  for (std::size_t d = 0; d < dim; ++d) {
+    const double m = sum[d] / static_cast<double>(count);
+    mean[d] = static_cast<float>(m);
+    std[d] = static_cast<float>(std::sqrt(std::max(0.0, sum_sq[d] / count - m * m)));
+  }
+  return {mean, std};
 }
 
 std::string tokenizer_file_name(const std::string& tokenizer_kind) {

@@ -438,10 +438,11 @@ TEST_F(TinyWorld, CheckpointThatDoesNotMatchIsRefused) {
     train::evaluate_run(dir, "val_seen", "last", "", "", false);
     FAIL() << "accepted";
   } catch (const DataError& e) {
-    EXPECT_EQ(e.field(), "hidden");
+    EXPECT_EQ(e.field(), "signature.model.hidden");
     EXPECT_NE(std::string(e.what()).find("24"), std::string::npos) << e.what();
   }
-  // A different feature setting (no-vision) is a feature_dim mismatch.
+  // A different feature setting (no-vision): the first differing key (keys in order) is the
+  // dataset fingerprint, which names the feature set.
   edited["model"]["hidden"] = 24;
   edited["data"]["features"] = "";
   io::write_file_atomic(dir + "/recipe.json", edited.dump(2));
@@ -449,7 +450,8 @@ TEST_F(TinyWorld, CheckpointThatDoesNotMatchIsRefused) {
     train::evaluate_run(dir, "val_seen", "last", "", "", false);
     FAIL() << "accepted";
   } catch (const DataError& e) {
-    EXPECT_EQ(e.field(), "feature_dim");
+    EXPECT_EQ(e.field(), "signature.dataset_fingerprint");
+    EXPECT_NE(std::string(e.what()).find("no-vision"), std::string::npos) << e.what();
   }
   fs::remove_all(dir);
 }

@@ -6,6 +6,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "vln/agents/recipe.hpp"
@@ -37,6 +38,10 @@ struct Workspace {
   /// The tokenizer's and dataset's part of a checkpoint signature: vocab_size,
   /// tokenizer_kind, tokenizer_fingerprint, feature_dim, dataset_fingerprint.
   nlohmann::json data_signature() const;
+  /// Per-dimension mean and standard deviation (population) of the view features over every
+  /// view of every viewpoint of the train split's scans; what a fixed causal target is
+  /// standardised with. Requires features.
+  std::pair<std::vector<float>, std::vector<float>> train_feature_statistics() const;
   /// Episodes of a split, capped by recipe.max_val_episodes.
   std::vector<data::Episode> split_episodes(const std::string& split) const;
   /// Path of the split file (for error messages and the evaluator).

@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "vln/core/error.hpp"
+#include "vln/core/log.hpp"
 #include "vln/data/tokenizer.hpp"
 
 namespace vln::agents {
@@ -22,25 +23,61 @@ Seq2SeqAgent::Seq2SeqAgent(const Workspace& workspace, torch::Device device)
   config.hidden = recipe_.hidden;
   config.feature_dim = feature_dim_;
   config.dropout = recipe_.dropout;
+  config.visual_projection = recipe_.visual_projection;
   config.causal = recipe_.causal;
   config.causal_alpha = recipe_.causal_alpha;
+  config.causal_attach = models::parse_causal_attachment(recipe_.causal_attach);
+  config.causal_detach_target = recipe_.causal_target == "detached";
   torch::manual_seed(recipe_.seed);
   model_ = models::Seq2SeqModel(config);
+  // A fixed target (the view feature) is standardised with the train split's statistics; they
+  // are buffers of the module, so a checkpoint carries them.
+  if (model_->causal && config.causal_attach != models::CausalAttachment::kVisualProjection) {
+    auto [mean, std] = workspace.train_feature_statistics();
+    model_->causal->set_target_statistics(torch::tensor(mean), torch::tensor(std));
+  }
   model_->to(device_);
   optimizer_ = make_optimizer(recipe_, model_->parameters());
 }
 
 StepLosses Seq2SeqAgent::train_step(const std::vector<const data::Episode*>& episodes,
-                                    bool /*diagnose*/) {
+                                    bool diagnose) {
   model_->train();
-  auto losses = train_rollout(env_, episodes, recipe_.feedback);
+  auto losses = rollout(env_, episodes, recipe_.feedback, /*train=*/true, nullptr, diagnose);
   StepLosses out;
   out.total = losses.total;
   out.terms.emplace_back("il", losses.il);
-  if (model_->causal) out.terms.emplace_back("causal", losses.causal);
   out.stats["steps"] = losses.steps;
-  if (model_->causal) out.stats["causal_transitions"] = losses.causal_transitions;
+  if (!model_->causal) return out;
+  out.terms.emplace_back("causal", losses.causal);
+  out.stats["causal_transitions"] = losses.causal_transitions;
+  out.stats["causal_r2"] = losses.causal_r2;
+  out.stats["causal_r2_vs_copy"] = losses.causal_r2_vs_copy;
+  out.stats["causal_mse_per_dim"] = losses.causal_mse_per_dim;
+  if (diagnose) add_diagnostics(losses, out.stats);
   return out;
+}
+
+// The causal term's pull on the policy: its gradient norm over the imitation loss's on the
+// parameters both reach (the action embedding only, for input_feature), and how many
+// dimensions of a learned h_v lost their variance.
+void Seq2SeqAgent::add_diagnostics(const RolloutLosses& losses, nlohmann::json& stats) {
+  const auto weighted = losses.causal * recipe_.causal_alpha;
+  const auto shared =
+      models::parameters_reached_by_both(weighted, losses.il, model_->parameters());
+  std::int64_t shared_count = 0;
+  for (const auto& p : shared) shared_count += p.numel();
+  stats["causal_shared_parameters"] = shared_count;
+  stats["causal_grad_ratio"] = models::gradient_norm_ratio(weighted, losses.il, shared);
+  if (!losses.representation.defined() || losses.representation.size(0) < 2) return;
+  const auto collapsed = models::collapsed_dimensions(losses.representation, kCollapseVariance);
+  const auto dims = losses.representation.size(1);
+  stats["collapsed_dims"] = collapsed;
+  stats["representation_dims"] = dims;
+  if (2 * collapsed > dims)
+    VLN_WARN("causal.attach " << recipe_.causal_attach << ": " << collapsed << " of " << dims
+                              << " dimensions of the learned representation have variance below "
+                              << kCollapseVariance << " across the batch (collapsing)");
 }
 
 std::vector<eval::AgentResult> Seq2SeqAgent::decode(
@@ -62,8 +99,10 @@ nlohmann::json Seq2SeqAgent::signature() const {
   s["agent"] = kind();
   s["model"] = {{"word_embedding", recipe_.word_embedding},
                 {"action_embedding", recipe_.action_embedding},
-                {"hidden", recipe_.hidden}};
-  s["causal"] = {{"enabled", recipe_.causal}};
+                {"hidden", recipe_.hidden},
+                {"visual_projection", recipe_.visual_projection}};
+  s["causal"] = {{"enabled", recipe_.causal},
+                 {"attach", recipe_.causal ? recipe_.causal_attach : std::string()}};
   return s;
 }
 
@@ -88,7 +127,7 @@ torch::Tensor Seq2SeqAgent::features(const EnvBatch& env) const {
 RolloutLosses Seq2SeqAgent::train_rollout(EnvBatch& env,
                                           const std::vector<const data::Episode*>& episodes,
                                           const std::string& feedback) {
-  return rollout(env, episodes, feedback, true, nullptr);
+  return rollout(env, episodes, feedback, true, nullptr, true);
 }
 
 std::vector<eval::AgentResult> Seq2SeqAgent::decode_greedy(
@@ -97,7 +136,7 @@ std::vector<eval::AgentResult> Seq2SeqAgent::decode_greedy(
   bool was_training = model_->is_training();
   model_->eval();
   std::vector<eval::AgentResult> results;
-  rollout(env, episodes, "argmax", false, &results);
+  rollout(env, episodes, "argmax", false, &results, false);
   model_->train(was_training);
   return results;
 }
@@ -105,7 +144,7 @@ std::vector<eval::AgentResult> Seq2SeqAgent::decode_greedy(
 RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
                                     const std::vector<const data::Episode*>& episodes,
                                     const std::string& feedback, bool train,
-                                    std::vector<eval::AgentResult>* results) {
+                                    std::vector<eval::AgentResult>* results, bool keep_representation) {
   using namespace models;
   const auto batch = static_cast<std::int64_t>(episodes.size());
   std::vector<std::vector<std::int64_t>> sequences;
@@ -126,6 +165,8 @@ RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
   auto long_options = torch::TensorOptions().dtype(torch::kLong);
   auto prev_action = torch::full({batch}, kStart, long_options).to(device_);
   auto feature = features(env);
+  auto visual = model_->decoder->project(feature);  // f_t itself without a projection
+  std::vector<torch::Tensor> representations;       // learned h_v rows, for the collapse check
   RolloutLosses losses;
   losses.il = torch::zeros({}, torch::TensorOptions().device(device_));
   std::unique_ptr<CausalLoss> causal;
@@ -133,7 +174,7 @@ RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
 
   for (int t = 0; t < recipe_.max_episode_len; ++t) {
     const auto& obs = env.observations();
-    auto out = model_->decoder->forward(prev_action, feature, h, c, encoded);
+    auto out = model_->decoder->forward(prev_action, visual, h, c, encoded);
     h = out.h;
     c = out.c;
     std::vector<std::int64_t> nav_counts(episodes.size()), targets(episodes.size());
@@ -180,10 +221,16 @@ RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
             .to(torch::kBool);
     env.step(env_actions);
     auto next_feature = features(env);
+    auto next_visual = model_->decoder->project(next_feature);
     auto next_input_device = next_input.to(device_);
-    if (causal && train)
-      causal->add(feature, model_->decoder->embed_action(next_input_device), next_feature,
-                  valid.to(device_));
+    if (causal && train) {
+      const Transition transition{feature, visual, out.h_tilde, next_feature, next_visual,
+                                  model_->decoder->embed_action(next_input_device),
+                                  valid.to(device_)};
+      auto h_v = add_transition(*causal, transition);
+      if (keep_representation && h_v.defined())
+        representations.push_back(h_v.detach().index({transition.valid}));
+    }
     if (results) {
       for (std::size_t i = 0; i < episodes.size(); ++i)
         if (!ended[i] && env_actions[i] >= 0)
@@ -191,18 +238,39 @@ RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
     }
     prev_action = next_input_device;
     feature = next_feature;
+    visual = next_visual;
     losses.steps = t + 1;
     if (std::all_of(ended.begin(), ended.end(), [](bool e) { return e; })) break;
   }
   if (causal) {
-    losses.causal = causal->mean();
+    losses.causal = causal->loss();
     losses.causal_transitions = causal->valid_transitions();
+    losses.causal_r2 = causal->r2();
+    losses.causal_r2_vs_copy = causal->r2_vs_copy();
+    losses.causal_mse_per_dim = causal->mse_per_dim();
     losses.total = losses.il + causal->weighted();
+    if (!representations.empty()) losses.representation = torch::cat(representations, 0);
   } else {
     losses.causal = torch::zeros({}, torch::TensorOptions().device(device_));
     losses.total = losses.il;
   }
   return losses;
+}
+
+torch::Tensor Seq2SeqAgent::add_transition(models::CausalLoss& causal, const Transition& t) const {
+  using models::CausalAttachment;
+  switch (model_->config().causal_attach) {
+    case CausalAttachment::kInputFeature:  // f_t -> f_{t+1}: a fixed input
+      causal.add(t.feature, t.action, t.next_feature, t.feature, t.valid);
+      return {};
+    case CausalAttachment::kVisualProjection:  // g_t -> g_{t+1}
+      causal.add(t.visual, t.action, t.next_visual, t.visual, t.valid);
+      return t.visual;
+    case CausalAttachment::kAttendedContext:  // h~_t -> f_{t+1}
+      causal.add(t.context, t.action, t.next_feature, t.feature, t.valid);
+      return t.context;
+  }
+  return {};
 }
 
 }  // namespace vln::agents

@@ -18,8 +18,14 @@ namespace vln::agents {
 
 /// Loss terms of one Seq2Seq rollout. total = il + alpha * causal is what is optimised.
 struct RolloutLosses {
-  torch::Tensor total, il, causal;  ///< 0-dim; il = sum over steps of the batch-mean CE
+  torch::Tensor total, il, causal;  ///< 0-dim; each a sum over steps of per-step batch means
   std::int64_t causal_transitions = 0;
+  /// The causal predictor's R^2 (standardised target), against the copy baseline
+  /// (h_{v,t+1} = h_{v,t}), and its MSE per dimension (~1 - R^2); NaN when undefined.
+  double causal_r2 = 0, causal_r2_vs_copy = 0, causal_mse_per_dim = 0;
+  /// Rows of the learned h_v the module saw (detached; visual_projection / attended_context
+  /// only, and only when asked for), for the collapse check.
+  torch::Tensor representation;
   int steps = 0;  ///< decoder steps taken (<= max_episode_len)
 };
 
@@ -46,7 +52,8 @@ class Seq2SeqAgent : public Agent {
 
   /// Training rollout on a caller's environment (model must be in train mode for dropout): CE
   /// against the teacher at every visited state, next input by `feedback` ("teacher" |
-  /// "sample"), plus the causal loss when the module is on. Trajectories are not recorded.
+  /// "sample"), plus the causal loss when the module is on (with its learned h_v rows kept).
+  /// Trajectories are not recorded.
   RolloutLosses train_rollout(EnvBatch& env, const std::vector<const data::Episode*>& episodes,
                               const std::string& feedback);
   /// Greedy decoding (eval mode, no grad) on a caller's environment -> one results entry per
@@ -59,9 +66,24 @@ class Seq2SeqAgent : public Agent {
   std::vector<std::int64_t> encode(const std::string& instruction) const;
 
  private:
+  /// Per-dimension variance below which a dimension of a learned h_v counts as collapsed.
+  static constexpr double kCollapseVariance = 1e-4;
+
+  /// One step's tensors a causal attachment picks from.
+  struct Transition {
+    torch::Tensor feature, visual, context;  ///< f_t, decoder input (g_t or f_t), h~_t
+    torch::Tensor next_feature, next_visual;  ///< f_{t+1}, g_{t+1} (or f_{t+1})
+    torch::Tensor action;                     ///< E_a(a_t)
+    torch::Tensor valid;                      ///< [B] bool
+  };
+
   RolloutLosses rollout(EnvBatch& env, const std::vector<const data::Episode*>& episodes,
                         const std::string& feedback, bool train,
-                        std::vector<eval::AgentResult>* results);
+                        std::vector<eval::AgentResult>* results, bool keep_representation);
+  /// Adds the transition to the causal loss per causal.attach; returns the learned h_v_t it
+  /// used (undefined for input_feature).
+  torch::Tensor add_transition(models::CausalLoss& causal, const Transition& t) const;
+  void add_diagnostics(const RolloutLosses& losses, nlohmann::json& stats);
   torch::Tensor features(const EnvBatch& env) const;
 
   const Workspace& workspace_;
