@@ -4,9 +4,9 @@
 // torch = recipe threads and OpenBLAS = 1 (configure_runtime); this shows why.
 #include <benchmark/benchmark.h>
 #include <dlfcn.h>
+#include <unistd.h>
 
 #include <filesystem>
-#include <unistd.h>
 
 #include "vln/agents/seq2seq/seq2seq_agent.hpp"
 #include "vln/core/log.hpp"
@@ -18,9 +18,9 @@ namespace {
 
 const std::string& tiny_world() {
   static const std::string dir = [] {
-    auto path = (std::filesystem::temp_directory_path() /
-                 ("vln_bench_train_" + std::to_string(::getpid())))
-                    .string();
+    auto path =
+        (std::filesystem::temp_directory_path() / ("vln_bench_train_" + std::to_string(::getpid())))
+            .string();
     auto config = vln::world::preset_config("tiny", 1);
     config.progress = false;
     config.preview_panoramas = 0;
@@ -41,10 +41,10 @@ void BM_TrainIteration(benchmark::State& state) {
   const int torch_threads = static_cast<int>(state.range(0));
   const int blas_threads = static_cast<int>(state.range(1));
   const bool causal = state.range(2) != 0;
-  auto recipe = vln::agents::load_recipe(
-      std::string(VLN_SOURCE_DIR) + "/recipes/seq2seq_causal.json",
-      {"data.dir=\"" + tiny_world() + "\"", "tokenizer.min_count=1",
-       std::string("causal.enabled=") + (causal ? "true" : "false")});
+  auto recipe =
+      vln::agents::load_recipe(std::string(VLN_SOURCE_DIR) + "/recipes/seq2seq_causal.json",
+                               {"data.dir=\"" + tiny_world() + "\"", "tokenizer.min_count=1",
+                                std::string("causal.enabled=") + (causal ? "true" : "false")});
   vln::agents::Workspace ws(recipe);
   vln::train::configure_runtime(torch_threads);  // as the trainer: allocator settings too
   set_openblas_threads(blas_threads);
@@ -67,8 +67,8 @@ void BM_TrainIteration(benchmark::State& state) {
   // paths, and the allocator's pools.
   for (int i = 0; i < 3; ++i) iteration();
   for (auto _ : state) iteration();
-  state.counters["it/s"] = benchmark::Counter(static_cast<double>(state.iterations()),
-                                              benchmark::Counter::kIsRate);
+  state.counters["it/s"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["episodes/s"] = benchmark::Counter(
       static_cast<double>(state.iterations() * recipe.batch_size), benchmark::Counter::kIsRate);
   state.SetLabel("torch " + std::to_string(torch_threads) + " openblas " +

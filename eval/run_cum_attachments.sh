@@ -50,4 +50,16 @@ for r in "${recipes[@]}"; do rows+=(--row "$r=$runs/$r"); done
   --paired seq2seq:seq2seq_attended_causal --paired seq2seq_projection:seq2seq_projection_causal \
   --title "Seq2Seq, causal attachments, synthetic r2r preset, seed 1" --out "$runs/table.md"
 python3 eval/cum_diagnostics.py "$runs" "${recipes[@]}" > "$runs/diagnostics.md"
-cat "$runs/table.md" "$runs/diagnostics.md"
+{
+  echo "| pair (with - without) | split | n | SR without | SR with | SR difference [95 % CI] | only without / only with succeed | NE difference (m) [95 % CI] |"
+  echo "|---|---|---|---|---|---|---|---|"
+  for split in val_seen val_unseen test; do
+    for pair in seq2seq:seq2seq_causal seq2seq:seq2seq_attended_causal \
+                seq2seq_projection:seq2seq_projection_causal; do
+      python3 eval/paired_episodes.py "$bin/vln_eval" "$world" "$split" "$runs/${pair%%:*}" \
+        "$runs/${pair##*:}" "${pair##*:} - ${pair%%:*}"
+    done
+  done
+} > "$runs/paired.md"
+sha256sum "$runs"/*/results_*.json > "$runs/results_sha256.txt"
+cat "$runs/table.md" "$runs/diagnostics.md" "$runs/paired.md"

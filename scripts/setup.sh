@@ -90,10 +90,14 @@ quickstart() {
   rm -rf "$runs"
   mkdir -p "$runs"
   "$bin/vln_world" build --preset small --seed 1 --out "$world" --force
-  for recipe in seq2seq_quick seq2seq_causal_quick; do
+  # The module's with/without pair differs only by the causal loss: both decode through the
+  # same learned projection g_t (causal.attach visual_projection); seq2seq_quick is the
+  # reference architecture.
+  local recipes="seq2seq_quick seq2seq_projection_quick seq2seq_projection_causal_quick"
+  for recipe in $recipes; do
     "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$runs/$recipe"
   done
-  for recipe in seq2seq_quick seq2seq_causal_quick; do
+  for recipe in $recipes; do
     echo "== $recipe (val_unseen) =="
     "$bin/vln_eval" --split val_unseen --data "$world" --run "$runs/$recipe" \
       --draw "$runs/$recipe/pictures" --draw-count 6
@@ -102,6 +106,8 @@ quickstart() {
     "$bin/vln_eval" --agent "$agent" --seed 1 --split val_unseen --data "$world" \
       --out "$runs/agent_${agent}_val_unseen.json" > /dev/null
   done
+  "$bin/vln_eval" --agent teacher --action-space panoramic --split val_unseen --data "$world" \
+    --out "$runs/agent_teacher_panoramic_val_unseen.json" > /dev/null
   echo
   "$bin/vln_compare" --data "$world" --splits val_unseen --metrics ne,osr,sr,spl,tl,ndtw \
     --title "val_unseen, synthetic small world (seed 1)" \
@@ -109,8 +115,11 @@ quickstart() {
     --row "Random=$runs/agent_random_{split}.json" \
     --row "Stop=$runs/agent_stop_{split}.json" \
     --row "Teacher (low-level, 20 actions)=$runs/agent_teacher_{split}.json" \
-    --row "Seq2Seq=$runs/seq2seq_quick" --row "Seq2Seq + CUM=$runs/seq2seq_causal_quick" \
-    --paired "Seq2Seq:Seq2Seq + CUM"
+    --row "Teacher (panoramic, EnvDrop candidates)=$runs/agent_teacher_panoramic_{split}.json" \
+    --row "Seq2Seq=$runs/seq2seq_quick" \
+    --row "Seq2Seq, projection g_t=$runs/seq2seq_projection_quick" \
+    --row "Seq2Seq, projection g_t + CUM=$runs/seq2seq_projection_causal_quick" \
+    --paired "Seq2Seq, projection g_t:Seq2Seq, projection g_t + CUM"
   echo
   echo "pictures: $runs/<recipe>/curves.png (loss and validation curves) and"
   echo "          $runs/<recipe>/pictures/<instr_id>.png (the first val_unseen episodes)"

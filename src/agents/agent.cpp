@@ -30,10 +30,10 @@ std::unique_ptr<torch::optim::Optimizer> make_optimizer(const Recipe& recipe,
         std::move(parameters),
         torch::optim::AdamOptions(recipe.lr).weight_decay(recipe.weight_decay));
   if (name == "rmsprop")
-    return std::make_unique<torch::optim::RMSprop>(
-        std::move(parameters), torch::optim::RMSpropOptions(recipe.lr)
-                                   .weight_decay(recipe.weight_decay)
-                                   .momentum(recipe.momentum));
+    return std::make_unique<torch::optim::RMSprop>(std::move(parameters),
+                                                   torch::optim::RMSpropOptions(recipe.lr)
+                                                       .weight_decay(recipe.weight_decay)
+                                                       .momentum(recipe.momentum));
   if (name == "sgd")
     return std::make_unique<torch::optim::SGD>(std::move(parameters),
                                                torch::optim::SGDOptions(recipe.lr)

@@ -6,6 +6,7 @@
 #include <unordered_map>
 
 #include "vln/core/error.hpp"
+#include "vln/core/thread_pool.hpp"
 #include "vln/core/log.hpp"
 #include "vln/graph/nav_graph.hpp"
 
@@ -277,6 +278,33 @@ bool is_scored(const data::Episode& episode, InstructionRule rule) {
   return rule == InstructionRule::kAll || episode.instruction_index < kOfficialInstructionsPerPath;
 }
 
+std::vector<EpisodeScore> Evaluator::score_all(const std::vector<AgentResult>& results,
+                                               const std::vector<std::ptrdiff_t>& entry_of,
+                                               const std::string& source,
+                                               const EvalOptions& options) const {
+  std::vector<std::size_t> scored;  // episode indices with an entry, in split order
+  for (std::size_t i = 0; i < episodes_.size(); ++i)
+    if (entry_of[i] >= 0) scored.push_back(i);
+  // The per-scan distance tables are created here, so the workers only read the map.
+  for (auto i : scored) distances(episodes_[i].scan);
+  std::vector<EpisodeScore> out(scored.size());
+  auto score_one = [&](std::size_t k) {
+    const std::size_t i = scored[k], n = static_cast<std::size_t>(entry_of[i]);
+    out[k] = score(episodes_[i], results[n].trajectory, source,
+                   "entry " + std::to_string(n) + " (instr_id " + results[n].instr_id + ")",
+                   options);
+    out[k].episode_index = i;
+  };
+  try {
+    parallel_for(scored.size(), default_num_threads(), score_one);
+  } catch (const DataError&) {
+    // Which worker failed first is a race: the error reported is the first in split order.
+    for (std::size_t k = 0; k < scored.size(); ++k) score_one(k);
+    throw;
+  }
+  return out;
+}
+
 EvalReport Evaluator::evaluate(const std::vector<AgentResult>& results, const std::string& source,
                                const EvalOptions& options) const {
   std::unordered_map<std::string, std::size_t> known;  // instr_id -> episode index
@@ -329,15 +357,7 @@ EvalReport Evaluator::evaluate(const std::vector<AgentResult>& results, const st
   if (report.duplicate_ids > 0)
     VLN_WARN(source << ": " << report.duplicate_ids
                     << " duplicated instr_id(s); only the first entry of each is scored");
-  report.episodes.reserve(wanted);
-  for (std::size_t i = 0; i < episodes_.size(); ++i) {
-    if (entry_of[i] < 0) continue;
-    const auto n = static_cast<std::size_t>(entry_of[i]);
-    report.episodes.push_back(
-        score(episodes_[i], results[n].trajectory, source,
-              "entry " + std::to_string(n) + " (instr_id " + results[n].instr_id + ")", options));
-    report.episodes.back().episode_index = i;
-  }
+  report.episodes = score_all(results, entry_of, source, options);
   report.summary = summarize(report.episodes);
   return report;
 }

@@ -38,7 +38,8 @@ nlohmann::json EpisodeBatcher::state() const {
 
 void EpisodeBatcher::restore(const nlohmann::json& state) {
   try {
-    if (state.at("episodes").get<std::size_t>() != n_ || state.at("seed").get<std::uint64_t>() != seed_)
+    if (state.at("episodes").get<std::size_t>() != n_ ||
+        state.at("seed").get<std::uint64_t>() != seed_)
       throw DataError("checkpoint", "batcher", "episodes",
                       "the checkpoint was trained on a different number of episodes or seed");
     epoch_ = state.at("epoch");

@@ -177,8 +177,8 @@ void flatten_differences(const nlohmann::json& have, const nlohmann::json& want,
       flatten_differences(have.contains(key) ? have[key] : nlohmann::json(), value,
                           prefix + "." + key, source);
     for (const auto& [key, value] : have.items())
-      if (!want.contains(key)) flatten_differences(value, nlohmann::json(), prefix + "." + key,
-                                                   source);
+      if (!want.contains(key))
+        flatten_differences(value, nlohmann::json(), prefix + "." + key, source);
     return;
   }
   if (have != want)
@@ -247,7 +247,8 @@ CheckpointState parse_state(torch::serialize::InputArchive& archive, const std::
     throw DataError(path, "checkpoint", "format",
                     std::string(kOldFormat) +
                         " was written by vln before the agent interface (one model, one "
-                        "optimiser); this vln reads " + kFormat + ": retrain the run");
+                        "optimiser); this vln reads " +
+                        kFormat + ": retrain the run");
   if (meta.is_discarded() || !meta.is_object() || format == meta.end() || !format->is_string() ||
       *format != kFormat)
     throw DataError(path, "checkpoint", "format", std::string("expected ") + kFormat);
@@ -282,8 +283,7 @@ CheckpointState parse_state(torch::serialize::InputArchive& archive, const std::
 
 // Compare a checksum recorded at save time with the one of what was loaded.
 void verify_checksum(const CheckpointState& state, const std::string& group,
-                     const std::string& name, const std::string& loaded,
-                     const std::string& path) {
+                     const std::string& name, const std::string& loaded, const std::string& path) {
   const std::string key = "checksums." + group + (name.empty() ? "" : "." + name);
   const json* stored = &state.checksums;
   if (stored->contains(group)) stored = &(*stored)[group];
@@ -293,7 +293,8 @@ void verify_checksum(const CheckpointState& state, const std::string& group,
   if (stored->get<std::string>() != loaded)
     throw DataError(path, "checkpoint", key,
                     "the tensors' bytes do not match the checksum stored when the checkpoint was "
-                    "saved (stored " + stored->get<std::string>() + ", read " + loaded +
+                    "saved (stored " +
+                        stored->get<std::string>() + ", read " + loaded +
                         "): the file is corrupted; use another checkpoint or retrain");
 }
 
@@ -327,11 +328,13 @@ void load_part(const std::string& path, const std::string& part, Load&& load) {
   } catch (const c10::Error& e) {
     throw DataError(path, "checkpoint", part,
                     std::string("cannot load the tensors (the file is corrupted or does not fit "
-                                "this agent): ") + e.what_without_backtrace());
+                                "this agent): ") +
+                        e.what_without_backtrace());
   } catch (const std::exception& e) {
     throw DataError(path, "checkpoint", part,
                     std::string("cannot load the tensors (the file is corrupted or does not fit "
-                                "this agent): ") + e.what());
+                                "this agent): ") +
+                        e.what());
   }
 }
 }  // namespace

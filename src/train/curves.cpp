@@ -4,6 +4,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <utility>
 #include <vector>
 
 #include "vln/core/error.hpp"
@@ -19,6 +20,12 @@ void write_training_curves(const std::string& log_path, const std::string& png_p
   std::vector<std::string> term_names;  // in the agent's order, as first logged
   std::map<std::string, viz::Series> terms;
   std::map<std::string, viz::Series> sr, spl;
+  // The causal predictor's fit and pull, when logged (numbers only: NaN is logged as null).
+  const std::pair<const char*, const char*> diagnostic_keys[] = {
+      {"causal_r2", "R^2"},
+      {"causal_r2_vs_copy", "R^2 vs copy baseline"},
+      {"causal_grad_ratio", "grad norm ratio causal/IL"}};
+  std::map<std::string, viz::Series> diagnostics;
   std::istringstream in(io::read_file(log_path));
   std::string text;
   for (int line_no = 1; std::getline(in, text); ++line_no) {
@@ -54,6 +61,14 @@ void write_training_curves(const std::string& log_path, const std::string& png_p
         series.x.push_back(iter);
         series.y.push_back(number(("loss_" + key).c_str()));
       }
+      for (const auto& [key, label] : diagnostic_keys) {
+        auto it = line.find(key);
+        if (it == line.end() || !it->is_number()) continue;
+        auto& series = diagnostics[key];
+        series.label = label;
+        series.x.push_back(iter);
+        series.y.push_back(it->get<double>());
+      }
     } else if (type == "val") {
       const auto split = string("split");
       auto& a = sr[split];
@@ -86,6 +101,17 @@ void write_training_curves(const std::string& log_path, const std::string& png_p
                       "iteration",
                       name == "causal" ? "standardised MSE" : "nats",
                       {series}});
+  }
+  if (!diagnostics.empty()) {
+    viz::Chart chart{"causal module: fit (train, trailing mean) and gradient ratio", "iteration",
+                     "", {}};
+    for (const auto& [key, label] : diagnostic_keys) {
+      auto it = diagnostics.find(key);
+      if (it == diagnostics.end()) continue;
+      if (std::string(key) != "causal_grad_ratio") it->second.y = smoothed(it->second.y);
+      chart.series.push_back(it->second);
+    }
+    charts.push_back(std::move(chart));
   }
   viz::Chart val{"greedy validation", "iteration", "%", {}};
   for (auto& [split, series] : sr) val.series.push_back(series);

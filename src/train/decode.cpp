@@ -110,4 +110,3 @@ RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
 }
 
 }  // namespace vln::train
-

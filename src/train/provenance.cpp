@@ -1,7 +1,7 @@
 #include "vln/train/provenance.hpp"
 
-#include <dlfcn.h>
 #include <ATen/Version.h>
+#include <dlfcn.h>
 #include <torch/torch.h>
 #include <torch/version.h>
 

@@ -8,8 +8,8 @@
 
 namespace vln::train {
 
-using nlohmann::json;
 using agents::default_recipe;
+using nlohmann::json;
 
 void record_changes(const std::string& run_dir, const agents::Recipe& recipe,
                     const std::vector<RecipeChange>& changes, std::int64_t iteration) {

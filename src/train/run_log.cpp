@@ -38,8 +38,7 @@ json selection_record(const std::string& split, const ValidationScore& selected,
            success_rate_standard_error(selected.success_rate, selected.episodes)}};
 }
 
-JsonlLog::JsonlLog(const std::string& path, bool resume, std::int64_t keep_through)
-    : path_(path) {
+JsonlLog::JsonlLog(const std::string& path, bool resume, std::int64_t keep_through) : path_(path) {
   if (resume && io::exists(path)) {
     std::istringstream in(io::read_file(path));
     std::string line, kept;

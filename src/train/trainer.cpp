@@ -228,10 +228,9 @@ void Training::train_iteration(std::int64_t iter, TrainSummary& summary, Progres
   try {
     for (const auto& named : agent_->optimizers()) named.optimizer->step();
   } catch (const c10::Error& e) {  // e.g. a step size beyond the float range
-    throw divergence_error(
-        recipe_, iter + 1,
-        std::string("the optimizer step failed: ") + e.what_without_backtrace(), lr_,
-        last_checkpoint_);
+    throw divergence_error(recipe_, iter + 1,
+                           std::string("the optimizer step failed: ") + e.what_without_backtrace(),
+                           lr_, last_checkpoint_);
   }
 
   const double total = losses.total.item<double>();

@@ -25,8 +25,8 @@ class AgentsTinyWorld : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     if (!g_world.empty()) return;
-    g_world = (fs::temp_directory_path() / ("vln_agents_tiny_" + std::to_string(::getpid())))
-                  .string();
+    g_world =
+        (fs::temp_directory_path() / ("vln_agents_tiny_" + std::to_string(::getpid()))).string();
     auto config = world::preset_config("tiny", 1);
     config.progress = false;
     config.threads = 1;
@@ -40,10 +40,10 @@ class AgentsTinyWorld : public ::testing::Test {
   }
 
   static agents::Recipe recipe(std::vector<std::string> extra = {}) {
-    std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"", "data.features=synthetic",
-                                     "model.word_embedding=16",      "model.action_embedding=8",
-                                     "model.hidden=24",              "train.batch_size=8",
-                                     "tokenizer.min_count=1",        "model.dropout=0"};
+    std::vector<std::string> sets = {
+        "data.dir=\"" + g_world + "\"", "data.features=synthetic", "model.word_embedding=16",
+        "model.action_embedding=8",     "model.hidden=24",         "train.batch_size=8",
+        "tokenizer.min_count=1",        "model.dropout=0"};
     sets.insert(sets.end(), extra.begin(), extra.end());
     return agents::parse_recipe(nlohmann::json::object(), "test", sets);
   }
@@ -144,9 +144,9 @@ TEST_F(AgentsTinyWorld, CausalGradientReachesThePolicyOnlyThroughLearnedAttachme
     int projection;
     bool reaches_decoder_lstm, reaches_encoder;
   };
-  for (const Case& c : {Case{"input_feature", 0, false, false},
-                        Case{"visual_projection", 12, false, false},
-                        Case{"attended_context", 0, true, true}}) {
+  for (const Case& c :
+       {Case{"input_feature", 0, false, false}, Case{"visual_projection", 12, false, false},
+        Case{"attended_context", 0, true, true}}) {
     agents::Workspace ws(recipe({"causal.enabled=true", "causal.attach=\"" + c.attach + "\"",
                                  "model.visual_projection=" + std::to_string(c.projection)}));
     agents::Seq2SeqAgent agent(ws, torch::kCPU);
@@ -181,9 +181,9 @@ TEST_F(AgentsTinyWorld, CausalGradientReachesThePolicyOnlyThroughLearnedAttachme
 
 TEST_F(AgentsTinyWorld, DetachedTargetGetsNoGradientLiveTargetDoes) {
   for (const std::string target : {"detached", "live"}) {
-    agents::Workspace ws(recipe({"causal.enabled=true", "causal.attach=\"visual_projection\"",
-                                 "model.visual_projection=12",
-                                 "causal.target=\"" + target + "\""}));
+    agents::Workspace ws(
+        recipe({"causal.enabled=true", "causal.attach=\"visual_projection\"",
+                "model.visual_projection=12", "causal.target=\"" + target + "\""}));
     agents::Seq2SeqAgent agent(ws, torch::kCPU);
     {  // A zero predictor no longer depends on g_t: only the target can carry gradient.
       torch::NoGradGuard no_grad;

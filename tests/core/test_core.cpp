@@ -4,6 +4,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -12,6 +14,7 @@
 #include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/json.hpp"
+#include "vln/core/memory.hpp"
 #include "vln/core/progress.hpp"
 #include "vln/core/rng.hpp"
 #include "vln/core/thread_pool.hpp"
@@ -268,4 +271,50 @@ TEST(IoFileBytes, MapsFilesReadsTheRestAndNamesMissingOnes) {
   }
   fs::remove(file);
   fs::remove(empty);
+}
+
+namespace {
+// The smaps block of the mapping that holds `address`, or "" if none does.
+std::string smaps_block_of(const void* address) {
+  std::ifstream in("/proc/self/smaps");
+  const auto at = reinterpret_cast<std::uintptr_t>(address);
+  std::string line, block;
+  bool inside = false;
+  while (std::getline(in, line)) {
+    std::uintptr_t lo = 0, hi = 0;
+    if (std::sscanf(line.c_str(), "%lx-%lx ", &lo, &hi) == 2 && line.find(':') > 8) {
+      if (inside) return block;
+      inside = lo <= at && at < hi;
+      block.clear();
+    }
+    if (inside) block += line + "\n";
+  }
+  return inside ? block : "";
+}
+}  // namespace
+
+TEST(Memory, HeapOnHugePagesAfterPreferHugePages) {
+  std::ifstream thp("/sys/kernel/mm/transparent_hugepage/enabled");
+  std::string modes;
+  std::getline(thp, modes);
+  if (modes.empty() || modes.find("[never]") != std::string::npos)
+    GTEST_SKIP() << "transparent huge pages are off on this kernel: " << modes;
+  // In a child: the malloc settings it makes last for the process.
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    const bool advised = vln::memory::prefer_huge_pages(std::size_t{16} << 20);
+    auto* block = static_cast<char*>(std::malloc(std::size_t{6} << 20));
+    for (std::size_t i = 0; i < (std::size_t{6} << 20); i += 4096) block[i] = 1;
+    const std::string smaps = smaps_block_of(block + (std::size_t{3} << 20));
+    const auto field = smaps.find("THPeligible:");
+    const bool eligible =
+        field != std::string::npos && std::atoi(smaps.c_str() + field + 12) == 1;
+    if (!eligible) std::fprintf(stderr, "advised %d, mapping of the block:\n%s", advised, smaps.c_str());
+    std::_Exit(advised && eligible ? 0 : 1);
+  }
+  int status = 0;
+  ASSERT_EQ(waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << "the heap block is not in a huge-page-eligible mapping";
 }

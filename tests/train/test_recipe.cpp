@@ -3,8 +3,8 @@
 
 #include <filesystem>
 
-#include "vln/core/error.hpp"
 #include "vln/agents/recipe.hpp"
+#include "vln/core/error.hpp"
 
 using nlohmann::json;
 using vln::agents::parse_recipe;

@@ -9,13 +9,13 @@
 #include <optional>
 #include <set>
 
+#include "vln/agents/seq2seq/seq2seq_agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
 #include "vln/core/rng.hpp"
 #include "vln/data/dataset.hpp"
 #include "vln/eval/reference_agents.hpp"
-#include "vln/agents/seq2seq/seq2seq_agent.hpp"
 #include "vln/train/batcher.hpp"
 #include "vln/train/checkpoint.hpp"
 #include "vln/train/run_lock.hpp"
@@ -81,8 +81,8 @@ std::vector<json> read_log(const std::string& dir) {
 }
 
 std::vector<torch::Tensor> parameters_of(const std::string& checkpoint, const agents::Recipe& r) {
-  agents::Workspace ws(r,
-                      fs::path(checkpoint).parent_path().parent_path().string() + "/tokenizer.txt");
+  agents::Workspace ws(
+      r, fs::path(checkpoint).parent_path().parent_path().string() + "/tokenizer.txt");
   agents::Seq2SeqAgent agent(ws, torch::kCPU);
   train::load_checkpoint(checkpoint, agent.signature(), agent.modules(), {}, false);
   std::vector<torch::Tensor> out;
@@ -327,7 +327,8 @@ TEST_F(TinyWorld, ResumeGivesTheUninterruptedResult) {
   ASSERT_EQ(la.size(), lb.size());
   for (std::size_t i = 0; i < la.size(); ++i) EXPECT_EQ(la[i], lb[i]) << i;
   // So are their pictures: curves.png is drawn from the log at every validation; with the
-  // causal module it has three panels (imitation loss, causal loss, validation) of 800 x 300.
+  // causal module it has four panels (imitation loss, causal loss, causal diagnostics,
+  // validation) of 800 x 300.
   const std::string curves = io::read_file(straight + "/curves.png");
   EXPECT_EQ(curves, io::read_file(resumed + "/curves.png"));
   ASSERT_GT(curves.size(), 24u);
@@ -338,7 +339,7 @@ TEST_F(TinyWorld, ResumeGivesTheUninterruptedResult) {
   };
   EXPECT_EQ(curves.substr(1, 3), "PNG");
   EXPECT_EQ(be32(16), 800u);  // IHDR width
-  EXPECT_EQ(be32(20), 900u);  // IHDR height
+  EXPECT_EQ(be32(20), 1200u);  // IHDR height
   // A log line that is not a record is an error naming the log and the line.
   const std::string bad_log = straight + "/bad_log.jsonl";
   io::write_file_atomic(bad_log, io::read_file(straight + "/log.jsonl") + "{\"type\": \"val\"}\n");

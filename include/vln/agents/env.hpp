@@ -17,13 +17,13 @@ namespace vln::agents {
 
 struct Observation {
   std::string scan, viewpoint;
-  std::uint32_t ix = 0;            ///< panorama index in the scan
+  std::uint32_t ix = 0;               ///< panorama index in the scan
   double heading = 0, elevation = 0;  ///< radians (MatterSim convention)
-  int view_index = 0;              ///< 0..35
-  int navigable_count = 0;         ///< |navigableLocations| (entry 0 = here; forward needs >= 2)
-  std::int64_t teacher_action = 0; ///< 0..5 = left, right, up, down, forward, stop (digest 4)
-  double distance_to_goal = 0;     ///< shortest-path metres
-  const float* feature = nullptr;  ///< dim floats of view `view_index`, or nullptr (no-vision)
+  int view_index = 0;                 ///< 0..35
+  int navigable_count = 0;            ///< |navigableLocations| (entry 0 = here; forward needs >= 2)
+  std::int64_t teacher_action = 0;    ///< 0..5 = left, right, up, down, forward, stop (digest 4)
+  double distance_to_goal = 0;        ///< shortest-path metres
+  const float* feature = nullptr;     ///< dim floats of view `view_index`, or nullptr (no-vision)
 };
 
 class EnvBatch {

@@ -1,8 +1,8 @@
 // Training recipes: JSON files in recipes/ (schema documented in docs/recipes.md, generated from
 // the table in recipe.cpp, `vln_train --schema`). A recipe is a JSON object of sections
-// ("agent", "data", "tokenizer", "model", "causal", "train", "ablation") whose keys all have defaults;
-// a file only states what differs. Unknown keys and wrong types are errors naming the key and
-// the file. Every key can be overridden from the command line: "train.iters=200" (the value is
+// ("agent", "data", "tokenizer", "model", "causal", "train", "ablation") whose keys all have
+// defaults; a file only states what differs. Unknown keys and wrong types are errors naming the key
+// and the file. Every key can be overridden from the command line: "train.iters=200" (the value is
 // parsed as JSON when it parses, else taken as a string).
 //
 // This header is torch-free: the CLI and eval tools can read recipes without LibTorch.
@@ -19,8 +19,8 @@
 namespace vln::agents {
 
 struct Recipe {
-  std::string name;          ///< run name (informative)
-  std::string agent_kind;    ///< "seq2seq" (agents::make_agent)
+  std::string name;        ///< run name (informative)
+  std::string agent_kind;  ///< "seq2seq" (agents::make_agent)
   // ---- data
   std::string data_dir;      ///< dataset directory (relative paths: to the current dir)
   std::string connectivity;  ///< connectivity dir; "" = resolved by vln::data::Dataset

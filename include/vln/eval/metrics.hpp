@@ -142,6 +142,13 @@ class Evaluator {
   const ScanDistances& distances(const std::string& scan) const;
 
  private:
+  /// Scores every episode with an entry (entry_of[i] = index into results, -1 = none) on up to
+  /// default_num_threads() threads; results in split order. A bad entry -> the DataError of the
+  /// first bad entry in split order, as a sequential loop would raise.
+  std::vector<EpisodeScore> score_all(const std::vector<AgentResult>& results,
+                                      const std::vector<std::ptrdiff_t>& entry_of,
+                                      const std::string& source,
+                                      const EvalOptions& options) const;
   const graph::NavGraphSet& graphs_;
   std::vector<data::Episode> episodes_;
   std::string split_source_;

@@ -1,10 +1,9 @@
 // The trainer's episode order: deterministic, resumable batches of training episodes.
 #pragma once
 
-#include <nlohmann/json.hpp>
-
 #include <cstddef>
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <vector>
 
 namespace vln::train {

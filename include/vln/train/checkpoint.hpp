@@ -23,10 +23,10 @@ void check_signature(const nlohmann::json& stored, const nlohmann::json& expecte
                      const std::string& source);
 
 struct CheckpointState {
-  std::int64_t iteration = 0;  ///< iterations completed
-  nlohmann::json signature;    ///< the agent's signature() at save time
-  nlohmann::json trainer;      ///< batching cursor, selection, ...
-  nlohmann::json recipe;       ///< resolved recipe at save time
+  std::int64_t iteration = 0;                    ///< iterations completed
+  nlohmann::json signature;                      ///< the agent's signature() at save time
+  nlohmann::json trainer;                        ///< batching cursor, selection, ...
+  nlohmann::json recipe;                         ///< resolved recipe at save time
   std::vector<std::string> modules, optimizers;  ///< the names stored, in save order
   /// {"algorithm", "modules": {name: hash}, "optimizers": {name: hash}, "rng": hash}: hashes
   /// of the tensors' bytes at save time.

@@ -63,8 +63,7 @@ StepLosses Seq2SeqAgent::train_step(const std::vector<const data::Episode*>& epi
 // dimensions of a learned h_v lost their variance.
 void Seq2SeqAgent::add_diagnostics(const RolloutLosses& losses, nlohmann::json& stats) {
   const auto weighted = losses.causal * recipe_.causal_alpha;
-  const auto shared =
-      models::parameters_reached_by_both(weighted, losses.il, model_->parameters());
+  const auto shared = models::parameters_reached_by_both(weighted, losses.il, model_->parameters());
   std::int64_t shared_count = 0;
   for (const auto& p : shared) shared_count += p.numel();
   stats["causal_shared_parameters"] = shared_count;
@@ -88,7 +87,9 @@ std::vector<eval::AgentResult> Seq2SeqAgent::decode(
   return decode_greedy(env_, episodes);
 }
 
-std::vector<NamedModule> Seq2SeqAgent::modules() { return {{"model", model_.get()}}; }
+std::vector<NamedModule> Seq2SeqAgent::modules() {
+  return {{"model", model_.get()}};
+}
 
 std::vector<NamedOptimizer> Seq2SeqAgent::optimizers() {
   return {{"optimizer", optimizer_.get()}};
@@ -144,7 +145,8 @@ std::vector<eval::AgentResult> Seq2SeqAgent::decode_greedy(
 RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
                                     const std::vector<const data::Episode*>& episodes,
                                     const std::string& feedback, bool train,
-                                    std::vector<eval::AgentResult>* results, bool keep_representation) {
+                                    std::vector<eval::AgentResult>* results,
+                                    bool keep_representation) {
   using namespace models;
   const auto batch = static_cast<std::int64_t>(episodes.size());
   std::vector<std::vector<std::int64_t>> sequences;
@@ -224,9 +226,10 @@ RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
     auto next_visual = model_->decoder->project(next_feature);
     auto next_input_device = next_input.to(device_);
     if (causal && train) {
-      const Transition transition{feature, visual, out.h_tilde, next_feature, next_visual,
-                                  model_->decoder->embed_action(next_input_device),
-                                  valid.to(device_)};
+      const Transition transition{
+          feature,          visual,      out.h_tilde,
+          next_feature,     next_visual, model_->decoder->embed_action(next_input_device),
+          valid.to(device_)};
       auto h_v = add_transition(*causal, transition);
       if (keep_representation && h_v.defined())
         representations.push_back(h_v.detach().index({transition.valid}));

@@ -1,7 +1,7 @@
 #include "extensions.hpp"
+#include "vln/agents/recipe.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
-#include "vln/agents/recipe.hpp"
 #include "vln/train/trainer.hpp"
 
 namespace vln::tools {

@@ -1,6 +1,6 @@
-// vln_train: train a Seq2Seq agent (optionally with the Causal Understanding Module) from a
-// recipe. See docs/recipes.md. Exit codes: 0 ok, 2 usage/data error, 1 internal error, 130 / 143
-// stopped by SIGINT / SIGTERM (after checkpointing the last finished iteration).
+// vln_train: train an agent (recipe key agent.kind), optionally with the Causal Understanding
+// Module, from a recipe. See docs/recipes.md. Exit codes: 0 ok, 2 usage/data error, 1 internal
+// error, 130 / 143 stopped by SIGINT / SIGTERM (after checkpointing the last finished iteration).
 #include <signal.h>
 
 #include <CLI/CLI.hpp>
@@ -10,9 +10,9 @@
 #include <iostream>
 
 #include "common/cli_main.hpp"
+#include "vln/agents/recipe.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
-#include "vln/agents/recipe.hpp"
 #include "vln/train/selection.hpp"
 #include "vln/train/trainer.hpp"
 
@@ -38,7 +38,7 @@ void watch_stop_signals() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"Train a Seq2Seq VLN agent from a recipe (docs/recipes.md)."};
+  CLI::App app{"Train a VLN agent (agent.kind: seq2seq) from a recipe (docs/recipes.md)."};
   std::string recipe_path, data_dir, connectivity, out_dir, log_level = "info";
   std::vector<std::string> overrides;
   bool resume = false, no_progress = false, schema = false;

@@ -37,8 +37,7 @@ class Seq2SeqAgent : public Agent {
   Seq2SeqAgent(const Workspace& workspace, torch::Device device);
 
   std::string kind() const override { return "seq2seq"; }
-  StepLosses train_step(const std::vector<const data::Episode*>& episodes,
-                        bool diagnose) override;
+  StepLosses train_step(const std::vector<const data::Episode*>& episodes, bool diagnose) override;
   /// Greedy only (the reference's Seq2Seq has no beam search).
   std::vector<eval::AgentResult> decode(const std::vector<const data::Episode*>& episodes,
                                         const DecodeOptions& options) override;
@@ -71,7 +70,7 @@ class Seq2SeqAgent : public Agent {
 
   /// One step's tensors a causal attachment picks from.
   struct Transition {
-    torch::Tensor feature, visual, context;  ///< f_t, decoder input (g_t or f_t), h~_t
+    torch::Tensor feature, visual, context;   ///< f_t, decoder input (g_t or f_t), h~_t
     torch::Tensor next_feature, next_visual;  ///< f_{t+1}, g_{t+1} (or f_{t+1})
     torch::Tensor action;                     ///< E_a(a_t)
     torch::Tensor valid;                      ///< [B] bool
