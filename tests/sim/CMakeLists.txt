@@ -1,5 +1,7 @@
 vln_add_test(test_sim LABEL unit SOURCES test_sim.cpp LIBS vln::sim)
 vln_add_test(test_sim_r2r LABEL r2r SOURCES test_sim_r2r.cpp LIBS vln::sim)
+vln_add_test(test_speaker_follower_env LABEL unit SOURCES test_speaker_follower_env.cpp
+  LIBS vln::sim vln::data)
 vln_add_test(test_panoramic_env LABEL unit SOURCES test_panoramic_env.cpp LIBS vln::sim vln::data
   R2R_SUITES)
 if(TARGET vln_sim_cli)
