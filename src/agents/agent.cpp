@@ -1,6 +1,7 @@
 #include "vln/agents/agent.hpp"
 
 #include "vln/agents/seq2seq/seq2seq_agent.hpp"
+#include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/core/error.hpp"
 
 namespace vln::agents {
@@ -19,6 +20,7 @@ void Agent::set_training(bool on) {
 std::unique_ptr<Agent> make_agent(const Workspace& workspace, torch::Device device) {
   const auto& kind = workspace.recipe.agent_kind;
   if (kind == "seq2seq") return std::make_unique<Seq2SeqAgent>(workspace, device);
+  if (kind == "follower") return std::make_unique<FollowerAgent>(workspace, device);
   throw recipe_error(workspace.recipe, "agent.kind", "unknown agent \"" + kind + "\"");
 }
 

@@ -33,9 +33,10 @@ const std::vector<Field>& schema() {
       {"agent.kind",
        Type::String,
        "seq2seq",
-       {"seq2seq"},
+       {"seq2seq", "follower"},
        "The agent trained and decoded (`vln::agents::make_agent`): `seq2seq` (Anderson et al. "
-       "2018, low-level actions)."},
+       "2018, low-level actions) or `follower` (Speaker-Follower's follower, Fried et al. 2018, "
+       "panoramic actions; no speaker yet)."},
       {"data.dir",
        Type::String,
        "data/synthetic_r2r",

@@ -1,4 +1,6 @@
 # The agents on a tiny synthetic world built in a temp dir (needs the world module).
 if(TARGET vln_world)
   vln_add_test(test_agents LABEL integration SOURCES test_agents.cpp LIBS vln::agents vln::world)
+  vln_add_test(test_follower LABEL integration SOURCES test_follower.cpp
+    LIBS vln::agents vln::train vln::world)
 endif()

@@ -20,7 +20,7 @@ namespace vln::agents {
 
 struct Recipe {
   std::string name;        ///< run name (informative)
-  std::string agent_kind;  ///< "seq2seq" (agents::make_agent)
+  std::string agent_kind;  ///< "seq2seq" | "follower" (agents::make_agent)
   // ---- data
   std::string data_dir;      ///< dataset directory (relative paths: to the current dir)
   std::string connectivity;  ///< connectivity dir; "" = resolved by vln::data::Dataset

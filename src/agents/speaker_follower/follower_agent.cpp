@@ -1,0 +1,195 @@
+#include "vln/agents/speaker_follower/follower_agent.hpp"
+
+#include <algorithm>
+
+#include "vln/core/error.hpp"
+#include "vln/data/tokenizer.hpp"
+#include "vln/geom/angles.hpp"
+
+namespace vln::agents {
+
+namespace {
+
+constexpr std::int64_t kIgnoreTarget = -1;  // SF's CE ignore_index, for agents that ended
+
+void refuse_unsupported(const Recipe& recipe) {
+  if (recipe.causal)
+    throw recipe_error(recipe, "causal.enabled",
+                       "the follower has no causal module yet (agent.kind \"follower\")");
+  if (recipe.visual_projection != 0)
+    throw recipe_error(recipe, "model.visual_projection",
+                       "the follower has no visual projection (set 0 for agent.kind "
+                       "\"follower\")");
+}
+
+}  // namespace
+
+FollowerAgent::FollowerAgent(const Workspace& workspace, torch::Device device)
+    : workspace_(workspace),
+      recipe_(workspace.recipe),
+      device_(device),
+      env_(workspace.nav_cache, workspace.features.get(),
+           static_cast<std::size_t>(workspace.recipe.batch_size)) {
+  refuse_unsupported(recipe_);
+  models::FollowerConfig config;
+  config.vocab_size = workspace.tokenizer->vocab_size();
+  config.word_embedding = recipe_.word_embedding;
+  config.hidden = recipe_.hidden;
+  config.embedding_dim = env_.embedding_dim();
+  config.attention_dim = kAttentionDim;
+  config.dropout = recipe_.dropout;
+  torch::manual_seed(recipe_.seed);
+  model_ = models::FollowerModel(config);
+  model_->to(device_);
+  optimizer_ = make_optimizer(recipe_, model_->parameters());
+}
+
+StepLosses FollowerAgent::train_step(const std::vector<const data::Episode*>& episodes,
+                                     bool /*diagnose: the follower has no costly diagnostics*/) {
+  model_->train();
+  auto rollout_losses = rollout(env_, episodes, recipe_.feedback, /*train=*/true);
+  StepLosses out;
+  out.total = rollout_losses.loss;
+  out.terms.emplace_back("il", rollout_losses.loss);
+  out.stats["steps"] = rollout_losses.steps;
+  out.stats["decisions"] = rollout_losses.decisions;
+  return out;
+}
+
+std::vector<eval::AgentResult> FollowerAgent::decode(
+    const std::vector<const data::Episode*>& episodes, const DecodeOptions& options) {
+  if (options.mode != "greedy")
+    throw DataError("--decode", options.mode, "decode",
+                    "the follower decodes greedily only (beam search is not implemented yet)");
+  return decode_greedy(env_, episodes);
+}
+
+std::vector<NamedModule> FollowerAgent::modules() {
+  return {{"model", model_.get()}};
+}
+
+std::vector<NamedOptimizer> FollowerAgent::optimizers() {
+  return {{"optimizer", optimizer_.get()}};
+}
+
+nlohmann::json FollowerAgent::signature() const {
+  nlohmann::json s = workspace_.data_signature();
+  s["agent"] = kind();
+  s["model"] = {{"word_embedding", recipe_.word_embedding},
+                {"hidden", recipe_.hidden},
+                {"attention_dim", kAttentionDim},
+                {"embedding_dim", model_->config().embedding_dim}};
+  return s;
+}
+
+std::vector<std::int64_t> FollowerAgent::encode(const std::string& instruction) const {
+  return data::encode_seq2seq(*workspace_.tokenizer, recipe_.empty_instruction ? "" : instruction,
+                              recipe_.max_instruction_length);
+}
+
+std::vector<eval::AgentResult> FollowerAgent::decode_greedy(
+    sim::SpeakerFollowerEnv& env, const std::vector<const data::Episode*>& episodes) {
+  torch::NoGradGuard no_grad;
+  const bool was_training = model_->is_training();
+  model_->eval();
+  std::vector<eval::AgentResult> results;
+  rollout(env, episodes, "argmax", /*train=*/false, &results);
+  model_->train(was_training);
+  return results;
+}
+
+FollowerAgent::StepInputs FollowerAgent::step_inputs(const sim::SpeakerFollowerEnv& env) const {
+  const auto batch = static_cast<std::int64_t>(env.size());
+  const std::int64_t dim = env.embedding_dim(), views = geom::kViewCount;
+  std::int64_t most = 1;
+  for (const auto& o : env.observations()) most = std::max<std::int64_t>(most, o.action_count());
+  auto panorama = torch::empty({batch, views, dim}, torch::kFloat);
+  auto actions = torch::zeros({batch, most, dim}, torch::kFloat);
+  auto padding = torch::ones({batch, most}, torch::kBool);
+  auto pad = padding.accessor<bool, 2>();
+  for (std::int64_t i = 0; i < batch; ++i) {
+    const auto agent = static_cast<std::size_t>(i);
+    env.panorama_features(agent, panorama.data_ptr<float>() + i * views * dim);
+    env.action_embeddings(agent, actions.data_ptr<float>() + i * most * dim);
+    for (int k = 0; k < env.observation(agent).action_count(); ++k) pad[i][k] = false;
+  }
+  if (recipe_.zero_vision && env.feature_dim() > 0) {  // keep the loc embedding, drop the view
+    panorama.narrow(2, 0, env.feature_dim()).zero_();
+    actions.narrow(2, 0, env.feature_dim()).zero_();
+  }
+  return {panorama.to(device_), actions.to(device_), padding.to(device_)};
+}
+
+std::vector<int> FollowerAgent::choose(const torch::Tensor& logits, const std::vector<int>& teacher,
+                                       const std::string& feedback) const {
+  if (feedback == "teacher") return teacher;
+  torch::Tensor picked;
+  if (feedback == "sample") {
+    picked = torch::multinomial(torch::softmax(logits.detach(), 1), 1).squeeze(1);
+  } else {
+    VLN_CHECK(feedback == "argmax", "feedback " << feedback);
+    picked = logits.detach().argmax(1);
+  }
+  picked = picked.to(torch::kCPU, torch::kLong);
+  auto row = picked.accessor<std::int64_t, 1>();
+  std::vector<int> out(teacher.size(), -1);
+  for (std::size_t i = 0; i < out.size(); ++i)
+    if (teacher[i] != -1) out[i] = static_cast<int>(row[static_cast<std::int64_t>(i)]);
+  return out;
+}
+
+FollowerRollout FollowerAgent::rollout(sim::SpeakerFollowerEnv& env,
+                                       const std::vector<const data::Episode*>& episodes,
+                                       const std::string& feedback, bool train,
+                                       std::vector<eval::AgentResult>* results) {
+  const auto batch = static_cast<std::int64_t>(episodes.size());
+  std::vector<std::vector<std::int64_t>> sequences;
+  sequences.reserve(episodes.size());
+  for (const auto* ep : episodes) sequences.push_back(encode(ep->instruction));
+  auto [tokens, lengths] = models::pad_tokens(sequences);
+  auto encoded = model_->encoder->forward(tokens.to(device_), lengths);
+  auto h = encoded.h0, c = encoded.c0;
+  env.reset(episodes);
+
+  FollowerRollout out;
+  out.loss = torch::zeros({}, torch::TensorOptions().device(device_));
+  auto prev_action = torch::zeros({batch, env.embedding_dim()},
+                                  torch::TensorOptions().device(device_));  // u_0
+  for (int t = 0; t < recipe_.max_episode_len; ++t) {
+    const std::vector<int> teacher = env.teacher_actions();
+    if (std::all_of(teacher.begin(), teacher.end(), [](int a) { return a == -1; })) break;
+    const StepInputs in = step_inputs(env);
+    auto step =
+        model_->decoder->forward(prev_action, in.panorama, in.actions, in.padding, h, c, encoded);
+    h = step.h;
+    c = step.c;
+    if (train) {
+      std::vector<std::int64_t> targets(teacher.begin(), teacher.end());  // -1 = ignored
+      auto target = torch::tensor(targets, torch::kLong).to(device_);
+      out.loss = out.loss +
+                 torch::nn::functional::cross_entropy(
+                     step.logits, target,
+                     torch::nn::functional::CrossEntropyFuncOptions().ignore_index(kIgnoreTarget));
+    }
+    const std::vector<int> chosen = choose(step.logits, teacher, feedback);
+    std::vector<std::int64_t> rows(chosen.size());
+    for (std::size_t i = 0; i < chosen.size(); ++i) {
+      rows[i] = std::max(chosen[i], sim::kSfStop);  // ended agents: the zero STOP row
+      out.decisions += chosen[i] != -1;
+    }
+    auto index = torch::tensor(rows, torch::kLong).to(device_);
+    prev_action = in.actions.index({torch::arange(batch, index.options()), index});
+    env.step(chosen);
+    out.steps = t + 1;
+  }
+  if (results) {
+    results->assign(episodes.size(), {});
+    for (std::size_t i = 0; i < episodes.size(); ++i) {
+      (*results)[i].instr_id = episodes[i]->instr_id;
+      (*results)[i].trajectory = env.trajectory(i);
+    }
+  }
+  return out;
+}
+
+}  // namespace vln::agents

@@ -1,0 +1,117 @@
+#include "vln/models/speaker_follower.hpp"
+
+#include <limits>
+#include <string>
+
+#include "vln/core/error.hpp"
+
+namespace vln::models {
+
+namespace {
+
+// The encoder is Seq2Seq's; only these sizes of its configuration matter to it.
+Seq2SeqConfig encoder_config(const FollowerConfig& config) {
+  Seq2SeqConfig c;
+  c.vocab_size = config.vocab_size;
+  c.word_embedding = config.word_embedding;
+  c.hidden = config.hidden;
+  c.dropout = config.dropout;
+  return c;
+}
+
+}  // namespace
+
+void FollowerConfig::validate() const {
+  auto positive = [](int value, const char* key) {
+    if (value <= 0)
+      throw DataError("recipe", "", key, "expected > 0, got " + std::to_string(value));
+  };
+  positive(vocab_size, "tokenizer.vocab_size");
+  positive(word_embedding, "model.word_embedding");
+  positive(hidden, "model.hidden");
+  positive(embedding_dim, "data.features");
+  positive(attention_dim, "model.attention_dim");
+  if (!(dropout >= 0.0 && dropout < 1.0))
+    throw DataError("recipe", "", "model.dropout",
+                    "expected a probability in [0, 1), got " + std::to_string(dropout));
+}
+
+// ---- Visual attention -----------------------------------------------------------------------
+
+VisualSoftDotAttentionImpl::VisualSoftDotAttentionImpl(int query_dim, int row_dim,
+                                                       int attention_dim) {
+  query_ = register_module("linear_in_h", torch::nn::Linear(query_dim, attention_dim));
+  key_ = register_module("linear_in_v", torch::nn::Linear(row_dim, attention_dim));
+}
+
+std::pair<torch::Tensor, torch::Tensor> VisualSoftDotAttentionImpl::forward(
+    const torch::Tensor& h, const torch::Tensor& rows) {
+  auto query = query_->forward(h).unsqueeze(1);        // [B, 1, A]
+  auto scores = (key_->forward(rows) * query).sum(2);  // [B, N]
+  auto weights = torch::softmax(scores, 1);
+  auto attended = (rows * weights.unsqueeze(2)).sum(1);  // raw rows: [B, R]
+  return {attended, weights};
+}
+
+// ---- Candidate scoring ----------------------------------------------------------------------
+
+EltwiseProdScoringImpl::EltwiseProdScoringImpl(int hidden, int action_dim, int dot_dim) {
+  hidden_in_ = register_module("linear_in_h", torch::nn::Linear(hidden, dot_dim));
+  action_in_ = register_module("linear_in_a", torch::nn::Linear(action_dim, dot_dim));
+  out_ = register_module("linear_out", torch::nn::Linear(dot_dim, 1));
+}
+
+torch::Tensor EltwiseProdScoringImpl::forward(const torch::Tensor& h,
+                                              const torch::Tensor& actions) {
+  auto target_h = hidden_in_->forward(h).unsqueeze(1);   // [B, 1, D]
+  auto target_a = action_in_->forward(actions);          // [B, K, D]
+  return out_->forward(target_h * target_a).squeeze(2);  // [B, K]
+}
+
+// ---- Decoder --------------------------------------------------------------------------------
+
+FollowerDecoderImpl::FollowerDecoderImpl(const FollowerConfig& config) {
+  visual_attention_ = register_module(
+      "visual_attention",
+      VisualSoftDotAttention(config.hidden, config.embedding_dim, config.attention_dim));
+  dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
+  lstm_ = register_module("lstm", torch::nn::LSTMCell(2 * config.embedding_dim, config.hidden));
+  text_attention_ = register_module("text_attention", SoftDotAttention(config.hidden));
+  scoring_ = register_module(
+      "scoring", EltwiseProdScoring(config.hidden, config.embedding_dim, config.attention_dim));
+}
+
+FollowerStep FollowerDecoderImpl::forward(const torch::Tensor& prev_action,
+                                          const torch::Tensor& panorama,
+                                          const torch::Tensor& actions,
+                                          const torch::Tensor& action_padding,
+                                          const torch::Tensor& h, const torch::Tensor& c,
+                                          const EncoderOutput& encoded) {
+  VLN_CHECK(panorama.dim() == 3 && actions.dim() == 3 && action_padding.dim() == 2 &&
+                action_padding.sizes() == actions.sizes().slice(0, 2),
+            "panorama " << panorama.sizes() << " actions " << actions.sizes() << " padding "
+                        << action_padding.sizes());
+  auto [attended, visual_weights] = visual_attention_->forward(h, panorama);  // query h_{t-1}
+  auto input = dropout_->forward(torch::cat({prev_action, attended}, 1));
+  auto [h1, c1] = lstm_->forward(input, std::make_tuple(h, c));
+  auto [h_tilde, text_weights] =
+      text_attention_->forward(dropout_->forward(h1), encoded.context, encoded.pad_mask);
+  FollowerStep out;
+  out.h = h1;
+  out.c = c1;
+  out.h_tilde = h_tilde;
+  out.visual_attention = visual_weights;
+  out.logits = scoring_->forward(h_tilde, actions)
+                   .masked_fill(action_padding, -std::numeric_limits<float>::infinity());
+  return out;
+}
+
+// ---- Model ----------------------------------------------------------------------------------
+
+FollowerModelImpl::FollowerModelImpl(const FollowerConfig& config) : config_(config) {
+  config_.validate();
+  encoder = register_module("encoder", EncoderLSTM(encoder_config(config_)));
+  decoder = register_module("decoder", FollowerDecoder(config_));
+}
+
+}  // namespace vln::models

@@ -1,0 +1,211 @@
+// The Speaker-Follower follower (agent.kind "follower") on a tiny synthetic world: the factory,
+// one training step's loss and gradients, the teacher-forced rollout, greedy decoding and a short
+// training run through the generic trainer.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "vln/agents/agent.hpp"
+#include "vln/agents/speaker_follower/follower_agent.hpp"
+#include "vln/core/error.hpp"
+#include "vln/core/log.hpp"
+#include "vln/train/trainer.hpp"
+#include "vln/world/builder.hpp"
+
+namespace fs = std::filesystem;
+using namespace vln;
+
+namespace {
+
+std::string g_world;
+
+class FollowerTinyWorld : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (!g_world.empty()) return;
+    g_world =
+        (fs::temp_directory_path() / ("vln_follower_tiny_" + std::to_string(::getpid()))).string();
+    auto config = world::preset_config("tiny", 1);
+    config.progress = false;
+    config.threads = 1;
+    config.preview_panoramas = 0;
+    log::set_level(log::Level::Warn);
+    world::build_world(config, g_world);
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(g_world);
+    g_world.clear();
+  }
+
+  static agents::Recipe recipe(std::vector<std::string> extra = {}) {
+    std::vector<std::string> sets = {
+        "data.dir=\"" + g_world + "\"", "data.features=synthetic", "agent.kind=follower",
+        "model.word_embedding=16",      "model.hidden=24",         "train.batch_size=8",
+        "train.max_episode_len=10",     "tokenizer.min_count=1",   "model.dropout=0"};
+    sets.insert(sets.end(), extra.begin(), extra.end());
+    return agents::parse_recipe(nlohmann::json::object(), "test", sets);
+  }
+
+  static std::vector<const data::Episode*> batch(const agents::Workspace& ws, std::size_t n) {
+    std::vector<const data::Episode*> out;
+    for (std::size_t i = 0; i < n && i < ws.train_episodes.size(); ++i)
+      out.push_back(&ws.train_episodes[i]);
+    return out;
+  }
+};
+
+// Sum of |d loss / d p| over the parameters whose name starts with `prefix`.
+double gradient_mass(agents::FollowerAgent& agent, const torch::Tensor& loss,
+                     const std::string& prefix) {
+  std::vector<torch::Tensor> params;
+  for (const auto& p : agent.model()->named_parameters())
+    if (p.key().rfind(prefix, 0) == 0) params.push_back(p.value());
+  EXPECT_FALSE(params.empty()) << prefix;
+  auto grads = torch::autograd::grad({loss}, params, {}, /*retain_graph=*/true,
+                                     /*create_graph=*/false, /*allow_unused=*/true);
+  double mass = 0;
+  for (const auto& g : grads)
+    if (g.defined()) mass += g.abs().sum().item<double>();
+  return mass;
+}
+
+// Metres walked along a trajectory's viewpoint changes, each of which must be a graph edge.
+double walked_along_edges(const graph::ScanGraph& g,
+                          const std::vector<data::TrajectoryPoint>& trajectory) {
+  double metres = 0;
+  for (std::size_t k = 1; k < trajectory.size(); ++k) {
+    const auto from = g.index_or_throw(trajectory[k - 1].viewpoint);
+    const auto to = g.index_or_throw(trajectory[k].viewpoint);
+    if (from == to) continue;
+    EXPECT_TRUE(g.adjacent(from, to))
+        << trajectory[k - 1].viewpoint << " -> " << trajectory[k].viewpoint;
+    metres += g.distance(from, to);
+  }
+  return metres;
+}
+
+std::vector<nlohmann::json> read_log(const std::string& dir) {
+  std::vector<nlohmann::json> lines;
+  std::ifstream in(dir + "/log.jsonl");
+  std::string line;
+  while (std::getline(in, line)) lines.push_back(nlohmann::json::parse(line));
+  return lines;
+}
+
+}  // namespace
+
+TEST_F(FollowerTinyWorld, FactoryBuildsTheFollower) {
+  agents::Workspace ws(recipe());
+  auto agent = agents::make_agent(ws, torch::kCPU);
+  EXPECT_EQ(agent->kind(), "follower");
+  ASSERT_EQ(agent->modules().size(), 1u);
+  EXPECT_EQ(agent->modules()[0].name, "model");
+  ASSERT_EQ(agent->optimizers().size(), 1u);
+  const auto signature = agent->signature();
+  EXPECT_EQ(signature["agent"], "follower");
+  EXPECT_EQ(signature["model"]["hidden"], 24);
+  EXPECT_EQ(signature["model"]["embedding_dim"], ws.feature_dim() + sim::kSfLocEmbeddingSize);
+  EXPECT_THROW(agent->decode(batch(ws, 2), agents::DecodeOptions{"beam", 4}), DataError);
+  // What the follower does not have is refused, naming the key.
+  agents::Workspace causal_ws(recipe({"causal.enabled=true", "causal.attach=input_feature"}));
+  try {
+    agents::make_agent(causal_ws, torch::kCPU);
+    FAIL() << "accepted a causal follower";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.field(), "causal.enabled");
+  }
+}
+
+TEST_F(FollowerTinyWorld, TrainingStepHasAFiniteLossWithGradientOnEncoderAndDecoder) {
+  agents::Workspace ws(recipe({"train.feedback=sample"}));
+  agents::FollowerAgent agent(ws, torch::kCPU);
+  auto losses = agent.train_step(batch(ws, 8), false);
+  const double loss = losses.total.item<double>();
+  EXPECT_TRUE(std::isfinite(loss));
+  EXPECT_GT(loss, 0.0);
+  ASSERT_EQ(losses.terms.size(), 1u);
+  EXPECT_EQ(losses.terms[0].first, "il");
+  EXPECT_GE(losses.stats["steps"].get<int>(), 1);
+  EXPECT_LE(losses.stats["steps"].get<int>(), 10);
+  EXPECT_GE(losses.stats["decisions"].get<int>(), 8);  // every agent decides at step 0
+  EXPECT_GT(gradient_mass(agent, losses.total, "encoder."), 0.0);
+  EXPECT_GT(gradient_mass(agent, losses.total, "decoder.visual_attention."), 0.0);
+  EXPECT_GT(gradient_mass(agent, losses.total, "decoder.scoring."), 0.0);
+  EXPECT_GT(gradient_mass(agent, losses.total, "decoder.lstm."), 0.0);
+}
+
+// Teacher forcing acts out the candidate teacher: every agent walks a shortest path to its goal
+// along graph edges and stops there.
+TEST_F(FollowerTinyWorld, TeacherForcedRolloutFollowsTheShortestPath) {
+  agents::Workspace ws(recipe());
+  agents::FollowerAgent agent(ws, torch::kCPU);
+  sim::SpeakerFollowerEnv env(ws.nav_cache, ws.features.get(), 8);
+  const auto episodes = batch(ws, 8);
+  std::vector<eval::AgentResult> results;
+  auto rollout = agent.rollout(env, episodes, "teacher", /*train=*/true, &results);
+  EXPECT_TRUE(std::isfinite(rollout.loss.item<double>()));
+  ASSERT_EQ(results.size(), episodes.size());
+  for (std::size_t i = 0; i < episodes.size(); ++i) {
+    SCOPED_TRACE(episodes[i]->instr_id);
+    EXPECT_TRUE(env.ended(i));
+    const auto& g = env.graph(i);
+    const auto& t = results[i].trajectory;
+    ASSERT_FALSE(t.empty());
+    EXPECT_EQ(t.front().viewpoint, episodes[i]->path.front());
+    EXPECT_EQ(t.back().viewpoint, episodes[i]->path.back());
+    EXPECT_NEAR(walked_along_edges(g, t),
+                g.distance(g.index_or_throw(episodes[i]->path.front()),
+                           g.index_or_throw(episodes[i]->path.back())),
+                1e-6);
+  }
+}
+
+TEST_F(FollowerTinyWorld, GreedyDecodeGivesOneResultPerEpisodeMovingAlongEdges) {
+  agents::Workspace ws(recipe());
+  auto agent = agents::make_agent(ws, torch::kCPU);
+  const auto episodes = batch(ws, 6);
+  const auto results = agent->decode(episodes, agents::DecodeOptions{});
+  ASSERT_EQ(results.size(), episodes.size());
+  const auto& graphs = *ws.graphs;
+  for (std::size_t i = 0; i < episodes.size(); ++i) {
+    EXPECT_EQ(results[i].instr_id, episodes[i]->instr_id);
+    ASSERT_FALSE(results[i].trajectory.empty());
+    EXPECT_EQ(results[i].trajectory.front().viewpoint, episodes[i]->path.front());
+    walked_along_edges(graphs.scan(episodes[i]->scan), results[i].trajectory);
+  }
+  // Decoding is deterministic and leaves the modules in the mode it found them.
+  agent->set_training(true);
+  EXPECT_EQ(agent->decode(episodes, agents::DecodeOptions{})[0].trajectory.size(),
+            results[0].trajectory.size());
+  EXPECT_TRUE(agent->modules()[0].module->is_training());
+}
+
+TEST_F(FollowerTinyWorld, ShortTrainingLowersTheLoss) {
+  const auto dir =
+      (fs::temp_directory_path() / ("vln_follower_run_" + std::to_string(::getpid()))).string();
+  fs::remove_all(dir);
+  auto r =
+      recipe({"train.iters=60", "train.val_interval=60", "train.lr=0.005", "train.feedback=teacher",
+              "data.val_splits=[\"val_seen\"]", "data.max_val_episodes=8"});
+  train::TrainOptions options;
+  options.run_dir = dir;
+  options.progress = false;
+  auto summary = train::train_run(r, options);
+  EXPECT_EQ(summary.iterations, 60);
+  double first = 0, last = 0;
+  int n_first = 0, n_last = 0;
+  for (const auto& line : read_log(dir)) {
+    if (line["type"] != "train") continue;
+    const int it = line["iter"];
+    if (it <= 10) first += line["loss_il"].get<double>(), ++n_first;
+    if (it > 50) last += line["loss_il"].get<double>(), ++n_last;
+  }
+  ASSERT_EQ(n_first, 10);
+  ASSERT_EQ(n_last, 10);
+  EXPECT_LT(last / n_last, 0.8 * (first / n_first)) << "loss did not go down";
+  fs::remove_all(dir);
+}
