@@ -38,7 +38,8 @@ void watch_stop_signals() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"Train a VLN agent (agent.kind: seq2seq) from a recipe (docs/recipes.md)."};
+  CLI::App app{
+      "Train a VLN agent (agent.kind: seq2seq | follower) from a recipe (docs/recipes.md)."};
   std::string recipe_path, data_dir, connectivity, out_dir, log_level = "info";
   std::vector<std::string> overrides;
   bool resume = false, no_progress = false, schema = false;
