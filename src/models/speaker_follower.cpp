@@ -29,8 +29,9 @@ void FollowerConfig::validate() const {
   positive(vocab_size, "tokenizer.vocab_size");
   positive(word_embedding, "model.word_embedding");
   positive(hidden, "model.hidden");
-  positive(embedding_dim, "data.features");
-  positive(attention_dim, "model.attention_dim");
+  // Not recipe keys: the environment's row size and the agent's constant.
+  VLN_CHECK(embedding_dim > 0 && attention_dim > 0,
+            "embedding_dim " << embedding_dim << " attention_dim " << attention_dim);
   if (!(dropout >= 0.0 && dropout < 1.0))
     throw DataError("recipe", "", "model.dropout",
                     "expected a probability in [0, 1), got " + std::to_string(dropout));

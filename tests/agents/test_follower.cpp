@@ -98,6 +98,40 @@ std::vector<nlohmann::json> read_log(const std::string& dir) {
 
 }  // namespace
 
+// The decoder step on hand-made inputs: the visual attention is a convex combination of the raw
+// panorama rows, padded candidates get -inf, and the state has the hidden size.
+TEST(FollowerModel, DecoderStepAttendsRawRowsAndMasksPaddedCandidates) {
+  models::FollowerConfig config;
+  config.vocab_size = 10;
+  config.word_embedding = 8;
+  config.hidden = 12;
+  config.embedding_dim = 6;
+  config.attention_dim = 5;
+  config.dropout = 0;
+  torch::manual_seed(3);
+  models::FollowerModel model(config);
+  model->eval();
+  auto tokens = torch::tensor({4, 5, 2, 6, 2, 0}, torch::kLong).view({2, 3});
+  auto encoded = model->encoder->forward(tokens, torch::tensor({3, 2}, torch::kLong));
+  // Agent 0 sees one row repeated 36 times: whatever the weights, the attended row is that row.
+  auto row = torch::arange(6, torch::kFloat);
+  auto panorama = torch::stack({row.expand({36, 6}), torch::randn({36, 6})});
+  auto actions = torch::randn({2, 3, 6});
+  auto padding = torch::tensor({0, 0, 1, 0, 0, 0}, torch::kBool).view({2, 3});
+  auto step = model->decoder->forward(torch::zeros({2, 6}), panorama, actions, padding, encoded.h0,
+                                      encoded.c0, encoded);
+  EXPECT_EQ(step.h.sizes(), (std::vector<std::int64_t>{2, 12}));
+  EXPECT_EQ(step.logits.sizes(), (std::vector<std::int64_t>{2, 3}));
+  EXPECT_TRUE(std::isinf(step.logits[0][2].item<float>()));
+  EXPECT_LT(step.logits[0][2].item<float>(), 0.0f);
+  EXPECT_TRUE(torch::isfinite(step.logits[1]).all().item<bool>());
+  EXPECT_TRUE(torch::allclose(step.visual_attention.sum(1), torch::ones({2})));
+  models::VisualSoftDotAttention attention(12, 6, 5);
+  auto [attended, weights] = attention->forward(encoded.h0, panorama);
+  EXPECT_TRUE(torch::allclose(attended[0], row, 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(attended[1], (panorama[1] * weights[1].unsqueeze(1)).sum(0)));
+}
+
 TEST_F(FollowerTinyWorld, FactoryBuildsTheFollower) {
   agents::Workspace ws(recipe());
   auto agent = agents::make_agent(ws, torch::kCPU);
