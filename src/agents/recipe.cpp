@@ -133,8 +133,9 @@ const std::vector<Field>& schema() {
       {"train.feedback",
        Type::String,
        "teacher",
-       {"teacher", "sample"},
-       "`teacher` forcing or `sample` (student forcing)."},
+       {"teacher", "sample", "argmax"},
+       "`teacher` forcing, `sample` (student forcing) or `argmax` (the model's own greedy "
+       "choice)."},
       {"train.optimizer",
        Type::String,
        "adam",

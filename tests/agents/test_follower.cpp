@@ -13,6 +13,8 @@
 #include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
+#include "vln/data/dataset.hpp"
+#include "vln/train/decode.hpp"
 #include "vln/train/trainer.hpp"
 #include "vln/world/builder.hpp"
 
@@ -88,6 +90,22 @@ double walked_along_edges(const graph::ScanGraph& g,
   return metres;
 }
 
+// One training step's loss is finite and positive and reaches the encoder and the decoder.
+void expect_a_useful_step(agents::FollowerAgent& agent, const agents::StepLosses& losses) {
+  const double loss = losses.total.item<double>();
+  EXPECT_TRUE(std::isfinite(loss));
+  EXPECT_GT(loss, 0.0);
+  ASSERT_EQ(losses.terms.size(), 1u);
+  EXPECT_EQ(losses.terms[0].first, "il");
+  EXPECT_GE(losses.stats["steps"].get<int>(), 1);
+  EXPECT_LE(losses.stats["steps"].get<int>(), 10);
+  EXPECT_GE(losses.stats["decisions"].get<int>(), 8);  // every agent decides at step 0
+  EXPECT_GT(gradient_mass(agent, losses.total, "encoder."), 0.0);
+  EXPECT_GT(gradient_mass(agent, losses.total, "decoder.visual_attention."), 0.0);
+  EXPECT_GT(gradient_mass(agent, losses.total, "decoder.scoring."), 0.0);
+  EXPECT_GT(gradient_mass(agent, losses.total, "decoder.lstm."), 0.0);
+}
+
 std::vector<nlohmann::json> read_log(const std::string& dir) {
   std::vector<nlohmann::json> lines;
   std::ifstream in(dir + "/log.jsonl");
@@ -155,23 +173,13 @@ TEST_F(FollowerTinyWorld, FactoryBuildsTheFollower) {
 }
 
 TEST_F(FollowerTinyWorld, TrainingStepHasAFiniteLossWithGradientOnEncoderAndDecoder) {
-  agents::Workspace ws(recipe({"train.feedback=sample"}));
-  agents::FollowerAgent agent(ws, torch::kCPU);
-  auto losses = agent.train_step(batch(ws, 8), false);
-  const double loss = losses.total.item<double>();
-  EXPECT_TRUE(std::isfinite(loss));
-  EXPECT_GT(loss, 0.0);
-  ASSERT_EQ(losses.terms.size(), 1u);
-  EXPECT_EQ(losses.terms[0].first, "il");
-  EXPECT_GE(losses.stats["steps"].get<int>(), 1);
-  EXPECT_LE(losses.stats["steps"].get<int>(), 10);
-  EXPECT_GE(losses.stats["decisions"].get<int>(), 8);  // every agent decides at step 0
-  EXPECT_GT(gradient_mass(agent, losses.total, "encoder."), 0.0);
-  EXPECT_GT(gradient_mass(agent, losses.total, "decoder.visual_attention."), 0.0);
-  EXPECT_GT(gradient_mass(agent, losses.total, "decoder.scoring."), 0.0);
-  EXPECT_GT(gradient_mass(agent, losses.total, "decoder.lstm."), 0.0);
+  for (const std::string feedback : {"sample", "argmax"}) {
+    SCOPED_TRACE(feedback);
+    agents::Workspace ws(recipe({"train.feedback=" + feedback}));
+    agents::FollowerAgent agent(ws, torch::kCPU);
+    expect_a_useful_step(agent, agent.train_step(batch(ws, 8), false));
+  }
 }
-
 // Teacher forcing acts out the candidate teacher: every agent walks a shortest path to its goal
 // along graph edges and stops there.
 TEST_F(FollowerTinyWorld, TeacherForcedRolloutFollowsTheShortestPath) {
@@ -241,5 +249,11 @@ TEST_F(FollowerTinyWorld, ShortTrainingLowersTheLoss) {
   ASSERT_EQ(n_first, 10);
   ASSERT_EQ(n_last, 10);
   EXPECT_LT(last / n_last, 0.8 * (first / n_first)) << "loss did not go down";
+  // The checkpoint loads back into a follower that decodes every episode of a split.
+  const auto episodes = data::Dataset(g_world).load_episodes("val_seen");
+  const auto decoded = train::decode_run(dir, episodes, "last", "", "", false);
+  EXPECT_EQ(decoded.checkpoint_iteration, 60);
+  ASSERT_EQ(decoded.results.size(), episodes.size());
+  EXPECT_EQ(decoded.results.back().instr_id, episodes.back().instr_id);
   fs::remove_all(dir);
 }

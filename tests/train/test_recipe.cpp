@@ -54,7 +54,9 @@ TEST(Recipe, WrongTypeNamesKey) {
   EXPECT_EQ(f.field(), "train.iters");
   auto b = expect_error([] { parse_recipe(json{{"causal", {{"enabled", 1}}}}, "t.json"); });
   EXPECT_EQ(b.field(), "causal.enabled");
-  auto v = expect_error([] { parse_recipe(json{{"train", {{"feedback", "argmax"}}}}, "t.json"); });
+  auto v = expect_error([] {
+    parse_recipe(json{{"train", {{"feedback", "teacher+sample"}}}}, "t.json");
+  });
   EXPECT_EQ(v.field(), "train.feedback");
 }
 

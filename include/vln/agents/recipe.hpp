@@ -46,7 +46,7 @@ struct Recipe {
   std::string causal_target;  ///< "detached" | "live"
   int causal_diagnostic_interval = 50;  ///< iterations between gradient-ratio measurements
   // ---- optimisation
-  std::string feedback;   ///< "teacher" | "sample" (student forcing)
+  std::string feedback;   ///< "teacher" | "sample" (student forcing) | "argmax"
   std::string optimizer;  ///< "adam" | "rmsprop" | "sgd"
   double momentum = 0;    ///< rmsprop / sgd
   double lr = 1e-4;
