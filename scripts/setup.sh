@@ -93,7 +93,8 @@ quickstart() {
   # The module's with/without pair differs only by the causal loss: both decode through the
   # same learned projection g_t (causal.attach visual_projection); seq2seq_quick is the
   # reference architecture.
-  local recipes="seq2seq_quick seq2seq_projection_quick seq2seq_projection_causal_quick"
+  local recipes="seq2seq_quick seq2seq_projection_quick seq2seq_projection_causal_quick
+                 follower_quick"
   for recipe in $recipes; do
     "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$runs/$recipe"
   done
@@ -119,6 +120,7 @@ quickstart() {
     --row "Seq2Seq=$runs/seq2seq_quick" \
     --row "Seq2Seq, projection g_t=$runs/seq2seq_projection_quick" \
     --row "Seq2Seq, projection g_t + CUM=$runs/seq2seq_projection_causal_quick" \
+    --row "Speaker-Follower follower (panoramic; no module yet)=$runs/follower_quick" \
     --paired "Seq2Seq, projection g_t:Seq2Seq, projection g_t + CUM"
   echo
   echo "pictures: $runs/<recipe>/curves.png (loss and validation curves) and"

@@ -294,6 +294,13 @@ std::string smaps_block_of(const void* address) {
 }  // namespace
 
 TEST(Memory, HeapOnHugePagesAfterPreferHugePages) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "AddressSanitizer replaces malloc: the glibc heap is not where blocks live";
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+  GTEST_SKIP() << "AddressSanitizer replaces malloc: the glibc heap is not where blocks live";
+#endif
+#endif
   std::ifstream thp("/sys/kernel/mm/transparent_hugepage/enabled");
   std::string modes;
   std::getline(thp, modes);
