@@ -94,7 +94,7 @@ quickstart() {
   # same learned projection g_t (causal.attach visual_projection); seq2seq_quick is the
   # reference architecture.
   local recipes="seq2seq_quick seq2seq_projection_quick seq2seq_projection_causal_quick
-                 follower_quick"
+                 follower_quick follower_causal_quick"
   for recipe in $recipes; do
     "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$runs/$recipe"
   done
@@ -120,8 +120,10 @@ quickstart() {
     --row "Seq2Seq=$runs/seq2seq_quick" \
     --row "Seq2Seq, projection g_t=$runs/seq2seq_projection_quick" \
     --row "Seq2Seq, projection g_t + CUM=$runs/seq2seq_projection_causal_quick" \
-    --row "Speaker-Follower follower (panoramic; no module yet)=$runs/follower_quick" \
-    --paired "Seq2Seq, projection g_t:Seq2Seq, projection g_t + CUM"
+    --row "Speaker-Follower follower (panoramic)=$runs/follower_quick" \
+    --row "Speaker-Follower follower + CUM=$runs/follower_causal_quick" \
+    --paired "Seq2Seq, projection g_t:Seq2Seq, projection g_t + CUM" \
+    --paired "Speaker-Follower follower (panoramic):Speaker-Follower follower + CUM"
   echo
   echo "pictures: $runs/<recipe>/curves.png (loss and validation curves) and"
   echo "          $runs/<recipe>/pictures/<instr_id>.png (the first val_unseen episodes)"

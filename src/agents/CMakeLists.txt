@@ -1,7 +1,7 @@
 # Agents: recipes (torch-free), the workspace, environment batches, the Agent interface and its
 # implementations (one folder each: rollouts, losses, decoding).
 vln_add_module(agents
-  SOURCES recipe.cpp workspace.cpp env.cpp agent.cpp seq2seq/seq2seq_agent.cpp
+  SOURCES recipe.cpp workspace.cpp env.cpp agent.cpp causal_stats.cpp seq2seq/seq2seq_agent.cpp
           speaker_follower/follower_agent.cpp
   PUBLIC_DEPS vln::core vln::data vln::sim vln::eval vln::models nlohmann_json::nlohmann_json
               ${TORCH_LIBRARIES})

@@ -112,12 +112,14 @@ const std::vector<Field>& schema() {
       {"causal.attach",
        Type::String,
        "input_feature",
-       {"input_feature", "visual_projection", "attended_context"},
+       {"input_feature", "visual_projection", "attended_context", "attended_view"},
        "Where the module sits (Seq2Seq). `input_feature`: predict f_{t+1} from [f_t ; E_a(a_t)] "
        "(a fixed input: the loss cannot reach the policy, kept as the control); "
        "`visual_projection`: predict g_{t+1} from [g_t ; E_a(a_t)] (needs "
        "`model.visual_projection`); `attended_context`: predict the next view feature from "
-       "[h~_t ; E_a(a_t)], the decoder's attended context."},
+       "[h~_t ; E_a(a_t)], the decoder's attended context. The follower (`agent.kind follower`): "
+       "`attended_view`, predict f~_{t+1} from [f~_t ; u_t], the attended panorama feature and "
+       "the chosen candidate's embedding (Speaker-Follower's row of the reference digest 7)."},
       {"causal.target",
        Type::String,
        "detached",

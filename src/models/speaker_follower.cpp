@@ -102,6 +102,7 @@ FollowerStep FollowerDecoderImpl::forward(const torch::Tensor& prev_action,
   out.c = c1;
   out.h_tilde = h_tilde;
   out.visual_attention = visual_weights;
+  out.attended = attended;
   out.logits = scoring_->forward(h_tilde, actions)
                    .masked_fill(action_padding, -std::numeric_limits<float>::infinity());
   return out;

@@ -162,13 +162,69 @@ TEST_F(FollowerTinyWorld, FactoryBuildsTheFollower) {
   EXPECT_EQ(signature["model"]["hidden"], 24);
   EXPECT_EQ(signature["model"]["embedding_dim"], ws.feature_dim() + sim::kSfLocEmbeddingSize);
   EXPECT_THROW(agent->decode(batch(ws, 2), agents::DecodeOptions{"beam", 4}), DataError);
-  // What the follower does not have is refused, naming the key.
+  // An attachment the follower does not have is refused, naming the key; and seq2seq refuses
+  // the follower's.
   agents::Workspace causal_ws(recipe({"causal.enabled=true", "causal.attach=input_feature"}));
   try {
     agents::make_agent(causal_ws, torch::kCPU);
-    FAIL() << "accepted a causal follower";
+    FAIL() << "accepted a follower with input_feature";
   } catch (const DataError& e) {
-    EXPECT_EQ(e.field(), "causal.enabled");
+    EXPECT_EQ(e.field(), "causal.attach");
+  }
+  agents::Workspace seq_ws(
+      recipe({"agent.kind=seq2seq", "causal.enabled=true", "causal.attach=attended_view"}));
+  try {
+    agents::make_agent(seq_ws, torch::kCPU);
+    FAIL() << "accepted seq2seq with attended_view";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.field(), "causal.attach");
+  }
+}
+
+// causal.attach attended_view (digest 7): f~_t, u_t -> f~_{t+1}. The term reaches the visual
+// attention that makes f~ (the policy's own representation) only through the prediction when
+// the target is detached; a live target reaches it through the target too.
+TEST_F(FollowerTinyWorld, AttendedViewCausalTermReachesThePolicy) {
+  for (const std::string target : {"detached", "live"}) {
+    SCOPED_TRACE(target);
+    agents::Workspace ws(recipe({"causal.enabled=true", "causal.attach=attended_view",
+                                 "causal.target=" + target}));
+    agents::FollowerAgent agent(ws, torch::kCPU);
+    ASSERT_EQ(agent.modules().size(), 2u);
+    EXPECT_EQ(agent.modules()[1].name, "causal");
+    EXPECT_EQ(agent.signature()["causal"]["attach"], "attended_view");
+    torch::manual_seed(4);
+    auto losses = agent.train_step(batch(ws, 8), /*diagnose=*/true);
+    ASSERT_EQ(losses.terms.size(), 2u);
+    EXPECT_EQ(losses.terms[1].first, "causal");
+    const auto causal = losses.terms[1].second;
+    EXPECT_GT(causal.item<double>(), 0.0);
+    EXPECT_NEAR(losses.total.item<double>(),
+                losses.terms[0].second.item<double>() + causal.item<double>(), 1e-3);
+    EXPECT_GT(losses.stats["causal_transitions"].get<std::int64_t>(), 0);
+    EXPECT_GT(losses.stats["causal_shared_parameters"].get<std::int64_t>(), 0);
+    EXPECT_TRUE(losses.stats.contains("collapsed_dims"));
+    EXPECT_GT(gradient_mass(agent, causal, "decoder.visual_attention."), 0.0);
+    EXPECT_GT(gradient_mass(agent, causal, "decoder.lstm."), 0.0);  // h_{t-1} is the query
+  }
+  // With a zero predictor only the target can carry gradient: none when it is detached.
+  for (const std::string target : {"detached", "live"}) {
+    SCOPED_TRACE(target);
+    agents::Workspace ws(recipe({"causal.enabled=true", "causal.attach=attended_view",
+                                 "causal.target=" + target}));
+    agents::FollowerAgent agent(ws, torch::kCPU);
+    {
+      torch::NoGradGuard no_grad;
+      for (auto& p : agent.modules()[1].module->parameters()) p.zero_();
+    }
+    torch::manual_seed(4);
+    auto losses = agent.train_step(batch(ws, 8), false);
+    const double mass = gradient_mass(agent, losses.terms[1].second, "decoder.visual_attention.");
+    if (target == "detached") {
+      EXPECT_EQ(mass, 0.0);
+    } else {
+      EXPECT_GT(mass, 0.0);
+    }
   }
 }
 

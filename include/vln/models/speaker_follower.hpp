@@ -55,6 +55,7 @@ struct FollowerStep {
   torch::Tensor h, c;              ///< [B, hidden] new LSTM state (before dropout)
   torch::Tensor h_tilde;           ///< [B, hidden] attended text context
   torch::Tensor visual_attention;  ///< [B, 36] weights over the panorama
+  torch::Tensor attended;          ///< [B, E] f~_t, the attended panorama feature the LSTM reads
   torch::Tensor logits;            ///< [B, K], -inf where the candidate is padding
 };
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstring>
 
+#include "vln/agents/causal_stats.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
 #include "vln/data/tokenizer.hpp"
@@ -26,6 +27,10 @@ Seq2SeqAgent::Seq2SeqAgent(const Workspace& workspace, torch::Device device)
   config.visual_projection = recipe_.visual_projection;
   config.causal = recipe_.causal;
   config.causal_alpha = recipe_.causal_alpha;
+  if (recipe_.causal_attach == "attended_view")
+    throw recipe_error(recipe_, "causal.attach",
+                       "attended_view is the follower's attachment; seq2seq attaches the module "
+                       "to input_feature, visual_projection or attended_context");
   config.causal_attach = models::parse_causal_attachment(recipe_.causal_attach);
   config.causal_detach_target = recipe_.causal_target == "detached";
   torch::manual_seed(recipe_.seed);
@@ -54,29 +59,10 @@ StepLosses Seq2SeqAgent::train_step(const std::vector<const data::Episode*>& epi
   out.stats["causal_r2"] = losses.causal_r2;
   out.stats["causal_r2_vs_copy"] = losses.causal_r2_vs_copy;
   out.stats["causal_mse_per_dim"] = losses.causal_mse_per_dim;
-  if (diagnose) add_diagnostics(losses, out.stats);
+  if (diagnose)
+    add_causal_diagnostics(losses.causal * recipe_.causal_alpha, losses.il, model_->parameters(),
+                           losses.representation, recipe_.causal_attach, out.stats);
   return out;
-}
-
-// The causal term's pull on the policy: its gradient norm over the imitation loss's on the
-// parameters both reach (the action embedding only, for input_feature), and how many
-// dimensions of a learned h_v lost their variance.
-void Seq2SeqAgent::add_diagnostics(const RolloutLosses& losses, nlohmann::json& stats) {
-  const auto weighted = losses.causal * recipe_.causal_alpha;
-  const auto shared = models::parameters_reached_by_both(weighted, losses.il, model_->parameters());
-  std::int64_t shared_count = 0;
-  for (const auto& p : shared) shared_count += p.numel();
-  stats["causal_shared_parameters"] = shared_count;
-  stats["causal_grad_ratio"] = models::gradient_norm_ratio(weighted, losses.il, shared);
-  if (!losses.representation.defined() || losses.representation.size(0) < 2) return;
-  const auto collapsed = models::collapsed_dimensions(losses.representation, kCollapseVariance);
-  const auto dims = losses.representation.size(1);
-  stats["collapsed_dims"] = collapsed;
-  stats["representation_dims"] = dims;
-  if (2 * collapsed > dims)
-    VLN_WARN("causal.attach " << recipe_.causal_attach << ": " << collapsed << " of " << dims
-                              << " dimensions of the learned representation have variance below "
-                              << kCollapseVariance << " across the batch (collapsing)");
 }
 
 std::vector<eval::AgentResult> Seq2SeqAgent::decode(

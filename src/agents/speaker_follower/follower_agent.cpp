@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "vln/agents/causal_stats.hpp"
 #include "vln/core/error.hpp"
 #include "vln/data/tokenizer.hpp"
 #include "vln/geom/angles.hpp"
@@ -13,9 +14,10 @@ namespace {
 constexpr std::int64_t kIgnoreTarget = -1;  // SF's CE ignore_index, for agents that ended
 
 void refuse_unsupported(const Recipe& recipe) {
-  if (recipe.causal)
-    throw recipe_error(recipe, "causal.enabled",
-                       "the follower has no causal module yet (agent.kind \"follower\")");
+  if (recipe.causal && recipe.causal_attach != "attended_view")
+    throw recipe_error(recipe, "causal.attach",
+                       "the follower attaches the module to attended_view (agent.kind "
+                       "\"follower\"), got \"" + recipe.causal_attach + "\"");
   if (recipe.visual_projection != 0)
     throw recipe_error(recipe, "model.visual_projection",
                        "the follower has no visual projection (set 0 for agent.kind "
@@ -40,19 +42,44 @@ FollowerAgent::FollowerAgent(const Workspace& workspace, torch::Device device)
   config.dropout = recipe_.dropout;
   torch::manual_seed(recipe_.seed);
   model_ = models::FollowerModel(config);
+  if (recipe_.causal) {
+    models::CausalModuleConfig c;
+    c.visual_dim = c.action_dim = c.target_dim = config.embedding_dim;
+    c.alpha = recipe_.causal_alpha;
+    c.detach_target = recipe_.causal_target == "detached";
+    c.statistics = models::TargetStatistics::kRunning;  // f~ is learned
+    causal_ = models::CausalModule(c);
+    causal_->to(device_);
+  }
   model_->to(device_);
-  optimizer_ = make_optimizer(recipe_, model_->parameters());
+  optimizer_ = make_optimizer(recipe_, all_parameters());
+}
+
+std::vector<torch::Tensor> FollowerAgent::all_parameters() {
+  auto params = model_->parameters();
+  if (causal_)
+    for (const auto& p : causal_->parameters()) params.push_back(p);
+  return params;
 }
 
 StepLosses FollowerAgent::train_step(const std::vector<const data::Episode*>& episodes,
-                                     bool /*diagnose: the follower has no costly diagnostics*/) {
+                                     bool diagnose) {
   model_->train();
+  if (causal_) causal_->train();
   auto rollout_losses = rollout(env_, episodes, recipe_.feedback, /*train=*/true);
   StepLosses out;
   out.total = rollout_losses.loss;
   out.terms.emplace_back("il", rollout_losses.loss);
   out.stats["steps"] = rollout_losses.steps;
   out.stats["decisions"] = rollout_losses.decisions;
+  if (!rollout_losses.causal) return out;
+  const auto& causal = *rollout_losses.causal;
+  out.total = out.total + causal.weighted();
+  out.terms.emplace_back("causal", causal.loss());
+  add_causal_stats(causal, out.stats);
+  if (diagnose)
+    add_causal_diagnostics(causal.weighted(), rollout_losses.loss, all_parameters(),
+                           rollout_losses.representation, recipe_.causal_attach, out.stats);
   return out;
 }
 
@@ -65,7 +92,9 @@ std::vector<eval::AgentResult> FollowerAgent::decode(
 }
 
 std::vector<NamedModule> FollowerAgent::modules() {
-  return {{"model", model_.get()}};
+  std::vector<NamedModule> out = {{"model", model_.get()}};
+  if (causal_) out.push_back({"causal", causal_.get()});
+  return out;
 }
 
 std::vector<NamedOptimizer> FollowerAgent::optimizers() {
@@ -79,6 +108,8 @@ nlohmann::json FollowerAgent::signature() const {
                 {"hidden", recipe_.hidden},
                 {"attention_dim", kAttentionDim},
                 {"embedding_dim", model_->config().embedding_dim}};
+  s["causal"] = {{"enabled", recipe_.causal},
+                 {"attach", recipe_.causal ? recipe_.causal_attach : std::string()}};
   return s;
 }
 
@@ -153,6 +184,9 @@ FollowerRollout FollowerAgent::rollout(sim::SpeakerFollowerEnv& env,
 
   FollowerRollout out;
   out.loss = torch::zeros({}, torch::TensorOptions().device(device_));
+  if (causal_ && train) out.causal = std::make_unique<models::CausalLoss>(causal_);
+  torch::Tensor moved_from, moved;  // f~_t of the last step, and which agents moved then
+  std::vector<torch::Tensor> representations;
   auto prev_action = torch::zeros({batch, env.embedding_dim()},
                                   torch::TensorOptions().device(device_));  // u_0
   for (int t = 0; t < recipe_.max_episode_len; ++t) {
@@ -163,6 +197,10 @@ FollowerRollout FollowerAgent::rollout(sim::SpeakerFollowerEnv& env,
         model_->decoder->forward(prev_action, in.panorama, in.actions, in.padding, h, c, encoded);
     h = step.h;
     c = step.c;
+    if (out.causal && moved_from.defined()) {  // f~_t, u_t (= prev_action) -> f~_{t+1}
+      out.causal->add(moved_from, prev_action, step.attended, moved_from, moved);
+      representations.push_back(moved_from.detach().index({moved}));
+    }
     if (train) {
       std::vector<std::int64_t> targets(teacher.begin(), teacher.end());  // -1 = ignored
       auto target = torch::tensor(targets, torch::kLong).to(device_);
@@ -179,9 +217,16 @@ FollowerRollout FollowerAgent::rollout(sim::SpeakerFollowerEnv& env,
     }
     auto index = torch::tensor(rows, torch::kLong).to(device_);
     prev_action = in.actions.index({torch::arange(batch, index.options()), index});
+    if (out.causal) {  // a transition to learn from: a move (not STOP, not ended)
+      std::vector<std::int64_t> moves(chosen.size());
+      for (std::size_t i = 0; i < chosen.size(); ++i) moves[i] = chosen[i] > sim::kSfStop;
+      moved = torch::tensor(moves, torch::kLong).to(device_, torch::kBool);
+      moved_from = step.attended;
+    }
     env.step(chosen);
     out.steps = t + 1;
   }
+  if (!representations.empty()) out.representation = torch::cat(representations, 0);
   if (results) {
     results->assign(episodes.size(), {});
     for (std::size_t i = 0; i < episodes.size(); ++i) {

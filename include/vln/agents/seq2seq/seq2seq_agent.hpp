@@ -65,9 +65,6 @@ class Seq2SeqAgent : public Agent {
   std::vector<std::int64_t> encode(const std::string& instruction) const;
 
  private:
-  /// Per-dimension variance below which a dimension of a learned h_v counts as collapsed.
-  static constexpr double kCollapseVariance = 1e-4;
-
   /// One step's tensors a causal attachment picks from.
   struct Transition {
     torch::Tensor feature, visual, context;   ///< f_t, decoder input (g_t or f_t), h~_t
@@ -82,7 +79,6 @@ class Seq2SeqAgent : public Agent {
   /// Adds the transition to the causal loss per causal.attach; returns the learned h_v_t it
   /// used (undefined for input_feature).
   torch::Tensor add_transition(models::CausalLoss& causal, const Transition& t) const;
-  void add_diagnostics(const RolloutLosses& losses, nlohmann::json& stats);
   torch::Tensor features(const EnvBatch& env) const;
 
   const Workspace& workspace_;

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "vln/agents/agent.hpp"
+#include "vln/models/causal_module.hpp"
 #include "vln/models/speaker_follower.hpp"
 #include "vln/sim/speaker_follower_env.hpp"
 
@@ -22,6 +23,10 @@ struct FollowerRollout {
   torch::Tensor loss;  ///< 0-dim: sum over steps of the batch-mean CE (ended agents ignored)
   int steps = 0;       ///< panoramic decisions taken (<= max_episode_len)
   std::int64_t decisions = 0;  ///< agent-steps that counted in the loss
+  /// With the module (training rollouts): f~_t, u_t -> f~_{t+1} over the moves whose next
+  /// step was decoded; its rows of f~_t (detached) for the collapse check.
+  std::unique_ptr<models::CausalLoss> causal;
+  torch::Tensor representation;
 };
 
 class FollowerAgent : public Agent {
@@ -30,8 +35,10 @@ class FollowerAgent : public Agent {
   static constexpr int kAttentionDim = 256;
 
   /// Builds the model (torch::manual_seed(recipe.seed) first) on `device`, its optimiser and
-  /// an environment of recipe.batch_size agents. A recipe asking for what the follower does not
-  /// have (causal.enabled, model.visual_projection) is a DataError naming the key.
+  /// an environment of recipe.batch_size agents; with causal.enabled the Causal Understanding
+  /// Module on `causal.attach attended_view` (digest 7: h_v = f~_t, h_a = u_t, target f~_{t+1},
+  /// running statistics). Another attachment or model.visual_projection -> DataError naming
+  /// the key.
   FollowerAgent(const Workspace& workspace, torch::Device device);
 
   std::string kind() const override { return "follower"; }
@@ -70,6 +77,7 @@ class FollowerAgent : public Agent {
     torch::Tensor padding;   ///< [B, K] bool, true past an agent's action count
   };
   StepInputs step_inputs(const sim::SpeakerFollowerEnv& env) const;
+  std::vector<torch::Tensor> all_parameters();
   /// The chosen action per agent (-1 for ended ones), by `feedback`.
   std::vector<int> choose(const torch::Tensor& logits, const std::vector<int>& teacher,
                           const std::string& feedback) const;
@@ -78,6 +86,7 @@ class FollowerAgent : public Agent {
   const Recipe& recipe_;
   torch::Device device_;
   models::FollowerModel model_{nullptr};
+  models::CausalModule causal_{nullptr};  ///< null unless causal.enabled
   std::unique_ptr<torch::optim::Optimizer> optimizer_;
   sim::SpeakerFollowerEnv env_;
 };
