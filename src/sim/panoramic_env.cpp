@@ -55,6 +55,24 @@ const float* point_angle_features(int view_index) {
   return table.data() + static_cast<std::size_t>(view_index) * geom::kViewCount * kAngleFeatureSize;
 }
 
+std::uint32_t start_episode(Simulator& sim, std::size_t i, const data::Episode& ep) {
+  sim.newEpisode(i, ep.scan, ep.path.front(), ep.heading, 0.0);
+  const graph::ScanGraph& g = sim.graph(i);
+  const auto goal = static_cast<std::uint32_t>(g.index_or_throw(ep.path.back()));
+  if (!g.next_hop(sim.location_index(i), goal))
+    throw DataError(g.source().empty() ? g.scan_id() : g.source(), "episode " + ep.instr_id, "path",
+                    "goal " + ep.path.back() + " is unreachable from " + ep.path.front());
+  return goal;
+}
+
+DataError unreachable_next_hop(const graph::ScanGraph& g, std::uint32_t here, std::uint32_t next,
+                               std::uint32_t goal) {
+  return DataError(
+      g.source().empty() ? g.scan_id() : g.source(), "scan " + g.scan_id(), "unobstructed",
+      "the shortest path to " + g.id(goal) + " goes from " + g.id(here) + " to " + g.id(next) +
+          ", which the simulator cannot move to (an asymmetric unobstructed pair)");
+}
+
 // ---- PanoramicEnv ----------------------------------------------------------------------------
 
 PanoramicEnv::PanoramicEnv(std::shared_ptr<const PanoramaCache> panorama,
@@ -79,14 +97,9 @@ void PanoramicEnv::reset(const std::vector<const data::Episode*>& episodes) {
 void PanoramicEnv::start(std::size_t i) {
   PanoramicState& s = states_[i];
   const data::Episode& ep = *s.episode;
-  sim_.newEpisode(i, ep.scan, ep.path.front(), ep.heading, 0.0);
-  const graph::ScanGraph& g = sim_.graph(i);
-  s.goal_ix = static_cast<std::uint32_t>(g.index_or_throw(ep.path.back()));
+  s.goal_ix = start_episode(sim_, i, ep);
   s.ix = sim_.location_index(i);
   s.view_index = sim_.view_index(i);
-  if (!g.next_hop(s.ix, s.goal_ix))
-    throw DataError(g.source().empty() ? g.scan_id() : g.source(), "episode " + ep.instr_id, "path",
-                    "goal " + ep.path.back() + " is unreachable from " + ep.path.front());
   const SimState& state = sim_.state(i);
   s.trajectory = {PathEntry{s.ix, state.heading, state.elevation}};
   s.ended = false;
@@ -112,13 +125,7 @@ void PanoramicEnv::observe(std::size_t i) {
   const std::uint32_t next = *g.next_hop(o.ix, s.goal_ix);  // reachable: checked in start()
   const auto it = std::find_if(o.candidates.begin(), o.candidates.end(),
                                [next](const PanoramaCandidate& c) { return c.ix == next; });
-  if (it == o.candidates.end())
-    throw DataError(g.source().empty() ? g.scan_id() : g.source(), "scan " + g.scan_id(),
-                    "unobstructed",
-                    "the shortest path to " + g.id(s.goal_ix) + " goes from " + o.viewpoint +
-                        " to " + g.id(next) +
-                        ", which the simulator cannot move to (an "
-                        "asymmetric unobstructed pair)");
+  if (it == o.candidates.end()) throw unreachable_next_hop(g, o.ix, next, s.goal_ix);
   o.teacher = static_cast<int>(it - o.candidates.begin());
 }
 

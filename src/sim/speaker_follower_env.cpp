@@ -12,10 +12,6 @@ namespace {
 
 constexpr int kBlock = kSfLocEmbeddingSize / 4;
 
-std::string graph_source(const graph::ScanGraph& g) {
-  return g.source().empty() ? g.scan_id() : g.source();
-}
-
 }  // namespace
 
 void sf_loc_embedding(double heading, double elevation, float* out) {
@@ -57,13 +53,8 @@ void SpeakerFollowerEnv::reset(const std::vector<const data::Episode*>& episodes
 void SpeakerFollowerEnv::start(std::size_t i) {
   State& s = states_[i];
   const data::Episode& ep = *s.episode;
-  sim_.newEpisode(i, ep.scan, ep.path.front(), ep.heading, 0.0);
-  const graph::ScanGraph& g = sim_.graph(i);
-  s.goal_ix = static_cast<std::uint32_t>(g.index_or_throw(ep.path.back()));
+  s.goal_ix = start_episode(sim_, i, ep);
   const std::uint32_t ix = sim_.location_index(i);
-  if (!g.next_hop(ix, s.goal_ix))
-    throw DataError(graph_source(g), "episode " + ep.instr_id, "path",
-                    "goal " + ep.path.back() + " is unreachable from " + ep.path.front());
   const SimState& state = sim_.state(i);
   s.trajectory = {PathEntry{ix, state.heading, state.elevation}};
   s.ended = false;
@@ -89,11 +80,7 @@ void SpeakerFollowerEnv::observe(std::size_t i) {
   const std::uint32_t next = *g.next_hop(o.ix, s.goal_ix);  // reachable: checked in start()
   const auto it = std::find_if(o.candidates.begin(), o.candidates.end(),
                                [next](const SfCandidate& c) { return c.ix == next; });
-  if (it == o.candidates.end())
-    throw DataError(graph_source(g), "scan " + g.scan_id(), "unobstructed",
-                    "the shortest path to " + g.id(s.goal_ix) + " goes from " + o.viewpoint +
-                        " to " + g.id(next) +
-                        ", which the simulator cannot move to (an asymmetric unobstructed pair)");
+  if (it == o.candidates.end()) throw unreachable_next_hop(g, o.ix, next, s.goal_ix);
   o.teacher = 1 + static_cast<int>(it - o.candidates.begin());
 }
 

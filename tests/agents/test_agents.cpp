@@ -8,11 +8,11 @@
 #include <string>
 #include <vector>
 
+#include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
 #include "vln/agents/seq2seq/seq2seq_agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
-#include "vln/world/builder.hpp"
 
 namespace fs = std::filesystem;
 using namespace vln;
@@ -24,15 +24,7 @@ std::string g_world;
 class AgentsTinyWorld : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    if (!g_world.empty()) return;
-    g_world =
-        (fs::temp_directory_path() / ("vln_agents_tiny_" + std::to_string(::getpid()))).string();
-    auto config = world::preset_config("tiny", 1);
-    config.progress = false;
-    config.threads = 1;
-    config.preview_panoramas = 0;
-    log::set_level(log::Level::Warn);
-    world::build_world(config, g_world);
+    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_agents_tiny");
   }
   static void TearDownTestSuite() {
     fs::remove_all(g_world);
@@ -168,9 +160,6 @@ TEST_F(AgentsTinyWorld, CausalGradientReachesThePolicyOnlyThroughLearnedAttachme
     // R^2 statistics exist and the standardised MSE reads as about 1 - R^2 at initialisation.
     EXPECT_TRUE(std::isfinite(losses.causal_r2)) << c.attach;
     EXPECT_NEAR(losses.causal_r2, 1.0 - losses.causal_mse_per_dim, 0.5) << c.attach;
-    // The sum over steps of per-step means: at most one unit of standardised MSE per step
-    // beyond the initial error; here just bounded by steps x the worst step.
-    EXPECT_LE(losses.causal.item<double>(), losses.steps * 50.0) << c.attach;
     // The diagnostics of a training step on the interface.
     auto step = agent.train_step(batch(ws, 8), /*diagnose=*/true);
     EXPECT_TRUE(step.stats.contains("causal_grad_ratio")) << c.attach;

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
 #include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/core/error.hpp"
@@ -16,7 +17,6 @@
 #include "vln/data/dataset.hpp"
 #include "vln/train/decode.hpp"
 #include "vln/train/trainer.hpp"
-#include "vln/world/builder.hpp"
 
 namespace fs = std::filesystem;
 using namespace vln;
@@ -28,15 +28,7 @@ std::string g_world;
 class FollowerTinyWorld : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    if (!g_world.empty()) return;
-    g_world =
-        (fs::temp_directory_path() / ("vln_follower_tiny_" + std::to_string(::getpid()))).string();
-    auto config = world::preset_config("tiny", 1);
-    config.progress = false;
-    config.threads = 1;
-    config.preview_panoramas = 0;
-    log::set_level(log::Level::Warn);
-    world::build_world(config, g_world);
+    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_follower_tiny");
   }
   static void TearDownTestSuite() {
     fs::remove_all(g_world);
@@ -187,8 +179,8 @@ TEST_F(FollowerTinyWorld, FactoryBuildsTheFollower) {
 TEST_F(FollowerTinyWorld, AttendedViewCausalTermReachesThePolicy) {
   for (const std::string target : {"detached", "live"}) {
     SCOPED_TRACE(target);
-    agents::Workspace ws(recipe({"causal.enabled=true", "causal.attach=attended_view",
-                                 "causal.target=" + target}));
+    agents::Workspace ws(
+        recipe({"causal.enabled=true", "causal.attach=attended_view", "causal.target=" + target}));
     agents::FollowerAgent agent(ws, torch::kCPU);
     ASSERT_EQ(agent.modules().size(), 2u);
     EXPECT_EQ(agent.modules()[1].name, "causal");
@@ -210,8 +202,8 @@ TEST_F(FollowerTinyWorld, AttendedViewCausalTermReachesThePolicy) {
   // With a zero predictor only the target can carry gradient: none when it is detached.
   for (const std::string target : {"detached", "live"}) {
     SCOPED_TRACE(target);
-    agents::Workspace ws(recipe({"causal.enabled=true", "causal.attach=attended_view",
-                                 "causal.target=" + target}));
+    agents::Workspace ws(
+        recipe({"causal.enabled=true", "causal.attach=attended_view", "causal.target=" + target}));
     agents::FollowerAgent agent(ws, torch::kCPU);
     {
       torch::NoGradGuard no_grad;

@@ -9,6 +9,7 @@
 #include <optional>
 #include <set>
 
+#include "../common/tiny_world.hpp"
 #include "vln/agents/seq2seq/seq2seq_agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
@@ -21,7 +22,6 @@
 #include "vln/train/run_lock.hpp"
 #include "vln/train/selection.hpp"
 #include "vln/train/trainer.hpp"
-#include "vln/world/builder.hpp"
 
 namespace fs = std::filesystem;
 using namespace vln;
@@ -34,15 +34,7 @@ std::string g_world;
 class TinyWorld : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    if (!g_world.empty()) return;
-    g_world =
-        (fs::temp_directory_path() / ("vln_train_tiny_" + std::to_string(::getpid()))).string();
-    auto config = world::preset_config("tiny", 1);
-    config.progress = false;
-    config.threads = 1;
-    config.preview_panoramas = 0;
-    log::set_level(log::Level::Warn);
-    world::build_world(config, g_world);
+    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_train_tiny");
   }
   static void TearDownTestSuite() {
     fs::remove_all(g_world);
@@ -338,7 +330,7 @@ TEST_F(TinyWorld, ResumeGivesTheUninterruptedResult) {
     return v;
   };
   EXPECT_EQ(curves.substr(1, 3), "PNG");
-  EXPECT_EQ(be32(16), 800u);  // IHDR width
+  EXPECT_EQ(be32(16), 800u);   // IHDR width
   EXPECT_EQ(be32(20), 1200u);  // IHDR height
   // A log line that is not a record is an error naming the log and the line.
   const std::string bad_log = straight + "/bad_log.jsonl";

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "vln/core/error.hpp"
 #include "vln/data/episode.hpp"
 #include "vln/data/features.hpp"
 #include "vln/data/trajectory.hpp"
@@ -33,6 +34,17 @@ void angle_feature(double heading, double elevation, float* out);
 const float* point_angle_features(int view_index);
 
 /// One trajectory entry, compact so that copying a state is cheap (no strings).
+/// What every panoramic environment does at an episode's start: agent `i` of `sim` starts at
+/// the path's start with the episode heading and elevation 0; returns the goal's index. A goal
+/// the graph cannot reach -> DataError naming the graph file, the episode and "path".
+std::uint32_t start_episode(Simulator& sim, std::size_t i, const data::Episode& episode);
+
+/// The error for a shortest path whose next hop `next` (from `here` towards `goal`) is not among
+/// the simulator's candidates (an asymmetric unobstructed pair): names the graph file and
+/// "unobstructed".
+DataError unreachable_next_hop(const graph::ScanGraph& graph, std::uint32_t here,
+                               std::uint32_t next, std::uint32_t goal);
+
 struct PathEntry {
   std::uint32_t ix = 0;               ///< viewpoint index in the scan
   double heading = 0, elevation = 0;  ///< radians, as the simulator state holds them
