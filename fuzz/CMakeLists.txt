@@ -53,6 +53,7 @@ vln_add_fuzzer(connectivity LIBS vln::graph SEEDS
 vln_add_fuzzer(r2r LIBS vln::data SEEDS
   ${fixtures}/data/R2R_tiny.json ${fixtures}/data/R2R_tiny_test.json
   ${fixtures}/eval/world/R2R_val_seen.json)
+vln_add_fuzzer(generated_instructions LIBS vln::data)
 vln_add_fuzzer(features_tsv LIBS vln::data SEEDS ${fixtures}/data/features_tiny.tsv)
 vln_add_fuzzer(feature_cache LIBS vln::data SEEDS ${VLN_FUZZ_SEED_OUT}/feature_cache)
 vln_add_fuzzer(sim_replay LIBS vln::sim)

@@ -27,6 +27,7 @@ packages=(
   libsentencepiece-dev libboost-graph-dev libcli11-dev libxxhash-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libfuzzer-14-dev libclang-rt-14-dev   # the fuzz step of --test (libFuzzer, ASan, UBSan)
+  python3-nltk                            # test_eval_bleu_r2r: our BLEU against NLTK's corpus_bleu
 )
 
 install_packages() {

@@ -2,6 +2,9 @@ if(NOT TARGET vln_eval)
   return()
 endif()
 vln_add_test(test_eval_metrics LABEL unit SOURCES test_metrics.cpp LIBS vln::eval vln::graph vln::data)
+# Suite BleuR2R compares with NLTK (Debian python3-nltk, /usr/bin/python3) on the real val splits.
+vln_add_test(test_eval_bleu LABEL unit SOURCES test_bleu.cpp LIBS vln::eval vln::data
+  nlohmann_json::nlohmann_json R2R_SUITES)
 vln_add_test(test_eval_r2r LABEL r2r SOURCES test_eval_r2r.cpp LIBS vln::eval vln::sim vln::graph
   vln::data)
 if(TARGET vln_eval_tool)

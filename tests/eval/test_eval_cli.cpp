@@ -329,6 +329,56 @@ TEST(EvalCli, SeedOutOfRangeExitsWithCode2) {
   EXPECT_EQ(run("--agent random --seed 18446744073709551615" + kArgs).code, 0);
 }
 
+// --instructions: a speaker's generated instructions scored with BLEU (tests/eval/test_bleu.cpp
+// checks the values). Fixture val_unseen: path 4 has 3 instructions, path 5 has 4.
+TEST(EvalCli, ScoresGeneratedInstructionsWithBleu) {
+  const std::string unseen = " --split val_unseen --data " + kWorld;
+  // 4: its first instruction verbatim; 5: its fourth, which is no reference (only 5_0..2 are).
+  std::string gen = temp_file(
+      "generated.json", R"({"4_1": {"words": ["go", "right", "and", "turn", "left", "into", )"
+                        R"("the", "alcove", "."]}, "5_0": {"words": ["a", "fourth", )"
+                        R"("instruction", ",", "as", "val_seen", "path", "757", "has", "."]}})");
+  RunResult r = run("--instructions " + gen + unseen + " --json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto j = nlohmann::json::parse(r.output);
+  EXPECT_EQ(j["paths_scored"], 2);
+  EXPECT_EQ(j["paths_skipped"], 0);
+  EXPECT_GT(j["bleu"].get<double>(), 10.0);  // x100: path 4 matches, path 5 hardly
+  EXPECT_LT(j["bleu"].get<double>(), 90.0);
+  EXPECT_GE(j["unpenalized_bleu"].get<double>(), j["bleu"].get<double>());
+  r = run("--instructions " + gen + unseen);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("2 paths scored, 0 skipped"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("unpenalized_bleu"), std::string::npos) << r.output;
+  // val_seen paths have one instruction each: all skipped, but each still needs a hypothesis.
+  std::string seen_gen =
+      temp_file("generated_seen.json", R"({"1_0": {"words": ["walk"]}, "2_0": {"words": ["go"]}})");
+  r = run("--instructions " + seen_gen + kArgs);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("path_id 3"), std::string::npos) << r.output;
+  std::string all_seen = temp_file(
+      "generated_seen_all.json",
+      R"({"1_0": {"words": ["walk"]}, "2_0": {"words": ["go"]}, "3_0": {"words": ["on"]}})");
+  r = run("--instructions " + all_seen + kArgs);
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("0 paths scored, 3 skipped"), std::string::npos) << r.output;
+  // Bad files and option clashes exit with 2 and say why.
+  r = run("--instructions " + gen + kArgs);  // path 4 is not in val_seen
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("instr_id 4_1"), std::string::npos) << r.output;
+  std::string bad = temp_file("generated_bad.json", R"({"4_0": {"words": ["go", 1]}})");
+  r = run("--instructions " + bad + unseen);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("words[1]"), std::string::npos) << r.output;
+  for (const std::string& clash : {" --results " + kHand, std::string(" --agent stop"),
+                                   std::string(" --run runs/x"), std::string(" --out x.json")}) {
+    r = run("--instructions " + gen + unseen + clash);
+    EXPECT_EQ(r.code, 2) << clash;
+    EXPECT_NE(r.output.find("excludes"), std::string::npos) << r.output;
+  }
+  for (const std::string& file : {gen, seen_gen, all_seen, bad}) std::filesystem::remove(file);
+}
+
 TEST(EvalCli, UsageErrors) {
   EXPECT_EQ(run("--help").code, 0);
   EXPECT_EQ(run(kArgs).code, 2);                  // neither --results nor --agent

@@ -19,6 +19,8 @@
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
 #include "vln/data/dataset.hpp"
+#include "vln/data/generated_instructions.hpp"
+#include "vln/eval/bleu.hpp"
 #include "vln/eval/metrics.hpp"
 #include "vln/eval/reference_agents.hpp"
 #include "vln/eval/report.hpp"
@@ -48,6 +50,7 @@ struct Options {
   std::string run_dir;
   std::string checkpoint;
   std::string ablate;
+  std::string instructions_file;
 };
 
 // Replaces this process by vln_eval_full (beside this executable) with the same arguments;
@@ -111,7 +114,24 @@ std::future<std::vector<eval::AgentResult>> read_results_async(const std::string
   return std::async(std::launch::async, [path] { return eval::read_results(path); });
 }
 
+// --instructions: BLEU of a speaker's generated instructions on the split (eval_speaker.py).
+int score_instructions(const Options& opt) {
+  auto generated = data::read_generated_instructions(opt.instructions_file);
+  data::Dataset dataset(opt.data_dir, opt.connectivity_dir);
+  const std::string split_path = dataset.split_path(opt.split);
+  const auto episodes = data::expand_episodes(data::read_r2r(split_path));
+  const eval::InstructionScore score =
+      eval::score_instructions(episodes, generated, opt.instructions_file, split_path);
+  if (opt.json)
+    std::cout << eval::format_instruction_json(score);
+  else
+    std::cout << "instructions: " << opt.instructions_file << "\n"
+              << opt.split << ": " << eval::format_instruction_table(score);
+  return 0;
+}
+
 int run(const Options& opt, const EvalExtensions& ext) {
+  if (!opt.instructions_file.empty()) return score_instructions(opt);
   auto pending_results = read_results_async(opt.results_file);
   data::Dataset dataset(opt.data_dir, opt.connectivity_dir);
   const std::string split_path = dataset.split_path(opt.split);
@@ -198,6 +218,12 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       "(val_seen path 757 has a fourth) are ignored with a warning, unless --all-instructions. "
       "Other extra ids are ignored with a warning; a duplicated id is scored once (first entry). "
       "Trajectories must move along graph edges (repeats are fine) unless --allow-jumps.\n\n"
+      "Generated instructions (--instructions FILE): a speaker's output in Speaker-Follower's "
+      "format, {\"<instr_id>\": {\"words\": [...]}, ...}, one instruction per path (under one "
+      "or every instr_id of the path); every path of the split needs one. Scored as its "
+      "eval_speaker.py does: corpus BLEU-4 with multi-bleu.perl's rules against the path's "
+      "first 3 instructions (R2R tokenizer), paths with fewer than 3 skipped; prints bleu and "
+      "unpenalized_bleu x100.\n\n"
       "Two executables, one command line: vln_eval scores without loading LibTorch or OpenCV "
       "(milliseconds per call); for --run (LibTorch) and --draw (OpenCV) it hands the same "
       "arguments on to vln_eval_full, installed beside it.\n\n"
@@ -236,20 +262,24 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       ->capture_default_str();
   app.add_option("--connectivity", opt.connectivity_dir,
                  "connectivity directory (scans.txt + <scan>_connectivity.json)");
-  app.add_option("--out", opt.out_file,
-                 "write the results file here (with --run also into the run directory, unless "
-                 "the checkpoint is not the run's)");
+  auto* out_opt =
+      app.add_option("--out", opt.out_file,
+                     "write the results file here (with --run also into the run directory, unless "
+                     "the checkpoint is not the run's)");
   app.add_flag("--json", opt.json, "print every aggregate and per-episode value as JSON");
-  app.add_flag("--allow-jumps", opt.allow_jumps,
-               "do not require consecutive viewpoints to be graph neighbours (SF/EnvDrop do not "
-               "check)");
-  app.add_flag("--all-instructions", opt.all_instructions,
-               "score every instruction of the split (the convention of later code bases), not "
-               "only <path_id>_0..2 as the official eval.py; the report names the rule used");
-  app.add_option("--draw", opt.draw_dir,
-                 "also draw the first --draw-count scored episodes (split order) as pictures "
-                 "DIR/<instr_id>.png: the graph from above, the reference path, the trajectory, "
-                 "the 3 m success ring and the instruction");
+  auto* jumps_opt = app.add_flag(
+      "--allow-jumps", opt.allow_jumps,
+      "do not require consecutive viewpoints to be graph neighbours (SF/EnvDrop do not "
+      "check)");
+  auto* all_opt =
+      app.add_flag("--all-instructions", opt.all_instructions,
+                   "score every instruction of the split (the convention of later code bases), not "
+                   "only <path_id>_0..2 as the official eval.py; the report names the rule used");
+  auto* draw_opt = app.add_option(
+      "--draw", opt.draw_dir,
+      "also draw the first --draw-count scored episodes (split order) as pictures "
+      "DIR/<instr_id>.png: the graph from above, the reference path, the trajectory, "
+      "the 3 m success ring and the instruction");
   app.add_option("--draw-count", opt.draw_count, "episodes to draw with --draw")
       ->check(CLI::Range(1, 100000))
       ->capture_default_str();
@@ -264,6 +294,15 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
                  "results_<split>_checkpoint_<name>.json; from elsewhere: only with --out)")
       ->needs(run_opt);
   run_opt->excludes(results_opt)->excludes(agent_opt);
+  auto* instructions_opt =
+      app.add_option("--instructions", opt.instructions_file,
+                     "score a generated-instructions file (a speaker's output) instead: BLEU "
+                     "against the split's instructions, as Speaker-Follower's eval_speaker.py")
+          ->check(CLI::ExistingFile);
+  // Trajectory options mean nothing for instructions.
+  for (CLI::Option* other :
+       {results_opt, agent_opt, run_opt, out_opt, draw_opt, jumps_opt, all_opt})
+    instructions_opt->excludes(other);
   app.add_option("--ablate", opt.ablate,
                  "with --run: decode with the view features zeroed (vision) or the instruction "
                  "emptied (language) at test time only, to see how much the trained policy leans "
@@ -272,7 +311,8 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       ->needs(run_opt);
   return vln::tools::parse_and_run(app, argc, argv, "vln_eval", [&]() -> int {
     log::set_level(log::parse_level(opt.log_level, "--log-level"));
-    const bool have_input = !opt.results_file.empty() || !opt.agent.empty() || !opt.run_dir.empty();
+    const bool have_input = !opt.results_file.empty() || !opt.agent.empty() ||
+                            !opt.run_dir.empty() || !opt.instructions_file.empty();
     if (ext.hand_on_to_full && !opt.run_dir.empty()) exec_full(argc, argv, "--run");
     if (ext.hand_on_to_full && !opt.draw_dir.empty()) exec_full(argc, argv, "--draw");
     if (!opt.run_dir.empty() && !ext.decode)
@@ -288,9 +328,8 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
     if (action_space_opt->count() > 0 && opt.agent != "teacher")
       throw DataError("--action-space", "", "action-space", "applies to --agent teacher only");
     if (!have_input) {
-      std::cerr << "vln_eval: give --results FILE, --agent shortest|stop|random|teacher or --run "
-                   "DIR (see "
-                   "--help)\n";
+      std::cerr << "vln_eval: give --results FILE, --agent shortest|stop|random|teacher, --run "
+                   "DIR or --instructions FILE (see --help)\n";
       return 2;
     }
     return run(opt, ext);
