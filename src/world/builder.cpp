@@ -5,6 +5,7 @@
 #include <cmath>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "preview.hpp"
 #include "vln/core/error.hpp"
@@ -28,6 +29,7 @@ struct ScanResult {
   std::vector<std::string> viewpoint_ids;
   std::vector<float> features;                      // viewpoints x 36 x dim
   std::array<std::vector<data::R2RPath>, 4> paths;  // per split; path_id filled in later
+  std::vector<data::R2RPath> aug_paths;             // no instructions; path_id filled in later
   std::size_t rays = 0;
 };
 
@@ -51,6 +53,12 @@ void write_dataset_files(const std::string& out, const WorldConfig& config,
                    r.paths[static_cast<std::size_t>(s)].end());
     io::write_file_atomic(data::split_file(out, kSplits[s]), data::write_r2r(split));
   }
+  if (config.aug_paths_factor > 0) {
+    std::vector<data::R2RPath> aug;
+    for (const ScanResult& r : results)
+      aug.insert(aug.end(), r.aug_paths.begin(), r.aug_paths.end());
+    io::write_file_atomic(out + "/" + kAugPathsFile, data::write_r2r(aug));
+  }
   data::FeatureStore store(config.features.dim);
   const std::size_t row = static_cast<std::size_t>(geom::kViewCount * config.features.dim);
   for (const ScanResult& r : results)
@@ -66,13 +74,40 @@ std::vector<int> distribute(int total, int parts) {
   return out;
 }
 
+// A sampled path in R2R form, without instructions.
+data::R2RPath r2r_path(const std::string& scan, const NavGraph& graph, const SampledPath& sp) {
+  data::R2RPath p;
+  p.scan = scan;
+  for (int node : sp.nodes) p.path.push_back(graph.viewpoints[static_cast<std::size_t>(node)].id);
+  // R2R stores headings and distances with limited precision; round so the JSON is short.
+  p.heading = std::round(sp.heading * 1e4) / 1e4;
+  p.distance = std::round(sp.distance * 100) / 100;
+  return p;
+}
+
+// Augmentation paths of a train scan: the train sampler and constraints (so the same length
+// distribution) on an RNG stream of their own, leaving out the (start, goal) pairs the splits
+// use (directed: the reverse route is another path, as in R2R).
+void add_aug_paths(const WorldConfig& config, const NavGraph& graph,
+                   const std::vector<SampledPath>& split_paths, std::size_t wanted, Rng& rng,
+                   ScanResult& result) {
+  std::set<std::pair<int, int>> taken;
+  for (const SampledPath& sp : split_paths) taken.insert({sp.nodes.front(), sp.nodes.back()});
+  for (const SampledPath& sp : sample_paths(graph, wanted, config.paths, rng, taken))
+    result.aug_paths.push_back(r2r_path(result.scan, graph, sp));
+  if (result.aug_paths.size() < wanted)
+    VLN_WARN("scan " << result.scan << ": only " << result.aug_paths.size() << " of " << wanted
+                     << " augmentation paths left after the splits' (start, goal) pairs");
+}
+
 ScanResult build_scan(const WorldConfig& config, std::size_t index, const std::string& scene_dir,
                       const std::array<int, 4>& path_counts) {
   ScanResult result;
   result.scan = scan_id(config.seed, index);
   Rng rng(scan_seed(config.seed, index));
+  // Fork 6 comes after the others, so adding it left their streams (and files) unchanged.
   Rng house_rng = rng.fork(1), nav_rng = rng.fork(2), path_rng = rng.fork(3),
-      text_rng = rng.fork(4), feature_rng_root = rng.fork(5);
+      text_rng = rng.fork(4), feature_rng_root = rng.fork(5), aug_rng = rng.fork(6);
   House house = generate_house(config.house, result.scan, house_rng);
   HouseScene scene(house);
   NavGraph graph = build_nav_graph(scene, config.nav, nav_rng);
@@ -104,13 +139,7 @@ ScanResult build_scan(const WorldConfig& config, std::size_t index, const std::s
   for (int s = 0; s < 4; ++s) {
     for (int k = 0; k < path_counts[static_cast<std::size_t>(s)] && next < sampled.size(); ++k) {
       const SampledPath& sp = sampled[next++];
-      data::R2RPath p;
-      p.scan = result.scan;
-      for (int node : sp.nodes)
-        p.path.push_back(graph.viewpoints[static_cast<std::size_t>(node)].id);
-      // R2R stores headings and distances with limited precision; round so the JSON is short.
-      p.heading = std::round(sp.heading * 1e4) / 1e4;
-      p.distance = std::round(sp.distance * 100) / 100;
+      data::R2RPath p = r2r_path(result.scan, graph, sp);
       for (const Instruction& ins :
            generate_instructions(house, graph, sightings, sp, config.instructions_per_path,
                                  config.instructions, text_rng))
@@ -118,6 +147,9 @@ ScanResult build_scan(const WorldConfig& config, std::size_t index, const std::s
       result.paths[static_cast<std::size_t>(s)].push_back(std::move(p));
     }
   }
+  const std::size_t aug_wanted =
+      static_cast<std::size_t>(path_counts[0]) * static_cast<std::size_t>(config.aug_paths_factor);
+  if (aug_wanted > 0) add_aug_paths(config, graph, sampled, aug_wanted, aug_rng, result);
 
   // Scene description and previews.
   std::string dir = scene_dir + "/" + result.scan;
@@ -178,6 +210,7 @@ WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
     c.house.min_depth = 9;
     c.house.max_depth = 13;
   } else if (name == "r2r") {
+    c.aug_paths_factor = 3;  // 14,025 paths, 5.7 MB (4x would be 7.6 MB)
     c.train_scans = 61;
     c.val_unseen_scans = 11;
     c.test_scans = 18;
@@ -220,6 +253,8 @@ BuildSummary build_world(const WorldConfig& config, const std::string& out_dir) 
     throw DataError("world config", "", "scans", "need at least one train scan");
   if (config.features.dim < 1 || config.features.dim > 512)
     throw DataError("world config", "", "features.dim", "expected 1..512");
+  if (config.aug_paths_factor < 0)
+    throw DataError("world config", "", "aug_paths_factor", "expected >= 0");
   io::ensure_writable_dir(out_dir);
   const std::string scene_dir = out_dir + "/scenes";
   io::ensure_writable_dir(scene_dir);
@@ -270,6 +305,9 @@ BuildSummary build_world(const WorldConfig& config, const std::string& out_dir) 
   for (int s = 0; s < 4; ++s)
     for (ScanResult& r : results)
       for (data::R2RPath& p : r.paths[static_cast<std::size_t>(s)]) p.path_id = next_id++;
+  // Augmentation paths after every split's, so no path_id collides.
+  for (ScanResult& r : results)
+    for (data::R2RPath& p : r.aug_paths) p.path_id = next_id++;
   for (const ScanResult& r : results) {
     summary.viewpoints += r.viewpoint_ids.size();
     summary.rays += r.rays;
@@ -277,6 +315,7 @@ BuildSummary build_world(const WorldConfig& config, const std::string& out_dir) 
     summary.val_seen_paths += r.paths[1].size();
     summary.val_unseen_paths += r.paths[2].size();
     summary.test_paths += r.paths[3].size();
+    summary.aug_paths += r.aug_paths.size();
   }
   summary.scans = total;
   write_dataset_files(out_dir, config, results);
@@ -302,6 +341,8 @@ BuildSummary build_world(const WorldConfig& config, const std::string& out_dir) 
                    {"val_seen", summary.val_seen_paths},
                    {"val_unseen", summary.val_unseen_paths},
                    {"test", summary.test_paths}};
+  info["aug_paths"] = {{"factor", config.aug_paths_factor}, {"paths", summary.aug_paths}};
+  if (config.aug_paths_factor > 0) info["aug_paths"]["file"] = kAugPathsFile;
   io::write_file_atomic(out_dir + "/world.json", info.dump(2) + "\n");
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return summary;

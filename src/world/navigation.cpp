@@ -276,6 +276,12 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
 
 std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
                                       const PathConstraints& constraints, Rng& rng) {
+  return sample_paths(graph, count, constraints, rng, {});
+}
+
+std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
+                                      const PathConstraints& constraints, Rng& rng,
+                                      const std::set<std::pair<int, int>>& excluded) {
   const graph::ScanGraph& g = graph.connectivity;
   const std::size_t n = g.size();
   // Candidates grouped by hop count; each path first draws its hop count with R2R-like
@@ -290,7 +296,8 @@ std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
     const std::vector<double>& distance = g.distances_from(s);
     for (std::size_t t = 0; t < n; ++t) {
       if (t == s || distance[t] < constraints.min_distance ||
-          distance[t] > constraints.max_distance)
+          distance[t] > constraints.max_distance ||
+          (!excluded.empty() && excluded.count({static_cast<int>(s), static_cast<int>(t)})))
         continue;
       // Hops back from t to s in the tree of shortest paths rooted at s.
       int hops = 0;

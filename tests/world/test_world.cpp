@@ -15,10 +15,12 @@
 #include <regex>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
+#include "vln/data/dataset.hpp"
 #include "vln/data/episode.hpp"
 #include "vln/data/features.hpp"
 #include "vln/geom/angles.hpp"
@@ -96,6 +98,7 @@ TEST(WorldDeterminism, DifferentSeedDiffers) {
   build_world(quiet_tiny(8), c);
   EXPECT_NE(io::read_file(world_a() + "/scans.txt"), io::read_file(c + "/scans.txt"));
   EXPECT_NE(io::read_file(world_a() + "/R2R_train.json"), io::read_file(c + "/R2R_train.json"));
+  EXPECT_NE(io::read_file(world_a() + "/" + kAugPathsFile), io::read_file(c + "/" + kAugPathsFile));
   EXPECT_NE(scan_id(7, 0), scan_id(8, 0));
   EXPECT_NE(scan_seed(7, 0), scan_seed(7, 1));
 }
@@ -268,6 +271,99 @@ TEST(WorldSplits, DisjointLikeR2R) {
     }
   for (const auto& s : scans["val_unseen"]) EXPECT_FALSE(scans["test"].count(s));
   EXPECT_EQ(scans["train"].size(), 4u);
+}
+
+// R2R_aug_paths.json (the speaker's augmentation paths); SameSeedGivesByteIdenticalFiles and
+// DifferentSeedDiffers cover its determinism.
+TEST(WorldAugPaths, ShortestPathsOnTrainScansLikeTrainsWithoutInstructions) {
+  const auto info = nlohmann::json::parse(io::read_file(world_a() + "/world.json"));
+  const auto aug = data::read_r2r(world_a() + "/" + kAugPathsFile);
+  EXPECT_EQ(aug.size(), 4u * 48u);  // aug_paths_factor 4 x 48 train paths (tiny)
+  EXPECT_EQ(info["aug_paths"]["paths"].get<std::size_t>(), aug.size());
+  EXPECT_EQ(info["aug_paths"]["file"], kAugPathsFile);
+  std::set<std::string> train_scans;
+  for (const auto& scan : info["split_scans"]["train_and_val_seen"]) train_scans.insert(scan);
+  ASSERT_EQ(train_scans.size(), 4u);
+  std::set<std::int64_t> ids;
+  std::set<std::tuple<std::string, std::string, std::string>> split_pairs, aug_pairs;
+  for (const char* name : {"train", "val_seen", "val_unseen", "test"})
+    for (const auto& p : split(world_a(), name)) {
+      ids.insert(p.path_id);
+      split_pairs.insert({p.scan, p.path.front(), p.path.back()});
+    }
+  graph::NavGraphSet set(world_a() + "/connectivity");
+  auto edges_and_metres = [](const std::vector<data::R2RPath>& paths) {
+    double edges = 0, metres = 0;
+    for (const auto& p : paths) {
+      edges += static_cast<double>(p.path.size() - 1);
+      metres += p.distance;
+    }
+    return std::make_pair(edges / static_cast<double>(paths.size()),
+                          metres / static_cast<double>(paths.size()));
+  };
+  std::set<std::string> aug_scans;
+  for (const data::R2RPath& p : aug) {
+    EXPECT_TRUE(train_scans.count(p.scan)) << "path " << p.path_id << " on scan " << p.scan;
+    aug_scans.insert(p.scan);
+    EXPECT_TRUE(ids.insert(p.path_id).second) << "path_id " << p.path_id << " is taken";
+    EXPECT_TRUE(p.instructions.empty());
+    const auto pair = std::make_tuple(p.scan, p.path.front(), p.path.back());
+    EXPECT_FALSE(split_pairs.count(pair)) << "path " << p.path_id << " repeats a split's pair";
+    EXPECT_TRUE(aug_pairs.insert(pair).second) << "path " << p.path_id << " repeats a pair";
+    const graph::ScanGraph& g = set.scan(p.scan);
+    ASSERT_GE(p.path.size(), 4u);
+    ASSERT_LE(p.path.size(), 7u);
+    double along = 0;
+    for (std::size_t k = 0; k + 1 < p.path.size(); ++k) {
+      const std::size_t a = g.index_or_throw(p.path[k]), b = g.index_or_throw(p.path[k + 1]);
+      ASSERT_TRUE(g.adjacent(a, b)) << "path " << p.path_id << " step " << k;
+      along += g.edge_length(a, b);
+    }
+    EXPECT_NEAR(along,
+                g.distance(g.index_or_throw(p.path.front()), g.index_or_throw(p.path.back())), 1e-9)
+        << "path " << p.path_id;
+    EXPECT_NEAR(p.distance, along, 0.006);
+    EXPECT_GE(along, 5.0);
+    EXPECT_LE(along, 20.0);
+    EXPECT_GE(p.heading, 0.0);
+    EXPECT_LT(p.heading, geom::kTwoPi);
+  }
+  EXPECT_EQ(aug_scans, train_scans);
+  // The train sampler's distribution: mean edges and metres close to train's.
+  const auto [aug_edges, aug_metres] = edges_and_metres(aug);
+  const auto [train_edges, train_metres] = edges_and_metres(split(world_a(), "train"));
+  std::cout << "edges " << aug_edges << " (train " << train_edges << "), metres " << aug_metres
+            << " (train " << train_metres << ")\n";
+  EXPECT_NEAR(aug_edges, train_edges, 0.5);
+  EXPECT_NEAR(aug_metres, train_metres, 1.5);
+  // A dataset reads the file as split "aug_paths": paths, no episodes.
+  data::Dataset dataset(world_a());
+  EXPECT_EQ(dataset.load_split(kAugPathsSplit).size(), aug.size());
+  EXPECT_TRUE(dataset.load_episodes(kAugPathsSplit).empty());
+}
+
+TEST(WorldAugPaths, OtherFilesAreTheSameWithoutThem) {
+  const std::string dir = temp_root() + "/no_aug";
+  WorldConfig c = quiet_tiny(7);
+  c.aug_paths_factor = 0;
+  build_world(c, dir);
+  EXPECT_FALSE(fs::exists(dir + "/" + kAugPathsFile));
+  auto with = files_of(world_a()), without = files_of(dir);
+  ASSERT_EQ(with.size(), without.size() + 1);
+  for (const auto& [name, bytes] : without) {
+    if (name == "world.json") continue;
+    ASSERT_TRUE(with.count(name)) << name;
+    EXPECT_TRUE(bytes == with[name]) << name << " differs";
+  }
+  // world.json differs in the augmentation record only.
+  auto info_with = nlohmann::json::parse(with["world.json"]);
+  auto info_without = nlohmann::json::parse(without["world.json"]);
+  EXPECT_EQ(info_without["aug_paths"]["paths"], 0);
+  info_with.erase("aug_paths");
+  info_without.erase("aug_paths");
+  EXPECT_EQ(info_with, info_without);
+  c.aug_paths_factor = -1;
+  EXPECT_THROW(build_world(c, temp_root() + "/bad_aug"), DataError);
 }
 
 TEST(WorldFeatures, ShapesAndTsvRoundTrip) {

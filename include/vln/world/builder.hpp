@@ -2,6 +2,7 @@
 // instructions -> a dataset directory in the community's formats (docs/DESIGN.md sections 1, 6):
 //   scans.txt, connectivity/<scan>_connectivity.json, R2R_{train,val_seen,val_unseen,test}.json,
 //   features/<feature_name>.tsv (+ .cache), world.json (preset, seed, counts),
+//   R2R_aug_paths.json (augmentation paths on the train scans, no instructions),
 //   scenes/<scan>/scene.json, scenes/<scan>/map.png, scenes/<scan>/pano_<viewpoint>.png
 // Output is byte-identical for the same config (the feature cache records the TSV's mtime, so
 // it is the one file that differs between runs). Unlike R2R's published test split, our test
@@ -32,6 +33,9 @@ struct WorldConfig {
   int val_unseen_paths = 10;
   int test_paths = 10;
   int instructions_per_path = 3;
+  /// R2R_aug_paths.json holds about aug_paths_factor * train_paths paths (fewer where a scan has
+  /// too few distinct pairs left); 0 = no file. They are not part of any split.
+  int aug_paths_factor = 4;
   HouseConfig house;
   NavConfig nav;
   PathConstraints paths;
@@ -46,14 +50,26 @@ struct WorldConfig {
   bool progress = true;
 };
 
+/// Augmentation paths for a speaker to describe (reference digest 5.4: R2R's
+/// R2R_data_augmentation_paths.json): shortest paths between sampled viewpoint pairs of the
+/// train scans, drawn as the train split's paths are (the same PathConstraints and sampler, so
+/// the same length distribution), never a (start, goal) pair of train or val_seen, path_ids
+/// after every split's, "instructions": [] (R2R format; data::read_r2r reads it, and a
+/// data::Dataset as split kAugPathsSplit). Drawn from an RNG stream of their own, so the other
+/// files are the same bytes with and without them.
+inline constexpr const char* kAugPathsSplit = "aug_paths";
+inline constexpr const char* kAugPathsFile = "R2R_aug_paths.json";
+
 /// "tiny" (6 small scans, seconds), "small" (20 scans, quickstart), "r2r" (90 scans shaped like
 /// R2R: 61/11/18 scans, 4675/340/783/1391 paths). Unknown name -> DataError naming "--preset".
+/// Augmentation paths: 4x train (tiny, small), 3x train (r2r: 14,025 paths, 5.7 MB).
 WorldConfig preset_config(const std::string& name, std::uint64_t seed);
 std::vector<std::string> preset_names();
 
 struct BuildSummary {
   std::size_t scans = 0, viewpoints = 0, rays = 0;
   std::size_t train_paths = 0, val_seen_paths = 0, val_unseen_paths = 0, test_paths = 0;
+  std::size_t aug_paths = 0;  ///< in R2R_aug_paths.json
   double seconds = 0;
 };
 

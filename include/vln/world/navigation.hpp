@@ -8,7 +8,9 @@
 #pragma once
 
 #include <array>
+#include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "vln/core/rng.hpp"
@@ -77,5 +79,11 @@ struct SampledPath {
 /// the one the tree of shortest paths rooted at its start gives.
 std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
                                       const PathConstraints& constraints, Rng& rng);
+/// Same, never drawing a (start, goal) pair in `excluded` (viewpoint indices), e.g. the pairs the
+/// dataset's splits already use. With `excluded` empty it draws exactly what the overload above
+/// draws from the same rng.
+std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,
+                                      const PathConstraints& constraints, Rng& rng,
+                                      const std::set<std::pair<int, int>>& excluded);
 
 }  // namespace vln::world

@@ -141,8 +141,9 @@ int main(int argc, char** argv) {
       vln::world::BuildSummary s = vln::world::build_world(config, out_dir);
       std::cout << "built " << s.scans << " scans, " << s.viewpoints << " viewpoints, paths train "
                 << s.train_paths << " / val_seen " << s.val_seen_paths << " / val_unseen "
-                << s.val_unseen_paths << " / test " << s.test_paths << ", " << s.rays << " rays in "
-                << s.seconds << " s -> " << out_dir << "\n";
+                << s.val_unseen_paths << " / test " << s.test_paths << ", augmentation paths "
+                << s.aug_paths << ", " << s.rays << " rays in " << s.seconds << " s -> " << out_dir
+                << "\n";
       return 0;
     }
     std::string connectivity = stats_dir + "/connectivity";
