@@ -2,6 +2,7 @@
 
 #include "vln/agents/seq2seq/seq2seq_agent.hpp"
 #include "vln/agents/speaker_follower/follower_agent.hpp"
+#include "vln/agents/speaker_follower/speaker_agent.hpp"
 #include "vln/core/error.hpp"
 
 namespace vln::agents {
@@ -17,11 +18,19 @@ void Agent::set_training(bool on) {
   for (const auto& m : modules()) m.module->train(on);
 }
 
+std::vector<std::vector<std::string>> Agent::describe(const std::vector<const data::Episode*>&,
+                                                      const DecodeOptions&) {
+  throw DataError("agent", kind(), "agent.kind",
+                  "this agent follows instructions; only a speaker writes them");
+}
+
 std::unique_ptr<Agent> make_agent(const Workspace& workspace, torch::Device device) {
   const auto& kind = workspace.recipe.agent_kind;
   if (kind == "seq2seq") return std::make_unique<Seq2SeqAgent>(workspace, device);
   if (kind == "follower") return std::make_unique<FollowerAgent>(workspace, device);
-  throw recipe_error(workspace.recipe, "agent.kind", "unknown agent \"" + kind + "\"");
+  if (kind == "speaker") return std::make_unique<SpeakerAgent>(workspace, device);
+  throw recipe_error(workspace.recipe, "agent.kind",
+                     "unknown agent \"" + kind + "\" (expected seq2seq, follower or speaker)");
 }
 
 std::unique_ptr<torch::optim::Optimizer> make_optimizer(const Recipe& recipe,

@@ -33,10 +33,11 @@ const std::vector<Field>& schema() {
       {"agent.kind",
        Type::String,
        "seq2seq",
-       {"seq2seq", "follower"},
+       {"seq2seq", "follower", "speaker"},
        "The agent trained and decoded (`vln::agents::make_agent`): `seq2seq` (Anderson et al. "
-       "2018, low-level actions) or `follower` (Speaker-Follower's follower, Fried et al. 2018, "
-       "panoramic actions; no speaker yet)."},
+       "2018, low-level actions), `follower` (Speaker-Follower's follower, Fried et al. 2018, "
+       "panoramic actions) or `speaker` (Speaker-Follower's speaker: writes an instruction for a "
+       "route; validated and selected by BLEU)."},
       {"data.dir",
        Type::String,
        "data/synthetic_r2r",
@@ -62,6 +63,12 @@ const std::vector<Field>& schema() {
        "is chosen on `val_unseen` (else the last split listed): higher SR by more than one "
        "standard error, else within it lower NE."},
       {"data.max_train_episodes", Type::Int, 0, {}, "0 = all; else the first N train episodes."},
+      {"data.augmentation",
+       Type::String,
+       "",
+       {},
+       "Augmented training episodes (an R2R-format file, e.g. written by `vln_augment` from a "
+       "speaker run); \"\" = none. Drawn from only during `train.pretrain_iters`."},
       {"data.max_val_episodes",
        Type::Int,
        0,
@@ -119,7 +126,8 @@ const std::vector<Field>& schema() {
        "`model.visual_projection`); `attended_context`: predict the next view feature from "
        "[h~_t ; E_a(a_t)], the decoder's attended context. The follower (`agent.kind follower`): "
        "`attended_view`, predict f~_{t+1} from [f~_t ; u_t], the attended panorama feature and "
-       "the chosen candidate's embedding (Speaker-Follower's row of the reference digest 7)."},
+       "the chosen candidate's embedding (Speaker-Follower's row of the reference digest 7); the "
+       "speaker (`agent.kind speaker`) attaches it the same way to its route encoder."},
       {"causal.target",
        Type::String,
        "detached",
@@ -158,6 +166,13 @@ const std::vector<Field>& schema() {
       {"train.weight_decay", Type::Float, 5e-4, {}, "L2 weight decay (reference 5e-4)."},
       {"train.batch_size", Type::Int, 100, {}, "Episodes per iteration (reference 100)."},
       {"train.iters", Type::Int, 5000, {}, "Training iterations (reference: teacher 5000)."},
+      {"train.pretrain_iters",
+       Type::Int,
+       0,
+       {},
+       "Speaker-Follower's schedule: the first N of `train.iters` iterations draw batches from "
+       "one shuffled pool of the train split and `data.augmentation`; the rest fine-tune on the "
+       "train split alone, the optimiser state carried over. 0 = no pre-training."},
       {"train.val_interval",
        Type::Int,
        100,
@@ -326,6 +341,7 @@ Recipe to_struct(const json& doc, const std::string& source,
   r.val_splits = d["val_splits"].get<std::vector<std::string>>();
   r.max_train_episodes = d["max_train_episodes"];
   r.max_val_episodes = d["max_val_episodes"];
+  r.augmentation = d["augmentation"];
   const auto& t = doc["tokenizer"];
   r.tokenizer_kind = t["kind"];
   r.vocab_size = t["vocab_size"];
@@ -352,6 +368,7 @@ Recipe to_struct(const json& doc, const std::string& source,
   r.weight_decay = o["weight_decay"];
   r.batch_size = o["batch_size"];
   r.iters = o["iters"];
+  r.pretrain_iters = o["pretrain_iters"];
   r.val_interval = o["val_interval"];
   r.max_episode_len = o["max_episode_len"];
   std::int64_t seed = o["seed"];
@@ -364,6 +381,10 @@ Recipe to_struct(const json& doc, const std::string& source,
   r.seed = static_cast<std::uint64_t>(seed);
   require(r.batch_size >= 1, "train.batch_size", "expected >= 1");
   require(r.iters >= 0, "train.iters", "expected >= 0");
+  require(r.pretrain_iters >= 0 && r.pretrain_iters <= r.iters, "train.pretrain_iters",
+          "expected 0 to train.iters (" + std::to_string(r.iters) + ")");
+  require(r.pretrain_iters == 0 || !r.augmentation.empty(), "data.augmentation",
+          "train.pretrain_iters > 0 pre-trains on train + augmentation: give the file");
   require(r.val_interval >= 1, "train.val_interval", "expected >= 1");
   require(r.max_episode_len >= 1 && r.max_episode_len <= kMaxEpisodeLen, "train.max_episode_len",
           "expected 1 to " + std::to_string(kMaxEpisodeLen) +

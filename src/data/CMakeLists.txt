@@ -3,7 +3,7 @@
 set(vln_data_sources episode.cpp features.cpp dataset.cpp pyjson.cpp generated_instructions.cpp)
 set(vln_data_private_deps)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tokenizer.cpp)
-  list(APPEND vln_data_sources tokenizer.cpp)
+  list(APPEND vln_data_sources tokenizer.cpp word_vectors.cpp)
   # sentencepiece lives in its own dlopen()ed module (RTLD_LOCAL | RTLD_DEEPBIND): its embedded
   # protobuf-lite clashes with LibTorch's libprotobuf when both are in the global scope.
   add_library(vln_sentencepiece MODULE sentencepiece_shim.cpp)

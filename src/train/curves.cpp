@@ -19,7 +19,7 @@ void write_training_curves(const std::string& log_path, const std::string& png_p
   std::vector<double> iters;
   std::vector<std::string> term_names;  // in the agent's order, as first logged
   std::map<std::string, viz::Series> terms;
-  std::map<std::string, viz::Series> sr, spl;
+  std::map<std::string, viz::Series> sr, spl;  // speakers: BLEU, unpenalized BLEU
   // The causal predictor's fit and pull, when logged (numbers only: NaN is logged as null).
   const std::pair<const char*, const char*> diagnostic_keys[] = {
       {"causal_r2", "R^2"},
@@ -71,14 +71,15 @@ void write_training_curves(const std::string& log_path, const std::string& png_p
       }
     } else if (type == "val") {
       const auto split = string("split");
+      const bool speaker = line.contains("bleu");  // a speaker's validation: BLEU x100
       auto& a = sr[split];
-      a.label = split + " SR";
+      a.label = split + (speaker ? " BLEU" : " SR");
       a.x.push_back(iter);
-      a.y.push_back(100 * number("sr"));
+      a.y.push_back(speaker ? number("bleu") : 100 * number("sr"));
       auto& b = spl[split];
-      b.label = split + " SPL";
+      b.label = split + (speaker ? " unpenalized BLEU" : " SPL");
       b.x.push_back(iter);
-      b.y.push_back(100 * number("spl"));
+      b.y.push_back(speaker ? number("unpenalized_bleu") : 100 * number("spl"));
     }
   }
   // Per-iteration losses are noisy at batch 32: a trailing mean over ~1/40 of the run.

@@ -28,14 +28,16 @@ std::optional<ValidationScore> restore_selected(const json& trainer, const std::
 
 json selection_record(const std::string& split, const ValidationScore& selected,
                       const ValidationScore& last) {
-  return {{"type", "selection"},
-          {"iter", last.iteration},
-          {"split", split},
-          {"rule", kSelectionRule},
-          {"selected", selected.to_json()},
-          {"last", last.to_json()},
-          {"selected_sr_standard_error",
-           success_rate_standard_error(selected.success_rate, selected.episodes)}};
+  json record = {{"type", "selection"},
+                 {"iter", last.iteration},
+                 {"split", split},
+                 {"rule", selection_rule(selected)},
+                 {"selected", selected.to_json()},
+                 {"last", last.to_json()}};
+  if (selected.bleu < 0)
+    record["selected_sr_standard_error"] =
+        success_rate_standard_error(selected.success_rate, selected.episodes);
+  return record;
 }
 
 JsonlLog::JsonlLog(const std::string& path, bool resume, std::int64_t keep_through) : path_(path) {

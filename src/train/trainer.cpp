@@ -11,6 +11,7 @@
 #include "vln/agents/agent.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/core/error.hpp"
+#include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
 #include "vln/core/progress.hpp"
@@ -21,6 +22,8 @@
 #include "vln/train/run_lock.hpp"
 #include "vln/train/run_log.hpp"
 #include "vln/train/selection.hpp"
+#include "vln/eval/bleu.hpp"
+#include "vln/train/speaker_run.hpp"
 
 namespace vln::train {
 namespace {
@@ -79,6 +82,27 @@ std::string selection_split_of(const Recipe& recipe) {
   return split;
 }
 
+// The augmented episodes of data.augmentation (speaker-written: one instruction per path).
+std::vector<data::Episode> augmentation_episodes(const Recipe& recipe) {
+  auto episodes = data::expand_episodes(data::read_r2r(recipe.augmentation));
+  if (episodes.empty())
+    throw recipe_error(recipe, "data.augmentation",
+                       recipe.augmentation + " has no instructions to train on");
+  return episodes;
+}
+
+// What run.json records of the augmentation file: its hash and, when vln_augment wrote it,
+// the provenance it wrote beside it (the speaker run and checkpoint).
+json augmentation_record(const Recipe& recipe, std::size_t episodes) {
+  json out = {{"file", recipe.augmentation},
+              {"xxh64", hash::to_hex(hash::file_hash(recipe.augmentation))},
+              {"episodes", episodes},
+              {"pretrain_iters", recipe.pretrain_iters}};
+  const std::string provenance = recipe.augmentation + ".provenance.json";
+  if (io::exists(provenance)) out["provenance"] = io::read_json(provenance);
+  return out;
+}
+
 struct RunPaths {
   std::string dir, last, best, recipe, tokenizer;
 };
@@ -98,7 +122,7 @@ std::vector<RecipeChange> check_run_dir(const RunPaths& paths, const Recipe& rec
 }
 
 void write_run_files(const RunPaths& paths, const agents::Workspace& ws, agents::Agent& agent,
-                     const TrainOptions& options) {
+                     const TrainOptions& options, std::size_t augmented) {
   const Recipe& recipe = ws.recipe;
   io::write_file_atomic(paths.recipe, recipe.resolved.dump(2) + "\n");
   ws.tokenizer->save(paths.tokenizer);
@@ -116,6 +140,7 @@ void write_run_files(const RunPaths& paths, const agents::Workspace& ws, agents:
               {"signature", agent.signature()},
               {"train_episodes", ws.train_episodes.size()},
               {"parameters", parameters}};
+  if (recipe.pretrain_iters > 0) run["augmentation"] = augmentation_record(recipe, augmented);
   io::write_file_atomic(paths.dir + "/run.json", run.dump(2) + "\n");
 }
 
@@ -131,6 +156,14 @@ class Training {
         agent_(agents::make_agent(ws_, parse_device(recipe_in))),
         batcher_(ws_.train_episodes.size(), recipe_.seed),
         selection_split_(selection_split_of(recipe_)) {
+    if (recipe_.pretrain_iters > 0) {  // one pool: train, then the augmented episodes
+      pool_ = ws_.train_episodes;
+      auto augmented = augmentation_episodes(recipe_);
+      augmented_ = augmented.size();
+      pool_.insert(pool_.end(), std::make_move_iterator(augmented.begin()),
+                   std::make_move_iterator(augmented.end()));
+      pool_batcher_.emplace(pool_.size(), recipe_.seed);
+    }
     // Validation splits, loaded once (before anything is written: an empty one is refused).
     for (const auto& split : recipe_.val_splits)
       validators_.emplace_back(
@@ -139,7 +172,7 @@ class Training {
     if (options_.resume)
       restore(changes);
     else
-      write_run_files(paths_, ws_, *agent_, options_);
+      write_run_files(paths_, ws_, *agent_, options_, augmented_);
     log_.emplace(paths_.dir + "/log.jsonl", options_.resume, start_iter_);
     for (const auto& change : changes)
       log_->write({{"type", "recipe_change"},
@@ -156,6 +189,11 @@ class Training {
   double learning_rate(std::int64_t iter) const;
   void train_iteration(std::int64_t iter, TrainSummary& summary, ProgressBar& bar);
   void validate(std::int64_t done);
+  std::optional<ValidationScore> validate_routes(const std::string& split,
+                                                 eval::Evaluator& evaluator, std::int64_t done);
+  std::optional<ValidationScore> validate_instructions(const std::string& split,
+                                                       eval::Evaluator& evaluator,
+                                                       std::int64_t done);
   void save(const std::string& path, std::int64_t iteration);
   void check_parameters(std::int64_t iteration) {
     if (!parameters_finite(*agent_))
@@ -169,6 +207,9 @@ class Training {
   const Recipe& recipe_;
   std::unique_ptr<agents::Agent> agent_;
   EpisodeBatcher batcher_;
+  std::vector<data::Episode> pool_;  ///< train + augmentation (train.pretrain_iters > 0)
+  std::size_t augmented_ = 0;
+  std::optional<EpisodeBatcher> pool_batcher_;
   std::string selection_split_;
   std::vector<std::pair<std::string, std::unique_ptr<eval::Evaluator>>> validators_;
   std::optional<JsonlLog> log_;
@@ -185,6 +226,12 @@ void Training::restore(const std::vector<RecipeChange>& changes) {
     throw DataError(paths_.last, "checkpoint", "trainer.batcher",
                     "missing: cannot resume the episode order");
   batcher_.restore(state.trainer["batcher"]);
+  if (pool_batcher_) {
+    if (!state.trainer.contains("pool_batcher"))
+      throw DataError(paths_.last, "checkpoint", "trainer.pool_batcher",
+                      "missing: cannot resume the pre-training episode order");
+    pool_batcher_->restore(state.trainer["pool_batcher"]);
+  }
   selected_ = restore_selected(state.trainer, paths_.last);
   VLN_INFO("resuming " << paths_.dir << " at iteration " << start_iter_);
   if (!changes.empty()) record_changes(paths_.dir, recipe_, changes, start_iter_);
@@ -206,6 +253,7 @@ void Training::save(const std::string& path, std::int64_t iteration) {
                    {"best_iteration", selected_ ? selected_->iteration : 0},
                    {"selected", selected_ ? selected_->to_json() : json(nullptr)},
                    {"selection_split", selection_split_}};
+  if (pool_batcher_) state.trainer["pool_batcher"] = pool_batcher_->state();
   state.recipe = recipe_.resolved;
   save_checkpoint(path, agent_->modules(), agent_->optimizers(), state);
 }
@@ -216,9 +264,13 @@ void Training::train_iteration(std::int64_t iter, TrainSummary& summary, Progres
   for (const auto& named : agent_->optimizers())
     for (auto& group : named.optimizer->param_groups()) group.options().set_lr(lr_);
 
+  const bool pretraining = iter < recipe_.pretrain_iters;
   std::vector<const data::Episode*> batch;
-  for (auto i : batcher_.next(static_cast<std::size_t>(recipe_.batch_size)))
-    batch.push_back(&ws_.train_episodes[i]);
+  const auto batch_size = static_cast<std::size_t>(recipe_.batch_size);
+  if (pretraining)
+    for (auto i : pool_batcher_->next(batch_size)) batch.push_back(&pool_[i]);
+  else
+    for (auto i : batcher_.next(batch_size)) batch.push_back(&ws_.train_episodes[i]);
   const bool diagnose = (iter + 1) % recipe_.causal_diagnostic_interval == 0;
   auto losses = agent_->train_step(batch, diagnose);
   if (auto bad = non_finite_loss(losses))
@@ -237,6 +289,7 @@ void Training::train_iteration(std::int64_t iter, TrainSummary& summary, Progres
   if (iter == start_iter_) summary.first_loss_total = total;
   summary.last_loss_total = total;
   json record = {{"type", "train"}, {"iter", iter + 1}, {"loss_total", total}};
+  if (recipe_.pretrain_iters > 0) record["phase"] = pretraining ? "pretrain" : "finetune";
   json names = json::array();
   std::ostringstream status;
   status << std::fixed << std::setprecision(3) << "loss " << total;
@@ -254,29 +307,66 @@ void Training::train_iteration(std::int64_t iter, TrainSummary& summary, Progres
 
 void Training::validate(std::int64_t done) {
   check_parameters(done);
+  const bool speaker = agent_->produces() == agents::Produces::kInstructions;
   for (auto& [split, evaluator] : validators_) {
-    auto results = decode_episodes(*agent_, evaluator->episodes(),
-                                   static_cast<std::size_t>(recipe_.batch_size), nullptr);
-    auto report = evaluator->evaluate(results, "validation " + split);
-    json line = summary_json(report.summary);
-    line["type"] = "val";
-    line["iter"] = done;
-    line["split"] = split;
-    log_->write(line);
-    VLN_INFO("iter " << done << " " << split << ": SR " << std::setprecision(3)
-                     << report.summary.success_rate << " SPL " << report.summary.spl << " NE "
-                     << report.summary.nav_error);
-    if (split != selection_split_) continue;
-    ValidationScore score{done, report.summary.success_rate, report.summary.nav_error,
-                          static_cast<std::int64_t>(results.size())};
+    auto score = speaker ? validate_instructions(split, *evaluator, done)
+                         : validate_routes(split, *evaluator, done);
+    if (!score) continue;
     last_validation_ = score;
-    if (replaces_selected(score, selected_)) {
+    if (replaces_selected(*score, selected_)) {
       selected_ = score;
       save(paths_.best, done);
     }
   }
   save(paths_.last, done);
   write_training_curves(paths_.dir + "/log.jsonl", paths_.dir + "/curves.png");
+}
+
+// SR, SPL, NE ... of greedy decoding; the selection score on the selection split.
+std::optional<ValidationScore> Training::validate_routes(const std::string& split,
+                                                         eval::Evaluator& evaluator,
+                                                         std::int64_t done) {
+  auto results = decode_episodes(*agent_, evaluator.episodes(),
+                                 static_cast<std::size_t>(recipe_.batch_size), nullptr);
+  auto report = evaluator.evaluate(results, "validation " + split);
+  json line = summary_json(report.summary);
+  line["type"] = "val";
+  line["iter"] = done;
+  line["split"] = split;
+  log_->write(line);
+  VLN_INFO("iter " << done << " " << split << ": SR " << std::setprecision(3)
+                   << report.summary.success_rate << " SPL " << report.summary.spl << " NE "
+                   << report.summary.nav_error);
+  if (split != selection_split_) return std::nullopt;
+  return ValidationScore{done, report.summary.success_rate, report.summary.nav_error,
+                         static_cast<std::int64_t>(results.size())};
+}
+
+// A speaker: one greedy instruction per path, corpus BLEU against the path's references.
+std::optional<ValidationScore> Training::validate_instructions(const std::string& split,
+                                                               eval::Evaluator& evaluator,
+                                                               std::int64_t done) {
+  const auto routes = one_episode_per_path(evaluator.episodes());
+  const auto generated = describe_episodes(
+      *agent_, routes, static_cast<std::size_t>(recipe_.batch_size), {}, nullptr);
+  const auto score = eval::score_instructions(evaluator.episodes(), generated,
+                                              "validation " + split, ws_.split_path(split));
+  log_->write({{"type", "val"},
+               {"iter", done},
+               {"split", split},
+               {"bleu", 100 * score.bleu.bleu},
+               {"unpenalized_bleu", 100 * score.bleu.unpenalized_bleu},
+               {"paths", score.paths_scored},
+               {"paths_skipped", score.paths_skipped}});
+  VLN_INFO("iter " << done << " " << split << ": BLEU " << std::setprecision(3)
+                   << 100 * score.bleu.bleu << " (unpenalized " << 100 * score.bleu.unpenalized_bleu
+                   << ")");
+  if (split != selection_split_) return std::nullopt;
+  ValidationScore out;
+  out.iteration = done;
+  out.bleu = 100 * score.bleu.bleu;
+  out.episodes = score.paths_scored;
+  return out;
 }
 
 TrainSummary Training::run() {
@@ -309,10 +399,12 @@ TrainSummary Training::run() {
   if (selected_ && last_validation_ && completed > start_iter_)
     log_->write(selection_record(selection_split_, *selected_, *last_validation_));
   summary.iterations = completed;
-  summary.best_sr = selected_ ? selected_->success_rate : -1.0;
+  summary.best_sr = selected_ && selected_->bleu < 0 ? selected_->success_rate : -1.0;
+  summary.best_bleu = selected_ ? selected_->bleu : -1.0;
   summary.best_iteration = selected_ ? selected_->iteration : 0;
   if (last_validation_) {
     summary.last_validated_sr = last_validation_->success_rate;
+    summary.last_validated_bleu = last_validation_->bleu;
     summary.last_validated_iteration = last_validation_->iteration;
   }
   summary.seconds =

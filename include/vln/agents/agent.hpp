@@ -47,10 +47,15 @@ struct NamedOptimizer {
   torch::optim::Optimizer* optimizer = nullptr;
 };
 
+/// What an agent's decoding produces, and so how the trainer validates it: routes (scored
+/// with SR/SPL/NE; follower agents) or instructions (scored with BLEU; speakers).
+enum class Produces { kRoutes, kInstructions };
+
 class Agent {
  public:
   virtual ~Agent() = default;
   virtual std::string kind() const = 0;
+  virtual Produces produces() const { return Produces::kRoutes; }
 
   /// One training rollout on `episodes` (at most recipe.batch_size), with the modules in train
   /// mode; gradients are the trainer's business (it calls total.backward()).
@@ -61,6 +66,10 @@ class Agent {
   /// entry per episode, in order.
   virtual std::vector<eval::AgentResult> decode(const std::vector<const data::Episode*>& episodes,
                                                 const DecodeOptions& options) = 0;
+  /// Agents that produce instructions: one instruction (words, reading order) per episode's
+  /// route. Route agents refuse (DataError).
+  virtual std::vector<std::vector<std::string>> describe(
+      const std::vector<const data::Episode*>& episodes, const DecodeOptions& options);
 
   /// Everything a checkpoint saves and loads, by stable names.
   virtual std::vector<NamedModule> modules() = 0;

@@ -30,6 +30,7 @@ struct Recipe {
   std::vector<std::string> val_splits;  ///< default ["val_seen", "val_unseen"]
   int max_train_episodes = 0;           ///< 0 = all; else the first N episodes (file order)
   int max_val_episodes = 0;             ///< 0 = all; else the first N episodes of each val split
+  std::string augmentation;             ///< R2R file of augmented episodes; "" = none
   // ---- tokenizer
   std::string tokenizer_kind;       ///< "word" (R2R vocabulary) | "sentencepiece"
   int vocab_size = 0;               ///< sentencepiece vocabulary size (specials included)
@@ -54,6 +55,7 @@ struct Recipe {
   double weight_decay = 5e-4;
   int batch_size = 100;
   int iters = 5000;
+  int pretrain_iters = 0;  ///< first iterations on train + augmentation (then train only)
   int val_interval = 100;    ///< iterations between validations (and `last` checkpoints)
   int max_episode_len = 20;  ///< decoder steps per episode
   std::uint64_t seed = 1;

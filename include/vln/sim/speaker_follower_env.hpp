@@ -44,6 +44,14 @@ struct SfObservation {
   int teacher = kSfStop;
   double distance_to_goal = 0;  ///< shortest-path metres
   int action_count() const { return static_cast<int>(candidates.size()) + 1; }
+  /// The action that goes to `viewpoint_id`: kSfStop for this viewpoint, 1 + k for candidate
+  /// k, -1 when it is not a candidate (not navigable from here).
+  int action_to(const std::string& viewpoint_id) const {
+    if (viewpoint_id == viewpoint) return kSfStop;
+    for (std::size_t k = 0; k < candidates.size(); ++k)
+      if (candidates[k].viewpointId == viewpoint_id) return static_cast<int>(k) + 1;
+    return -1;
+  }
 };
 
 /// A batch of SF panoramic agents over a shared navigable cache. Not thread-safe.

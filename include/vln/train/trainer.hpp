@@ -53,9 +53,11 @@ struct TrainOptions {
 struct TrainSummary {
   std::int64_t iterations = 0;  ///< completed at exit
   double last_loss_total = 0, first_loss_total = 0;
-  double best_sr = -1;  ///< best validation SR on the selection split
+  double best_sr = -1;  ///< best validation SR on the selection split (route agents)
+  double best_bleu = -1;  ///< speakers: the selected validation BLEU x100
   std::int64_t best_iteration = 0;
   double last_validated_sr = -1;  ///< the last validation's SR on the selection split
+  double last_validated_bleu = -1;  ///< speakers: the last validation's BLEU x100
   std::int64_t last_validated_iteration = 0;
   double seconds = 0;
   int stopped_by_signal = 0;  ///< the signal that stopped the run, 0 = none

@@ -113,6 +113,12 @@ int main(int argc, char** argv) {
                 << " (checkpoints/best_val_unseen.pt; rule: " << vln::train::kSelectionRule << ")\n"
                 << "last validated SR " << summary.last_validated_sr << " at iteration "
                 << summary.last_validated_iteration << " (checkpoints/last.pt)\n";
+    if (summary.best_bleu >= 0)
+      std::cout << "selected val BLEU " << summary.best_bleu << " at iteration "
+                << summary.best_iteration << " (checkpoints/best_val_unseen.pt; rule: "
+                << vln::train::kSpeakerSelectionRule << ")\n"
+                << "last validated BLEU " << summary.last_validated_bleu << " at iteration "
+                << summary.last_validated_iteration << " (checkpoints/last.pt)\n";
     return 0;
   });
 }

@@ -1,0 +1,83 @@
+// What a trained speaker run does after training: write instructions for a split's routes and
+// score them with BLEU (`vln_eval --run SPEAKER --split S`), and write one instruction per
+// augmentation path (`vln_augment`), the speaker-written training data of Speaker-Follower's
+// augmentation (reference digest 5.4).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "vln/agents/agent.hpp"
+#include "vln/agents/recipe.hpp"
+#include "vln/agents/workspace.hpp"
+#include "vln/core/progress.hpp"
+#include "vln/data/episode.hpp"
+#include "vln/data/generated_instructions.hpp"
+#include "vln/eval/bleu.hpp"
+
+namespace vln::train {
+
+/// A run's agent with a checkpoint loaded, ready to decode.
+struct LoadedRun {
+  std::unique_ptr<agents::Workspace> workspace;  ///< the agent refers to it: keep together
+  std::unique_ptr<agents::Agent> agent;
+  std::string checkpoint_path;
+  std::int64_t checkpoint_iteration = 0;
+};
+
+/// Loads `run_dir`'s recipe (with `overrides`, "section.key=value"), its saved tokenizer and the
+/// checkpoint "best" (or "") = checkpoints/best_val_unseen.pt, "last", or a path. DataError: not
+/// a run, no such checkpoint, a checkpoint that does not match.
+LoadedRun load_run(const std::string& run_dir, const std::string& checkpoint,
+                   const std::vector<std::string>& overrides = {});
+
+/// The speaker's instruction for each of `episodes` (in order), decoded in batches of
+/// `batch_size` with `options`, ticking `bar` if given.
+data::GeneratedInstructions describe_episodes(agents::Agent& speaker,
+                                        const std::vector<data::Episode>& episodes,
+                                        std::size_t batch_size,
+                                        const agents::DecodeOptions& options, ProgressBar* bar);
+
+/// The first episode of each path (the speaker describes a route once), in file order.
+std::vector<data::Episode> one_episode_per_path(const std::vector<data::Episode>& episodes);
+
+struct SpeakerEvaluation {
+  double bleu = 0, unpenalized_bleu = 0;  ///< x100, as the reference reports
+  std::int64_t paths_scored = 0, paths_skipped = 0;
+  eval::InstructionScore score;  ///< the whole score (precisions, lengths) for reports
+  std::string instructions_path;  ///< the reference's {"instr_id": {"words": [...]}} file
+  std::string r2r_path;           ///< the same instructions in R2R format, for reading
+  std::string checkpoint_path;
+  std::int64_t checkpoint_iteration = 0;
+};
+
+/// Describe every path of `split` with a speaker run's checkpoint, write
+/// <run>/instructions_<split>[_<checkpoint>].json and <run>/R2R_<split>_speaker[_...].json, and
+/// score them with BLEU against the split's references.
+SpeakerEvaluation evaluate_speaker_run(const std::string& run_dir, const std::string& split,
+                                       const std::string& checkpoint = "best",
+                                       const std::string& data_dir = "",
+                                       const agents::DecodeOptions& options = {},
+                                       bool progress = true);
+
+struct AugmentationSummary {
+  std::int64_t paths = 0;
+  std::string out_path, provenance_path;
+};
+
+/// One instruction per path of `paths_file` (R2R format; instructions, if any, are ignored)
+/// from the speaker run's checkpoint, written to `out_path` in R2R format (one instruction per
+/// path) beside `<out_path>.provenance.json` (the speaker run, checkpoint and its SHA-256,
+/// iteration, decoding, the paths file and its SHA-256, git revision). Refuses to overwrite an
+/// existing `out_path` unless `overwrite`.
+AugmentationSummary augment_with_speaker(const std::string& run_dir,
+                                         const std::string& paths_file,
+                                         const std::string& out_path,
+                                         const std::string& checkpoint = "best",
+                                         const agents::DecodeOptions& options = {},
+                                         bool overwrite = false, bool progress = true);
+
+}  // namespace vln::train

@@ -1,0 +1,120 @@
+#include "vln/models/speaker.hpp"
+
+#include <string>
+#include <vector>
+
+#include "vln/core/error.hpp"
+
+namespace vln::models {
+
+void SpeakerConfig::validate() const {
+  auto positive = [](int value, const char* key) {
+    if (value <= 0)
+      throw DataError("recipe", "", key, "expected > 0, got " + std::to_string(value));
+  };
+  positive(vocab_size, "tokenizer.vocab_size");
+  positive(word_embedding, "model.word_embedding");
+  positive(hidden, "model.hidden");
+  VLN_CHECK(embedding_dim > 0 && attention_dim > 0,
+            "embedding_dim " << embedding_dim << " attention_dim " << attention_dim);
+  if (!(dropout >= 0.0 && dropout < 1.0))
+    throw DataError("recipe", "", "model.dropout",
+                    "expected a probability in [0, 1), got " + std::to_string(dropout));
+}
+
+// ---- Encoder along the route ----------------------------------------------------------------
+
+SpeakerEncoderImpl::SpeakerEncoderImpl(const SpeakerConfig& config) : hidden_(config.hidden) {
+  visual_attention_ = register_module(
+      "visual_attention",
+      VisualSoftDotAttention(config.hidden, config.embedding_dim, config.attention_dim));
+  dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
+  lstm_ = register_module("lstm", torch::nn::LSTMCell(2 * config.embedding_dim, config.hidden));
+  encoder2decoder_ =
+      register_module("encoder2decoder", torch::nn::Linear(config.hidden, config.hidden));
+}
+
+SpeakerEncoding SpeakerEncoderImpl::forward(const RouteInputs& route) {
+  VLN_CHECK(route.panorama.dim() == 4 && route.actions.dim() == 3 && route.mask.dim() == 2 &&
+                route.mask.sizes() == route.actions.sizes().slice(0, 2),
+            "panorama " << route.panorama.sizes() << " actions " << route.actions.sizes()
+                        << " mask " << route.mask.sizes());
+  const auto batch = route.actions.size(0), steps = route.actions.size(1);
+  auto h = torch::zeros({batch, hidden_}, route.actions.options());
+  auto c = torch::zeros({batch, hidden_}, route.actions.options());
+  std::vector<torch::Tensor> outputs, attended;
+  for (std::int64_t t = 0; t < steps; ++t) {
+    auto [feature, weights] = visual_attention_->forward(h, route.panorama.select(1, t));
+    auto input = dropout_->forward(torch::cat({route.actions.select(1, t), feature}, 1));
+    auto [h_next, c_next] = lstm_->forward(input, std::make_tuple(h, c));
+    // A route that ended keeps its last state: the decoder starts from its real end.
+    auto active = route.mask.select(1, t).unsqueeze(1);
+    h = torch::where(active, h_next, h);
+    c = torch::where(active, c_next, c);
+    outputs.push_back(h_next * active.to(h_next.dtype()));
+    attended.push_back(feature);
+  }
+  SpeakerEncoding out;
+  out.context = dropout_->forward(torch::stack(outputs, 1));
+  out.pad_mask = route.mask.logical_not();
+  out.h0 = torch::tanh(encoder2decoder_->forward(h));
+  out.c0 = c;
+  out.attended = torch::stack(attended, 1);
+  return out;
+}
+
+// ---- Decoder --------------------------------------------------------------------------------
+
+SpeakerDecoderImpl::SpeakerDecoderImpl(const SpeakerConfig& config) {
+  embedding_ = register_module(
+      "embedding",
+      torch::nn::Embedding(
+          torch::nn::EmbeddingOptions(config.vocab_size, config.word_embedding).padding_idx(0)));
+  dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
+  lstm_ = register_module("lstm", torch::nn::LSTMCell(config.word_embedding, config.hidden));
+  attention_ = register_module("attention", SoftDotAttention(config.hidden));
+  projection_ = register_module("projection", torch::nn::Linear(config.hidden, config.vocab_size));
+}
+
+SpeakerStep SpeakerDecoderImpl::forward(const torch::Tensor& words, const torch::Tensor& h,
+                                        const torch::Tensor& c, const SpeakerEncoding& encoded) {
+  auto input = dropout_->forward(embedding_->forward(words));
+  auto [h1, c1] = lstm_->forward(input, std::make_tuple(h, c));
+  auto [h_tilde, weights] =
+      attention_->forward(dropout_->forward(h1), encoded.context, encoded.pad_mask);
+  SpeakerStep out;
+  out.h = h1;
+  out.c = c1;
+  out.logits = projection_->forward(dropout_->forward(h_tilde));
+  return out;
+}
+
+// ---- Model ----------------------------------------------------------------------------------
+
+SpeakerModelImpl::SpeakerModelImpl(const SpeakerConfig& config) : config_(config) {
+  config_.validate();
+  encoder = register_module("encoder", SpeakerEncoder(config_));
+  decoder = register_module("decoder", SpeakerDecoder(config_));
+}
+
+torch::Tensor SpeakerModelImpl::target_log_probs(const SpeakerEncoding& encoded,
+                                                 const torch::Tensor& targets,
+                                                 std::int64_t bos_id) {
+  VLN_CHECK(targets.dim() == 2 && targets.size(0) == encoded.h0.size(0),
+            "targets " << targets.sizes() << " h0 " << encoded.h0.sizes());
+  auto h = encoded.h0, c = encoded.c0;
+  auto words = torch::full({targets.size(0)}, bos_id, targets.options());
+  std::vector<torch::Tensor> out;
+  for (std::int64_t l = 0; l < targets.size(1); ++l) {
+    auto step = decoder->forward(words, h, c, encoded);
+    h = step.h;
+    c = step.c;
+    auto target = targets.select(1, l);
+    auto log_p = torch::log_softmax(step.logits, 1).gather(1, target.unsqueeze(1)).squeeze(1);
+    out.push_back(log_p * target.ne(0).to(log_p.dtype()));  // PAD (0) contributes nothing
+    words = target;
+  }
+  return torch::stack(out, 1);
+}
+
+}  // namespace vln::models
