@@ -4,6 +4,8 @@
 #include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/agents/speaker_follower/speaker_agent.hpp"
 #include "vln/core/error.hpp"
+#include "vln/core/log.hpp"
+#include "vln/data/word_vectors.hpp"
 
 namespace vln::agents {
 
@@ -31,6 +33,28 @@ std::unique_ptr<Agent> make_agent(const Workspace& workspace, torch::Device devi
   if (kind == "speaker") return std::make_unique<SpeakerAgent>(workspace, device);
   throw recipe_error(workspace.recipe, "agent.kind",
                      "unknown agent \"" + kind + "\" (expected seq2seq, follower or speaker)");
+}
+
+std::optional<std::pair<torch::Tensor, torch::Tensor>> recipe_word_vectors(const Workspace& ws) {
+  const Recipe& recipe = ws.recipe;
+  if (recipe.word_vectors.empty()) return std::nullopt;
+  const auto* words = dynamic_cast<const data::WordTokenizer*>(ws.tokenizer.get());
+  if (!words)
+    throw recipe_error(recipe, "model.word_vectors", "word vectors need tokenizer.kind \"word\"");
+  auto read = data::read_word_vectors(recipe.word_vectors, *words);
+  if (read.dim != recipe.word_embedding)
+    throw recipe_error(recipe, "model.word_embedding",
+                       "expected the dimension of " + recipe.word_vectors + " (" +
+                           std::to_string(read.dim) + "), got " +
+                           std::to_string(recipe.word_embedding));
+  VLN_INFO("word vectors " << recipe.word_vectors << ": " << read.found_count << " of "
+                           << words->vocab_size() << " tokens found ("
+                           << (recipe.freeze_word_vectors ? "frozen" : "trained") << ")");
+  const auto vocab = static_cast<std::int64_t>(read.found.size());
+  auto vectors = torch::from_blob(read.values.data(), {vocab, read.dim}, torch::kFloat).clone();
+  auto found = torch::zeros({vocab}, torch::kBool);
+  for (std::int64_t i = 0; i < vocab; ++i) found[i] = static_cast<bool>(read.found[static_cast<std::size_t>(i)]);
+  return std::make_pair(vectors, found);
 }
 
 std::unique_ptr<torch::optim::Optimizer> make_optimizer(const Recipe& recipe,

@@ -94,6 +94,20 @@ const std::vector<Field>& schema() {
        {},
        "Instruction length cap in tokens, EOS included (reference 80)."},
       {"model.word_embedding", Type::Int, 256, {}, "Word embedding size (reference 256)."},
+      {"model.word_vectors",
+       Type::String,
+       "",
+       {},
+       "Pre-trained word vectors in GloVe's text format (a word and its values per line) for "
+       "the instruction encoder (and the speaker's decoder); `model.word_embedding` must equal "
+       "their dimension and `tokenizer.kind` be `word`. \"\" = learned embeddings. "
+       "Speaker-Follower: 300-d GloVe, frozen."},
+      {"model.freeze_word_vectors",
+       Type::Bool,
+       true,
+       {},
+       "With `model.word_vectors`: keep them fixed and drop the embedding dropout, as "
+       "Speaker-Follower does; false fine-tunes them."},
       {"model.action_embedding", Type::Int, 32, {}, "Action embedding size (reference 32)."},
       {"model.hidden", Type::Int, 512, {}, "LSTM hidden size (reference 512)."},
       {"model.dropout", Type::Float, 0.5, {}, "Dropout probability (reference 0.5)."},
@@ -349,6 +363,8 @@ Recipe to_struct(const json& doc, const std::string& source,
   r.max_instruction_length = t["max_length"];
   const auto& m = doc["model"];
   r.word_embedding = m["word_embedding"];
+  r.word_vectors = m["word_vectors"];
+  r.freeze_word_vectors = m["freeze_word_vectors"];
   r.action_embedding = m["action_embedding"];
   r.hidden = m["hidden"];
   r.dropout = m["dropout"];
@@ -403,6 +419,8 @@ Recipe to_struct(const json& doc, const std::string& source,
   require(!(r.causal && r.causal_attach == "visual_projection" && r.visual_projection == 0),
           "model.visual_projection",
           "causal.attach \"visual_projection\" needs a projection size > 0");
+  require(r.word_vectors.empty() || r.tokenizer_kind == "word", "model.word_vectors",
+          "word vectors are looked up by word: they need tokenizer.kind \"word\"");
   require(r.max_instruction_length >= 1, "tokenizer.max_length", "expected >= 1");
   require(r.min_count >= 1, "tokenizer.min_count", "expected >= 1");
   require(r.tokenizer_kind != "sentencepiece" || r.vocab_size >= 8, "tokenizer.vocab_size",

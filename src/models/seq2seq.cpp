@@ -102,11 +102,33 @@ EncoderLSTMImpl::EncoderLSTMImpl(const Seq2SeqConfig& config) : hidden_(config.h
       register_module("encoder2decoder", torch::nn::Linear(config.hidden, config.hidden));
 }
 
+void copy_word_vectors(torch::nn::Embedding& embedding, const torch::Tensor& vectors,
+                       const torch::Tensor& found, bool freeze) {
+  auto& weight = embedding->weight;
+  VLN_CHECK(vectors.sizes() == weight.sizes() && found.dim() == 1 &&
+                found.size(0) == weight.size(0),
+            "word vectors " << vectors.sizes() << " found " << found.sizes() << " embedding "
+                            << weight.sizes());
+  {
+    torch::NoGradGuard no_grad;
+    weight.copy_(torch::where(found.unsqueeze(1).to(weight.device()),
+                              vectors.to(weight.device(), weight.scalar_type()), weight));
+  }
+  if (freeze) weight.requires_grad_(false);
+}
+
+void EncoderLSTMImpl::use_word_vectors(const torch::Tensor& vectors, const torch::Tensor& found,
+                                       bool freeze) {
+  copy_word_vectors(embedding_, vectors, found, freeze);
+  embedding_dropout_ = !freeze;
+}
+
 EncoderOutput EncoderLSTMImpl::forward(const torch::Tensor& tokens, const torch::Tensor& lengths) {
   VLN_CHECK(tokens.dim() == 2 && lengths.dim() == 1 && lengths.size(0) == tokens.size(0),
             "tokens " << tokens.sizes() << " lengths " << lengths.sizes());
   auto cpu_lengths = lengths.to(torch::kCPU, torch::kLong);
-  auto embeds = dropout_->forward(embedding_->forward(tokens));
+  auto embeds = embedding_->forward(tokens);
+  if (embedding_dropout_) embeds = dropout_->forward(embeds);
   // Step the cell over the padded batch and freeze each sequence's state after its last
   // token: the same result as a packed LSTM, without the packed path's per-step narrow() whose
   // backward allocates a full-size zero gradient at every step (quadratic in the length).

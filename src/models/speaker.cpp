@@ -78,7 +78,8 @@ SpeakerDecoderImpl::SpeakerDecoderImpl(const SpeakerConfig& config) {
 
 SpeakerStep SpeakerDecoderImpl::forward(const torch::Tensor& words, const torch::Tensor& h,
                                         const torch::Tensor& c, const SpeakerEncoding& encoded) {
-  auto input = dropout_->forward(embedding_->forward(words));
+  auto input = embedding_->forward(words);
+  if (embedding_dropout_) input = dropout_->forward(input);
   auto [h1, c1] = lstm_->forward(input, std::make_tuple(h, c));
   auto [h_tilde, weights] =
       attention_->forward(dropout_->forward(h1), encoded.context, encoded.pad_mask);
@@ -87,6 +88,12 @@ SpeakerStep SpeakerDecoderImpl::forward(const torch::Tensor& words, const torch:
   out.c = c1;
   out.logits = projection_->forward(dropout_->forward(h_tilde));
   return out;
+}
+
+void SpeakerDecoderImpl::use_word_vectors(const torch::Tensor& vectors, const torch::Tensor& found,
+                                          bool freeze) {
+  copy_word_vectors(embedding_, vectors, found, freeze);
+  embedding_dropout_ = !freeze;
 }
 
 // ---- Model ----------------------------------------------------------------------------------

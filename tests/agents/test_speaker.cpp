@@ -6,11 +6,13 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
+#include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/agents/speaker_follower/speaker_agent.hpp"
 #include "vln/core/error.hpp"
 
@@ -210,6 +212,52 @@ TEST_F(SpeakerTinyWorld, CausalModuleOnTheRouteEncoderAddsATermThatReachesTheEnc
   EXPECT_TRUE(losses.stats.contains("causal_r2"));
   EXPECT_TRUE(losses.stats.contains("causal_grad_ratio"));
   EXPECT_GT(losses.stats["causal_grad_ratio"].get<double>(), 0.0);
+}
+
+// A GloVe-format file for the tiny world's vocabulary: word i gets the vector (i, i/2, -i, 1);
+// one word is left out so that its row stays as initialised.
+std::string write_word_vectors(const data::WordTokenizer& words, const std::string& left_out) {
+  const auto path = fs::temp_directory_path() / ("vln_glove_" + std::to_string(::getpid()));
+  std::ofstream out(path);
+  for (int id = 3; id < words.vocab_size() - 1; ++id) {
+    const auto& w = words.vocab()[static_cast<std::size_t>(id)];
+    if (w != left_out) out << w << " " << id << " " << id / 2.0 << " " << -id << " 1\n";
+  }
+  return path.string();
+}
+
+TEST_F(SpeakerTinyWorld, FrozenWordVectorsAreLoadedIntoBothAgentsAndStayFixed) {
+  agents::Workspace plain(recipe());
+  const auto& words = dynamic_cast<const data::WordTokenizer&>(*plain.tokenizer);
+  const std::string left_out = words.vocab()[5];
+  const auto file = write_word_vectors(words, left_out);
+  for (const std::string kind : {"speaker", "follower"}) {
+    agents::Workspace ws(recipe({"agent.kind=" + kind, "model.word_vectors=\"" + file + "\"",
+                                 "model.word_embedding=4"}));
+    auto agent = agents::make_agent(ws, torch::kCPU);
+    const std::string name =
+        kind == "speaker" ? "decoder.embedding.weight" : "encoder.embedding.weight";
+    auto weight = agent->modules()[0].module->named_parameters()[name];
+    EXPECT_FALSE(weight.requires_grad()) << kind;
+    EXPECT_FLOAT_EQ(weight[7][0].item<float>(), 7.0f) << kind;
+    EXPECT_FLOAT_EQ(weight[7][1].item<float>(), 3.5f) << kind;
+    EXPECT_FLOAT_EQ(weight[7][2].item<float>(), -7.0f) << kind;
+    EXPECT_NE(weight[5][0].item<float>(), 5.0f) << kind << ": " << left_out << " is not in the file";
+    auto before = weight.clone();
+    auto losses = agent->train_step(batch(ws, 4), false);
+    for (auto& o : agent->optimizers()) o.optimizer->zero_grad();
+    losses.total.backward();
+    for (auto& o : agent->optimizers()) o.optimizer->step();
+    EXPECT_TRUE(torch::equal(before, weight)) << kind << ": frozen vectors moved";
+  }
+  try {  // a dimension that differs from model.word_embedding is named
+    agents::Workspace ws(recipe({"model.word_vectors=\"" + file + "\"", "model.word_embedding=8"}));
+    agents::make_agent(ws, torch::kCPU);
+    ADD_FAILURE() << "accepted 4-d vectors for an 8-d embedding";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("model.word_embedding"), std::string::npos) << e.what();
+  }
+  fs::remove(file);
 }
 
 }  // namespace

@@ -6,4 +6,5 @@ vln_add_test(test_data_generated_instructions LABEL unit SOURCES test_generated_
 vln_add_test(test_data_r2r LABEL r2r SOURCES test_r2r_data.cpp LIBS vln::data)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_tokenizer.cpp)
   vln_add_test(test_data_tokenizer LABEL unit SOURCES test_tokenizer.cpp LIBS vln::data R2R_SUITES)
+  vln_add_test(test_data_word_vectors LABEL unit SOURCES test_word_vectors.cpp LIBS vln::data)
 endif()

@@ -88,6 +88,11 @@ class Agent {
 /// parameters initialised from recipe.seed on `device`.
 std::unique_ptr<Agent> make_agent(const Workspace& workspace, torch::Device device);
 
+/// recipe.word_vectors for the workspace's word vocabulary as {vectors [vocab, dim] float,
+/// found [vocab] bool} on the CPU, or nullopt when the recipe names none. DataError naming
+/// model.word_embedding when the file's dimension differs from it.
+std::optional<std::pair<torch::Tensor, torch::Tensor>> recipe_word_vectors(const Workspace& ws);
+
 /// The optimiser named by recipe.optimizer ("adam" | "rmsprop" | "sgd") over `parameters`, with
 /// recipe.lr, recipe.weight_decay and (rmsprop, sgd) recipe.momentum. An unknown name ->
 /// DataError naming train.optimizer.

@@ -38,6 +38,8 @@ struct Recipe {
   int max_instruction_length = 80;  ///< tokens, EOS included (reference 80)
   // ---- model
   int word_embedding = 256, action_embedding = 32, hidden = 512;
+  std::string word_vectors;         ///< GloVe-format text file; "" = learned word embeddings
+  bool freeze_word_vectors = true;  ///< with word_vectors: fixed, no embedding dropout
   double dropout = 0.5;
   int visual_projection = 0;  ///< 0 = off; else g_t = LayerNorm(ReLU(W f_t)) of this size
   // ---- causal understanding module

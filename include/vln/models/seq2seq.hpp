@@ -81,14 +81,24 @@ struct DecoderOutput {
   torch::Tensor logits;     ///< [B, 6] unmasked action logits
 };
 
+/// Rows of `vectors` [vocab, dim] where `found` [vocab] (bool) is true replace `embedding`'s
+/// weights; `freeze` stops the weight's training.
+void copy_word_vectors(torch::nn::Embedding& embedding, const torch::Tensor& vectors,
+                       const torch::Tensor& found, bool freeze);
+
 class EncoderLSTMImpl : public torch::nn::Module {
  public:
   explicit EncoderLSTMImpl(const Seq2SeqConfig& config);
   /// tokens [B, L] int64 padded with 0; lengths [B] int64 (>= 1, on any device).
   EncoderOutput forward(const torch::Tensor& tokens, const torch::Tensor& lengths);
+  /// Pre-trained word vectors: rows of `vectors` [vocab, word_embedding] where `found` [vocab]
+  /// is true replace the initial embedding; `freeze` stops their training and, as
+  /// Speaker-Follower does with GloVe, the dropout on the embeddings.
+  void use_word_vectors(const torch::Tensor& vectors, const torch::Tensor& found, bool freeze);
 
  private:
   int hidden_;
+  bool embedding_dropout_ = true;
   torch::nn::Embedding embedding_{nullptr};
   torch::nn::Dropout dropout_{nullptr};
   torch::nn::LSTMCell lstm_{nullptr};  ///< 1 layer, stepped with per-sequence freezing

@@ -63,8 +63,11 @@ class SpeakerDecoderImpl : public torch::nn::Module {
   /// One word: previous word ids [B] int64, state (h, c) -> logits over the next word.
   SpeakerStep forward(const torch::Tensor& words, const torch::Tensor& h, const torch::Tensor& c,
                       const SpeakerEncoding& encoded);
+  /// As EncoderLSTM::use_word_vectors (freeze: no training, no embedding dropout).
+  void use_word_vectors(const torch::Tensor& vectors, const torch::Tensor& found, bool freeze);
 
  private:
+  bool embedding_dropout_ = true;
   torch::nn::Embedding embedding_{nullptr};
   torch::nn::Dropout dropout_{nullptr};
   torch::nn::LSTMCell lstm_{nullptr};

@@ -42,6 +42,8 @@ FollowerAgent::FollowerAgent(const Workspace& workspace, torch::Device device)
   config.dropout = recipe_.dropout;
   torch::manual_seed(recipe_.seed);
   model_ = models::FollowerModel(config);
+  if (auto vectors = recipe_word_vectors(workspace))
+    model_->encoder->use_word_vectors(vectors->first, vectors->second, recipe_.freeze_word_vectors);
   if (recipe_.causal) {
     models::CausalModuleConfig c;
     c.visual_dim = c.action_dim = c.target_dim = config.embedding_dim;
