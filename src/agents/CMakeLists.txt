@@ -2,6 +2,6 @@
 # implementations (one folder each: rollouts, losses, decoding).
 vln_add_module(agents
   SOURCES recipe.cpp workspace.cpp env.cpp agent.cpp causal_stats.cpp seq2seq/seq2seq_agent.cpp
-          speaker_follower/follower_agent.cpp
+          speaker_follower/follower_agent.cpp speaker_follower/follower_search.cpp
   PUBLIC_DEPS vln::core vln::data vln::sim vln::eval vln::models nlohmann_json::nlohmann_json
               ${TORCH_LIBRARIES})

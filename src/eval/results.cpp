@@ -282,7 +282,8 @@ bool same_file(const fs::path& a, const fs::path& b) {
 
 std::optional<std::string> run_results_path(const std::string& run_dir, const std::string& split,
                                             const std::string& checkpoint,
-                                            const std::string& ablate) {
+                                            const std::string& ablate,
+                                            const std::string& decoding) {
   const fs::path run(run_dir), checkpoints = run / "checkpoints";
   std::string tag;
   if (checkpoint.empty() || checkpoint == "best" ||
@@ -295,7 +296,13 @@ std::optional<std::string> run_results_path(const std::string& run_dir, const st
   else
     return std::nullopt;
   const std::string ablated = ablate.empty() ? "" : "_no_" + ablate;
-  return (run / ("results_" + split + tag + ablated + ".json")).string();
+  const std::string decoded = decoding.empty() ? "" : "_" + decoding;
+  return (run / ("results_" + split + tag + ablated + decoded + ".json")).string();
+}
+
+std::string decoding_tag(const std::string& mode, int beam_size) {
+  if (mode.empty() || mode == "greedy") return "";
+  return mode + std::to_string(beam_size);
 }
 
 }  // namespace vln::eval

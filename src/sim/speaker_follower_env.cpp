@@ -62,7 +62,7 @@ void SpeakerFollowerEnv::start(std::size_t i) {
 }
 
 void SpeakerFollowerEnv::observe(std::size_t i) {
-  const State& s = states_[i];
+  State& s = states_[i];
   const SimState& state = sim_.state(i);
   const graph::ScanGraph& g = sim_.graph(i);
   SfObservation& o = observations_[i];
@@ -73,6 +73,8 @@ void SpeakerFollowerEnv::observe(std::size_t i) {
   o.elevation = state.elevation;
   o.view_index = sim_.view_index(i);
   o.features = features_ ? features_->at(o.scan, o.viewpoint) : nullptr;
+  states_[i].ix = o.ix;
+  states_[i].view_index = o.view_index;
   o.candidates = speaker_follower_panorama(cache_->scan(o.scan), o.ix, o.view_index);
   o.distance_to_goal = g.distance(o.ix, s.goal_ix);
   o.teacher = kSfStop;
@@ -107,21 +109,23 @@ void SpeakerFollowerEnv::execute(std::size_t i, const SfCandidate& target) {
 void SpeakerFollowerEnv::step(const std::vector<int>& actions) {
   VLN_CHECK(actions.size() == states_.size(),
             actions.size() << " actions for " << states_.size() << " agents");
-  for (std::size_t i = 0; i < actions.size(); ++i) {
-    const int action = actions[i];
-    if (action == -1) continue;
-    const SfObservation& o = observations_[i];
-    VLN_CHECK(!states_[i].ended, "agent " << i << " has ended but got action " << action);
-    VLN_CHECK(action >= 0 && action < o.action_count(), "action " << action << " for agent " << i
-                                                                  << " with " << o.action_count()
-                                                                  << " actions");
-    if (action == kSfStop) {
-      states_[i].ended = true;
-      continue;
-    }
-    execute(i, o.candidates[static_cast<std::size_t>(action - 1)]);
-    observe(i);
+  for (std::size_t i = 0; i < actions.size(); ++i) step(i, actions[i]);
+}
+
+void SpeakerFollowerEnv::step(std::size_t i, int action) {
+  VLN_CHECK(i < states_.size(), "agent " << i << " of " << states_.size());
+  if (action == -1) return;
+  const SfObservation& o = observations_[i];
+  VLN_CHECK(!states_[i].ended, "agent " << i << " has ended but got action " << action);
+  VLN_CHECK(action >= 0 && action < o.action_count(), "action " << action << " for agent " << i
+                                                                << " with " << o.action_count()
+                                                                << " actions");
+  if (action == kSfStop) {
+    states_[i].ended = true;
+    return;
   }
+  execute(i, o.candidates[static_cast<std::size_t>(action - 1)]);
+  observe(i);
 }
 
 std::vector<int> SpeakerFollowerEnv::teacher_actions() const {
@@ -155,12 +159,28 @@ void SpeakerFollowerEnv::action_embeddings(std::size_t i, float* out) const {
 }
 
 std::vector<data::TrajectoryPoint> SpeakerFollowerEnv::trajectory(std::size_t i) const {
-  const graph::ScanGraph& g = sim_.graph(i);
+  return trajectory(states_.at(i));
+}
+
+std::vector<data::TrajectoryPoint> SpeakerFollowerEnv::trajectory(const SfAgentState& state) const {
+  VLN_CHECK(state.episode != nullptr, "state without an episode");
+  const graph::ScanGraph& g = cache_->scan(state.episode->scan).graph();
   std::vector<data::TrajectoryPoint> out;
-  out.reserve(states_.at(i).trajectory.size());
-  for (const PathEntry& e : states_[i].trajectory)
-    out.push_back({g.id(e.ix), e.heading, e.elevation});
+  out.reserve(state.trajectory.size());
+  for (const PathEntry& e : state.trajectory) out.push_back({g.id(e.ix), e.heading, e.elevation});
   return out;
+}
+
+void SpeakerFollowerEnv::set_state(std::size_t i, const SfAgentState& state) {
+  VLN_CHECK(i < states_.size(), "agent " << i << " of " << states_.size());
+  VLN_CHECK(state.episode != nullptr && !state.trajectory.empty(), "state without an episode");
+  const graph::ScanGraph& g = cache_->scan(state.episode->scan).graph();
+  VLN_CHECK(state.ix < g.size(), "viewpoint index " << state.ix);
+  sim_.newEpisode(i, state.episode->scan, g.id(state.ix), discrete_heading(state.view_index),
+                  discrete_elevation(state.view_index));
+  VLN_CHECK(sim_.view_index(i) == state.view_index, "view " << state.view_index);
+  states_[i] = state;
+  observe(i);
 }
 
 }  // namespace vln::sim

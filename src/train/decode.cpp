@@ -30,12 +30,13 @@ std::vector<const data::Episode*> pointers(const std::vector<data::Episode>& epi
 
 std::vector<eval::AgentResult> decode_episodes(agents::Agent& agent,
                                                const std::vector<data::Episode>& episodes,
-                                               std::size_t batch_size, ProgressBar* bar) {
+                                               std::size_t batch_size, ProgressBar* bar,
+                                               const agents::DecodeOptions& options) {
   std::vector<eval::AgentResult> results;
   results.reserve(episodes.size());
   for (std::size_t begin = 0; begin < episodes.size(); begin += batch_size) {
     std::size_t end = std::min(episodes.size(), begin + batch_size);
-    auto batch = agent.decode(pointers(episodes, begin, end), agents::DecodeOptions{});
+    auto batch = agent.decode(pointers(episodes, begin, end), options);
     for (auto& r : batch) results.push_back(std::move(r));
     if (bar) bar->tick(static_cast<std::int64_t>(end - begin));
   }
@@ -44,7 +45,8 @@ std::vector<eval::AgentResult> decode_episodes(agents::Agent& agent,
 
 DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episode>& episodes,
                       const std::string& checkpoint, const std::string& data_dir,
-                      const std::string& connectivity, bool progress, const std::string& ablate) {
+                      const std::string& connectivity, bool progress, const std::string& ablate,
+                      const agents::DecodeOptions& decoding) {
   const std::string recipe_path = run_dir + "/recipe.json";
   if (!io::exists(recipe_path))
     throw DataError(run_dir, "", "--run", "not a training run (no recipe.json)");
@@ -58,6 +60,12 @@ DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episod
     overrides.push_back("ablation.empty_instruction=true");
   else if (!ablate.empty())
     throw DataError(run_dir, "", "--ablate", "expected vision or language, got '" + ablate + "'");
+  // Hook for pragmatic inference: rescoring the follower's candidates with a speaker run
+  // (FollowerAgent::candidates) is decided here, before the follower is loaded.
+  if (decoding.mode == "pragmatic")
+    throw DataError(run_dir, "", "--decode",
+                    "pragmatic decoding needs the speaker's rescoring, which is not built yet; "
+                    "use greedy, beam or state_factored");
   Recipe recipe = load_recipe(recipe_path, overrides);
   DecodedRun out;
   out.checkpoint_path = checkpoint;
@@ -75,8 +83,8 @@ DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episod
   out.checkpoint_iteration = state.iteration;
   out.batch_size = recipe.batch_size;
   ProgressBar bar("decode", static_cast<std::int64_t>(episodes.size()), "episodes", progress);
-  out.results =
-      decode_episodes(*agent, episodes, static_cast<std::size_t>(recipe.batch_size), &bar);
+  out.results = decode_episodes(*agent, episodes, static_cast<std::size_t>(recipe.batch_size), &bar,
+                                decoding);
   bar.finish();
   out.graphs = ws.graphs;
   return out;
@@ -85,8 +93,9 @@ DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episod
 RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
                            const std::string& checkpoint, const std::string& data_dir,
                            const std::string& connectivity, bool progress,
-                           const std::string& ablate) {
-  const auto results_path = eval::run_results_path(run_dir, split, checkpoint, ablate);
+                           const std::string& ablate, const agents::DecodeOptions& decoding) {
+  const auto results_path = eval::run_results_path(
+      run_dir, split, checkpoint, ablate, eval::decoding_tag(decoding.mode, decoding.beam_size));
   if (!results_path)
     throw DataError(checkpoint, "", "checkpoint",
                     "is not a checkpoint of the run " + run_dir +
@@ -98,7 +107,7 @@ RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
   data::Dataset dataset(recipe.data_dir, connectivity.empty() ? recipe.connectivity : connectivity);
   auto episodes = dataset.load_episodes(split);
   auto decoded =
-      decode_run(run_dir, episodes, checkpoint, data_dir, connectivity, progress, ablate);
+      decode_run(run_dir, episodes, checkpoint, data_dir, connectivity, progress, ablate, decoding);
   eval::Evaluator evaluator(*decoded.graphs, episodes, dataset.split_path(split));
   RunEvaluation out;
   out.results_path = *results_path;

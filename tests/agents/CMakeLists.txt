@@ -3,4 +3,6 @@ if(TARGET vln_world)
   vln_add_test(test_agents LABEL integration SOURCES test_agents.cpp LIBS vln::agents vln::world)
   vln_add_test(test_follower LABEL integration SOURCES test_follower.cpp
     LIBS vln::agents vln::train vln::world)
+  vln_add_test(test_follower_search LABEL integration SOURCES test_follower_search.cpp
+    LIBS vln::agents vln::train vln::world)
 endif()

@@ -153,7 +153,8 @@ TEST_F(FollowerTinyWorld, FactoryBuildsTheFollower) {
   EXPECT_EQ(signature["agent"], "follower");
   EXPECT_EQ(signature["model"]["hidden"], 24);
   EXPECT_EQ(signature["model"]["embedding_dim"], ws.feature_dim() + sim::kSfLocEmbeddingSize);
-  EXPECT_THROW(agent->decode(batch(ws, 2), agents::DecodeOptions{"beam", 4}), DataError);
+  EXPECT_THROW(agent->decode(batch(ws, 2), agents::DecodeOptions{"sideways", 4}), DataError);
+  EXPECT_EQ(agent->decode(batch(ws, 2), agents::DecodeOptions{"beam", 4}).size(), 2u);
   // An attachment the follower does not have is refused, naming the key; and seq2seq refuses
   // the follower's.
   agents::Workspace causal_ws(recipe({"causal.enabled=true", "causal.attach=input_feature"}));

@@ -248,7 +248,8 @@ TEST(EvalCli, ScoringBinaryLoadsNeitherLibTorchNorOpenCV) {
 TEST(EvalCli, RunAndDrawGoOnToTheFullBinary) {
   RunResult r = run("--help");
   ASSERT_EQ(r.code, 0);
-  for (const char* text : {"--run", "--checkpoint", "--ablate", "--draw", "vln_eval_full"})
+  for (const char* text :
+       {"--run", "--checkpoint", "--ablate", "--decode", "--beam", "--draw", "vln_eval_full"})
     EXPECT_NE(r.output.find(text), std::string::npos) << text;
   EXPECT_EQ(run_command(kFullBin + " --help").output, r.output);
   r = run("--run /nonexistent/run" + kArgs);
@@ -341,6 +342,13 @@ TEST(EvalCli, UsageErrors) {
   r = run("--agent stop --split val_seen --data /nonexistent/dir");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("dataset directory does not exist"), std::string::npos) << r.output;
+  // --decode: a known decoding, with --run only; --beam with a search only.
+  r = run("--run " + kWorld + " --decode sideways" + kArgs);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("--decode"), std::string::npos) << r.output;
+  EXPECT_EQ(run("--agent stop --decode beam" + kArgs).code, 2);
+  EXPECT_EQ(run("--run " + kWorld + " --beam 4" + kArgs).code, 2);
+  EXPECT_EQ(run("--run " + kWorld + " --decode beam --beam 0" + kArgs).code, 2);
 }
 
 }  // namespace

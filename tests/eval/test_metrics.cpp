@@ -462,5 +462,12 @@ TEST(EvalResults, RunResultsAreNamedByCheckpoint) {
   EXPECT_EQ(run_results_path(r, "test", r + "/kept/it_900.pt", ""),
             r + "/results_test_checkpoint_it_900.json");
   EXPECT_FALSE(run_results_path(r, "test", r + "_other/checkpoints/last.pt", ""));
+  // A search decoding is named, so the greedy results are not overwritten.
+  using vln::eval::decoding_tag;
+  EXPECT_EQ(decoding_tag("greedy", 10), "");
+  EXPECT_EQ(run_results_path(r, "val_unseen", "best", "", decoding_tag("beam", 10)),
+            r + "/results_val_unseen_beam10.json");
+  EXPECT_EQ(run_results_path(r, "test", "last", "vision", decoding_tag("state_factored", 40)),
+            r + "/results_test_last_no_vision_state_factored40.json");
   std::filesystem::remove_all(run);
 }

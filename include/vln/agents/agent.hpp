@@ -31,11 +31,14 @@ struct StepLosses {
   nlohmann::json stats = nlohmann::json::object();
 };
 
-/// How to decode. Greedy is every agent's; an agent without beam search refuses "beam" with a
-/// DataError naming the option.
+/// How to decode. Greedy is every agent's; an agent without a search refuses "beam" and
+/// "state_factored" with a DataError naming --decode.
 struct DecodeOptions {
-  std::string mode = "greedy";  ///< "greedy" | "beam"
-  int beam_size = 1;
+  /// "greedy" (argmax rollout) | "beam" (beam search of width beam_size) | "state_factored"
+  /// (best-first search, one hypothesis per world state, until beam_size routes completed;
+  /// digest 5.5). The follower implements all three (FollowerAgent::candidates).
+  std::string mode = "greedy";
+  int beam_size = 1;  ///< K of "beam" and "state_factored"; ignored by "greedy"
 };
 
 struct NamedModule {

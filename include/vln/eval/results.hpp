@@ -35,10 +35,16 @@ std::string write_results(const std::vector<AgentResult>& results);
 ///   "best" / "" / checkpoints/best_val_unseen.pt   <run>/results_<split>.json
 ///   "last" / checkpoints/last.pt                   <run>/results_<split>_last.json
 ///   another file inside the run (e.g. it_900.pt)   <run>/results_<split>_checkpoint_it_900.json
-/// each with _no_<input> when `ablate` names an input. A checkpoint outside the run has no
+/// each with _no_<input> when `ablate` names an input, then _<decoding> when `decoding` is not
+/// empty (decoding_tag: results_val_unseen_beam10.json). A checkpoint outside the run has no
 /// place there: nullopt.
 std::optional<std::string> run_results_path(const std::string& run_dir, const std::string& split,
                                             const std::string& checkpoint,
-                                            const std::string& ablate);
+                                            const std::string& ablate,
+                                            const std::string& decoding = "");
+
+/// The results-file tag of a decoding: "" for greedy (the run's own results), else the mode and
+/// its beam size ("beam10", "state_factored40").
+std::string decoding_tag(const std::string& mode, int beam_size);
 
 }  // namespace vln::eval

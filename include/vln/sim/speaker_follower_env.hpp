@@ -46,6 +46,17 @@ struct SfObservation {
   int action_count() const { return static_cast<int>(candidates.size()) + 1; }
 };
 
+/// Everything that makes one SF agent what it is: copy it to branch (beam search), set it back to
+/// continue. Copy cost: the trajectory vector (24-byte PathEntry per low-level action).
+struct SfAgentState {
+  const data::Episode* episode = nullptr;
+  std::uint32_t goal_ix = 0;
+  std::uint32_t ix = 0;  ///< viewpoint index in the scan
+  int view_index = 0;    ///< 0..35 (the discretized simulator's heading and elevation)
+  bool ended = false;
+  std::vector<PathEntry> trajectory;  ///< start + one entry per low-level action
+};
+
 /// A batch of SF panoramic agents over a shared navigable cache. Not thread-safe.
 class SpeakerFollowerEnv {
  public:
@@ -58,6 +69,7 @@ class SpeakerFollowerEnv {
   /// goal unreachable from the start, a shortest-path hop the simulator cannot move to.
   void reset(const std::vector<const data::Episode*>& episodes);
   std::size_t size() const { return states_.size(); }
+  std::size_t capacity() const { return sim_.batch_size(); }
   const SfObservation& observation(std::size_t i) const { return observations_.at(i); }
   const std::vector<SfObservation>& observations() const { return observations_; }
   const data::Episode& episode(std::size_t i) const { return *states_.at(i).episode; }
@@ -69,6 +81,8 @@ class SpeakerFollowerEnv {
   /// every low-level action) or -1 (no-op, for agents that already ended). Any other action
   /// for an ended agent or outside [-1, action_count) is a bug (InternalError).
   void step(const std::vector<int>& actions);
+  /// The same for agent i alone.
+  void step(std::size_t i, int action);
   /// The teacher's action for every agent (-1 for agents that ended).
   std::vector<int> teacher_actions() const;
 
@@ -83,14 +97,15 @@ class SpeakerFollowerEnv {
 
   /// The trajectory as results-file entries (viewpoint ids).
   std::vector<data::TrajectoryPoint> trajectory(std::size_t i) const;
+  /// The same for a saved state.
+  std::vector<data::TrajectoryPoint> trajectory(const SfAgentState& state) const;
+  /// Copy / restore (newEpisode at the state's viewpoint and view, then a new observation: the
+  /// candidate list and the feature look-up).
+  const SfAgentState& state(std::size_t i) const { return states_.at(i); }
+  void set_state(std::size_t i, const SfAgentState& state);
 
  private:
-  struct State {
-    const data::Episode* episode = nullptr;
-    std::uint32_t goal_ix = 0;
-    bool ended = false;
-    std::vector<PathEntry> trajectory;  ///< start + one entry per low-level action
-  };
+  using State = SfAgentState;
   void start(std::size_t i);
   void observe(std::size_t i);
   void execute(std::size_t i, const SfCandidate& target);

@@ -15,10 +15,12 @@
 
 namespace vln::train {
 
-/// Decode `episodes` in batches of `batch_size` with `agent` (greedy), ticking `bar` if given.
+/// Decode `episodes` in batches of `batch_size` with `agent` (`options`: greedy by default, or
+/// the agent's beam / state-factored search), ticking `bar` if given.
 std::vector<eval::AgentResult> decode_episodes(agents::Agent& agent,
                                                const std::vector<data::Episode>& episodes,
-                                               std::size_t batch_size, ProgressBar* bar);
+                                               std::size_t batch_size, ProgressBar* bar,
+                                               const agents::DecodeOptions& options = {});
 
 struct RunEvaluation {
   eval::EvalReport report;
@@ -37,26 +39,30 @@ struct DecodedRun {
   std::shared_ptr<const graph::NavGraphSet> graphs;
 };
 
-/// Greedy-decode `episodes` with a trained run's checkpoint: "best" (or "") =
+/// Decode `episodes` with a trained run's checkpoint: "best" (or "") =
 /// checkpoints/best_val_unseen.pt, "last", or a path. data_dir/connectivity override the run's
 /// recipe when non-empty (the features and graphs are loaded from there). The run's saved
 /// tokenizer is used; a checkpoint that does not match the recipe/dataset -> DataError.
 /// `ablate` = "vision" (features zeroed) or "language" (empty instruction) decodes the trained
 /// model with that input removed at test time only (a diagnostic: how much the trained policy
-/// leans on it); "" = as trained. Anything else -> DataError naming --ablate.
+/// leans on it); "" = as trained. Anything else -> DataError naming --ablate. `decoding`:
+/// greedy (default), beam or state_factored with its beam size (an agent without that search,
+/// or "pragmatic" until the speaker's rescoring is here -> DataError naming --decode).
 DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episode>& episodes,
                       const std::string& checkpoint = "best", const std::string& data_dir = "",
                       const std::string& connectivity = "", bool progress = true,
-                      const std::string& ablate = "");
+                      const std::string& ablate = "", const agents::DecodeOptions& decoding = {});
 
-/// Greedy-decode `split` with a trained run's checkpoint ("best", "last" or a path) and score
-/// it with vln::eval. data_dir/connectivity override the run's recipe when non-empty. Writes
-/// eval::run_results_path(run, split, checkpoint, ablate), named by checkpoint; a checkpoint
+/// Decode `split` with a trained run's checkpoint ("best", "last" or a path) as `decoding` says
+/// and score it with vln::eval. data_dir/connectivity override the run's recipe when non-empty.
+/// Writes eval::run_results_path(run, split, checkpoint, ablate, eval::decoding_tag(decoding)),
+/// named by checkpoint and decoding (greedy: results_<split>.json); a checkpoint
 /// from outside the run -> DataError. A checkpoint that does not match the
 /// recipe/dataset -> DataError.
 RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
                            const std::string& checkpoint = "best", const std::string& data_dir = "",
                            const std::string& connectivity = "", bool progress = true,
-                           const std::string& ablate = "");
+                           const std::string& ablate = "",
+                           const agents::DecodeOptions& decoding = {});
 
 }  // namespace vln::train

@@ -17,7 +17,8 @@ void refuse_unsupported(const Recipe& recipe) {
   if (recipe.causal && recipe.causal_attach != "attended_view")
     throw recipe_error(recipe, "causal.attach",
                        "the follower attaches the module to attended_view (agent.kind "
-                       "\"follower\"), got \"" + recipe.causal_attach + "\"");
+                       "\"follower\"), got \"" +
+                           recipe.causal_attach + "\"");
   if (recipe.visual_projection != 0)
     throw recipe_error(recipe, "model.visual_projection",
                        "the follower has no visual projection (set 0 for agent.kind "
@@ -85,10 +86,15 @@ StepLosses FollowerAgent::train_step(const std::vector<const data::Episode*>& ep
 
 std::vector<eval::AgentResult> FollowerAgent::decode(
     const std::vector<const data::Episode*>& episodes, const DecodeOptions& options) {
-  if (options.mode != "greedy")
-    throw DataError("--decode", options.mode, "decode",
-                    "the follower decodes greedily only (beam search is not implemented yet)");
-  return decode_greedy(env_, episodes);
+  if (options.mode == "greedy") return decode_greedy(env_, episodes);
+  const auto routes = candidates(episodes, options);  // refuses an unknown mode
+  std::vector<eval::AgentResult> results(episodes.size());
+  for (std::size_t i = 0; i < episodes.size(); ++i) {
+    results[i].instr_id = episodes[i]->instr_id;
+    VLN_CHECK(!routes[i].empty(), "no completed route for " << episodes[i]->instr_id);
+    results[i].trajectory = routes[i].front().trajectory;
+  }
+  return results;
 }
 
 std::vector<NamedModule> FollowerAgent::modules() {
@@ -130,16 +136,24 @@ std::vector<eval::AgentResult> FollowerAgent::decode_greedy(
 }
 
 FollowerAgent::StepInputs FollowerAgent::step_inputs(const sim::SpeakerFollowerEnv& env) const {
-  const auto batch = static_cast<std::int64_t>(env.size());
+  std::vector<std::size_t> all(env.size());
+  for (std::size_t i = 0; i < all.size(); ++i) all[i] = i;
+  return step_inputs(env, all);
+}
+
+FollowerAgent::StepInputs FollowerAgent::step_inputs(const sim::SpeakerFollowerEnv& env,
+                                                     const std::vector<std::size_t>& slots) const {
+  const auto batch = static_cast<std::int64_t>(slots.size());
   const std::int64_t dim = env.embedding_dim(), views = geom::kViewCount;
   std::int64_t most = 1;
-  for (const auto& o : env.observations()) most = std::max<std::int64_t>(most, o.action_count());
+  for (std::size_t slot : slots)
+    most = std::max<std::int64_t>(most, env.observation(slot).action_count());
   auto panorama = torch::empty({batch, views, dim}, torch::kFloat);
   auto actions = torch::zeros({batch, most, dim}, torch::kFloat);
   auto padding = torch::ones({batch, most}, torch::kBool);
   auto pad = padding.accessor<bool, 2>();
   for (std::int64_t i = 0; i < batch; ++i) {
-    const auto agent = static_cast<std::size_t>(i);
+    const std::size_t agent = slots[static_cast<std::size_t>(i)];
     env.panorama_features(agent, panorama.data_ptr<float>() + i * views * dim);
     env.action_embeddings(agent, actions.data_ptr<float>() + i * most * dim);
     for (int k = 0; k < env.observation(agent).action_count(); ++k) pad[i][k] = false;

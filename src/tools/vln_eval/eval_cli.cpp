@@ -48,6 +48,8 @@ struct Options {
   std::string run_dir;
   std::string checkpoint;
   std::string ablate;
+  std::string decode = "greedy";
+  int beam = 10;
 };
 
 // Replaces this process by vln_eval_full (beside this executable) with the same arguments;
@@ -76,7 +78,8 @@ void exec_full(int argc, char** argv, const std::string& why) {
 // A checkpoint outside the run has no name there: "" with --out (the results go only there),
 // else a DataError.
 std::string run_results_path(const Options& opt) {
-  if (auto path = eval::run_results_path(opt.run_dir, opt.split, opt.checkpoint, opt.ablate))
+  if (auto path = eval::run_results_path(opt.run_dir, opt.split, opt.checkpoint, opt.ablate,
+                                         eval::decoding_tag(opt.decode, opt.beam)))
     return *path;
   if (!opt.out_file.empty()) return "";
   throw DataError(opt.checkpoint, "", "--checkpoint",
@@ -92,8 +95,9 @@ std::vector<eval::AgentResult> decode_run(const Options& opt, const EvalExtensio
                                           std::shared_ptr<const graph::NavGraphSet>& graphs,
                                           std::string& source) {
   const std::string in_run = run_results_path(opt);  // before decoding: refuse early
-  RunDecode decoded = ext.decode(
-      {opt.run_dir, opt.checkpoint, opt.ablate, opt.data_dir, opt.connectivity_dir}, episodes);
+  RunDecode decoded = ext.decode({opt.run_dir, opt.checkpoint, opt.ablate, opt.data_dir,
+                                  opt.connectivity_dir, opt.decode, opt.beam},
+                                 episodes);
   graphs = decoded.graphs;
   source = in_run.empty() ? opt.out_file : in_run;
   if (!in_run.empty()) io::write_file_atomic(in_run, eval::write_results(decoded.results));
@@ -255,9 +259,9 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       ->capture_default_str();
   app.add_option("--log-level", opt.log_level, "debug|info|warn|error|off")->capture_default_str();
   auto* run_opt = app.add_option("--run", opt.run_dir,
-                                 "decode a trained run directory runs/NAME greedily on --split "
-                                 "and score it (results go into the run directory, named by "
-                                 "checkpoint)");
+                                 "decode a trained run directory runs/NAME on --split (greedily "
+                                 "unless --decode) and score it (results go into the run "
+                                 "directory, named by checkpoint and decoding)");
   app.add_option("--checkpoint", opt.checkpoint,
                  "with --run: best (best_val_unseen, the default; results_<split>.json), last "
                  "(results_<split>_last.json), or a checkpoint file (inside the run: "
@@ -270,6 +274,24 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
                  "on that input; results go to results_<split>_no_<input>.json")
       ->check(CLI::IsMember({"vision", "language"}))
       ->needs(run_opt);
+  // "pragmatic" (with --speaker RUN) joins this list with the speaker's rescoring.
+  auto* decode_opt =
+      app.add_option("--decode", opt.decode,
+                     "with --run: greedy (argmax rollout; results_<split>.json), beam (beam "
+                     "search of width --beam, the top-scoring completed route; "
+                     "results_<split>_beam<K>.json) or state_factored (best-first search keeping "
+                     "one hypothesis per world state until --beam routes completed, digest 5.5; "
+                     "results_<split>_state_factored<K>.json). The follower has all three; "
+                     "seq2seq decodes greedily only")
+          ->check(CLI::IsMember({"greedy", "beam", "state_factored"}))
+          ->needs(run_opt)
+          ->capture_default_str();
+  app.add_option("--beam", opt.beam,
+                 "with --decode beam|state_factored: the beam size K (completed routes searched "
+                 "for; the reference uses 10 for beam, 40 for state_factored)")
+      ->check(CLI::Range(1, 1000))
+      ->needs(decode_opt)
+      ->capture_default_str();
   return vln::tools::parse_and_run(app, argc, argv, "vln_eval", [&]() -> int {
     log::set_level(log::parse_level(opt.log_level, "--log-level"));
     const bool have_input = !opt.results_file.empty() || !opt.agent.empty() || !opt.run_dir.empty();
@@ -285,6 +307,8 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       opt.data_dir = trained_on.data_dir;
       if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;
     }
+    if (app.count("--beam") > 0 && opt.decode == "greedy")
+      throw DataError("--beam", "", "beam", "applies to --decode beam|state_factored only");
     if (action_space_opt->count() > 0 && opt.agent != "teacher")
       throw DataError("--action-space", "", "action-space", "applies to --agent teacher only");
     if (!have_input) {

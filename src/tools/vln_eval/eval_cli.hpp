@@ -30,12 +30,15 @@ struct RunDataset {
   std::string data_dir, connectivity_dir;
 };
 
-/// --run: what to decode.
+/// --run: what to decode, and how (--decode greedy|beam|state_factored, --beam K; the
+/// speaker run of pragmatic decoding will join here).
 struct RunRequest {
   std::string run_dir, checkpoint, ablate, data_dir, connectivity_dir;
+  std::string decode = "greedy";
+  int beam = 10;
 };
 
-/// A trained run's greedy decode of a split.
+/// A trained run's decode of a split.
 struct RunDecode {
   std::vector<eval::AgentResult> results;            ///< one per episode, in episode order
   std::shared_ptr<const graph::NavGraphSet> graphs;  ///< the graphs it decoded on

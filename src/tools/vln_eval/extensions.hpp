@@ -14,7 +14,7 @@ void draw_episodes(const DrawRequest& request, const eval::Evaluator& evaluator,
 #ifdef VLN_HAVE_TRAIN
 /// The data directory and connectivity of the run's recipe.json (read by agents::load_recipe).
 RunDataset trained_run_dataset(const std::string& run_dir);
-/// Greedy decode with the run's checkpoint (train::decode_run).
+/// Decode with the run's checkpoint as the request says (train::decode_run).
 RunDecode decode_trained_run(const RunRequest& request, const std::vector<data::Episode>& episodes);
 #endif
 

@@ -2,6 +2,7 @@
 #include "vln/agents/recipe.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
+#include "vln/train/decode.hpp"
 #include "vln/train/trainer.hpp"
 
 namespace vln::tools {
@@ -16,9 +17,12 @@ RunDataset trained_run_dataset(const std::string& run_dir) {
 
 RunDecode decode_trained_run(const RunRequest& request,
                              const std::vector<data::Episode>& episodes) {
+  agents::DecodeOptions decoding;
+  decoding.mode = request.decode;
+  decoding.beam_size = request.beam;
   train::DecodedRun decoded =
       train::decode_run(request.run_dir, episodes, request.checkpoint, request.data_dir,
-                        request.connectivity_dir, true, request.ablate);
+                        request.connectivity_dir, true, request.ablate, decoding);
   RunDecode out;
   out.results = std::move(decoded.results);
   out.graphs = std::move(decoded.graphs);

@@ -1,7 +1,8 @@
 // The Speaker-Follower follower (Fried et al. 2018; reference digest 5.1, 5.2, 5.6), agent.kind
 // "follower": the networks of vln::models::FollowerModel over SF's panoramic environment
 // (sim::SpeakerFollowerEnv), the rollout with teacher / sample / argmax feedback and the
-// cross-entropy summed over time. No speaker, augmentation or pragmatic inference yet.
+// cross-entropy summed over time; greedy decoding, beam search and state-factored search (digest
+// 5.5) with every completed candidate route for pragmatic rescoring (candidates()).
 #pragma once
 
 #include <torch/torch.h>
@@ -9,6 +10,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "vln/agents/agent.hpp"
@@ -29,6 +31,36 @@ struct FollowerRollout {
   torch::Tensor representation;
 };
 
+/// One completed route of a search (beam or state-factored), what pragmatic rescoring needs.
+struct RouteCandidate {
+  /// s_F = sum over the route's decisions of log P_F(chosen action) (log-softmax over the action
+  /// list; STOP included when the route stopped), in the model's eval mode.
+  double score = 0;
+  /// The decisions, as indices into each step's SF action list (kSfStop = 0; candidate k is
+  /// k + 1); ends with kSfStop iff `stopped`.
+  std::vector<int> actions;
+  /// True when the route chose STOP; false when it was completed as it stood at the step limit
+  /// (max_episode_len decisions, all moves).
+  bool stopped = false;
+  /// The panoramic route: viewpoint ids, the start first, then one per move.
+  std::vector<std::string> route;
+  double start_heading = 0;  ///< radians, the episode's start heading
+  /// The route acted out: start + the state after every low-level action (a results entry).
+  std::vector<data::TrajectoryPoint> trajectory;
+  /// Every state the search visited, in the order it expanded them, walked along the search
+  /// tree (up to the common ancestor, down to the next state: consecutive points are the same
+  /// or neighbouring viewpoints), ending with this route's last state; one point per panoramic
+  /// state (viewpoint, heading, elevation). For --physical-traversal (digest 5.5). The same walk
+  /// for every candidate of an episode but its ending.
+  std::vector<data::TrajectoryPoint> physical_trajectory;
+};
+
+/// What a search expanded, per episode (for tests and diagnostics).
+struct SearchTrace {
+  /// Per episode: the (viewpoint index, view index) of every expanded state, in order.
+  std::vector<std::vector<std::pair<std::uint32_t, int>>> expanded;
+};
+
 class FollowerAgent : public Agent {
  public:
   /// The dot dimension of the visual attention and the candidate scoring (SF 256).
@@ -43,7 +75,8 @@ class FollowerAgent : public Agent {
 
   std::string kind() const override { return "follower"; }
   StepLosses train_step(const std::vector<const data::Episode*>& episodes, bool diagnose) override;
-  /// Greedy only (beam search comes with pragmatic inference).
+  /// options.mode "greedy" (argmax rollout), "beam" or "state_factored" (the top-scoring
+  /// candidate of candidates()); anything else -> DataError naming --decode.
   std::vector<eval::AgentResult> decode(const std::vector<const data::Episode*>& episodes,
                                         const DecodeOptions& options) override;
   std::vector<NamedModule> modules() override;
@@ -66,6 +99,24 @@ class FollowerAgent : public Agent {
   std::vector<eval::AgentResult> decode_greedy(sim::SpeakerFollowerEnv& env,
                                                const std::vector<const data::Episode*>& episodes);
 
+  /// Completed candidate routes per episode (in episode order), sorted by score descending (ties:
+  /// the order they completed in), in eval mode without gradients. options.mode:
+  ///  - "beam": standard beam search of width K = options.beam_size: at each step every live
+  ///    hypothesis's actions are scored, the K best extensions of the episode are kept, those that
+  ///    chose STOP complete; the search ends when none is live, or when K routes completed that
+  ///    score at least as well as every live one (scores only fall, so those K are final); at
+  ///    max_episode_len decisions the live ones complete as they stand.
+  ///  - "state_factored": best-first search keeping one hypothesis per world state (viewpoint,
+  ///    heading, elevation: the scan is the episode's), the best-scoring; per iteration each
+  ///    episode pops its highest-scoring hypothesis: one that chose STOP completes, one with
+  ///    max_episode_len decisions completes as it stands, any other state is expanded (its STOP
+  ///    and its moves join the frontier); until K routes completed or the frontier is empty.
+  /// "greedy" or K < 1 -> DataError naming --decode / --beam. `trace`, if given, records the
+  /// expanded states.
+  std::vector<std::vector<RouteCandidate>> candidates(
+      const std::vector<const data::Episode*>& episodes, const DecodeOptions& options,
+      SearchTrace* trace = nullptr);
+
   /// The encoder input of one instruction (reversed + EOS; ablations applied).
   std::vector<std::int64_t> encode(const std::string& instruction) const;
 
@@ -77,6 +128,21 @@ class FollowerAgent : public Agent {
     torch::Tensor padding;   ///< [B, K] bool, true past an agent's action count
   };
   StepInputs step_inputs(const sim::SpeakerFollowerEnv& env) const;
+  /// The same for the given agents of `env` only (row r = agent slots[r]).
+  StepInputs step_inputs(const sim::SpeakerFollowerEnv& env,
+                         const std::vector<std::size_t>& slots) const;
+  /// The environment searches run on, with room for `agents` agents.
+  sim::SpeakerFollowerEnv& search_env(std::size_t agents);
+  /// One decoder step of a search for `slots` of `env` from u_{t-1}, h, c (rows = slots) and
+  /// the instructions' encoding gathered to the same rows.
+  struct SearchStep {
+    torch::Tensor log_probs;  ///< [rows, A] CPU double; -inf past an agent's action count
+    torch::Tensor h, c;       ///< [rows, hidden] the new LSTM state
+    torch::Tensor actions;    ///< [rows, A, E] the action rows (the chosen one is the next u)
+  };
+  SearchStep search_step(const sim::SpeakerFollowerEnv& env, const std::vector<std::size_t>& slots,
+                         const torch::Tensor& u, const torch::Tensor& h, const torch::Tensor& c,
+                         const models::EncoderOutput& encoded);
   std::vector<torch::Tensor> all_parameters();
   /// The chosen action per agent (-1 for ended ones), by `feedback`.
   std::vector<int> choose(const torch::Tensor& logits, const std::vector<int>& teacher,
@@ -89,6 +155,7 @@ class FollowerAgent : public Agent {
   models::CausalModule causal_{nullptr};  ///< null unless causal.enabled
   std::unique_ptr<torch::optim::Optimizer> optimizer_;
   sim::SpeakerFollowerEnv env_;
+  std::unique_ptr<sim::SpeakerFollowerEnv> search_env_;
 };
 
 }  // namespace vln::agents
