@@ -180,4 +180,34 @@ TEST(SpeakerFollowerEnv, TeacherWalksTheShortestPathAndStops) {
   EXPECT_EQ(env.observation(1).teacher, kSfStop);
 }
 
+// A saved agent state set on another agent (or back on the same one) continues exactly as the
+// original: same observation, same teacher, same trajectory after the same actions.
+TEST(SpeakerFollowerEnv, SetStateBranchesAnAgent) {
+  World w;
+  SpeakerFollowerEnv env(w.cache, nullptr, 2);
+  const auto episode = make_episode({"vpB", "vpD"}, deg2rad(30));
+  env.reset({&episode, &episode});
+  env.step(0, 3);  // agent 0 to vpA; agent 1 stays at the start
+  const SfAgentState saved = env.state(0);
+  EXPECT_EQ(saved.ix, env.observation(0).ix);
+  EXPECT_EQ(saved.view_index, 21);
+  env.set_state(1, saved);
+  EXPECT_EQ(env.observation(1).viewpoint, "vpA");
+  EXPECT_EQ(env.observation(1).view_index, env.observation(0).view_index);
+  EXPECT_EQ(env.observation(1).action_count(), env.observation(0).action_count());
+  EXPECT_EQ(env.observation(1).teacher, env.observation(0).teacher);
+  const int back = env.observation(0).teacher;
+  env.step({back, back});
+  EXPECT_EQ(viewpoints(env.trajectory(1)), viewpoints(env.trajectory(0)));
+  EXPECT_EQ(env.trajectory(1).back().heading, env.trajectory(0).back().heading);
+  // Back on agent 0: the branch is undone; a STOP ends only the agent it is given to.
+  env.set_state(0, saved);
+  EXPECT_EQ(env.trajectory(0).size(), saved.trajectory.size());
+  EXPECT_EQ(env.observation(0).viewpoint, "vpA");
+  env.step(0, kSfStop);
+  EXPECT_TRUE(env.ended(0));
+  EXPECT_FALSE(env.ended(1));
+  EXPECT_EQ(viewpoints(env.trajectory(saved)), viewpoints(env.trajectory(0)));
+}
+
 }  // namespace
