@@ -120,4 +120,18 @@ TEST_F(TrainedRun, ResultsAreNamedByCheckpoint) {
   EXPECT_EQ(r.code, 0) << r.output;
 }
 
+// --decode: greedy is the default's file; the seq2seq agent has no search, so beam is refused
+// naming --decode (exit 2) and writes nothing.
+TEST_F(TrainedRun, DecodeGreedyIsTheDefaultAndSeq2SeqRefusesBeam) {
+  RunResult r = run_command(kEval + " --run " + run_ + " --split val_seen --decode greedy");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("results: " + run_ + "/results_val_seen.json\n"), std::string::npos)
+      << r.output;
+  r = run_command(kEval + " --run " + run_ + " --split val_seen --decode beam --beam 3");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("--decode"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("greedily only"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(run_ + "/results_val_seen_beam3.json"));
+}
+
 }  // namespace
