@@ -120,6 +120,21 @@ std::pair<double, std::vector<data::TrajectoryPoint>> forced_score(
   return {score, env.trajectory(0)};
 }
 
+// The physical traversal starts at the episode's start, moves along graph edges (or stays) and
+// ends where the route ends.
+void expect_a_walk_to_the_route_end(const graph::ScanGraph& g, const data::Episode& episode,
+                                    const agents::RouteCandidate& r) {
+  const auto& walk = r.physical_trajectory;
+  ASSERT_FALSE(walk.empty());
+  EXPECT_EQ(walk.front().viewpoint, episode.path.front());
+  EXPECT_EQ(walk.back().viewpoint, r.trajectory.back().viewpoint);
+  for (std::size_t k = 1; k < walk.size(); ++k) {
+    const auto a = g.index_or_throw(walk[k - 1].viewpoint);
+    const auto b = g.index_or_throw(walk[k].viewpoint);
+    EXPECT_TRUE(a == b || g.adjacent(a, b)) << walk[k - 1].viewpoint << " " << walk[k].viewpoint;
+  }
+}
+
 bool same_trajectory(const std::vector<data::TrajectoryPoint>& a,
                      const std::vector<data::TrajectoryPoint>& b) {
   if (a.size() != b.size()) return false;
@@ -181,6 +196,7 @@ TEST_F(FollowerSearch, CandidateScoresAreForcedRolloutLogProbsSortedDescending) 
         EXPECT_EQ(r.route.back(), r.trajectory.back().viewpoint);
         EXPECT_EQ(r.route.size(), r.actions.size() + 1 - (r.stopped ? 1 : 0));
         EXPECT_DOUBLE_EQ(r.start_heading, r.trajectory.front().heading);
+        expect_a_walk_to_the_route_end(g_trained->ws->graphs->scan(batch[i]->scan), *batch[i], r);
         ++checked;
       }
     }
@@ -212,16 +228,7 @@ TEST_F(FollowerSearch, StateFactoredSearchExpandsEachStateOnce) {
                                      std::to_string(last.elevation),
                                  r.stopped})
                         .second);
-        const auto& walk = r.physical_trajectory;
-        ASSERT_FALSE(walk.empty());
-        EXPECT_EQ(walk.front().viewpoint, batch[i]->path.front());
-        EXPECT_EQ(walk.back().viewpoint, last.viewpoint);
-        for (std::size_t k = 1; k < walk.size(); ++k) {
-          const auto a = g.index_or_throw(walk[k - 1].viewpoint);
-          const auto b = g.index_or_throw(walk[k].viewpoint);
-          EXPECT_TRUE(a == b || g.adjacent(a, b))
-              << walk[k - 1].viewpoint << " " << walk[k].viewpoint;
-        }
+        expect_a_walk_to_the_route_end(g, *batch[i], r);
       }
     }
   }
