@@ -275,6 +275,27 @@ bool no_live_can_enter(const EpisodeSearch& s, std::size_t beam_size) {
                      [&](int id) { return s.nodes[static_cast<std::size_t>(id)].score <= kth; });
 }
 
+/// The chosen extensions become the episode's nodes: STOPs complete, moves are acted out in the
+/// episode's slots (first_slot + their rank) from their parent's saved state and become live.
+void advance_beam(EpisodeSearch& s, sim::SpeakerFollowerEnv& env, std::size_t first_slot,
+                  const std::vector<Extension>& chosen, std::size_t stored) {
+  std::vector<int> live;
+  for (const Extension& x : chosen) {
+    s.nodes.push_back(child_of(s, x.parent, x.action, x.log_prob, stored, x.row));
+    const int id = static_cast<int>(s.nodes.size()) - 1;
+    if (x.action == sim::kSfStop) {
+      s.completed.push_back(id);
+      continue;
+    }
+    const std::size_t slot = first_slot + live.size();
+    env.set_state(slot, s.nodes[static_cast<std::size_t>(x.parent)].state);
+    env.step(slot, x.action);
+    s.nodes.back().state = env.state(slot);
+    live.push_back(id);
+  }
+  s.live = std::move(live);
+}
+
 std::vector<std::vector<RouteCandidate>> beam_search(SearchContext& ctx,
                                                      sim::SpeakerFollowerEnv& env,
                                                      std::size_t beam_size, int max_len,
@@ -306,23 +327,8 @@ std::vector<std::vector<RouteCandidate>> beam_search(SearchContext& ctx,
     for (std::size_t e = 0; e < episodes; ++e) {
       EpisodeSearch& s = ctx.searches[e];
       if (s.done) continue;
-      const auto chosen = best_extensions(s, env, slot_of[e], log_probs, first_row[e], beam_size);
-      std::vector<int> live;
-      for (const Extension& x : chosen) {
-        s.nodes.push_back(child_of(s, x.parent, x.action, x.log_prob, stored, x.row));
-        const int id = static_cast<int>(s.nodes.size()) - 1;
-        if (x.action == sim::kSfStop) {
-          s.completed.push_back(id);
-          continue;
-        }
-        // Act the move out in the next free slot, from the parent's saved state.
-        const std::size_t slot = slot_of[e] + live.size();
-        env.set_state(slot, s.nodes[static_cast<std::size_t>(x.parent)].state);
-        env.step(slot, x.action);
-        s.nodes.back().state = env.state(slot);
-        live.push_back(id);
-      }
-      s.live = std::move(live);
+      advance_beam(s, env, slot_of[e],
+                   best_extensions(s, env, slot_of[e], log_probs, first_row[e], beam_size), stored);
       // As the reference does, hypotheses still live at the step limit complete as they stand
       // (without a STOP decision and its log-prob).
       if (t + 1 == max_len) s.completed.insert(s.completed.end(), s.live.begin(), s.live.end());
@@ -357,6 +363,24 @@ void offer(EpisodeSearch& s, Node child) {
   const int id = static_cast<int>(s.nodes.size()) - 1;
   s.best[key] = id;
   s.frontier.push({s.nodes.back().score, -id});
+}
+
+/// The successors of expanded node `id` (env slot `slot` holds its state; its log-probs are row
+/// `row`): its STOP joins the frontier, each move is acted out from its state and offered.
+void offer_successors(EpisodeSearch& s, sim::SpeakerFollowerEnv& env, std::size_t slot, int id,
+                      const torch::Tensor& log_probs, std::int64_t row, std::size_t stored) {
+  auto lp = log_probs.accessor<double, 2>();
+  const int count = env.observation(slot).action_count();
+  s.nodes.push_back(child_of(s, id, sim::kSfStop, lp[row][sim::kSfStop], stored, row));
+  s.frontier.push({s.nodes.back().score, -(static_cast<int>(s.nodes.size()) - 1)});
+  const sim::SfAgentState from = s.nodes[static_cast<std::size_t>(id)].state;
+  for (int a = 1; a < count; ++a) {
+    if (a > 1) env.set_state(slot, from);
+    env.step(slot, a);
+    Node child = child_of(s, id, a, lp[row][a], stored, row);
+    child.state = env.state(slot);
+    offer(s, std::move(child));
+  }
 }
 
 std::vector<std::vector<RouteCandidate>> state_factored_search(SearchContext& ctx,
@@ -407,23 +431,10 @@ std::vector<std::vector<RouteCandidate>> state_factored_search(SearchContext& ct
     if (!searching) break;
     if (slots.empty()) continue;
     const torch::Tensor log_probs = expand(slots, nodes, episode_of);
-    auto lp = log_probs.accessor<double, 2>();
     const std::size_t stored = ctx.stores.size() - 1;
-    for (std::size_t r = 0; r < slots.size(); ++r) {
-      EpisodeSearch& s = ctx.searches[static_cast<std::size_t>(episode_of[r])];
-      const auto row = static_cast<std::int64_t>(r);
-      const int count = env.observation(slots[r]).action_count();
-      s.nodes.push_back(child_of(s, ids[r], sim::kSfStop, lp[row][sim::kSfStop], stored, row));
-      s.frontier.push({s.nodes.back().score, -(static_cast<int>(s.nodes.size()) - 1)});
-      const sim::SfAgentState from = s.nodes[static_cast<std::size_t>(ids[r])].state;
-      for (int a = 1; a < count; ++a) {
-        if (a > 1) env.set_state(slots[r], from);
-        env.step(slots[r], a);
-        Node child = child_of(s, ids[r], a, lp[row][a], stored, row);
-        child.state = env.state(slots[r]);
-        offer(s, std::move(child));
-      }
-    }
+    for (std::size_t r = 0; r < slots.size(); ++r)
+      offer_successors(ctx.searches[static_cast<std::size_t>(episode_of[r])], env, slots[r], ids[r],
+                       log_probs, static_cast<std::int64_t>(r), stored);
   }
   return collect(ctx.searches, env, slot_of, trace);
 }
