@@ -74,7 +74,8 @@ void exec_full(int argc, char** argv, const std::string& why) {
                       ", built and installed beside vln_eval");
 }
 
-// Where --run writes its results inside the run (eval::run_results_path: named by checkpoint).
+// Where --run writes its results inside the run (eval::run_results_path: named by checkpoint and
+// decoding).
 // A checkpoint outside the run has no name there: "" with --out (the results go only there),
 // else a DataError.
 std::string run_results_path(const Options& opt) {
