@@ -19,7 +19,8 @@
 # Environment: VLN_BUILD_DIR (default build), VLN_SF_DATA (default data/synthetic_r2r),
 # VLN_SF_SEED (default 1), VLN_SF_CAUSAL=1 (both agents with the Causal Understanding Module:
 # speaker_causal / follower_augmented_causal), VLN_SF_SET ("key=value ..." recipe overrides
-# given to both training stages, e.g. for a short test), VLN_SF_SEARCH (default
+# given to both training stages, e.g. for a short test; VLN_SF_FOLLOWER_SET: to the follower
+# stage only, e.g. its train.pretrain_iters), VLN_SF_SEARCH (default
 # "state_factored 40": the pragmatic candidate search and its K), VLN_SF_INTERRUPT=<stage>
 # (stop with exit code 3 in the middle of that stage, as a kill would: for testing resumption).
 set -euo pipefail
@@ -38,6 +39,8 @@ if [ "${VLN_SF_CAUSAL:-0}" = 1 ]; then
 fi
 sets=(--set "train.seed=$seed")
 for kv in ${VLN_SF_SET:-}; do sets+=(--set "$kv"); done
+follower_sets=()
+for kv in ${VLN_SF_FOLLOWER_SET:-}; do follower_sets+=(--set "$kv"); done
 export OPENBLAS_NUM_THREADS=1
 mkdir -p "$out"
 
@@ -118,7 +121,7 @@ stage speaker train speaker "$speaker_recipe" "$out/speaker"
 stage bleu bleu
 stage augment augment
 stage follower train follower "$follower_recipe" "$out/follower" \
-  --set "data.augmentation=\"$out/augment/R2R_speaker_aug.json\""
+  --set "data.augmentation=\"$out/augment/R2R_speaker_aug.json\"" "${follower_sets[@]}"
 stage greedy greedy
 stage pragmatic pragmatic
 echo "[pipeline] done: $out"

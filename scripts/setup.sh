@@ -95,14 +95,26 @@ quickstart() {
   # same learned projection g_t (causal.attach visual_projection); seq2seq_quick is the
   # reference architecture.
   local recipes="seq2seq_quick seq2seq_projection_quick seq2seq_projection_causal_quick
-                 follower_quick follower_causal_quick"
+                 follower_quick follower_causal_quick speaker_quick speaker_causal_quick"
   for recipe in $recipes; do
     "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$runs/$recipe"
   done
   for recipe in $recipes; do
     echo "== $recipe (val_unseen) =="
-    "$bin/vln_eval" --split val_unseen --data "$world" --run "$runs/$recipe" \
-      --draw "$runs/$recipe/pictures" --draw-count 6
+    if [[ $recipe == speaker* ]]; then  # a speaker: its instructions and their BLEU
+      "$bin/vln_eval" --split val_unseen --data "$world" --run "$runs/$recipe"
+    else
+      "$bin/vln_eval" --split val_unseen --data "$world" --run "$runs/$recipe" \
+        --draw "$runs/$recipe/pictures" --draw-count 6
+    fi
+  done
+  # Pragmatic inference: each follower's beam candidates rescored by the speaker trained the
+  # same way (with or without the module), lambda chosen on val_seen.
+  for pair in follower_quick:speaker_quick follower_causal_quick:speaker_causal_quick; do
+    echo "== ${pair%%:*} + ${pair##*:}, pragmatic (val_unseen) =="
+    "$bin/vln_eval" --split val_unseen --data "$world" --run "$runs/${pair%%:*}" \
+      --decode pragmatic --speaker "$runs/${pair##*:}" --search beam --beam 5 \
+      --lambda-split val_seen | tail -n 3
   done
   for agent in shortest random stop teacher; do
     "$bin/vln_eval" --agent "$agent" --seed 1 --split val_unseen --data "$world" \
@@ -123,8 +135,11 @@ quickstart() {
     --row "Seq2Seq, projection g_t + CUM=$runs/seq2seq_projection_causal_quick" \
     --row "Speaker-Follower follower (panoramic)=$runs/follower_quick" \
     --row "Speaker-Follower follower + CUM=$runs/follower_causal_quick" \
+    --row "Speaker-Follower pragmatic (beam 5)=$runs/follower_quick/results_{split}_pragmatic_beam5.json" \
+    --row "Speaker-Follower pragmatic + CUM=$runs/follower_causal_quick/results_{split}_pragmatic_beam5.json" \
     --paired "Seq2Seq, projection g_t:Seq2Seq, projection g_t + CUM" \
-    --paired "Speaker-Follower follower (panoramic):Speaker-Follower follower + CUM"
+    --paired "Speaker-Follower follower (panoramic):Speaker-Follower follower + CUM" \
+    --paired "Speaker-Follower pragmatic (beam 5):Speaker-Follower pragmatic + CUM"
   echo
   echo "pictures: $runs/<recipe>/curves.png (loss and validation curves) and"
   echo "          $runs/<recipe>/pictures/<instr_id>.png (the first val_unseen episodes)"

@@ -60,12 +60,11 @@ DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episod
     overrides.push_back("ablation.empty_instruction=true");
   else if (!ablate.empty())
     throw DataError(run_dir, "", "--ablate", "expected vision or language, got '" + ablate + "'");
-  // Hook for pragmatic inference: rescoring the follower's candidates with a speaker run
-  // (FollowerAgent::candidates) is decided here, before the follower is loaded.
+  // Pragmatic inference needs a speaker run beside the follower: train::decode_pragmatic.
   if (decoding.mode == "pragmatic")
     throw DataError(run_dir, "", "--decode",
-                    "pragmatic decoding needs the speaker's rescoring, which is not built yet; "
-                    "use greedy, beam or state_factored");
+                    "pragmatic decoding is train::decode_pragmatic (vln_eval --decode pragmatic "
+                    "--speaker RUN), not a mode of one agent");
   Recipe recipe = load_recipe(recipe_path, overrides);
   DecodedRun out;
   out.checkpoint_path = checkpoint;

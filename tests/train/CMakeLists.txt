@@ -4,6 +4,8 @@ vln_add_test(test_selection LABEL unit SOURCES test_selection.cpp LIBS vln::trai
 if(TARGET vln_world)
   vln_add_test(test_trainer LABEL integration SOURCES test_trainer.cpp LIBS vln::train vln::world
     R2R_SUITES)
+  vln_add_test(test_speaker_follower_training LABEL integration
+    SOURCES test_speaker_follower_training.cpp LIBS vln::train vln::world)
 endif()
 if(TARGET vln_train_cli)
   vln_add_test(test_train_cli LABEL integration SOURCES test_train_cli.cpp LIBS)
@@ -15,4 +17,11 @@ if(TARGET vln_train_cli)
       VLN_WORLD_BIN="$<TARGET_FILE:vln_world_tool>")
     add_dependencies(test_train_cli vln_world_tool)
   endif()
+endif()
+# The Speaker-Follower pipeline script resumes after an interruption in every stage.
+if(TARGET vln_train_cli AND TARGET vln_world_tool AND TARGET vln_augment AND TARGET vln_eval_full)
+  add_test(NAME test_sf_pipeline_resume
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/sf_pipeline_resume.sh ${PROJECT_BINARY_DIR}
+      ${PROJECT_SOURCE_DIR})
+  set_tests_properties(test_sf_pipeline_resume PROPERTIES LABELS integration)
 endif()

@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <future>
 #include <iostream>
+#include <optional>
 
 #include "common/cli_main.hpp"
 #include "common/cli_numbers.hpp"
@@ -53,7 +54,19 @@ struct Options {
   std::string instructions_file;
   std::string decode = "greedy";
   int beam = 10;
+  std::string speaker_run, search = "state_factored", lambda_split = "val_seen";
+  std::optional<double> lambda;
+  bool select_on_reported_split = false, physical_traversal = false;
+  std::string run_kind;  ///< agent.kind of --run (its recipe)
 };
+
+// The results-file tag of the decoding asked for: "" (greedy), "beam10", ..., and for
+// pragmatic decoding "pragmatic_<search><K>[_physical]".
+std::string decoding_tag(const Options& opt) {
+  if (opt.decode != "pragmatic") return eval::decoding_tag(opt.decode, opt.beam);
+  return "pragmatic_" + eval::decoding_tag(opt.search, opt.beam) +
+         (opt.physical_traversal ? "_physical" : "");
+}
 
 // Replaces this process by vln_eval_full (beside this executable) with the same arguments;
 // returns only if that fails, with a DataError saying why.
@@ -83,13 +96,49 @@ void exec_full(int argc, char** argv, const std::string& why) {
 // else a DataError.
 std::string run_results_path(const Options& opt) {
   if (auto path = eval::run_results_path(opt.run_dir, opt.split, opt.checkpoint, opt.ablate,
-                                         eval::decoding_tag(opt.decode, opt.beam)))
+                                         decoding_tag(opt)))
     return *path;
   if (!opt.out_file.empty()) return "";
   throw DataError(opt.checkpoint, "", "--checkpoint",
                   "is not a checkpoint of the run " + opt.run_dir +
                       ": its results would be taken for that run's; give --out FILE to write "
                       "them elsewhere");
+}
+
+RunRequest run_request(const Options& opt) {
+  RunRequest r;
+  r.run_dir = opt.run_dir;
+  r.checkpoint = opt.checkpoint;
+  r.ablate = opt.ablate;
+  r.data_dir = opt.data_dir;
+  r.connectivity_dir = opt.connectivity_dir;
+  r.decode = opt.decode;
+  r.beam = opt.beam;
+  r.split = opt.split;
+  r.speaker_run = opt.speaker_run;
+  r.search = opt.search;
+  r.lambda = opt.lambda;
+  r.lambda_split = opt.lambda_split;
+  r.select_on_reported_split = opt.select_on_reported_split;
+  r.physical_traversal = opt.physical_traversal;
+  return r;
+}
+
+// --run on a speaker run: its instructions for the split (written into the run) and their BLEU.
+int describe_run(const Options& opt, const EvalExtensions& ext) {
+  if (opt.decode != "greedy" && opt.decode != "beam")
+    throw DataError("--decode", opt.decode, "--decode",
+                    "a speaker run decodes instructions greedily or with beam search");
+  const SpeakerScore scored = ext.describe(run_request(opt));
+  VLN_INFO("checkpoint " << scored.checkpoint_path << " (iteration " << scored.checkpoint_iteration
+                         << "); instructions written to " << scored.instructions_path << " and "
+                         << scored.r2r_path);
+  if (opt.json)
+    std::cout << eval::format_instruction_json(scored.score);
+  else
+    std::cout << "instructions: " << scored.instructions_path << "\n"
+              << opt.split << ": " << eval::format_instruction_table(scored.score);
+  return 0;
 }
 
 // Decodes --run on `episodes` (vln_eval_full with LibTorch) and writes the results into the run
@@ -99,12 +148,15 @@ std::vector<eval::AgentResult> decode_run(const Options& opt, const EvalExtensio
                                           std::shared_ptr<const graph::NavGraphSet>& graphs,
                                           std::string& source) {
   const std::string in_run = run_results_path(opt);  // before decoding: refuse early
-  RunDecode decoded = ext.decode({opt.run_dir, opt.checkpoint, opt.ablate, opt.data_dir,
-                                  opt.connectivity_dir, opt.decode, opt.beam},
-                                 episodes);
+  RunDecode decoded = ext.decode(run_request(opt), episodes);
   graphs = decoded.graphs;
   source = in_run.empty() ? opt.out_file : in_run;
   if (!in_run.empty()) io::write_file_atomic(in_run, eval::write_results(decoded.results));
+  if (!decoded.choice_json.empty()) {  // pragmatic: what lambda was chosen, and on what
+    const std::string choice = (in_run.empty() ? opt.out_file : in_run) + ".pragmatic.json";
+    io::write_file_atomic(choice, decoded.choice_json);
+    VLN_INFO("pragmatic choice (lambda, sweep, runs) written to " << choice);
+  }
   VLN_INFO(
       "checkpoint " << decoded.checkpoint_path << " (iteration " << decoded.checkpoint_iteration
                     << "); results "
@@ -137,6 +189,7 @@ int score_instructions(const Options& opt) {
 
 int run(const Options& opt, const EvalExtensions& ext) {
   if (!opt.instructions_file.empty()) return score_instructions(opt);
+  if (!opt.run_dir.empty() && opt.run_kind == "speaker") return describe_run(opt, ext);
   auto pending_results = read_results_async(opt.results_file);
   data::Dataset dataset(opt.data_dir, opt.connectivity_dir);
   const std::string split_path = dataset.split_path(opt.split);
@@ -314,16 +367,19 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
                  "on that input; results go to results_<split>_no_<input>.json")
       ->check(CLI::IsMember({"vision", "language"}))
       ->needs(run_opt);
-  // "pragmatic" (with --speaker RUN) joins this list with the speaker's rescoring.
   auto* decode_opt =
       app.add_option("--decode", opt.decode,
                      "with --run: greedy (argmax rollout; results_<split>.json), beam (beam "
                      "search of width --beam, the top-scoring completed route; "
                      "results_<split>_beam<K>.json) or state_factored (best-first search keeping "
                      "one hypothesis per world state until --beam routes completed, digest 5.5; "
-                     "results_<split>_state_factored<K>.json). The follower has all three; "
-                     "seq2seq decodes greedily only")
-          ->check(CLI::IsMember({"greedy", "beam", "state_factored"}))
+                     "results_<split>_state_factored<K>.json), all three the follower's; or "
+                     "pragmatic (Speaker-Follower's pragmatic inference: the --search "
+                     "candidates rescored with the --speaker run, lambda chosen on "
+                     "--lambda-split; results_<split>_pragmatic_<search><K>.json beside "
+                     "<results>.pragmatic.json). seq2seq decodes greedily only; a speaker run "
+                     "greedy or beam (its instructions, scored by BLEU)")
+          ->check(CLI::IsMember({"greedy", "beam", "state_factored", "pragmatic"}))
           ->needs(run_opt)
           ->capture_default_str();
   app.add_option("--beam", opt.beam,
@@ -332,6 +388,38 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       ->check(CLI::Range(1, 1000))
       ->needs(decode_opt)
       ->capture_default_str();
+  auto* speaker_opt =
+      app.add_option("--speaker", opt.speaker_run,
+                     "with --decode pragmatic: the speaker run (agent.kind speaker) that scores "
+                     "s_S = log P(instruction | route) of every candidate")
+          ->needs(decode_opt);
+  app.add_option("--search", opt.search,
+                     "with --decode pragmatic: the follower's candidate search (K = --beam; the "
+                     "reference: state_factored, 40)")
+          ->check(CLI::IsMember({"beam", "state_factored"}))
+          ->needs(speaker_opt)
+          ->capture_default_str();
+  auto* lambda_opt =
+      app.add_option("--lambda", opt.lambda,
+                     "with --decode pragmatic: a fixed lambda in [0, 1] of lambda s_S/sigma_S + "
+                     "(1 - lambda) s_F/sigma_F (default: chosen on --lambda-split)")
+          ->check(CLI::Range(0.0, 1.0))
+          ->needs(speaker_opt);
+  app.add_option("--lambda-split", opt.lambda_split,
+                     "with --decode pragmatic: the split lambda is chosen on (0, 0.05, ..., 1 by "
+                     "SR, ties by NE); never the reported --split unless "
+                     "--select-on-reported-split")
+          ->needs(speaker_opt)
+          ->excludes(lambda_opt)
+          ->capture_default_str();
+  app.add_flag("--select-on-reported-split", opt.select_on_reported_split,
+               "allow --lambda-split to equal --split (the reference's practice; say so when "
+               "you report it)")
+      ->needs(speaker_opt);
+  app.add_flag("--physical-traversal", opt.physical_traversal,
+               "with --decode pragmatic: the trajectory is every state the search visited, in "
+               "order (what the leaderboard requires; TL is the whole search's walk)")
+      ->needs(speaker_opt);
   return vln::tools::parse_and_run(app, argc, argv, "vln_eval", [&]() -> int {
     log::set_level(log::parse_level(opt.log_level, "--log-level"));
     const bool have_input = !opt.results_file.empty() || !opt.agent.empty() ||
@@ -342,12 +430,17 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       throw DataError(opt.run_dir, "", "--run",
                       "this build has no LibTorch (VLN_WITH_TORCH=OFF): trained runs cannot be "
                       "decoded");
-    if (!opt.run_dir.empty() && app.count("--data") == 0) {
-      // A run knows its dataset: default --data/--connectivity to the run's recipe.
+    if (!opt.run_dir.empty()) {
       const RunDataset trained_on = ext.run_dataset(opt.run_dir);
-      opt.data_dir = trained_on.data_dir;
-      if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;
+      opt.run_kind = trained_on.agent_kind;
+      if (app.count("--data") == 0) {  // a run knows its dataset: default to its recipe's
+        opt.data_dir = trained_on.data_dir;
+        if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;
+      }
     }
+    if (opt.decode == "pragmatic" && opt.speaker_run.empty())
+      throw DataError("--decode", "pragmatic", "--speaker",
+                      "pragmatic inference rescores with a speaker: give --speaker RUN");
     if (app.count("--beam") > 0 && opt.decode == "greedy")
       throw DataError("--beam", "", "beam", "applies to --decode beam|state_factored only");
     if (action_space_opt->count() > 0 && opt.agent != "teacher")

@@ -9,10 +9,12 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "vln/data/episode.hpp"
+#include "vln/eval/bleu.hpp"
 #include "vln/eval/metrics.hpp"
 #include "vln/eval/results.hpp"
 
@@ -28,14 +30,27 @@ inline constexpr const char* kEvalFullName = "vln_eval_full";
 /// The dataset a trained run was trained on (its recipe.json).
 struct RunDataset {
   std::string data_dir, connectivity_dir;
+  std::string agent_kind;  ///< agent.kind: a speaker run is scored by BLEU
 };
 
-/// --run: what to decode, and how (--decode greedy|beam|state_factored, --beam K; the
-/// speaker run of pragmatic decoding will join here).
+/// --run: what to decode, and how (--decode greedy|beam|state_factored|pragmatic, --beam K;
+/// pragmatic: the speaker run, the candidate search and how lambda is chosen).
 struct RunRequest {
   std::string run_dir, checkpoint, ablate, data_dir, connectivity_dir;
   std::string decode = "greedy";
   int beam = 10;
+  std::string split;  ///< the split decoded (pragmatic refuses to choose lambda on it)
+  std::string speaker_run, search = "state_factored";
+  std::optional<double> lambda;
+  std::string lambda_split = "val_seen";
+  bool select_on_reported_split = false, physical_traversal = false;
+};
+
+/// --run on a speaker run: its instructions for the split, written into the run, and their BLEU.
+struct SpeakerScore {
+  eval::InstructionScore score;
+  std::string instructions_path, r2r_path, checkpoint_path;
+  std::int64_t checkpoint_iteration = 0;
 };
 
 /// A trained run's decode of a split.
@@ -44,6 +59,9 @@ struct RunDecode {
   std::shared_ptr<const graph::NavGraphSet> graphs;  ///< the graphs it decoded on
   std::string checkpoint_path;
   std::int64_t checkpoint_iteration = 0;
+  /// Pragmatic decoding: what was chosen (lambda, sweep, runs), written beside the results as
+  /// <results>.pragmatic.json; "" otherwise.
+  std::string choice_json;
 };
 
 /// --draw: pictures of the first `count` scored episodes into `dir`.
@@ -56,6 +74,7 @@ struct DrawRequest {
 struct EvalExtensions {
   std::function<RunDataset(const std::string& run_dir)> run_dataset;
   std::function<RunDecode(const RunRequest&, const std::vector<data::Episode>&)> decode;
+  std::function<SpeakerScore(const RunRequest&)> describe;
   std::function<void(const DrawRequest&, const eval::Evaluator&, const eval::EvalReport&,
                      const std::vector<eval::AgentResult>&, const graph::NavGraphSet&)>
       draw;

@@ -16,6 +16,8 @@ void draw_episodes(const DrawRequest& request, const eval::Evaluator& evaluator,
 RunDataset trained_run_dataset(const std::string& run_dir);
 /// Decode with the run's checkpoint as the request says (train::decode_run).
 RunDecode decode_trained_run(const RunRequest& request, const std::vector<data::Episode>& episodes);
+/// A speaker run's instructions for request.split and their BLEU (train::evaluate_speaker_run).
+SpeakerScore describe_trained_run(const RunRequest& request);
 #endif
 
 }  // namespace vln::tools

@@ -9,6 +9,7 @@ int main(int argc, char** argv) {
 #ifdef VLN_HAVE_TRAIN
   full.run_dataset = vln::tools::trained_run_dataset;
   full.decode = vln::tools::decode_trained_run;
+  full.describe = vln::tools::describe_trained_run;
 #endif
   return vln::tools::run_vln_eval(argc, argv, full);
 }
