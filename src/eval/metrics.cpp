@@ -6,8 +6,8 @@
 #include <unordered_map>
 
 #include "vln/core/error.hpp"
-#include "vln/core/thread_pool.hpp"
 #include "vln/core/log.hpp"
+#include "vln/core/thread_pool.hpp"
 #include "vln/graph/nav_graph.hpp"
 
 namespace vln::eval {
@@ -150,12 +150,13 @@ namespace {
 void check_path(const data::Episode& e, const graph::ScanGraph& g, const std::string& split,
                 const std::string& record) {
   for (std::size_t k = 0; k < e.path.size(); ++k) {
-    const std::string field = "path[" + std::to_string(k) + "]";
+    auto field = [k] { return "path[" + std::to_string(k) + "]"; };  // built only for an error
     const auto ix = g.index(e.path[k]);
     if (!ix)
-      throw DataError(split, record, field, "viewpoint " + e.path[k] + " is not in scan " + e.scan);
+      throw DataError(split, record, field(),
+                      "viewpoint " + e.path[k] + " is not in scan " + e.scan);
     if (!g.included(*ix))
-      throw DataError(split, record, field,
+      throw DataError(split, record, field(),
                       "viewpoint " + e.path[k] + " is excluded (\"included\": false) in " +
                           (g.source().empty() ? "scan " + e.scan : g.source()) +
                           ": agents never stand there, so no episode can start, pass or end there");
@@ -212,17 +213,18 @@ EpisodeScore Evaluator::score(const data::Episode& episode,
   for (std::size_t k = 0; k < trajectory.size(); ++k) {
     const std::string& vp = trajectory[k].viewpoint;
     auto ix = g.index(vp);
-    const std::string field = "trajectory[" + std::to_string(k) + "]";
+    // Built only for an error, not for every point.
+    auto field = [k] { return "trajectory[" + std::to_string(k) + "]"; };
     if (!ix)
-      throw DataError(source, record, field,
+      throw DataError(source, record, field(),
                       "unknown viewpoint " + vp + " (not in scan " + episode.scan + ")");
     q[k] = static_cast<std::uint32_t>(*ix);
     if (k == 0 && vp != episode.path.front())
       throw DataError(
-          source, record, field,
+          source, record, field(),
           "expected the episode's start viewpoint " + episode.path.front() + ", got " + vp);
     if (k > 0 && options.require_edges && q[k] != q[k - 1] && !g.adjacent(q[k - 1], q[k]))
-      throw DataError(source, record, field,
+      throw DataError(source, record, field(),
                       "viewpoint " + vp + " is not adjacent to the previous viewpoint " +
                           trajectory[k - 1].viewpoint + " in scan " + episode.scan +
                           " (agents move along navigation-graph edges; repeats are fine)");
@@ -290,9 +292,9 @@ std::vector<EpisodeScore> Evaluator::score_all(const std::vector<AgentResult>& r
   std::vector<EpisodeScore> out(scored.size());
   auto score_one = [&](std::size_t k) {
     const std::size_t i = scored[k], n = static_cast<std::size_t>(entry_of[i]);
-    out[k] = score(episodes_[i], results[n].trajectory, source,
-                   "entry " + std::to_string(n) + " (instr_id " + results[n].instr_id + ")",
-                   options);
+    out[k] =
+        score(episodes_[i], results[n].trajectory, source,
+              "entry " + std::to_string(n) + " (instr_id " + results[n].instr_id + ")", options);
     out[k].episode_index = i;
   };
   try {
