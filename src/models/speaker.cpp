@@ -7,21 +7,6 @@
 
 namespace vln::models {
 
-void SpeakerConfig::validate() const {
-  auto positive = [](int value, const char* key) {
-    if (value <= 0)
-      throw DataError("recipe", "", key, "expected > 0, got " + std::to_string(value));
-  };
-  positive(vocab_size, "tokenizer.vocab_size");
-  positive(word_embedding, "model.word_embedding");
-  positive(hidden, "model.hidden");
-  VLN_CHECK(embedding_dim > 0 && attention_dim > 0,
-            "embedding_dim " << embedding_dim << " attention_dim " << attention_dim);
-  if (!(dropout >= 0.0 && dropout < 1.0))
-    throw DataError("recipe", "", "model.dropout",
-                    "expected a probability in [0, 1), got " + std::to_string(dropout));
-}
-
 // ---- Encoder along the route ----------------------------------------------------------------
 
 SpeakerEncoderImpl::SpeakerEncoderImpl(const SpeakerConfig& config) : hidden_(config.hidden) {

@@ -13,16 +13,9 @@
 
 namespace vln::models {
 
-struct SpeakerConfig {
-  int vocab_size = 0;        ///< tokenizer ids incl. specials (required)
-  int word_embedding = 256;  ///< SF: GloVe 300 (frozen); here learned
-  int hidden = 512;          ///< LSTM hidden size, SF 512
-  int embedding_dim = 2176;  ///< panorama and action rows: view feature D + 128 loc values
-  int attention_dim = 256;   ///< dot dimension of the visual attention, SF 256
-  double dropout = 0.5;      ///< SF 0.5
-  /// Throws vln::DataError naming the recipe key on bad values.
-  void validate() const;
-};
+/// The speaker has the follower's sizes (word embedding, hidden, row dimension, attention
+/// dimension, dropout; SF uses the same for both).
+using SpeakerConfig = FollowerConfig;
 
 /// The route as the encoder reads it, T = the longest route of the batch (moves + STOP).
 struct RouteInputs {

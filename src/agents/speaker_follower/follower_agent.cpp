@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "vln/agents/causal_stats.hpp"
+#include "vln/agents/speaker_follower/shared.hpp"
 #include "vln/core/error.hpp"
 #include "vln/data/tokenizer.hpp"
 #include "vln/geom/angles.hpp"
@@ -13,18 +14,6 @@ namespace {
 
 constexpr std::int64_t kIgnoreTarget = -1;  // SF's CE ignore_index, for agents that ended
 
-void refuse_unsupported(const Recipe& recipe) {
-  if (recipe.causal && recipe.causal_attach != "attended_view")
-    throw recipe_error(recipe, "causal.attach",
-                       "the follower attaches the module to attended_view (agent.kind "
-                       "\"follower\"), got \"" +
-                           recipe.causal_attach + "\"");
-  if (recipe.visual_projection != 0)
-    throw recipe_error(recipe, "model.visual_projection",
-                       "the follower has no visual projection (set 0 for agent.kind "
-                       "\"follower\")");
-}
-
 }  // namespace
 
 FollowerAgent::FollowerAgent(const Workspace& workspace, torch::Device device)
@@ -33,36 +22,19 @@ FollowerAgent::FollowerAgent(const Workspace& workspace, torch::Device device)
       device_(device),
       env_(workspace.nav_cache, workspace.features.get(),
            static_cast<std::size_t>(workspace.recipe.batch_size)) {
-  refuse_unsupported(recipe_);
-  models::FollowerConfig config;
-  config.vocab_size = workspace.tokenizer->vocab_size();
-  config.word_embedding = recipe_.word_embedding;
-  config.hidden = recipe_.hidden;
-  config.embedding_dim = env_.embedding_dim();
-  config.attention_dim = kAttentionDim;
-  config.dropout = recipe_.dropout;
+  refuse_unsupported_sf_options(recipe_, kind());
+  const auto config = sf_network_config(workspace, env_.embedding_dim(), kAttentionDim);
   torch::manual_seed(recipe_.seed);
   model_ = models::FollowerModel(config);
   if (auto vectors = recipe_word_vectors(workspace))
     model_->encoder->use_word_vectors(vectors->first, vectors->second, recipe_.freeze_word_vectors);
-  if (recipe_.causal) {
-    models::CausalModuleConfig c;
-    c.visual_dim = c.action_dim = c.target_dim = config.embedding_dim;
-    c.alpha = recipe_.causal_alpha;
-    c.detach_target = recipe_.causal_target == "detached";
-    c.statistics = models::TargetStatistics::kRunning;  // f~ is learned
-    causal_ = models::CausalModule(c);
-    causal_->to(device_);
-  }
+  causal_ = sf_attended_view_module(recipe_, config.embedding_dim, device_);
   model_->to(device_);
   optimizer_ = make_optimizer(recipe_, all_parameters());
 }
 
 std::vector<torch::Tensor> FollowerAgent::all_parameters() {
-  auto params = model_->parameters();
-  if (causal_)
-    for (const auto& p : causal_->parameters()) params.push_back(p);
-  return params;
+  return parameters_with(*model_, causal_);
 }
 
 StepLosses FollowerAgent::train_step(const std::vector<const data::Episode*>& episodes,

@@ -1,0 +1,33 @@
+// What Speaker-Follower's follower and speaker agents build the same way: the network sizes
+// from the recipe, the refusal of options neither has, and the Causal Understanding Module on
+// the attended panorama feature (digest 7: f~_t, u_t -> f~_{t+1}, running statistics).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <string>
+#include <vector>
+
+#include "vln/agents/workspace.hpp"
+#include "vln/models/causal_module.hpp"
+#include "vln/models/speaker_follower.hpp"
+
+namespace vln::agents {
+
+/// DataError naming causal.attach (anything but attended_view) or model.visual_projection
+/// (not 0) for agent.kind `kind`.
+void refuse_unsupported_sf_options(const Recipe& recipe, const std::string& kind);
+
+/// The recipe's sizes for SF networks over rows of `embedding_dim` values.
+models::FollowerConfig sf_network_config(const Workspace& workspace, int embedding_dim,
+                                         int attention_dim);
+
+/// The module on attended_view when causal.enabled (else a null module), on `device`.
+models::CausalModule sf_attended_view_module(const Recipe& recipe, int embedding_dim,
+                                             torch::Device device);
+
+/// The parameters of `model` followed by those of `causal` (if not null).
+std::vector<torch::Tensor> parameters_with(torch::nn::Module& model,
+                                           const models::CausalModule& causal);
+
+}  // namespace vln::agents
