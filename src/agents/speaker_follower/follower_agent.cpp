@@ -82,15 +82,7 @@ std::vector<NamedOptimizer> FollowerAgent::optimizers() {
 }
 
 nlohmann::json FollowerAgent::signature() const {
-  nlohmann::json s = workspace_.data_signature();
-  s["agent"] = kind();
-  s["model"] = {{"word_embedding", recipe_.word_embedding},
-                {"hidden", recipe_.hidden},
-                {"attention_dim", kAttentionDim},
-                {"embedding_dim", model_->config().embedding_dim}};
-  s["causal"] = {{"enabled", recipe_.causal},
-                 {"attach", recipe_.causal ? recipe_.causal_attach : std::string()}};
-  return s;
+  return sf_signature(workspace_, kind(), model_->config());
 }
 
 std::vector<std::int64_t> FollowerAgent::encode(const std::string& instruction) const {

@@ -40,6 +40,20 @@ models::CausalModule sf_attended_view_module(const Recipe& recipe, int embedding
   return module;
 }
 
+nlohmann::json sf_signature(const Workspace& workspace, const std::string& kind,
+                            const models::FollowerConfig& config) {
+  const Recipe& recipe = workspace.recipe;
+  nlohmann::json s = workspace.data_signature();
+  s["agent"] = kind;
+  s["model"] = {{"word_embedding", config.word_embedding},
+                {"hidden", config.hidden},
+                {"attention_dim", config.attention_dim},
+                {"embedding_dim", config.embedding_dim}};
+  s["causal"] = {{"enabled", recipe.causal},
+                 {"attach", recipe.causal ? recipe.causal_attach : std::string()}};
+  return s;
+}
+
 std::vector<torch::Tensor> parameters_with(torch::nn::Module& model,
                                            const models::CausalModule& causal) {
   auto params = model.parameters();

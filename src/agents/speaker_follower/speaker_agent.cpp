@@ -338,15 +338,7 @@ std::vector<NamedModule> SpeakerAgent::modules() {
 std::vector<NamedOptimizer> SpeakerAgent::optimizers() { return {{"optimizer", optimizer_.get()}}; }
 
 nlohmann::json SpeakerAgent::signature() const {
-  nlohmann::json s = workspace_.data_signature();
-  s["agent"] = kind();
-  s["model"] = {{"word_embedding", recipe_.word_embedding},
-                {"hidden", recipe_.hidden},
-                {"attention_dim", kAttentionDim},
-                {"embedding_dim", model_->config().embedding_dim}};
-  s["causal"] = {{"enabled", recipe_.causal},
-                 {"attach", recipe_.causal ? recipe_.causal_attach : std::string()}};
-  return s;
+  return sf_signature(workspace_, kind(), model_->config());
 }
 
 }  // namespace vln::agents

@@ -5,6 +5,7 @@
 
 #include <torch/torch.h>
 
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,10 @@ models::FollowerConfig sf_network_config(const Workspace& workspace, int embeddi
 /// The module on attended_view when causal.enabled (else a null module), on `device`.
 models::CausalModule sf_attended_view_module(const Recipe& recipe, int embedding_dim,
                                              torch::Device device);
+
+/// A checkpoint's signature: the dataset's, the agent kind, the network sizes, the module.
+nlohmann::json sf_signature(const Workspace& workspace, const std::string& kind,
+                            const models::FollowerConfig& config);
 
 /// The parameters of `model` followed by those of `causal` (if not null).
 std::vector<torch::Tensor> parameters_with(torch::nn::Module& model,
