@@ -79,43 +79,4 @@ for r in follower_s1 follower_causal_s1; do
   done
 done
 
-seeds() { echo "$greedy/$1_s1,$greedy/$1_s2,$greedy/$1_s3"; }
-p=runs/sf_pipeline pc=runs/sf_pipeline_causal
-"$bin/vln_compare" --data "$world" --splits val_seen,val_unseen,test \
-  --metrics ne,osr,sr,spl,tl --spread ci95 \
-  --title "Speaker-Follower, synthetic r2r preset (greedy: seeds 1-3; other rows: seed 1)" \
-  --row "greedy=$(seeds follower)" \
-  --row "greedy + CUM=$(seeds follower_causal)" \
-  --row "greedy, seed 1=$greedy/follower_s1" \
-  --row "greedy + CUM, seed 1=$greedy/follower_causal_s1" \
-  --row "+ augmentation=$p/follower" \
-  --row "+ augmentation + CUM=$pc/follower" \
-  --row "+ pragmatic=$greedy/follower_s1/results_{split}_$tag.json" \
-  --row "+ pragmatic + CUM=$greedy/follower_causal_s1/results_{split}_$tag.json" \
-  --row "+ augmentation + pragmatic=$p/follower/results_{split}_$tag.json" \
-  --row "+ augmentation + pragmatic + CUM=$pc/follower/results_{split}_$tag.json" \
-  --row "greedy seed 1, no vision at test=$greedy/follower_s1/results_{split}_no_vision.json" \
-  --row "greedy seed 1, no language at test=$greedy/follower_s1/results_{split}_no_language.json" \
-  --row "greedy + CUM seed 1, no vision at test=$greedy/follower_causal_s1/results_{split}_no_vision.json" \
-  --row "greedy + CUM seed 1, no language at test=$greedy/follower_causal_s1/results_{split}_no_language.json" \
-  --paired "greedy:greedy + CUM" --out "$study/table.md"
-{
-  echo "| pair (with - without) | split | n | SR without | SR with | SR difference [95 % CI] | only without / only with succeed | NE difference (m) [95 % CI] |"
-  echo "|---|---|---|---|---|---|---|---|"
-  for split in val_seen val_unseen test; do
-    for seed in 1 2 3; do
-      python3 eval/paired_episodes.py "$bin/vln_eval" "$world" "$split" \
-        "$greedy/follower_s$seed" "$greedy/follower_causal_s$seed" "greedy + CUM - greedy, seed $seed"
-    done
-  done
-} > "$study/paired.md"
-{
-  echo "| speaker | split | BLEU | unpenalized BLEU |"
-  echo "|---|---|---|---|"
-  for s in $p $pc; do
-    python3 -c "import json,sys; j=json.load(open('$s/speaker/bleu_val_unseen.json')); print('| $s/speaker | val_unseen | %.2f | %.2f |' % (j['bleu'], j['unpenalized_bleu']))"
-  done
-} > "$study/bleu.md"
-sha256sum "$greedy"/*/results_*.json "$p"/follower/results_*.json "$pc"/follower/results_*.json \
-  > "$study/results_sha256.txt"
-cat "$study/table.md" "$study/paired.md" "$study/bleu.md"
+bash eval/sf_tables.sh "$bin" "$tag"

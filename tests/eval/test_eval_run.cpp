@@ -134,4 +134,87 @@ TEST_F(TrainedRun, DecodeGreedyIsTheDefaultAndSeq2SeqRefusesBeam) {
   EXPECT_FALSE(fs::exists(run_ + "/results_val_seen_beam3.json"));
 }
 
+// Speaker-Follower through the command line: a speaker run scored by BLEU, and pragmatic
+// decoding of a follower run with it (lambda chosen on the other split, the leaderboard's
+// physical traversal), on the same fixture world.
+class SpeakerFollowerRuns : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = vln::test::fresh_dir("eval_sf_runs");
+    for (const std::string kind : {"speaker", "follower"}) {
+      const nlohmann::json recipe = {
+          {"name", "eval_" + kind},
+          {"agent", {{"kind", kind}}},
+          {"data",
+           {{"dir", kWorld},
+            {"features", ""},
+            {"train_split", "val_unseen"},
+            {"val_splits", {"val_seen", "val_unseen"}}}},
+          {"tokenizer", {{"kind", "word"}, {"min_count", 1}}},
+          {"model", {{"word_embedding", 8}, {"hidden", 8}}},
+          {"train",
+           {{"batch_size", 4}, {"iters", 4}, {"val_interval", 2}, {"max_episode_len", 6}}}};
+      vln::test::write_text(root_ / (kind + ".json"), recipe.dump(2));
+      const auto trained = run_command(kTrain + " --recipe " + (root_ / (kind + ".json")).string() +
+                                       " --out " + (root_ / kind).string());
+      ok_ = ok_ && trained.code == 0;
+      log_ += trained.output;
+    }
+  }
+  static void TearDownTestSuite() { fs::remove_all(root_); }
+  void SetUp() override { ASSERT_TRUE(ok_) << log_; }
+  static std::string run(const std::string& kind) { return (root_ / kind).string(); }
+  static std::string pragmatic(const std::string& extra) {
+    return kEval + " --run " + run("follower") + " --split val_unseen --decode pragmatic " + extra;
+  }
+
+  static fs::path root_;
+  static bool ok_;
+  static std::string log_;
+};
+fs::path SpeakerFollowerRuns::root_;
+bool SpeakerFollowerRuns::ok_ = true;
+std::string SpeakerFollowerRuns::log_;
+
+TEST_F(SpeakerFollowerRuns, SpeakerRunWritesItsInstructionsAndPrintsBleu) {
+  RunResult r = run_command(kEval + " --run " + run("speaker") + " --split val_unseen --json");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto json_start = r.output.find('{');
+  ASSERT_NE(json_start, std::string::npos) << r.output;
+  const auto score = nlohmann::json::parse(r.output.substr(json_start));
+  EXPECT_GE(score["bleu"].get<double>(), 0.0);
+  EXPECT_EQ(score["paths_scored"], 2);  // the fixture's two val_unseen paths
+  EXPECT_TRUE(fs::exists(run("speaker") + "/instructions_val_unseen.json"));
+  EXPECT_TRUE(fs::exists(run("speaker") + "/R2R_val_unseen_speaker.json"));
+  r = run_command(kEval + " --run " + run("speaker") + " --split val_unseen --decode state_factored");
+  EXPECT_EQ(r.code, 2) << r.output;
+}
+
+TEST_F(SpeakerFollowerRuns, PragmaticDecodingChoosesLambdaOnAnotherSplitAndRecordsIt) {
+  RunResult r = run_command(pragmatic("--search beam --beam 2"));
+  EXPECT_EQ(r.code, 2) << r.output;  // no speaker
+  EXPECT_NE(r.output.find("--speaker"), std::string::npos) << r.output;
+  r = run_command(pragmatic("--speaker " + run("speaker") + " --search beam --beam 2 " +
+                            "--lambda-split val_unseen"));
+  EXPECT_EQ(r.code, 2) << r.output;  // lambda chosen on the reported split
+  const std::string results = run("follower") + "/results_val_unseen_pragmatic_beam2.json";
+  EXPECT_FALSE(fs::exists(results));
+  r = run_command(pragmatic("--speaker " + run("speaker") + " --search beam --beam 2 --json"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  ASSERT_TRUE(fs::exists(results));
+  const auto choice = nlohmann::json::parse(read_text(results + ".pragmatic.json"));
+  EXPECT_EQ(choice["lambda_split"], "val_seen");
+  EXPECT_EQ(choice["sweep"].size(), 21u);
+  EXPECT_EQ(choice["speaker_run"], run("speaker"));
+  const auto chosen = nlohmann::json::parse(r.output.substr(r.output.find('{')));
+  // The leaderboard's trajectory: every state the search visited, so at least as long.
+  r = run_command(pragmatic("--speaker " + run("speaker") +
+                            " --search beam --beam 2 --physical-traversal --json"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  ASSERT_TRUE(fs::exists(run("follower") + "/results_val_unseen_pragmatic_beam2_physical.json"));
+  const auto physical = nlohmann::json::parse(r.output.substr(r.output.find('{')));
+  EXPECT_GE(physical["summary"]["lengths"].get<double>(),
+            chosen["summary"]["lengths"].get<double>() - 1e-9);
+}
+
 }  // namespace
