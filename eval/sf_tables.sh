@@ -10,7 +10,7 @@ p=runs/sf_pipeline pc=runs/sf_pipeline_causal
 mkdir -p "$study"
 splits="val_seen val_unseen test"
 have() {  # every split's results file of a row source (a run dir or a {split} pattern)
-  local src
+  local src split
   IFS=, read -ra srcs <<< "$1"
   for src in "${srcs[@]}"; do
     for split in $splits; do
