@@ -10,6 +10,7 @@
 #include "vln/eval/results.hpp"
 #include "vln/train/checkpoint.hpp"
 #include "vln/train/runtime.hpp"
+#include "vln/train/speaker_run.hpp"
 
 namespace vln::train {
 
@@ -47,9 +48,6 @@ DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episod
                       const std::string& checkpoint, const std::string& data_dir,
                       const std::string& connectivity, bool progress, const std::string& ablate,
                       const agents::DecodeOptions& decoding) {
-  const std::string recipe_path = run_dir + "/recipe.json";
-  if (!io::exists(recipe_path))
-    throw DataError(run_dir, "", "--run", "not a training run (no recipe.json)");
   std::vector<std::string> overrides;
   if (!data_dir.empty()) overrides.push_back("data.dir=" + json(data_dir).dump());
   if (!connectivity.empty()) overrides.push_back("data.connectivity=" + json(connectivity).dump());
@@ -65,27 +63,17 @@ DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episod
     throw DataError(run_dir, "", "--decode",
                     "pragmatic decoding is train::decode_pragmatic (vln_eval --decode pragmatic "
                     "--speaker RUN), not a mode of one agent");
-  Recipe recipe = load_recipe(recipe_path, overrides);
+  LoadedRun run = load_run(run_dir, checkpoint, overrides);
+  const auto batch_size = run.workspace->recipe.batch_size;
   DecodedRun out;
-  out.checkpoint_path = checkpoint;
-  if (checkpoint.empty() || checkpoint == "best")
-    out.checkpoint_path = run_dir + "/checkpoints/best_val_unseen.pt";
-  if (checkpoint == "last") out.checkpoint_path = run_dir + "/checkpoints/last.pt";
-  if (!io::exists(out.checkpoint_path))
-    throw DataError(out.checkpoint_path, "", "--checkpoint", "no such checkpoint");
-  configure_runtime(recipe.threads);
-  torch::Device device = parse_device(recipe);
-  agents::Workspace ws(recipe, run_dir + "/" + agents::tokenizer_file_name(recipe.tokenizer_kind));
-  auto agent = agents::make_agent(ws, device);
-  auto state = load_checkpoint(out.checkpoint_path, agent->signature(), agent->modules(), {},
-                               /*restore_rng=*/false);
-  out.checkpoint_iteration = state.iteration;
-  out.batch_size = recipe.batch_size;
+  out.checkpoint_path = run.checkpoint_path;
+  out.checkpoint_iteration = run.checkpoint_iteration;
+  out.batch_size = batch_size;
   ProgressBar bar("decode", static_cast<std::int64_t>(episodes.size()), "episodes", progress);
-  out.results = decode_episodes(*agent, episodes, static_cast<std::size_t>(recipe.batch_size), &bar,
+  out.results = decode_episodes(*run.agent, episodes, static_cast<std::size_t>(batch_size), &bar,
                                 decoding);
   bar.finish();
-  out.graphs = ws.graphs;
+  out.graphs = run.workspace->graphs;
   return out;
 }
 
