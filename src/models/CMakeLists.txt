@@ -1,4 +1,4 @@
 # LibTorch networks: Seq2Seq encoder/decoder and the Causal Understanding Module.
 vln_add_module(models
-  SOURCES causal_module.cpp seq2seq.cpp speaker_follower.cpp speaker.cpp
+  SOURCES causal_module.cpp lstm_sequence.cpp seq2seq.cpp speaker_follower.cpp speaker.cpp
   PUBLIC_DEPS vln::core ${TORCH_LIBRARIES})

@@ -3,6 +3,7 @@
 #include <limits>
 
 #include "vln/core/error.hpp"
+#include "vln/models/lstm_sequence.hpp"
 
 namespace vln::models {
 
@@ -105,10 +106,10 @@ EncoderLSTMImpl::EncoderLSTMImpl(const Seq2SeqConfig& config) : hidden_(config.h
 void copy_word_vectors(torch::nn::Embedding& embedding, const torch::Tensor& vectors,
                        const torch::Tensor& found, bool freeze) {
   auto& weight = embedding->weight;
-  VLN_CHECK(vectors.sizes() == weight.sizes() && found.dim() == 1 &&
-                found.size(0) == weight.size(0),
-            "word vectors " << vectors.sizes() << " found " << found.sizes() << " embedding "
-                            << weight.sizes());
+  VLN_CHECK(
+      vectors.sizes() == weight.sizes() && found.dim() == 1 && found.size(0) == weight.size(0),
+      "word vectors " << vectors.sizes() << " found " << found.sizes() << " embedding "
+                      << weight.sizes());
   {
     torch::NoGradGuard no_grad;
     weight.copy_(torch::where(found.unsqueeze(1).to(weight.device()),
@@ -129,30 +130,20 @@ EncoderOutput EncoderLSTMImpl::forward(const torch::Tensor& tokens, const torch:
   auto cpu_lengths = lengths.to(torch::kCPU, torch::kLong);
   auto embeds = embedding_->forward(tokens);
   if (embedding_dropout_) embeds = dropout_->forward(embeds);
-  // Step the cell over the padded batch and freeze each sequence's state after its last
-  // token: the same result as a packed LSTM, without the packed path's per-step narrow() whose
+  // Run the cell over the padded batch and freeze each sequence's state after its last token:
+  // the same result as a packed LSTM, without the packed path's per-step narrow() whose
   // backward allocates a full-size zero gradient at every step (quadratic in the length).
   const auto batch = tokens.size(0), steps = tokens.size(1);
   auto device_lengths = cpu_lengths.to(tokens.device());
-  auto h = torch::zeros({batch, hidden_}, embeds.options());
-  auto c = torch::zeros({batch, hidden_}, embeds.options());
-  std::vector<torch::Tensor> outputs;
-  outputs.reserve(static_cast<std::size_t>(steps));
-  for (std::int64_t t = 0; t < steps; ++t) {
-    auto [h_next, c_next] = lstm_->forward(embeds.select(1, t), std::make_tuple(h, c));
-    auto active = device_lengths.gt(t).unsqueeze(1);  // [B, 1]
-    h = torch::where(active, h_next, h);
-    c = torch::where(active, c_next, c);
-    outputs.push_back(h_next * active.to(h_next.dtype()));  // padding positions are 0
-  }
-  auto h_last = h, c_last = c;
-  auto context = torch::stack(outputs, 1);  // [B, L, H]
-  EncoderOutput out;
-  out.context = dropout_->forward(context);
   auto positions = torch::arange(steps, tokens.options().dtype(torch::kLong));
-  out.pad_mask = positions.unsqueeze(0).ge(device_lengths.unsqueeze(1));
-  out.h0 = torch::tanh(encoder2decoder_->forward(h_last));
-  out.c0 = c_last;
+  auto active = positions.unsqueeze(0).lt(device_lengths.unsqueeze(1));  // [B, L]
+  auto zeros = torch::zeros({batch, hidden_}, embeds.options());
+  auto run = run_lstm(lstm_, embeds, zeros, zeros, active);
+  EncoderOutput out;
+  out.context = dropout_->forward(run.outputs);  // [B, L, H]
+  out.pad_mask = active.logical_not();
+  out.h0 = torch::tanh(encoder2decoder_->forward(run.h));
+  out.c0 = run.c;
   return out;
 }
 
@@ -175,6 +166,17 @@ std::pair<torch::Tensor, torch::Tensor> SoftDotAttentionImpl::forward(
   auto weighted = (context * weights.unsqueeze(2)).sum(1);  // [B, D]
   auto h_tilde = torch::tanh(linear_out_->forward(torch::cat({weighted, h}, 1)));
   return {h_tilde, weights};
+}
+
+torch::Tensor SoftDotAttentionImpl::forward_sequence(const torch::Tensor& queries,
+                                                     const torch::Tensor& context,
+                                                     const torch::Tensor& pad_mask) {
+  // L queries at once: the dot products are real [L x D] x [D x R] GEMMs per batch row.
+  auto targets = linear_in_->forward(queries);                    // [B, L, D]
+  auto scores = torch::matmul(targets, context.transpose(1, 2));  // [B, L, R]
+  scores = scores.masked_fill(pad_mask.unsqueeze(1), -std::numeric_limits<float>::infinity());
+  auto weighted = torch::matmul(torch::softmax(scores, 2), context);  // [B, L, D]
+  return torch::tanh(linear_out_->forward(torch::cat({weighted, queries}, 2)));
 }
 
 // ---- Decoder ------------------------------------------------------------------------------

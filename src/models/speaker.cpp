@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "vln/core/error.hpp"
+#include "vln/models/lstm_sequence.hpp"
 
 namespace vln::models {
 
@@ -75,6 +76,17 @@ SpeakerStep SpeakerDecoderImpl::forward(const torch::Tensor& words, const torch:
   return out;
 }
 
+torch::Tensor SpeakerDecoderImpl::teacher_forced(const torch::Tensor& words,
+                                                 const SpeakerEncoding& encoded) {
+  // The LSTM reads only the words, so everything but its recurrence runs once over all steps.
+  auto input = embedding_->forward(words);  // [B, L, W]
+  if (embedding_dropout_) input = dropout_->forward(input);
+  auto run = run_lstm(lstm_, input, encoded.h0, encoded.c0);
+  auto h_tilde = attention_->forward_sequence(dropout_->forward(run.outputs), encoded.context,
+                                              encoded.pad_mask);
+  return projection_->forward(dropout_->forward(h_tilde));  // [B, L, vocab]
+}
+
 void SpeakerDecoderImpl::use_word_vectors(const torch::Tensor& vectors, const torch::Tensor& found,
                                           bool freeze) {
   copy_word_vectors(embedding_, vectors, found, freeze);
@@ -94,19 +106,13 @@ torch::Tensor SpeakerModelImpl::target_log_probs(const SpeakerEncoding& encoded,
                                                  std::int64_t bos_id) {
   VLN_CHECK(targets.dim() == 2 && targets.size(0) == encoded.h0.size(0),
             "targets " << targets.sizes() << " h0 " << encoded.h0.sizes());
-  auto h = encoded.h0, c = encoded.c0;
-  auto words = torch::full({targets.size(0)}, bos_id, targets.options());
-  std::vector<torch::Tensor> out;
-  for (std::int64_t l = 0; l < targets.size(1); ++l) {
-    auto step = decoder->forward(words, h, c, encoded);
-    h = step.h;
-    c = step.c;
-    auto target = targets.select(1, l);
-    auto log_p = torch::log_softmax(step.logits, 1).gather(1, target.unsqueeze(1)).squeeze(1);
-    out.push_back(log_p * target.ne(0).to(log_p.dtype()));  // PAD (0) contributes nothing
-    words = target;
-  }
-  return torch::stack(out, 1);
+  // The decoder reads BOS, then each target but the last.
+  auto bos = torch::full({targets.size(0), 1}, bos_id, targets.options());
+  auto words = torch::cat({bos, targets.slice(1, 0, targets.size(1) - 1)}, 1);
+  auto log_p = torch::log_softmax(decoder->teacher_forced(words, encoded), 2)
+                   .gather(2, targets.unsqueeze(2))
+                   .squeeze(2);
+  return log_p * targets.ne(0).to(log_p.dtype());  // PAD (0) contributes nothing
 }
 
 }  // namespace vln::models

@@ -47,8 +47,12 @@ VisualSoftDotAttentionImpl::VisualSoftDotAttentionImpl(int query_dim, int row_di
 
 std::pair<torch::Tensor, torch::Tensor> VisualSoftDotAttentionImpl::forward(
     const torch::Tensor& h, const torch::Tensor& rows) {
-  auto query = query_->forward(h).unsqueeze(1);        // [B, 1, A]
-  auto scores = (key_->forward(rows) * query).sum(2);  // [B, N]
+  // (W_k r + b_k) . q = r . (W_k^T q) + b_k . q: one [B, A] x [A, R] product instead of
+  // projecting all N rows to A dimensions (N times fewer multiply-adds, forward and backward).
+  auto query = query_->forward(h);                                   // [B, A]
+  auto row_query = torch::matmul(query, key_->weight).unsqueeze(1);  // [B, 1, R]
+  auto offset = torch::matmul(query, key_->bias).unsqueeze(1);       // [B, 1]
+  auto scores = (rows * row_query).sum(2) + offset;                  // [B, N]
   auto weights = torch::softmax(scores, 1);
   auto attended = (rows * weights.unsqueeze(2)).sum(1);  // raw rows: [B, R]
   return {attended, weights};
@@ -64,9 +68,12 @@ EltwiseProdScoringImpl::EltwiseProdScoringImpl(int hidden, int action_dim, int d
 
 torch::Tensor EltwiseProdScoringImpl::forward(const torch::Tensor& h,
                                               const torch::Tensor& actions) {
-  auto target_h = hidden_in_->forward(h).unsqueeze(1);   // [B, 1, D]
-  auto target_a = action_in_->forward(actions);          // [B, K, D]
-  return out_->forward(target_h * target_a).squeeze(2);  // [B, K]
+  // w . ((W_h h + b_h) * (W_a u + b_a)) + b = u . (W_a^T z) + b_a . z + b with z = w * (W_h h +
+  // b_h): no projection of the K candidates (as in the visual attention).
+  auto z = hidden_in_->forward(h) * out_->weight;                             // [B, D]
+  auto action_query = torch::matmul(z, action_in_->weight);                   // [B, E]
+  auto offset = torch::matmul(z, action_in_->bias) + out_->bias;              // [B]
+  return (actions * action_query.unsqueeze(1)).sum(2) + offset.unsqueeze(1);  // [B, K]
 }
 
 // ---- Decoder --------------------------------------------------------------------------------

@@ -1,1 +1,1 @@
-vln_add_test(test_models LABEL unit SOURCES test_models.cpp LIBS vln::models)
+vln_add_test(test_models LABEL unit SOURCES test_models.cpp test_fast_paths.cpp LIBS vln::models)

@@ -114,6 +114,10 @@ class SoftDotAttentionImpl : public torch::nn::Module {
   std::pair<torch::Tensor, torch::Tensor> forward(const torch::Tensor& h,
                                                   const torch::Tensor& context,
                                                   const torch::Tensor& pad_mask);
+  /// forward() for every query of a sequence at once (their weights are not returned):
+  /// queries [B, L, D], context [B, R, D], pad_mask [B, R] -> h~ [B, L, D].
+  torch::Tensor forward_sequence(const torch::Tensor& queries, const torch::Tensor& context,
+                                 const torch::Tensor& pad_mask);
 
  private:
   torch::nn::Linear linear_in_{nullptr}, linear_out_{nullptr};

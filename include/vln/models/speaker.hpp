@@ -56,6 +56,11 @@ class SpeakerDecoderImpl : public torch::nn::Module {
   /// One word: previous word ids [B] int64, state (h, c) -> logits over the next word.
   SpeakerStep forward(const torch::Tensor& words, const torch::Tensor& h, const torch::Tensor& c,
                       const SpeakerEncoding& encoded);
+  /// forward() over a whole known word sequence from (encoded.h0, encoded.c0), as teacher
+  /// forcing reads it: words [B, L] int64 (the word read at each step) -> logits
+  /// [B, L, vocab]. Equal to stepping forward() (in eval mode; dropout masks are drawn per
+  /// sequence rather than per step), several times faster.
+  torch::Tensor teacher_forced(const torch::Tensor& words, const SpeakerEncoding& encoded);
   /// As EncoderLSTM::use_word_vectors (freeze: no training, no embedding dropout).
   void use_word_vectors(const torch::Tensor& vectors, const torch::Tensor& found, bool freeze);
 

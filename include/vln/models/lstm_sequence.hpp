@@ -1,0 +1,25 @@
+// An LSTMCell run over a whole input sequence, faster than stepping the module.
+//
+// The input projection W_ih x_t + b_ih + b_hh of every step is one GEMM over [B*L, I] (and its
+// weight gradient one GEMM in the backward pass) instead of L small ones; only the recurrent
+// product h_{t-1} W_hh^T stays inside the loop. The cell is LSTMCell's (gate order i, f, g, o)
+// with the module's own parameters, so checkpoints and results keep their meaning; values agree
+// with stepping the module to float rounding.
+#pragma once
+
+#include <torch/torch.h>
+
+namespace vln::models {
+
+struct LstmSequence {
+  torch::Tensor outputs;  ///< [B, L, H] h_t of every step (0 where `active` is false)
+  torch::Tensor h, c;     ///< [B, H] the state after the last active step of each row
+};
+
+/// `inputs` [B, L, I]; `h0`, `c0` [B, H]; `active` [B, L] bool or undefined (all active): a row
+/// whose step is inactive keeps its state (a sequence frozen after its end, as packing gives).
+LstmSequence run_lstm(torch::nn::LSTMCell& cell, const torch::Tensor& inputs,
+                      const torch::Tensor& h0, const torch::Tensor& c0,
+                      const torch::Tensor& active = {});
+
+}  // namespace vln::models

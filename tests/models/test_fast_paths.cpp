@@ -1,0 +1,156 @@
+// The fast forms of the recurrent and attention networks against their plain definitions:
+// run_lstm against stepping the LSTMCell, the speaker's teacher-forced decoder against stepping
+// forward(), the re-associated attention and scoring against projecting every row.
+#include <gtest/gtest.h>
+
+#include <vector>
+
+#include "vln/models/lstm_sequence.hpp"
+#include "vln/models/speaker.hpp"
+
+using namespace vln::models;
+
+namespace {
+
+void expect_close(const torch::Tensor& actual, const torch::Tensor& expected, double tol = 1e-5) {
+  ASSERT_EQ(actual.sizes(), expected.sizes());
+  EXPECT_TRUE(torch::allclose(actual, expected, tol, tol))
+      << "max |difference| " << (actual - expected).abs().max().item<double>();
+}
+
+torch::Tensor parameter(torch::nn::Module& module, const std::string& name) {
+  auto params = module.named_parameters();
+  EXPECT_TRUE(params.contains(name)) << name;
+  return params[name];
+}
+
+std::vector<torch::Tensor> gradients_of(const torch::Tensor& loss,
+                                        const std::vector<torch::Tensor>& inputs) {
+  return torch::autograd::grad({loss}, inputs);
+}
+
+SpeakerConfig tiny_speaker() {
+  SpeakerConfig c;
+  c.vocab_size = 11;
+  c.word_embedding = 5;
+  c.hidden = 7;
+  c.embedding_dim = 6;
+  c.attention_dim = 4;
+  c.dropout = 0.5;
+  return c;
+}
+
+}  // namespace
+
+TEST(RunLstm, EqualsSteppingTheCellInValuesAndGradients) {
+  torch::manual_seed(3);
+  torch::nn::LSTMCell cell(4, 6);
+  auto inputs = torch::randn({3, 5, 4}, torch::requires_grad());
+  auto h0 = torch::randn({3, 6}), c0 = torch::randn({3, 6});
+  auto lengths = torch::tensor({5, 2, 4});
+  auto active = torch::arange(5).unsqueeze(0).lt(lengths.unsqueeze(1));  // [3, 5]
+
+  auto fast = run_lstm(cell, inputs, h0, c0, active);
+  auto h = h0, c = c0;
+  std::vector<torch::Tensor> outputs;
+  for (int t = 0; t < 5; ++t) {
+    auto [h_next, c_next] = cell->forward(inputs.select(1, t), std::make_tuple(h, c));
+    auto on = active.select(1, t).unsqueeze(1);
+    h = torch::where(on, h_next, h);
+    c = torch::where(on, c_next, c);
+    outputs.push_back(h_next * on.to(torch::kFloat));
+  }
+  auto stepped = torch::stack(outputs, 1);
+  expect_close(fast.outputs, stepped);
+  expect_close(fast.h, h);
+  expect_close(fast.c, c);
+  EXPECT_TRUE(fast.outputs.select(1, 4)[1].eq(0).all().item<bool>());  // past row 1's end
+
+  // Any functional of the outputs: the same gradient for every parameter and the inputs.
+  auto weights = torch::randn({3, 5, 6});
+  std::vector<torch::Tensor> wrt = {inputs, cell->weight_ih, cell->weight_hh, cell->bias_ih,
+                                    cell->bias_hh};
+  auto fast_grads = gradients_of((fast.outputs * weights).sum() + fast.c.sum(), wrt);
+  auto stepped_grads = gradients_of((stepped * weights).sum() + c.sum(), wrt);
+  for (std::size_t i = 0; i < wrt.size(); ++i) expect_close(fast_grads[i], stepped_grads[i]);
+}
+
+TEST(RunLstm, RefusesAnEmptySequence) {
+  torch::nn::LSTMCell cell(2, 3);
+  EXPECT_ANY_THROW(
+      run_lstm(cell, torch::zeros({1, 0, 2}), torch::zeros({1, 3}), torch::zeros({1, 3})));
+}
+
+TEST(SoftDotAttention, ForwardSequenceEqualsOneQueryAtATime) {
+  torch::manual_seed(5);
+  SoftDotAttention attention(6);
+  auto queries = torch::randn({2, 4, 6}), context = torch::randn({2, 3, 6});
+  auto pad_mask = torch::tensor({0, 0, 1}, torch::kBool).unsqueeze(0).repeat({2, 1});
+  pad_mask[0][2] = false;
+  auto all = attention->forward_sequence(queries, context, pad_mask);
+  for (int l = 0; l < 4; ++l)
+    expect_close(all.select(1, l),
+                 attention->forward(queries.select(1, l), context, pad_mask).first);
+}
+
+TEST(SpeakerDecoder, TeacherForcedEqualsSteppingForward) {
+  torch::manual_seed(7);
+  SpeakerModel model(tiny_speaker());
+  model->eval();  // dropout off: the two forms draw their masks differently
+  SpeakerEncoding encoded;
+  encoded.context = torch::randn({2, 3, 7});
+  encoded.pad_mask = torch::tensor({0, 0, 1, 0, 0, 0}, torch::kBool).view({2, 3});
+  encoded.h0 = torch::randn({2, 7});
+  encoded.c0 = torch::randn({2, 7});
+  auto words = torch::tensor({3, 4, 5, 0, 6, 7, 2, 9}, torch::kLong).view({2, 4});
+
+  auto logits = model->decoder->teacher_forced(words, encoded);
+  auto h = encoded.h0, c = encoded.c0;
+  for (int l = 0; l < 4; ++l) {
+    auto step = model->decoder->forward(words.select(1, l), h, c, encoded);
+    expect_close(logits.select(1, l), step.logits);
+    h = step.h;
+    c = step.c;
+  }
+}
+
+TEST(VisualSoftDotAttention, EqualsProjectingEveryRow) {
+  torch::manual_seed(9);
+  VisualSoftDotAttention attention(5, 6, 4);
+  auto h = torch::randn({3, 5}), rows = torch::randn({3, 36, 6}, torch::requires_grad());
+  auto [attended, weights] = attention->forward(h, rows);
+
+  auto query = torch::nn::functional::linear(h, parameter(*attention, "linear_in_h.weight"),
+                                             parameter(*attention, "linear_in_h.bias"));
+  auto keys = torch::nn::functional::linear(rows, parameter(*attention, "linear_in_v.weight"),
+                                            parameter(*attention, "linear_in_v.bias"));
+  auto expected_weights = torch::softmax((keys * query.unsqueeze(1)).sum(2), 1);
+  expect_close(weights, expected_weights);
+  expect_close(attended, (rows * expected_weights.unsqueeze(2)).sum(1));
+  auto w = parameter(*attention, "linear_in_v.weight");
+  auto fast = gradients_of((attended * attended).sum(), {w, rows});
+  auto plain =
+      gradients_of(((rows * expected_weights.unsqueeze(2)).sum(1).pow(2)).sum(), {w, rows});
+  expect_close(fast[0], plain[0]);
+  expect_close(fast[1], plain[1]);
+}
+
+TEST(EltwiseProdScoring, EqualsProjectingEveryCandidate) {
+  torch::manual_seed(11);
+  EltwiseProdScoring scoring(5, 6, 4);
+  auto h = torch::randn({3, 5}), actions = torch::randn({3, 7, 6});
+  auto logits = scoring->forward(h, actions);
+  namespace F = torch::nn::functional;
+  auto target_h = F::linear(h, parameter(*scoring, "linear_in_h.weight"),
+                            parameter(*scoring, "linear_in_h.bias"));
+  auto target_a = F::linear(actions, parameter(*scoring, "linear_in_a.weight"),
+                            parameter(*scoring, "linear_in_a.bias"));
+  auto expected =
+      F::linear(target_h.unsqueeze(1) * target_a, parameter(*scoring, "linear_out.weight"),
+                parameter(*scoring, "linear_out.bias"))
+          .squeeze(2);
+  expect_close(logits, expected);
+  auto w = parameter(*scoring, "linear_in_a.weight");
+  expect_close(gradients_of(logits.pow(2).sum(), {w})[0],
+               gradients_of(expected.pow(2).sum(), {w})[0]);
+}
