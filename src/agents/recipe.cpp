@@ -118,7 +118,8 @@ const std::vector<Field>& schema() {
        "0: the decoder consumes the view feature f_t (reference); N > 0: it consumes a learned "
        "projection g_t = LayerNorm(ReLU(W f_t)) of size N (needed by `causal.attach` "
        "`visual_projection`; with the module off it is that attachment's architecture-only "
-       "control)."},
+       "control). The follower: its visual attention reads LayerNorm(ReLU(W r)) of each "
+       "panorama row r instead of r (the speaker has no projection)."},
       {"causal.enabled",
        Type::Bool,
        false,
@@ -133,15 +134,19 @@ const std::vector<Field>& schema() {
       {"causal.attach",
        Type::String,
        "input_feature",
-       {"input_feature", "visual_projection", "attended_context", "attended_view"},
+       {"input_feature", "visual_projection", "attended_context", "attended_view", "candidate"},
        "Where the module sits (Seq2Seq). `input_feature`: predict f_{t+1} from [f_t ; E_a(a_t)] "
        "(a fixed input: the loss cannot reach the policy, kept as the control); "
        "`visual_projection`: predict g_{t+1} from [g_t ; E_a(a_t)] (needs "
        "`model.visual_projection`); `attended_context`: predict the next view feature from "
        "[h~_t ; E_a(a_t)], the decoder's attended context. The follower (`agent.kind follower`): "
        "`attended_view`, predict f~_{t+1} from [f~_t ; u_t], the attended panorama feature and "
-       "the chosen candidate's embedding (Speaker-Follower's row of the reference digest 7); the "
-       "speaker (`agent.kind speaker`) attaches it the same way to its route encoder."},
+       "the chosen candidate's embedding (Speaker-Follower's row of the reference digest 7); "
+       "`candidate`, h_a = the chosen candidate's feature: in Speaker-Follower that row is u_t "
+       "itself, so it is the same transition as `attended_view`; `visual_projection` (needs "
+       "`model.visual_projection`), the same over the rows' learned projection, so f~_t is a "
+       "learned representation. The speaker (`agent.kind speaker`) attaches it to its route "
+       "encoder as `attended_view`."},
       {"causal.target",
        Type::String,
        "detached",

@@ -32,6 +32,9 @@ void FollowerConfig::validate() const {
   // Not recipe keys: the environment's row size and the agent's constant.
   VLN_CHECK(embedding_dim > 0 && attention_dim > 0,
             "embedding_dim " << embedding_dim << " attention_dim " << attention_dim);
+  if (visual_projection < 0)
+    throw DataError("recipe", "", "model.visual_projection",
+                    "expected >= 0 (0 = off), got " + std::to_string(visual_projection));
   if (!(dropout >= 0.0 && dropout < 1.0))
     throw DataError("recipe", "", "model.dropout",
                     "expected a probability in [0, 1), got " + std::to_string(dropout));
@@ -81,12 +84,20 @@ torch::Tensor EltwiseProdScoringImpl::forward(const torch::Tensor& h,
 FollowerDecoderImpl::FollowerDecoderImpl(const FollowerConfig& config) {
   visual_attention_ = register_module(
       "visual_attention",
-      VisualSoftDotAttention(config.hidden, config.embedding_dim, config.attention_dim));
+      VisualSoftDotAttention(config.hidden, config.attended_dim(), config.attention_dim));
   dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
-  lstm_ = register_module("lstm", torch::nn::LSTMCell(2 * config.embedding_dim, config.hidden));
+  lstm_ = register_module(
+      "lstm", torch::nn::LSTMCell(config.embedding_dim + config.attended_dim(), config.hidden));
   text_attention_ = register_module("text_attention", SoftDotAttention(config.hidden));
   scoring_ = register_module(
       "scoring", EltwiseProdScoring(config.hidden, config.embedding_dim, config.attention_dim));
+  if (config.visual_projection > 0) {
+    projection_ = register_module(
+        "projection", torch::nn::Linear(config.embedding_dim, config.visual_projection));
+    projection_norm_ = register_module(
+        "projection_norm",
+        torch::nn::LayerNorm(torch::nn::LayerNormOptions({config.visual_projection})));
+  }
 }
 
 FollowerStep FollowerDecoderImpl::forward(const torch::Tensor& prev_action,
@@ -99,7 +110,9 @@ FollowerStep FollowerDecoderImpl::forward(const torch::Tensor& prev_action,
                 action_padding.sizes() == actions.sizes().slice(0, 2),
             "panorama " << panorama.sizes() << " actions " << actions.sizes() << " padding "
                         << action_padding.sizes());
-  auto [attended, visual_weights] = visual_attention_->forward(h, panorama);  // query h_{t-1}
+  auto rows = projection_ ? projection_norm_->forward(torch::relu(projection_->forward(panorama)))
+                          : panorama;
+  auto [attended, visual_weights] = visual_attention_->forward(h, rows);  // query h_{t-1}
   auto input = dropout_->forward(torch::cat({prev_action, attended}, 1));
   auto [h1, c1] = lstm_->forward(input, std::make_tuple(h, c));
   auto [h_tilde, text_weights] =

@@ -221,6 +221,75 @@ TEST_F(FollowerTinyWorld, AttendedViewCausalTermReachesThePolicy) {
   }
 }
 
+// causal.attach candidate: h_a = the chosen candidate's row, which in Speaker-Follower is u_t
+// itself, so it is the attended_view transition: the same losses from the same seed.
+TEST_F(FollowerTinyWorld, CandidateAttachmentIsTheAttendedViewTransition) {
+  std::vector<double> totals;
+  for (const std::string attach : {"attended_view", "candidate"}) {
+    agents::Workspace ws(recipe({"causal.enabled=true", "causal.attach=" + attach}));
+    agents::FollowerAgent agent(ws, torch::kCPU);
+    EXPECT_EQ(agent.signature()["causal"]["attach"], attach);
+    torch::manual_seed(4);
+    auto losses = agent.train_step(batch(ws, 8), false);
+    ASSERT_EQ(losses.terms.size(), 2u);
+    EXPECT_GT(losses.terms[1].second.item<double>(), 0.0);
+    totals.push_back(losses.total.item<double>());
+  }
+  EXPECT_EQ(totals[0], totals[1]);
+}
+
+// model.visual_projection N: the attention reads LayerNorm(ReLU(W r)) of each row, so f~_t is
+// N-dimensional and learned; the visual_projection attachment's term reaches W through the
+// prediction's input. Off, the parameters are exactly the reference follower's.
+TEST_F(FollowerTinyWorld, ProjectionVariantMakesTheAttendedFeatureLearned) {
+  agents::Workspace plain_ws(recipe());
+  agents::FollowerAgent plain(plain_ws, torch::kCPU);
+  agents::Workspace ws(recipe(
+      {"model.visual_projection=12", "causal.enabled=true", "causal.attach=visual_projection"}));
+  agents::FollowerAgent agent(ws, torch::kCPU);
+  EXPECT_EQ(agent.signature()["model"]["visual_projection"], 12);
+  EXPECT_FALSE(plain.signature()["model"].contains("visual_projection"));
+  const auto names = [](agents::FollowerAgent& a) {
+    std::vector<std::string> out;
+    for (const auto& p : a.model()->named_parameters()) out.push_back(p.key());
+    return out;
+  };
+  auto projected_names = names(agent), plain_names = names(plain);
+  ASSERT_EQ(projected_names.size(), plain_names.size() + 4);  // W, b, LayerNorm weight, bias
+  EXPECT_EQ(projected_names.back(), "decoder.projection_norm.bias");
+  torch::manual_seed(4);
+  auto losses = agent.train_step(batch(ws, 8), /*diagnose=*/true);
+  ASSERT_EQ(losses.terms.size(), 2u);
+  const auto causal = losses.terms[1].second;
+  EXPECT_GT(causal.item<double>(), 0.0);
+  EXPECT_GT(gradient_mass(agent, causal, "decoder.projection."), 0.0);
+  EXPECT_GT(gradient_mass(agent, losses.terms[0].second, "decoder.projection."), 0.0);
+  expect_a_useful_step(plain, plain.train_step(batch(plain_ws, 8), false));
+}
+
+// Each configuration has one name: the projection's f~_t is visual_projection, which needs the
+// projection; the speaker has neither.
+TEST_F(FollowerTinyWorld, AttachmentsAndProjectionRefusedWhereTheyDoNotApply) {
+  const std::vector<std::pair<std::vector<std::string>, std::string>> refused = {
+      {{"model.visual_projection=12", "causal.enabled=true", "causal.attach=attended_view"},
+       "causal.attach"},
+      {{"model.visual_projection=12", "causal.enabled=true", "causal.attach=candidate"},
+       "causal.attach"},
+      {{"causal.enabled=true", "causal.attach=visual_projection"}, "model.visual_projection"},
+      {{"agent.kind=speaker", "model.visual_projection=12"}, "model.visual_projection"},
+      {{"agent.kind=speaker", "causal.enabled=true", "causal.attach=candidate"}, "causal.attach"}};
+  for (const auto& [sets, field] : refused) {
+    SCOPED_TRACE(sets.back());
+    try {
+      agents::Workspace ws(recipe(sets));
+      agents::make_agent(ws, torch::kCPU);
+      FAIL() << "accepted";
+    } catch (const DataError& e) {
+      EXPECT_EQ(e.field(), field) << e.what();
+    }
+  }
+}
+
 TEST_F(FollowerTinyWorld, TrainingStepHasAFiniteLossWithGradientOnEncoderAndDecoder) {
   for (const std::string feedback : {"sample", "argmax"}) {
     SCOPED_TRACE(feedback);

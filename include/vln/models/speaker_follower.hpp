@@ -21,6 +21,11 @@ struct FollowerConfig {
   int embedding_dim = 2176;  ///< panorama and candidate rows: view feature D + 128 loc values
   int attention_dim = 256;   ///< dot dimension of the visual attention and the scoring, SF 256
   double dropout = 0.5;      ///< SF 0.5
+  /// 0: the visual attention reads the panorama rows (SF); N > 0 (follower only): it reads a
+  /// learned projection LayerNorm(ReLU(W r)) of size N of each row, so f~_t is learned.
+  int visual_projection = 0;
+  /// The size of f~_t: visual_projection if on, else embedding_dim.
+  int attended_dim() const { return visual_projection > 0 ? visual_projection : embedding_dim; }
   /// Throws vln::DataError("recipe", "", "<recipe key>", ...) on bad values.
   void validate() const;
 };
@@ -55,8 +60,8 @@ struct FollowerStep {
   torch::Tensor h, c;              ///< [B, hidden] new LSTM state (before dropout)
   torch::Tensor h_tilde;           ///< [B, hidden] attended text context
   torch::Tensor visual_attention;  ///< [B, 36] weights over the panorama
-  torch::Tensor attended;          ///< [B, E] f~_t, the attended panorama feature the LSTM reads
-  torch::Tensor logits;            ///< [B, K], -inf where the candidate is padding
+  torch::Tensor attended;  ///< [B, attended_dim] f~_t, the attended panorama feature the LSTM reads
+  torch::Tensor logits;    ///< [B, K], -inf where the candidate is padding
 };
 
 class FollowerDecoderImpl : public torch::nn::Module {
@@ -75,6 +80,9 @@ class FollowerDecoderImpl : public torch::nn::Module {
   torch::nn::LSTMCell lstm_{nullptr};
   SoftDotAttention text_attention_{nullptr};
   EltwiseProdScoring scoring_{nullptr};
+  // config.visual_projection > 0 only; registered last, so parameters are unchanged when off.
+  torch::nn::Linear projection_{nullptr};
+  torch::nn::LayerNorm projection_norm_{nullptr};
 };
 TORCH_MODULE(FollowerDecoder);
 

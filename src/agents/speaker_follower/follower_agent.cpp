@@ -28,7 +28,7 @@ FollowerAgent::FollowerAgent(const Workspace& workspace, torch::Device device)
   model_ = models::FollowerModel(config);
   if (auto vectors = recipe_word_vectors(workspace))
     model_->encoder->use_word_vectors(vectors->first, vectors->second, recipe_.freeze_word_vectors);
-  causal_ = sf_attended_view_module(recipe_, config.embedding_dim, device_);
+  causal_ = sf_attended_view_module(recipe_, config, device_);
   model_->to(device_);
   optimizer_ = make_optimizer(recipe_, all_parameters());
 }

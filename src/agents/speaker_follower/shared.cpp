@@ -5,14 +5,30 @@
 namespace vln::agents {
 
 void refuse_unsupported_sf_options(const Recipe& recipe, const std::string& kind) {
-  if (recipe.causal && recipe.causal_attach != "attended_view")
+  const bool follower = kind == "follower";
+  const bool projected = recipe.visual_projection > 0;
+  if (!follower && projected)
+    throw recipe_error(
+        recipe, "model.visual_projection",
+        "the " + kind + " has no visual projection (set 0 for agent.kind \"" + kind + "\")");
+  if (!recipe.causal) return;
+  const std::string& attach = recipe.causal_attach;
+  if (!follower && attach != "attended_view")
     throw recipe_error(recipe, "causal.attach",
                        "the " + kind + " attaches the module to attended_view (agent.kind \"" +
-                           kind + "\"), got \"" + recipe.causal_attach + "\"");
-  if (recipe.visual_projection != 0)
-    throw recipe_error(recipe, "model.visual_projection",
-                       "the " + kind + " has no visual projection (set 0 for agent.kind \"" +
-                           kind + "\")");
+                           kind + "\"), got \"" + attach + "\"");
+  if (follower && attach != "attended_view" && attach != "candidate" &&
+      attach != "visual_projection")
+    throw recipe_error(recipe, "causal.attach",
+                       "the follower attaches the module to attended_view, candidate or "
+                       "visual_projection, got \"" +
+                           attach + "\"");
+  // One name per configuration: f~_t over projected rows is the visual_projection attachment.
+  if (follower && projected && attach != "visual_projection")
+    throw recipe_error(recipe, "causal.attach",
+                       "with model.visual_projection > 0 the follower's f~_t is the projection: "
+                       "use \"visual_projection\", got \"" +
+                           attach + "\"");
 }
 
 models::FollowerConfig sf_network_config(const Workspace& workspace, int embedding_dim,
@@ -24,14 +40,17 @@ models::FollowerConfig sf_network_config(const Workspace& workspace, int embeddi
   config.embedding_dim = embedding_dim;
   config.attention_dim = attention_dim;
   config.dropout = workspace.recipe.dropout;
+  config.visual_projection = workspace.recipe.visual_projection;
   return config;
 }
 
-models::CausalModule sf_attended_view_module(const Recipe& recipe, int embedding_dim,
+models::CausalModule sf_attended_view_module(const Recipe& recipe,
+                                             const models::FollowerConfig& config,
                                              torch::Device device) {
   if (!recipe.causal) return models::CausalModule(nullptr);
   models::CausalModuleConfig c;
-  c.visual_dim = c.action_dim = c.target_dim = embedding_dim;
+  c.visual_dim = c.target_dim = config.attended_dim();
+  c.action_dim = config.embedding_dim;
   c.alpha = recipe.causal_alpha;
   c.detach_target = recipe.causal_target == "detached";
   c.statistics = models::TargetStatistics::kRunning;  // f~ is learned
@@ -49,6 +68,8 @@ nlohmann::json sf_signature(const Workspace& workspace, const std::string& kind,
                 {"hidden", config.hidden},
                 {"attention_dim", config.attention_dim},
                 {"embedding_dim", config.embedding_dim}};
+  // Only when on, so the signatures of runs made before the option still match.
+  if (config.visual_projection > 0) s["model"]["visual_projection"] = config.visual_projection;
   s["causal"] = {{"enabled", recipe.causal},
                  {"attach", recipe.causal ? recipe.causal_attach : std::string()}};
   return s;

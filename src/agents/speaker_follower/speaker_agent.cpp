@@ -49,7 +49,7 @@ SpeakerAgent::SpeakerAgent(const Workspace& workspace, torch::Device device)
   model_ = models::SpeakerModel(config);
   if (auto vectors = recipe_word_vectors(workspace))
     model_->decoder->use_word_vectors(vectors->first, vectors->second, recipe_.freeze_word_vectors);
-  causal_ = sf_attended_view_module(recipe_, config.embedding_dim, device_);
+  causal_ = sf_attended_view_module(recipe_, config, device_);
   model_->to(device_);
   optimizer_ = make_optimizer(recipe_, all_parameters());
 }
@@ -77,9 +77,8 @@ torch::Tensor SpeakerAgent::padded_targets(
     rows.push_back(targets(ep->instruction));
     longest = std::max(longest, rows.back().size());
   }
-  auto out = torch::zeros({static_cast<std::int64_t>(rows.size()),
-                           static_cast<std::int64_t>(longest)},
-                          torch::kLong);
+  auto out = torch::zeros(
+      {static_cast<std::int64_t>(rows.size()), static_cast<std::int64_t>(longest)}, torch::kLong);
   auto a = out.accessor<std::int64_t, 2>();
   for (std::size_t i = 0; i < rows.size(); ++i)
     for (std::size_t l = 0; l < rows[i].size(); ++l)
@@ -160,8 +159,8 @@ StepLosses SpeakerAgent::train_step(const std::vector<const data::Episode*>& epi
   out.terms.emplace_back("causal", causal.loss());
   add_causal_stats(causal, out.stats);
   if (diagnose && !representations.empty())
-    add_causal_diagnostics(causal.weighted(), nll, all_parameters(),
-                           torch::cat(representations, 0), recipe_.causal_attach, out.stats);
+    add_causal_diagnostics(causal.weighted(), nll, all_parameters(), torch::cat(representations, 0),
+                           recipe_.causal_attach, out.stats);
   return out;
 }
 
@@ -262,8 +261,8 @@ std::vector<std::vector<std::int64_t>> SpeakerAgent::beam(const models::SpeakerE
       if (static_cast<std::int64_t>(done_b.size()) >= k || best_finished >= best_live)
         done[static_cast<std::size_t>(b)] = true;
       if (done[static_cast<std::size_t>(b)])
-        for (std::int64_t s = 0; s < k; ++s) next[static_cast<std::size_t>(b * k + s)].score =
-            minus_inf;
+        for (std::int64_t s = 0; s < k; ++s)
+          next[static_cast<std::size_t>(b * k + s)].score = minus_inf;
     }
     if (std::all_of(done.begin(), done.end(), [](bool d) { return d; })) break;
     auto order = torch::tensor(source, torch::kLong).to(device_);
@@ -299,8 +298,8 @@ std::vector<std::vector<std::string>> SpeakerAgent::describe(
   EvalScope eval_mode(*model_);
   const auto encoded = model_->encoder->forward(read_routes(episodes));
   const auto batch = static_cast<std::int64_t>(episodes.size());
-  const auto ids = options.mode == "beam" ? beam(encoded, batch, options.beam_size)
-                                          : greedy(encoded, batch);
+  const auto ids =
+      options.mode == "beam" ? beam(encoded, batch, options.beam_size) : greedy(encoded, batch);
   std::vector<std::vector<std::string>> out;
   out.reserve(ids.size());
   for (const auto& sentence : ids) {
@@ -320,8 +319,8 @@ std::vector<double> SpeakerAgent::score(const std::vector<const data::Episode*>&
         episodes.begin() + static_cast<std::ptrdiff_t>(start),
         episodes.begin() + static_cast<std::ptrdiff_t>(std::min(episodes.size(), start + chunk)));
     const auto encoded = model_->encoder->forward(read_routes(part));
-    const auto log_p = model_->target_log_probs(encoded, padded_targets(part),
-                                                workspace_.tokenizer->bos_id());
+    const auto log_p =
+        model_->target_log_probs(encoded, padded_targets(part), workspace_.tokenizer->bos_id());
     auto sums = log_p.sum(1).to(torch::kCPU, torch::kDouble);
     auto s = sums.accessor<double, 1>();
     for (std::int64_t i = 0; i < sums.size(0); ++i) out.push_back(s[i]);
@@ -335,7 +334,9 @@ std::vector<NamedModule> SpeakerAgent::modules() {
   return out;
 }
 
-std::vector<NamedOptimizer> SpeakerAgent::optimizers() { return {{"optimizer", optimizer_.get()}}; }
+std::vector<NamedOptimizer> SpeakerAgent::optimizers() {
+  return {{"optimizer", optimizer_.get()}};
+}
 
 nlohmann::json SpeakerAgent::signature() const {
   return sf_signature(workspace_, kind(), model_->config());

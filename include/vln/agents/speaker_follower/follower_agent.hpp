@@ -68,9 +68,10 @@ class FollowerAgent : public Agent {
 
   /// Builds the model (torch::manual_seed(recipe.seed) first) on `device`, its optimiser and
   /// an environment of recipe.batch_size agents; with causal.enabled the Causal Understanding
-  /// Module on `causal.attach attended_view` (digest 7: h_v = f~_t, h_a = u_t, target f~_{t+1},
-  /// running statistics). Another attachment or model.visual_projection -> DataError naming
-  /// the key.
+  /// Module (digest 7: h_v = f~_t, h_a = u_t, target f~_{t+1}, running statistics) on
+  /// `causal.attach` attended_view, candidate (the same transition: u_t is the chosen
+  /// candidate's row) or visual_projection (f~_t over the rows' learned projection, needs
+  /// model.visual_projection > 0). Other combinations -> DataError naming the key.
   FollowerAgent(const Workspace& workspace, torch::Device device);
 
   std::string kind() const override { return "follower"; }

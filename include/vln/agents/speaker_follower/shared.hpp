@@ -15,16 +15,20 @@
 
 namespace vln::agents {
 
-/// DataError naming causal.attach (anything but attended_view) or model.visual_projection
-/// (not 0) for agent.kind `kind`.
+/// DataError naming the key for what agent.kind `kind` does not have: the speaker attaches the
+/// module to attended_view only and has no visual projection; the follower attaches it to
+/// attended_view, candidate (the same transition: SF's action embedding u_t is the chosen
+/// candidate's row) or, with model.visual_projection > 0 and only then, visual_projection.
 void refuse_unsupported_sf_options(const Recipe& recipe, const std::string& kind);
 
 /// The recipe's sizes for SF networks over rows of `embedding_dim` values.
 models::FollowerConfig sf_network_config(const Workspace& workspace, int embedding_dim,
                                          int attention_dim);
 
-/// The module on attended_view when causal.enabled (else a null module), on `device`.
-models::CausalModule sf_attended_view_module(const Recipe& recipe, int embedding_dim,
+/// The module on f~_t (config.attended_dim()) and u_t (config.embedding_dim) when
+/// causal.enabled (else a null module), on `device`.
+models::CausalModule sf_attended_view_module(const Recipe& recipe,
+                                             const models::FollowerConfig& config,
                                              torch::Device device);
 
 /// A checkpoint's signature: the dataset's, the agent kind, the network sizes, the module.
