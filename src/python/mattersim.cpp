@@ -65,6 +65,18 @@ bool is_list_like(const py::handle& value) {
          !py::isinstance<py::bytes>(value);
 }
 
+// `value` as a T; a value of the wrong type raises TypeError naming the call and the argument.
+template <class T>
+T argument(const py::object& value, const char* call, const char* name, const char* expected) {
+  try {
+    return value.cast<T>();
+  } catch (const py::cast_error&) {
+    throw py::type_error(std::string(call) + ": argument '" + name + "': expected " + expected +
+                         ", got " +
+                         py::str(py::type::of(value).attr("__name__")).cast<std::string>());
+  }
+}
+
 class MatterSimulator {
  public:
   MatterSimulator() {
@@ -144,24 +156,34 @@ class MatterSimulator {
     const bool lists = is_list_like(scan_id);
     require_form("newEpisode", lists, "newEpisode(scanId, viewpointId, heading, elevation)",
                  "newEpisode([scanId, ...], [viewpointId, ...], [heading, ...], [elevation, ...])");
+    constexpr const char* kCall = "newEpisode";
     if (lists)
-      sim_->newEpisode(scan_id.cast<std::vector<std::string>>(),
-                       viewpoint_id.cast<std::vector<std::string>>(),
-                       heading.cast<std::vector<double>>(), elevation.cast<std::vector<double>>());
+      sim_->newEpisode(
+          argument<std::vector<std::string>>(scan_id, kCall, "scanId", "a list of str"),
+          argument<std::vector<std::string>>(viewpoint_id, kCall, "viewpointId", "a list of str"),
+          argument<std::vector<double>>(heading, kCall, "heading", "a list of float"),
+          argument<std::vector<double>>(elevation, kCall, "elevation", "a list of float"));
     else
-      sim_->newEpisode(0, scan_id.cast<std::string>(), viewpoint_id.cast<std::string>(),
-                       heading.cast<double>(), elevation.cast<double>());
+      sim_->newEpisode(0, argument<std::string>(scan_id, kCall, "scanId", "str"),
+                       argument<std::string>(viewpoint_id, kCall, "viewpointId", "str"),
+                       argument<double>(heading, kCall, "heading", "float"),
+                       argument<double>(elevation, kCall, "elevation", "float"));
   }
 
   void makeAction(const py::object& index, const py::object& heading, const py::object& elevation) {
     const bool lists = is_list_like(index);
     require_form("makeAction", lists, "makeAction(index, heading, elevation)",
                  "makeAction([index, ...], [heading, ...], [elevation, ...])");
+    constexpr const char* kCall = "makeAction";
     if (lists)
-      sim_->makeAction(index.cast<std::vector<int>>(), heading.cast<std::vector<double>>(),
-                       elevation.cast<std::vector<double>>());
+      sim_->makeAction(
+          argument<std::vector<int>>(index, kCall, "index", "a list of int"),
+          argument<std::vector<double>>(heading, kCall, "heading", "a list of float"),
+          argument<std::vector<double>>(elevation, kCall, "elevation", "a list of float"));
     else
-      sim_->makeAction(0, index.cast<int>(), heading.cast<double>(), elevation.cast<double>());
+      sim_->makeAction(0, argument<int>(index, kCall, "index", "int"),
+                       argument<double>(heading, kCall, "heading", "float"),
+                       argument<double>(elevation, kCall, "elevation", "float"));
   }
 
   // Copies: a state an agent keeps does not change under a later action, as in MatterSim.
