@@ -11,7 +11,9 @@
 #
 # Non-interactive and idempotent; run as root (or with sudo) on Debian 12. Environment:
 #   VLN_BUILD_DIR (default build), VLN_JOBS (default nproc), VLN_SKIP_INSTALL=1 to skip apt,
-#   VLN_FUZZ_SECONDS (default 30: each fuzz target's time in --test).
+#   VLN_FUZZ_SECONDS (default 30: each fuzz target's time in --test), VLN_PYTHON_SITE (where the
+#   vln.pth that makes `import MatterSim, vln` work goes; default: Debian's site directory for local
+#   additions, /usr/local/lib/python3.X/dist-packages, as root, else the user's site directory).
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -28,6 +30,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libfuzzer-14-dev libclang-rt-14-dev   # the fuzz step of --test (libFuzzer, ASan, UBSan)
   python3-nltk                            # test_eval_bleu_r2r: our BLEU against NLTK's corpus_bleu
+  pybind11-dev python3-dev python3-numpy  # src/python: the MatterSim and vln Python modules
 )
 
 install_packages() {
@@ -50,6 +53,26 @@ install_packages() {
 build() {
   cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release
   cmake --build "$build_dir" -j "$jobs"
+  install_python_path
+}
+
+# `import MatterSim` / `import vln` for Debian's python3: a vln.pth naming <build>/python (a
+# rebuild is picked up at once; delete the file to undo; `cmake --install` copies instead).
+install_python_path() {
+  local python=/usr/bin/python3 modules
+  modules="$(cd "$build_dir" && pwd)/python"
+  if [ ! -x "$python" ] || [ ! -d "$modules" ]; then return; fi
+  local site="${VLN_PYTHON_SITE:-}"
+  if [ -z "$site" ]; then
+    if [ "$(id -u)" = 0 ]; then
+      site="$("$python" -c 'import sysconfig; print(sysconfig.get_path("purelib"))')"
+    else
+      site="$("$python" -m site --user-site)"
+    fi
+  fi
+  mkdir -p "$site"
+  echo "$modules" > "$site/vln.pth"
+  echo "[setup] python: $site/vln.pth -> $modules (import MatterSim, vln)"
 }
 
 run_tests() {

@@ -32,3 +32,4 @@ set(VLN_PYTHON_INSTALL_DIR
   CACHE STRING "Where cmake --install puts the Python modules (relative to the prefix)")
 install(TARGETS vln_python LIBRARY DESTINATION ${VLN_PYTHON_INSTALL_DIR})
 install(FILES ${VLN_PYTHON_DIR}/MatterSim.py DESTINATION ${VLN_PYTHON_INSTALL_DIR})
+set(VLN_PYTHON_EXECUTABLE ${Python3_EXECUTABLE} CACHE INTERNAL "python3 the modules are built for")

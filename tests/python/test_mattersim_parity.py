@@ -6,8 +6,11 @@ shortest path of the fixture graphs. Every state must equal `vln_sim replay` on 
 every candidate list `vln_sim candidates` on the same views; the v0.2 batched API must give the
 v0.1 states.
 
-usage: test_mattersim_parity.py VLN_SIM CONNECTIVITY_DIR [CONNECTIVITY_DIR ...]
+usage: test_mattersim_parity.py [--scans N --starts K] VLN_SIM CONNECTIVITY_DIR [...]
+  --scans N, --starts K: only the first N scans of scans.txt and the first K start viewpoints of
+  each (every goal), for the real Matterport3D graphs; a missing directory skips (exit 77).
 """
+import argparse
 import math
 import os
 import sys
@@ -111,10 +114,10 @@ def move_to(recorder, candidate):
     recorder.act(candidate["idx"], 0, 0)
 
 
-def walk_shortest_paths(connectivity, scan, make_candidate, recorder, queries):
+def walk_shortest_paths(connectivity, scan, make_candidate, recorder, queries, starts):
     included, edges = read_graph(connectivity, scan)
     walked = 0
-    for s, start in enumerate(included):
+    for s, start in enumerate(included[:starts]):
         for goal in included:
             path = shortest_path(edges, start, goal) if goal != start else None
             if path is None:
@@ -186,15 +189,18 @@ def check_batched(connectivity, sweeps):
                   "v0.2 batch item %d step %d differs from v0.1" % (i, step))
 
 
-def main(vln_sim, connectivity_dirs):
+def main(vln_sim, connectivity_dirs, max_scans, starts):
     for connectivity in connectivity_dirs:
+        if not os.path.isdir(connectivity):
+            print("SKIPPED: %s is absent" % connectivity)
+            sys.exit(77)
         with open(os.path.join(connectivity, "scans.txt")) as f:
-            scans = f.read().split()
+            scans = f.read().split()[:max_scans]
         make_candidate = EnvDropCandidates(connectivity)
         recorder = Recorder(make_sim(connectivity))
         queries = []
-        walked = sum(walk_shortest_paths(connectivity, scan, make_candidate, recorder, queries)
-                     for scan in scans)
+        walked = sum(walk_shortest_paths(connectivity, scan, make_candidate, recorder, queries,
+                                         starts) for scan in scans)
         check(walked > 0 and queries, "%s: no shortest path was walked" % connectivity)
         steps = compare_states("shortest paths", recorder.episodes,
                                run_json_cli(vln_sim, "replay", connectivity,
@@ -212,6 +218,10 @@ def main(vln_sim, connectivity_dirs):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) < 3:
-        sys.exit(__doc__)
-    main(sys.argv[1], sys.argv[2:])
+    parser = argparse.ArgumentParser(usage=__doc__)
+    parser.add_argument("--scans", type=int, default=None)
+    parser.add_argument("--starts", type=int, default=None)
+    parser.add_argument("vln_sim")
+    parser.add_argument("connectivity", nargs="+")
+    args = parser.parse_args()
+    main(args.vln_sim, args.connectivity, args.scans, args.starts)
