@@ -15,8 +15,14 @@ namespace {
 // Python's math.radians(30): 30 * (pi / 180).
 const double kRadians30 = 30.0 * (geom::kPi / 180.0);
 
+// volatile so the compiler cannot rewrite pow(x, 2) as x * x: EnvDrop and Speaker-Follower
+// compute _loc_distance as np.sqrt(rel_heading ** 2 + rel_elevation ** 2), and CPython's float **
+// is C pow, which differs from x * x in the last bit for some angles (e.g. 0.4296 rad).
+volatile double g_two = 2.0;
+
 double loc_distance(const NavigableEntry& e) {
-  return std::sqrt(e.rel_heading * e.rel_heading + e.rel_elevation * e.rel_elevation);
+  const double two = g_two;
+  return std::sqrt(std::pow(e.rel_heading, two) + std::pow(e.rel_elevation, two));
 }
 }  // namespace
 

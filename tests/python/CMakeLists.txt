@@ -17,9 +17,10 @@ vln_add_python_test(python_readme_example integration test_readme_example.py
 if(TARGET vln_sim_cli)
   vln_add_python_test(python_mattersim_parity integration test_mattersim_parity.py
     $<TARGET_FILE:vln_sim_cli> ${fixtures}/graph ${fixtures}/eval/world/connectivity)
-  # The real Matterport3D graphs: 3 scans, every shortest path from 4 starts each.
-  vln_add_python_test(python_mattersim_parity_r2r r2r test_mattersim_parity.py --scans 3
-    --starts 4 $<TARGET_FILE:vln_sim_cli> ${VLN_SHARED_DATA}/connectivity)
+  # The real Matterport3D graphs: every scan, shortest paths from one start to 5 goals (~12 s;
+  # on these, x ** 2 != x * x for some angles, which EnvDrop's candidate distance follows).
+  vln_add_python_test(python_mattersim_parity_r2r r2r test_mattersim_parity.py --starts 1
+    --goals 5 $<TARGET_FILE:vln_sim_cli> ${VLN_SHARED_DATA}/connectivity)
 endif()
 if(TARGET vln_eval_tool)
   vln_add_python_test(python_scoring integration test_scoring.py $<TARGET_FILE:vln_eval_tool>

@@ -6,9 +6,10 @@ shortest path of the fixture graphs. Every state must equal `vln_sim replay` on 
 every candidate list `vln_sim candidates` on the same views; the v0.2 batched API must give the
 v0.1 states.
 
-usage: test_mattersim_parity.py [--scans N --starts K] VLN_SIM CONNECTIVITY_DIR [...]
-  --scans N, --starts K: only the first N scans of scans.txt and the first K start viewpoints of
-  each (every goal), for the real Matterport3D graphs; a missing directory skips (exit 77).
+usage: test_mattersim_parity.py [--scans N --starts K --goals G] VLN_SIM CONNECTIVITY_DIR [...]
+  --scans N, --starts K, --goals G: only the first N scans of scans.txt, the first K start
+  viewpoints of each and the first G goals of each start, for the real Matterport3D graphs; a
+  missing directory skips (exit 77).
 """
 import argparse
 import math
@@ -32,6 +33,7 @@ class EnvDropCandidates:
         self.sim = make_sim(connectivity)
         self.buffer = {}
         self.sweeps = []  # (episode for vln_sim replay, the states seen)
+        self.pow_cases = 0  # angles where x ** 2 (C pow) != x * x: the distance must follow **
 
     def sweep(self, scan, viewpoint, base_heading):
         episode = {"scanId": scan, "viewpointId": viewpoint, "heading": 0,
@@ -50,6 +52,8 @@ class EnvDropCandidates:
             heading = state.heading - base_heading
             for j, loc in enumerate(state.navigableLocations[1:]):
                 distance = loc_distance(loc)
+                self.pow_cases += any(x ** 2 != x * x for x in (loc.rel_heading,
+                                                                 loc.rel_elevation))
                 if loc.viewpointId not in found or distance < found[loc.viewpointId]["distance"]:
                     found[loc.viewpointId] = {
                         "viewpointId": loc.viewpointId, "pointId": ix, "idx": j + 1,
@@ -114,12 +118,12 @@ def move_to(recorder, candidate):
     recorder.act(candidate["idx"], 0, 0)
 
 
-def walk_shortest_paths(connectivity, scan, make_candidate, recorder, queries, starts):
+def walk_shortest_paths(connectivity, scan, make_candidate, recorder, queries, starts, goals):
     included, edges = read_graph(connectivity, scan)
     walked = 0
     for s, start in enumerate(included[:starts]):
-        for goal in included:
-            path = shortest_path(edges, start, goal) if goal != start else None
+        for goal in [vp for vp in included if vp != start][:goals]:
+            path = shortest_path(edges, start, goal)
             if path is None:
                 continue
             recorder.new_episode(scan, start, (0.7 * s + 0.3 * len(path)) % (2 * math.pi), 0)
@@ -189,7 +193,7 @@ def check_batched(connectivity, sweeps):
                   "v0.2 batch item %d step %d differs from v0.1" % (i, step))
 
 
-def main(vln_sim, connectivity_dirs, max_scans, starts):
+def main(vln_sim, connectivity_dirs, max_scans=None, starts=None, goals=None):
     for connectivity in connectivity_dirs:
         if not os.path.isdir(connectivity):
             print("SKIPPED: %s is absent" % connectivity)
@@ -200,7 +204,7 @@ def main(vln_sim, connectivity_dirs, max_scans, starts):
         recorder = Recorder(make_sim(connectivity))
         queries = []
         walked = sum(walk_shortest_paths(connectivity, scan, make_candidate, recorder, queries,
-                                         starts) for scan in scans)
+                                         starts, goals) for scan in scans)
         check(walked > 0 and queries, "%s: no shortest path was walked" % connectivity)
         steps = compare_states("shortest paths", recorder.episodes,
                                run_json_cli(vln_sim, "replay", connectivity,
@@ -213,15 +217,17 @@ def main(vln_sim, connectivity_dirs, max_scans, starts):
         module_lists = vln.Panorama(connectivity).candidate_lists([q for q, _, _ in queries])
         check(module_lists == cli_lists, "vln.Panorama.candidate_lists != vln_sim candidates")
         check_batched(connectivity, make_candidate.sweeps)
-        print("%s: %d shortest-path episodes, %d states, %d candidate lists: same as vln_sim"
-              % (connectivity, walked, steps, len(queries)))
+        print("%s: %d shortest-path episodes, %d states, %d candidate lists (%d angles where "
+              "x ** 2 != x * x): same as vln_sim" % (connectivity, walked, steps, len(queries),
+                                                     make_candidate.pow_cases))
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(usage=__doc__)
     parser.add_argument("--scans", type=int, default=None)
     parser.add_argument("--starts", type=int, default=None)
+    parser.add_argument("--goals", type=int, default=None)
     parser.add_argument("vln_sim")
     parser.add_argument("connectivity", nargs="+")
     args = parser.parse_args()
-    main(args.vln_sim, args.connectivity, args.scans, args.starts)
+    main(args.vln_sim, args.connectivity, args.scans, args.starts, args.goals)

@@ -24,7 +24,8 @@ struct PanoramaCandidate {
   double heading = 0;
   double elevation = 0;           ///< absolute elevation from the horizon (radians)
   double normalized_heading = 0;  ///< absolute: view heading + rel_heading in that view
-  /// sqrt(rel_heading^2 + rel_elevation^2) in view pointId: EnvDrop's 'distance' field
+  /// sqrt(rel_heading^2 + rel_elevation^2) in view pointId: EnvDrop's 'distance' field, with
+  /// C pow for the squares as Python's ** (x * x differs from it in the last bit for some angles)
   double angular_distance = 0;
   double distance = 0;  ///< metres (MatterSim rel_distance; not EnvDrop's 'distance')
 };
