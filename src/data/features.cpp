@@ -1,8 +1,12 @@
 #include "vln/data/features.hpp"
 
+#include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <array>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -371,6 +375,11 @@ void FeatureStore::add_key(const std::string& scan, const std::string& viewpoint
 
 void FeatureStore::add(const std::string& scan, const std::string& viewpoint, const float* views) {
   VLN_CHECK(dim_ > 0, "FeatureStore::add on a store without a dimension");
+  if (mapping_) {  // a mapped store grows on the heap
+    values_.assign(mapped_values_, mapped_values_ + keys_.size() * row_floats());
+    mapping_.reset();
+    mapped_values_ = nullptr;
+  }
   add_key(scan, viewpoint);
   values_.insert(values_.end(), views, views + row_floats());
 }
@@ -477,29 +486,57 @@ void FeatureStore::write_cache(const std::string& path, std::uint64_t tsv_size,
     put_string(viewpoints_[r]);
   }
   bytes.append((8 - bytes.size() % 8) % 8, '\0');  // float block 8-byte aligned
-  bytes.append(reinterpret_cast<const char*>(values_.data()), values_.size() * sizeof(float));
+  bytes.append(reinterpret_cast<const char*>(values()),
+               keys_.size() * row_floats() * sizeof(float));
   const std::uint64_t checksum = hash::content_hash(bytes);
   bytes.append(reinterpret_cast<const char*>(&checksum), sizeof(checksum));
   io::write_file_atomic(path, bytes);
 }
 
+namespace {
+
+// A whole file mapped read-only; empty files are not mapped (size 0, data nullptr).
+struct MappedFile {
+  std::shared_ptr<const void> mapping;
+  const char* data = nullptr;
+  std::uint64_t size = 0;
+};
+
+MappedFile map_file(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw DataError(path, "", "", "cannot open feature cache");
+  struct stat st {};
+  MappedFile file;
+  int map_error = 0;
+  if (::fstat(fd, &st) == 0 && st.st_size > 0) {
+    file.size = static_cast<std::uint64_t>(st.st_size);
+    void* base = ::mmap(nullptr, file.size, PROT_READ, MAP_PRIVATE, fd, 0);
+    if (base == MAP_FAILED) {
+      map_error = errno;
+    } else {
+      const std::size_t length = file.size;
+      file.mapping = std::shared_ptr<const void>(
+          base, [length](const void* p) { ::munmap(const_cast<void*>(p), length); });
+      file.data = static_cast<const char*>(base);
+    }
+  }
+  ::close(fd);
+  if (file.size > 0 && file.data == nullptr)
+    throw DataError(path, "", "",
+                    std::string("cannot map feature cache: ") + std::strerror(map_error));
+  return file;
+}
+
+}  // namespace
+
 FeatureStore FeatureStore::read_cache(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw DataError(path, "", "", "cannot open feature cache");
-  in.seekg(0, std::ios::end);
-  const auto file_size = static_cast<std::uint64_t>(in.tellg());
-  in.seekg(0);
-  // Every byte read goes through the checksum, compared with the trailer at the end.
-  hash::Hasher hasher;
-  auto read_hashed = [&](void* out, std::uint64_t n) {
-    if (n == 0) return true;
-    if (!in.read(static_cast<char*>(out), static_cast<std::streamsize>(n))) return false;
-    hasher.update(out, static_cast<std::size_t>(n));
-    return true;
-  };
+  const MappedFile file = map_file(path);
   CacheHeader h{};
-  if (file_size < sizeof(h) + kChecksumBytes || !read_hashed(&h, sizeof(h)) ||
-      std::memcmp(h.magic, kCacheMagic, sizeof(h.magic)) != 0)
+  if (file.size < sizeof(h) + kChecksumBytes) {
+    throw DataError(path, "", "header", "not a vln feature cache (bad magic)");
+  }
+  std::memcpy(&h, file.data, sizeof(h));
+  if (std::memcmp(h.magic, kCacheMagic, sizeof(h.magic)) != 0)
     throw DataError(path, "", "header", "not a vln feature cache (bad magic)");
   if (h.version != kCacheVersion)
     throw DataError(path, "", "version",
@@ -511,14 +548,14 @@ FeatureStore FeatureStore::read_cache(const std::string& path) {
   store.header.image_h = h.image_h;
   store.header.vfov = h.vfov;
   store.header.line_ending = h.crlf ? "\r\n" : "\n";
-  const std::uint64_t payload_end = file_size - kChecksumBytes;
+  const std::uint64_t payload_end = file.size - kChecksumBytes;
   std::uint64_t offset = sizeof(h);
   auto get_string = [&](std::string& s) {
     std::uint32_t n = 0;
-    if (offset + 4 > payload_end || !read_hashed(&n, sizeof(n)) || offset + 4 + n > payload_end)
-      throw DataError(path, "", "keys", "truncated cache");
-    s.resize(n);
-    if (!read_hashed(s.data(), n)) throw DataError(path, "", "keys", "truncated cache");
+    if (offset + 4 > payload_end) throw DataError(path, "", "keys", "truncated cache");
+    std::memcpy(&n, file.data + offset, sizeof(n));
+    if (offset + 4 + n > payload_end) throw DataError(path, "", "keys", "truncated cache");
+    s.assign(file.data + offset + 4, n);
     offset += 4 + n;
   };
   std::string scan, viewpoint;
@@ -529,27 +566,25 @@ FeatureStore FeatureStore::read_cache(const std::string& path) {
       throw DataError(path, "", "keys", "duplicate key " + scan + "_" + viewpoint);
     store.add_key(scan, viewpoint);
   }
-  char padding[8];
-  const std::uint64_t pad = (8 - offset % 8) % 8;
-  if (offset + pad > payload_end || !read_hashed(padding, pad))
-    throw DataError(path, "", "values", "truncated cache");
-  offset += pad;
+  offset += (8 - offset % 8) % 8;  // the float block is 8-byte aligned in the file
+  if (offset > payload_end) throw DataError(path, "", "values", "truncated cache");
   const std::uint64_t value_bytes = h.count * FeatureStore::kViews * h.dim * sizeof(float);
   if (offset + value_bytes != payload_end)
     throw DataError(path, "", "values",
                     "cache size mismatch: expected " +
                         std::to_string(offset + value_bytes + kChecksumBytes) +
-                        " bytes, file has " + std::to_string(file_size));
-  store.values_.resize(value_bytes / sizeof(float));
+                        " bytes, file has " + std::to_string(file.size));
   std::uint64_t stored = 0;
-  if (!read_hashed(store.values_.data(), value_bytes) ||
-      !in.read(reinterpret_cast<char*>(&stored), sizeof(stored)))
-    throw DataError(path, "", "values", "truncated cache");
-  if (stored != hasher.digest())
+  std::memcpy(&stored, file.data + payload_end, sizeof(stored));
+  const std::uint64_t computed =
+      hash::content_hash(std::string_view(file.data, static_cast<std::size_t>(payload_end)));
+  if (stored != computed)
     throw DataError(path, "", "checksum",
                     "the contents do not match the stored checksum (expected " +
-                        hash::to_hex(stored) + ", computed " + hash::to_hex(hasher.digest()) +
+                        hash::to_hex(stored) + ", computed " + hash::to_hex(computed) +
                         "): the cache is corrupt");
+  store.mapping_ = file.mapping;
+  store.mapped_values_ = reinterpret_cast<const float*>(file.data + offset);
   store.source_ = path;
   return store;
 }

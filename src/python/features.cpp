@@ -1,6 +1,7 @@
 // vln.FeatureStore: a feature TSV (read through its binary cache, data/features.hpp) whose
-// values numpy sees in place: every array is a read-only view of the store's one float block,
-// and holds a reference to the store so the memory outlives any `del store`.
+// values numpy sees in place: every array is a read-only view of the store's one float block
+// (the memory-mapped cache file once the cache exists), and holds a reference to the store so
+// the memory outlives any `del store`.
 #include "vln/data/features.hpp"
 
 #include <pybind11/numpy.h>
@@ -80,6 +81,9 @@ void bind_features(py::module_& m) {
                   "<data>/features/<name>.tsv of a dataset directory")
       .def_property_readonly("dim", &FeatureStore::dim, "feature size D")
       .def_property_readonly("source", &FeatureStore::source)
+      .def_property_readonly("memory_mapped", &FeatureStore::memory_mapped,
+                             "True when the values are the mapped cache file's pages (a read "
+                             "through a matching cache), False when parsed onto the heap")
       .def_property_readonly("image_w", [](const FeatureStore& s) { return s.header.image_w; })
       .def_property_readonly("image_h", [](const FeatureStore& s) { return s.header.image_h; })
       .def_property_readonly(

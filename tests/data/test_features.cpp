@@ -138,6 +138,31 @@ TEST(FeatureStore, CacheIsUsedWhenFreshAndEqual) {
   EXPECT_TRUE(vln::data::FeatureStore::cache_is_fresh(tsv, cache));
 }
 
+TEST(FeatureStore, CacheValuesAreMemoryMapped) {
+  TempDir tmp;
+  const std::string tsv = tmp.path() + "/f.tsv";
+  fs::copy_file(kFixtures + "/features_tiny.tsv", tsv);
+  const auto parsed = vln::data::FeatureStore::read_tsv(tsv);
+  EXPECT_FALSE(parsed.memory_mapped());
+  auto mapped = vln::data::FeatureStore::read_tsv(tsv);
+  ASSERT_TRUE(mapped.memory_mapped());
+  const auto copy = mapped;  // shares the mapping
+  EXPECT_TRUE(copy.memory_mapped());
+  EXPECT_EQ(copy.row(1), mapped.row(1));
+  // Replacing the cache (always by rename) leaves the mapped file's values in place.
+  fs::remove(vln::data::FeatureStore::cache_path(tsv));
+  parsed.write_cache(vln::data::FeatureStore::cache_path(tsv));
+  EXPECT_EQ(mapped.row(2)[5], expected_value(2, 1, 2));  // element 5 = view 1, dim 2
+  // add() moves the values to the heap first.
+  std::vector<float> extra(36 * 3, 7.0f);
+  mapped.add("scanZ", "z0", extra.data());
+  EXPECT_FALSE(mapped.memory_mapped());
+  for (std::size_t r = 0; r < parsed.size(); ++r)
+    EXPECT_EQ(std::memcmp(mapped.row(r), parsed.row(r), 36 * 3 * sizeof(float)), 0);
+  EXPECT_EQ(mapped.at("scanZ", "z0")[107], 7.0f);
+  EXPECT_TRUE(copy.memory_mapped());
+}
+
 namespace {
 // A copy of the fixture TSV with a cache built by read_tsv, in `dir`.
 std::string tsv_with_cache(const std::string& dir) {

@@ -12,9 +12,15 @@
 // rebuilt from the TSV, a corrupt one too, with a warning (a read-only directory just skips the
 // cache, with a warning). Nothing in it depends on the path or the time stamps, so a copied
 // dataset keeps using its cache and identical TSVs give byte-identical caches.
+//
+// A store read from a cache keeps its float block in the memory-mapped file (read-only,
+// MAP_PRIVATE; processes reading one dataset share the pages) instead of a heap copy; copies of
+// the store share the mapping, and add() first moves the values to the heap. Caches are only
+// ever replaced by rename (io::write_file_atomic), which leaves a mapped old file intact.
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <unordered_map>
@@ -47,7 +53,10 @@ class FeatureStore {
   const std::string& scan(std::size_t row) const { return scans_[row]; }
   const std::string& viewpoint(std::size_t row) const { return viewpoints_[row]; }
   /// 36*dim floats of row `row` (insertion order).
-  const float* row(std::size_t row) const { return values_.data() + row * row_floats(); }
+  const float* row(std::size_t row) const { return values() + row * row_floats(); }
+  /// True when the values live in a memory-mapped cache file (read_cache, or read_tsv with a
+  /// matching cache), false when they are on the heap (parsed from a TSV, or add()ed).
+  bool memory_mapped() const { return mapping_ != nullptr; }
   const std::string& source() const { return source_; }
   FeatureHeader header;
 
@@ -75,11 +84,14 @@ class FeatureStore {
 
  private:
   std::size_t row_floats() const { return static_cast<std::size_t>(kViews) * dim_; }
+  const float* values() const { return mapping_ ? mapped_values_ : values_.data(); }
   void add_key(const std::string& scan, const std::string& viewpoint);
 
   int dim_ = 0;
   std::vector<std::string> scans_, viewpoints_, keys_;
-  std::vector<float> values_;  ///< keys_.size() * 36 * dim_
+  std::vector<float> values_;             ///< keys_.size() * 36 * dim_ (unless memory-mapped)
+  std::shared_ptr<const void> mapping_;   ///< the mapped cache file, if the values are there
+  const float* mapped_values_ = nullptr;  ///< keys_.size() * 36 * dim_ inside mapping_
   std::unordered_map<std::string, std::size_t> index_;
   std::string source_;
 };
