@@ -21,12 +21,12 @@ def check(condition, message):
         fail(message)
 
 
-def make_sim(connectivity, batch_size=None):
+def make_sim(connectivity, batch_size=None, discretized=True):
     """EnvDrop's / Speaker-Follower's simulator: rendering off, 640x480, vfov 60, discretized.
     batch_size None: the v0.1 API (init); a number: the v0.2 API (setBatchSize, initialize)."""
     sim = MatterSim.Simulator()
     sim.setRenderingEnabled(False)
-    sim.setDiscretizedViewingAngles(True)
+    sim.setDiscretizedViewingAngles(discretized)
     sim.setCameraResolution(640, 480)
     sim.setCameraVFOV(math.radians(60))
     sim.setNavGraphPath(connectivity)
@@ -82,14 +82,14 @@ def run_cli(args):
     return proc.returncode, proc.stdout, proc.stderr
 
 
-def run_json_cli(binary, subcommand, connectivity, payload):
+def run_json_cli(binary, subcommand, connectivity, payload, *flags):
     """vln_sim replay|candidates on `payload` (written as JSON); returns the parsed output."""
     with tempfile.TemporaryDirectory() as tmp:
         src, out = os.path.join(tmp, "in.json"), os.path.join(tmp, "out.json")
         with open(src, "w") as f:
             json.dump(payload, f)
         code, _, err = run_cli([binary, subcommand, "--connectivity", connectivity,
-                                "--input", src, "--output", out])
+                                "--input", src, "--output", out, *flags])
         check(code == 0, "%s %s failed (%d): %s" % (binary, subcommand, code, err))
         with open(out) as f:
             return json.load(f)

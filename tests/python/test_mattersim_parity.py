@@ -4,7 +4,7 @@ the 36 views with makeAction(0, 1.0, 1.0 | 0), results buffered per viewpoint) a
 make_equiv_action (up/down to the row, turn right to the view, move by index) along every
 shortest path of the fixture graphs. Every state must equal `vln_sim replay` on the same actions,
 every candidate list `vln_sim candidates` on the same views; the v0.2 batched API must give the
-v0.1 states.
+v0.1 states; a walk with continuous viewing angles must equal `vln_sim replay --continuous`.
 
 usage: test_mattersim_parity.py [--scans N --starts K --goals G] VLN_SIM CONNECTIVITY_DIR [...]
   --scans N, --starts K, --goals G: only the first N scans of scans.txt, the first K start
@@ -193,6 +193,22 @@ def check_batched(connectivity, sweeps):
                   "v0.2 batch item %d step %d differs from v0.1" % (i, step))
 
 
+def check_continuous(vln_sim, connectivity, scans):
+    """Continuous viewing angles (setDiscretizedViewingAngles(False)): a walk that turns by
+    arbitrary angles and moves when it can equals vln_sim replay --continuous."""
+    recorder = Recorder(make_sim(connectivity, discretized=False))
+    for scan in scans:
+        for k, start in enumerate(read_graph(connectivity, scan)[0][:20]):
+            recorder.new_episode(scan, start, 0.37 * k, 0.05 * (k % 3) - 0.05)
+            for step in range(12):
+                state = recorder.sim.getState()
+                move = 1 if len(state.navigableLocations) > 1 and step % 3 == 2 else 0
+                recorder.act(move, 0.45 if step % 4 else -1.3, 0.6 if step % 5 == 4 else -0.2)
+    replayed = run_json_cli(vln_sim, "replay", connectivity,
+                            [e for e, _ in recorder.episodes], "--continuous")
+    return compare_states("continuous", recorder.episodes, replayed)
+
+
 def main(vln_sim, connectivity_dirs, max_scans=None, starts=None, goals=None):
     for connectivity in connectivity_dirs:
         if not os.path.isdir(connectivity):
@@ -217,6 +233,7 @@ def main(vln_sim, connectivity_dirs, max_scans=None, starts=None, goals=None):
         module_lists = vln.Panorama(connectivity).candidate_lists([q for q, _, _ in queries])
         check(module_lists == cli_lists, "vln.Panorama.candidate_lists != vln_sim candidates")
         check_batched(connectivity, make_candidate.sweeps)
+        steps += check_continuous(vln_sim, connectivity, scans)
         print("%s: %d shortest-path episodes, %d states, %d candidate lists (%d angles where "
               "x ** 2 != x * x): same as vln_sim" % (connectivity, walked, steps, len(queries),
                                                      make_candidate.pow_cases))
