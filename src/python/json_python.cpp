@@ -28,8 +28,11 @@ py::object json_to_python(const nlohmann::ordered_json& value) {
 }
 
 nlohmann::json python_to_json(const py::handle& value) {
-  // json.dumps writes floats in shortest round-trip form, so nothing is lost on the way.
-  const std::string text = py::module_::import("json").attr("dumps")(value).cast<std::string>();
+  // json.dumps writes floats in shortest round-trip form, so nothing is lost on the way; NaN and
+  // infinities are not JSON (ValueError).
+  const std::string text = py::module_::import("json")
+                               .attr("dumps")(value, py::arg("allow_nan") = false)
+                               .cast<std::string>();
   return nlohmann::json::parse(text);
 }
 
