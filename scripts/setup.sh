@@ -168,6 +168,8 @@ quickstart() {
   echo "          $runs/<recipe>/pictures/<instr_id>.png (the first val_unseen episodes)"
 }
 
+# Sourced (tests/python/test_setup_pth.py), it only defines the functions above.
+if (return 0 2>/dev/null); then return 0; fi
 install_packages
 build
 case "$mode" in

@@ -26,3 +26,5 @@ if(TARGET vln_eval_tool)
   vln_add_python_test(python_scoring integration test_scoring.py $<TARGET_FILE:vln_eval_tool>
     ${fixtures}/eval/world ${fixtures}/eval/results_hand.json)
 endif()
+vln_add_python_test(python_setup_pth integration test_setup_pth.py
+  ${PROJECT_SOURCE_DIR}/scripts/setup.sh ${PROJECT_BINARY_DIR})
