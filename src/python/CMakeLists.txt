@@ -21,6 +21,7 @@ pybind11_add_module(vln_python MODULE NO_EXTRAS
   module.cpp errors.cpp json_python.cpp mattersim.cpp scoring.cpp features.cpp candidates.cpp)
 target_link_libraries(vln_python PRIVATE vln::sim vln::eval vln::data vln::graph vln::core
   vln_warnings)
+target_compile_definitions(vln_python PRIVATE VLN_VERSION="${PROJECT_VERSION}")
 set_target_properties(vln_python PROPERTIES OUTPUT_NAME vln
   LIBRARY_OUTPUT_DIRECTORY ${VLN_PYTHON_DIR})
 configure_file(MatterSim.py ${VLN_PYTHON_DIR}/MatterSim.py COPYONLY)

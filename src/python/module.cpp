@@ -9,6 +9,7 @@ PYBIND11_MODULE(vln, m) {
       "vln_eval does (score_results), read precomputed view features without copying "
       "(FeatureStore), EnvDrop's panoramic candidates (Panorama) and a MatterSim-compatible "
       "simulator (vln.mattersim, also importable as MatterSim).";
+  m.attr("__version__") = VLN_VERSION;
   vln::python::register_errors(m);
   vln::python::bind_mattersim(m);
   vln::python::bind_scoring(m);
