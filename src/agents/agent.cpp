@@ -1,5 +1,6 @@
 #include "vln/agents/agent.hpp"
 
+#include "vln/agents/envdrop/envdrop_agent.hpp"
 #include "vln/agents/seq2seq/seq2seq_agent.hpp"
 #include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/agents/speaker_follower/speaker_agent.hpp"
@@ -31,8 +32,10 @@ std::unique_ptr<Agent> make_agent(const Workspace& workspace, torch::Device devi
   if (kind == "seq2seq") return std::make_unique<Seq2SeqAgent>(workspace, device);
   if (kind == "follower") return std::make_unique<FollowerAgent>(workspace, device);
   if (kind == "speaker") return std::make_unique<SpeakerAgent>(workspace, device);
+  if (kind == "envdrop") return std::make_unique<EnvDropAgent>(workspace, device);
   throw recipe_error(workspace.recipe, "agent.kind",
-                     "unknown agent \"" + kind + "\" (expected seq2seq, follower or speaker)");
+                     "unknown agent \"" + kind +
+                         "\" (expected seq2seq, follower, speaker or envdrop)");
 }
 
 std::optional<std::pair<torch::Tensor, torch::Tensor>> recipe_word_vectors(const Workspace& ws) {

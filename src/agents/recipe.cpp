@@ -33,11 +33,12 @@ const std::vector<Field>& schema() {
       {"agent.kind",
        Type::String,
        "seq2seq",
-       {"seq2seq", "follower", "speaker"},
+       {"seq2seq", "follower", "speaker", "envdrop"},
        "The agent trained and decoded (`vln::agents::make_agent`): `seq2seq` (Anderson et al. "
        "2018, low-level actions), `follower` (Speaker-Follower's follower, Fried et al. 2018, "
-       "panoramic actions) or `speaker` (Speaker-Follower's speaker: writes an instruction for a "
-       "route; validated and selected by BLEU)."},
+       "panoramic actions), `speaker` (Speaker-Follower's speaker: writes an instruction for a "
+       "route; validated and selected by BLEU) or `envdrop` (EnvDrop's listener, Tan et al. "
+       "2019, panoramic actions, IL or IL + A2C)."},
       {"data.dir",
        Type::String,
        "data/synthetic_r2r",
@@ -111,6 +112,20 @@ const std::vector<Field>& schema() {
       {"model.action_embedding", Type::Int, 32, {}, "Action embedding size (reference 32)."},
       {"model.hidden", Type::Int, 512, {}, "LSTM hidden size (reference 512)."},
       {"model.dropout", Type::Float, 0.5, {}, "Dropout probability (reference 0.5)."},
+      {"model.feature_dropout",
+       Type::Float,
+       0.3,
+       {},
+       "EnvDrop: dropout on the visual part (not the angle part) of the view and candidate "
+       "features at every decoder step (reference 0.3; back-translation 0.4). Other agents "
+       "ignore it."},
+      {"model.subout",
+       Type::String,
+       "max",
+       {"max", "tanh"},
+       "EnvDrop encoder's decoder initialisation: `max` = tanh(Linear(max over time of the "
+       "bidirectional context, padded zeros included)) (agent.bash), `tanh` = tanh(Linear([h_bwd "
+       "; h_fwd])). Other agents ignore it."},
       {"model.visual_projection",
        Type::Int,
        0,
@@ -133,7 +148,7 @@ const std::vector<Field>& schema() {
       {"causal.attach",
        Type::String,
        "input_feature",
-       {"input_feature", "visual_projection", "attended_context", "attended_view"},
+       {"input_feature", "visual_projection", "attended_context", "attended_view", "candidate"},
        "Where the module sits (Seq2Seq). `input_feature`: predict f_{t+1} from [f_t ; E_a(a_t)] "
        "(a fixed input: the loss cannot reach the policy, kept as the control); "
        "`visual_projection`: predict g_{t+1} from [g_t ; E_a(a_t)] (needs "
@@ -141,7 +156,10 @@ const std::vector<Field>& schema() {
        "[h~_t ; E_a(a_t)], the decoder's attended context. The follower (`agent.kind follower`): "
        "`attended_view`, predict f~_{t+1} from [f~_t ; u_t], the attended panorama feature and "
        "the chosen candidate's embedding (Speaker-Follower's row of the reference digest 7); the "
-       "speaker (`agent.kind speaker`) attaches it the same way to its route encoder."},
+       "speaker (`agent.kind speaker`) attaches it the same way to its route encoder. EnvDrop's "
+       "listener (`agent.kind envdrop`): `attended_view` predicts f~_{t+1} from [f~_t ; a~_t] "
+       "(the attended view feature and the angle embedding of the heading a_t left, fed at t+1), "
+       "`candidate` from [f~_t ; g_{t,a_t}] (the chosen candidate's feature)."},
       {"causal.target",
        Type::String,
        "detached",
@@ -160,6 +178,21 @@ const std::vector<Field>& schema() {
        {"teacher", "sample", "argmax"},
        "`teacher` forcing, `sample` (student forcing) or `argmax` (the model's own greedy "
        "choice)."},
+      {"train.ml_weight",
+       Type::Float,
+       0.2,
+       {},
+       "EnvDrop with `sample` feedback: weight of the teacher-forced rollout's imitation loss "
+       "(cross-entropy summed over batch and steps / B) beside the sampled rollout's A2C loss "
+       "(agent.bash 0.2; param.py default 0.05). `teacher` feedback weighs it 1. Other agents "
+       "ignore it."},
+      {"train.grad_clip",
+       Type::Float,
+       0.0,
+       {},
+       "Clip the gradient norm to this value before each optimiser step, per clip group of the "
+       "agent (EnvDrop: the encoder and the decoder separately, reference 40; other agents: all "
+       "parameters together); 0 = no clipping."},
       {"train.optimizer",
        Type::String,
        "adam",
@@ -369,6 +402,8 @@ Recipe to_struct(const json& doc, const std::string& source,
   r.hidden = m["hidden"];
   r.dropout = m["dropout"];
   r.visual_projection = m["visual_projection"];
+  r.feature_dropout = m["feature_dropout"];
+  r.subout = m["subout"];
   const auto& c = doc["causal"];
   r.causal = c["enabled"];
   r.causal_alpha = c["alpha"];
@@ -378,6 +413,8 @@ Recipe to_struct(const json& doc, const std::string& source,
   const auto& o = doc["train"];
   r.feedback = o["feedback"];
   r.optimizer = o["optimizer"];
+  r.ml_weight = o["ml_weight"];
+  r.grad_clip = o["grad_clip"];
   r.momentum = o["momentum"];
   r.lr = o["lr"];
   r.lr_schedule = o["lr_schedule"];
@@ -412,6 +449,10 @@ Recipe to_struct(const json& doc, const std::string& source,
   require(r.lr > 0, "train.lr", "expected > 0");
   require(r.weight_decay >= 0, "train.weight_decay", "expected >= 0");
   require(r.dropout >= 0 && r.dropout < 1, "model.dropout", "expected a value in [0, 1)");
+  require(r.feature_dropout >= 0 && r.feature_dropout < 1, "model.feature_dropout",
+          "expected a value in [0, 1)");
+  require(r.ml_weight >= 0, "train.ml_weight", "expected >= 0");
+  require(r.grad_clip >= 0, "train.grad_clip", "expected >= 0 (0 = no clipping)");
   require(r.causal_alpha >= 0, "causal.alpha", "expected >= 0");
   require(r.momentum >= 0, "train.momentum", "expected >= 0");
   require(r.visual_projection >= 0, "model.visual_projection", "expected >= 0 (0 = off)");

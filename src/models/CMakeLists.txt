@@ -1,4 +1,5 @@
-# LibTorch networks: Seq2Seq encoder/decoder and the Causal Understanding Module.
+# LibTorch networks: Seq2Seq, Speaker-Follower, EnvDrop's listener and the Causal Understanding
+# Module.
 vln_add_module(models
-  SOURCES causal_module.cpp seq2seq.cpp speaker_follower.cpp speaker.cpp
+  SOURCES causal_module.cpp seq2seq.cpp speaker_follower.cpp speaker.cpp envdrop.cpp
   PUBLIC_DEPS vln::core ${TORCH_LIBRARIES})

@@ -266,7 +266,9 @@ void Training::train_iteration(std::int64_t iter, TrainSummary& summary, Progres
 
   const bool pretraining = iter < recipe_.pretrain_iters;
   std::vector<const data::Episode*> batch;
-  const auto batch_size = static_cast<std::size_t>(recipe_.batch_size);
+  const auto batch_size =
+      static_cast<std::size_t>(recipe_.batch_size) *
+      static_cast<std::size_t>(agent_->batches_per_step());  // EnvDrop `sample`: two batches
   if (pretraining)
     for (auto i : pool_batcher_->next(batch_size)) batch.push_back(&pool_[i]);
   else
@@ -277,6 +279,9 @@ void Training::train_iteration(std::int64_t iter, TrainSummary& summary, Progres
     throw divergence_error(recipe_, iter + 1, *bad, lr_, last_checkpoint_);
   for (const auto& named : agent_->optimizers()) named.optimizer->zero_grad();
   losses.total.backward();
+  if (recipe_.grad_clip > 0)
+    for (const auto& group : agent_->gradient_clip_groups())
+      torch::nn::utils::clip_grad_norm_(group, recipe_.grad_clip);
   try {
     for (const auto& named : agent_->optimizers()) named.optimizer->step();
   } catch (const c10::Error& e) {  // e.g. a step size beyond the float range

@@ -60,11 +60,19 @@ class Agent {
   virtual std::string kind() const = 0;
   virtual Produces produces() const { return Produces::kRoutes; }
 
-  /// One training rollout on `episodes` (at most recipe.batch_size), with the modules in train
-  /// mode; gradients are the trainer's business (it calls total.backward()).
+  /// One training step on `episodes` (at most recipe.batch_size x batches_per_step()), with the
+  /// modules in train mode; gradients are the trainer's business (it calls total.backward()).
   /// `diagnose` asks for the costlier diagnostics (gradient ratios) this iteration.
   virtual StepLosses train_step(const std::vector<const data::Episode*>& episodes,
                                 bool diagnose) = 0;
+  /// How many consecutive batches of recipe.batch_size one train_step consumes: EnvDrop's
+  /// `sample` feedback rolls out teacher-forced on one batch and sampled on the next (digest
+  /// 6.3), so it asks for 2. The trainer draws that many batches' episodes at once.
+  virtual int batches_per_step() const { return 1; }
+  /// The parameter groups whose gradient norms the trainer clips (each separately) to
+  /// recipe.grad_clip when it is > 0. Default: every parameter as one group.
+  virtual std::vector<std::vector<torch::Tensor>> gradient_clip_groups() { return {parameters()}; }
+
   /// Decode `episodes` (at most recipe.batch_size) in eval mode without gradients: one results
   /// entry per episode, in order.
   virtual std::vector<eval::AgentResult> decode(const std::vector<const data::Episode*>& episodes,

@@ -20,7 +20,7 @@ namespace vln::agents {
 
 struct Recipe {
   std::string name;        ///< run name (informative)
-  std::string agent_kind;  ///< "seq2seq" | "follower" (agents::make_agent)
+  std::string agent_kind;  ///< "seq2seq" | "follower" | "speaker" | "envdrop" (make_agent)
   // ---- data
   std::string data_dir;      ///< dataset directory (relative paths: to the current dir)
   std::string connectivity;  ///< connectivity dir; "" = resolved by vln::data::Dataset
@@ -42,15 +42,20 @@ struct Recipe {
   bool freeze_word_vectors = true;  ///< with word_vectors: fixed, no embedding dropout
   double dropout = 0.5;
   int visual_projection = 0;  ///< 0 = off; else g_t = LayerNorm(ReLU(W f_t)) of this size
+  double feature_dropout = 0.3;  ///< EnvDrop: dropout on the visual part of view/candidate rows
+  std::string subout;            ///< EnvDrop encoder init: "max" | "tanh"
   // ---- causal understanding module
   bool causal = false;
   double causal_alpha = 1.0;
-  std::string causal_attach;  ///< "input_feature" | "visual_projection" | "attended_context"
+  std::string causal_attach;  ///< "input_feature" | "visual_projection" | "attended_context" |
+                              ///< "attended_view" | "candidate" (per agent kind)
   std::string causal_target;  ///< "detached" | "live"
   int causal_diagnostic_interval = 50;  ///< iterations between gradient-ratio measurements
   // ---- optimisation
   std::string feedback;   ///< "teacher" | "sample" (student forcing) | "argmax"
   std::string optimizer;  ///< "adam" | "rmsprop" | "sgd"
+  double ml_weight = 0.2;  ///< EnvDrop `sample`: weight of the teacher-forced IL loss
+  double grad_clip = 0;    ///< gradient-norm clip per agent clip group; 0 = off
   double momentum = 0;    ///< rmsprop / sgd
   double lr = 1e-4;
   std::string lr_schedule;  ///< "constant" | "linear" (linear decay to 0 at the last iter)

@@ -1,0 +1,187 @@
+#include "vln/models/envdrop.hpp"
+
+#include <limits>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "vln/core/error.hpp"
+
+namespace vln::models {
+
+void EnvDropConfig::validate() const {
+  auto positive = [](int value, const char* key) {
+    if (value <= 0)
+      throw DataError("recipe", "", key, "expected > 0, got " + std::to_string(value));
+  };
+  positive(vocab_size, "tokenizer.vocab_size");
+  positive(word_embedding, "model.word_embedding");
+  positive(action_embedding, "model.action_embedding");
+  positive(hidden, "model.hidden");
+  if (hidden % 2 != 0)
+    throw DataError("recipe", "", "model.hidden",
+                    "the bidirectional encoder has hidden/2 units per direction: expected an "
+                    "even size, got " + std::to_string(hidden));
+  VLN_CHECK(angle_dim > 0 && feature_dim >= 0,
+            "angle_dim " << angle_dim << " feature_dim " << feature_dim);
+  auto probability = [](double p, const char* key) {
+    if (!(p >= 0.0 && p < 1.0))
+      throw DataError("recipe", "", key,
+                      "expected a probability in [0, 1), got " + std::to_string(p));
+  };
+  probability(dropout, "model.dropout");
+  probability(feature_dropout, "model.feature_dropout");
+  if (subout != "max" && subout != "tanh")
+    throw DataError("recipe", "", "model.subout",
+                    "expected \"max\" or \"tanh\", got \"" + subout + "\"");
+}
+
+// ---- Encoder --------------------------------------------------------------------------------
+
+EnvDropEncoderImpl::EnvDropEncoderImpl(const EnvDropConfig& config)
+    : direction_hidden_(config.hidden / 2), max_subout_(config.subout == "max") {
+  config.validate();
+  embedding_ = register_module(
+      "embedding",
+      torch::nn::Embedding(
+          torch::nn::EmbeddingOptions(config.vocab_size, config.word_embedding).padding_idx(0)));
+  dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
+  forward_lstm_ = register_module("lstm_forward",
+                                  torch::nn::LSTMCell(config.word_embedding, direction_hidden_));
+  backward_lstm_ = register_module("lstm_backward",
+                                   torch::nn::LSTMCell(config.word_embedding, direction_hidden_));
+  encoder2decoder_ =
+      register_module("encoder2decoder", torch::nn::Linear(config.hidden, config.hidden));
+}
+
+// Stepping a cell over the padded batch and freezing each sequence outside its tokens gives a
+// packed LSTM's result: the backward direction starts at each sequence's last token.
+EnvDropEncoderImpl::Direction EnvDropEncoderImpl::run(torch::nn::LSTMCell& cell,
+                                                      const torch::Tensor& embeds,
+                                                      const torch::Tensor& lengths,
+                                                      bool backward) {
+  const auto batch = embeds.size(0), steps = embeds.size(1);
+  auto h = torch::zeros({batch, direction_hidden_}, embeds.options());
+  auto c = torch::zeros({batch, direction_hidden_}, embeds.options());
+  std::vector<torch::Tensor> outputs(static_cast<std::size_t>(steps));
+  for (std::int64_t k = 0; k < steps; ++k) {
+    const std::int64_t t = backward ? steps - 1 - k : k;
+    auto [h_next, c_next] = cell->forward(embeds.select(1, t), std::make_tuple(h, c));
+    auto active = lengths.gt(t).unsqueeze(1);  // [B, 1]
+    h = torch::where(active, h_next, h);
+    c = torch::where(active, c_next, c);
+    outputs[static_cast<std::size_t>(t)] = h_next * active.to(h_next.dtype());
+  }
+  return {torch::stack(outputs, 1), h, c};
+}
+
+EncoderOutput EnvDropEncoderImpl::forward(const torch::Tensor& tokens,
+                                          const torch::Tensor& lengths) {
+  VLN_CHECK(tokens.dim() == 2 && lengths.dim() == 1 && lengths.size(0) == tokens.size(0),
+            "tokens " << tokens.sizes() << " lengths " << lengths.sizes());
+  auto device_lengths = lengths.to(tokens.device(), torch::kLong);
+  auto embeds = dropout_->forward(embedding_->forward(tokens));
+  auto fwd = run(forward_lstm_, embeds, device_lengths, /*backward=*/false);
+  auto bwd = run(backward_lstm_, embeds, device_lengths, /*backward=*/true);
+  auto context = torch::cat({fwd.outputs, bwd.outputs}, 2);  // [B, L, hidden]
+  EncoderOutput out;
+  auto summary = max_subout_ ? std::get<0>(context.max(1)) : torch::cat({bwd.h, fwd.h}, 1);
+  out.h0 = torch::tanh(encoder2decoder_->forward(summary));
+  out.c0 = torch::cat({bwd.c, fwd.c}, 1);
+  out.context = dropout_->forward(context);
+  auto positions = torch::arange(tokens.size(1), tokens.options().dtype(torch::kLong));
+  out.pad_mask = positions.unsqueeze(0).ge(device_lengths.unsqueeze(1));
+  return out;
+}
+
+// ---- Attention over rows --------------------------------------------------------------------
+
+RowAttentionImpl::RowAttentionImpl(int query_dim, int row_dim) {
+  linear_in_ = register_module(
+      "linear_in", torch::nn::Linear(torch::nn::LinearOptions(query_dim, row_dim).bias(false)));
+}
+
+std::pair<torch::Tensor, torch::Tensor> RowAttentionImpl::forward(const torch::Tensor& query,
+                                                                  const torch::Tensor& rows) {
+  // Broadcast multiply + sum rather than bmm (LibTorch's CPU bmm is slow for these shapes).
+  auto target = linear_in_->forward(query).unsqueeze(1);  // [B, 1, R]
+  auto scores = (rows * target).sum(2);                   // [B, N]
+  auto weights = torch::softmax(scores, 1);
+  auto weighted = (rows * weights.unsqueeze(2)).sum(1);  // [B, R]
+  return {weighted, scores};
+}
+
+// ---- Decoder --------------------------------------------------------------------------------
+
+EnvDropDecoderImpl::EnvDropDecoderImpl(const EnvDropConfig& config)
+    : feature_dim_(config.feature_dim) {
+  config.validate();
+  const int rows = config.row_dim();
+  action_in_ =
+      register_module("action_in", torch::nn::Linear(config.angle_dim, config.action_embedding));
+  dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
+  feature_dropout_ =
+      register_module("feature_dropout", torch::nn::Dropout(config.feature_dropout));
+  view_attention_ = register_module("view_attention", RowAttention(config.hidden, rows));
+  lstm_ =
+      register_module("lstm", torch::nn::LSTMCell(config.action_embedding + rows, config.hidden));
+  text_attention_ = register_module("text_attention", SoftDotAttention(config.hidden));
+  candidate_scoring_ = register_module("candidate_scoring", RowAttention(config.hidden, rows));
+}
+
+torch::Tensor EnvDropDecoderImpl::drop_visual(const torch::Tensor& rows) {
+  if (feature_dim_ == 0) return rows;
+  const auto angles = rows.size(2) - feature_dim_;
+  return torch::cat({feature_dropout_->forward(rows.narrow(2, 0, feature_dim_)),
+                     rows.narrow(2, feature_dim_, angles)},
+                    2);
+}
+
+EnvDropStep EnvDropDecoderImpl::forward(const torch::Tensor& angle_input,
+                                        const torch::Tensor& views,
+                                        const torch::Tensor& candidates,
+                                        const torch::Tensor& candidate_padding,
+                                        const torch::Tensor& h_tilde, const torch::Tensor& c,
+                                        const EncoderOutput& encoded) {
+  VLN_CHECK(views.dim() == 3 && candidates.dim() == 3 && candidate_padding.dim() == 2 &&
+                candidate_padding.sizes() == candidates.sizes().slice(0, 2) &&
+                views.size(2) == candidates.size(2),
+            "views " << views.sizes() << " candidates " << candidates.sizes() << " padding "
+                     << candidate_padding.sizes());
+  EnvDropStep out;
+  out.action_embedding = dropout_->forward(torch::tanh(action_in_->forward(angle_input)));
+  auto dropped_views = drop_visual(views);
+  out.attended = view_attention_->forward(dropout_->forward(h_tilde), dropped_views).first;
+  std::tie(out.h, out.c) = lstm_->forward(torch::cat({out.action_embedding, out.attended}, 1),
+                                          std::make_tuple(h_tilde, c));
+  out.h_tilde =
+      text_attention_->forward(dropout_->forward(out.h), encoded.context, encoded.pad_mask).first;
+  out.candidates = drop_visual(candidates);
+  out.logits = candidate_scoring_->forward(dropout_->forward(out.h_tilde), out.candidates)
+                   .second.masked_fill(candidate_padding,
+                                       -std::numeric_limits<float>::infinity());
+  return out;
+}
+
+// ---- Critic ---------------------------------------------------------------------------------
+
+EnvDropCriticImpl::EnvDropCriticImpl(int hidden, double dropout) {
+  in_ = register_module("in", torch::nn::Linear(hidden, hidden));
+  dropout_ = register_module("dropout", torch::nn::Dropout(dropout));
+  out_ = register_module("out", torch::nn::Linear(hidden, 1));
+}
+
+torch::Tensor EnvDropCriticImpl::forward(const torch::Tensor& h) {
+  return out_->forward(dropout_->forward(torch::relu(in_->forward(h)))).squeeze(1);
+}
+
+// ---- Listener -------------------------------------------------------------------------------
+
+EnvDropListenerImpl::EnvDropListenerImpl(const EnvDropConfig& config) : config_(config) {
+  config_.validate();
+  encoder = register_module("encoder", EnvDropEncoder(config_));
+  decoder = register_module("decoder", EnvDropDecoder(config_));
+  critic = register_module("critic", EnvDropCritic(config_.hidden, config_.dropout));
+}
+
+}  // namespace vln::models
