@@ -298,12 +298,11 @@ TEST_F(EnvDropTinyWorld, CausalTermOnlyWithTheModuleOnEitherAttachment) {
     EXPECT_TRUE(losses.stats.contains("collapsed_dims"));
     // f~ comes from the view attention: the term reaches it through the prediction.
     EXPECT_GT(gradient_mass(agent, losses.terms[2].second, "decoder.view_attention."), 0.0);
-    const double action_in = gradient_mass(agent, losses.terms[2].second, "decoder.action_in.");
-    if (attach == "attended_view") {
-      EXPECT_GT(action_in, 0.0);  // h_a = a~_t
-    } else {
-      EXPECT_EQ(action_in, 0.0);  // h_a = the chosen candidate's row, a fixed feature
-    }
+    EXPECT_GT(gradient_mass(agent, losses.terms[2].second, "decoder.action_in."), 0.0);
+    // h_a: a~_t (action_embedding 8 columns) or the chosen candidate's row (row_dim columns).
+    const std::int64_t row_dim = ws.feature_dim() + sim::kAngleFeatureSize;
+    const auto predictor = agent.modules()[1].module->named_parameters()["predictor.weight"];
+    EXPECT_EQ(predictor.size(1), row_dim + (attach == "candidate" ? row_dim : 8));
   }
 }
 

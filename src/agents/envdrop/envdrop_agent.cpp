@@ -337,7 +337,7 @@ std::vector<int> EnvDropAgent::choose(const torch::Tensor& logits, const std::ve
 
 void EnvDropAgent::record_rl_step(RlRecord& rl, const models::EnvDropStep& step,
                                   const torch::Tensor& padding, const StepChoices& choices,
-                                  const sim::PanoramicEnv& env) const {
+                                  const sim::PanoramicEnv& env) {
   const auto& chosen = choices.chosen;
   auto log_probs = torch::log_softmax(step.logits, 1);
   // Padded candidates have probability 0 and log-probability -inf: 0 * -inf would be NaN.

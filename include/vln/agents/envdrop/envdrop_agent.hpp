@@ -93,7 +93,7 @@ class EnvDropAgent : public Agent {
                           EnvDropFeedback feedback) const;
   /// Records one sampled step: log pi(a_t), H(pi_t), V(h_t) and the rewards of the transitions.
   void record_rl_step(RlRecord& rl, const models::EnvDropStep& step, const torch::Tensor& padding,
-                      const StepChoices& choices, const sim::PanoramicEnv& env) const;
+                      const StepChoices& choices, const sim::PanoramicEnv& env);
   /// V(h_T) of the agents still running after the last step (0 for ended ones), detached.
   std::vector<double> bootstrap_values(const sim::PanoramicEnv& env,
                                        const torch::Tensor& h_tilde, const torch::Tensor& c,
