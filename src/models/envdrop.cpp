@@ -166,9 +166,9 @@ EnvDropStep EnvDropDecoderImpl::forward(const torch::Tensor& angle_input,
 // ---- Critic ---------------------------------------------------------------------------------
 
 EnvDropCriticImpl::EnvDropCriticImpl(int hidden, double dropout) {
-  in_ = register_module("in", torch::nn::Linear(hidden, hidden));
+  in_ = register_module("hidden_layer", torch::nn::Linear(hidden, hidden));
   dropout_ = register_module("dropout", torch::nn::Dropout(dropout));
-  out_ = register_module("out", torch::nn::Linear(hidden, 1));
+  out_ = register_module("value_layer", torch::nn::Linear(hidden, 1));
 }
 
 torch::Tensor EnvDropCriticImpl::forward(const torch::Tensor& h) {

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <string>
 #include <vector>
 
@@ -309,26 +310,31 @@ TEST_F(EnvDropTinyWorld, CausalTermOnlyWithTheModuleOnEitherAttachment) {
 // A short IL + RL run (train.feedback sample) decodes val_seen better than the random agent.
 TEST_F(EnvDropTinyWorld, ImitationPlusRlTrainingBeatsTheRandomAgent) {
   const auto dir = run_dir("il_rl");
-  auto r = recipe({"train.feedback=sample", "train.iters=40", "train.val_interval=40",
-                   "train.lr=0.003", "train.grad_clip=40", "model.dropout=0.1",
-                   "data.val_splits=[\"val_seen\"]"});
+  auto r = recipe({"train.feedback=sample", "train.iters=120", "train.val_interval=120",
+                   "train.lr=0.001", "train.grad_clip=40", "model.dropout=0.1",
+                   "model.hidden=64", "model.word_embedding=32", "data.val_splits=[\"val_seen\"]"});
   train::TrainOptions options;
   options.run_dir = dir;
   options.progress = false;
-  EXPECT_EQ(train::train_run(r, options).iterations, 40);
+  EXPECT_EQ(train::train_run(r, options).iterations, 120);
   const auto episodes = data::Dataset(g_world).load_episodes("val_seen");
   const auto decoded = train::decode_run(dir, episodes, "last", "", "", false);
   eval::Evaluator evaluator(*decoded.graphs, episodes, "val_seen");
   const auto trained = evaluator.evaluate(decoded.results, "envdrop").summary;
   const auto random = evaluator.evaluate(eval::random_agent(episodes, *decoded.graphs, 1), "random")
                           .summary;
+  std::cout << "val_seen: trained SR " << trained.success_rate << " NE " << trained.nav_error
+            << ", random SR " << random.success_rate << " NE " << random.nav_error << "\n";
   EXPECT_GT(trained.success_rate, random.success_rate + 0.1)
       << "trained SR " << trained.success_rate << " NE " << trained.nav_error << ", random SR "
       << random.success_rate << " NE " << random.nav_error;
   EXPECT_LT(trained.nav_error, random.nav_error);
   // Every train record names both terms.
-  for (const auto& line : read_log(dir))
-    if (line["type"] == "train") EXPECT_EQ(line["terms"], nlohmann::json({"il", "rl"}));
+  for (const auto& line : read_log(dir)) {
+    if (line["type"] == "train") {
+      EXPECT_EQ(line["terms"], nlohmann::json({"il", "rl"}));
+    }
+  }
   fs::remove_all(dir);
 }
 

@@ -115,7 +115,8 @@ class EnvDropCriticImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& h);
 
  private:
-  torch::nn::Linear in_{nullptr}, out_{nullptr};
+  torch::nn::Linear in_{nullptr}, out_{nullptr};  // "hidden_layer", "value_layer" ("in" is a
+                                                  // TorchScript keyword: archives would not load)
   torch::nn::Dropout dropout_{nullptr};
 };
 TORCH_MODULE(EnvDropCritic);
