@@ -21,7 +21,8 @@ void EnvDropConfig::validate() const {
   if (hidden % 2 != 0)
     throw DataError("recipe", "", "model.hidden",
                     "the bidirectional encoder has hidden/2 units per direction: expected an "
-                    "even size, got " + std::to_string(hidden));
+                    "even size, got " +
+                        std::to_string(hidden));
   VLN_CHECK(angle_dim > 0 && feature_dim >= 0,
             "angle_dim " << angle_dim << " feature_dim " << feature_dim);
   auto probability = [](double p, const char* key) {
@@ -58,8 +59,7 @@ EnvDropEncoderImpl::EnvDropEncoderImpl(const EnvDropConfig& config)
 // packed LSTM's result: the backward direction starts at each sequence's last token.
 EnvDropEncoderImpl::Direction EnvDropEncoderImpl::run(torch::nn::LSTMCell& cell,
                                                       const torch::Tensor& embeds,
-                                                      const torch::Tensor& lengths,
-                                                      bool backward) {
+                                                      const torch::Tensor& lengths, bool backward) {
   const auto batch = embeds.size(0), steps = embeds.size(1);
   auto h = torch::zeros({batch, direction_hidden_}, embeds.options());
   auto c = torch::zeros({batch, direction_hidden_}, embeds.options());
@@ -120,8 +120,7 @@ EnvDropDecoderImpl::EnvDropDecoderImpl(const EnvDropConfig& config)
   action_in_ =
       register_module("action_in", torch::nn::Linear(config.angle_dim, config.action_embedding));
   dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
-  feature_dropout_ =
-      register_module("feature_dropout", torch::nn::Dropout(config.feature_dropout));
+  feature_dropout_ = register_module("feature_dropout", torch::nn::Dropout(config.feature_dropout));
   view_attention_ = register_module("view_attention", RowAttention(config.hidden, rows));
   lstm_ =
       register_module("lstm", torch::nn::LSTMCell(config.action_embedding + rows, config.hidden));
@@ -138,8 +137,7 @@ torch::Tensor EnvDropDecoderImpl::drop_visual(const torch::Tensor& rows) {
 }
 
 EnvDropStep EnvDropDecoderImpl::forward(const torch::Tensor& angle_input,
-                                        const torch::Tensor& views,
-                                        const torch::Tensor& candidates,
+                                        const torch::Tensor& views, const torch::Tensor& candidates,
                                         const torch::Tensor& candidate_padding,
                                         const torch::Tensor& h_tilde, const torch::Tensor& c,
                                         const EncoderOutput& encoded) {
@@ -158,8 +156,7 @@ EnvDropStep EnvDropDecoderImpl::forward(const torch::Tensor& angle_input,
       text_attention_->forward(dropout_->forward(out.h), encoded.context, encoded.pad_mask).first;
   out.candidates = drop_visual(candidates);
   out.logits = candidate_scoring_->forward(dropout_->forward(out.h_tilde), out.candidates)
-                   .second.masked_fill(candidate_padding,
-                                       -std::numeric_limits<float>::infinity());
+                   .second.masked_fill(candidate_padding, -std::numeric_limits<float>::infinity());
   return out;
 }
 

@@ -2,7 +2,6 @@
 // and what it refuses, the IL and IL + RL training steps, the causal module's two attachments,
 // a short IL + RL run against the random agent, and --resume.
 #include <gtest/gtest.h>
-
 #include <unistd.h>
 
 #include <cmath>
@@ -41,17 +40,11 @@ class EnvDropTinyWorld : public ::testing::Test {
   }
 
   static agents::Recipe recipe(std::vector<std::string> extra = {}) {
-    std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"",
-                                     "data.features=synthetic",
-                                     "agent.kind=envdrop",
-                                     "model.word_embedding=16",
-                                     "model.action_embedding=8",
-                                     "model.hidden=24",
-                                     "train.batch_size=8",
-                                     "train.max_episode_len=8",
-                                     "train.optimizer=rmsprop",
-                                     "train.weight_decay=0",
-                                     "tokenizer.min_count=1"};
+    std::vector<std::string> sets = {
+        "data.dir=\"" + g_world + "\"", "data.features=synthetic",  "agent.kind=envdrop",
+        "model.word_embedding=16",      "model.action_embedding=8", "model.hidden=24",
+        "train.batch_size=8",           "train.max_episode_len=8",  "train.optimizer=rmsprop",
+        "train.weight_decay=0",         "tokenizer.min_count=1"};
     sets.insert(sets.end(), extra.begin(), extra.end());
     return agents::parse_recipe(nlohmann::json::object(), "test", sets);
   }
@@ -65,7 +58,8 @@ class EnvDropTinyWorld : public ::testing::Test {
   }
 
   static std::string run_dir(const std::string& name) {
-    auto dir = fs::temp_directory_path() / ("vln_envdrop_" + name + "_" + std::to_string(::getpid()));
+    auto dir =
+        fs::temp_directory_path() / ("vln_envdrop_" + name + "_" + std::to_string(::getpid()));
     fs::remove_all(dir);
     return dir.string();
   }
@@ -142,8 +136,8 @@ TEST(EnvDropModel, DecoderStepShapesAndPaddingMask) {
   candidates[0][1].zero_();  // agent 0: one candidate + STOP; agent 1: two + STOP
   candidates[1][2].zero_();
   auto padding = torch::tensor({0, 0, 1, 0, 0, 0}, torch::kBool).view({2, 3});
-  auto step = model->decoder->forward(torch::randn({2, 4}), views, candidates, padding,
-                                      encoded.h0, encoded.c0, encoded);
+  auto step = model->decoder->forward(torch::randn({2, 4}), views, candidates, padding, encoded.h0,
+                                      encoded.c0, encoded);
   EXPECT_EQ(step.h.sizes(), (std::vector<std::int64_t>{2, 12}));
   EXPECT_EQ(step.c.sizes(), (std::vector<std::int64_t>{2, 12}));
   EXPECT_EQ(step.h_tilde.sizes(), (std::vector<std::int64_t>{2, 12}));
@@ -155,7 +149,7 @@ TEST(EnvDropModel, DecoderStepShapesAndPaddingMask) {
   EXPECT_EQ(step.logits[0][1].item<float>(), 0.0f);  // STOP's zero row
   EXPECT_EQ(step.logits[1][2].item<float>(), 0.0f);
   EXPECT_TRUE(torch::isfinite(step.logits[1]).all().item<bool>());
-  EXPECT_TRUE(torch::allclose(step.attended[0], row, 1e-5, 1e-5));  // 36 equal rows
+  EXPECT_TRUE(torch::allclose(step.attended[0], row, 1e-5, 1e-5));    // 36 equal rows
   EXPECT_TRUE((step.action_embedding.abs() < 1).all().item<bool>());  // tanh
   // The next step reads h~_t as its recurrent state: a different h~ changes the outcome.
   auto again = model->decoder->forward(torch::randn({2, 4}), views, candidates, padding,
@@ -173,9 +167,9 @@ TEST(EnvDropModel, FeatureDropoutLeavesTheAngleColumns) {
   auto tokens = torch::tensor({4, 5, 2}, torch::kLong).view({1, 3});
   auto encoded = model->encoder->forward(tokens, torch::tensor({3}, torch::kLong));
   auto candidates = torch::ones({1, 40, 10});
-  auto step = model->decoder->forward(torch::zeros({1, 4}), torch::ones({1, 36, 10}), candidates,
-                                      torch::zeros({1, 40}, torch::kBool), encoded.h0,
-                                      encoded.c0, encoded);
+  auto step =
+      model->decoder->forward(torch::zeros({1, 4}), torch::ones({1, 36, 10}), candidates,
+                              torch::zeros({1, 40}, torch::kBool), encoded.h0, encoded.c0, encoded);
   auto visual = step.candidates.narrow(2, 0, 6), angles = step.candidates.narrow(2, 6, 4);
   EXPECT_TRUE(torch::equal(angles, torch::ones_like(angles)));
   EXPECT_TRUE(((visual == 0) | (visual == 2)).all().item<bool>());
@@ -223,8 +217,9 @@ TEST_F(EnvDropTinyWorld, FactoryBuildsTheListenerAndRefusesWhatItLacks) {
   EXPECT_EQ(refused_field({"train.feedback=argmax"}), "train.feedback");
   EXPECT_EQ(refused_field({"model.hidden=25"}), "model.hidden");  // two directions of hidden/2
   // The follower does not take the listener's candidate attachment.
-  EXPECT_EQ(refused_field({"agent.kind=follower", "causal.enabled=true", "causal.attach=candidate"}),
-            "causal.attach");
+  EXPECT_EQ(
+      refused_field({"agent.kind=follower", "causal.enabled=true", "causal.attach=candidate"}),
+      "causal.attach");
 }
 
 // Teacher forcing acts out the candidate teacher: every agent ends at its goal.
@@ -311,8 +306,8 @@ TEST_F(EnvDropTinyWorld, CausalTermOnlyWithTheModuleOnEitherAttachment) {
 TEST_F(EnvDropTinyWorld, ImitationPlusRlTrainingBeatsTheRandomAgent) {
   const auto dir = run_dir("il_rl");
   auto r = recipe({"train.feedback=sample", "train.iters=120", "train.val_interval=120",
-                   "train.lr=0.001", "train.grad_clip=40", "model.dropout=0.1",
-                   "model.hidden=64", "model.word_embedding=32", "data.val_splits=[\"val_seen\"]"});
+                   "train.lr=0.001", "train.grad_clip=40", "model.dropout=0.1", "model.hidden=64",
+                   "model.word_embedding=32", "data.val_splits=[\"val_seen\"]"});
   train::TrainOptions options;
   options.run_dir = dir;
   options.progress = false;
@@ -321,8 +316,8 @@ TEST_F(EnvDropTinyWorld, ImitationPlusRlTrainingBeatsTheRandomAgent) {
   const auto decoded = train::decode_run(dir, episodes, "last", "", "", false);
   eval::Evaluator evaluator(*decoded.graphs, episodes, "val_seen");
   const auto trained = evaluator.evaluate(decoded.results, "envdrop").summary;
-  const auto random = evaluator.evaluate(eval::random_agent(episodes, *decoded.graphs, 1), "random")
-                          .summary;
+  const auto random =
+      evaluator.evaluate(eval::random_agent(episodes, *decoded.graphs, 1), "random").summary;
   std::cout << "val_seen: trained SR " << trained.success_rate << " NE " << trained.nav_error
             << ", random SR " << random.success_rate << " NE " << random.nav_error << "\n";
   EXPECT_GT(trained.success_rate, random.success_rate + 0.1)

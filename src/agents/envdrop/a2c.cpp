@@ -31,9 +31,9 @@ std::vector<std::vector<double>> discounted_returns(const std::vector<std::vecto
   std::vector<std::vector<double>> returns(rewards.size());
   std::vector<double> running = bootstrap;
   for (std::size_t k = rewards.size(); k-- > 0;) {
-    VLN_CHECK(rewards[k].size() == running.size(),
-              "step " << k << " has " << rewards[k].size() << " rewards for " << running.size()
-                      << " agents");
+    VLN_CHECK(rewards[k].size() == running.size(), "step " << k << " has " << rewards[k].size()
+                                                           << " rewards for " << running.size()
+                                                           << " agents");
     for (std::size_t b = 0; b < running.size(); ++b)
       running[b] = rewards[k][b] + gamma * running[b];
     returns[k] = running;

@@ -18,11 +18,13 @@ void refuse_unsupported_options(const Recipe& recipe) {
       recipe.causal_attach != "candidate")
     throw recipe_error(recipe, "causal.attach",
                        "the envdrop listener attaches the module to attended_view or candidate, "
-                       "got \"" + recipe.causal_attach + "\"");
+                       "got \"" +
+                           recipe.causal_attach + "\"");
   if (recipe.feedback != "teacher" && recipe.feedback != "sample")
-    throw recipe_error(recipe, "train.feedback",
-                       "the envdrop listener trains with teacher (IL) or sample (IL + A2C), got \"" +
-                           recipe.feedback + "\"");
+    throw recipe_error(
+        recipe, "train.feedback",
+        "the envdrop listener trains with teacher (IL) or sample (IL + A2C), got \"" +
+            recipe.feedback + "\"");
   if (recipe.visual_projection != 0)
     throw recipe_error(recipe, "model.visual_projection",
                        "the envdrop listener has no visual projection (set 0)");
@@ -241,14 +243,15 @@ StepLosses EnvDropAgent::train_step(const std::vector<const data::Episode*>& epi
     for (const auto& [key, value] : rl.rl_stats.items()) out.stats[key] = value;
   }
   out.total = sum_of(policy_terms, device_);
-  if (causal) add_causal_term(*causal, reinforce ? 2 : 1, out.total, representations, diagnose, out);
+  if (causal)
+    add_causal_term(*causal, reinforce ? 2 : 1, out.total, representations, diagnose, out);
   return out;
 }
 
 void EnvDropAgent::add_causal_term(models::CausalLoss& causal, int rollouts,
                                    const torch::Tensor& policy_loss,
-                                   const std::vector<torch::Tensor>& representations,
-                                   bool diagnose, StepLosses& out) {
+                                   const std::vector<torch::Tensor>& representations, bool diagnose,
+                                   StepLosses& out) {
   // Averaged over the rollouts so that causal.alpha weighs one rollout's worth in either mode.
   auto term = causal.loss().to(device_) / static_cast<double>(rollouts);
   auto weighted = term * recipe_.causal_alpha;
@@ -281,7 +284,8 @@ std::vector<eval::AgentResult> EnvDropAgent::decode(
 
 // ---- Rollout --------------------------------------------------------------------------------
 
-models::EncoderOutput EnvDropAgent::encode_batch(const std::vector<const data::Episode*>& episodes) {
+models::EncoderOutput EnvDropAgent::encode_batch(
+    const std::vector<const data::Episode*>& episodes) {
   std::vector<std::vector<std::int64_t>> sequences;
   sequences.reserve(episodes.size());
   for (const auto* ep : episodes) sequences.push_back(encode(ep->instruction));
@@ -438,19 +442,18 @@ EnvDropRollout EnvDropAgent::rollout(sim::PanoramicEnv& env,
     const std::vector<int> teacher = env.teacher_choices();
     if (std::all_of(teacher.begin(), teacher.end(), [](int a) { return a == -1; })) break;
     const StepInputs in = step_inputs(env);
-    auto step = model_->decoder->forward(in.angle, in.views, in.candidates, in.padding, h_tilde,
-                                         c, encoded);
+    auto step = model_->decoder->forward(in.angle, in.views, in.candidates, in.padding, h_tilde, c,
+                                         encoded);
     h_tilde = step.h_tilde;
     c = step.c;
     tracker.observe(step);
     if (feedback == EnvDropFeedback::kTeacher) {
       std::vector<std::int64_t> targets(teacher.begin(), teacher.end());  // -1 = ignored
-      out.ml_loss =
-          out.ml_loss + torch::nn::functional::cross_entropy(
-                            step.logits, torch::tensor(targets, torch::kLong).to(device_),
-                            torch::nn::functional::CrossEntropyFuncOptions()
-                                .ignore_index(kIgnoreTarget)
-                                .reduction(torch::kSum));
+      out.ml_loss = out.ml_loss + torch::nn::functional::cross_entropy(
+                                      step.logits, torch::tensor(targets, torch::kLong).to(device_),
+                                      torch::nn::functional::CrossEntropyFuncOptions()
+                                          .ignore_index(kIgnoreTarget)
+                                          .reduction(torch::kSum));
     }
     const StepChoices choices = before_step(env, teacher, choose(step.logits, teacher, feedback));
     for (int a : choices.chosen) out.decisions += a != -1;

@@ -15,10 +15,10 @@ inline constexpr double kEntropyCoefficient = 0.01;
 
 /// One agent's decision at one step, as the reward sees it.
 struct Transition {
-  bool ended_before = false;     ///< the episode had already ended: reward 0, mask 0
-  bool stopped = false;          ///< the decision was STOP
-  double distance_before = 0;    ///< geodesic metres to the goal before the decision
-  double distance_after = 0;     ///< ... after it (== before for STOP)
+  bool ended_before = false;   ///< the episode had already ended: reward 0, mask 0
+  bool stopped = false;        ///< the decision was STOP
+  double distance_before = 0;  ///< geodesic metres to the goal before the decision
+  double distance_after = 0;   ///< ... after it (== before for STOP)
 };
 
 /// Rewards and masks of one step for a batch.

@@ -40,8 +40,8 @@ struct EnvDropRollout {
   torch::Tensor ml_loss;  ///< kTeacher: CE summed over batch and steps (not yet / B)
   torch::Tensor rl_loss;  ///< kSample: the A2C loss, already normalised by the total mask
   nlohmann::json rl_stats = nlohmann::json::object();  ///< kSample: rl_* numbers for the log
-  int steps = 0;                ///< decoder steps taken (<= max_episode_len)
-  std::int64_t decisions = 0;   ///< agent-steps of agents that had not ended
+  int steps = 0;                                       ///< decoder steps taken (<= max_episode_len)
+  std::int64_t decisions = 0;                          ///< agent-steps of agents that had not ended
   torch::Tensor representation;  ///< with the module: rows of f~_t it saw (detached)
 };
 
@@ -95,8 +95,8 @@ class EnvDropAgent : public Agent {
   void record_rl_step(RlRecord& rl, const models::EnvDropStep& step, const torch::Tensor& padding,
                       const StepChoices& choices, const sim::PanoramicEnv& env);
   /// V(h_T) of the agents still running after the last step (0 for ended ones), detached.
-  std::vector<double> bootstrap_values(const sim::PanoramicEnv& env,
-                                       const torch::Tensor& h_tilde, const torch::Tensor& c,
+  std::vector<double> bootstrap_values(const sim::PanoramicEnv& env, const torch::Tensor& h_tilde,
+                                       const torch::Tensor& c,
                                        const models::EncoderOutput& encoded);
   /// The A2C loss of a sampled rollout (digest 6.3), normalised by the total mask.
   torch::Tensor a2c_loss(const RlRecord& rl, const std::vector<double>& bootstrap,
