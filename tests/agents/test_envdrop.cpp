@@ -368,3 +368,34 @@ TEST_F(EnvDropTinyWorld, ResumeGivesTheUninterruptedResult) {
   fs::remove_all(straight);
   fs::remove_all(resumed);
 }
+
+// train.grad_clip: the trainer clips the listener's encoder and decoder gradients separately
+// (EnvDrop's two clip_grad_norm calls). With SGD at lr 1 a step moves each group by exactly its
+// clipped gradient, so each group moves by the clip norm; the critic gets no IL gradient.
+TEST_F(EnvDropTinyWorld, TrainerClipsTheEncoderAndDecoderGradientsSeparately) {
+  const double clip = 1e-3;
+  auto r =
+      recipe({"train.optimizer=sgd", "train.lr=1", "train.grad_clip=" + std::to_string(clip),
+              "train.iters=1", "train.val_interval=1", "model.dropout=0", "model.feature_dropout=0",
+              "data.val_splits=[\"val_seen\"]", "data.max_val_episodes=2"});
+  const auto dir = run_dir("clip");
+  train::TrainOptions options;
+  options.run_dir = dir;
+  options.progress = false;
+  train::train_run(r, options);
+  agents::Workspace ws(r, dir + "/tokenizer.txt");
+  agents::EnvDropAgent initial(ws, torch::kCPU), trained(ws, torch::kCPU);
+  train::load_checkpoint(dir + "/checkpoints/last.pt", trained.signature(), trained.modules(), {},
+                         false);
+  auto moved = [&](auto initial_part, auto trained_part) {
+    double squared = 0;
+    const auto a = initial_part->parameters(), b = trained_part->parameters();
+    for (std::size_t i = 0; i < a.size(); ++i)
+      squared += (b[i] - a[i]).pow(2).sum().template item<double>();
+    return std::sqrt(squared);
+  };
+  EXPECT_NEAR(moved(initial.model()->encoder, trained.model()->encoder), clip, 1e-3 * clip);
+  EXPECT_NEAR(moved(initial.model()->decoder, trained.model()->decoder), clip, 1e-3 * clip);
+  EXPECT_EQ(moved(initial.model()->critic, trained.model()->critic), 0.0);
+  fs::remove_all(dir);
+}
