@@ -75,7 +75,7 @@ TEST_F(AgentsTinyWorld, FactoryBuildsTheRecipesAgentAndRefusesUnknownKinds) {
   EXPECT_EQ(agent->signature()["model"]["hidden"], 24);
   // agent.kind is checked by the recipe schema, naming the key.
   try {
-    recipe({"agent.kind=\"envdrop\""});
+    recipe({"agent.kind=\"hamt\""});
     FAIL() << "accepted an unknown agent";
   } catch (const DataError& e) {
     EXPECT_EQ(e.field(), "agent.kind");

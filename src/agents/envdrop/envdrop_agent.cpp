@@ -60,6 +60,27 @@ models::CausalModule causal_module(const Recipe& recipe, const models::EnvDropCo
   return module;
 }
 
+// EnvDrop's criterion: CE summed over the batch (size_average False), ended agents ignored.
+torch::Tensor summed_cross_entropy(const torch::Tensor& logits, const std::vector<int>& teacher,
+                                   torch::Device device) {
+  std::vector<std::int64_t> targets(teacher.begin(), teacher.end());  // -1 = ended, ignored
+  return torch::nn::functional::cross_entropy(logits,
+                                              torch::tensor(targets, torch::kLong).to(device),
+                                              torch::nn::functional::CrossEntropyFuncOptions()
+                                                  .ignore_index(kIgnoreTarget)
+                                                  .reduction(torch::kSum));
+}
+
+std::vector<eval::AgentResult> trajectories(const sim::PanoramicEnv& env,
+                                            const std::vector<const data::Episode*>& episodes) {
+  std::vector<eval::AgentResult> results(episodes.size());
+  for (std::size_t i = 0; i < episodes.size(); ++i) {
+    results[i].instr_id = episodes[i]->instr_id;
+    results[i].trajectory = env.trajectory(i);
+  }
+  return results;
+}
+
 torch::Tensor sum_of(const std::vector<torch::Tensor>& terms, torch::Device device) {
   auto total = torch::zeros({}, torch::TensorOptions().device(device));
   for (const auto& t : terms) total = total + t;
@@ -447,14 +468,8 @@ EnvDropRollout EnvDropAgent::rollout(sim::PanoramicEnv& env,
     h_tilde = step.h_tilde;
     c = step.c;
     tracker.observe(step);
-    if (feedback == EnvDropFeedback::kTeacher) {
-      std::vector<std::int64_t> targets(teacher.begin(), teacher.end());  // -1 = ignored
-      out.ml_loss = out.ml_loss + torch::nn::functional::cross_entropy(
-                                      step.logits, torch::tensor(targets, torch::kLong).to(device_),
-                                      torch::nn::functional::CrossEntropyFuncOptions()
-                                          .ignore_index(kIgnoreTarget)
-                                          .reduction(torch::kSum));
-    }
+    if (feedback == EnvDropFeedback::kTeacher)
+      out.ml_loss = out.ml_loss + summed_cross_entropy(step.logits, teacher, device_);
     const StepChoices choices = before_step(env, teacher, choose(step.logits, teacher, feedback));
     for (int a : choices.chosen) out.decisions += a != -1;
     tracker.remember(step, choices.chosen, choices.candidate_counts, device_);
@@ -465,13 +480,7 @@ EnvDropRollout EnvDropAgent::rollout(sim::PanoramicEnv& env,
   if (feedback == EnvDropFeedback::kSample)
     out.rl_loss = a2c_loss(rl, bootstrap_values(env, h_tilde, c, encoded), out.rl_stats);
   if (!tracker.representations.empty()) out.representation = torch::cat(tracker.representations, 0);
-  if (results) {
-    results->assign(episodes.size(), {});
-    for (std::size_t i = 0; i < episodes.size(); ++i) {
-      (*results)[i].instr_id = episodes[i]->instr_id;
-      (*results)[i].trajectory = env.trajectory(i);
-    }
-  }
+  if (results) *results = trajectories(env, episodes);
   return out;
 }
 
