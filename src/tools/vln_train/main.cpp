@@ -39,7 +39,8 @@ void watch_stop_signals() {
 
 int main(int argc, char** argv) {
   CLI::App app{
-      "Train a VLN agent (agent.kind: seq2seq | follower | speaker) from a recipe (docs/recipes.md)."};
+      "Train a VLN agent (agent.kind: seq2seq | follower | speaker | envdrop) from a recipe "
+      "(docs/recipes.md)."};
   std::string recipe_path, data_dir, connectivity, out_dir, log_level = "info";
   std::vector<std::string> overrides;
   bool resume = false, no_progress = false, schema = false;
