@@ -216,9 +216,9 @@ TEST_F(EnvDropTinyWorld, FactoryBuildsTheListenerAndRefusesWhatItLacks) {
   EXPECT_EQ(refused_field({"causal.enabled=true", "causal.attach=sideways"}), "causal.attach");
   EXPECT_EQ(refused_field({"train.feedback=argmax"}), "train.feedback");
   EXPECT_EQ(refused_field({"model.hidden=25"}), "model.hidden");  // two directions of hidden/2
-  // The follower does not take the listener's candidate attachment.
+  // Seq2Seq does not take the panoramic agents' candidate attachment.
   EXPECT_EQ(
-      refused_field({"agent.kind=follower", "causal.enabled=true", "causal.attach=candidate"}),
+      refused_field({"agent.kind=seq2seq", "causal.enabled=true", "causal.attach=candidate"}),
       "causal.attach");
 }
 
