@@ -10,7 +10,9 @@
 #   greedy     vln_eval --run OUT/follower on val_seen, val_unseen, test
 #   pragmatic  vln_eval --run OUT/follower --decode pragmatic --speaker OUT/speaker, lambda chosen
 #              on val_seen, reported on val_unseen and test
-# A stage that finished leaves OUT/.done_<stage> (its command); rerunning the script skips those
+# A stage that finished leaves OUT/.done_<stage> (its command) and a line "stage, wall seconds, CPU
+# seconds" in OUT/stage_times.tsv (CPU = user + system of its processes: on an idle machine
+# with one thread per process, about its wall time); rerunning the script skips those
 # and continues an interrupted training stage with --resume, so a killed pipeline resumes where it
 # stopped. Every run records what it was built from (run.json; the augmentation file's
 # provenance names the speaker run and checkpoint).
@@ -44,7 +46,17 @@ for kv in ${VLN_SF_FOLLOWER_SET:-}; do follower_sets+=(--set "$kv"); done
 export OPENBLAS_NUM_THREADS=1
 mkdir -p "$out"
 
-# stage NAME CMD...: run CMD unless NAME is done; mark it done after.
+# CPU seconds (user + system) of this shell's finished children: /proc/<pid>/stat's cutime and
+# cstime, in clock ticks.
+children_cpu_ticks() {
+  local stat
+  read -r stat < "/proc/$$/stat"
+  local fields=(${stat##*) })
+  echo $((fields[13] + fields[14]))
+}
+
+# stage NAME CMD...: run CMD unless NAME is done; mark it done after, and append its wall and CPU
+# seconds to OUT/stage_times.tsv.
 stage() {
   local name=$1
   shift
@@ -53,8 +65,14 @@ stage() {
     return
   fi
   echo "[pipeline] $name"
+  local started=$SECONDS cpu_before
+  cpu_before=$(children_cpu_ticks)
   "$@"
   printf '%s\n' "$*" > "$out/.done_$name"
+  local ticks=$(($(children_cpu_ticks) - cpu_before)) hz
+  hz=$(getconf CLK_TCK)
+  printf '%s\t%d\t%d.%02d\n' "$name" $((SECONDS - started)) $((ticks / hz)) $((ticks % hz * 100 / hz)) \
+    >> "$out/stage_times.tsv"
 }
 
 interrupted() {  # what a kill in the middle of stage $1 leaves behind, for the resume test

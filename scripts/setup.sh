@@ -118,7 +118,8 @@ quickstart() {
   # same learned projection g_t (causal.attach visual_projection); seq2seq_quick is the
   # reference architecture.
   local recipes="seq2seq_quick seq2seq_projection_quick seq2seq_projection_causal_quick
-                 follower_quick follower_causal_quick speaker_quick speaker_causal_quick"
+                 follower_quick follower_causal_quick speaker_quick speaker_causal_quick
+                 envdrop_il_rl_quick envdrop_il_rl_causal_quick"
   for recipe in $recipes; do
     "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$runs/$recipe"
   done
@@ -160,9 +161,12 @@ quickstart() {
     --row "Speaker-Follower follower + CUM=$runs/follower_causal_quick" \
     --row "Speaker-Follower pragmatic (beam 5)=$runs/follower_quick/results_{split}_pragmatic_beam5.json" \
     --row "Speaker-Follower pragmatic + CUM=$runs/follower_causal_quick/results_{split}_pragmatic_beam5.json" \
+    --row "EnvDrop listener (IL + RL)=$runs/envdrop_il_rl_quick" \
+    --row "EnvDrop listener (IL + RL) + CUM=$runs/envdrop_il_rl_causal_quick" \
     --paired "Seq2Seq, projection g_t:Seq2Seq, projection g_t + CUM" \
     --paired "Speaker-Follower follower (panoramic):Speaker-Follower follower + CUM" \
-    --paired "Speaker-Follower pragmatic (beam 5):Speaker-Follower pragmatic + CUM"
+    --paired "Speaker-Follower pragmatic (beam 5):Speaker-Follower pragmatic + CUM" \
+    --paired "EnvDrop listener (IL + RL):EnvDrop listener (IL + RL) + CUM"
   echo
   echo "pictures: $runs/<recipe>/curves.png (loss and validation curves) and"
   echo "          $runs/<recipe>/pictures/<instr_id>.png (the first val_unseen episodes)"

@@ -103,7 +103,7 @@ std::vector<eval::AgentResult> choose_routes(const SplitCandidates& split, doubl
     const auto k = pragmatic_choice(s.speaker, s.follower, lambda, split.sigma_speaker,
                                     split.sigma_follower);
     out[i].instr_id = split.episodes[i].instr_id;
-    out[i].trajectory = physical ? s.routes[k].physical_trajectory : s.routes[k].trajectory;
+    out[i].trajectory = physical ? s.routes[k].physical_trajectory() : s.routes[k].trajectory;
   }
   return out;
 }

@@ -124,7 +124,7 @@ std::pair<double, std::vector<data::TrajectoryPoint>> forced_score(
 // ends where the route ends.
 void expect_a_walk_to_the_route_end(const graph::ScanGraph& g, const data::Episode& episode,
                                     const agents::RouteCandidate& r) {
-  const auto& walk = r.physical_trajectory;
+  const auto walk = r.physical_trajectory();
   ASSERT_FALSE(walk.empty());
   EXPECT_EQ(walk.front().viewpoint, episode.path.front());
   EXPECT_EQ(walk.back().viewpoint, r.trajectory.back().viewpoint);

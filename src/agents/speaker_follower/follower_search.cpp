@@ -135,9 +135,9 @@ void walk_tree(const EpisodeSearch& s, const graph::ScanGraph& g, int from, int 
   for (auto it = down.rbegin(); it != down.rend(); ++it) append_point(walk, point_of(g, node(*it)));
 }
 
-RouteCandidate candidate_of(const EpisodeSearch& s, const sim::SpeakerFollowerEnv& env,
-                            const graph::ScanGraph& g, int id,
-                            const std::vector<data::TrajectoryPoint>& explored, int explored_end) {
+RouteCandidate candidate_of(
+    const EpisodeSearch& s, const sim::SpeakerFollowerEnv& env, const graph::ScanGraph& g, int id,
+    const std::shared_ptr<const std::vector<data::TrajectoryPoint>>& explored, int explored_end) {
   const Node& end = s.nodes[static_cast<std::size_t>(id)];
   RouteCandidate c;
   c.score = end.score;
@@ -153,8 +153,10 @@ RouteCandidate candidate_of(const EpisodeSearch& s, const sim::SpeakerFollowerEn
   std::reverse(c.route.begin(), c.route.end());
   c.start_heading = s.nodes.front().state.trajectory.front().heading;
   c.trajectory = env.trajectory(end.state);
-  c.physical_trajectory = explored;
-  walk_tree(s, g, explored_end, id, c.physical_trajectory);
+  c.explored = explored;
+  c.physical_ending = {explored->back()};  // the walk's last point, for walk_tree
+  walk_tree(s, g, explored_end, id, c.physical_ending);
+  c.physical_ending.erase(c.physical_ending.begin());
   return c;
 }
 
@@ -175,7 +177,9 @@ std::vector<std::vector<RouteCandidate>> collect(const std::vector<EpisodeSearch
       at = id;
       if (trace) trace->expanded[e].push_back(key_of(s.nodes[static_cast<std::size_t>(id)].state));
     }
-    for (int id : s.completed) out[e].push_back(candidate_of(s, env, g, id, explored, at));
+    const auto shared =
+        std::make_shared<const std::vector<data::TrajectoryPoint>>(std::move(explored));
+    for (int id : s.completed) out[e].push_back(candidate_of(s, env, g, id, shared, at));
     std::stable_sort(
         out[e].begin(), out[e].end(),
         [](const RouteCandidate& a, const RouteCandidate& b) { return a.score > b.score; });
@@ -184,6 +188,13 @@ std::vector<std::vector<RouteCandidate>> collect(const std::vector<EpisodeSearch
 }
 
 }  // namespace
+
+std::vector<data::TrajectoryPoint> RouteCandidate::physical_trajectory() const {
+  std::vector<data::TrajectoryPoint> walk;
+  if (explored) walk = *explored;
+  walk.insert(walk.end(), physical_ending.begin(), physical_ending.end());
+  return walk;
+}
 
 sim::SpeakerFollowerEnv& FollowerAgent::search_env(std::size_t agents) {
   if (!search_env_ || search_env_->capacity() < agents)

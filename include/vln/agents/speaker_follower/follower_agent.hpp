@@ -47,12 +47,16 @@ struct RouteCandidate {
   double start_heading = 0;  ///< radians, the episode's start heading
   /// The route acted out: start + the state after every low-level action (a results entry).
   std::vector<data::TrajectoryPoint> trajectory;
-  /// Every state the search visited, in the order it expanded them, walked along the search
-  /// tree (up to the common ancestor, down to the next state: consecutive points are the same
-  /// or neighbouring viewpoints), ending with this route's last state; one point per panoramic
-  /// state (viewpoint, heading, elevation). For --physical-traversal (digest 5.5). The same walk
-  /// for every candidate of an episode but its ending.
-  std::vector<data::TrajectoryPoint> physical_trajectory;
+  /// The search's walk over every state it expanded, in order, along the search tree (up to the
+  /// common ancestor, down to the next state: consecutive points are the same or neighbouring
+  /// viewpoints); one point per panoramic state (viewpoint, heading, elevation). Shared by the
+  /// episode's candidates: one copy per episode, not one per candidate (thousands of points).
+  std::shared_ptr<const std::vector<data::TrajectoryPoint>> explored;
+  /// The walk on from the end of `explored` down to this route's last state.
+  std::vector<data::TrajectoryPoint> physical_ending;
+  /// explored + physical_ending: every state the search visited, ending with this route's last
+  /// state. For --physical-traversal (digest 5.5).
+  std::vector<data::TrajectoryPoint> physical_trajectory() const;
 };
 
 /// What a search expanded, per episode (for tests and diagnostics).
