@@ -24,7 +24,7 @@ jobs="${VLN_JOBS:-$(nproc)}"
 
 packages=(
   build-essential cmake ninja-build pkg-config git
-  libtorch-dev libopenblas-dev            # OpenBLAS: without it LibTorch uses the reference BLAS (~20x slower)
+  libtorch-dev libgloo-dev libopenblas-dev            # OpenBLAS: without it LibTorch uses the reference BLAS (~20x slower)
   libembree-dev libopencv-dev libeigen3-dev nlohmann-json3-dev
   libsentencepiece-dev libboost-graph-dev libcli11-dev libxxhash-dev
   libgtest-dev libgmock-dev libbenchmark-dev

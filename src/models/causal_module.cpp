@@ -138,7 +138,8 @@ void CausalLoss::add(const torch::Tensor& visual_t, const torch::Tensor& action_
 }
 
 torch::Tensor CausalLoss::loss() const {
-  return loss_.defined() ? loss_ : torch::zeros({});
+  // No transition yet: a zero on the module's device (a bare zeros({}) would be on the CPU).
+  return loss_.defined() ? loss_ : torch::zeros({}, module_->target_mean().options());
 }
 
 torch::Tensor CausalLoss::weighted() const {

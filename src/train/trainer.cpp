@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <iomanip>
 #include <optional>
 #include <sstream>
@@ -15,6 +16,7 @@
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
 #include "vln/core/progress.hpp"
+#include "vln/eval/bleu.hpp"
 #include "vln/train/batcher.hpp"
 #include "vln/train/checkpoint.hpp"
 #include "vln/train/provenance.hpp"
@@ -22,7 +24,6 @@
 #include "vln/train/run_lock.hpp"
 #include "vln/train/run_log.hpp"
 #include "vln/train/selection.hpp"
-#include "vln/eval/bleu.hpp"
 #include "vln/train/speaker_run.hpp"
 
 namespace vln::train {
@@ -103,6 +104,20 @@ json augmentation_record(const Recipe& recipe, std::size_t episodes) {
   return out;
 }
 
+// How the ranks' gradients combine so that N ranks x B/N match 1 x B: the seq2seq, follower
+// and speaker losses are means over the batch (per step, over its active rows), EnvDrop's are
+// sums over the batch (size_average False, digest 6.3).
+Reduction batch_reduction(const agents::Agent& agent) {
+  return agent.kind() == "envdrop" ? Reduction::kSum : Reduction::kAverage;
+}
+
+// Rank r's torch seed for iteration `iter`: rank 0 draws what one process draws.
+std::uint64_t rank_iteration_seed(std::uint64_t seed, std::int64_t iter, int rank) {
+  return (iteration_seed(seed, iter) ^
+          (static_cast<std::uint64_t>(rank) * 0x9E3779B97F4A7C15ULL)) >>
+         1;
+}
+
 struct RunPaths {
   std::string dir, last, best, recipe, tokenizer;
 };
@@ -148,8 +163,10 @@ void write_run_files(const RunPaths& paths, const agents::Workspace& ws, agents:
 class Training {
  public:
   Training(const Recipe& recipe_in, const TrainOptions& options, RunPaths paths,
-           std::vector<RecipeChange> changes)
+           std::vector<RecipeChange> changes, ProcessGroup* group)
       : options_(options),
+        group_(group),
+        lead_(group == nullptr || group->rank() == 0),
         paths_(std::move(paths)),
         ws_(recipe_in, options.resume ? paths_.tokenizer : ""),
         recipe_(ws_.recipe),
@@ -171,8 +188,10 @@ class Training {
                                                    ws_.split_path(split)));
     if (options_.resume)
       restore(changes);
-    else
+    else if (lead_)
       write_run_files(paths_, ws_, *agent_, options_, augmented_);
+    if (group_) synchronise_start();
+    if (!lead_) return;  // rank 0 logs
     log_.emplace(paths_.dir + "/log.jsonl", options_.resume, start_iter_);
     for (const auto& change : changes)
       log_->write({{"type", "recipe_change"},
@@ -186,6 +205,12 @@ class Training {
 
  private:
   void restore(const std::vector<RecipeChange>& changes);
+  void synchronise_start();
+  std::vector<const data::Episode*> draw_batch(std::int64_t iter);
+  std::vector<double> step_losses(std::int64_t iter, const agents::StepLosses& losses);
+  void log_iteration(std::int64_t iter, const agents::StepLosses& losses,
+                     const std::vector<double>& values, ProgressBar& bar);
+  bool stop_requested() const { return options_.stop_signal && options_.stop_signal->load() != 0; }
   double learning_rate(std::int64_t iter) const;
   void train_iteration(std::int64_t iter, TrainSummary& summary, ProgressBar& bar);
   void validate(std::int64_t done);
@@ -202,6 +227,9 @@ class Training {
   }
 
   const TrainOptions& options_;
+  ProcessGroup* group_;      ///< null = one process
+  bool lead_;                ///< rank 0 (or the only process): logs, validates, checkpoints
+  bool peers_stop_ = false;  ///< a rank was signalled: every rank stops after this iteration
   RunPaths paths_;
   agents::Workspace ws_;
   const Recipe& recipe_;
@@ -234,7 +262,7 @@ void Training::restore(const std::vector<RecipeChange>& changes) {
   }
   selected_ = restore_selected(state.trainer, paths_.last);
   VLN_INFO("resuming " << paths_.dir << " at iteration " << start_iter_);
-  if (!changes.empty()) record_changes(paths_.dir, recipe_, changes, start_iter_);
+  if (lead_ && !changes.empty()) record_changes(paths_.dir, recipe_, changes, start_iter_);
 }
 
 double Training::learning_rate(std::int64_t iter) const {
@@ -258,27 +286,71 @@ void Training::save(const std::string& path, std::int64_t iteration) {
   save_checkpoint(path, agent_->modules(), agent_->optimizers(), state);
 }
 
+// Every rank starts from rank 0's parameters and buffers (they are equal by the seed; this
+// makes it so whatever the initialisation draws) and agrees on the iteration.
+void Training::synchronise_start() {
+  std::vector<torch::Tensor> state;
+  for (const auto& named : agent_->modules()) {
+    for (const auto& p : named.module->parameters()) state.push_back(p);
+    for (const auto& b : named.module->buffers()) state.push_back(b);
+  }
+  group_->broadcast(state, "the start-up broadcast of the parameters");
+  auto iteration = torch::full({1}, static_cast<double>(start_iter_), torch::kDouble);
+  group_->broadcast({iteration}, "the start-up broadcast of the iteration");
+  VLN_CHECK(iteration.item<double>() == static_cast<double>(start_iter_),
+            "rank " << group_->rank() << " resumes at " << start_iter_ << ", rank 0 at "
+                    << iteration.item<double>());
+}
+
+// The iteration's episodes: batch_size x batches_per_step from the episode order (the same on
+// every rank), of which a rank trains on its shard.
+std::vector<const data::Episode*> Training::draw_batch(std::int64_t iter) {
+  const bool pretraining = iter < recipe_.pretrain_iters;
+  const auto batch_size = static_cast<std::size_t>(recipe_.batch_size);
+  const int batches = agent_->batches_per_step();  // EnvDrop `sample`: two batches
+  const auto total = batch_size * static_cast<std::size_t>(batches);
+  std::vector<const data::Episode*> batch;
+  if (pretraining)
+    for (auto i : pool_batcher_->next(total)) batch.push_back(&pool_[i]);
+  else
+    for (auto i : batcher_.next(total)) batch.push_back(&ws_.train_episodes[i]);
+  if (!group_) return batch;
+  std::vector<const data::Episode*> shard;
+  for (auto at : shard_positions(batch_size, batches, group_->rank(), group_->world_size()))
+    shard.push_back(batch[at]);
+  return shard;
+}
+
+// The total and each term as numbers; across ranks, combined as the gradients are (and the
+// gradients all-reduced), so every rank logs and checks what one process of batch B would.
+std::vector<double> Training::step_losses(std::int64_t iter, const agents::StepLosses& losses) {
+  std::vector<double> values = {losses.total.item<double>()};
+  for (const auto& term : losses.terms) values.push_back(term.second.item<double>());
+  if (!group_) return values;
+  auto synced = synchronise_step(*group_, agent_->parameters(), values, stop_requested(),
+                                 batch_reduction(*agent_), iter + 1);
+  peers_stop_ = synced.stop;
+  return synced.losses;
+}
+
 void Training::train_iteration(std::int64_t iter, TrainSummary& summary, ProgressBar& bar) {
-  torch::manual_seed(iteration_seed(recipe_.seed, iter));
+  torch::manual_seed(rank_iteration_seed(recipe_.seed, iter, group_ ? group_->rank() : 0));
   lr_ = learning_rate(iter);
   for (const auto& named : agent_->optimizers())
     for (auto& group : named.optimizer->param_groups()) group.options().set_lr(lr_);
 
-  const bool pretraining = iter < recipe_.pretrain_iters;
-  std::vector<const data::Episode*> batch;
-  const auto batch_size =
-      static_cast<std::size_t>(recipe_.batch_size) *
-      static_cast<std::size_t>(agent_->batches_per_step());  // EnvDrop `sample`: two batches
-  if (pretraining)
-    for (auto i : pool_batcher_->next(batch_size)) batch.push_back(&pool_[i]);
-  else
-    for (auto i : batcher_.next(batch_size)) batch.push_back(&ws_.train_episodes[i]);
+  const auto batch = draw_batch(iter);
   const bool diagnose = (iter + 1) % recipe_.causal_diagnostic_interval == 0;
   auto losses = agent_->train_step(batch, diagnose);
-  if (auto bad = non_finite_loss(losses))
-    throw divergence_error(recipe_, iter + 1, *bad, lr_, last_checkpoint_);
+  if (!group_)
+    if (auto bad = non_finite_loss(losses))
+      throw divergence_error(recipe_, iter + 1, *bad, lr_, last_checkpoint_);
   for (const auto& named : agent_->optimizers()) named.optimizer->zero_grad();
   losses.total.backward();
+  const auto values = step_losses(iter, losses);
+  if (group_ && !std::isfinite(values[0]))  // the combined loss: every rank stops alike
+    throw divergence_error(recipe_, iter + 1, "the loss is " + std::to_string(values[0]), lr_,
+                           last_checkpoint_);
   if (recipe_.grad_clip > 0)
     for (const auto& group : agent_->gradient_clip_groups())
       torch::nn::utils::clip_grad_norm_(group, recipe_.grad_clip);
@@ -289,23 +361,30 @@ void Training::train_iteration(std::int64_t iter, TrainSummary& summary, Progres
                            std::string("the optimizer step failed: ") + e.what_without_backtrace(),
                            lr_, last_checkpoint_);
   }
+  if (iter == start_iter_) summary.first_loss_total = values[0];
+  summary.last_loss_total = values[0];
+  if (lead_) log_iteration(iter, losses, values, bar);
+}
 
-  const double total = losses.total.item<double>();
-  if (iter == start_iter_) summary.first_loss_total = total;
-  summary.last_loss_total = total;
-  json record = {{"type", "train"}, {"iter", iter + 1}, {"loss_total", total}};
-  if (recipe_.pretrain_iters > 0) record["phase"] = pretraining ? "pretrain" : "finetune";
+// log.jsonl's train record: the (combined) loss terms, rank 0's stats, the learning rate.
+void Training::log_iteration(std::int64_t iter, const agents::StepLosses& losses,
+                             const std::vector<double>& values, ProgressBar& bar) {
+  json record = {{"type", "train"}, {"iter", iter + 1}, {"loss_total", values[0]}};
+  if (recipe_.pretrain_iters > 0)
+    record["phase"] = iter < recipe_.pretrain_iters ? "pretrain" : "finetune";
   json names = json::array();
   std::ostringstream status;
-  status << std::fixed << std::setprecision(3) << "loss " << total;
-  for (const auto& [name, value] : losses.terms) {
+  status << std::fixed << std::setprecision(3) << "loss " << values[0];
+  for (std::size_t i = 0; i < losses.terms.size(); ++i) {
+    const auto& name = losses.terms[i].first;
     names.push_back(name);
-    record["loss_" + name] = value.item<double>();
-    status << " " << name << " " << value.item<double>();
+    record["loss_" + name] = values[i + 1];
+    status << " " << name << " " << values[i + 1];
   }
   record["terms"] = names;
   for (const auto& [key, value] : losses.stats.items()) record[key] = value;
   record["lr"] = lr_;
+  if (group_) record["world_size"] = group_->world_size();
   log_->write(record);
   bar.tick(1, status.str());
 }
@@ -352,8 +431,8 @@ std::optional<ValidationScore> Training::validate_instructions(const std::string
                                                                eval::Evaluator& evaluator,
                                                                std::int64_t done) {
   const auto routes = one_episode_per_path(evaluator.episodes());
-  const auto generated = describe_episodes(
-      *agent_, routes, static_cast<std::size_t>(recipe_.batch_size), {}, nullptr);
+  const auto generated =
+      describe_episodes(*agent_, routes, static_cast<std::size_t>(recipe_.batch_size), {}, nullptr);
   const auto score = eval::score_instructions(evaluator.episodes(), generated,
                                               "validation " + split, ws_.split_path(split));
   log_->write({{"type", "val"},
@@ -385,23 +464,26 @@ TrainSummary Training::run() {
   agent_->set_training(true);
   std::int64_t completed = start_iter_;
   for (std::int64_t iter = start_iter_; iter < end_iter; ++iter) {
-    if (options_.stop_signal && options_.stop_signal->load() != 0) {
-      summary.stopped_by_signal = options_.stop_signal->load();
-      break;  // checked between iterations: the last one finished is checkpointed below
+    // Checked between iterations: the last one finished is checkpointed below. Ranks agree
+    // on it in the step's exchange (peers_stop_), so all stop after the same iteration.
+    if (group_ ? peers_stop_ : stop_requested()) {
+      summary.stopped_by_signal = stop_requested() ? options_.stop_signal->load() : SIGTERM;
+      break;
     }
     train_iteration(iter, summary, bar);
     const std::int64_t done = iter + 1;
-    if (done % recipe_.val_interval == 0 || done == recipe_.iters) validate(done);
+    if (lead_ && (done % recipe_.val_interval == 0 || done == recipe_.iters)) validate(done);
     completed = done;
   }
   // A run stopped early (--stop-after, a signal) checkpoints where it stopped, so --resume
   // continues there.
-  if (completed > start_iter_ && completed < recipe_.iters && completed != last_checkpoint_) {
+  if (lead_ && completed > start_iter_ && completed < recipe_.iters &&
+      completed != last_checkpoint_) {
     check_parameters(completed);
     save(paths_.last, completed);
   }
   bar.finish();
-  if (selected_ && last_validation_ && completed > start_iter_)
+  if (lead_ && selected_ && last_validation_ && completed > start_iter_)
     log_->write(selection_record(selection_split_, *selected_, *last_validation_));
   summary.iterations = completed;
   summary.best_sr = selected_ && selected_->bleu < 0 ? selected_->success_rate : -1.0;
@@ -419,18 +501,44 @@ TrainSummary Training::run() {
 
 }  // namespace
 
+namespace {
+
+// A process group for options.distributed (null for one process); the batch must split.
+std::unique_ptr<ProcessGroup> make_group(const Recipe& recipe, const TrainOptions& options) {
+  if (!options.distributed) return nullptr;
+  const int ranks = options.distributed->world_size;
+  if (recipe.batch_size % ranks != 0)
+    throw recipe_error(recipe, "train.batch_size",
+                       "expected a multiple of the " + std::to_string(ranks) +
+                           " ranks (WORLD_SIZE, --nproc), got " +
+                           std::to_string(recipe.batch_size));
+  return std::make_unique<ProcessGroup>(*options.distributed);
+}
+
+}  // namespace
+
 TrainSummary train_run(const Recipe& recipe, const TrainOptions& options) {
   VLN_CHECK(!options.run_dir.empty(), "no run dir");
-  io::ensure_writable_dir(options.run_dir);
-  io::ensure_writable_dir(options.run_dir + "/checkpoints");
-  RunLock lock(options.run_dir);  // one trainer per run dir, held to the end
+  // Before the run dir is touched: a rank 0 that refuses it then ends the others' rendezvous.
+  auto group = make_group(recipe, options);
   RunPaths paths{options.run_dir, options.run_dir + "/checkpoints/last.pt",
                  options.run_dir + "/checkpoints/best_val_unseen.pt",
                  options.run_dir + "/recipe.json",
                  options.run_dir + "/" + agents::tokenizer_file_name(recipe.tokenizer_kind)};
-  auto changes = check_run_dir(paths, recipe, options);
+  std::optional<RunLock> lock;
+  std::vector<RecipeChange> changes;
+  if (!group || group->rank() == 0) {  // the other ranks only read the run dir (--resume)
+    io::ensure_writable_dir(options.run_dir);
+    io::ensure_writable_dir(options.run_dir + "/checkpoints");
+    lock.emplace(options.run_dir);  // one trainer per run dir, held to the end
+    changes = check_run_dir(paths, recipe, options);
+  } else if (options.resume && !io::exists(paths.last)) {
+    throw DataError(paths.dir, "", "--resume",
+                    "no checkpoints/last.pt to resume from on rank " +
+                        std::to_string(group->rank()) + " (every rank reads it)");
+  }
   configure_runtime(recipe.threads);
-  Training training(recipe, options, std::move(paths), std::move(changes));
+  Training training(recipe, options, std::move(paths), std::move(changes), group.get());
   return training.run();
 }
 

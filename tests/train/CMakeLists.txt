@@ -25,3 +25,12 @@ if(TARGET vln_train_cli AND TARGET vln_world_tool AND TARGET vln_augment AND TAR
       ${PROJECT_SOURCE_DIR})
   set_tests_properties(test_sf_pipeline_resume PROPERTIES LABELS integration)
 endif()
+# Data-parallel training: vln_train ranks over Gloo on 127.0.0.1 (tiny world).
+if(TARGET vln_train_cli AND TARGET vln_world)
+  vln_add_test(test_distributed LABEL integration SOURCES test_distributed.cpp
+    LIBS vln::train vln::world)
+  target_compile_definitions(test_distributed PRIVATE
+    VLN_TRAIN_BIN="$<TARGET_FILE:vln_train_cli>" VLN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(test_distributed vln_train_cli)
+  vln_add_test(test_device LABEL integration SOURCES test_device.cpp LIBS vln::train vln::world)
+endif()

@@ -23,12 +23,14 @@
 #include <atomic>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "vln/agents/recipe.hpp"
 #include "vln/train/curves.hpp"
 #include "vln/train/decode.hpp"
+#include "vln/train/distributed.hpp"
 #include "vln/train/runtime.hpp"
 
 namespace vln::train {
@@ -48,15 +50,20 @@ struct TrainOptions {
   /// Set (to the signal number) by a signal handler: training stops before the next iteration
   /// and checkpoints the last one finished, as --stop-after does. Null = not watched.
   const std::atomic<int>* stop_signal = nullptr;
+  /// Data-parallel training (distributed_from_environment): every rank trains on its shard of
+  /// each batch (train.batch_size / world_size episodes) and all-reduces the gradients; rank 0
+  /// alone holds the run dir's lock, writes its files, validates and checkpoints. On --resume
+  /// every rank reads checkpoints/last.pt (a shared or copied run dir). Unset = one process.
+  std::optional<DistributedConfig> distributed;
 };
 
 struct TrainSummary {
   std::int64_t iterations = 0;  ///< completed at exit
   double last_loss_total = 0, first_loss_total = 0;
-  double best_sr = -1;  ///< best validation SR on the selection split (route agents)
+  double best_sr = -1;    ///< best validation SR on the selection split (route agents)
   double best_bleu = -1;  ///< speakers: the selected validation BLEU x100
   std::int64_t best_iteration = 0;
-  double last_validated_sr = -1;  ///< the last validation's SR on the selection split
+  double last_validated_sr = -1;    ///< the last validation's SR on the selection split
   double last_validated_bleu = -1;  ///< speakers: the last validation's BLEU x100
   std::int64_t last_validated_iteration = 0;
   double seconds = 0;

@@ -5,14 +5,18 @@
 
 #include <CLI/CLI.hpp>
 #include <atomic>
+#include <chrono>
 #include <csignal>
+#include <cstdlib>
 #include <filesystem>
 #include <iostream>
 
 #include "common/cli_main.hpp"
+#include "launcher.hpp"
 #include "vln/agents/recipe.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
+#include "vln/train/distributed.hpp"
 #include "vln/train/selection.hpp"
 #include "vln/train/trainer.hpp"
 
@@ -35,6 +39,18 @@ void watch_stop_signals() {
   sigaction(SIGINT, &action, nullptr);
   sigaction(SIGTERM, &action, nullptr);
 }
+// --nproc N: checked here once (not N times), then N ranks of this command.
+int launch(int nproc, int dist_timeout, const vln::agents::Recipe& recipe, int argc, char** argv) {
+  if (std::getenv("WORLD_SIZE") != nullptr)
+    throw vln::DataError("--nproc", "", "--nproc",
+                         "WORLD_SIZE is already set (a rank started by torchrun or --nproc): pass "
+                         "one of them, not both");
+  if (recipe.batch_size % nproc != 0)
+    throw vln::DataError(recipe.source, "", "train.batch_size",
+                         "expected a multiple of --nproc " + std::to_string(nproc) + ", got " +
+                             std::to_string(recipe.batch_size));
+  return vln::tools::launch_ranks(nproc, dist_timeout, argc, argv);
+}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -45,6 +61,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> overrides;
   bool resume = false, no_progress = false, schema = false;
   std::int64_t stop_after = -1;
+  int nproc = 1, dist_timeout = -1;
   app.add_option("--recipe", recipe_path, "Recipe JSON file (recipes/*.json)");
   app.add_option("--data", data_dir, "Dataset directory (overrides data.dir)");
   app.add_option("--connectivity", connectivity,
@@ -59,6 +76,17 @@ int main(int argc, char** argv) {
   app.add_option("--set", overrides, "Override a recipe key: --set train.iters=200 (repeatable)");
   app.add_option("--stop-after", stop_after,
                  "Stop after this many iterations (checkpointed, resumable), as if interrupted");
+  app.add_option("--nproc", nproc,
+                 "Data-parallel training with this many processes on this machine (Gloo over "
+                 "127.0.0.1): each trains on train.batch_size / N episodes of every batch, the "
+                 "gradients are all-reduced, rank 0 validates, logs and checkpoints. Across "
+                 "machines start one vln_train per rank with torchrun's RANK, WORLD_SIZE, "
+                 "MASTER_ADDR and MASTER_PORT set instead (docs/distributed.md)")
+      ->check(CLI::Range(1, 1024));
+  app.add_option("--dist-timeout", dist_timeout,
+                 "Seconds a rank waits for the others in a collective before it fails (default "
+                 "VLN_DIST_TIMEOUT or 1800; must exceed rank 0's validation time)")
+      ->check(CLI::Range(1, 1 << 30));
   app.add_flag("--no-progress", no_progress, "No progress bar");
   app.add_flag("--schema", schema, "Print the recipe schema (Markdown) and exit");
   app.add_option("--log-level", log_level, "debug|info|warn|error|off");
@@ -66,7 +94,8 @@ int main(int argc, char** argv) {
       "Exit codes: 0 trained; 2 bad recipe, data or arguments (the message names the file and "
       "key); 1 internal error; 130 (SIGINT) / 143 (SIGTERM): stopped after checkpointing the "
       "last finished iteration into checkpoints/last.pt, which --resume continues to the "
-      "uninterrupted result.");
+      "uninterrupted result; 3 data-parallel training failed (another rank exited, the network "
+      "failed or --dist-timeout passed; the message names the rank and the operation).");
   return vln::tools::parse_and_run(app, argc, argv, "vln_train", [&]() -> int {
     vln::log::set_level(vln::log::parse_level(log_level, "--log-level"));
     if (schema) {
@@ -81,6 +110,7 @@ int main(int argc, char** argv) {
       overrides.insert(overrides.begin(),
                        "data.connectivity=" + nlohmann::json(connectivity).dump());
     auto recipe = vln::agents::load_recipe(recipe_path, overrides);
+    if (nproc > 1) return launch(nproc, dist_timeout, recipe, argc, argv);
     vln::train::TrainOptions options;
     options.run_dir =
         out_dir.empty() ? "runs/" + std::filesystem::path(recipe_path).stem().string() : out_dir;
@@ -92,9 +122,19 @@ int main(int argc, char** argv) {
     options.progress = !no_progress;
     options.stop_after = stop_after;
     for (int i = 0; i < argc; ++i) options.command_line += (i ? " " : "") + std::string(argv[i]);
+    options.distributed = vln::train::distributed_from_environment();
+    if (options.distributed && dist_timeout > 0)
+      options.distributed->timeout = std::chrono::seconds(dist_timeout);
+    if (options.distributed && options.distributed->rank != 0) options.progress = false;
     watch_stop_signals();
     options.stop_signal = &g_stop_signal;
-    auto summary = vln::train::train_run(recipe, options);
+    vln::train::TrainSummary summary;
+    try {
+      summary = vln::train::train_run(recipe, options);
+    } catch (const vln::train::DistributedError& e) {
+      std::cerr << "vln_train: error: " << e.what() << "\n";
+      return 3;
+    }
     if (summary.stopped_by_signal != 0) {
       const bool sigint = summary.stopped_by_signal == SIGINT;
       std::cerr << "vln_train: stopped by " << (sigint ? "SIGINT" : "SIGTERM");
@@ -116,8 +156,9 @@ int main(int argc, char** argv) {
                 << summary.last_validated_iteration << " (checkpoints/last.pt)\n";
     if (summary.best_bleu >= 0)
       std::cout << "selected val BLEU " << summary.best_bleu << " at iteration "
-                << summary.best_iteration << " (checkpoints/best_val_unseen.pt; rule: "
-                << vln::train::kSpeakerSelectionRule << ")\n"
+                << summary.best_iteration
+                << " (checkpoints/best_val_unseen.pt; rule: " << vln::train::kSpeakerSelectionRule
+                << ")\n"
                 << "last validated BLEU " << summary.last_validated_bleu << " at iteration "
                 << summary.last_validated_iteration << " (checkpoints/last.pt)\n";
     return 0;
