@@ -91,7 +91,8 @@ TEST_F(Device, EveryAgentKindKeepsItsTensorsOnTheRecipeDevice) {
       {"agent.kind=seq2seq"},
       {"agent.kind=seq2seq", "train.feedback=sample", "causal.enabled=true"},
       {"agent.kind=follower", "model.hidden=32"},
-      {"agent.kind=follower", "model.hidden=32", "causal.enabled=true"},
+      {"agent.kind=follower", "model.hidden=32", "causal.enabled=true",
+       "causal.attach=attended_view"},
       {"agent.kind=speaker", "model.hidden=32"},
       {"agent.kind=envdrop", "train.optimizer=rmsprop"},
       {"agent.kind=envdrop", "train.optimizer=rmsprop", "train.feedback=sample"}};

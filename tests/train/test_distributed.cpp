@@ -112,7 +112,8 @@ TEST_F(Distributed, TwoRanksOfSixteenTrainWhatOneProcessOfThirtyTwoTrains) {
   ASSERT_EQ(single.code, 0) << single.output;
   auto pair = run_train(common_args(20) + " --nproc 2 --out " + two);
   ASSERT_EQ(pair.code, 0) << pair.output;
-  auto untrained = run_train(common_args(20) + " --stop-after 1 --set train.lr=0 --out " + init);
+  auto untrained =
+      run_train(common_args(20) + " --stop-after 1 --set train.lr=1e-12 --out " + init);
   ASSERT_EQ(untrained.code, 0) << untrained.output;
 
   const auto reference = trained_parameters(one);
