@@ -104,11 +104,12 @@ json augmentation_record(const Recipe& recipe, std::size_t episodes) {
   return out;
 }
 
-// How the ranks' gradients combine so that N ranks x B/N match 1 x B: the seq2seq, follower
-// and speaker losses are means over the batch (per step, over its active rows), EnvDrop's are
-// sums over the batch (size_average False, digest 6.3).
-Reduction batch_reduction(const agents::Agent& agent) {
-  return agent.kind() == "envdrop" ? Reduction::kSum : Reduction::kAverage;
+// How the ranks' gradients combine so that N ranks x B/N match 1 x B: every agent's loss is a
+// mean over its batch (seq2seq and follower: per step over the active rows; the speaker: per
+// word position over the non-PAD targets; EnvDrop: IL summed and divided by the batch size, A2C
+// divided by the batch's transitions), so the gradients are averaged (docs/distributed.md).
+Reduction batch_reduction(const agents::Agent&) {
+  return Reduction::kAverage;
 }
 
 // Rank r's torch seed for iteration `iter`: rank 0 draws what one process draws.
@@ -297,9 +298,12 @@ void Training::synchronise_start() {
   group_->broadcast(state, "the start-up broadcast of the parameters");
   auto iteration = torch::full({1}, static_cast<double>(start_iter_), torch::kDouble);
   group_->broadcast({iteration}, "the start-up broadcast of the iteration");
-  VLN_CHECK(iteration.item<double>() == static_cast<double>(start_iter_),
-            "rank " << group_->rank() << " resumes at " << start_iter_ << ", rank 0 at "
-                    << iteration.item<double>());
+  if (iteration.item<double>() != static_cast<double>(start_iter_))
+    throw DataError(paths_.last, "checkpoint", "iteration",
+                    "rank " + std::to_string(group_->rank()) + " resumes at iteration " +
+                        std::to_string(start_iter_) + " but rank 0 at " +
+                        std::to_string(static_cast<std::int64_t>(iteration.item<double>())) +
+                        ": every rank must read the same checkpoints/last.pt");
 }
 
 // The iteration's episodes: batch_size x batches_per_step from the episode order (the same on

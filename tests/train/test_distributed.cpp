@@ -1,5 +1,6 @@
 // Data-parallel training over Gloo on the loopback interface: 2 ranks x 16 episodes train the
-// parameters 1 process x 32 does (dropout off), --resume continues a 2-rank run, a killed rank
+// parameters 1 process x 32 does (dropout off; seq2seq and envdrop IL), --resume
+// continues a 2-rank run, a killed rank
 // ends the other with a clear error within a bounded time, and the environment and batch
 // shards are checked.
 #include <gtest/gtest.h>
@@ -133,6 +134,37 @@ TEST_F(Distributed, TwoRanksOfSixteenTrainWhatOneProcessOfThirtyTwoTrains) {
   ASSERT_EQ(second.code, 0) << second.output;
   EXPECT_LT(largest_difference(reference, trained_parameters(resumed)), 1e-4);
   for (const auto& dir : {one, two, resumed, init}) fs::remove_all(dir);
+}
+
+// EnvDrop's IL loss is summed over the batch and divided by the batch size (a fixed
+// denominator), so the averaged gradients of 2 x 16 equal 1 x 32 for any episode lengths
+// (max_episode_len 10 lets episodes end at different steps; a sum over ranks would double them).
+TEST_F(Distributed, EnvDropImitationMatchesForAnyEpisodeLengths) {
+  const std::string args =
+      std::string("--recipe ") + VLN_SOURCE_DIR + "/recipes/envdrop_il_quick.json --data " +
+      g_world +
+      " --no-progress --set model.word_embedding=16 --set model.action_embedding=8"
+      " --set model.hidden=24 --set model.dropout=0 --set model.feature_dropout=0"
+      " --set train.batch_size=32 --set train.optimizer=sgd --set train.lr=0.02"
+      " --set train.grad_clip=0 --set tokenizer.min_count=1 --set train.val_interval=10"
+      " --set train.iters=10 --set 'data.val_splits=[\"val_seen\"]' --set data.max_val_episodes=4";
+  const auto one = temp_path("vln_dist_envdrop_one"), two = temp_path("vln_dist_envdrop_two"),
+             init = temp_path("vln_dist_envdrop_init");
+  for (const auto& dir : {one, two, init}) fs::remove_all(dir);
+  auto single = run_train(args + " --out " + one);
+  ASSERT_EQ(single.code, 0) << single.output;
+  auto pair = run_train(args + " --nproc 2 --out " + two);
+  ASSERT_EQ(pair.code, 0) << pair.output;
+  auto untrained = run_train(args + " --stop-after 1 --set train.lr=1e-12 --out " + init);
+  ASSERT_EQ(untrained.code, 0) << untrained.output;
+  const auto reference = trained_parameters(one);
+  const double moved = largest_difference(reference, trained_parameters(init));
+  const double apart = largest_difference(reference, trained_parameters(two));
+  std::cout << "envdrop: 10 iterations moved the parameters by up to " << moved
+            << "; 2 x 16 differs from 1 x 32 by up to " << apart << "\n";
+  EXPECT_GT(moved, 1e-2);
+  EXPECT_LT(apart, 1e-4);
+  for (const auto& dir : {one, two, init}) fs::remove_all(dir);
 }
 
 TEST_F(Distributed, KillingOneRankEndsTheOtherWithAClearError) {

@@ -39,8 +39,8 @@ class DistributedError : public std::runtime_error {
 /// unset or 1. A malformed value -> DataError naming the variable.
 std::optional<DistributedConfig> distributed_from_environment();
 
-/// How the ranks' gradients combine: kAverage for a loss that is a mean over the batch (then
-/// N ranks x B/N equal 1 x B), kSum for a loss summed over the batch (EnvDrop).
+/// How the ranks' gradients combine: kAverage for a loss that is a mean over the batch (every
+/// agent's: then N ranks x B/N equal 1 x B), kSum for a loss that is a plain sum over it.
 enum class Reduction { kAverage, kSum };
 
 /// A Gloo process group over a TCP store served by rank 0 at master_addr:master_port.

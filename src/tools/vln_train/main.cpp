@@ -146,6 +146,7 @@ int main(int argc, char** argv) {
         std::cerr << " before the first iteration finished; nothing was trained\n";
       return 128 + summary.stopped_by_signal;  // 130 for SIGINT, 143 for SIGTERM
     }
+    if (options.distributed && options.distributed->rank != 0) return 0;  // rank 0 reports
     std::cout << "trained " << summary.iterations << " iterations in " << summary.seconds
               << " s; run dir " << options.run_dir << "\n";
     if (summary.best_sr >= 0)
