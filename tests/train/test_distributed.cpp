@@ -220,6 +220,40 @@ TEST_F(Distributed, KillingOneRankEndsTheOtherWithAClearError) {
   fs::remove(run_dir + ".rank1");
 }
 
+// SIGTERM to the --nproc launcher: it forwards it, the ranks agree to stop after the same
+// iteration, rank 0 checkpoints it, the launcher exits 143, and --resume finishes the run.
+TEST_F(Distributed, SigtermToTheLauncherStopsEveryRankAndResumeFinishes) {
+  const auto run_dir = temp_path("vln_dist_sigterm");
+  fs::remove_all(run_dir);
+  const std::string line = "exec " + std::string(VLN_TRAIN_BIN) + " " + common_args(1000000) +
+                           " --nproc 2 --out " + run_dir + " > " + run_dir + ".out 2>&1";
+  const pid_t launcher = ::fork();
+  if (launcher == 0) {
+    ::execl("/bin/sh", "sh", "-c", line.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  for (int waited = 0; read_text(run_dir + "/log.jsonl").find("\"iter\":3,") == std::string::npos;
+       ++waited) {
+    ASSERT_LT(waited, 6000) << read_text(run_dir + ".out");
+    ::usleep(20000);
+  }
+  ASSERT_EQ(::kill(launcher, SIGTERM), 0);
+  int status = 0;
+  ASSERT_EQ(::waitpid(launcher, &status, 0), launcher);
+  const auto output = read_text(run_dir + ".out");
+  ASSERT_TRUE(WIFEXITED(status)) << output;
+  EXPECT_EQ(WEXITSTATUS(status), 143) << output;
+  EXPECT_NE(output.find("stopped by SIGTERM after iteration"), std::string::npos) << output;
+  EXPECT_EQ(output.find("failed (another rank exited"), std::string::npos) << output;
+  ASSERT_TRUE(fs::exists(run_dir + "/checkpoints/last.pt")) << output;
+  auto resumed = run_train(common_args(40) +
+                           " --allow-change train.iters --nproc 2 --resume --out " + run_dir);
+  EXPECT_EQ(resumed.code, 0) << resumed.output;
+  EXPECT_NE(resumed.output.find("trained 40 iterations"), std::string::npos) << resumed.output;
+  fs::remove_all(run_dir);
+  fs::remove(run_dir + ".out");
+}
+
 TEST_F(Distributed, NprocRefusesABatchThatDoesNotSplit) {
   auto result = run_train(common_args(2) + " --nproc 3 --out " + temp_path("vln_dist_split"));
   EXPECT_EQ(result.code, 2) << result.output;

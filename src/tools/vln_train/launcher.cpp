@@ -97,8 +97,12 @@ int launch_ranks(int ranks, int timeout_seconds, int argc, char** argv) {
   for (std::size_t running = pids.size(); running > 0;) {
     int status = 0;
     const pid_t pid = ::waitpid(-1, &status, 0);
-    if (pid < 0 && errno == EINTR) {  // forward the signal: the ranks stop together
-      for (pid_t p : pids) ::kill(p, g_forward_signal);
+    if (pid < 0 && errno == EINTR) {
+      // SIGTERM is forwarded (the ranks then stop after the same iteration). A terminal's
+      // Ctrl-C already reached every rank (one process group); a second SIGINT would end them
+      // before they checkpoint.
+      if (g_forward_signal == SIGTERM)
+        for (pid_t p : pids) ::kill(p, SIGTERM);
       continue;
     }
     if (pid < 0) break;

@@ -5,8 +5,8 @@
 
 namespace vln::tools {
 
-/// Starts `ranks` copies of /proc/self/exe with argv less --nproc, forwards SIGINT / SIGTERM to
-/// them and waits for all. Returns 0 when every rank exited 0, else the first failed rank's
+/// Starts `ranks` copies of /proc/self/exe with argv less --nproc, forwards SIGTERM to them
+/// (Ctrl-C reaches them from the terminal) and waits for all. Returns 0 when every rank exited 0, else the first failed rank's
 /// exit code (128 + signal for a rank killed by a signal).
 int launch_ranks(int ranks, int timeout_seconds, int argc, char** argv);
 
