@@ -25,3 +25,12 @@ if(TARGET vln_eval_tool AND TARGET vln_eval_full)
     DEPENDS vln_eval_tool vln_eval_full USES_TERMINAL
     COMMENT "vln_eval process time (bench/eval_process.sh)")
 endif()
+
+# One feature-store load per process (bench/features_real_size.sh times it beside the reference
+# Python reader at the official TSV's size).
+if(TARGET vln_data)
+  add_executable(vln_features_load features_load.cpp)
+  target_link_libraries(vln_features_load PRIVATE vln::data vln_warnings)
+  set_target_properties(vln_features_load PROPERTIES RUNTIME_OUTPUT_DIRECTORY
+    ${PROJECT_BINARY_DIR}/bin)
+endif()

@@ -31,6 +31,7 @@ packages=(
   clang libfuzzer-14-dev libclang-rt-14-dev   # the fuzz step of --test (libFuzzer, ASan, UBSan)
   python3-nltk                            # test_eval_bleu_r2r: our BLEU against NLTK's corpus_bleu
   pybind11-dev python3-dev python3-numpy  # src/python: the MatterSim and vln Python modules
+  python3-torch                           # python_reference_import: torch.save'd reference state dicts (same version as LibTorch)
 )
 
 install_packages() {

@@ -3,7 +3,7 @@
 vln_add_module(train
   SOURCES runtime.cpp provenance.cpp run_log.cpp recipe_changes.cpp batcher.cpp checkpoint.cpp
           run_lock.cpp selection.cpp trainer.cpp decode.cpp curves.cpp speaker_run.cpp
-          pragmatic.cpp
+          pragmatic.cpp torch_pickle.cpp reference_import.cpp
   PUBLIC_DEPS vln::core vln::data vln::sim vln::eval vln::viz vln::models vln::agents
               nlohmann_json::nlohmann_json ${TORCH_LIBRARIES}
   PRIVATE_DEPS ${CMAKE_DL_LIBS})

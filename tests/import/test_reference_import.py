@@ -1,0 +1,234 @@
+"""vln_import on state dicts written by python3-torch from modules with the reference code
+bases' parameter names and shapes (seeded random weights, tiny sizes):
+  - seq2seq: the imported run's first decoder step (vln_import --probe-step) gives the logits of
+    a Python re-implementation of MatterSim's EncoderLSTM + AttnDecoderLSTM forward pass (eval
+    mode) on the same tokens and feature; vln_eval --run decodes the imported run;
+  - speaker_follower and envdrop: the follower's ENC/DEC snapshots and EnvDrop's state_dict
+    checkpoint ({'encoder'|'decoder'|'critic': {'state_dict', 'epoch', 'optimizer'}}) import
+    and decode;
+  - a missing, extra or mis-shaped tensor is refused (exit 2) naming it.
+Usage: test_reference_import.py BUILD_DIR REPO_DIR. Exit 77 (skipped) without torch."""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+try:
+    import torch
+    import torch.nn as nn
+except ImportError:
+    print("SKIP: python3-torch is not installed for " + sys.executable)
+    sys.exit(77)
+
+build, repo = sys.argv[1], sys.argv[2]
+vln_import = os.path.join(build, "bin", "vln_import")
+vln_world = os.path.join(build, "bin", "vln_world")
+vln_eval = os.path.join(build, "bin", "vln_eval")
+SMALL = ["tokenizer.min_count=1", "model.hidden=16", "model.word_embedding=8",
+         "model.dropout=0.5", "train.batch_size=4"]
+
+
+def fail(message):
+    print("FAIL: " + message)
+    sys.exit(1)
+
+
+def run(args, expect=0):
+    done = subprocess.run(args, capture_output=True, text=True)
+    if done.returncode != expect:
+        fail("%s: exit %d (expected %d)\n%s%s" % (" ".join(args), done.returncode, expect,
+                                                   done.stdout, done.stderr))
+    return done
+
+
+def recipe_args(recipe, data):
+    args = ["--recipe", os.path.join(repo, "recipes", recipe), "--set",
+            "data.dir=" + json.dumps(data)]
+    for s in SMALL:
+        args += ["--set", s]
+    return args
+
+
+class EncoderLSTM(nn.Module):
+    """MatterSim's Seq2Seq encoder (reference digest 4): embedding, LSTM, encoder2decoder."""
+
+    def __init__(self, vocab, embedding, hidden):
+        super().__init__()
+        self.embedding = nn.Embedding(vocab, embedding, padding_idx=0)
+        self.lstm = nn.LSTM(embedding, hidden, 1, batch_first=True)
+        self.encoder2decoder = nn.Linear(hidden, hidden)
+
+    def forward(self, tokens, lengths):
+        packed = nn.utils.rnn.pack_padded_sequence(self.embedding(tokens), lengths,
+                                                   batch_first=True, enforce_sorted=False)
+        out, (h, c) = self.lstm(packed)
+        ctx, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True)
+        return ctx, torch.tanh(self.encoder2decoder(h[-1])), c[-1]
+
+
+class SoftDotAttention(nn.Module):
+    def __init__(self, dim):
+        super().__init__()
+        self.linear_in = nn.Linear(dim, dim, bias=False)
+        self.linear_out = nn.Linear(2 * dim, dim, bias=False)
+
+    def forward(self, h, context, mask):
+        attn = torch.bmm(context, self.linear_in(h).unsqueeze(2)).squeeze(2)
+        attn = torch.softmax(attn.masked_fill(mask, -float("inf")), 1)
+        weighted = torch.bmm(attn.unsqueeze(1), context).squeeze(1)
+        return torch.tanh(self.linear_out(torch.cat((weighted, h), 1)))
+
+
+class AttnDecoderLSTM(nn.Module):
+    """MatterSim's Seq2Seq decoder: [E_a(a) ; f] -> LSTMCell -> attention -> Linear(6)."""
+
+    def __init__(self, action_embedding, feature, hidden):
+        super().__init__()
+        self.embedding = nn.Embedding(8, action_embedding)
+        self.lstm = nn.LSTMCell(action_embedding + feature, hidden)
+        self.attention_layer = SoftDotAttention(hidden)
+        self.decoder2action = nn.Linear(hidden, 6)
+
+    def forward(self, action, feature, h, c, ctx, mask):
+        h1, c1 = self.lstm(torch.cat((self.embedding(action), feature), 1), (h, c))
+        return self.decoder2action(self.attention_layer(h1, ctx, mask))
+
+
+def randomize(module, seed):
+    torch.manual_seed(seed)
+    with torch.no_grad():
+        for p in module.parameters():
+            p.uniform_(-0.5, 0.5)
+
+
+def check_error(args, *needles):
+    done = run(args, expect=2)
+    for needle in needles:
+        if needle not in done.stderr:
+            fail("error of %s lacks %r:\n%s" % (" ".join(args), needle, done.stderr))
+
+
+def seq2seq_case(tmp, data):
+    args = recipe_args("seq2seq_quick.json", data)
+    shapes = json.loads(run([vln_import, "--from", "seq2seq"] + args + ["--print-shapes"]).stdout)
+    vocab = shapes["encoder"]["embedding.weight"][0]
+    hidden = shapes["encoder"]["encoder2decoder.weight"][0]
+    action = shapes["decoder"]["embedding.weight"][1]
+    feature = shapes["decoder"]["lstm.weight_ih"][1] - action
+    encoder = EncoderLSTM(vocab, shapes["encoder"]["embedding.weight"][1], hidden)
+    decoder = AttnDecoderLSTM(action, feature, hidden)
+    randomize(encoder, 1)
+    randomize(decoder, 2)
+    enc, dec = os.path.join(tmp, "s2s_enc_iter_100"), os.path.join(tmp, "s2s_dec_iter_100")
+    torch.save(encoder.state_dict(), enc)
+    torch.save(decoder.state_dict(), dec)
+    out = os.path.join(tmp, "runs", "seq2seq")
+    run([vln_import, "--from", "seq2seq", enc, dec] + args + ["--out", out])
+
+    torch.manual_seed(3)
+    tokens = torch.randint(1, vocab, (3, 5))
+    lengths = torch.tensor([5, 3, 1])
+    for i, n in enumerate(lengths.tolist()):
+        tokens[i, n:] = 0
+    prev = torch.tensor([6, 0, 4])
+    feat = torch.rand(3, feature)
+    with torch.no_grad():
+        ctx, h0, c0 = encoder(tokens, lengths)
+        mask = torch.arange(ctx.size(1)).unsqueeze(0) >= lengths.unsqueeze(1)
+        expected = decoder(prev, feat, h0, c0, ctx, mask)
+    probe = os.path.join(tmp, "probe.json")
+    with open(probe, "w") as f:
+        json.dump({"tokens": tokens.tolist(), "lengths": lengths.tolist(),
+                   "prev_action": prev.tolist(), "feature": feat.tolist()}, f)
+    got = torch.tensor(json.loads(run([vln_import, "--out", out, "--probe-step",
+                                       probe]).stdout)["logits"], dtype=torch.float64)
+    diff = (got - expected.double()).abs().max().item()
+    if diff > 1e-5:
+        fail("seq2seq logits differ by %g:\nvln %s\nreference %s" % (diff, got, expected))
+    if got.abs().max().item() < 1e-3:
+        fail("logits are all ~0: the comparison would not catch a wrong import")
+    run([vln_eval, "--run", out, "--split", "val_seen"])
+    if not os.path.exists(os.path.join(out, "results_val_seen.json")):
+        fail("vln_eval --run wrote no results for the imported run")
+    print("seq2seq: logits equal the reference forward pass (max diff %.2g); decoded" % diff)
+    error_cases(tmp, args, encoder, decoder)
+
+
+def error_cases(tmp, args, encoder, decoder):
+    enc = os.path.join(tmp, "s2s_enc_iter_100")
+    bad = os.path.join(tmp, "bad_dec")
+    base = decoder.state_dict()
+
+    def attempt(state, name, *needles):
+        torch.save(state, bad)
+        check_error([vln_import, "--from", "seq2seq", enc, bad] + args +
+                    ["--out", os.path.join(tmp, "runs", name)], bad, *needles)
+        if os.path.exists(os.path.join(tmp, "runs", name, "checkpoints")):
+            fail(name + ": a refused import wrote a checkpoint")
+
+    missing = {k: v for k, v in base.items() if k != "lstm.bias_hh"}
+    attempt(missing, "missing", "decoder.lstm.bias_hh", "missing")
+    attempt(dict(base, **{"extra.weight": torch.zeros(2)}), "extra", "extra.weight",
+            "unexpected tensor")
+    shaped = dict(base)
+    shaped["decoder2action.weight"] = torch.zeros(5, base["decoder2action.weight"].shape[1])
+    attempt(shaped, "shape", "decoder2action.weight", "shape [5, ")
+    check_error([vln_import, "--from", "seq2seq", enc] + args + ["--out",
+                os.path.join(tmp, "runs", "one")], "expected two files")
+    print("seq2seq: missing, extra and mis-shaped tensors are refused naming them")
+
+
+def random_state(shapes, seed):
+    torch.manual_seed(seed)
+    return {name: torch.rand(size) - 0.5 for name, size in shapes.items()}
+
+
+def follower_case(tmp, data):
+    args = recipe_args("follower_quick.json", data)
+    shapes = json.loads(run([vln_import, "--from", "speaker_follower"] + args +
+                            ["--print-shapes"]).stdout)
+    for name in ("decoder2action.linear_in_h.weight", "visual_attention_layer.linear_in_v.bias"):
+        if name not in shapes["decoder"]:
+            fail("follower decoder lacks the reference name " + name)
+    enc, dec = os.path.join(tmp, "f_enc"), os.path.join(tmp, "f_dec")
+    torch.save(random_state(shapes["encoder"], 4), enc)
+    torch.save(random_state(shapes["decoder"], 5), dec)
+    out = os.path.join(tmp, "runs", "follower")
+    run([vln_import, "--from", "speaker_follower", enc, dec] + args + ["--out", out])
+    run([vln_eval, "--run", out, "--split", "val_seen"])
+    print("speaker_follower: follower snapshots imported and decoded")
+
+
+def envdrop_case(tmp, data):
+    args = recipe_args("envdrop_il_quick.json", data)
+    shapes = json.loads(run([vln_import, "--from", "envdrop"] + args + ["--print-shapes"]).stdout)
+    if "lstm.weight_ih_l0_reverse" not in shapes["encoder"]:
+        fail("envdrop encoder lacks the bidirectional LSTM's reverse weights")
+    checkpoint = {}
+    for i, part in enumerate(("encoder", "decoder", "critic")):
+        checkpoint[part] = {"epoch": 1234, "state_dict": random_state(shapes[part], 6 + i),
+                            "optimizer": {"state": {}, "param_groups": [{"lr": 1e-4}]}}
+    path = os.path.join(tmp, "best_val_unseen")
+    torch.save(checkpoint, path)
+    out = os.path.join(tmp, "runs", "envdrop")
+    run([vln_import, "--from", "envdrop", path] + args + ["--out", out])
+    run([vln_eval, "--run", out, "--split", "val_seen"])
+    del checkpoint["critic"]
+    torch.save(checkpoint, path)
+    check_error([vln_import, "--from", "envdrop", path] + args +
+                ["--out", os.path.join(tmp, "runs", "nocritic")], "critic", "missing")
+    print("envdrop: state_dict checkpoint imported and decoded; a missing part is refused")
+
+
+def main():
+    with tempfile.TemporaryDirectory() as tmp:
+        data = os.path.join(tmp, "world")
+        run([vln_world, "build", "--preset", "tiny", "--seed", "1", "--out", data,
+             "--no-progress"])
+        seq2seq_case(tmp, data)
+        follower_case(tmp, data)
+        envdrop_case(tmp, data)
+
+
+main()
