@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The official feature TSV's size (10,567 viewpoints x 36 views x 2048 float32, base64: ~4.2 GB;
 # random values, written under --dir, never committed), loaded side by side, one process each:
+#   0. vln parse only   (no cache read or written: where the first load's time goes)
 #   1. vln first load   (parse + cache write: vln_features_load, no cache beside the TSV)
 #   2. vln cached load  (the memory-mapped cache the first load wrote)
 #   3. the reference Python reader (csv.DictReader + base64 + numpy, as EnvDrop's
@@ -40,6 +41,8 @@ with open(path, "w") as out:
         out.write("scan%04d\t%032x\t640\t480\t60\t%s\n" % (
             i // 100, i, base64.b64encode(values.tobytes()).decode("ascii")))
 PY
+# Let the generated file's write-back finish: the timed loads should not compete with it.
+sync
 feature_bytes=$((viewpoints * 36 * 2048 * 4))
 tsv_bytes=$(stat -c %s "$tsv")
 
@@ -49,6 +52,7 @@ measure() {  # label command... -> "label seconds peak_kib"
   timing=$( { /usr/bin/time -f '%e %M' "$@" > /dev/null; } 2>&1 | tail -1)
   echo "$label $timing"
 }
+parse=$(measure parse nice "$bin/vln_features_load" "$tsv" --no-cache)
 rm -f "$tsv.cache"
 first=$(measure first nice "$bin/vln_features_load" "$tsv")
 cached=$(measure cached nice "$bin/vln_features_load" "$tsv")
@@ -66,18 +70,19 @@ with open(sys.argv[1], "r") as tsv_in:
 print(len(features))
 ' "$tsv")
 
-"$python" - "$first" "$cached" "$python_run" "$feature_bytes" "$tsv_bytes" "$viewpoints" <<'PY'
+"$python" - "$parse" "$first" "$cached" "$python_run" "$feature_bytes" "$tsv_bytes" "$viewpoints" <<'PY'
 import sys
 rows = {}
-for entry in sys.argv[1:4]:
+for entry in sys.argv[1:5]:
     label, seconds, kib = entry.split()
     rows[label] = (float(seconds), int(kib) * 1024)
-feature_bytes, tsv_bytes, n = int(sys.argv[4]), int(sys.argv[5]), sys.argv[6]
+feature_bytes, tsv_bytes, n = int(sys.argv[5]), int(sys.argv[6]), sys.argv[7]
 py = rows["python"][0]
 print("viewpoints %s, TSV %.2f GB, feature bytes %.2f GB" % (n, tsv_bytes / 1e9, feature_bytes / 1e9))
 print("| load | seconds | speed-up vs Python | peak RSS (GB) | peak / feature bytes |")
 print("|---|---|---|---|---|")
-for label, name in (("first", "vln first load (parse + cache write)"),
+for label, name in (("parse", "vln parse only (no cache; diagnostic)"),
+                    ("first", "vln first load (parse + cache write)"),
                     ("cached", "vln cached load (memory-mapped)"),
                     ("python", "reference Python reader (csv + base64 + numpy)")):
     s, peak = rows[label]

@@ -109,6 +109,11 @@ void remove_stale_temp_files(const std::filesystem::path& target) {
 }  // namespace
 
 void write_file_atomic(const std::string& path, std::string_view bytes) {
+  write_file_atomic(path, std::vector<std::string_view>{bytes});
+}
+
+void write_file_atomic(const std::string& path, const std::vector<std::string_view>& parts,
+                       bool durable) {
   const std::string target = resolve_write_target(path);
   struct stat st {};
   const bool exists = ::stat(target.c_str(), &st) == 0;
@@ -123,18 +128,20 @@ void write_file_atomic(const std::string& path, std::string_view bytes) {
   int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, mode);
   if (fd < 0) throw DataError(path, "", "", std::string("cannot write: ") + std::strerror(errno));
   if (exists) ::fchmod(fd, mode);  // the umask must not change an existing file's mode
-  std::size_t off = 0;
-  while (off < bytes.size()) {
-    ssize_t n = ::write(fd, bytes.data() + off, bytes.size() - off);
-    if (n < 0) {
-      int err = errno;
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      throw DataError(path, "", "", std::string("write failed: ") + std::strerror(err));
+  for (const std::string_view bytes : parts) {
+    std::size_t off = 0;
+    while (off < bytes.size()) {
+      ssize_t n = ::write(fd, bytes.data() + off, bytes.size() - off);
+      if (n < 0) {
+        int err = errno;
+        ::close(fd);
+        ::unlink(tmp.c_str());
+        throw DataError(path, "", "", std::string("write failed: ") + std::strerror(err));
+      }
+      off += static_cast<std::size_t>(n);
     }
-    off += static_cast<std::size_t>(n);
   }
-  ::fsync(fd);
+  if (durable) ::fsync(fd);
   ::close(fd);
   if (::rename(tmp.c_str(), target.c_str()) != 0) {
     int err = errno;

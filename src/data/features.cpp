@@ -135,7 +135,10 @@ std::optional<CacheHeader> read_cache_header(const std::string& cache) {
 /// Parses TSV rows one line at a time (so a multi-GB file never sits in memory twice).
 class TsvParser {
  public:
-  TsvParser(FeatureStore& store, std::string source) : store_(store), source_(std::move(source)) {}
+  /// `file_size` (0 = unknown) sizes the value array once from the first row's length, so that
+  /// a multi-GB file is not copied by the array's growth (peak memory ~ the feature bytes).
+  TsvParser(FeatureStore& store, std::string source, std::uint64_t file_size = 0)
+      : store_(store), source_(std::move(source)), file_size_(file_size) {}
 
   void line(std::string& text, std::size_t line_no) {
     bool crlf = !text.empty() && text.back() == '\r';
@@ -143,14 +146,14 @@ class TsvParser {
     if (text.empty()) return;  // blank lines carry no row (as Python's csv reader)
     std::array<std::size_t, 6> begin{}, end{};
     std::size_t col = 0, start = 0;
-    for (std::size_t i = 0; i <= text.size(); ++i) {
-      if (i == text.size() || text[i] == '\t') {
-        if (col >= 6) fail(line_no, 7, "", "expected 6 tab-separated columns, found more");
-        begin[col] = start;
-        end[col] = i;
-        ++col;
-        start = i + 1;
-      }
+    // memchr, not a byte loop: the features column is ~400 KB of a real row.
+    for (std::size_t i = 0; start <= text.size(); start = i + 1) {
+      const void* tab = std::memchr(text.data() + start, '\t', text.size() - start);
+      i = tab ? static_cast<std::size_t>(static_cast<const char*>(tab) - text.data()) : text.size();
+      if (col >= 6) fail(line_no, 7, "", "expected 6 tab-separated columns, found more");
+      begin[col] = start;
+      end[col] = i;
+      ++col;
     }
     if (col != 6)
       fail(line_no, static_cast<int>(col) + 1, kNames[col],
@@ -220,7 +223,11 @@ class TsvParser {
     if (store_.find(scan, viewpoint) != nullptr)
       fail(line_no, 2, kNames[1], "duplicate row for scan " + scan + " viewpoint " + viewpoint);
     check_finite(line_no, scan, viewpoint);
-    if (rows_ == 0) first_line_ = line_no;
+    if (rows_ == 0) {
+      first_line_ = line_no;
+      if (file_size_ > 0)
+        store_.reserve(static_cast<std::size_t>(file_size_ / (text.size() + 1)) * 101 / 100 + 1);
+    }
     store_.add(scan, viewpoint, floats_.data());
     ++rows_;
   }
@@ -255,6 +262,7 @@ class TsvParser {
                                             "vfov",   "features",    ""};
   FeatureStore& store_;
   std::string source_;
+  std::uint64_t file_size_ = 0;
   std::size_t rows_ = 0, first_line_ = 1;
   std::vector<std::uint8_t> buffer_;
   std::vector<float> floats_;
@@ -266,7 +274,7 @@ FeatureStore parse_tsv_file(const std::string& path, std::uint64_t size, std::ui
   std::ifstream in(path, std::ios::binary);
   if (!in) throw DataError(path, "", "", "cannot open feature TSV");
   FeatureStore store;
-  TsvParser parser(store, path);
+  TsvParser parser(store, path, size);
   hash::Hasher hasher;
   ProgressBar bar("features " + path, static_cast<std::int64_t>(size >> 20), "MB",
                   size > (64u << 20));
@@ -371,6 +379,10 @@ void FeatureStore::add_key(const std::string& scan, const std::string& viewpoint
   scans_.push_back(scan);
   viewpoints_.push_back(viewpoint);
   keys_.push_back(std::move(key));
+}
+
+void FeatureStore::reserve(std::size_t rows) {
+  if (mapping_ == nullptr) values_.reserve(rows * row_floats());
 }
 
 void FeatureStore::add(const std::string& scan, const std::string& viewpoint, const float* views) {
@@ -486,11 +498,18 @@ void FeatureStore::write_cache(const std::string& path, std::uint64_t tsv_size,
     put_string(viewpoints_[r]);
   }
   bytes.append((8 - bytes.size() % 8) % 8, '\0');  // float block 8-byte aligned
-  bytes.append(reinterpret_cast<const char*>(values()),
-               keys_.size() * row_floats() * sizeof(float));
-  const std::uint64_t checksum = hash::content_hash(bytes);
-  bytes.append(reinterpret_cast<const char*>(&checksum), sizeof(checksum));
-  io::write_file_atomic(path, bytes);
+  // The float block is written from where it lies, not appended to `bytes`: a copy of it
+  // doubled the first load's peak memory and time at the official TSV's size.
+  const std::string_view floats(reinterpret_cast<const char*>(values()),
+                                keys_.size() * row_floats() * sizeof(float));
+  hash::Hasher hasher;
+  hasher.update(bytes);
+  hasher.update(floats);
+  const std::uint64_t checksum = hasher.digest();
+  const std::string_view tail(reinterpret_cast<const char*>(&checksum), sizeof(checksum));
+  // Not fsynced: a cache damaged by a crash fails its checksum and is rebuilt, and an fsync of
+  // the official 3 GB took longer than parsing the TSV.
+  io::write_file_atomic(path, {bytes, floats, tail}, /*durable=*/false);
 }
 
 namespace {
@@ -510,7 +529,9 @@ MappedFile map_file(const std::string& path) {
   int map_error = 0;
   if (::fstat(fd, &st) == 0 && st.st_size > 0) {
     file.size = static_cast<std::uint64_t>(st.st_size);
-    void* base = ::mmap(nullptr, file.size, PROT_READ, MAP_PRIVATE, fd, 0);
+    // MAP_POPULATE: the checksum reads every page anyway; mapping them in one call is several
+    // times cheaper than one page fault per 4 KiB (~0.8 s for a 0.8 GB cache without it).
+    void* base = ::mmap(nullptr, file.size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
     if (base == MAP_FAILED) {
       map_error = errno;
     } else {

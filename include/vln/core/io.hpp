@@ -33,6 +33,12 @@ class FileBytes {
 /// `path`, nothing written. Stale "<target>.tmp.<pid>" files of dead processes are removed
 /// first. Creates no dirs.
 void write_file_atomic(const std::string& path, std::string_view bytes);
+/// The same for a file made of `parts` in order, written without joining them first (a
+/// multi-GB feature cache is not copied into one string). `durable` false skips the fsync:
+/// for files that are checksummed and rebuilt when damaged (caches), where a multi-GB fsync
+/// would dominate the time.
+void write_file_atomic(const std::string& path, const std::vector<std::string_view>& parts,
+                       bool durable = true);
 /// Parse JSON text; a syntax error -> DataError naming `source`, the line and the column; a number
 /// beyond double range (1e999) -> DataError naming `source`, line, column and the key path as
 /// field ("train.lr", "[12].heading"). Every nlohmann parse failure becomes a DataError.

@@ -47,6 +47,8 @@ class FeatureStore {
   const float* find(const std::string& scan, const std::string& viewpoint) const;
   /// Same, but missing -> DataError naming the feature file and the key.
   const float* at(const std::string& scan, const std::string& viewpoint) const;
+  /// Room for `rows` rows' values (a hint: add() still grows past it).
+  void reserve(std::size_t rows);
   /// Append a row (36*dim floats). Duplicate key -> InternalError.
   void add(const std::string& scan, const std::string& viewpoint, const float* views);
   const std::vector<std::string>& keys() const { return keys_; }  ///< "<scan>_<viewpoint>"
