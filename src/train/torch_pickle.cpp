@@ -4,9 +4,11 @@
 
 #include <cstdio>
 #include <cstring>
+#include <fstream>
 #include <functional>
 
 #include "vln/core/error.hpp"
+#include "vln/core/io.hpp"
 
 namespace vln::train {
 
@@ -47,10 +49,15 @@ torch::ScalarType storage_dtype(const std::string& storage_class) {
 // The pickle virtual machine for the opcodes torch.save emits (protocols 2 to 4).
 class Unpickler {
  public:
-  Unpickler(std::string bytes, caffe2::serialize::PyTorchStreamReader& archive, std::string path)
+  /// `archive` null: the legacy format, whose storages follow the pickles in `bytes`.
+  Unpickler(std::string bytes, caffe2::serialize::PyTorchStreamReader* archive, std::string path)
       : bytes_(std::move(bytes)), archive_(archive), path_(std::move(path)) {}
 
+  /// One pickle from the current position to its STOP.
   PyRef run() {
+    stack_.clear();
+    marks_.clear();
+    memo_.clear();
     while (true) {
       const auto op = static_cast<unsigned char>(take(1)[0]);
       if (op == '.') break;
@@ -58,6 +65,20 @@ class Unpickler {
     }
     if (stack_.size() != 1) fail("expected one object on the stack at STOP");
     return stack_.back();
+  }
+
+  /// The legacy format after its pickles: for each key of the sorted key list, the storage's
+  /// element count (int64, little-endian) and its bytes.
+  void read_legacy_storages(const PyRef& keys) {
+    for (const auto& key : keys->items) {
+      auto it = storages_.find(key->text);
+      if (it == storages_.end()) fail("storage " + key->text + " is not used by the object");
+      auto& tensor = it->second->tensor;
+      const auto count = static_cast<std::int64_t>(unsigned_le(8));
+      if (count != tensor.numel()) fail("storage " + key->text + " has another size");
+      const auto bytes = static_cast<std::size_t>(count) * tensor.element_size();
+      std::memcpy(tensor.data_ptr(), take(bytes).data(), bytes);
+    }
   }
 
  private:
@@ -124,7 +145,7 @@ class Unpickler {
   PyRef rebuild_tensor(const PyRef& args);
 
   std::string bytes_;
-  caffe2::serialize::PyTorchStreamReader& archive_;
+  caffe2::serialize::PyTorchStreamReader* archive_;
   std::string path_;
   std::size_t at_ = 0;
   std::vector<PyRef> stack_;
@@ -145,7 +166,11 @@ bool Unpickler::step_value(unsigned char op) {
     case 'J': stack_.push_back(make_int(static_cast<std::int32_t>(unsigned_le(4)))); return true;
     case 0x8a: {  // LONG1: little-endian two's complement of n <= 8 bytes
       const auto n = static_cast<std::size_t>(unsigned_le(1));
-      if (n > 8) fail("integer wider than 64 bits");
+      if (n > 8) {  // only the legacy format's magic number: kept opaque
+        take(n);
+        stack_.push_back(make_text("int", Kind::kOpaque));
+        return true;
+      }
       std::uint64_t v = n ? unsigned_le(n) : 0;
       if (n && n < 8 && (v >> (8 * n - 1)) & 1) v |= ~std::uint64_t{0} << (8 * n);
       stack_.push_back(make_int(static_cast<std::int64_t>(v)));
@@ -271,14 +296,19 @@ PyRef Unpickler::load_storage(const PyRef& pid) {
   if (auto it = storages_.find(key); it != storages_.end()) return it->second;
   const auto dtype = storage_dtype(f[1]->text);
   if (dtype == c10::ScalarType::Undefined) fail("unsupported storage type " + f[1]->text);
-  const std::string record = "data/" + key;
-  if (!archive_.hasRecord(record)) fail("the archive has no record " + record);
-  auto [data, size] = archive_.getRecord(record);
-  const auto element = static_cast<std::int64_t>(c10::elementSize(dtype));
   auto storage = make(Kind::kTensor);
+  storages_[key] = storage;
+  if (!archive_) {  // legacy: the bytes come after the pickles (read_legacy_storages)
+    if (f[4]->kind != Kind::kInt || f[4]->integer < 0) fail("bad storage size");
+    storage->tensor = torch::zeros({f[4]->integer}, dtype);
+    return storage;
+  }
+  const std::string record = "data/" + key;
+  if (!archive_->hasRecord(record)) fail("the archive has no record " + record);
+  auto [data, size] = archive_->getRecord(record);
+  const auto element = static_cast<std::int64_t>(c10::elementSize(dtype));
   storage->tensor = torch::empty({static_cast<std::int64_t>(size) / element}, dtype);
   std::memcpy(storage->tensor.data_ptr(), data.get(), storage->tensor.numel() * element);
-  storages_[key] = storage;
   return storage;
 }
 
@@ -301,26 +331,48 @@ PyRef Unpickler::rebuild_tensor(const PyRef& args) {
   if (sizes.size() != strides.size() || (!empty && last >= a[0]->tensor.numel()))
     fail("tensor view outside its storage");
   auto out = make(Kind::kTensor);
-  out->tensor = a[0]->tensor.as_strided(sizes, strides, a[1]->integer).clone();
+  // A view of the storage: a legacy file fills the storage after the pickle.
+  out->tensor = a[0]->tensor.as_strided(sizes, strides, a[1]->integer);
   return out;
 }
 
 }  // namespace
 
+namespace {
+// torch.save's format before PyTorch 1.6 (and with _use_new_zipfile_serialization=False): the
+// pickles magic number, protocol version, system info, the object, the sorted storage keys;
+// then the storages' bytes.
+PyRef read_legacy(const std::string& path) {
+  Unpickler unpickler(io::read_file(path), nullptr, path);
+  for (int header = 0; header < 3; ++header) unpickler.run();
+  auto object = unpickler.run();
+  auto keys = unpickler.run();
+  if (keys->kind != PyObject::Kind::kList)
+    throw DataError(path, "", "", "legacy torch.save file without its storage key list");
+  unpickler.read_legacy_storages(keys);
+  return object;
+}
+
+bool starts_with_zip_magic(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  char magic[4] = {};
+  in.read(magic, 4);
+  return in.gcount() == 4 && std::memcmp(magic, "PK\x03\x04", 4) == 0;
+}
+}  // namespace
+
 PyRef read_torch_save(const std::string& path) {
-  std::unique_ptr<caffe2::serialize::PyTorchStreamReader> archive;
-  std::string pickle;
+  if (!io::exists(path)) throw DataError(path, "", "", "no such file");
+  if (!starts_with_zip_magic(path)) return read_legacy(path);
   try {
-    archive = std::make_unique<caffe2::serialize::PyTorchStreamReader>(path);
-    auto [data, size] = archive->getRecord("data.pkl");
-    pickle.assign(static_cast<const char*>(data.get()), size);
+    caffe2::serialize::PyTorchStreamReader archive(path);
+    auto [data, size] = archive.getRecord("data.pkl");
+    std::string pickle(static_cast<const char*>(data.get()), size);
+    return Unpickler(std::move(pickle), &archive, path).run();
   } catch (const c10::Error& e) {
     throw DataError(path, "", "",
-                    "not a zip-format torch.save file (PyTorch >= 1.6; re-save a legacy file "
-                    "with torch.save in a newer PyTorch): " +
-                        std::string(e.what_without_backtrace()));
+                    "not a torch.save zip archive: " + std::string(e.what_without_backtrace()));
   }
-  return Unpickler(std::move(pickle), *archive, path).run();
 }
 
 PyRef dict_item(const PyRef& dict, const std::string& key) {

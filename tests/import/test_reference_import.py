@@ -122,7 +122,8 @@ def seq2seq_case(tmp, data):
     randomize(decoder, 2)
     enc, dec = os.path.join(tmp, "s2s_enc_iter_100"), os.path.join(tmp, "s2s_dec_iter_100")
     torch.save(encoder.state_dict(), enc)
-    torch.save(decoder.state_dict(), dec)
+    # The decoder in the legacy (pre-1.6) format the reference code bases' own era wrote.
+    torch.save(decoder.state_dict(), dec, _use_new_zipfile_serialization=False)
     out = os.path.join(tmp, "runs", "seq2seq")
     run([vln_import, "--from", "seq2seq", enc, dec] + args + ["--out", out])
 

@@ -1,8 +1,9 @@
-// Reading what Python's torch.save writes (the zip format of PyTorch >= 1.6: data.pkl + data/<key>
-// storages), for importing the reference code bases' checkpoints. LibTorch 1.13's own
-// torch::pickle_load turns every collections.OrderedDict into None - and a state_dict is an
-// OrderedDict - so the pickle (protocol 2-4, the opcodes torch.save emits) is read here; the
-// zip archive and its storages are read by LibTorch's PyTorchStreamReader.
+// Reading what Python's torch.save writes, for importing the reference code bases'
+// checkpoints: the zip format (PyTorch >= 1.6: data.pkl + data/<key> storages, the archive read
+// by LibTorch's PyTorchStreamReader) and the legacy format before it (the reference code bases'
+// own era: pickles followed by the raw storages). LibTorch 1.13's own torch::pickle_load turns
+// every collections.OrderedDict into None - and a state_dict is an OrderedDict - so the pickle
+// (protocols 2-4, the opcodes torch.save emits) is read here.
 #pragma once
 
 #include <torch/torch.h>
@@ -44,8 +45,8 @@ struct PyObject {
   torch::Tensor tensor;                          ///< kTensor (CPU, owns its bytes)
 };
 
-/// The object a torch.save file holds. A file that is not a zip-format torch.save archive, or a
-/// pickle outside the supported subset -> DataError(path, "data.pkl", ...).
+/// The object a torch.save file holds (zip or legacy format). A damaged archive, or a pickle
+/// outside the supported subset -> DataError naming the file (and the pickle's byte offset).
 PyRef read_torch_save(const std::string& path);
 
 /// The value under string key `key` of dict `dict`, or nullptr (also when `dict` is no dict).
