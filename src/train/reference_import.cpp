@@ -157,6 +157,15 @@ ReferenceTensors read_reference(const ImportOptions& options, std::int64_t& iter
   return out;
 }
 
+// Our parameter `name`; one the recipe's model lacks -> DataError naming the recipe.
+torch::Tensor& our_parameter(torch::OrderedDict<std::string, torch::Tensor>& ours,
+                             const std::string& name, const ImportOptions& options) {
+  if (auto* found = ours.find(name)) return *found;
+  throw DataError(options.recipe_path, "", "model",
+                  "the reference " + options.from + " has a parameter for our '" + name +
+                      "', which the recipe's model lacks: its architecture differs");
+}
+
 std::string shape(const torch::Tensor& t) {
   std::ostringstream out;
   out << t.sizes();
@@ -197,7 +206,7 @@ void copy_tensors(const ImportOptions& options, agents::Agent& agent,
                       "missing: the reference " + options.from + " state dict must hold it (our " +
                           n.ours + ")");
     }
-    auto& param = ours[n.ours];
+    auto& param = our_parameter(ours, n.ours, options);
     const auto& value = it->second.value;
     if (value.sizes() != param.sizes())
       throw DataError(it->second.file, "", it->second.name,
@@ -292,7 +301,8 @@ json reference_shapes(const ImportOptions& options) {
   json out = json::object();
   for (const auto& n : names) {
     const auto dot = n.reference.find('.');
-    out[n.reference.substr(0, dot)][n.reference.substr(dot + 1)] = ours[n.ours].sizes().vec();
+    out[n.reference.substr(0, dot)][n.reference.substr(dot + 1)] =
+        our_parameter(ours, n.ours, options).sizes().vec();
   }
   return out;
 }

@@ -88,7 +88,7 @@ class Unpickler {
   }
 
   std::string_view take(std::size_t n) {
-    if (at_ + n > bytes_.size()) fail("truncated pickle");
+    if (n > bytes_.size() - at_) fail("truncated pickle");
     std::string_view out(bytes_.data() + at_, n);
     at_ += n;
     return out;
