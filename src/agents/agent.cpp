@@ -1,6 +1,7 @@
 #include "vln/agents/agent.hpp"
 
 #include "vln/agents/envdrop/envdrop_agent.hpp"
+#include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
 #include "vln/agents/seq2seq/seq2seq_agent.hpp"
 #include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/agents/speaker_follower/speaker_agent.hpp"
@@ -33,9 +34,10 @@ std::unique_ptr<Agent> make_agent(const Workspace& workspace, torch::Device devi
   if (kind == "follower") return std::make_unique<FollowerAgent>(workspace, device);
   if (kind == "speaker") return std::make_unique<SpeakerAgent>(workspace, device);
   if (kind == "envdrop") return std::make_unique<EnvDropAgent>(workspace, device);
+  if (kind == "envdrop_speaker") return std::make_unique<EnvDropSpeakerAgent>(workspace, device);
   throw recipe_error(workspace.recipe, "agent.kind",
                      "unknown agent \"" + kind +
-                         "\" (expected seq2seq, follower, speaker or envdrop)");
+                         "\" (expected seq2seq, follower, speaker, envdrop or envdrop_speaker)");
 }
 
 std::optional<std::pair<torch::Tensor, torch::Tensor>> recipe_word_vectors(const Workspace& ws) {

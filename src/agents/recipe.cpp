@@ -33,12 +33,14 @@ const std::vector<Field>& schema() {
       {"agent.kind",
        Type::String,
        "seq2seq",
-       {"seq2seq", "follower", "speaker", "envdrop"},
+       {"seq2seq", "follower", "speaker", "envdrop", "envdrop_speaker"},
        "The agent trained and decoded (`vln::agents::make_agent`): `seq2seq` (Anderson et al. "
        "2018, low-level actions), `follower` (Speaker-Follower's follower, Fried et al. 2018, "
        "panoramic actions), `speaker` (Speaker-Follower's speaker: writes an instruction for a "
        "route; validated and selected by BLEU) or `envdrop` (EnvDrop's listener, Tan et al. "
-       "2019, panoramic actions, IL or IL + A2C)."},
+       "2019, panoramic actions, IL or IL + A2C) or `envdrop_speaker` (EnvDrop's speaker: "
+       "candidate-feature route encoder with two bidirectional LSTMs and view attention; "
+       "validated and selected by BLEU)."},
       {"data.dir",
        Type::String,
        "data/synthetic_r2r",

@@ -2,4 +2,5 @@
 # Module.
 vln_add_module(models
   SOURCES causal_module.cpp lstm_sequence.cpp seq2seq.cpp speaker_follower.cpp speaker.cpp envdrop.cpp
+          envdrop_speaker.cpp
   PUBLIC_DEPS vln::core ${TORCH_LIBRARIES})

@@ -11,4 +11,6 @@ if(TARGET vln_world)
     LIBS vln::agents vln::train vln::world)
   vln_add_test(test_speaker LABEL integration SOURCES test_speaker.cpp
     LIBS vln::agents vln::train vln::world)
+  vln_add_test(test_envdrop_speaker LABEL integration SOURCES test_envdrop_speaker.cpp
+    LIBS vln::agents vln::train vln::world)
 endif()

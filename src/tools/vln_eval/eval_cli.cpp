@@ -189,7 +189,8 @@ int score_instructions(const Options& opt) {
 
 int run(const Options& opt, const EvalExtensions& ext) {
   if (!opt.instructions_file.empty()) return score_instructions(opt);
-  if (!opt.run_dir.empty() && opt.run_kind == "speaker") return describe_run(opt, ext);
+  if (!opt.run_dir.empty() && (opt.run_kind == "speaker" || opt.run_kind == "envdrop_speaker"))
+    return describe_run(opt, ext);
   auto pending_results = read_results_async(opt.results_file);
   data::Dataset dataset(opt.data_dir, opt.connectivity_dir);
   const std::string split_path = dataset.split_path(opt.split);

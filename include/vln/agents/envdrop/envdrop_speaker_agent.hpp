@@ -1,0 +1,87 @@
+// EnvDrop's speaker (Tan, Yu, Bansal 2019; reference digest 6.4), agent.kind "envdrop_speaker":
+// vln::models::EnvDropSpeakerModel reading a route through EnvDrop's panoramic environment
+// (sim::PanoramicEnv: at each viewpoint of episode.path the 36 view rows and the candidate row of
+// the move to the next viewpoint; a zero row for the final STOP step), trained with teacher
+// forcing (cross-entropy averaged over the non-PAD target tokens), decoding greedily with <UNK>
+// forbidden, at most kMaxDecode tokens. Validated and selected by BLEU (Produces::kInstructions).
+//
+// With causal.enabled the Causal Understanding Module on the encoder's attended view
+// (`attended_view`: f~_t, the move's candidate row -> f~_{t+1} along the route, running
+// statistics), as the Speaker-Follower speaker has it.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "vln/agents/agent.hpp"
+#include "vln/models/causal_module.hpp"
+#include "vln/models/envdrop_speaker.hpp"
+#include "vln/sim/panoramic_env.hpp"
+
+namespace vln::agents {
+
+class EnvDropSpeakerAgent : public Agent {
+ public:
+  static constexpr int kMaxDecode = 120;  ///< EnvDrop maxDecode
+
+  /// Builds the model (torch::manual_seed(recipe.seed) first), its optimiser (train.optimizer)
+  /// and an environment of recipe.batch_size agents. model.visual_projection > 0 or a causal
+  /// attachment other than attended_view -> DataError naming the key.
+  EnvDropSpeakerAgent(const Workspace& workspace, torch::Device device);
+
+  std::string kind() const override { return "envdrop_speaker"; }
+  Produces produces() const override { return Produces::kInstructions; }
+  /// Teacher forcing on the episodes' routes (path) and instructions: term "ce".
+  StepLosses train_step(const std::vector<const data::Episode*>& episodes, bool diagnose) override;
+  /// A speaker writes instructions, not routes: refuses (DataError naming --run).
+  std::vector<eval::AgentResult> decode(const std::vector<const data::Episode*>& episodes,
+                                        const DecodeOptions& options) override;
+  /// One greedy instruction (words) per episode's route; another mode -> DataError (--decode).
+  std::vector<std::vector<std::string>> describe(const std::vector<const data::Episode*>& episodes,
+                                                 const DecodeOptions& options) override;
+  std::vector<NamedModule> modules() override;
+  std::vector<NamedOptimizer> optimizers() override;
+  nlohmann::json signature() const override;
+
+  /// Greedy token ids (no BOS/EOS) per route, eval mode, no gradient; <UNK>, <PAD> and <BOS>
+  /// are never chosen; at most kMaxDecode tokens. `visual_mask` as the encoder's (undefined =
+  /// none: eval mode draws no feature dropout).
+  std::vector<std::vector<std::int64_t>> generate(const std::vector<const data::Episode*>& episodes,
+                                                  const torch::Tensor& visual_mask = {});
+
+  /// generate() as instruction texts (the speaker's tokenizer decodes them).
+  std::vector<std::string> instructions(const std::vector<const data::Episode*>& episodes,
+                                        const torch::Tensor& visual_mask);
+
+  /// The decoder targets of one instruction: words + EOS, cut to tokenizer.max_length.
+  std::vector<std::int64_t> targets(const std::string& instruction) const;
+  /// The routes of `episodes` read through the environment (CPU tensors moved to the device).
+  /// DataError naming the episode when a hop of the path is not one of the candidates.
+  models::SpeakerRoute read_routes(const std::vector<const data::Episode*>& episodes);
+  models::EnvDropSpeakerModel& model() { return model_; }
+
+ private:
+  torch::Tensor padded_targets(const std::vector<const data::Episode*>& episodes) const;
+  /// Copies agent i's row of the move to `next` (or leaves the zero STOP row) into `out`;
+  /// returns the environment choice (candidate index, or the STOP index).
+  int route_step(std::size_t i, const data::Episode& episode, std::size_t t, float* out);
+  void add_causal_term(const models::SpeakerRoute& route,
+                       const models::EnvDropSpeakerEncoding& encoded, const torch::Tensor& ce,
+                       bool diagnose, StepLosses& out);
+  std::vector<torch::Tensor> all_parameters();
+
+  const Workspace& workspace_;
+  const Recipe& recipe_;
+  torch::Device device_;
+  models::EnvDropSpeakerModel model_{nullptr};
+  models::CausalModule causal_{nullptr};  ///< null unless causal.enabled
+  std::unique_ptr<torch::optim::Optimizer> optimizer_;
+  sim::PanoramicEnv env_;
+  std::vector<float> candidate_rows_;  ///< scratch for one agent's candidate rows
+};
+
+}  // namespace vln::agents

@@ -1,0 +1,317 @@
+#include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
+
+#include <algorithm>
+#include <limits>
+
+#include "vln/agents/causal_stats.hpp"
+#include "vln/core/error.hpp"
+#include "vln/data/tokenizer.hpp"
+#include "vln/geom/angles.hpp"
+
+namespace vln::agents {
+
+namespace {
+
+// Evaluation mode without gradients for the guard's lifetime; the previous mode comes back.
+class EvalScope {
+ public:
+  explicit EvalScope(torch::nn::Module& module) : module_(module), was_(module.is_training()) {
+    module_.eval();
+  }
+  ~EvalScope() { module_.train(was_); }
+  EvalScope(const EvalScope&) = delete;
+  EvalScope& operator=(const EvalScope&) = delete;
+
+ private:
+  torch::NoGradGuard no_grad_;
+  torch::nn::Module& module_;
+  bool was_;
+};
+
+void refuse_unsupported_options(const Recipe& recipe) {
+  if (recipe.visual_projection > 0)
+    throw recipe_error(recipe, "model.visual_projection",
+                       "EnvDrop's speaker has no visual projection (set 0)");
+  if (recipe.causal && recipe.causal_attach != "attended_view")
+    throw recipe_error(recipe, "causal.attach",
+                       "EnvDrop's speaker attaches the module to attended_view, got \"" +
+                           recipe.causal_attach + "\"");
+}
+
+models::EnvDropSpeakerConfig network_config(const Workspace& workspace) {
+  const Recipe& recipe = workspace.recipe;
+  models::EnvDropSpeakerConfig config;
+  config.vocab_size = workspace.tokenizer->vocab_size();
+  config.word_embedding = recipe.word_embedding;
+  config.hidden = recipe.hidden;
+  config.angle_dim = sim::kAngleFeatureSize;
+  config.feature_dim = workspace.feature_dim();
+  config.dropout = recipe.dropout;
+  config.feature_dropout = recipe.feature_dropout;
+  return config;
+}
+
+models::CausalModule causal_module(const Recipe& recipe, const models::EnvDropSpeakerConfig& config,
+                                   torch::Device device) {
+  if (!recipe.causal) return models::CausalModule(nullptr);
+  models::CausalModuleConfig c;
+  c.visual_dim = c.target_dim = c.action_dim = config.row_dim();
+  c.alpha = recipe.causal_alpha;
+  c.detach_target = recipe.causal_target == "detached";
+  c.statistics = models::TargetStatistics::kRunning;  // f~ is learned
+  models::CausalModule module(c);
+  module->to(device);
+  return module;
+}
+
+}  // namespace
+
+EnvDropSpeakerAgent::EnvDropSpeakerAgent(const Workspace& workspace, torch::Device device)
+    : workspace_(workspace),
+      recipe_(workspace.recipe),
+      device_(device),
+      env_(std::make_shared<const sim::PanoramaCache>(workspace.nav_cache),
+           workspace.features.get(), static_cast<std::size_t>(workspace.recipe.batch_size)) {
+  refuse_unsupported_options(recipe_);
+  const auto config = network_config(workspace);
+  torch::manual_seed(recipe_.seed);
+  model_ = models::EnvDropSpeakerModel(config);
+  causal_ = causal_module(recipe_, config, device_);
+  model_->to(device_);
+  optimizer_ = make_optimizer(recipe_, all_parameters());
+}
+
+std::vector<torch::Tensor> EnvDropSpeakerAgent::all_parameters() {
+  auto params = model_->parameters();
+  if (causal_)
+    for (const auto& p : causal_->parameters()) params.push_back(p);
+  return params;
+}
+
+std::vector<std::int64_t> EnvDropSpeakerAgent::targets(const std::string& instruction) const {
+  const auto& tokenizer = *workspace_.tokenizer;
+  std::vector<std::int64_t> out;
+  if (!recipe_.empty_instruction)
+    for (int id : tokenizer.encode(instruction)) out.push_back(id);
+  out.push_back(tokenizer.eos_id());
+  if (static_cast<int>(out.size()) > recipe_.max_instruction_length) {
+    out.resize(static_cast<std::size_t>(std::max(recipe_.max_instruction_length, 1)));
+    out.back() = tokenizer.eos_id();  // EnvDrop's tokenizer keeps EOS when it cuts
+  }
+  return out;
+}
+
+torch::Tensor EnvDropSpeakerAgent::padded_targets(
+    const std::vector<const data::Episode*>& episodes) const {
+  std::vector<std::vector<std::int64_t>> rows;
+  std::size_t longest = 1;
+  for (const auto* ep : episodes) {
+    rows.push_back(targets(ep->instruction));
+    longest = std::max(longest, rows.back().size());
+  }
+  auto out = torch::zeros(
+      {static_cast<std::int64_t>(rows.size()), static_cast<std::int64_t>(longest)}, torch::kLong);
+  auto a = out.accessor<std::int64_t, 2>();
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    for (std::size_t l = 0; l < rows[i].size(); ++l)
+      a[static_cast<std::int64_t>(i)][static_cast<std::int64_t>(l)] = rows[i][l];
+  return out.to(device_);
+}
+
+int EnvDropSpeakerAgent::route_step(std::size_t i, const data::Episode& episode, std::size_t t,
+                                    float* out) {
+  const auto& o = env_.observation(i);
+  const int stop = static_cast<int>(o.candidates.size());
+  if (t + 1 >= episode.path.size()) return stop;  // the STOP step keeps its zero row
+  const auto& next = episode.path[t + 1];
+  auto found = std::find_if(o.candidates.begin(), o.candidates.end(),
+                            [&](const auto& c) { return c.viewpointId == next; });
+  if (found == o.candidates.end())
+    throw DataError(episode.instr_id, "route", "path[" + std::to_string(t + 1) + "]",
+                    "viewpoint " + next + " is not a navigable candidate from " + o.viewpoint +
+                        " (a route must follow the navigation graph)");
+  const auto dim = static_cast<std::size_t>(env_.candidate_feature_dim());
+  candidate_rows_.resize(o.candidates.size() * dim);
+  env_.candidate_features(i, candidate_rows_.data(), /*with_stop=*/false);
+  const auto k = static_cast<std::size_t>(found - o.candidates.begin());
+  std::copy_n(candidate_rows_.data() + k * dim, dim, out);
+  return static_cast<int>(k);
+}
+
+models::SpeakerRoute EnvDropSpeakerAgent::read_routes(
+    const std::vector<const data::Episode*>& episodes) {
+  env_.reset(episodes);
+  const auto batch = static_cast<std::int64_t>(episodes.size());
+  std::size_t longest = 1;
+  for (const auto* ep : episodes) longest = std::max(longest, ep->path.size());
+  const auto steps = static_cast<std::int64_t>(longest);
+  const std::int64_t dim = env_.candidate_feature_dim(), views = geom::kViewCount;
+  models::SpeakerRoute route;
+  route.candidates = torch::zeros({batch, steps, dim}, torch::kFloat);
+  route.views = torch::zeros({batch, steps, views, dim}, torch::kFloat);
+  route.lengths = torch::empty({batch}, torch::kLong);
+  float* candidates = route.candidates.data_ptr<float>();
+  float* view_rows = route.views.data_ptr<float>();
+  for (std::int64_t i = 0; i < batch; ++i)
+    route.lengths[i] =
+        static_cast<std::int64_t>(std::max<std::size_t>(1, episodes[i]->path.size()));
+  for (std::int64_t t = 0; t < steps; ++t) {
+    std::vector<int> chosen(episodes.size(), -1);
+    for (std::int64_t i = 0; i < batch; ++i) {
+      const auto agent = static_cast<std::size_t>(i);
+      if (env_.ended(agent) || static_cast<std::size_t>(t) >= episodes[agent]->path.size())
+        continue;
+      env_.view_features(agent, view_rows + (i * steps + t) * views * dim);
+      chosen[agent] = route_step(agent, *episodes[agent], static_cast<std::size_t>(t),
+                                 candidates + (i * steps + t) * dim);
+    }
+    env_.step(chosen);
+  }
+  if (recipe_.zero_vision && env_.feature_dim() > 0) {  // keep the angle columns
+    route.candidates.narrow(2, 0, env_.feature_dim()).zero_();
+    route.views.narrow(3, 0, env_.feature_dim()).zero_();
+  }
+  route.candidates = route.candidates.to(device_);
+  route.views = route.views.to(device_);
+  return route;
+}
+
+StepLosses EnvDropSpeakerAgent::train_step(const std::vector<const data::Episode*>& episodes,
+                                           bool diagnose) {
+  model_->train();
+  if (causal_) causal_->train();
+  const auto route = read_routes(episodes);
+  const auto encoded = model_->encoder->forward(route);
+  const auto targets = padded_targets(episodes);
+  const auto bos =
+      torch::full({targets.size(0), 1}, workspace_.tokenizer->bos_id(), targets.options());
+  const auto inputs = torch::cat({bos, targets.narrow(1, 0, targets.size(1) - 1)}, 1);
+  const auto logits = model_->decoder->forward(inputs, encoded).logits;
+  // EnvDrop: cross-entropy averaged over the non-PAD target tokens.
+  const auto ce = torch::nn::functional::cross_entropy(
+      logits.reshape({-1, logits.size(2)}), targets.reshape({-1}),
+      torch::nn::functional::CrossEntropyFuncOptions().ignore_index(
+          workspace_.tokenizer->pad_id()));
+  StepLosses out;
+  out.total = ce;
+  out.terms.emplace_back("ce", ce);
+  out.stats["words"] = targets.ne(0).sum().item<std::int64_t>();
+  out.stats["route_steps"] = route.lengths.sum().item<std::int64_t>();
+  if (causal_) add_causal_term(route, encoded, ce, diagnose, out);
+  return out;
+}
+
+// f~_t, the move's candidate row -> f~_{t+1} for every move of the routes (not the STOP step).
+void EnvDropSpeakerAgent::add_causal_term(const models::SpeakerRoute& route,
+                                          const models::EnvDropSpeakerEncoding& encoded,
+                                          const torch::Tensor& ce, bool diagnose, StepLosses& out) {
+  models::CausalLoss causal(causal_);
+  std::vector<torch::Tensor> representations;
+  const auto lengths = route.lengths.to(device_);
+  for (std::int64_t t = 0; t + 1 < encoded.attended.size(1); ++t) {
+    const auto from = encoded.attended.select(1, t);
+    const auto moved = lengths.gt(t + 1);
+    causal.add(from, route.candidates.select(1, t), encoded.attended.select(1, t + 1), from, moved);
+    representations.push_back(from.detach().index({moved}));
+  }
+  out.total = out.total + causal.weighted();
+  out.terms.emplace_back("causal", causal.loss());
+  add_causal_stats(causal, out.stats);
+  if (diagnose && !representations.empty())
+    add_causal_diagnostics(causal.weighted(), ce, all_parameters(), torch::cat(representations, 0),
+                           recipe_.causal_attach, out.stats);
+}
+
+std::vector<eval::AgentResult> EnvDropSpeakerAgent::decode(const std::vector<const data::Episode*>&,
+                                                           const DecodeOptions&) {
+  throw DataError("--run", "envdrop_speaker", "agent.kind",
+                  "a speaker writes instructions, it does not follow them: score it with "
+                  "vln_eval --run RUN --split S (BLEU), not as a route");
+}
+
+std::vector<std::vector<std::int64_t>> EnvDropSpeakerAgent::generate(
+    const std::vector<const data::Episode*>& episodes, const torch::Tensor& visual_mask) {
+  EvalScope eval_mode(*model_);
+  const auto encoded = model_->encoder->forward(read_routes(episodes), visual_mask);
+  const auto& tokenizer = *workspace_.tokenizer;
+  const auto batch = static_cast<std::int64_t>(episodes.size());
+  auto words = torch::full({batch, 1}, tokenizer.bos_id(),
+                           torch::TensorOptions().dtype(torch::kLong).device(device_));
+  // EnvDrop forbids <UNK>; <PAD> and <BOS> are never targets, so they are forbidden too.
+  auto forbidden = torch::tensor({static_cast<std::int64_t>(tokenizer.unk_id()),
+                                  static_cast<std::int64_t>(tokenizer.pad_id()),
+                                  static_cast<std::int64_t>(tokenizer.bos_id())},
+                                 torch::kLong)
+                       .to(device_);
+  std::vector<std::vector<std::int64_t>> out(static_cast<std::size_t>(batch));
+  std::vector<bool> done(out.size(), false);
+  std::size_t finished = 0;
+  torch::Tensor h, c;
+  for (int l = 0; l < kMaxDecode && finished < out.size(); ++l) {
+    auto step = model_->decoder->forward(words, encoded, h, c);
+    h = step.h;
+    c = step.c;
+    auto logits =
+        step.logits.select(1, 0).index_fill(1, forbidden, -std::numeric_limits<float>::infinity());
+    words = logits.argmax(1).unsqueeze(1);
+    auto cpu = words.to(torch::kCPU);
+    auto w = cpu.accessor<std::int64_t, 2>();
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      if (done[i]) continue;
+      const auto word = w[static_cast<std::int64_t>(i)][0];
+      if (word == tokenizer.eos_id()) {
+        done[i] = true;
+        ++finished;
+      } else {
+        out[i].push_back(word);
+      }
+    }
+  }
+  return out;
+}
+
+std::vector<std::vector<std::string>> EnvDropSpeakerAgent::describe(
+    const std::vector<const data::Episode*>& episodes, const DecodeOptions& options) {
+  if (options.mode != "greedy")
+    throw DataError(
+        "--decode", options.mode, "decode",
+        "EnvDrop's speaker decodes greedily (infer_batch), got \"" + options.mode + "\"");
+  std::vector<std::vector<std::string>> out;
+  for (const auto& sentence : generate(episodes)) {
+    std::vector<int> as_int(sentence.begin(), sentence.end());
+    out.push_back(data::split_sentence(workspace_.tokenizer->decode(as_int)));
+  }
+  return out;
+}
+
+std::vector<std::string> EnvDropSpeakerAgent::instructions(
+    const std::vector<const data::Episode*>& episodes, const torch::Tensor& visual_mask) {
+  std::vector<std::string> out;
+  for (const auto& sentence : generate(episodes, visual_mask))
+    out.push_back(workspace_.tokenizer->decode(std::vector<int>(sentence.begin(), sentence.end())));
+  return out;
+}
+
+std::vector<NamedModule> EnvDropSpeakerAgent::modules() {
+  std::vector<NamedModule> out = {{"model", model_.get()}};
+  if (causal_) out.push_back({"causal", causal_.get()});
+  return out;
+}
+
+std::vector<NamedOptimizer> EnvDropSpeakerAgent::optimizers() {
+  return {{"optimizer", optimizer_.get()}};
+}
+
+nlohmann::json EnvDropSpeakerAgent::signature() const {
+  const auto& config = model_->config();
+  nlohmann::json s = workspace_.data_signature();
+  s["agent"] = kind();
+  s["model"] = {{"word_embedding", config.word_embedding},
+                {"hidden", config.hidden},
+                {"row_dim", config.row_dim()}};
+  s["causal"] = {{"enabled", recipe_.causal},
+                 {"attach", recipe_.causal ? recipe_.causal_attach : std::string()}};
+  return s;
+}
+
+}  // namespace vln::agents

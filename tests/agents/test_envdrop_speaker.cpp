@@ -1,0 +1,309 @@
+// EnvDrop's speaker (agent.kind "envdrop_speaker") on a tiny synthetic world: the shapes of the
+// route encoding, packed-like bidirectional encoding (a route's context does not depend on
+// longer batch mates), teacher-forced loss falls, greedy decoding never writes <UNK> and stops
+// at 120 tokens, and the trainer validates it by BLEU and writes instructions.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "../common/tiny_world.hpp"
+#include "vln/agents/agent.hpp"
+#include "vln/agents/envdrop/env_dropout.hpp"
+#include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
+#include "vln/core/error.hpp"
+#include "vln/geom/angles.hpp"
+#include "vln/train/speaker_run.hpp"
+#include "vln/train/trainer.hpp"
+
+namespace fs = std::filesystem;
+using namespace vln;
+
+namespace {
+
+std::string g_world;
+
+class EnvDropSpeakerTinyWorld : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_envdrop_speaker_tiny");
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(g_world);
+    g_world.clear();
+  }
+
+  static agents::Recipe recipe(std::vector<std::string> extra = {}) {
+    std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"",
+                                     "data.features=synthetic",
+                                     "agent.kind=envdrop_speaker",
+                                     "model.word_embedding=16",
+                                     "model.hidden=32",
+                                     "train.batch_size=8",
+                                     "tokenizer.min_count=1",
+                                     "model.dropout=0",
+                                     "model.feature_dropout=0",
+                                     "train.lr=0.01"};
+    sets.insert(sets.end(), extra.begin(), extra.end());
+    return agents::parse_recipe(nlohmann::json::object(), "test", sets);
+  }
+
+  static std::vector<const data::Episode*> batch(const agents::Workspace& ws, std::size_t n,
+                                                 std::size_t offset = 0) {
+    std::vector<const data::Episode*> out;
+    for (std::size_t i = offset; i < offset + n && i < ws.train_episodes.size(); ++i)
+      out.push_back(&ws.train_episodes[i]);
+    return out;
+  }
+
+  // A few Adam steps cycling over the first three batches; the loss of the first batch before
+  // and after them (dropout is 0, so both are exact).
+  static std::pair<double, double> train(agents::Agent& agent, const agents::Workspace& ws,
+                                         int iters) {
+    auto loss_of_first = [&] { return agent.train_step(batch(ws, 8), false).total.item<double>(); };
+    const double before = loss_of_first();
+    for (int it = 0; it < iters; ++it) {
+      auto losses = agent.train_step(batch(ws, 8, (static_cast<std::size_t>(it) % 3) * 8), false);
+      for (auto& o : agent.optimizers()) o.optimizer->zero_grad();
+      losses.total.backward();
+      for (auto& o : agent.optimizers()) o.optimizer->step();
+    }
+    return {before, loss_of_first()};
+  }
+
+  static torch::Tensor projection_bias(agents::EnvDropSpeakerAgent& agent) {
+    for (const auto& p : agent.model()->named_parameters())
+      if (p.key() == "decoder.projection.bias") return p.value();
+    ADD_FAILURE() << "no decoder.projection.bias";
+    return {};
+  }
+};
+
+TEST_F(EnvDropSpeakerTinyWorld, FactoryBuildsTheSpeakerAndRefusesWhatItDoesNotHave) {
+  agents::Workspace ws(recipe());
+  auto agent = agents::make_agent(ws, torch::kCPU);
+  EXPECT_EQ(agent->kind(), "envdrop_speaker");
+  EXPECT_EQ(agent->produces(), agents::Produces::kInstructions);
+  EXPECT_THROW(agent->decode(batch(ws, 2), {}), DataError);
+  EXPECT_THROW(agent->describe(batch(ws, 2), {"beam", 4}), DataError);
+  agents::Workspace causal_ws(recipe({"causal.enabled=true", "causal.attach=candidate"}));
+  try {
+    agents::make_agent(causal_ws, torch::kCPU);
+    FAIL() << "accepted causal.attach candidate";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("causal.attach"), std::string::npos) << e.what();
+  }
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, RouteAndEncodingHaveTheReferenceShapes) {
+  agents::Workspace ws(recipe());
+  agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
+  auto episodes = batch(ws, 5);
+  auto route = agent.read_routes(episodes);
+  std::int64_t longest = 0;
+  for (std::size_t i = 0; i < episodes.size(); ++i) {
+    const auto steps = static_cast<std::int64_t>(episodes[i]->path.size());
+    longest = std::max(longest, steps);
+    EXPECT_EQ(route.lengths[static_cast<std::int64_t>(i)].item<std::int64_t>(), steps);
+    // The STOP step's row is zero; every move's row is not.
+    const auto rows = route.candidates[static_cast<std::int64_t>(i)];
+    EXPECT_EQ(rows[steps - 1].abs().sum().item<double>(), 0.0);
+    for (std::int64_t t = 0; t + 1 < steps; ++t) EXPECT_GT(rows[t].abs().sum().item<double>(), 0);
+  }
+  const auto row_dim = ws.feature_dim() + 128;
+  EXPECT_EQ(route.candidates.sizes(), (std::vector<std::int64_t>{5, longest, row_dim}));
+  EXPECT_EQ(route.views.sizes(),
+            (std::vector<std::int64_t>{5, longest, geom::kViewCount, row_dim}));
+  auto encoded = agent.model()->encoder->forward(route);
+  EXPECT_EQ(encoded.context.sizes(), (std::vector<std::int64_t>{5, longest, 32}));
+  EXPECT_EQ(encoded.attended.sizes(), (std::vector<std::int64_t>{5, longest, row_dim}));
+  EXPECT_TRUE(
+      encoded.pad_mask.equal(torch::arange(longest).unsqueeze(0).ge(route.lengths.unsqueeze(1))));
+  auto words = torch::ones({5, 7}, torch::kLong);
+  auto step = agent.model()->decoder->forward(words, encoded);
+  EXPECT_EQ(step.logits.sizes(), (std::vector<std::int64_t>{
+                                     5, 7, static_cast<std::int64_t>(ws.tokenizer->vocab_size())}));
+  EXPECT_EQ(step.h.sizes(), (std::vector<std::int64_t>{1, 5, 32}));
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, ARoutesContextDoesNotDependOnLongerBatchMates) {
+  agents::Workspace ws(recipe());
+  agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
+  agent.model()->eval();
+  torch::NoGradGuard no_grad;
+  auto all = batch(ws, 24);
+  const data::Episode *shortest = all[0], *longest = all[0];
+  for (const auto* ep : all) {
+    if (ep->path.size() < shortest->path.size()) shortest = ep;
+    if (ep->path.size() > longest->path.size()) longest = ep;
+  }
+  ASSERT_LT(shortest->path.size(), longest->path.size());
+  auto alone = agent.model()->encoder->forward(agent.read_routes({shortest}));
+  auto padded = agent.model()->encoder->forward(agent.read_routes({shortest, longest}));
+  const auto steps = static_cast<std::int64_t>(shortest->path.size());
+  EXPECT_TRUE(torch::allclose(alone.context[0], padded.context[0].narrow(0, 0, steps), 1e-5, 1e-6));
+  EXPECT_EQ(
+      padded.context[0].narrow(0, steps, padded.context.size(1) - steps).abs().sum().item<double>(),
+      0.0);
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, TeacherForcedLossStartsNearUniformFallsAndReachesBothHalves) {
+  agents::Workspace ws(recipe());
+  agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
+  auto losses = agent.train_step(batch(ws, 8), false);
+  ASSERT_EQ(losses.terms.size(), 1u);
+  EXPECT_EQ(losses.terms[0].first, "ce");
+  const double uniform = std::log(ws.tokenizer->vocab_size());
+  EXPECT_NEAR(losses.total.item<double>(), uniform, 0.3 * uniform);  // a mean per token
+  losses.total.backward();
+  double encoder = 0, decoder = 0;
+  for (const auto& p : agent.model()->named_parameters()) {
+    if (!p.value().grad().defined()) continue;
+    (p.key().rfind("encoder", 0) == 0 ? encoder : decoder) +=
+        p.value().grad().abs().sum().item<double>();
+  }
+  EXPECT_GT(encoder, 0);
+  EXPECT_GT(decoder, 0);
+  for (auto& o : agent.optimizers()) o.optimizer->zero_grad();
+  auto [first, last] = train(agent, ws, 60);  // a mean per token: slower than a sum
+  EXPECT_LT(last, 0.7 * first) << "first " << first << " last " << last;
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, GreedyNeverWritesUnkAndStopsAt120Tokens) {
+  agents::Workspace ws(recipe());
+  agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
+  {
+    torch::NoGradGuard no_grad;
+    auto bias = projection_bias(agent);
+    bias[ws.tokenizer->unk_id()] = 1e4;   // the model's favourite word is <UNK> ...
+    bias[ws.tokenizer->eos_id()] = -1e4;  // ... and it never wants to stop
+  }
+  const auto ids = agent.generate(batch(ws, 4));
+  ASSERT_EQ(ids.size(), 4u);
+  for (const auto& sentence : ids) {
+    EXPECT_EQ(sentence.size(), static_cast<std::size_t>(agents::EnvDropSpeakerAgent::kMaxDecode));
+    for (auto id : sentence) {
+      EXPECT_NE(id, ws.tokenizer->unk_id());
+      EXPECT_NE(id, ws.tokenizer->pad_id());
+      EXPECT_NE(id, ws.tokenizer->bos_id());
+    }
+  }
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, TrainedGreedyDecodingWritesInstructions) {
+  agents::Workspace ws(recipe());
+  agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
+  train(agent, ws, 40);
+  const auto episodes = batch(ws, 8);
+  const auto words = agent.describe(episodes, {});
+  ASSERT_EQ(words.size(), 8u);
+  std::size_t nonempty = 0;
+  for (const auto& sentence : words) {
+    nonempty += !sentence.empty();
+    for (const auto& w : sentence) EXPECT_NE(w, "<UNK>");
+  }
+  EXPECT_GE(nonempty, 6u);
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, TrainerSelectsByBleuAndTheRunWritesInstructions) {
+  const auto run = (fs::temp_directory_path() / "vln_envdrop_speaker_run").string();
+  fs::remove_all(run);
+  train::TrainOptions options;
+  options.run_dir = run;
+  options.progress = false;
+  auto summary = train::train_run(
+      recipe({"train.iters=6", "train.val_interval=3", "data.val_splits=[\"val_unseen\"]"}),
+      options);
+  EXPECT_EQ(summary.iterations, 6);
+  EXPECT_GE(summary.best_bleu, 0.0);
+  EXPECT_TRUE(fs::exists(run + "/checkpoints/best_val_unseen.pt"));
+  auto evaluation = train::evaluate_speaker_run(run, "val_unseen", "best", "", {}, false);
+  EXPECT_GT(evaluation.paths_scored, 0);
+  EXPECT_TRUE(fs::exists(evaluation.instructions_path));
+  fs::remove_all(run);
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, CausalModuleOnTheAttendedViewAddsATermThatReachesTheEncoder) {
+  agents::Workspace ws(recipe({"causal.enabled=true", "causal.attach=attended_view"}));
+  agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
+  auto losses = agent.train_step(batch(ws, 8), true);
+  ASSERT_EQ(losses.terms.size(), 2u);
+  EXPECT_EQ(losses.terms[1].first, "causal");
+  EXPECT_GT(losses.terms[1].second.item<double>(), 0.0);
+  EXPECT_GT(losses.stats["causal_transitions"].get<std::int64_t>(), 0);
+  EXPECT_TRUE(losses.stats.contains("causal_grad_ratio"));
+  agent.model()->zero_grad();
+  losses.terms[1].second.backward();
+  double encoder = 0;
+  for (const auto& p : agent.model()->named_parameters())
+    if (p.key().rfind("encoder", 0) == 0 && p.value().grad().defined())
+      encoder += p.value().grad().abs().sum().item<double>();
+  EXPECT_GT(encoder, 0);
+}
+
+// ---- Environmental dropout (digest 6.5) -----------------------------------------------------
+
+TEST(EnvironmentDropout, MaskValuesAreZeroOrTheInverseKeepProbability) {
+  agents::EnvironmentDropout drop(4096, 0.4, agents::EnvDropScope::kBatch, 7);
+  const auto& m = drop.mask("scanA", "v1");
+  const auto kept = m.gt(0);
+  EXPECT_TRUE(torch::allclose(m.masked_select(kept),
+                              torch::full({kept.sum().item<std::int64_t>()}, 1.0f / 0.6f)));
+  const double dropped = 1.0 - kept.to(torch::kDouble).mean().item<double>();
+  EXPECT_NEAR(dropped, 0.4, 0.05);
+}
+
+TEST(EnvironmentDropout, ScopesShareTheMaskAsNamedAndRolloutsDiffer) {
+  using agents::EnvDropScope;
+  auto same = [](const torch::Tensor& a, const torch::Tensor& b) { return a.equal(b); };
+  agents::EnvironmentDropout batch(256, 0.4, EnvDropScope::kBatch, 1);
+  EXPECT_TRUE(same(batch.mask("A", "v1"), batch.mask("B", "v2")));  // one mask per rollout
+  EXPECT_EQ(batch.drawn(), 1u);
+  agents::EnvironmentDropout scan(256, 0.4, EnvDropScope::kScan, 1);
+  EXPECT_TRUE(same(scan.mask("A", "v1"), scan.mask("A", "v2")));
+  EXPECT_FALSE(same(scan.mask("A", "v1"), scan.mask("B", "v1")));
+  agents::EnvironmentDropout viewpoint(256, 0.4, EnvDropScope::kViewpoint, 1);
+  EXPECT_TRUE(same(viewpoint.mask("A", "v1"), viewpoint.mask("A", "v1")));
+  EXPECT_FALSE(same(viewpoint.mask("A", "v1"), viewpoint.mask("A", "v2")));
+  EXPECT_FALSE(same(viewpoint.mask("A", "v1"), viewpoint.mask("B", "v1")));
+  // Another rollout (seed) draws another mask; the same seed the same one, in any order.
+  agents::EnvironmentDropout next(256, 0.4, EnvDropScope::kBatch, 2);
+  EXPECT_FALSE(same(batch.mask("A", "v1"), next.mask("A", "v1")));
+  agents::EnvironmentDropout again(256, 0.4, EnvDropScope::kScan, 1);
+  again.mask("B", "v9");
+  EXPECT_TRUE(same(again.mask("A", "v5"), scan.mask("A", "v1")));
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, RouteMasksAreOneMaskAlongTheRouteAndTheSpeakerReadsThem) {
+  agents::Workspace ws(recipe());
+  agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
+  auto episodes = batch(ws, 4);
+  const auto dim = ws.feature_dim();
+  agents::EnvironmentDropout drop(dim, 0.4, agents::EnvDropScope::kBatch, 3);
+  const auto masks = agents::route_masks(drop, episodes);
+  ASSERT_EQ(masks.dim(), 3);
+  EXPECT_EQ(masks.size(0), 4);
+  EXPECT_EQ(masks.size(2), dim);
+  const auto first = masks[0][0];
+  for (std::int64_t b = 0; b < masks.size(0); ++b)  // every step of every route: one mask
+    for (std::int64_t t = 0; t < masks.size(1); ++t) EXPECT_TRUE(masks[b][t].equal(first));
+  agents::EnvironmentDropout per_viewpoint(dim, 0.4, agents::EnvDropScope::kViewpoint, 3);
+  const auto along = agents::route_masks(per_viewpoint, episodes);
+  EXPECT_FALSE(along[0][0].equal(along[0][1]));  // the route's first two viewpoints differ
+  // The encoder applies the mask instead of feature dropout: an all-ones mask is no mask (eval
+  // mode), the drawn mask changes the encoding, and generation under it is deterministic.
+  agent.model()->eval();
+  torch::NoGradGuard no_grad;
+  const auto route = agent.read_routes(episodes);
+  const auto plain = agent.model()->encoder->forward(route).context;
+  const auto ones = agent.model()->encoder->forward(route, torch::ones_like(masks)).context;
+  const auto masked = agent.model()->encoder->forward(route, masks).context;
+  EXPECT_TRUE(torch::allclose(plain, ones));
+  EXPECT_FALSE(torch::allclose(plain, masked));
+  EXPECT_EQ(agent.generate(episodes, masks), agent.generate(episodes, masks));
+}
+
+}  // namespace
