@@ -5,6 +5,6 @@ vln_add_module(agents
           speaker_follower/follower_agent.cpp speaker_follower/follower_search.cpp
           speaker_follower/speaker_agent.cpp speaker_follower/shared.cpp
           envdrop/a2c.cpp envdrop/envdrop_agent.cpp envdrop/envdrop_speaker_agent.cpp
-          envdrop/env_dropout.cpp
+          envdrop/env_dropout.cpp envdrop/envdrop_beam.cpp
   PUBLIC_DEPS vln::core vln::data vln::sim vln::eval vln::models nlohmann_json::nlohmann_json
               ${TORCH_LIBRARIES})

@@ -248,6 +248,43 @@ const std::vector<Field>& schema() {
        "256: each is an OS thread in LibTorch's pool, and more than the cores only adds "
        "contention (a warning says so at start)."},
       {"train.device", Type::String, "cpu", {}, "`cpu`, `cuda` or `cuda:N`."},
+      {"back_translation.speaker_run",
+       Type::String,
+       "",
+       {},
+       "EnvDrop's back-translation with environmental dropout (agent.kind `envdrop`; digest "
+       "6.5): an `envdrop_speaker` run whose best checkpoint writes an instruction for each "
+       "augmentation path (`data.augmentation`, e.g. the world's `R2R_aug_paths.json`; its "
+       "instructions are ignored) under the rollout's environmental-dropout mask. Each iteration "
+       "adds to the real batch's rollouts the same rollouts on as many random augmentation "
+       "paths; one optimiser step. \"\" = off."},
+      {"back_translation.listener_run",
+       Type::String,
+       "",
+       {},
+       "With back-translation: an `envdrop` run whose best checkpoint's networks initialise the "
+       "listener (EnvDrop's bt_envdrop.bash --load; the optimisers start fresh). Iterations "
+       "count from this run's start: `train.iters` back-translation iterations, not EnvDrop's "
+       "absolute 200k. \"\" = from scratch."},
+      {"back_translation.mask_scope",
+       Type::String,
+       "batch",
+       {"batch", "scan", "viewpoint"},
+       "Where one environmental-dropout mask (p = `model.feature_dropout`) is shared: `batch` "
+       "= one mask per rollout for every view, candidate and step (the reference), `scan` = one "
+       "per scan of the rollout, `viewpoint` = one per (scan, viewpoint)."},
+      {"back_translation.real_ml_weight",
+       Type::Float,
+       0.2,
+       {},
+       "With back-translation and `sample` feedback: `train.ml_weight` of the real batch "
+       "(EnvDrop hard-codes 0.2)."},
+      {"back_translation.augmented_ml_weight",
+       Type::Float,
+       0.6,
+       {},
+       "With back-translation: the imitation weight of the back-translated batch (EnvDrop "
+       "hard-codes 0.6; with `teacher` feedback the real batch keeps weight 1)."},
       {"ablation.zero_vision", Type::Bool, false, {}, "Feed all-zero view features."},
       {"ablation.empty_instruction",
        Type::Bool,

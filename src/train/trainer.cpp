@@ -9,12 +9,15 @@
 #include <utility>
 
 #include "vln/agents/agent.hpp"
+#include "vln/agents/envdrop/envdrop_agent.hpp"
+#include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
 #include "vln/core/progress.hpp"
+#include "vln/eval/bleu.hpp"
 #include "vln/train/batcher.hpp"
 #include "vln/train/checkpoint.hpp"
 #include "vln/train/provenance.hpp"
@@ -22,7 +25,6 @@
 #include "vln/train/run_lock.hpp"
 #include "vln/train/run_log.hpp"
 #include "vln/train/selection.hpp"
-#include "vln/eval/bleu.hpp"
 #include "vln/train/speaker_run.hpp"
 
 namespace vln::train {
@@ -89,6 +91,82 @@ std::vector<data::Episode> augmentation_episodes(const Recipe& recipe) {
     throw recipe_error(recipe, "data.augmentation",
                        recipe.augmentation + " has no instructions to train on");
   return episodes;
+}
+
+// One episode per path, without instruction: what a back-translating speaker describes.
+std::vector<data::Episode> path_episodes(const std::vector<data::R2RPath>& paths) {
+  std::vector<data::Episode> out;
+  out.reserve(paths.size());
+  for (const auto& p : paths) {
+    data::Episode e;
+    e.instr_id = std::to_string(p.path_id) + "_bt";
+    e.path_id = p.path_id;
+    e.scan = p.scan;
+    e.path = p.path;
+    e.heading = p.heading;
+    out.push_back(std::move(e));
+  }
+  return out;
+}
+
+// back_translation.listener_run: the networks (not the optimisers) of that run's best
+// checkpoint copied into `agent`, whose signature must match.
+void initialise_from_listener(const Recipe& recipe, const std::string& run_dir,
+                              agents::Agent& agent) {
+  if (run_dir.empty()) return;
+  LoadedRun listener = load_run(run_dir, "best");
+  auto theirs = listener.agent->signature(), ours = agent.signature();
+  theirs.erase("causal");  // the module may be added for back-translation
+  ours.erase("causal");
+  if (theirs != ours)
+    throw recipe_error(recipe, "back_translation.listener_run",
+                       run_dir + " does not match this listener (its signature " + theirs.dump() +
+                           ", this run's " + ours.dump() + ")");
+  torch::NoGradGuard no_grad;
+  auto from = listener.agent->modules();
+  for (const auto& to : agent.modules())
+    for (const auto& source : from) {
+      if (source.name != to.name) continue;
+      auto params = source.module->named_parameters();
+      for (auto& p : to.module->named_parameters()) p.value().copy_(params[p.key()]);
+      auto buffers = source.module->named_buffers();
+      for (auto& b : to.module->named_buffers()) b.value().copy_(buffers[b.key()]);
+    }
+}
+
+// back_translation.speaker_run: EnvDrop's back-translation (digest 6.5) with that speaker run's
+// best checkpoint, over the paths of data.augmentation. The loaded run must outlive the agent.
+std::optional<LoadedRun> attach_back_translation(const Recipe& recipe, agents::Agent& agent) {
+  const auto& keys = recipe.resolved.at("back_translation");
+  const auto run_dir = keys.at("speaker_run").get<std::string>();
+  if (run_dir.empty()) return std::nullopt;
+  const std::string key = "back_translation.speaker_run";
+  auto* listener = dynamic_cast<agents::EnvDropAgent*>(&agent);
+  if (!listener)
+    throw recipe_error(
+        recipe, key,
+        "back-translation trains agent.kind \"envdrop\", not \"" + recipe.agent_kind + "\"");
+  if (recipe.augmentation.empty())
+    throw recipe_error(recipe, "data.augmentation",
+                       "back-translation draws its paths from data.augmentation (e.g. the "
+                       "world's R2R_aug_paths.json)");
+  if (recipe.pretrain_iters > 0)
+    throw recipe_error(recipe, "train.pretrain_iters",
+                       "back-translation mixes real and augmented batches itself: set 0");
+  LoadedRun speaker = load_run(run_dir, "best");
+  auto* writer = dynamic_cast<agents::EnvDropSpeakerAgent*>(speaker.agent.get());
+  if (!writer)
+    throw recipe_error(recipe, key, run_dir + " is not an agent.kind \"envdrop_speaker\" run");
+  agents::BackTranslation bt;
+  bt.speaker = writer;
+  bt.paths = path_episodes(data::read_r2r(recipe.augmentation));
+  bt.scope = agents::parse_env_drop_scope(recipe, "back_translation.mask_scope",
+                                          keys.at("mask_scope").get<std::string>());
+  bt.real_ml_weight = keys.at("real_ml_weight").get<double>();
+  bt.augmented_ml_weight = keys.at("augmented_ml_weight").get<double>();
+  listener->set_back_translation(std::move(bt));
+  initialise_from_listener(recipe, keys.at("listener_run").get<std::string>(), agent);
+  return std::optional<LoadedRun>(std::move(speaker));
 }
 
 // What run.json records of the augmentation file: its hash and, when vln_augment wrote it,
@@ -164,6 +242,7 @@ class Training {
                    std::make_move_iterator(augmented.end()));
       pool_batcher_.emplace(pool_.size(), recipe_.seed);
     }
+    speaker_ = attach_back_translation(recipe_, *agent_);
     // Validation splits, loaded once (before anything is written: an empty one is refused).
     for (const auto& split : recipe_.val_splits)
       validators_.emplace_back(
@@ -206,6 +285,7 @@ class Training {
   agents::Workspace ws_;
   const Recipe& recipe_;
   std::unique_ptr<agents::Agent> agent_;
+  std::optional<LoadedRun> speaker_;  ///< back-translation's speaker (agent_ points into it)
   EpisodeBatcher batcher_;
   std::vector<data::Episode> pool_;  ///< train + augmentation (train.pretrain_iters > 0)
   std::size_t augmented_ = 0;
@@ -352,8 +432,8 @@ std::optional<ValidationScore> Training::validate_instructions(const std::string
                                                                eval::Evaluator& evaluator,
                                                                std::int64_t done) {
   const auto routes = one_episode_per_path(evaluator.episodes());
-  const auto generated = describe_episodes(
-      *agent_, routes, static_cast<std::size_t>(recipe_.batch_size), {}, nullptr);
+  const auto generated =
+      describe_episodes(*agent_, routes, static_cast<std::size_t>(recipe_.batch_size), {}, nullptr);
   const auto score = eval::score_instructions(evaluator.episodes(), generated,
                                               "validation " + split, ws_.split_path(split));
   log_->write({{"type", "val"},

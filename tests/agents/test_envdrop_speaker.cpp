@@ -3,7 +3,9 @@
 // longer batch mates), teacher-forced loss falls, greedy decoding never writes <UNK> and stops
 // at 120 tokens, and the trainer validates it by BLEU and writes instructions.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -13,6 +15,8 @@
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
 #include "vln/agents/envdrop/env_dropout.hpp"
+#include "vln/agents/envdrop/envdrop_agent.hpp"
+#include "vln/agents/envdrop/envdrop_beam.hpp"
 #include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/geom/angles.hpp"
@@ -304,6 +308,151 @@ TEST_F(EnvDropSpeakerTinyWorld, RouteMasksAreOneMaskAlongTheRouteAndTheSpeakerRe
   EXPECT_TRUE(torch::allclose(plain, ones));
   EXPECT_FALSE(torch::allclose(plain, masked));
   EXPECT_EQ(agent.generate(episodes, masks), agent.generate(episodes, masks));
+}
+
+// ---- Back-translation with environmental dropout (digest 6.5) -------------------------------
+
+agents::Recipe listener_recipe(std::vector<std::string> extra = {}) {
+  std::vector<std::string> sets = {
+      "data.dir=\"" + g_world + "\"", "data.features=synthetic",         "agent.kind=envdrop",
+      "model.word_embedding=16",      "model.action_embedding=8",        "model.hidden=24",
+      "train.batch_size=4",           "train.max_episode_len=6",         "train.optimizer=rmsprop",
+      "train.weight_decay=0",         "tokenizer.min_count=1",           "model.dropout=0",
+      "model.feature_dropout=0",      "data.val_splits=[\"val_unseen\"]"};
+  sets.insert(sets.end(), extra.begin(), extra.end());
+  return agents::parse_recipe(nlohmann::json::object(), "test", sets);
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, ListenerRolloutReadsOneEnvironmentalMaskPerScopeAndRollout) {
+  agents::Workspace ws(listener_recipe());
+  agents::EnvDropAgent agent(ws, torch::kCPU);
+  sim::PanoramicEnv env(std::make_shared<const sim::PanoramaCache>(ws.nav_cache), ws.features.get(),
+                        8);
+  auto episodes = batch(ws, 4);
+  const auto dim = ws.feature_dim();
+  const auto plain = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
+  EXPECT_TRUE(plain.environment_masks.empty());
+  agents::EnvironmentDropout first(dim, 0.4, agents::EnvDropScope::kBatch, 11);
+  agent.set_environment_dropout(&first);
+  const auto a = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
+  ASSERT_GE(a.environment_masks.size(), 2u);
+  const auto reference = first.mask("", "");
+  for (const auto& step : a.environment_masks)  // every agent, every step: the one mask
+    for (std::int64_t b = 0; b < step.size(0); ++b) EXPECT_TRUE(step[b].equal(reference));
+  EXPECT_GT(std::abs(a.ml_loss.item<double>() - plain.ml_loss.item<double>()), 1e-6);
+  agents::EnvironmentDropout second(dim, 0.4, agents::EnvDropScope::kBatch, 12);
+  agent.set_environment_dropout(&second);
+  const auto b = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
+  EXPECT_FALSE(b.environment_masks[0][0].equal(reference));  // another rollout, another mask
+  agents::EnvironmentDropout per_viewpoint(dim, 0.4, agents::EnvDropScope::kViewpoint, 11);
+  agent.set_environment_dropout(&per_viewpoint);
+  const auto c = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
+  EXPECT_FALSE(c.environment_masks[0][0].equal(c.environment_masks[1][0]));  // it moved
+  EXPECT_TRUE(
+      c.environment_masks[0][0].equal(per_viewpoint.mask(episodes[0]->scan, episodes[0]->path[0])));
+  agent.set_environment_dropout(nullptr);
+}
+
+std::vector<nlohmann::json> train_records(const std::string& dir) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(dir + "/log.jsonl");
+  for (std::string line; std::getline(in, line);) {
+    auto j = nlohmann::json::parse(line);
+    if (j.value("type", "") == "train") out.push_back(j);
+  }
+  return out;
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, BackTranslationTrainsFourRolloutsAndResumesLikeAnUninterruptedRun) {
+  const auto tmp = fs::temp_directory_path() / ("vln_envdrop_bt_" + std::to_string(::getpid()));
+  fs::remove_all(tmp);
+  train::TrainOptions options;
+  options.progress = false;
+  options.run_dir = (tmp / "speaker").string();
+  train::train_run(
+      recipe({"train.iters=2", "train.val_interval=2", "data.val_splits=[\"val_unseen\"]"}),
+      options);
+  const auto bt =
+      listener_recipe({"train.feedback=sample", "train.iters=4", "train.val_interval=2",
+                       "back_translation.speaker_run=\"" + options.run_dir + "\"",
+                       "data.augmentation=\"" + g_world + "/R2R_aug_paths.json\"",
+                       "model.feature_dropout=0.4", "back_translation.mask_scope=scan"});
+  options.run_dir = (tmp / "whole").string();
+  train::train_run(bt, options);
+  options.run_dir = (tmp / "resumed").string();
+  options.stop_after = 2;
+  EXPECT_EQ(train::train_run(bt, options).iterations, 2);
+  options.stop_after = -1;
+  options.resume = true;
+  EXPECT_EQ(train::train_run(bt, options).iterations, 4);
+  const auto whole = train_records((tmp / "whole").string());
+  const auto resumed = train_records((tmp / "resumed").string());
+  ASSERT_EQ(whole.size(), 4u);
+  ASSERT_EQ(resumed.size(), 4u);
+  for (std::size_t i = 0; i < whole.size(); ++i) {
+    EXPECT_EQ(whole[i]["terms"], nlohmann::json({"il", "rl", "bt_il", "bt_rl"}));
+    EXPECT_EQ(whole[i]["loss_total"], resumed[i]["loss_total"]) << "iteration " << i + 1;
+    EXPECT_EQ(whole[i]["loss_bt_il"], resumed[i]["loss_bt_il"]) << "iteration " << i + 1;
+  }
+  // A speaker of another kind is refused naming the key.
+  auto wrong = bt;
+  wrong.resolved["back_translation"]["speaker_run"] = (tmp / "whole").string();
+  options.run_dir = (tmp / "wrong").string();
+  options.resume = false;
+  try {
+    train::train_run(wrong, options);
+    FAIL() << "accepted a listener run as the speaker";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("back_translation.speaker_run"), std::string::npos)
+        << e.what();
+  }
+  fs::remove_all(tmp);
+}
+
+// ---- Beam search for the listener -------------------------------------------------------------
+
+std::vector<std::string> distinct_viewpoints(const eval::AgentResult& result) {
+  std::vector<std::string> out;
+  for (const auto& point : result.trajectory)
+    if (out.empty() || out.back() != point.viewpoint) out.push_back(point.viewpoint);
+  return out;
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, ListenerBeamOfOneIsGreedyAndWiderBeamsNeverScoreWorse) {
+  agents::Workspace ws(listener_recipe({"train.lr=0.005"}));
+  agents::EnvDropAgent agent(ws, torch::kCPU);
+  for (int it = 0; it < 20; ++it) {
+    auto losses = agent.train_step(batch(ws, 4, (static_cast<std::size_t>(it) % 4) * 4), false);
+    for (auto& o : agent.optimizers()) o.optimizer->zero_grad();
+    losses.total.backward();
+    for (auto& o : agent.optimizers()) o.optimizer->step();
+  }
+  const auto episodes = batch(ws, 4, 16);
+  const auto greedy = agent.decode(episodes, {});
+  const auto beam1 = agent.decode(episodes, {"beam", 1});
+  ASSERT_EQ(greedy.size(), beam1.size());
+  for (std::size_t i = 0; i < greedy.size(); ++i)
+    EXPECT_EQ(distinct_viewpoints(greedy[i]), distinct_viewpoints(beam1[i])) << i;
+  agent.model()->eval();
+  agents::EnvDropBeamOptions one, wide;
+  one.max_steps = wide.max_steps = ws.recipe.max_episode_len;
+  wide.beam_size = 4;
+  const auto narrow_routes = agents::envdrop_beam_search(agent, ws, episodes, one);
+  const auto wide_routes = agents::envdrop_beam_search(agent, ws, episodes, wide);
+  for (std::size_t i = 0; i < episodes.size(); ++i) {
+    ASSERT_FALSE(wide_routes[i].empty());
+    EXPECT_LE(wide_routes[i].size(), 4u);
+    EXPECT_GE(wide_routes[i].front().log_prob, narrow_routes[i].front().log_prob - 1e-9) << i;
+    EXPECT_LE(wide_routes[i].front().log_prob, 0.0);
+  }
+  // beam_submit: no route comes back to a viewpoint it left.
+  const auto submit = agent.decode(episodes, {"beam_submit", 4});
+  for (const auto& result : submit) {
+    auto seen = distinct_viewpoints(result);
+    std::sort(seen.begin(), seen.end());
+    EXPECT_EQ(std::adjacent_find(seen.begin(), seen.end()), seen.end()) << result.instr_id;
+  }
+  EXPECT_THROW(agent.decode(episodes, {"state_factored", 4}), DataError);
 }
 
 }  // namespace

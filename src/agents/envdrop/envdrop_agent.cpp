@@ -1,9 +1,12 @@
 #include "vln/agents/envdrop/envdrop_agent.hpp"
 
 #include <algorithm>
+#include <limits>
 
 #include "vln/agents/causal_stats.hpp"
 #include "vln/agents/envdrop/a2c.hpp"
+#include "vln/agents/envdrop/envdrop_beam.hpp"
+#include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/geom/angles.hpp"
 
@@ -87,15 +90,37 @@ torch::Tensor sum_of(const std::vector<torch::Tensor>& terms, torch::Device devi
   return total;
 }
 
+// The decoder's feature dropout switched off for the guard's lifetime (an environmental-dropout
+// rollout is masked instead, digest 6.5), its probability restored after.
+class FeatureDropoutOff {
+ public:
+  explicit FeatureDropoutOff(torch::nn::Module& decoder) {
+    for (const auto& child : decoder.named_children())
+      if (child.key() == "feature_dropout")
+        dropout_ = std::dynamic_pointer_cast<torch::nn::DropoutImpl>(child.value());
+    VLN_CHECK(dropout_, "the EnvDrop decoder has no feature_dropout module");
+    p_ = dropout_->options.p();
+    dropout_->options.p(0.0);
+  }
+  ~FeatureDropoutOff() { dropout_->options.p(p_); }
+  FeatureDropoutOff(const FeatureDropoutOff&) = delete;
+  FeatureDropoutOff& operator=(const FeatureDropoutOff&) = delete;
+
+ private:
+  std::shared_ptr<torch::nn::DropoutImpl> dropout_;
+  double p_ = 0;
+};
+
 }  // namespace
 
 // ---- Per-step records -----------------------------------------------------------------------
 
 struct EnvDropAgent::StepInputs {
-  torch::Tensor angle;       ///< [B, 128] angle feature of each agent's heading and elevation
-  torch::Tensor views;       ///< [B, 36, R]
-  torch::Tensor candidates;  ///< [B, K, R] (STOP's zero row at each agent's candidate count)
-  torch::Tensor padding;     ///< [B, K] bool
+  torch::Tensor angle;             ///< [B, 128] angle feature of each agent's heading and elevation
+  torch::Tensor views;             ///< [B, 36, R]
+  torch::Tensor candidates;        ///< [B, K, R] (STOP's zero row at each agent's candidate count)
+  torch::Tensor padding;           ///< [B, K] bool
+  torch::Tensor environment_mask;  ///< [B, feature_dim] with environmental dropout, else undefined
 };
 
 // What the reward needs to know of the agents before the step moves them.
@@ -248,7 +273,9 @@ StepLosses EnvDropAgent::train_step(const std::vector<const data::Episode*>& epi
   if (causal_) causal = std::make_unique<models::CausalLoss>(causal_);
   StepLosses out;
   auto il = rollout(env_, il_batch, EnvDropFeedback::kTeacher, causal.get());
-  const double il_weight = reinforce ? recipe_.ml_weight : 1.0;
+  const double il_weight = !reinforce          ? 1.0
+                           : back_translation_ ? back_translation_->real_ml_weight
+                                               : recipe_.ml_weight;
   auto il_term = il.ml_loss * (il_weight / static_cast<double>(il_batch.size()));
   out.terms.emplace_back("il", il_term);
   out.stats["steps"] = il.steps;
@@ -263,9 +290,78 @@ StepLosses EnvDropAgent::train_step(const std::vector<const data::Episode*>& epi
     out.stats["rl_steps"] = rl.steps;
     for (const auto& [key, value] : rl.rl_stats.items()) out.stats[key] = value;
   }
+  if (back_translation_)
+    add_back_translation(episodes.size(), causal.get(), policy_terms, representations, out);
   out.total = sum_of(policy_terms, device_);
-  if (causal)
-    add_causal_term(*causal, reinforce ? 2 : 1, out.total, representations, diagnose, out);
+  const int rollouts = (reinforce ? 2 : 1) * (back_translation_ ? 2 : 1);
+  if (causal) add_causal_term(*causal, rollouts, out.total, representations, diagnose, out);
+  return out;
+}
+
+void EnvDropAgent::set_back_translation(BackTranslation back_translation) {
+  if (workspace_.feature_dim() == 0)
+    throw recipe_error(recipe_, "back_translation.speaker_run",
+                       "environmental dropout masks the visual features: set data.features");
+  if (back_translation.paths.empty())
+    throw recipe_error(recipe_, "data.augmentation", "back-translation needs augmentation paths");
+  VLN_CHECK(back_translation.speaker, "back-translation without a speaker");
+  back_translation_ = std::move(back_translation);
+}
+
+// The reference's augmented half of an iteration: as many random augmentation paths as real
+// episodes, the same rollouts (teacher-forced, + sampled with `sample`), each its own mask.
+void EnvDropAgent::add_back_translation(std::size_t count, models::CausalLoss* causal,
+                                        std::vector<torch::Tensor>& policy_terms,
+                                        std::vector<torch::Tensor>& representations,
+                                        StepLosses& out) {
+  const auto& paths = back_translation_->paths;
+  auto drawn = torch::randint(static_cast<std::int64_t>(paths.size()),
+                              {static_cast<std::int64_t>(count)}, torch::kLong);
+  std::vector<const data::Episode*> batch;
+  for (std::int64_t i = 0; i < drawn.size(0); ++i)
+    batch.push_back(&paths[static_cast<std::size_t>(drawn[i].item<std::int64_t>())]);
+  const bool reinforce = recipe_.feedback == "sample";
+  const std::size_t half = reinforce ? (batch.size() + 1) / 2 : batch.size();
+  const std::vector<const data::Episode*> il_batch(batch.begin(), batch.begin() + half);
+  std::vector<const data::Episode*> rl_batch(batch.begin() + half, batch.end());
+  if (rl_batch.empty()) rl_batch = il_batch;
+  auto il = back_translated_rollout(il_batch, EnvDropFeedback::kTeacher, causal);
+  auto il_term =
+      il.ml_loss * (back_translation_->augmented_ml_weight / static_cast<double>(il_batch.size()));
+  out.terms.emplace_back("bt_il", il_term);
+  policy_terms.push_back(il_term);
+  representations.push_back(il.representation);
+  if (!reinforce) return;
+  auto rl = back_translated_rollout(rl_batch, EnvDropFeedback::kSample, causal);
+  out.terms.emplace_back("bt_rl", rl.rl_loss);
+  policy_terms.push_back(rl.rl_loss);
+  representations.push_back(rl.representation);
+  out.stats["bt_rl_success_rate"] = rl.rl_stats.value("rl_success_rate", 0.0);
+}
+
+EnvDropRollout EnvDropAgent::back_translated_rollout(const std::vector<const data::Episode*>& paths,
+                                                     EnvDropFeedback feedback,
+                                                     models::CausalLoss* causal) {
+  // A seed per rollout from the iteration's generator: resuming replays the same masks.
+  const auto seed = static_cast<std::uint64_t>(
+      torch::randint(std::numeric_limits<std::int64_t>::max(), {1}, torch::kLong)
+          .item<std::int64_t>());
+  EnvironmentDropout dropout(workspace_.feature_dim(), recipe_.feature_dropout,
+                             back_translation_->scope, seed);
+  auto& speaker = *back_translation_->speaker;
+  const auto texts = speaker.instructions(paths, route_masks(dropout, paths).to(device_));
+  std::vector<data::Episode> written;
+  written.reserve(paths.size());
+  for (std::size_t i = 0; i < paths.size(); ++i) {
+    written.push_back(*paths[i]);
+    written.back().instruction = texts[i];
+  }
+  std::vector<const data::Episode*> episodes;
+  for (const auto& e : written) episodes.push_back(&e);
+  FeatureDropoutOff no_feature_dropout(*model_->decoder);
+  environment_dropout_ = &dropout;
+  auto out = rollout(env_, episodes, feedback, causal);
+  environment_dropout_ = nullptr;
   return out;
 }
 
@@ -288,12 +384,32 @@ void EnvDropAgent::add_causal_term(models::CausalLoss& causal, int rollouts,
                          recipe_.causal_attach, out.stats);
 }
 
+// The best completed route of the beam search (envdrop_beam.hpp) per episode.
+std::vector<eval::AgentResult> EnvDropAgent::beam_decode(
+    const std::vector<const data::Episode*>& episodes, const DecodeOptions& options) {
+  if (options.beam_size < 1)
+    throw DataError("--beam", std::to_string(options.beam_size), "beam", "expected >= 1");
+  const bool was_training = model_->is_training();
+  model_->eval();
+  EnvDropBeamOptions search;
+  search.beam_size = options.beam_size;
+  search.mask_visited = options.mode == "beam_submit";
+  search.max_steps = recipe_.max_episode_len;
+  std::vector<eval::AgentResult> out;
+  for (auto& routes : envdrop_beam_search(*this, workspace_, episodes, search))
+    out.push_back(std::move(routes.front().result));
+  model_->train(was_training);
+  return out;
+}
+
 std::vector<eval::AgentResult> EnvDropAgent::decode(
     const std::vector<const data::Episode*>& episodes, const DecodeOptions& options) {
+  if (options.mode == "beam" || options.mode == "beam_submit")
+    return beam_decode(episodes, options);
   if (options.mode != "greedy")
     throw DataError("--decode", options.mode, "decode",
-                    "the envdrop listener decodes greedily only (the reference's beam search is "
-                    "broken in its snapshot, digest 6.7)");
+                    "the envdrop listener decodes with greedy, beam or beam_submit, got \"" +
+                        options.mode + "\"");
   torch::NoGradGuard no_grad;
   const bool was_training = model_->is_training();
   model_->eval();
@@ -338,6 +454,14 @@ EnvDropAgent::StepInputs EnvDropAgent::step_inputs(const sim::PanoramicEnv& env)
   if (recipe_.zero_vision && env.feature_dim() > 0) {  // keep the angles, drop the view
     in.views.narrow(2, 0, env.feature_dim()).zero_();
     in.candidates.narrow(2, 0, env.feature_dim()).zero_();
+  }
+  if (environment_dropout_ && env.feature_dim() > 0) {  // one mask per agent's place, all rows
+    std::vector<std::pair<std::string, std::string>> places;
+    for (std::size_t i = 0; i < env.size(); ++i)
+      places.emplace_back(env.observation(i).scan, env.observation(i).viewpoint);
+    in.environment_mask = environment_dropout_->masks(places);  // [B, F]
+    in.views.narrow(2, 0, env.feature_dim()).mul_(in.environment_mask.unsqueeze(1));
+    in.candidates.narrow(2, 0, env.feature_dim()).mul_(in.environment_mask.unsqueeze(1));
   }
   in.angle = in.angle.to(device_);
   in.views = in.views.to(device_);
@@ -463,6 +587,7 @@ EnvDropRollout EnvDropAgent::rollout(sim::PanoramicEnv& env,
     const std::vector<int> teacher = env.teacher_choices();
     if (std::all_of(teacher.begin(), teacher.end(), [](int a) { return a == -1; })) break;
     const StepInputs in = step_inputs(env);
+    if (in.environment_mask.defined()) out.environment_masks.push_back(in.environment_mask);
     auto step = model_->decoder->forward(in.angle, in.views, in.candidates, in.padding, h_tilde, c,
                                          encoded);
     h_tilde = step.h_tilde;

@@ -284,11 +284,29 @@ std::vector<std::vector<std::string>> EnvDropSpeakerAgent::describe(
   return out;
 }
 
+// In chunks of the environment's capacity (recipe.batch_size); each chunk reads its rows of
+// the mask over its own route length.
 std::vector<std::string> EnvDropSpeakerAgent::instructions(
     const std::vector<const data::Episode*>& episodes, const torch::Tensor& visual_mask) {
   std::vector<std::string> out;
-  for (const auto& sentence : generate(episodes, visual_mask))
-    out.push_back(workspace_.tokenizer->decode(std::vector<int>(sentence.begin(), sentence.end())));
+  const auto chunk = static_cast<std::size_t>(recipe_.batch_size);
+  for (std::size_t start = 0; start < episodes.size(); start += chunk) {
+    const auto end = std::min(episodes.size(), start + chunk);
+    const std::vector<const data::Episode*> part(
+        episodes.begin() + static_cast<std::ptrdiff_t>(start),
+        episodes.begin() + static_cast<std::ptrdiff_t>(end));
+    std::size_t longest = 1;
+    for (const auto* ep : part) longest = std::max(longest, ep->path.size());
+    torch::Tensor mask;
+    if (visual_mask.defined())
+      mask =
+          visual_mask
+              .narrow(0, static_cast<std::int64_t>(start), static_cast<std::int64_t>(end - start))
+              .narrow(1, 0, static_cast<std::int64_t>(longest));
+    for (const auto& sentence : generate(part, mask))
+      out.push_back(
+          workspace_.tokenizer->decode(std::vector<int>(sentence.begin(), sentence.end())));
+  }
   return out;
 }
 

@@ -379,8 +379,10 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
                      "candidates rescored with the --speaker run, lambda chosen on "
                      "--lambda-split; results_<split>_pragmatic_<search><K>.json beside "
                      "<results>.pragmatic.json). seq2seq decodes greedily only; a speaker run "
-                     "greedy or beam (its instructions, scored by BLEU)")
-          ->check(CLI::IsMember({"greedy", "beam", "state_factored", "pragmatic"}))
+                     "greedy or beam (its instructions, scored by BLEU). EnvDrop's listener: "
+                     "greedy, beam, or beam_submit (beam search whose hypotheses never revisit "
+                     "a viewpoint, the reference's --submit; results_<split>_beam_submit<K>.json)")
+          ->check(CLI::IsMember({"greedy", "beam", "beam_submit", "state_factored", "pragmatic"}))
           ->needs(run_opt)
           ->capture_default_str();
   app.add_option("--beam", opt.beam,

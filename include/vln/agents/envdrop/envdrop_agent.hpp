@@ -18,10 +18,12 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "vln/agents/agent.hpp"
+#include "vln/agents/envdrop/env_dropout.hpp"
 #include "vln/models/causal_module.hpp"
 #include "vln/models/envdrop.hpp"
 #include "vln/sim/panoramic_env.hpp"
@@ -43,6 +45,19 @@ struct EnvDropRollout {
   int steps = 0;                                       ///< decoder steps taken (<= max_episode_len)
   std::int64_t decisions = 0;                          ///< agent-steps of agents that had not ended
   torch::Tensor representation;  ///< with the module: rows of f~_t it saw (detached)
+  /// With environmental dropout: the [B, feature_dim] mask applied at each step (to the view
+  /// and the candidate rows alike).
+  std::vector<torch::Tensor> environment_masks;
+};
+
+class EnvDropSpeakerAgent;
+
+/// Back-translation with environmental dropout (digest 6.5): recipe keys back_translation.*.
+struct BackTranslation {
+  EnvDropSpeakerAgent* speaker = nullptr;  ///< its best checkpoint loaded; outlives the agent
+  std::vector<data::Episode> paths;        ///< the augmentation paths (instructions ignored)
+  EnvDropScope scope = EnvDropScope::kBatch;
+  double real_ml_weight = 0.2, augmented_ml_weight = 0.6;  ///< EnvDrop's hard-coded weights
 };
 
 class EnvDropAgent : public Agent {
@@ -57,7 +72,8 @@ class EnvDropAgent : public Agent {
   /// 2 with `sample` feedback (IL batch, then the RL batch), else 1.
   int batches_per_step() const override;
   StepLosses train_step(const std::vector<const data::Episode*>& episodes, bool diagnose) override;
-  /// Greedy only; another mode -> DataError naming --decode.
+  /// greedy, beam (beam search of options.beam_size, envdrop_beam.hpp) or beam_submit (the
+  /// same, never revisiting a viewpoint); another mode -> DataError naming --decode.
   std::vector<eval::AgentResult> decode(const std::vector<const data::Episode*>& episodes,
                                         const DecodeOptions& options) override;
   std::vector<NamedModule> modules() override;
@@ -66,6 +82,15 @@ class EnvDropAgent : public Agent {
   nlohmann::json signature() const override;
 
   models::EnvDropListener& model() { return model_; }
+
+  /// Turns on back-translation: every train_step adds, after the real batch (IL weighted by
+  /// real_ml_weight instead of train.ml_weight), the same rollouts on as many augmentation
+  /// paths drawn at random, each rollout with its own environmental-dropout mask under which
+  /// the speaker writes the instruction and the listener reads every view and candidate row
+  /// (feature dropout off), IL weighted by augmented_ml_weight. Needs features.
+  void set_back_translation(BackTranslation back_translation);
+  /// Rollouts read their rows through `dropout` (null = ordinary feature dropout).
+  void set_environment_dropout(EnvironmentDropout* dropout) { environment_dropout_ = dropout; }
 
   /// A rollout of at most max_episode_len steps on `env` (capacity >= episodes). `causal`, if
   /// given, receives the module's transitions. With `results`, one entry per episode with the
@@ -102,7 +127,16 @@ class EnvDropAgent : public Agent {
   torch::Tensor a2c_loss(const RlRecord& rl, const std::vector<double>& bootstrap,
                          nlohmann::json& stats) const;
   std::vector<torch::Tensor> all_parameters();
+  std::vector<eval::AgentResult> beam_decode(const std::vector<const data::Episode*>& episodes,
+                                             const DecodeOptions& options);
   /// Adds the causal term, its stats and (when `diagnose`) its diagnostics to `out`.
+  /// The back-translated rollouts of one step, added to `out` (terms bt_il, bt_rl).
+  void add_back_translation(std::size_t count, models::CausalLoss* causal,
+                            std::vector<torch::Tensor>& policy_terms,
+                            std::vector<torch::Tensor>& representations, StepLosses& out);
+  /// A rollout of speaker-written episodes on `paths` under a fresh environmental mask.
+  EnvDropRollout back_translated_rollout(const std::vector<const data::Episode*>& paths,
+                                         EnvDropFeedback feedback, models::CausalLoss* causal);
   void add_causal_term(models::CausalLoss& causal, int rollouts, const torch::Tensor& policy_loss,
                        const std::vector<torch::Tensor>& representations, bool diagnose,
                        StepLosses& out);
@@ -115,6 +149,8 @@ class EnvDropAgent : public Agent {
   std::unique_ptr<torch::optim::Optimizer> encoder_optimizer_, decoder_optimizer_,
       critic_optimizer_, causal_optimizer_;
   sim::PanoramicEnv env_;
+  std::optional<BackTranslation> back_translation_;
+  EnvironmentDropout* environment_dropout_ = nullptr;
 };
 
 }  // namespace vln::agents

@@ -53,7 +53,8 @@ class EnvDropSpeakerAgent : public Agent {
   std::vector<std::vector<std::int64_t>> generate(const std::vector<const data::Episode*>& episodes,
                                                   const torch::Tensor& visual_mask = {});
 
-  /// generate() as instruction texts (the speaker's tokenizer decodes them).
+  /// generate() as instruction texts (the speaker's tokenizer decodes them), in chunks of
+  /// recipe.batch_size; visual_mask [B, T >= each chunk's longest route, F] or undefined.
   std::vector<std::string> instructions(const std::vector<const data::Episode*>& episodes,
                                         const torch::Tensor& visual_mask);
 
