@@ -193,7 +193,8 @@ TEST_F(EnvDropTinyWorld, FactoryBuildsTheListenerAndRefusesWhatItLacks) {
   EXPECT_EQ(signature["agent"], "envdrop");
   EXPECT_EQ(signature["model"]["row_dim"], ws.feature_dim() + sim::kAngleFeatureSize);
   EXPECT_EQ(agent->decode(batch(ws, 2), {}).size(), 2u);
-  EXPECT_THROW(agent->decode(batch(ws, 2), agents::DecodeOptions{"beam", 4}), DataError);
+  EXPECT_EQ(agent->decode(batch(ws, 2), agents::DecodeOptions{"beam", 4}).size(), 2u);
+  EXPECT_THROW(agent->decode(batch(ws, 2), agents::DecodeOptions{"state_factored", 4}), DataError);
 
   agents::Workspace sample_ws(recipe({"train.feedback=sample"}));
   EXPECT_EQ(agents::make_agent(sample_ws, torch::kCPU)->batches_per_step(), 2);

@@ -409,6 +409,44 @@ TEST_F(EnvDropSpeakerTinyWorld, BackTranslationTrainsFourRolloutsAndResumesLikeA
   fs::remove_all(tmp);
 }
 
+TEST_F(EnvDropSpeakerTinyWorld, BackTranslationStartsFromTheListenerRunAndRefusesAnotherShape) {
+  const auto tmp =
+      fs::temp_directory_path() / ("vln_envdrop_bt_init_" + std::to_string(::getpid()));
+  fs::remove_all(tmp);
+  train::TrainOptions options;
+  options.progress = false;
+  auto run = [&](const agents::Recipe& r, const std::string& name) {
+    options.run_dir = (tmp / name).string();
+    train::train_run(r, options);
+    return options.run_dir;
+  };
+  const auto speaker =
+      run(recipe({"train.iters=2", "train.val_interval=2", "data.val_splits=[\"val_unseen\"]"}),
+          "speaker");
+  const auto listener = run(listener_recipe({"train.iters=6", "train.val_interval=6"}), "listener");
+  auto bt = [&](std::vector<std::string> extra) {
+    extra.insert(extra.end(), {"train.iters=1", "train.val_interval=1",
+                               "back_translation.speaker_run=\"" + speaker + "\"",
+                               "data.augmentation=\"" + g_world + "/R2R_aug_paths.json\""});
+    return listener_recipe(extra);
+  };
+  const auto scratch = train_records(run(bt({}), "scratch"));
+  const auto started =
+      train_records(run(bt({"back_translation.listener_run=\"" + listener + "\""}), "started"));
+  ASSERT_EQ(scratch.size(), 1u);
+  ASSERT_EQ(started.size(), 1u);
+  // The same seed, batch and masks: only the starting weights differ.
+  EXPECT_NE(scratch[0]["loss_il"], started[0]["loss_il"]);
+  try {
+    run(bt({"model.hidden=32", "back_translation.listener_run=\"" + listener + "\""}), "wrong");
+    FAIL() << "accepted a listener run of another size";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("back_translation.listener_run"), std::string::npos)
+        << e.what();
+  }
+  fs::remove_all(tmp);
+}
+
 // ---- Beam search for the listener -------------------------------------------------------------
 
 std::vector<std::string> distinct_viewpoints(const eval::AgentResult& result) {
