@@ -1,9 +1,13 @@
 #include "vln/train/pragmatic.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <functional>
 #include <iomanip>
 #include <sstream>
 
+#include "vln/agents/envdrop/envdrop_beam.hpp"
+#include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
 #include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/agents/speaker_follower/speaker_agent.hpp"
 #include "vln/core/error.hpp"
@@ -51,9 +55,13 @@ double spread(const std::vector<Scored>& scored, bool speaker) {
 }
 
 // The follower's candidates of every episode, then the speaker's score of each.
-SplitCandidates score_split(agents::FollowerAgent& follower, agents::SpeakerAgent& speaker,
-                            std::vector<data::Episode> episodes,
-                            const agents::DecodeOptions& search, std::size_t batch_size,
+// Who proposes routes (the follower's or EnvDrop's listener's search) and who scores them.
+using CandidateSource = std::function<std::vector<std::vector<agents::RouteCandidate>>(
+    const std::vector<const data::Episode*>&)>;
+using SpeakerScores = std::function<std::vector<double>(const std::vector<const data::Episode*>&)>;
+
+SplitCandidates score_split(const CandidateSource& candidates, const SpeakerScores& speaker_score,
+                            std::vector<data::Episode> episodes, std::size_t batch_size,
                             bool progress, const std::string& split) {
   SplitCandidates out;
   out.episodes = std::move(episodes);
@@ -63,7 +71,7 @@ SplitCandidates score_split(agents::FollowerAgent& follower, agents::SpeakerAgen
     const std::size_t end = std::min(out.episodes.size(), begin + batch_size);
     std::vector<const data::Episode*> batch;
     for (std::size_t i = begin; i < end; ++i) batch.push_back(&out.episodes[i]);
-    auto found = follower.candidates(batch, search);
+    auto found = candidates(batch);
     // Each candidate as an episode (its route, the instruction) for the speaker.
     std::vector<data::Episode> as_routes;
     for (std::size_t i = 0; i < found.size(); ++i)
@@ -75,7 +83,7 @@ SplitCandidates score_split(agents::FollowerAgent& follower, agents::SpeakerAgen
       }
     std::vector<const data::Episode*> pointers;
     for (const auto& e : as_routes) pointers.push_back(&e);
-    const auto speaker_scores = speaker.score(pointers);
+    const auto speaker_scores = speaker_score(pointers);
     std::size_t next = 0;
     for (auto& candidates : found) {
       Scored s;
@@ -100,8 +108,8 @@ std::vector<eval::AgentResult> choose_routes(const SplitCandidates& split, doubl
   for (std::size_t i = 0; i < out.size(); ++i) {
     const auto& s = split.scored[i];
     VLN_CHECK(!s.routes.empty(), "no candidate route for " << split.episodes[i].instr_id);
-    const auto k = pragmatic_choice(s.speaker, s.follower, lambda, split.sigma_speaker,
-                                    split.sigma_follower);
+    const auto k =
+        pragmatic_choice(s.speaker, s.follower, lambda, split.sigma_speaker, split.sigma_follower);
     out[i].instr_id = split.episodes[i].instr_id;
     out[i].trajectory = physical ? s.routes[k].physical_trajectory : s.routes[k].trajectory;
   }
@@ -126,8 +134,8 @@ std::pair<double, json> choose_lambda(const SplitCandidates& selection,
     const auto report = evaluator.evaluate(choose_routes(selection, lambda, false),
                                            "pragmatic lambda " + std::to_string(lambda));
     const auto& s = report.summary;
-    sweep.push_back({{"lambda", lambda}, {"sr", s.success_rate}, {"ne", s.nav_error},
-                     {"spl", s.spl}});
+    sweep.push_back(
+        {{"lambda", lambda}, {"sr", s.success_rate}, {"ne", s.nav_error}, {"spl", s.spl}});
     if (s.success_rate > best_sr || (s.success_rate == best_sr && s.nav_error < best_ne)) {
       best_sr = s.success_rate;
       best_ne = s.nav_error;
@@ -135,6 +143,75 @@ std::pair<double, json> choose_lambda(const SplitCandidates& selection,
     }
   }
   return {best_lambda, sweep};
+}
+
+// EnvDrop's listener: the completed routes of its beam search as candidates (s_F = the summed
+// log pi; the physical trajectory is the route itself: this search walks no tree).
+std::vector<std::vector<agents::RouteCandidate>> envdrop_candidates(
+    agents::EnvDropAgent& listener, const agents::Workspace& ws,
+    const std::vector<const data::Episode*>& batch, const agents::DecodeOptions& search) {
+  if (search.mode != "beam")
+    throw DataError("--search", search.mode, "--search",
+                    "EnvDrop's listener proposes candidates with beam search only");
+  listener.set_training(false);
+  agents::EnvDropBeamOptions options;
+  options.beam_size = search.beam_size;
+  options.max_steps = ws.recipe.max_episode_len;
+  std::vector<std::vector<agents::RouteCandidate>> out;
+  const auto found = agents::envdrop_beam_search(listener, ws, batch, options);
+  for (std::size_t i = 0; i < found.size(); ++i) {
+    auto& routes = out.emplace_back();
+    for (const auto& r : found[i]) {
+      agents::RouteCandidate c;
+      c.score = r.log_prob;
+      for (const auto& point : r.result.trajectory)
+        if (c.route.empty() || c.route.back() != point.viewpoint)
+          c.route.push_back(point.viewpoint);
+      c.start_heading = batch[i]->heading;
+      c.trajectory = c.physical_trajectory = r.result.trajectory;
+      routes.push_back(std::move(c));
+    }
+  }
+  return out;
+}
+
+// EnvDrop's speaker: s_S = sum of log P(words + EOS | route) under teacher forcing, eval mode.
+std::vector<double> envdrop_speaker_scores(agents::EnvDropSpeakerAgent& speaker,
+                                           const agents::Workspace& ws,
+                                           const std::vector<const data::Episode*>& episodes) {
+  torch::NoGradGuard no_grad;
+  speaker.set_training(false);
+  const auto device = speaker.model()->parameters().front().device();
+  std::vector<double> out;
+  const auto chunk = static_cast<std::size_t>(ws.recipe.batch_size);
+  for (std::size_t start = 0; start < episodes.size(); start += chunk) {
+    const std::vector<const data::Episode*> part(
+        episodes.begin() + static_cast<std::ptrdiff_t>(start),
+        episodes.begin() + static_cast<std::ptrdiff_t>(std::min(episodes.size(), start + chunk)));
+    std::vector<std::vector<std::int64_t>> rows;
+    std::size_t longest = 1;
+    for (const auto* ep : part) {
+      rows.push_back(speaker.targets(ep->instruction));
+      longest = std::max(longest, rows.back().size());
+    }
+    auto targets = torch::zeros(
+        {static_cast<std::int64_t>(rows.size()), static_cast<std::int64_t>(longest)}, torch::kLong);
+    for (std::size_t i = 0; i < rows.size(); ++i)
+      for (std::size_t l = 0; l < rows[i].size(); ++l)
+        targets[static_cast<std::int64_t>(i)][static_cast<std::int64_t>(l)] = rows[i][l];
+    targets = targets.to(device);
+    const auto bos = torch::full({targets.size(0), 1}, ws.tokenizer->bos_id(), targets.options());
+    const auto inputs = torch::cat({bos, targets.narrow(1, 0, targets.size(1) - 1)}, 1);
+    const auto encoded = speaker.model()->encoder->forward(speaker.read_routes(part));
+    const auto log_p =
+        torch::log_softmax(speaker.model()->decoder->forward(inputs, encoded).logits, 2)
+            .gather(2, targets.unsqueeze(2))
+            .squeeze(2) *
+        targets.ne(0).to(torch::kFloat);
+    auto sums = log_p.sum(1).to(torch::kCPU, torch::kDouble);
+    for (std::int64_t i = 0; i < sums.size(0); ++i) out.push_back(sums[i].item<double>());
+  }
+  return out;
 }
 
 void check_options(const PragmaticOptions& options, const std::string& split) {
@@ -184,18 +261,29 @@ PragmaticDecode decode_pragmatic(const std::string& run_dir, const std::string& 
   LoadedRun follower_run = load_run(run_dir, checkpoint, overrides);
   LoadedRun speaker_run = load_run(options.speaker_run, options.speaker_checkpoint, overrides);
   auto* follower = dynamic_cast<agents::FollowerAgent*>(follower_run.agent.get());
+  auto* listener = dynamic_cast<agents::EnvDropAgent*>(follower_run.agent.get());
   auto* speaker = dynamic_cast<agents::SpeakerAgent*>(speaker_run.agent.get());
-  if (!follower)
+  auto* envdrop_speaker = dynamic_cast<agents::EnvDropSpeakerAgent*>(speaker_run.agent.get());
+  if (!follower && !listener)
     throw DataError(run_dir, "", "--run",
-                    "pragmatic inference needs a follower run (agent.kind follower)");
-  if (!speaker)
+                    "pragmatic inference needs a follower or envdrop run (agent.kind follower, "
+                    "envdrop)");
+  if (!speaker && !envdrop_speaker)
     throw DataError(options.speaker_run, "", "--speaker",
-                    "is not a speaker run (agent.kind speaker)");
+                    "is not a speaker run (agent.kind speaker, envdrop_speaker)");
   const auto& ws = *follower_run.workspace;
   const auto batch = static_cast<std::size_t>(ws.recipe.batch_size);
+  CandidateSource candidates = [&](const std::vector<const data::Episode*>& b) {
+    return follower ? follower->candidates(b, options.search)
+                    : envdrop_candidates(*listener, ws, b, options.search);
+  };
+  SpeakerScores speaker_scores = [&](const std::vector<const data::Episode*>& routes) {
+    return speaker ? speaker->score(routes)
+                   : envdrop_speaker_scores(*envdrop_speaker, *speaker_run.workspace, routes);
+  };
   auto search = [&](std::vector<data::Episode> split_episodes, const std::string& name) {
-    return score_split(*follower, *speaker, std::move(split_episodes), options.search, batch,
-                       progress, name);
+    return score_split(candidates, speaker_scores, std::move(split_episodes), batch, progress,
+                       name);
   };
 
   PragmaticDecode out;

@@ -19,7 +19,10 @@
 #include "vln/agents/envdrop/envdrop_beam.hpp"
 #include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
 #include "vln/core/error.hpp"
+#include "vln/data/dataset.hpp"
 #include "vln/geom/angles.hpp"
+#include "vln/train/decode.hpp"
+#include "vln/train/pragmatic.hpp"
 #include "vln/train/speaker_run.hpp"
 #include "vln/train/trainer.hpp"
 
@@ -491,6 +494,45 @@ TEST_F(EnvDropSpeakerTinyWorld, ListenerBeamOfOneIsGreedyAndWiderBeamsNeverScore
     EXPECT_EQ(std::adjacent_find(seen.begin(), seen.end()), seen.end()) << result.instr_id;
   }
   EXPECT_THROW(agent.decode(episodes, {"state_factored", 4}), DataError);
+}
+
+// Pragmatic inference with EnvDrop's listener and speaker: lambda 0 is the beam's best route;
+// another lambda picks among the same candidates.
+TEST_F(EnvDropSpeakerTinyWorld, PragmaticRescoringOfTheListenersBeamUsesTheEnvDropSpeaker) {
+  const auto tmp = fs::temp_directory_path() / ("vln_envdrop_prag_" + std::to_string(::getpid()));
+  fs::remove_all(tmp);
+  train::TrainOptions options;
+  options.progress = false;
+  options.run_dir = (tmp / "speaker").string();
+  train::train_run(
+      recipe({"train.iters=4", "train.val_interval=4", "data.val_splits=[\"val_unseen\"]"}),
+      options);
+  const auto speaker = options.run_dir;
+  options.run_dir = (tmp / "listener").string();
+  train::train_run(listener_recipe({"train.iters=6", "train.val_interval=6"}), options);
+  const auto episodes = data::Dataset(g_world).load_episodes("val_unseen");
+  train::PragmaticOptions pragmatic;
+  pragmatic.search = {"beam", 3};
+  pragmatic.speaker_run = speaker;
+  pragmatic.lambda = 0.0;
+  const auto by_listener = train::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes,
+                                                   pragmatic, "", "", false);
+  const auto beam =
+      train::decode_run(options.run_dir, episodes, "best", "", "", false, "", {"beam", 3});
+  ASSERT_EQ(by_listener.results.size(), beam.results.size());
+  for (std::size_t i = 0; i < beam.results.size(); ++i)
+    EXPECT_EQ(distinct_viewpoints(by_listener.results[i]), distinct_viewpoints(beam.results[i]))
+        << i;
+  pragmatic.lambda = 0.95;
+  const auto rescored = train::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes,
+                                                pragmatic, "", "", false);
+  EXPECT_EQ(rescored.results.size(), episodes.size());
+  EXPECT_GT(rescored.choice["sigma_speaker"].get<double>(), 0.0);
+  pragmatic.search = {"state_factored", 3};
+  EXPECT_THROW(train::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes, pragmatic,
+                                       "", "", false),
+               DataError);
+  fs::remove_all(tmp);
 }
 
 }  // namespace
