@@ -4,6 +4,20 @@
 
 namespace vln::agents {
 
+models::CausalModule learned_target_module(const Recipe& recipe, int visual_dim, int action_dim,
+                                           torch::Device device) {
+  if (!recipe.causal) return models::CausalModule(nullptr);
+  models::CausalModuleConfig c;
+  c.visual_dim = c.target_dim = visual_dim;
+  c.action_dim = action_dim;
+  c.alpha = recipe.causal_alpha;
+  c.detach_target = recipe.causal_target == "detached";
+  c.statistics = models::TargetStatistics::kRunning;  // a learned target moves with training
+  models::CausalModule module(c);
+  module->to(device);
+  return module;
+}
+
 void add_causal_stats(const models::CausalLoss& causal, nlohmann::json& stats) {
   stats["causal_transitions"] = causal.valid_transitions();
   stats["causal_r2"] = causal.r2();

@@ -4,17 +4,14 @@
 #include <tuple>
 
 #include "vln/core/error.hpp"
+#include "vln/models/config_checks.hpp"
 
 namespace vln::models {
 
 void EnvDropSpeakerConfig::validate() const {
-  auto positive = [](int value, const char* key) {
-    if (value <= 0)
-      throw DataError("recipe", "", key, "expected > 0, got " + std::to_string(value));
-  };
-  positive(vocab_size, "tokenizer.vocab_size");
-  positive(word_embedding, "model.word_embedding");
-  positive(hidden, "model.hidden");
+  require_positive(vocab_size, "tokenizer.vocab_size");
+  require_positive(word_embedding, "model.word_embedding");
+  require_positive(hidden, "model.hidden");
   if (hidden % 2 != 0)
     throw DataError("recipe", "", "model.hidden",
                     "the speaker's bidirectional encoder has hidden/2 units per direction: "
@@ -22,13 +19,8 @@ void EnvDropSpeakerConfig::validate() const {
                         std::to_string(hidden));
   VLN_CHECK(angle_dim > 0 && feature_dim >= 0,
             "angle_dim " << angle_dim << " feature_dim " << feature_dim);
-  auto probability = [](double p, const char* key) {
-    if (!(p >= 0.0 && p < 1.0))
-      throw DataError("recipe", "", key,
-                      "expected a probability in [0, 1), got " + std::to_string(p));
-  };
-  probability(dropout, "model.dropout");
-  probability(feature_dropout, "model.feature_dropout");
+  require_probability(dropout, "model.dropout");
+  require_probability(feature_dropout, "model.feature_dropout");
 }
 
 namespace {

@@ -3,6 +3,7 @@
 #include <limits>
 
 #include "vln/core/error.hpp"
+#include "vln/models/config_checks.hpp"
 #include "vln/models/lstm_sequence.hpp"
 
 namespace vln::models {
@@ -57,19 +58,13 @@ CausalModuleConfig causal_module_config(const Seq2SeqConfig& config) {
 }
 
 void Seq2SeqConfig::validate() const {
-  auto positive = [](int value, const char* key) {
-    if (value <= 0)
-      throw DataError("recipe", "", key, "expected > 0, got " + std::to_string(value));
-  };
-  positive(vocab_size, "tokenizer.vocab_size");
-  positive(word_embedding, "model.word_embedding");
-  positive(action_embedding, "model.action_embedding");
-  positive(hidden, "model.hidden");
+  require_positive(vocab_size, "tokenizer.vocab_size");
+  require_positive(word_embedding, "model.word_embedding");
+  require_positive(action_embedding, "model.action_embedding");
+  require_positive(hidden, "model.hidden");
   if (feature_dim < 0)
     throw DataError("recipe", "", "data.features", "feature dimension must be >= 0");
-  if (!(dropout >= 0.0 && dropout < 1.0))
-    throw DataError("recipe", "", "model.dropout",
-                    "expected a probability in [0, 1), got " + std::to_string(dropout));
+  require_probability(dropout, "model.dropout");
   if (visual_projection < 0)
     throw DataError("recipe", "", "model.visual_projection",
                     "expected >= 0 (0 = off), got " + std::to_string(visual_projection));

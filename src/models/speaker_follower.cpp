@@ -4,6 +4,7 @@
 #include <string>
 
 #include "vln/core/error.hpp"
+#include "vln/models/config_checks.hpp"
 
 namespace vln::models {
 
@@ -22,22 +23,16 @@ Seq2SeqConfig encoder_config(const FollowerConfig& config) {
 }  // namespace
 
 void FollowerConfig::validate() const {
-  auto positive = [](int value, const char* key) {
-    if (value <= 0)
-      throw DataError("recipe", "", key, "expected > 0, got " + std::to_string(value));
-  };
-  positive(vocab_size, "tokenizer.vocab_size");
-  positive(word_embedding, "model.word_embedding");
-  positive(hidden, "model.hidden");
+  require_positive(vocab_size, "tokenizer.vocab_size");
+  require_positive(word_embedding, "model.word_embedding");
+  require_positive(hidden, "model.hidden");
   // Not recipe keys: the environment's row size and the agent's constant.
   VLN_CHECK(embedding_dim > 0 && attention_dim > 0,
             "embedding_dim " << embedding_dim << " attention_dim " << attention_dim);
   if (visual_projection < 0)
     throw DataError("recipe", "", "model.visual_projection",
                     "expected >= 0 (0 = off), got " + std::to_string(visual_projection));
-  if (!(dropout >= 0.0 && dropout < 1.0))
-    throw DataError("recipe", "", "model.dropout",
-                    "expected a probability in [0, 1), got " + std::to_string(dropout));
+  require_probability(dropout, "model.dropout");
 }
 
 // ---- Visual attention -----------------------------------------------------------------------

@@ -168,7 +168,7 @@ std::vector<std::vector<agents::RouteCandidate>> envdrop_candidates(
         if (c.route.empty() || c.route.back() != point.viewpoint)
           c.route.push_back(point.viewpoint);
       c.start_heading = batch[i]->heading;
-      c.trajectory = c.physical_trajectory = r.result.trajectory;
+      c.trajectory = c.physical_ending = r.result.trajectory;  // no tree: the route itself
       routes.push_back(std::move(c));
     }
   }

@@ -51,16 +51,9 @@ models::EnvDropConfig network_config(const Workspace& workspace) {
 // attended_view: h_a = a~_t (action_embedding); candidate: h_a = g_{t,a_t} (a candidate row).
 models::CausalModule causal_module(const Recipe& recipe, const models::EnvDropConfig& config,
                                    torch::Device device) {
-  if (!recipe.causal) return models::CausalModule(nullptr);
-  models::CausalModuleConfig c;
-  c.visual_dim = c.target_dim = config.row_dim();
-  c.action_dim = recipe.causal_attach == "candidate" ? config.row_dim() : config.action_embedding;
-  c.alpha = recipe.causal_alpha;
-  c.detach_target = recipe.causal_target == "detached";
-  c.statistics = models::TargetStatistics::kRunning;  // f~ is learned
-  models::CausalModule module(c);
-  module->to(device);
-  return module;
+  const int action_dim =
+      recipe.causal_attach == "candidate" ? config.row_dim() : config.action_embedding;
+  return learned_target_module(recipe, config.row_dim(), action_dim, device);
 }
 
 // EnvDrop's criterion: CE summed over the batch (size_average False), ended agents ignored.

@@ -53,15 +53,7 @@ models::EnvDropSpeakerConfig network_config(const Workspace& workspace) {
 
 models::CausalModule causal_module(const Recipe& recipe, const models::EnvDropSpeakerConfig& config,
                                    torch::Device device) {
-  if (!recipe.causal) return models::CausalModule(nullptr);
-  models::CausalModuleConfig c;
-  c.visual_dim = c.target_dim = c.action_dim = config.row_dim();
-  c.alpha = recipe.causal_alpha;
-  c.detach_target = recipe.causal_target == "detached";
-  c.statistics = models::TargetStatistics::kRunning;  // f~ is learned
-  models::CausalModule module(c);
-  module->to(device);
-  return module;
+  return learned_target_module(recipe, config.row_dim(), config.row_dim(), device);
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 #include "vln/agents/speaker_follower/shared.hpp"
 
+#include "vln/agents/causal_stats.hpp"
 #include "vln/agents/recipe.hpp"
 
 namespace vln::agents {
@@ -47,16 +48,7 @@ models::FollowerConfig sf_network_config(const Workspace& workspace, int embeddi
 models::CausalModule sf_attended_view_module(const Recipe& recipe,
                                              const models::FollowerConfig& config,
                                              torch::Device device) {
-  if (!recipe.causal) return models::CausalModule(nullptr);
-  models::CausalModuleConfig c;
-  c.visual_dim = c.target_dim = config.attended_dim();
-  c.action_dim = config.embedding_dim;
-  c.alpha = recipe.causal_alpha;
-  c.detach_target = recipe.causal_target == "detached";
-  c.statistics = models::TargetStatistics::kRunning;  // f~ is learned
-  models::CausalModule module(c);
-  module->to(device);
-  return module;
+  return learned_target_module(recipe, config.attended_dim(), config.embedding_dim, device);
 }
 
 nlohmann::json sf_signature(const Workspace& workspace, const std::string& kind,
