@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "vln/agents/causal_stats.hpp"
+#include "vln/agents/eval_scope.hpp"
 #include "vln/core/error.hpp"
 #include "vln/data/tokenizer.hpp"
 #include "vln/geom/angles.hpp"
@@ -11,22 +12,6 @@
 namespace vln::agents {
 
 namespace {
-
-// Evaluation mode without gradients for the guard's lifetime; the previous mode comes back.
-class EvalScope {
- public:
-  explicit EvalScope(torch::nn::Module& module) : module_(module), was_(module.is_training()) {
-    module_.eval();
-  }
-  ~EvalScope() { module_.train(was_); }
-  EvalScope(const EvalScope&) = delete;
-  EvalScope& operator=(const EvalScope&) = delete;
-
- private:
-  torch::NoGradGuard no_grad_;
-  torch::nn::Module& module_;
-  bool was_;
-};
 
 void refuse_unsupported_options(const Recipe& recipe) {
   if (recipe.visual_projection > 0)
@@ -96,18 +81,8 @@ std::vector<std::int64_t> EnvDropSpeakerAgent::targets(const std::string& instru
 torch::Tensor EnvDropSpeakerAgent::padded_targets(
     const std::vector<const data::Episode*>& episodes) const {
   std::vector<std::vector<std::int64_t>> rows;
-  std::size_t longest = 1;
-  for (const auto* ep : episodes) {
-    rows.push_back(targets(ep->instruction));
-    longest = std::max(longest, rows.back().size());
-  }
-  auto out = torch::zeros(
-      {static_cast<std::int64_t>(rows.size()), static_cast<std::int64_t>(longest)}, torch::kLong);
-  auto a = out.accessor<std::int64_t, 2>();
-  for (std::size_t i = 0; i < rows.size(); ++i)
-    for (std::size_t l = 0; l < rows[i].size(); ++l)
-      a[static_cast<std::int64_t>(i)][static_cast<std::int64_t>(l)] = rows[i][l];
-  return out.to(device_);
+  for (const auto* ep : episodes) rows.push_back(targets(ep->instruction));
+  return models::pad_tokens(rows).first.to(device_);  // PAD = 0 after each row's end
 }
 
 int EnvDropSpeakerAgent::route_step(std::size_t i, const data::Episode& episode, std::size_t t,

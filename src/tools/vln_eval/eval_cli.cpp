@@ -391,17 +391,18 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       ->check(CLI::Range(1, 1000))
       ->needs(decode_opt)
       ->capture_default_str();
-  auto* speaker_opt =
-      app.add_option("--speaker", opt.speaker_run,
-                     "with --decode pragmatic: the speaker run (agent.kind speaker) that scores "
-                     "s_S = log P(instruction | route) of every candidate")
-          ->needs(decode_opt);
+  auto* speaker_opt = app.add_option("--speaker", opt.speaker_run,
+                                     "with --decode pragmatic: the speaker run (agent.kind "
+                                     "speaker, or envdrop_speaker for an "
+                                     "envdrop listener) that scores "
+                                     "s_S = log P(instruction | route) of every candidate")
+                          ->needs(decode_opt);
   app.add_option("--search", opt.search,
-                     "with --decode pragmatic: the follower's candidate search (K = --beam; the "
-                     "reference: state_factored, 40)")
-          ->check(CLI::IsMember({"beam", "state_factored"}))
-          ->needs(speaker_opt)
-          ->capture_default_str();
+                 "with --decode pragmatic: the follower's candidate search (K = --beam; the "
+                 "reference: state_factored, 40)")
+      ->check(CLI::IsMember({"beam", "state_factored"}))
+      ->needs(speaker_opt)
+      ->capture_default_str();
   auto* lambda_opt =
       app.add_option("--lambda", opt.lambda,
                      "with --decode pragmatic: a fixed lambda in [0, 1] of lambda s_S/sigma_S + "
@@ -409,12 +410,12 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
           ->check(CLI::Range(0.0, 1.0))
           ->needs(speaker_opt);
   app.add_option("--lambda-split", opt.lambda_split,
-                     "with --decode pragmatic: the split lambda is chosen on (0, 0.05, ..., 1 by "
-                     "SR, ties by NE); never the reported --split unless "
-                     "--select-on-reported-split")
-          ->needs(speaker_opt)
-          ->excludes(lambda_opt)
-          ->capture_default_str();
+                 "with --decode pragmatic: the split lambda is chosen on (0, 0.05, ..., 1 by "
+                 "SR, ties by NE); never the reported --split unless "
+                 "--select-on-reported-split")
+      ->needs(speaker_opt)
+      ->excludes(lambda_opt)
+      ->capture_default_str();
   app.add_flag("--select-on-reported-split", opt.select_on_reported_split,
                "allow --lambda-split to equal --split (the reference's practice; say so when "
                "you report it)")
