@@ -93,4 +93,22 @@ json build_info(const agents::Recipe& recipe) {
   return info;
 }
 
+nlohmann::json run_origin(const agents::Workspace& ws, agents::Agent& agent,
+                          const std::string& command_line) {
+  const agents::Recipe& recipe = ws.recipe;
+  std::int64_t parameters = 0;
+  for (const auto& p : agent.parameters()) parameters += p.numel();
+  return {{"seed", recipe.seed},
+          {"git_revision", git_revision()},
+          {"build", build_info(recipe)},
+          {"command_line", command_line},
+          {"recipe_source", recipe.source},
+          {"agent", agent.kind()},
+          {"data_dir", ws.data_dir},
+          {"connectivity_dir", ws.connectivity_dir},
+          {"feature_file", ws.feature_file},
+          {"signature", agent.signature()},
+          {"parameters", parameters}};
+}
+
 }  // namespace vln::train

@@ -238,20 +238,8 @@ void write_run(const ImportOptions& options, const agents::Workspace& ws, agents
   std::filesystem::create_directories(dir + "/checkpoints");
   io::write_file_atomic(dir + "/recipe.json", recipe.resolved.dump(2) + "\n");
   ws.tokenizer->save(dir + "/" + agents::tokenizer_file_name(recipe.tokenizer_kind));
-  std::int64_t parameters = 0;
-  for (const auto& p : agent.parameters()) parameters += p.numel();
-  json run = {{"seed", recipe.seed},
-              {"git_revision", git_revision()},
-              {"build", build_info(recipe)},
-              {"command_line", options.command_line},
-              {"recipe_source", recipe.source},
-              {"agent", agent.kind()},
-              {"data_dir", ws.data_dir},
-              {"connectivity_dir", ws.connectivity_dir},
-              {"feature_file", ws.feature_file},
-              {"signature", agent.signature()},
-              {"parameters", parameters},
-              {"imported", import_record(options)}};
+  json run = run_origin(ws, agent, options.command_line);
+  run["imported"] = import_record(options);
   io::write_file_atomic(dir + "/run.json", run.dump(2) + "\n");
   CheckpointState state;
   state.iteration = iteration;

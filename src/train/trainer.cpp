@@ -220,20 +220,8 @@ void write_run_files(const RunPaths& paths, const agents::Workspace& ws, agents:
   const Recipe& recipe = ws.recipe;
   io::write_file_atomic(paths.recipe, recipe.resolved.dump(2) + "\n");
   ws.tokenizer->save(paths.tokenizer);
-  std::int64_t parameters = 0;
-  for (const auto& p : agent.parameters()) parameters += p.numel();
-  json run = {{"seed", recipe.seed},
-              {"git_revision", git_revision()},
-              {"build", build_info(recipe)},
-              {"command_line", options.command_line},
-              {"recipe_source", recipe.source},
-              {"agent", agent.kind()},
-              {"data_dir", ws.data_dir},
-              {"connectivity_dir", ws.connectivity_dir},
-              {"feature_file", ws.feature_file},
-              {"signature", agent.signature()},
-              {"train_episodes", ws.train_episodes.size()},
-              {"parameters", parameters}};
+  json run = run_origin(ws, agent, options.command_line);
+  run["train_episodes"] = ws.train_episodes.size();
   if (recipe.pretrain_iters > 0) run["augmentation"] = augmentation_record(recipe, augmented);
   io::write_file_atomic(paths.dir + "/run.json", run.dump(2) + "\n");
 }

@@ -5,7 +5,9 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "vln/agents/agent.hpp"
 #include "vln/agents/recipe.hpp"
+#include "vln/agents/workspace.hpp"
 
 namespace vln::train {
 
@@ -15,5 +17,11 @@ std::string git_revision();
 
 /// The build and runtime facts a rerun elsewhere is compared against.
 nlohmann::json build_info(const agents::Recipe& recipe);
+
+/// What every run.json records of a run's origin, whoever made it (the trainer, vln_import):
+/// seed, git revision, build, command line, recipe source, agent kind and signature, the
+/// dataset, connectivity and feature paths, and the parameter count.
+nlohmann::json run_origin(const agents::Workspace& ws, agents::Agent& agent,
+                          const std::string& command_line);
 
 }  // namespace vln::train
