@@ -3,7 +3,9 @@
 # random values, written under --dir, never committed), loaded side by side, one process each:
 #   0. vln parse only   (no cache read or written: where the first load's time goes)
 #   1. vln first load   (parse + cache write: vln_features_load, no cache beside the TSV)
-#   2. vln cached load  (the memory-mapped cache the first load wrote)
+#   2. vln cached load  (the memory-mapped cache the first load wrote), once with its freshness
+#      stamp removed (the TSV re-hashed, as every cached load did before the stamp) and three
+#      times with it (the median is reported)
 #   3. the reference Python reader (csv.DictReader + base64 + numpy, as EnvDrop's
 #      utils.read_img_features / Speaker-Follower's env.py read it; digest 2.3)
 # with wall time and peak resident memory (/usr/bin/time -f %M) of each, and the ratios the
@@ -27,7 +29,7 @@ while [ $# -gt 0 ]; do
 done
 mkdir -p "$dir"
 tsv="$dir/ResNet-152-imagenet-random.tsv"
-[ "$keep" = 1 ] || trap 'rm -f "$tsv" "$tsv".cache' EXIT
+[ "$keep" = 1 ] || trap 'rm -f "$tsv" "$tsv".cache "$tsv".cache.stamp' EXIT
 
 echo "generating $viewpoints viewpoints x 36 x 2048 float32 into $tsv" >&2
 "$python" - "$tsv" "$viewpoints" <<'PY'
@@ -55,7 +57,12 @@ measure() {  # label command... -> "label seconds peak_kib"
 parse=$(measure parse nice "$bin/vln_features_load" "$tsv" --no-cache)
 rm -f "$tsv.cache"
 first=$(measure first nice "$bin/vln_features_load" "$tsv")
-cached=$(measure cached nice "$bin/vln_features_load" "$tsv")
+rm -f "$tsv.cache.stamp"
+rehash=$(measure rehash nice "$bin/vln_features_load" "$tsv")  # re-hashes the TSV, stamps it
+cached_runs=()
+for _ in 1 2 3; do cached_runs+=("$(measure cached nice "$bin/vln_features_load" "$tsv")"); done
+cached=$(printf '%s\n' "${cached_runs[@]}" | sort -k2,2n | sed -n 2p)
+echo "cached loads (label seconds peak_kib): ${cached_runs[*]}" >&2
 python_run=$(measure python nice "$python" -c '
 import base64, csv, sys
 import numpy as np
@@ -70,20 +77,22 @@ with open(sys.argv[1], "r") as tsv_in:
 print(len(features))
 ' "$tsv")
 
-"$python" - "$parse" "$first" "$cached" "$python_run" "$feature_bytes" "$tsv_bytes" "$viewpoints" <<'PY'
+"$python" - "$parse" "$first" "$rehash" "$cached" "$python_run" "$feature_bytes" "$tsv_bytes" \
+  "$viewpoints" <<'PY'
 import sys
 rows = {}
-for entry in sys.argv[1:5]:
+for entry in sys.argv[1:6]:
     label, seconds, kib = entry.split()
     rows[label] = (float(seconds), int(kib) * 1024)
-feature_bytes, tsv_bytes, n = int(sys.argv[5]), int(sys.argv[6]), sys.argv[7]
+feature_bytes, tsv_bytes, n = int(sys.argv[6]), int(sys.argv[7]), sys.argv[8]
 py = rows["python"][0]
 print("viewpoints %s, TSV %.2f GB, feature bytes %.2f GB" % (n, tsv_bytes / 1e9, feature_bytes / 1e9))
 print("| load | seconds | speed-up vs Python | peak RSS (GB) | peak / feature bytes |")
 print("|---|---|---|---|---|")
 for label, name in (("parse", "vln parse only (no cache; diagnostic)"),
                     ("first", "vln first load (parse + cache write)"),
-                    ("cached", "vln cached load (memory-mapped)"),
+                    ("rehash", "vln cached load, TSV re-hashed (no stamp)"),
+                    ("cached", "vln cached load (memory-mapped, stamped; median of 3)"),
                     ("python", "reference Python reader (csv + base64 + numpy)")):
     s, peak = rows[label]
     print("| %s | %.2f | %.1fx | %.2f | %.2f |" % (name, s, py / max(s, 1e-3), peak / 1e9,

@@ -23,6 +23,7 @@ void add_causal_stats(const models::CausalLoss& causal, nlohmann::json& stats) {
   stats["causal_r2"] = causal.r2();
   stats["causal_r2_vs_copy"] = causal.r2_vs_copy();
   stats["causal_mse_per_dim"] = causal.mse_per_dim();
+  stats["causal_min_target_std"] = causal.min_target_std();
 }
 
 void add_causal_diagnostics(const torch::Tensor& weighted_causal, const torch::Tensor& il,

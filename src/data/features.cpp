@@ -17,6 +17,7 @@
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
 #include "vln/core/progress.hpp"
+#include "cache_stamp.hpp"
 
 namespace vln::data {
 
@@ -309,12 +310,18 @@ FeatureStore parse_tsv_file(const std::string& path, std::uint64_t size, std::ui
 
 /// The cache beside `tsv` if it was built from a TSV with these bytes and its checksum holds;
 /// a corrupt cache is reported and left to be rebuilt, a stale one rebuilt quietly.
+/// The TSV is re-hashed unless its stamp (cache_stamp.hpp) says it has not changed since it was.
 std::optional<FeatureStore> read_matching_cache(const std::string& tsv, std::uint64_t tsv_size,
                                                 const std::string& cache) {
   const std::optional<CacheHeader> h = read_cache_header(cache);
-  if (!h || h->tsv_size != tsv_size || h->tsv_hash != hash::file_hash(tsv)) return std::nullopt;
+  if (!h || h->tsv_size != tsv_size) return std::nullopt;
+  const bool stamped = cache_stamp::matches(tsv, cache, h->tsv_hash);
+  const std::optional<cache_stamp::FileId> before = cache_stamp::identify(tsv);
+  if (!stamped && (!before || h->tsv_hash != hash::file_hash(tsv))) return std::nullopt;
   try {
-    return FeatureStore::read_cache(cache);
+    FeatureStore store = FeatureStore::read_cache(cache);
+    if (!stamped) cache_stamp::write(tsv, *before, cache, h->tsv_hash);
+    return store;
   } catch (const DataError& e) {
     VLN_WARN("ignoring the corrupt feature cache (" << e.what() << "); rebuilding it from " << tsv);
     return std::nullopt;
@@ -423,12 +430,14 @@ FeatureStore FeatureStore::read_tsv(const std::string& path, bool use_cache) {
       return std::move(*cached);
     }
   }
+  const std::optional<cache_stamp::FileId> before = cache_stamp::identify(path);
   std::uint64_t tsv_hash = 0;
   FeatureStore store = parse_tsv_file(path, *size, tsv_hash);
   store.source_ = path;
   if (use_cache) {
     try {
       store.write_cache(cache, *size, tsv_hash);
+      if (before) cache_stamp::write(path, *before, cache, tsv_hash);
     } catch (const DataError& e) {
       VLN_WARN("feature cache not written (" << e.what() << "); the TSV will be parsed again");
     }

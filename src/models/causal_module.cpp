@@ -75,6 +75,16 @@ void CausalModuleImpl::set_target_statistics(const torch::Tensor& mean, const to
   target_std_.copy_(std.clamp_min(kMinTargetStd));
 }
 
+// A learned target's dimension can all but stop varying while training (the attention settling
+// on one elevation makes the attended view's elevation sines constant); standardised by its own
+// near-zero std, the rare row that differs would then weigh (deviation / 1e-3)^2 and swamp the
+// agent's loss. Measured on EnvDrop: per-dimension MSE ~3e4 at R^2 0.1 with the absolute floor
+// alone. Flooring each std at a fraction of the typical std bounds that weight.
+torch::Tensor CausalModuleImpl::floor_learned_std(const torch::Tensor& std) {
+  auto typical = std.pow(2).mean().sqrt();
+  return torch::maximum(std, typical * kRelativeStdFloor);
+}
+
 void CausalModuleImpl::update_running_statistics(const torch::Tensor& targets,
                                                  const torch::Tensor& valid) {
   if (config_.statistics != TargetStatistics::kRunning || !is_training()) return;
@@ -92,7 +102,7 @@ void CausalModuleImpl::update_running_statistics(const torch::Tensor& targets,
   auto new_std =
       torch::where(enough, ((1.0 - m) * target_std_.pow(2) + m * batch_var).sqrt(), target_std_);
   target_mean_.copy_(new_mean);
-  target_std_.copy_(new_std.clamp_min(kMinTargetStd));
+  target_std_.copy_(floor_learned_std(new_std.clamp_min(kMinTargetStd)));
 }
 
 // ---- Loss ---------------------------------------------------------------------------------

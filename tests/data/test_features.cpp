@@ -12,6 +12,7 @@
 #include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/data/features.hpp"
+#include "../../src/data/cache_stamp.hpp"
 
 namespace fs = std::filesystem;
 
@@ -194,6 +195,50 @@ TEST(FeatureStore, EditKeepingSizeAndMtimeIsSeen) {
   ASSERT_NE(edited.row(1)[0], expected_value(1, 0, 0));
   EXPECT_EQ(read.row(1)[0], edited.row(1)[0]);
   EXPECT_EQ(std::memcmp(read.row(1), edited.row(1), 36 * 3 * sizeof(float)), 0);
+}
+
+// The stamp lets a cached load skip re-hashing the TSV; it is written only for a TSV whose
+// time stamps are older than the racy window, and any write to the TSV (even one that keeps its
+// size and restores its mtime) changes its ctime, so the stamp stops matching.
+TEST(FeatureStore, StampSkipsTheRehashOnlyWhileTheTsvIsUnchanged) {
+  namespace stamp = vln::data::cache_stamp;
+  TempDir tmp;
+  const std::string tsv = tmp.path() + "/f.tsv";
+  fs::copy_file(kFixtures + "/features_tiny.tsv", tsv);
+  const std::string cache = vln::data::FeatureStore::cache_path(tsv);
+  vln::data::FeatureStore::read_tsv(tsv);
+  ASSERT_TRUE(fs::exists(cache));
+  EXPECT_FALSE(fs::exists(stamp::stamp_path(cache))) << "stamp written for a just-written TSV";
+
+  std::this_thread::sleep_for(std::chrono::duration<double>(stamp::kRacySeconds + 0.2));
+  const std::uint64_t hash = vln::hash::file_hash(tsv);
+  EXPECT_FALSE(stamp::matches(tsv, cache, hash));
+  EXPECT_TRUE(vln::data::FeatureStore::read_tsv(tsv).memory_mapped());  // hashed, then stamped
+  EXPECT_TRUE(stamp::matches(tsv, cache, hash));
+  EXPECT_FALSE(stamp::matches(tsv, cache, hash + 1));
+  EXPECT_TRUE(vln::data::FeatureStore::read_tsv(tsv).memory_mapped());  // by the stamp
+
+  std::string text = vln::io::read_file(tsv);
+  const std::size_t b64 = text.rfind('\t', text.find('\n')) + 1;
+  text[b64] = text[b64] == 'A' ? 'B' : 'A';
+  const auto mtime = fs::last_write_time(tsv);
+  {
+    std::fstream f(tsv, std::ios::in | std::ios::out | std::ios::binary);
+    f.write(text.data(), static_cast<std::streamsize>(text.size()));
+  }
+  fs::last_write_time(tsv, mtime);
+  EXPECT_FALSE(stamp::matches(tsv, cache, hash)) << "an in-place edit kept the stamp";
+  const auto edited = vln::data::FeatureStore::parse_tsv(text, "edited");
+  const auto read = vln::data::FeatureStore::read_tsv(tsv);
+  EXPECT_EQ(std::memcmp(read.row(0), edited.row(0), 36 * 3 * sizeof(float)), 0);
+  EXPECT_FALSE(stamp::matches(tsv, cache, vln::hash::file_hash(tsv))) << "racy TSV stamped";
+
+  // A rewritten cache (another inode and mtime) does not match the old stamp either.
+  std::this_thread::sleep_for(std::chrono::duration<double>(stamp::kRacySeconds + 0.2));
+  vln::data::FeatureStore::read_tsv(tsv);
+  ASSERT_TRUE(stamp::matches(tsv, cache, vln::hash::file_hash(tsv)));
+  vln::io::write_file_atomic(cache, vln::io::read_file(cache));
+  EXPECT_FALSE(stamp::matches(tsv, cache, vln::hash::file_hash(tsv)));
 }
 
 TEST(FeatureStore, FlippedCacheByteIsDetectedAndRebuilt) {

@@ -446,6 +446,30 @@ TEST(CausalLoss, RunningStatisticsUpdateOnlyInTrainModeAndConverge) {
   EXPECT_FLOAT_EQ(module->target_std()[2].item<float>(), CausalModuleImpl::kMinTargetStd);
 }
 
+// A learned target whose dimension stops varying keeps a std of a tenth of the typical one, so
+// a rare row that differs there cannot dominate the loss (EnvDrop's attended view did: 3e4).
+TEST(CausalModule, RunningStdOfANearlyConstantDimensionIsFlooredRelativeToTheOthers) {
+  torch::manual_seed(3);
+  CausalModule module(small_causal(TargetStatistics::kRunning));
+  module->train();
+  auto all = torch::ones({64}, torch::kBool);
+  for (int i = 0; i < 400; ++i) {
+    auto next = torch::randn({64, 3});
+    next.select(1, 2).fill_(0.25f);  // dimension 2: constant
+    module->update_running_statistics(next, all);
+  }
+  const auto std = module->target_std();
+  // The floor is taken from the stds before it applies, so it sits within 1 % of this one.
+  const double typical = std.pow(2).mean().sqrt().item<double>();
+  EXPECT_NEAR(std[0].item<float>(), 1.0, 0.1);
+  EXPECT_NEAR(std[1].item<float>(), 1.0, 0.1);
+  EXPECT_NEAR(std[2].item<double>() / (CausalModuleImpl::kRelativeStdFloor * typical), 1.0, 0.01);
+  // A row 0.5 off the constant: standardised by at most 0.5 / (0.1 * ~0.82) ~ 6, not 500.
+  auto odd = torch::tensor({{0.0f, 0.0f, 0.75f}});
+  EXPECT_LT(module->standardise(odd)[0][2].item<float>(), 7.0f);
+  EXPECT_GT(module->standardise(odd)[0][2].item<float>(), 5.0f);
+}
+
 TEST(CausalLoss, LearnedAttachmentsReachTheDecoderInputFeatureDoesNot) {
   for (auto attach : {CausalAttachment::kInputFeature, CausalAttachment::kVisualProjection,
                       CausalAttachment::kAttendedContext}) {

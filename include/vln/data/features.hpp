@@ -11,7 +11,10 @@
 // (an edit that keeps size and time stamp is seen) and its checksum holds; a stale cache is
 // rebuilt from the TSV, a corrupt one too, with a warning (a read-only directory just skips the
 // cache, with a warning). Nothing in it depends on the path or the time stamps, so a copied
-// dataset keeps using its cache and identical TSVs give byte-identical caches.
+// dataset keeps using its cache and identical TSVs give byte-identical caches. Re-hashing a 4 GB
+// TSV on every load is skipped while "<tsv>.cache.stamp" (src/data/cache_stamp.hpp) records the
+// TSV's and the cache's stat as they are now (device, inode, size, mtime and ctime, which every
+// write changes); a copied dataset re-hashes once and stamps again.
 //
 // A store read from a cache keeps its float block in the memory-mapped file (read-only,
 // MAP_PRIVATE; processes reading one dataset share the pages) instead of a heap copy; copies of

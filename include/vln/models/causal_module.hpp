@@ -48,6 +48,11 @@ class CausalModuleImpl : public torch::nn::Module {
  public:
   /// Floor applied to every target std (fixed and running), so constant dimensions stay finite.
   static constexpr double kMinTargetStd = 1e-3;
+  /// Running mode also floors each std at this fraction of the root-mean-square std over the
+  /// target's dimensions (a learned target's dimension may almost stop varying).
+  static constexpr double kRelativeStdFloor = 0.1;
+  /// std [target_dim] floored at kRelativeStdFloor x its root-mean-square.
+  static torch::Tensor floor_learned_std(const torch::Tensor& std);
 
   explicit CausalModuleImpl(const CausalModuleConfig& config);
 
@@ -65,7 +70,8 @@ class CausalModuleImpl : public torch::nn::Module {
 
   /// Running mode, train mode only (otherwise a no-op): folds the rows of `targets`
   /// [B, target_dim] where `valid` [B] is true into the running mean/std with the configured
-  /// momentum (mean <- (1-m) mean + m batch_mean; var <- (1-m) var + m batch_var, unbiased).
+  /// momentum (mean <- (1-m) mean + m batch_mean; var <- (1-m) var + m batch_var, unbiased;
+  /// std floored by kMinTargetStd and floor_learned_std).
   /// Batches with fewer than 2 valid rows leave the statistics unchanged. Never records grad.
   void update_running_statistics(const torch::Tensor& targets, const torch::Tensor& valid);
 
@@ -112,6 +118,8 @@ class CausalLoss {
   double r2_vs_copy() const;
   /// SSE / (valid_transitions * T) (reads as ~1 - R^2); NaN without valid rows.
   double mse_per_dim() const;
+  /// The smallest std the target is standardised by (a floored dimension shows here).
+  double min_target_std() const { return module_->target_std().min().item<double>(); }
 
  private:
   CausalModule module_;
