@@ -3,16 +3,17 @@
 # checkpoints and alpha selected on val_unseen, every row reported on val_seen, val_unseen and
 # test. Runs go to runs/envdrop_study/<name>, the tables to runs/envdrop_study/tables/.
 #
-# Phases (VLN_ED_PHASES, default all of them, in this order):
+# Phases (VLN_ED_PHASES, default all of them, in this order; seeds and bt need only select's
+# runs, so two drivers may run them side by side with VLN_STUDY_JOBS=1 each):
 #   select  IL + RL seed 1 without the module, with it at alpha 1 (the recipe's, the paper's) and
 #           at alpha 0.1, and the speaker. The alpha whose run has the higher val_unseen SR
 #           (greedy, best checkpoint) is written to alpha.txt and used by every later run.
 #   seeds   IL + RL seeds 2 and 3 without / with the module; IL (teacher) seed 1 without / with.
 #   bt      back-translation with environmental dropout from each seed-1 IL + RL listener (the
 #           same speaker for both, so only the listener's module differs).
-#   yardsticks  Seq2Seq (recipes/seq2seq.json) and the Speaker-Follower follower
-#           (recipes/follower.json), seed 1, on the same world and commit: the literature's
-#           ordering Seq2Seq < Speaker-Follower < EnvDrop, checked here.
+#   yardsticks  Seq2Seq (recipes/seq2seq.json), seed 1, on the same world and commit, for the
+#           literature's ordering Seq2Seq < Speaker-Follower < EnvDrop (the follower's rows are
+#           speaker_follower_synthetic_r2r.md's, on this world).
 #   decode  beam search (K = VLN_ED_BEAM, default 8) of the seed-1 listeners and the BT runs;
 #           test-time unimodal ablations (--ablate vision|language) of the seed-1 IL + RL runs;
 #           the speaker's BLEU.
@@ -26,7 +27,7 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bin="${VLN_BUILD_DIR:-build}/bin"
 jobs="${VLN_STUDY_JOBS:-2}"
 beam="${VLN_ED_BEAM:-8}"
-phases="${VLN_ED_PHASES:-select seeds bt yardsticks decode tables}"
+phases="${VLN_ED_PHASES:-select seeds bt decode yardsticks tables}"
 world=data/synthetic_r2r
 study=runs/envdrop_study
 export OPENBLAS_NUM_THREADS=1
@@ -106,7 +107,6 @@ EOF
 phase_yardsticks() {
   run_jobs << EOF
 train seq2seq_s1 seq2seq --set train.seed=1
-train follower_s1 follower --set train.seed=1
 EOF
 }
 
@@ -184,7 +184,6 @@ phase_tables() {
   row "+ BT" "$study/bt_s1"
   row "+ BT + CUM" "$study/bt_causal_a${a}_s1"
   row "Seq2Seq (teacher forcing), seed 1" "$study/seq2seq_s1"
-  row "Speaker-Follower follower (greedy, no augmentation), seed 1" "$study/follower_s1"
   for r in il_rl_s1 "${causal}_s1" bt_s1 "bt_causal_a${a}_s1"; do
     row "$r, beam $beam" "$study/$r/results_{split}_beam$beam.json"
   done
