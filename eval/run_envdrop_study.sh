@@ -39,9 +39,11 @@ train() {
   set -euo pipefail
   local name=$1 recipe=$2 out="$study/$1"
   shift 2
-  local resume=()
-  [ -f "$out/checkpoints/last.pt" ] && resume=(--resume)  # a finished run resumes to nothing
-  "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$out" "$@" \
+  local resume=() timing="$out.time"
+  [ -f "$out/checkpoints/last.pt" ] && resume=(--resume) timing="$out.resume.time"
+  # A finished run resumes to nothing; a fresh one records its wall and CPU time and peak memory.
+  /usr/bin/time -f "%e s wall, %U s user, %S s system, %M KiB peak resident" -o "$timing" \
+    "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$out" "$@" \
     --no-progress "${resume[@]}" >> "$out.train.log" 2>&1
   [ "${recipe#envdrop_speaker}" != "$recipe" ] && { echo "done $name"; return; }
   for split in val_seen val_unseen test; do
