@@ -26,6 +26,18 @@ std::optional<ValidationScore> restore_selected(const json& trainer, const std::
   }
 }
 
+std::optional<std::pair<std::int64_t, double>> restore_best_loss(const json& trainer,
+                                                                 const std::string& path) {
+  auto it = trainer.find("best_loss");
+  if (it == trainer.end()) return std::nullopt;
+  try {
+    return std::make_pair(it->at("iteration").get<std::int64_t>(), it->at("nll").get<double>());
+  } catch (const json::exception& e) {
+    throw DataError(path, "checkpoint", "trainer.best_loss",
+                    std::string("malformed best-loss state: ") + e.what());
+  }
+}
+
 json selection_record(const std::string& split, const ValidationScore& selected,
                       const ValidationScore& last) {
   json record = {{"type", "selection"},

@@ -7,6 +7,7 @@
 #include <iomanip>
 #include <optional>
 #include <sstream>
+#include <tuple>
 #include <utility>
 
 #include "vln/agents/agent.hpp"
@@ -199,6 +200,7 @@ std::uint64_t rank_iteration_seed(std::uint64_t seed, std::int64_t iter, int ran
 
 struct RunPaths {
   std::string dir, last, best, recipe, tokenizer;
+  std::string best_loss;  ///< speakers: the lowest validation NLL's checkpoint
 };
 
 // Checks the run directory fits the request (fresh or --resume) before anything is loaded.
@@ -287,6 +289,7 @@ class Training {
   std::optional<ValidationScore> validate_instructions(const std::string& split,
                                                        eval::Evaluator& evaluator,
                                                        std::int64_t done);
+  std::optional<double> validation_nll(const std::vector<data::Episode>& episodes);
   void save(const std::string& path, std::int64_t iteration);
   void check_parameters(std::int64_t iteration) {
     if (!parameters_finite(*agent_))
@@ -312,6 +315,7 @@ class Training {
   std::optional<JsonlLog> log_;
   std::int64_t start_iter_ = 0, last_checkpoint_ = -1;  // iteration in checkpoints/last.pt
   std::optional<ValidationScore> selected_, last_validation_;
+  std::optional<std::pair<std::int64_t, double>> best_loss_;  ///< speakers: (iteration, NLL)
   double lr_ = 0;
 };
 
@@ -330,6 +334,7 @@ void Training::restore(const std::vector<RecipeChange>& changes) {
     pool_batcher_->restore(state.trainer["pool_batcher"]);
   }
   selected_ = restore_selected(state.trainer, paths_.last);
+  best_loss_ = restore_best_loss(state.trainer, paths_.last);
   VLN_INFO("resuming " << paths_.dir << " at iteration " << start_iter_);
   if (lead_ && !changes.empty()) record_changes(paths_.dir, recipe_, changes, start_iter_);
 }
@@ -350,6 +355,8 @@ void Training::save(const std::string& path, std::int64_t iteration) {
                    {"best_iteration", selected_ ? selected_->iteration : 0},
                    {"selected", selected_ ? selected_->to_json() : json(nullptr)},
                    {"selection_split", selection_split_}};
+  if (best_loss_)
+    state.trainer["best_loss"] = {{"iteration", best_loss_->first}, {"nll", best_loss_->second}};
   if (pool_batcher_) state.trainer["pool_batcher"] = pool_batcher_->state();
   state.recipe = recipe_.resolved;
   save_checkpoint(path, agent_->modules(), agent_->optimizers(), state);
@@ -507,13 +514,20 @@ std::optional<ValidationScore> Training::validate_instructions(const std::string
       describe_episodes(*agent_, routes, static_cast<std::size_t>(recipe_.batch_size), {}, nullptr);
   const auto score = eval::score_instructions(evaluator.episodes(), generated,
                                               "validation " + split, ws_.split_path(split));
-  log_->write({{"type", "val"},
+  json line = {{"type", "val"},
                {"iter", done},
                {"split", split},
                {"bleu", 100 * score.bleu.bleu},
                {"unpenalized_bleu", 100 * score.bleu.unpenalized_bleu},
                {"paths", score.paths_scored},
-               {"paths_skipped", score.paths_skipped}});
+               {"paths_skipped", score.paths_skipped}};
+  const std::optional<double> nll = validation_nll(evaluator.episodes());
+  if (nll) line["nll"] = *nll;
+  log_->write(line);
+  if (nll && split == selection_split_ && (!best_loss_ || *nll < best_loss_->second)) {
+    best_loss_ = std::make_pair(done, *nll);
+    save(paths_.best_loss, done);
+  }
   VLN_INFO("iter " << done << " " << split << ": BLEU " << std::setprecision(3)
                    << 100 * score.bleu.bleu << " (unpenalized " << 100 * score.bleu.unpenalized_bleu
                    << ")");
@@ -523,6 +537,23 @@ std::optional<ValidationScore> Training::validate_instructions(const std::string
   out.bleu = 100 * score.bleu.bleu;
   out.episodes = score.paths_scored;
   return out;
+}
+
+// A speaker's teacher-forced NLL per target token over every instruction of the split.
+std::optional<double> Training::validation_nll(const std::vector<data::Episode>& episodes) {
+  agents::InstructionNll total;
+  const auto chunk = static_cast<std::size_t>(recipe_.batch_size);
+  for (std::size_t start = 0; start < episodes.size(); start += chunk) {
+    std::vector<const data::Episode*> part;
+    for (std::size_t i = start; i < std::min(episodes.size(), start + chunk); ++i)
+      part.push_back(&episodes[i]);
+    const auto batch = agent_->instruction_nll(part);
+    if (!batch) return std::nullopt;
+    total.sum += batch->sum;
+    total.tokens += batch->tokens;
+  }
+  if (total.tokens == 0) return std::nullopt;
+  return total.sum / static_cast<double>(total.tokens);
 }
 
 TrainSummary Training::run() {
@@ -555,11 +586,18 @@ TrainSummary Training::run() {
     save(paths_.last, completed);
   }
   bar.finish();
-  if (lead_ && selected_ && last_validation_ && completed > start_iter_)
-    log_->write(selection_record(selection_split_, *selected_, *last_validation_));
+  if (lead_ && selected_ && last_validation_ && completed > start_iter_) {
+    json record = selection_record(selection_split_, *selected_, *last_validation_);
+    if (best_loss_)
+      record["best_loss"] = {{"iteration", best_loss_->first},
+                             {"nll", best_loss_->second},
+                             {"checkpoint", "checkpoints/best_val_unseen_loss.pt"}};
+    log_->write(record);
+  }
   summary.iterations = completed;
   summary.best_sr = selected_ && selected_->bleu < 0 ? selected_->success_rate : -1.0;
   summary.best_bleu = selected_ ? selected_->bleu : -1.0;
+  if (best_loss_) std::tie(summary.best_nll_iteration, summary.best_nll) = *best_loss_;
   summary.best_iteration = selected_ ? selected_->iteration : 0;
   if (last_validation_) {
     summary.last_validated_sr = last_validation_->success_rate;
@@ -596,7 +634,8 @@ TrainSummary train_run(const Recipe& recipe, const TrainOptions& options) {
   RunPaths paths{options.run_dir, options.run_dir + "/checkpoints/last.pt",
                  options.run_dir + "/checkpoints/best_val_unseen.pt",
                  options.run_dir + "/recipe.json",
-                 options.run_dir + "/" + agents::tokenizer_file_name(recipe.tokenizer_kind)};
+                 options.run_dir + "/" + agents::tokenizer_file_name(recipe.tokenizer_kind),
+                 options.run_dir + "/checkpoints/best_val_unseen_loss.pt"};
   std::optional<RunLock> lock;
   std::vector<RecipeChange> changes;
   if (!group || group->rank() == 0) {  // the other ranks only read the run dir (--resume)

@@ -233,6 +233,68 @@ TEST_F(EnvDropSpeakerTinyWorld, TrainerSelectsByBleuAndTheRunWritesInstructions)
   fs::remove_all(run);
 }
 
+// Validation NLL: near uniform untrained, the same in eval mode whatever the batch mates (no
+// dropout), and the trainer keeps the lowest one's checkpoint through a resume.
+TEST_F(EnvDropSpeakerTinyWorld, TrainerKeepsTheLowestValidationNllCheckpointThroughAResume) {
+  agents::Workspace ws(recipe());
+  agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
+  const auto episodes = batch(ws, 8);
+  const auto all = agent.instruction_nll(episodes);
+  ASSERT_TRUE(all.has_value());
+  ASSERT_GT(all->tokens, 0);
+  const double uniform = std::log(ws.tokenizer->vocab_size());
+  EXPECT_NEAR(all->sum / static_cast<double>(all->tokens), uniform, 0.3 * uniform);
+  const auto first = agent.instruction_nll({episodes.begin(), episodes.begin() + 3});
+  const auto rest = agent.instruction_nll({episodes.begin() + 3, episodes.end()});
+  EXPECT_EQ(first->tokens + rest->tokens, all->tokens);
+  EXPECT_NEAR(first->sum + rest->sum, all->sum, 1e-3 * all->sum);
+
+  auto train_to = [&](const std::string& run, std::int64_t stop_after, bool resume) {
+    train::TrainOptions options;
+    options.run_dir = run;
+    options.progress = false;
+    options.stop_after = stop_after;
+    options.resume = resume;
+    train::train_run(recipe({"train.iters=6", "train.val_interval=2",
+                             "data.val_splits=[\"val_unseen\"]"}),
+                     options);
+  };
+  auto closing = [](const std::string& run) {
+    nlohmann::json out, nll = nlohmann::json::array();
+    std::ifstream in(run + "/log.jsonl");
+    for (std::string line; std::getline(in, line);) {
+      auto j = nlohmann::json::parse(line);
+      if (j.value("type", "") == "val") nll.push_back({j["iter"], j["nll"]});
+      if (j.value("type", "") == "selection") out = j["best_loss"];
+    }
+    out["logged"] = nll;
+    return out;
+  };
+  const auto whole = (fs::temp_directory_path() / "vln_envdrop_speaker_nll").string();
+  const auto split = whole + "_resumed";
+  fs::remove_all(whole);
+  fs::remove_all(split);
+  train_to(whole, -1, false);
+  train_to(split, 4, false);
+  train_to(split, -1, true);
+  const auto record = closing(whole);
+  ASSERT_EQ(record["logged"].size(), 3u) << record;
+  double lowest = 1e300;
+  std::int64_t at = 0;
+  for (const auto& entry : record["logged"]) {
+    EXPECT_GT(entry[1].get<double>(), 0.0);
+    if (entry[1].get<double>() < lowest) lowest = entry[1].get<double>(), at = entry[0];
+  }
+  EXPECT_EQ(record["iteration"].get<std::int64_t>(), at);
+  EXPECT_DOUBLE_EQ(record["nll"].get<double>(), lowest);
+  EXPECT_TRUE(fs::exists(whole + "/checkpoints/best_val_unseen_loss.pt"));
+  const auto resumed = closing(split);
+  EXPECT_EQ(resumed["iteration"], record["iteration"]);
+  EXPECT_DOUBLE_EQ(resumed["nll"].get<double>(), lowest);
+  fs::remove_all(whole);
+  fs::remove_all(split);
+}
+
 TEST_F(EnvDropSpeakerTinyWorld, CausalModuleOnTheAttendedViewAddsATermThatReachesTheEncoder) {
   agents::Workspace ws(recipe({"causal.enabled=true", "causal.attach=attended_view"}));
   agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);

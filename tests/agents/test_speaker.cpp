@@ -117,6 +117,25 @@ TEST_F(SpeakerTinyWorld, TrainingStepIsTheNllOfTheInstructionWithGradientOnBothH
   EXPECT_GT(decoder, 0);
 }
 
+// The validation NLL is the negated sum of score()'s per-instruction log-likelihoods, over as
+// many tokens as the targets have.
+TEST_F(SpeakerTinyWorld, ValidationNllIsTheSummedScoreOverTheTargetTokens) {
+  agents::Workspace ws(recipe());
+  agents::SpeakerAgent agent(ws, torch::kCPU);
+  auto episodes = batch(ws, 4);
+  const auto nll = agent.instruction_nll(episodes);
+  ASSERT_TRUE(nll.has_value());
+  std::int64_t words = 0;
+  for (const auto* ep : episodes)
+    words += static_cast<std::int64_t>(agent.targets(ep->instruction).size());
+  EXPECT_EQ(nll->tokens, words);
+  double summed = 0;
+  for (double log_likelihood : agent.score(episodes)) summed -= log_likelihood;
+  EXPECT_NEAR(nll->sum, summed, 1e-4 * summed);
+  const double uniform = std::log(ws.tokenizer->vocab_size());
+  EXPECT_NEAR(nll->sum / static_cast<double>(words), uniform, 0.3 * uniform);
+}
+
 TEST_F(SpeakerTinyWorld, RouteThatLeavesTheGraphIsRefusedNamingTheEpisode) {
   agents::Workspace ws(recipe());
   agents::SpeakerAgent agent(ws, torch::kCPU);

@@ -9,8 +9,10 @@
 
 #include <torch/torch.h>
 
+#include <cstdint>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -54,6 +56,13 @@ struct NamedOptimizer {
 /// with SR/SPL/NE; follower agents) or instructions (scored with BLEU; speakers).
 enum class Produces { kRoutes, kInstructions };
 
+/// A speaker's teacher-forced negative log-likelihood of instructions: summed over the target
+/// tokens (words and EOS), and how many there were.
+struct InstructionNll {
+  double sum = 0;
+  std::int64_t tokens = 0;
+};
+
 class Agent {
  public:
   virtual ~Agent() = default;
@@ -81,6 +90,13 @@ class Agent {
   /// route. Route agents refuse (DataError).
   virtual std::vector<std::vector<std::string>> describe(
       const std::vector<const data::Episode*>& episodes, const DecodeOptions& options);
+  /// Speakers: the NLL of the episodes' own instructions given their routes (at most
+  /// recipe.batch_size), in eval mode without gradients: the trainer's validation loss, by
+  /// which it keeps a best-by-loss checkpoint beside the best-by-BLEU one. Others: nullopt.
+  virtual std::optional<InstructionNll> instruction_nll(
+      const std::vector<const data::Episode*>& /*episodes*/) {
+    return std::nullopt;
+  }
 
   /// Everything a checkpoint saves and loads, by stable names.
   virtual std::vector<NamedModule> modules() = 0;

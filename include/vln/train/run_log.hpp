@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <utility>
 
 #include "vln/eval/metrics.hpp"
 #include "vln/train/selection.hpp"
@@ -31,6 +32,10 @@ nlohmann::json summary_json(const eval::Summary& summary);
 
 /// The selected validation of a checkpoint's trainer state; checkpoints written before the
 /// selection rule kept only the SR, which then wins ties on nothing (NE unknown).
+/// A speaker's best validation NLL (iteration, NLL per token) from a checkpoint's trainer
+/// state; nullopt when it holds none; malformed -> DataError naming `path`.
+std::optional<std::pair<std::int64_t, double>> restore_best_loss(const nlohmann::json& trainer,
+                                                                 const std::string& path);
 std::optional<ValidationScore> restore_selected(const nlohmann::json& trainer,
                                                 const std::string& path);
 

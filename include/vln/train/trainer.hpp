@@ -62,6 +62,8 @@ struct TrainSummary {
   double last_loss_total = 0, first_loss_total = 0;
   double best_sr = -1;    ///< best validation SR on the selection split (route agents)
   double best_bleu = -1;  ///< speakers: the selected validation BLEU x100
+  double best_nll = -1;   ///< speakers: the lowest validation NLL per token (best_*_loss.pt)
+  std::int64_t best_nll_iteration = 0;
   std::int64_t best_iteration = 0;
   double last_validated_sr = -1;    ///< the last validation's SR on the selection split
   double last_validated_bleu = -1;  ///< speakers: the last validation's BLEU x100

@@ -168,6 +168,22 @@ StepLosses EnvDropSpeakerAgent::train_step(const std::vector<const data::Episode
   return out;
 }
 
+std::optional<InstructionNll> EnvDropSpeakerAgent::instruction_nll(
+    const std::vector<const data::Episode*>& episodes) {
+  EvalScope eval_mode(*model_);
+  const auto encoded = model_->encoder->forward(read_routes(episodes));
+  const auto targets = padded_targets(episodes);
+  const auto bos =
+      torch::full({targets.size(0), 1}, workspace_.tokenizer->bos_id(), targets.options());
+  const auto inputs = torch::cat({bos, targets.narrow(1, 0, targets.size(1) - 1)}, 1);
+  const auto logits = model_->decoder->forward(inputs, encoded).logits;
+  const auto pad = workspace_.tokenizer->pad_id();
+  const auto nll = torch::nn::functional::cross_entropy(
+      logits.reshape({-1, logits.size(2)}), targets.reshape({-1}),
+      torch::nn::functional::CrossEntropyFuncOptions().ignore_index(pad).reduction(torch::kSum));
+  return InstructionNll{nll.item<double>(), targets.ne(pad).sum().item<std::int64_t>()};
+}
+
 // f~_t, the move's candidate row -> f~_{t+1} for every move of the routes (not the STOP step).
 void EnvDropSpeakerAgent::add_causal_term(const models::SpeakerRoute& route,
                                           const models::EnvDropSpeakerEncoding& encoded,

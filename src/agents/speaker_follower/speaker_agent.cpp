@@ -284,6 +284,16 @@ std::vector<std::vector<std::string>> SpeakerAgent::describe(
   return out;
 }
 
+std::optional<InstructionNll> SpeakerAgent::instruction_nll(
+    const std::vector<const data::Episode*>& episodes) {
+  EvalScope eval_mode(*model_);
+  const auto encoded = model_->encoder->forward(read_routes(episodes));
+  const auto targets = padded_targets(episodes);
+  const auto log_p = model_->target_log_probs(encoded, targets, workspace_.tokenizer->bos_id());
+  return InstructionNll{-log_p.sum().item<double>(),
+                        targets.ne(workspace_.tokenizer->pad_id()).sum().item<std::int64_t>()};
+}
+
 std::vector<double> SpeakerAgent::score(const std::vector<const data::Episode*>& episodes) {
   EvalScope eval_mode(*model_);
   std::vector<double> out;

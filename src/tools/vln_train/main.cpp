@@ -162,6 +162,9 @@ int main(int argc, char** argv) {
                 << ")\n"
                 << "last validated BLEU " << summary.last_validated_bleu << " at iteration "
                 << summary.last_validated_iteration << " (checkpoints/last.pt)\n";
+    if (summary.best_nll >= 0)
+      std::cout << "lowest val NLL " << summary.best_nll << " per token at iteration "
+                << summary.best_nll_iteration << " (checkpoints/best_val_unseen_loss.pt)\n";
     return 0;
   });
 }

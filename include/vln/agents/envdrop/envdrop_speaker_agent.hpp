@@ -43,6 +43,8 @@ class EnvDropSpeakerAgent : public Agent {
   /// One greedy instruction (words) per episode's route; another mode -> DataError (--decode).
   std::vector<std::vector<std::string>> describe(const std::vector<const data::Episode*>& episodes,
                                                  const DecodeOptions& options) override;
+  std::optional<InstructionNll> instruction_nll(
+      const std::vector<const data::Episode*>& episodes) override;
   std::vector<NamedModule> modules() override;
   std::vector<NamedOptimizer> optimizers() override;
   nlohmann::json signature() const override;

@@ -43,6 +43,8 @@ class SpeakerAgent : public Agent {
   /// options.beam_size (the highest total log-probability among finished hypotheses).
   std::vector<std::vector<std::string>> describe(const std::vector<const data::Episode*>& episodes,
                                                  const DecodeOptions& options) override;
+  std::optional<InstructionNll> instruction_nll(
+      const std::vector<const data::Episode*>& episodes) override;
   std::vector<NamedModule> modules() override;
   std::vector<NamedOptimizer> optimizers() override;
   nlohmann::json signature() const override;
