@@ -65,6 +65,7 @@ if(TARGET vln_train)
   file(GLOB recipes ${PROJECT_SOURCE_DIR}/recipes/*.json)
   vln_add_fuzzer(recipe LIBS vln::train SEEDS ${recipes})
   vln_add_fuzzer(checkpoint LIBS vln::train SEEDS ${VLN_FUZZ_SEED_OUT}/checkpoint)
+  vln_add_fuzzer(torch_pickle LIBS vln::train)
 endif()
 
 get_property(manifest GLOBAL PROPERTY VLN_FUZZ_MANIFEST)
