@@ -212,8 +212,19 @@ phase_tables() {
   } > "$t/paired.md"
   python3 -c "import json; j=json.load(open('$study/speaker_s1/bleu_val_unseen.json')); print('speaker seed 1, val_unseen: BLEU %.2f (unpenalized %.2f) over %d paths' % (j['bleu'], j['unpenalized_bleu'], j['paths_scored']))" \
     > "$t/bleu.md"
+  {
+    echo "| run | iterations | trainer's wall s | /usr/bin/time of the run |"
+    echo "|---|---|---|---|"
+    for log in "$study"/*.train.log; do
+      local name line timing=""
+      name=$(basename "$log" .train.log)
+      line=$(grep -m1 "^trained " "$log" || true)
+      [ -f "$study/$name.time" ] && timing=$(cat "$study/$name.time")
+      echo "| $name | $(echo "$line" | awk '{print $2}') | $(echo "$line" | awk '{print $5}') | $timing |"
+    done
+  } > "$t/times.md"
   ls "$study"/*/results_*.json | xargs sha256sum > "$t/results_sha256.txt"
-  cat "$t"/il_rl.md "$t"/stages.md "$t"/paired.md "$t"/bleu.md
+  cat "$t"/il_rl.md "$t"/stages.md "$t"/paired.md "$t"/bleu.md "$t"/times.md
 }
 
 for phase in $phases; do
