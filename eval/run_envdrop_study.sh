@@ -3,12 +3,13 @@
 # checkpoints and alpha selected on val_unseen, every row reported on val_seen, val_unseen and
 # test. Runs go to runs/envdrop_study/<name>, the tables to runs/envdrop_study/tables/.
 #
-# Phases (VLN_ED_PHASES, default all of them, in this order; seeds and bt need only select's
-# runs, so two drivers may run them side by side with VLN_STUDY_JOBS=1 each):
+# Phases (VLN_ED_PHASES, default all of them, in this order; seeds, il and bt need only
+# select's runs, so two drivers may run them side by side with VLN_STUDY_JOBS=1 each):
 #   select  IL + RL seed 1 without the module, with it at alpha 1 (the recipe's, the paper's) and
 #           at alpha 0.1, and the speaker. The alpha whose run has the higher val_unseen SR
 #           (greedy, best checkpoint) is written to alpha.txt and used by every later run.
-#   seeds   IL + RL seeds 2 and 3 without / with the module; IL (teacher) seed 1 without / with.
+#   seeds   IL + RL seeds 2 and 3 without / with the module.
+#   il      IL (teacher) seed 1 without / with the module.
 #   bt      back-translation with environmental dropout from each seed-1 IL + RL listener (the
 #           same speaker for both, so only the listener's module differs).
 #   yardsticks  Seq2Seq (recipes/seq2seq.json), seed 1, on the same world and commit, for the
@@ -27,7 +28,7 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bin="${VLN_BUILD_DIR:-build}/bin"
 jobs="${VLN_STUDY_JOBS:-2}"
 beam="${VLN_ED_BEAM:-8}"
-phases="${VLN_ED_PHASES:-select seeds bt decode yardsticks tables}"
+phases="${VLN_ED_PHASES:-select seeds il bt decode yardsticks tables}"
 world=data/synthetic_r2r
 study=runs/envdrop_study
 export OPENBLAS_NUM_THREADS=1
@@ -86,6 +87,13 @@ train il_rl_s2 envdrop_il_rl --set train.seed=2
 train il_rl_causal_a${a}_s2 envdrop_il_rl_causal --set train.seed=2 $(causal_sets)
 train il_rl_s3 envdrop_il_rl --set train.seed=3
 train il_rl_causal_a${a}_s3 envdrop_il_rl_causal --set train.seed=3 $(causal_sets)
+EOF
+}
+
+phase_il() {
+  local a
+  a=$(alpha)
+  run_jobs << EOF
 train il_s1 envdrop_il --set train.seed=1
 train il_causal_a${a}_s1 envdrop_il_causal --set train.seed=1 $(causal_sets)
 EOF
