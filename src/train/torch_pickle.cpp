@@ -107,8 +107,11 @@ class Unpickler {
     at_ = end + 1;
     return out;
   }
+  // As Python's unpickler, a MARK starts a new stack: nothing below it can be popped or read
+  // until POP_MARK / a container opcode takes the MARK away.
+  std::size_t stack_floor() const { return marks_.empty() ? 0 : marks_.back(); }
   PyRef pop() {
-    if (stack_.empty()) fail("stack underflow");
+    if (stack_.size() <= stack_floor()) fail("stack underflow");
     auto out = stack_.back();
     stack_.pop_back();
     return out;
@@ -122,7 +125,7 @@ class Unpickler {
     return out;
   }
   PyRef& top() {
-    if (stack_.empty()) fail("stack underflow");
+    if (stack_.size() <= stack_floor()) fail("stack underflow");
     return stack_.back();
   }
   void push_tuple(std::vector<PyRef> items) {
@@ -215,7 +218,7 @@ bool Unpickler::step_container(unsigned char op) {
     case 0x86:
     case 0x87: {
       const std::size_t n = op - 0x84u;
-      if (stack_.size() < n) fail("stack underflow");
+      if (stack_.size() < stack_floor() + n) fail("stack underflow");
       std::vector<PyRef> items(stack_.end() - static_cast<std::ptrdiff_t>(n), stack_.end());
       stack_.resize(stack_.size() - n);
       push_tuple(std::move(items));
