@@ -213,6 +213,9 @@ phase_tables() {
         python3 eval/paired_episodes.py "$bin/vln_eval" "$world" "$split" \
           "$study/il_rl_s$s" "$study/${causal}_s$s" "IL + RL + CUM - IL + RL, seed $s"
       done
+      have "$study/il_s1,$study/il_causal_a${a}_s1" 2> /dev/null &&
+        python3 eval/paired_episodes.py "$bin/vln_eval" "$world" "$split" \
+          "$study/il_s1" "$study/il_causal_a${a}_s1" "IL + CUM - IL, seed 1"
       have "$study/bt_s1,$study/bt_causal_a${a}_s1" 2> /dev/null || continue
       python3 eval/paired_episodes.py "$bin/vln_eval" "$world" "$split" \
         "$study/bt_s1" "$study/bt_causal_a${a}_s1" "BT + CUM - BT, seed 1"
