@@ -13,7 +13,9 @@ for run in "$runs"/*/; do
   mkdir -p "$out/$name"
   cp "$run/recipe.json" "$run/run.json" "$out/$name/"
   xz -9 -c "$run/log.jsonl" > "$out/$name/log.jsonl.xz"
-  (cd "$run" && sha256sum results_*.json) > "$out/$name/results.sha256"
+  # A speaker has no results files: its instructions are hashed instead.
+  (cd "$run" && shopt -s nullglob && files=(results_*.json instructions_*.json) &&
+    { [ ${#files[@]} -eq 0 ] || sha256sum "${files[@]}"; }) > "$out/$name/results.sha256"
 done
 for f in table.md diagnostics.md paired.md results_sha256.txt; do
   [ -f "$runs/$f" ] && cp "$runs/$f" "$out/"
