@@ -136,7 +136,9 @@ const std::vector<Field>& schema() {
        "projection g_t = LayerNorm(ReLU(W f_t)) of size N (needed by `causal.attach` "
        "`visual_projection`; with the module off it is that attachment's architecture-only "
        "control). The follower: its visual attention reads LayerNorm(ReLU(W r)) of each "
-       "panorama row r instead of r (the speaker has no projection)."},
+       "panorama row r instead of r (the speaker has no projection). EnvDrop's listener: its "
+       "view attention and candidate scoring read LayerNorm(ReLU(W row)) of every row (after "
+       "feature dropout)."},
       {"causal.enabled",
        Type::Bool,
        false,
@@ -166,7 +168,9 @@ const std::vector<Field>& schema() {
        "encoder as `attended_view`. EnvDrop's listener (`agent.kind envdrop`): `attended_view` "
        "predicts f~_{t+1} from [f~_t ; a~_t] (the attended view feature and the angle embedding "
        "of the heading a_t left, fed at t+1), `candidate` from [f~_t ; g_{t,a_t}] (the chosen "
-       "candidate's feature)."},
+       "candidate's feature); with `model.visual_projection` > 0 (the decoder reads every view "
+       "and candidate row as LayerNorm(ReLU(W row))) only `visual_projection`, the same "
+       "transition over the attended projected row, a learned representation."},
       {"causal.target",
        Type::String,
        "detached",

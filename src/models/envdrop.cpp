@@ -24,6 +24,9 @@ void EnvDropConfig::validate() const {
             "angle_dim " << angle_dim << " feature_dim " << feature_dim);
   require_probability(dropout, "model.dropout");
   require_probability(feature_dropout, "model.feature_dropout");
+  if (visual_projection < 0)
+    throw DataError("recipe", "", "model.visual_projection",
+                    "expected >= 0 (0 = off), got " + std::to_string(visual_projection));
   if (subout != "max" && subout != "tanh")
     throw DataError("recipe", "", "model.subout",
                     "expected \"max\" or \"tanh\", got \"" + subout + "\"");
@@ -108,7 +111,14 @@ std::pair<torch::Tensor, torch::Tensor> RowAttentionImpl::forward(const torch::T
 EnvDropDecoderImpl::EnvDropDecoderImpl(const EnvDropConfig& config)
     : feature_dim_(config.feature_dim) {
   config.validate();
-  const int rows = config.row_dim();
+  const int rows = config.read_dim();
+  if (config.visual_projection > 0) {
+    projection_ = register_module(
+        "projection", torch::nn::Linear(config.row_dim(), config.visual_projection));
+    projection_norm_ = register_module(
+        "projection_norm",
+        torch::nn::LayerNorm(torch::nn::LayerNormOptions({config.visual_projection})));
+  }
   action_in_ =
       register_module("action_in", torch::nn::Linear(config.angle_dim, config.action_embedding));
   dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
@@ -120,12 +130,16 @@ EnvDropDecoderImpl::EnvDropDecoderImpl(const EnvDropConfig& config)
   candidate_scoring_ = register_module("candidate_scoring", RowAttention(config.hidden, rows));
 }
 
-torch::Tensor EnvDropDecoderImpl::drop_visual(const torch::Tensor& rows) {
-  if (feature_dim_ == 0) return rows;
-  const auto angles = rows.size(2) - feature_dim_;
-  return torch::cat({feature_dropout_->forward(rows.narrow(2, 0, feature_dim_)),
-                     rows.narrow(2, feature_dim_, angles)},
-                    2);
+torch::Tensor EnvDropDecoderImpl::read_rows(const torch::Tensor& rows) {
+  torch::Tensor dropped = rows;
+  if (feature_dim_ > 0) {
+    const auto angles = rows.size(2) - feature_dim_;
+    dropped = torch::cat({feature_dropout_->forward(rows.narrow(2, 0, feature_dim_)),
+                          rows.narrow(2, feature_dim_, angles)},
+                         2);
+  }
+  if (!projection_) return dropped;
+  return projection_norm_->forward(torch::relu(projection_->forward(dropped)));
 }
 
 EnvDropStep EnvDropDecoderImpl::forward(const torch::Tensor& angle_input,
@@ -140,13 +154,13 @@ EnvDropStep EnvDropDecoderImpl::forward(const torch::Tensor& angle_input,
                      << candidate_padding.sizes());
   EnvDropStep out;
   out.action_embedding = dropout_->forward(torch::tanh(action_in_->forward(angle_input)));
-  auto dropped_views = drop_visual(views);
+  auto dropped_views = read_rows(views);
   out.attended = view_attention_->forward(dropout_->forward(h_tilde), dropped_views).first;
   std::tie(out.h, out.c) = lstm_->forward(torch::cat({out.action_embedding, out.attended}, 1),
                                           std::make_tuple(h_tilde, c));
   out.h_tilde =
       text_attention_->forward(dropout_->forward(out.h), encoded.context, encoded.pad_mask).first;
-  out.candidates = drop_visual(candidates);
+  out.candidates = read_rows(candidates);
   out.logits = candidate_scoring_->forward(dropout_->forward(out.h_tilde), out.candidates)
                    .second.masked_fill(candidate_padding, -std::numeric_limits<float>::infinity());
   return out;

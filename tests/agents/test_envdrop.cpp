@@ -303,6 +303,49 @@ TEST_F(EnvDropTinyWorld, CausalTermOnlyWithTheModuleOnEitherAttachment) {
   }
 }
 
+// The learned projection variant: the decoder attends over and scores LayerNorm(ReLU(W row)),
+// the module on it is `visual_projection` (h_v = the attended projected row, a learned
+// representation the term reaches through W), and every other pairing is refused by name.
+TEST_F(EnvDropTinyWorld, ProjectionVariantAttendsOverLearnedRowsAndTakesOnlyItsAttachment) {
+  agents::Workspace ws(recipe({"train.feedback=sample", "model.visual_projection=6",
+                               "causal.enabled=true", "causal.attach=visual_projection"}));
+  agents::EnvDropAgent agent(ws, torch::kCPU);
+  EXPECT_EQ(agent.signature()["model"]["visual_projection"], 6);
+  torch::manual_seed(4);
+  auto losses = agent.train_step(batch(ws, 16), /*diagnose=*/false);
+  EXPECT_EQ(term_names(losses), (std::vector<std::string>{"il", "rl", "causal"}));
+  const auto predictor = agent.modules()[1].module->named_parameters()["predictor.weight"];
+  EXPECT_EQ(predictor.size(0), 6);      // predicts the projected row
+  EXPECT_EQ(predictor.size(1), 6 + 8);  // [g~_t ; a~_t]
+  EXPECT_GT(gradient_mass(agent, losses.terms[2].second, "decoder.projection."), 0.0);
+  EXPECT_GT(gradient_mass(agent, losses.terms[0].second, "decoder.projection."), 0.0);
+  // Without the module it is the architecture-only control; the reference layout keeps its
+  // signature (checkpoints from before the variant still load).
+  agents::Workspace plain_ws(recipe({"model.visual_projection=6"}));
+  agents::EnvDropAgent plain(plain_ws, torch::kCPU);
+  EXPECT_EQ(plain.modules().size(), 1u);
+  EXPECT_EQ(plain.decode(batch(plain_ws, 2), {}).size(), 2u);
+  agents::Workspace reference_ws(recipe());
+  agents::EnvDropAgent reference(reference_ws, torch::kCPU);
+  EXPECT_FALSE(reference.signature()["model"].contains("visual_projection"));
+  auto refused_field = [&](const std::vector<std::string>& sets) -> std::string {
+    try {
+      agents::Workspace bad_ws(recipe(sets));
+      agents::EnvDropAgent bad(bad_ws, torch::kCPU);
+    } catch (const DataError& e) {
+      return e.field();
+    }
+    return "(accepted)";
+  };
+  for (const std::string attach : {"attended_view", "candidate"})
+    EXPECT_EQ(refused_field({"model.visual_projection=6", "causal.enabled=true",
+                             "causal.attach=" + attach}),
+              "causal.attach")
+        << attach;
+  EXPECT_EQ(refused_field({"causal.enabled=true", "causal.attach=visual_projection"}),
+            "model.visual_projection");
+}
+
 // A short IL + RL run (train.feedback sample) decodes val_seen better than the random agent.
 TEST_F(EnvDropTinyWorld, ImitationPlusRlTrainingBeatsTheRandomAgent) {
   const auto dir = run_dir("il_rl");

@@ -30,7 +30,12 @@ struct EnvDropConfig {
   double dropout = 0.5;
   double feature_dropout = 0.3;  ///< featdropout 0.3
   std::string subout = "max";    ///< "max" | "tanh"
+  /// > 0: the learned projection variant: the decoder reads every view and candidate row as
+  /// LayerNorm(ReLU(W row)) of this size (after feature dropout) instead of the row itself.
+  int visual_projection = 0;
   int row_dim() const { return feature_dim + angle_dim; }
+  /// The size of the rows the decoder attends over and scores: visual_projection or row_dim.
+  int read_dim() const { return visual_projection > 0 ? visual_projection : row_dim(); }
   /// Throws vln::DataError("recipe", "", "<recipe key>", ...) on bad values.
   void validate() const;
 };
@@ -95,10 +100,13 @@ class EnvDropDecoderImpl : public torch::nn::Module {
                       const EncoderOutput& encoded);
 
  private:
-  /// Feature dropout on the visual columns only; the angle columns pass unchanged.
-  torch::Tensor drop_visual(const torch::Tensor& rows);
+  /// Feature dropout on the visual columns only; the angle columns pass unchanged; then the
+  /// projection when the config has one.
+  torch::Tensor read_rows(const torch::Tensor& rows);
 
   int feature_dim_;
+  torch::nn::Linear projection_{nullptr};        // visual_projection > 0 only
+  torch::nn::LayerNorm projection_norm_{nullptr};
   torch::nn::Linear action_in_{nullptr};
   torch::nn::Dropout dropout_{nullptr}, feature_dropout_{nullptr};
   RowAttention view_attention_{nullptr};

@@ -16,21 +16,33 @@ namespace {
 
 constexpr std::int64_t kIgnoreTarget = -1;  // CE ignore_index for agents that ended
 
+// One name per configuration: with the projection the attended row is the learned g~_t, and
+// only `visual_projection` names that attachment.
+void refuse_unsupported_attachment(const Recipe& recipe) {
+  if (!recipe.causal) return;
+  const bool projected = recipe.visual_projection > 0;
+  if (recipe.causal_attach == "visual_projection" && projected) return;
+  if ((recipe.causal_attach == "attended_view" || recipe.causal_attach == "candidate") &&
+      !projected)
+    return;
+  throw recipe_error(recipe, "causal.attach",
+                     projected ? "with model.visual_projection > 0 the envdrop listener attaches "
+                                 "the module to visual_projection (the attended projected row), "
+                                 "got \"" +
+                                     recipe.causal_attach + "\""
+                               : "the envdrop listener attaches the module to attended_view or "
+                                 "candidate (visual_projection needs model.visual_projection > "
+                                 "0), got \"" +
+                                     recipe.causal_attach + "\"");
+}
+
 void refuse_unsupported_options(const Recipe& recipe) {
-  if (recipe.causal && recipe.causal_attach != "attended_view" &&
-      recipe.causal_attach != "candidate")
-    throw recipe_error(recipe, "causal.attach",
-                       "the envdrop listener attaches the module to attended_view or candidate, "
-                       "got \"" +
-                           recipe.causal_attach + "\"");
+  refuse_unsupported_attachment(recipe);
   if (recipe.feedback != "teacher" && recipe.feedback != "sample")
     throw recipe_error(
         recipe, "train.feedback",
         "the envdrop listener trains with teacher (IL) or sample (IL + A2C), got \"" +
             recipe.feedback + "\"");
-  if (recipe.visual_projection != 0)
-    throw recipe_error(recipe, "model.visual_projection",
-                       "the envdrop listener has no visual projection (set 0)");
 }
 
 models::EnvDropConfig network_config(const Workspace& workspace) {
@@ -45,15 +57,17 @@ models::EnvDropConfig network_config(const Workspace& workspace) {
   config.dropout = recipe.dropout;
   config.feature_dropout = recipe.feature_dropout;
   config.subout = recipe.subout;
+  config.visual_projection = recipe.visual_projection;
   return config;
 }
 
-// attended_view: h_a = a~_t (action_embedding); candidate: h_a = g_{t,a_t} (a candidate row).
+// attended_view / visual_projection: h_a = a~_t (action_embedding); candidate: h_a = g_{t,a_t}
+// (a candidate row). h_v and the target are the attended row, projected or not.
 models::CausalModule causal_module(const Recipe& recipe, const models::EnvDropConfig& config,
                                    torch::Device device) {
   const int action_dim =
-      recipe.causal_attach == "candidate" ? config.row_dim() : config.action_embedding;
-  return learned_target_module(recipe, config.row_dim(), action_dim, device);
+      recipe.causal_attach == "candidate" ? config.read_dim() : config.action_embedding;
+  return learned_target_module(recipe, config.read_dim(), action_dim, device);
 }
 
 // EnvDrop's criterion: CE summed over the batch (size_average False), ended agents ignored.
@@ -230,6 +244,7 @@ nlohmann::json EnvDropAgent::signature() const {
                 {"action_embedding", config.action_embedding},
                 {"row_dim", config.row_dim()},
                 {"subout", config.subout}};
+  if (config.visual_projection > 0) s["model"]["visual_projection"] = config.visual_projection;
   s["causal"] = {{"enabled", recipe_.causal},
                  {"attach", recipe_.causal ? recipe_.causal_attach : std::string()}};
   return s;
