@@ -10,6 +10,9 @@
 #           (greedy, best checkpoint) is written to alpha.txt and used by every later run.
 #   seeds   IL + RL seeds 2 and 3 without / with the module.
 #   il      IL (teacher) seed 1 without / with the module.
+#   projection  the learned projection variant (model.visual_projection 128), seed 1, without the
+#           module (its architecture-only control) and with it on visual_projection at alpha 0.1
+#           (the recipe's: the alpha the select phase chose).
 #   bt      back-translation with environmental dropout from each seed-1 IL + RL listener (the
 #           same speaker for both, so only the listener's module differs).
 #   yardsticks  Seq2Seq (recipes/seq2seq.json), seed 1, on the same world and commit, for the
@@ -28,7 +31,7 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bin="${VLN_BUILD_DIR:-build}/bin"
 jobs="${VLN_STUDY_JOBS:-2}"
 beam="${VLN_ED_BEAM:-8}"
-phases="${VLN_ED_PHASES:-select seeds il bt decode yardsticks tables}"
+phases="${VLN_ED_PHASES:-select seeds il projection bt decode yardsticks tables}"
 world=data/synthetic_r2r
 study=runs/envdrop_study
 export OPENBLAS_NUM_THREADS=1
@@ -96,6 +99,13 @@ phase_il() {
   run_jobs << EOF
 train il_s1 envdrop_il --set train.seed=1
 train il_causal_a${a}_s1 envdrop_il_causal --set train.seed=1 $(causal_sets)
+EOF
+}
+
+phase_projection() {
+  run_jobs << EOF
+train il_rl_projection_s1 envdrop_il_rl_projection --set train.seed=1
+train il_rl_projection_causal_a0.1_s1 envdrop_il_rl_projection_causal --set train.seed=1
 EOF
 }
 
@@ -191,6 +201,8 @@ phase_tables() {
   row "IL + CUM" "$study/il_causal_a${a}_s1"
   row "IL + RL" "$study/il_rl_s1"
   row "IL + RL + CUM" "$study/${causal}_s1"
+  row "IL + RL, projection 128" "$study/il_rl_projection_s1"
+  row "IL + RL, projection 128 + CUM on it (alpha 0.1)" "$study/il_rl_projection_causal_a0.1_s1"
   row "+ BT" "$study/bt_s1"
   row "+ BT + CUM" "$study/bt_causal_a${a}_s1"
   row "Seq2Seq (teacher forcing), seed 1" "$study/seq2seq_s1"
@@ -216,6 +228,10 @@ phase_tables() {
       have "$study/il_s1,$study/il_causal_a${a}_s1" 2> /dev/null &&
         python3 eval/paired_episodes.py "$bin/vln_eval" "$world" "$split" \
           "$study/il_s1" "$study/il_causal_a${a}_s1" "IL + CUM - IL, seed 1"
+      have "$study/il_rl_projection_s1,$study/il_rl_projection_causal_a0.1_s1" 2> /dev/null &&
+        python3 eval/paired_episodes.py "$bin/vln_eval" "$world" "$split" \
+          "$study/il_rl_projection_s1" "$study/il_rl_projection_causal_a0.1_s1" \
+          "projection + CUM - projection, seed 1"
       have "$study/bt_s1,$study/bt_causal_a${a}_s1" 2> /dev/null || continue
       python3 eval/paired_episodes.py "$bin/vln_eval" "$world" "$split" \
         "$study/bt_s1" "$study/bt_causal_a${a}_s1" "BT + CUM - BT, seed 1"
