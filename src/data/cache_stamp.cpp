@@ -43,7 +43,9 @@ std::optional<FileId> identify(const std::string& path) {
                 nanoseconds(st.st_ctim)};
 }
 
-std::string stamp_path(const std::string& cache) { return cache + ".stamp"; }
+std::string stamp_path(const std::string& cache) {
+  return cache + ".stamp";
+}
 
 bool matches(const std::string& tsv, const std::string& cache, std::uint64_t tsv_hash) {
   std::ifstream in(stamp_path(cache), std::ios::binary);
@@ -67,8 +69,8 @@ bool write(const std::string& tsv, const FileId& tsv_before, const std::string& 
   s.tsv = *t;
   s.cache = *c;
   try {
-    io::write_file_atomic(stamp_path(cache), {std::string_view(reinterpret_cast<const char*>(&s),
-                                                               sizeof(s))},
+    io::write_file_atomic(stamp_path(cache),
+                          {std::string_view(reinterpret_cast<const char*>(&s), sizeof(s))},
                           /*durable=*/false);
   } catch (const DataError&) {
     return false;

@@ -12,12 +12,12 @@
 #include <fstream>
 #include <sstream>
 
+#include "cache_stamp.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
 #include "vln/core/progress.hpp"
-#include "cache_stamp.hpp"
 
 namespace vln::data {
 

@@ -113,8 +113,8 @@ EnvDropDecoderImpl::EnvDropDecoderImpl(const EnvDropConfig& config)
   config.validate();
   const int rows = config.read_dim();
   if (config.visual_projection > 0) {
-    projection_ = register_module(
-        "projection", torch::nn::Linear(config.row_dim(), config.visual_projection));
+    projection_ = register_module("projection",
+                                  torch::nn::Linear(config.row_dim(), config.visual_projection));
     projection_norm_ = register_module(
         "projection_norm",
         torch::nn::LayerNorm(torch::nn::LayerNormOptions({config.visual_projection})));

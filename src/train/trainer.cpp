@@ -631,7 +631,8 @@ TrainSummary train_run(const Recipe& recipe, const TrainOptions& options) {
   VLN_CHECK(!options.run_dir.empty(), "no run dir");
   // Before the run dir is touched: a rank 0 that refuses it then ends the others' rendezvous.
   auto group = make_group(recipe, options);
-  RunPaths paths{options.run_dir, options.run_dir + "/checkpoints/last.pt",
+  RunPaths paths{options.run_dir,
+                 options.run_dir + "/checkpoints/last.pt",
                  options.run_dir + "/checkpoints/best_val_unseen.pt",
                  options.run_dir + "/recipe.json",
                  options.run_dir + "/" + agents::tokenizer_file_name(recipe.tokenizer_kind),

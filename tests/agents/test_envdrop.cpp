@@ -218,9 +218,8 @@ TEST_F(EnvDropTinyWorld, FactoryBuildsTheListenerAndRefusesWhatItLacks) {
   EXPECT_EQ(refused_field({"train.feedback=argmax"}), "train.feedback");
   EXPECT_EQ(refused_field({"model.hidden=25"}), "model.hidden");  // two directions of hidden/2
   // Seq2Seq does not take the panoramic agents' candidate attachment.
-  EXPECT_EQ(
-      refused_field({"agent.kind=seq2seq", "causal.enabled=true", "causal.attach=candidate"}),
-      "causal.attach");
+  EXPECT_EQ(refused_field({"agent.kind=seq2seq", "causal.enabled=true", "causal.attach=candidate"}),
+            "causal.attach");
 }
 
 // Teacher forcing acts out the candidate teacher: every agent ends at its goal.
@@ -338,8 +337,8 @@ TEST_F(EnvDropTinyWorld, ProjectionVariantAttendsOverLearnedRowsAndTakesOnlyItsA
     return "(accepted)";
   };
   for (const std::string attach : {"attended_view", "candidate"})
-    EXPECT_EQ(refused_field({"model.visual_projection=6", "causal.enabled=true",
-                             "causal.attach=" + attach}),
+    EXPECT_EQ(refused_field(
+                  {"model.visual_projection=6", "causal.enabled=true", "causal.attach=" + attach}),
               "causal.attach")
         << attach;
   EXPECT_EQ(refused_field({"causal.enabled=true", "causal.attach=visual_projection"}),

@@ -255,9 +255,9 @@ TEST_F(EnvDropSpeakerTinyWorld, TrainerKeepsTheLowestValidationNllCheckpointThro
     options.progress = false;
     options.stop_after = stop_after;
     options.resume = resume;
-    train::train_run(recipe({"train.iters=6", "train.val_interval=2",
-                             "data.val_splits=[\"val_unseen\"]"}),
-                     options);
+    train::train_run(
+        recipe({"train.iters=6", "train.val_interval=2", "data.val_splits=[\"val_unseen\"]"}),
+        options);
   };
   auto closing = [](const std::string& run) {
     nlohmann::json out, nll = nlohmann::json::array();

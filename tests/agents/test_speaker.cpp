@@ -251,8 +251,8 @@ TEST_F(SpeakerTinyWorld, FrozenWordVectorsAreLoadedIntoBothAgentsAndStayFixed) {
   const std::string left_out = words.vocab()[5];
   const auto file = write_word_vectors(words, left_out);
   for (const std::string kind : {"speaker", "follower"}) {
-    agents::Workspace ws(recipe({"agent.kind=" + kind, "model.word_vectors=\"" + file + "\"",
-                                 "model.word_embedding=4"}));
+    agents::Workspace ws(recipe(
+        {"agent.kind=" + kind, "model.word_vectors=\"" + file + "\"", "model.word_embedding=4"}));
     auto agent = agents::make_agent(ws, torch::kCPU);
     const std::string name =
         kind == "speaker" ? "decoder.embedding.weight" : "encoder.embedding.weight";
@@ -261,7 +261,8 @@ TEST_F(SpeakerTinyWorld, FrozenWordVectorsAreLoadedIntoBothAgentsAndStayFixed) {
     EXPECT_FLOAT_EQ(weight[7][0].item<float>(), 7.0f) << kind;
     EXPECT_FLOAT_EQ(weight[7][1].item<float>(), 3.5f) << kind;
     EXPECT_FLOAT_EQ(weight[7][2].item<float>(), -7.0f) << kind;
-    EXPECT_NE(weight[5][0].item<float>(), 5.0f) << kind << ": " << left_out << " is not in the file";
+    EXPECT_NE(weight[5][0].item<float>(), 5.0f)
+        << kind << ": " << left_out << " is not in the file";
     auto before = weight.clone();
     auto losses = agent->train_step(batch(ws, 4), false);
     for (auto& o : agent->optimizers()) o.optimizer->zero_grad();

@@ -8,11 +8,11 @@
 #include <string>
 #include <thread>
 
+#include "../../src/data/cache_stamp.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/data/features.hpp"
-#include "../../src/data/cache_stamp.hpp"
 
 namespace fs = std::filesystem;
 
