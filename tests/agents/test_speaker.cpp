@@ -117,23 +117,21 @@ TEST_F(SpeakerTinyWorld, TrainingStepIsTheNllOfTheInstructionWithGradientOnBothH
   EXPECT_GT(decoder, 0);
 }
 
-// The validation NLL is the negated sum of score()'s per-instruction log-likelihoods, over as
-// many tokens as the targets have.
-TEST_F(SpeakerTinyWorld, ValidationNllIsTheSummedScoreOverTheTargetTokens) {
+// The validation NLL (the negated sum of score()'s log-likelihoods) counts the tokens the
+// training step counts, is near uniform untrained, and adds up over batches.
+TEST_F(SpeakerTinyWorld, ValidationNllCountsTheTrainingTokensAndAddsUpOverBatches) {
   agents::Workspace ws(recipe());
   agents::SpeakerAgent agent(ws, torch::kCPU);
   auto episodes = batch(ws, 4);
   const auto nll = agent.instruction_nll(episodes);
   ASSERT_TRUE(nll.has_value());
-  std::int64_t words = 0;
-  for (const auto* ep : episodes)
-    words += static_cast<std::int64_t>(agent.targets(ep->instruction).size());
-  EXPECT_EQ(nll->tokens, words);
-  double summed = 0;
-  for (double log_likelihood : agent.score(episodes)) summed -= log_likelihood;
-  EXPECT_NEAR(nll->sum, summed, 1e-4 * summed);
+  EXPECT_EQ(nll->tokens, agent.train_step(episodes, false).stats["words"].get<std::int64_t>());
   const double uniform = std::log(ws.tokenizer->vocab_size());
-  EXPECT_NEAR(nll->sum / static_cast<double>(words), uniform, 0.3 * uniform);
+  EXPECT_NEAR(nll->sum / static_cast<double>(nll->tokens), uniform, 0.3 * uniform);
+  const auto first = agent.instruction_nll({episodes.begin(), episodes.begin() + 1});
+  const auto rest = agent.instruction_nll({episodes.begin() + 1, episodes.end()});
+  EXPECT_EQ(first->tokens + rest->tokens, nll->tokens);
+  EXPECT_NEAR(first->sum + rest->sum, nll->sum, 1e-4 * nll->sum);
 }
 
 TEST_F(SpeakerTinyWorld, RouteThatLeavesTheGraphIsRefusedNamingTheEpisode) {

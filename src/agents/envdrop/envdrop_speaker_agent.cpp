@@ -150,15 +150,8 @@ StepLosses EnvDropSpeakerAgent::train_step(const std::vector<const data::Episode
   const auto route = read_routes(episodes);
   const auto encoded = model_->encoder->forward(route);
   const auto targets = padded_targets(episodes);
-  const auto bos =
-      torch::full({targets.size(0), 1}, workspace_.tokenizer->bos_id(), targets.options());
-  const auto inputs = torch::cat({bos, targets.narrow(1, 0, targets.size(1) - 1)}, 1);
-  const auto logits = model_->decoder->forward(inputs, encoded).logits;
   // EnvDrop: cross-entropy averaged over the non-PAD target tokens.
-  const auto ce = torch::nn::functional::cross_entropy(
-      logits.reshape({-1, logits.size(2)}), targets.reshape({-1}),
-      torch::nn::functional::CrossEntropyFuncOptions().ignore_index(
-          workspace_.tokenizer->pad_id()));
+  const auto ce = teacher_forced_ce(encoded, targets, torch::kMean);
   StepLosses out;
   out.total = ce;
   out.terms.emplace_back("ce", ce);
@@ -173,15 +166,24 @@ std::optional<InstructionNll> EnvDropSpeakerAgent::instruction_nll(
   EvalScope eval_mode(*model_);
   const auto encoded = model_->encoder->forward(read_routes(episodes));
   const auto targets = padded_targets(episodes);
+  const auto nll = teacher_forced_ce(encoded, targets, torch::kSum);
+  return InstructionNll{nll.item<double>(),
+                        targets.ne(workspace_.tokenizer->pad_id()).sum().item<std::int64_t>()};
+}
+
+// The decoder fed <BOS> + targets[:-1]: cross-entropy of the targets, PAD ignored.
+torch::Tensor EnvDropSpeakerAgent::teacher_forced_ce(
+    const models::EnvDropSpeakerEncoding& encoded, const torch::Tensor& targets,
+    torch::nn::functional::CrossEntropyFuncOptions::reduction_t reduction) {
   const auto bos =
       torch::full({targets.size(0), 1}, workspace_.tokenizer->bos_id(), targets.options());
   const auto inputs = torch::cat({bos, targets.narrow(1, 0, targets.size(1) - 1)}, 1);
   const auto logits = model_->decoder->forward(inputs, encoded).logits;
-  const auto pad = workspace_.tokenizer->pad_id();
-  const auto nll = torch::nn::functional::cross_entropy(
-      logits.reshape({-1, logits.size(2)}), targets.reshape({-1}),
-      torch::nn::functional::CrossEntropyFuncOptions().ignore_index(pad).reduction(torch::kSum));
-  return InstructionNll{nll.item<double>(), targets.ne(pad).sum().item<std::int64_t>()};
+  return torch::nn::functional::cross_entropy(logits.reshape({-1, logits.size(2)}),
+                                              targets.reshape({-1}),
+                                              torch::nn::functional::CrossEntropyFuncOptions()
+                                                  .ignore_index(workspace_.tokenizer->pad_id())
+                                                  .reduction(reduction));
 }
 
 // f~_t, the move's candidate row -> f~_{t+1} for every move of the routes (not the STOP step).

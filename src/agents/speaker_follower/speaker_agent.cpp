@@ -286,12 +286,11 @@ std::vector<std::vector<std::string>> SpeakerAgent::describe(
 
 std::optional<InstructionNll> SpeakerAgent::instruction_nll(
     const std::vector<const data::Episode*>& episodes) {
-  EvalScope eval_mode(*model_);
-  const auto encoded = model_->encoder->forward(read_routes(episodes));
-  const auto targets = padded_targets(episodes);
-  const auto log_p = model_->target_log_probs(encoded, targets, workspace_.tokenizer->bos_id());
-  return InstructionNll{-log_p.sum().item<double>(),
-                        targets.ne(workspace_.tokenizer->pad_id()).sum().item<std::int64_t>()};
+  InstructionNll out;
+  for (double log_likelihood : score(episodes)) out.sum -= log_likelihood;
+  for (const auto* ep : episodes)
+    out.tokens += static_cast<std::int64_t>(targets(ep->instruction).size());
+  return out;
 }
 
 std::vector<double> SpeakerAgent::score(const std::vector<const data::Episode*>& episodes) {

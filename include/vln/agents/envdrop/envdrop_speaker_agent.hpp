@@ -69,6 +69,9 @@ class EnvDropSpeakerAgent : public Agent {
 
  private:
   torch::Tensor padded_targets(const std::vector<const data::Episode*>& episodes) const;
+  torch::Tensor teacher_forced_ce(
+      const models::EnvDropSpeakerEncoding& encoded, const torch::Tensor& targets,
+      torch::nn::functional::CrossEntropyFuncOptions::reduction_t reduction);
   /// Copies agent i's row of the move to `next` (or leaves the zero STOP row) into `out`;
   /// returns the environment choice (candidate index, or the STOP index).
   int route_step(std::size_t i, const data::Episode& episode, std::size_t t, float* out);
