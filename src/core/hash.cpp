@@ -6,6 +6,7 @@
 #include <fstream>
 #include <vector>
 
+#include "hash_avx2.hpp"
 #include "vln/core/error.hpp"
 
 // Header-only use of xxHash: nothing to link, nothing for users of the installed package to find.
@@ -14,11 +15,27 @@
 
 namespace vln::hash {
 
+namespace {
+
+bool use_avx2() {
+#if VLN_HASH_HAS_AVX2
+  static const bool has = __builtin_cpu_supports("avx2");
+  return has;
+#else
+  return false;
+#endif
+}
+
+}  // namespace
+
 struct Hasher::State {
   XXH3_state_t xxh;
 };
 
 std::uint64_t content_hash(std::string_view bytes) {
+#if VLN_HASH_HAS_AVX2
+  if (use_avx2()) return avx2::hash(bytes.data(), bytes.size());
+#endif
   return XXH3_64bits(bytes.data(), bytes.size());
 }
 
@@ -28,7 +45,11 @@ Hasher::Hasher() : state_(std::make_unique<State>()) {
 Hasher::~Hasher() = default;
 
 void Hasher::update(const void* data, std::size_t bytes) {
-  if (bytes > 0) XXH3_64bits_update(&state_->xxh, data, bytes);
+  if (bytes == 0) return;
+#if VLN_HASH_HAS_AVX2
+  if (use_avx2()) return avx2::update(&state_->xxh, data, bytes);
+#endif
+  XXH3_64bits_update(&state_->xxh, data, bytes);
 }
 
 std::uint64_t Hasher::digest() const {

@@ -108,46 +108,63 @@ void remove_stale_temp_files(const std::filesystem::path& target) {
 
 }  // namespace
 
+AtomicFileWriter::AtomicFileWriter(const std::string& path) : path_(path) {
+  target_ = resolve_write_target(path);
+  struct stat st {};
+  const bool exists = ::stat(target_.c_str(), &st) == 0;
+  // Renaming over a device, FIFO or directory would replace it (as root even /dev/full).
+  if (exists && !S_ISREG(st.st_mode))
+    throw DataError(path, "", "",
+                    "exists and is not a regular file (a device, directory, FIFO or socket): "
+                    "refusing to replace it");
+  remove_stale_temp_files(target_);
+  tmp_ = target_ + ".tmp." + std::to_string(::getpid());
+  const mode_t mode = exists ? (st.st_mode & 07777) : 0644;
+  fd_ = ::open(tmp_.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, mode);
+  if (fd_ < 0) throw DataError(path, "", "", std::string("cannot write: ") + std::strerror(errno));
+  if (exists) ::fchmod(fd_, mode);  // the umask must not change an existing file's mode
+}
+
+AtomicFileWriter::~AtomicFileWriter() {
+  if (fd_ >= 0) ::close(fd_);
+  if (!committed_) ::unlink(tmp_.c_str());
+}
+
+void AtomicFileWriter::fail(const char* what, int err) {
+  failed_ = true;  // the descriptor stays open: what was written can still be read back
+  throw DataError(path_, "", "", std::string(what) + ": " + std::strerror(err));
+}
+
+void AtomicFileWriter::write_at(std::uint64_t offset, std::string_view bytes) {
+  VLN_CHECK(!failed_ && !committed_, "AtomicFileWriter used after a failure or commit");
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n =
+        ::pwrite(fd_, bytes.data() + done, bytes.size() - done, static_cast<off_t>(offset + done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) fail("write failed", n < 0 ? errno : ENOSPC);
+    done += static_cast<std::size_t>(n);
+  }
+  size_ = std::max(size_, offset + bytes.size());
+}
+
+void AtomicFileWriter::commit(bool durable) {
+  VLN_CHECK(!failed_ && !committed_, "AtomicFileWriter used after a failure or commit");
+  // EINVAL: a file system without fsync (nothing to flush there).
+  if (durable && ::fsync(fd_) != 0 && errno != EINVAL) fail("fsync failed", errno);
+  if (::rename(tmp_.c_str(), target_.c_str()) != 0) fail("rename failed", errno);
+  committed_ = true;
+}
+
 void write_file_atomic(const std::string& path, std::string_view bytes) {
   write_file_atomic(path, std::vector<std::string_view>{bytes});
 }
 
 void write_file_atomic(const std::string& path, const std::vector<std::string_view>& parts,
                        bool durable) {
-  const std::string target = resolve_write_target(path);
-  struct stat st {};
-  const bool exists = ::stat(target.c_str(), &st) == 0;
-  // Renaming over a device, FIFO or directory would replace it (as root even /dev/full).
-  if (exists && !S_ISREG(st.st_mode))
-    throw DataError(path, "", "",
-                    "exists and is not a regular file (a device, directory, FIFO or socket): "
-                    "refusing to replace it");
-  remove_stale_temp_files(target);
-  const std::string tmp = target + ".tmp." + std::to_string(::getpid());
-  const mode_t mode = exists ? (st.st_mode & 07777) : 0644;
-  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, mode);
-  if (fd < 0) throw DataError(path, "", "", std::string("cannot write: ") + std::strerror(errno));
-  if (exists) ::fchmod(fd, mode);  // the umask must not change an existing file's mode
-  for (const std::string_view bytes : parts) {
-    std::size_t off = 0;
-    while (off < bytes.size()) {
-      ssize_t n = ::write(fd, bytes.data() + off, bytes.size() - off);
-      if (n < 0) {
-        int err = errno;
-        ::close(fd);
-        ::unlink(tmp.c_str());
-        throw DataError(path, "", "", std::string("write failed: ") + std::strerror(err));
-      }
-      off += static_cast<std::size_t>(n);
-    }
-  }
-  if (durable) ::fsync(fd);
-  ::close(fd);
-  if (::rename(tmp.c_str(), target.c_str()) != 0) {
-    int err = errno;
-    ::unlink(tmp.c_str());
-    throw DataError(path, "", "", std::string("rename failed: ") + std::strerror(err));
-  }
+  AtomicFileWriter file(path);
+  for (const std::string_view bytes : parts) file.append(bytes);
+  file.commit(durable);
 }
 
 namespace {

@@ -1,6 +1,6 @@
 # data: R2R episodes and splits, feature store (TSV + binary cache), dataset directories.
 # The tokenizer (sentencepiece) is another engineer's file; it joins the module once it exists.
-set(vln_data_sources episode.cpp features.cpp cache_stamp.cpp dataset.cpp pyjson.cpp generated_instructions.cpp)
+set(vln_data_sources episode.cpp features.cpp feature_cache.cpp base64.cpp cache_stamp.cpp dataset.cpp pyjson.cpp generated_instructions.cpp)
 set(vln_data_private_deps)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tokenizer.cpp)
   list(APPEND vln_data_sources tokenizer.cpp word_vectors.cpp)

@@ -12,7 +12,9 @@
 #include <fstream>
 #include <sstream>
 
+#include "base64.hpp"
 #include "cache_stamp.hpp"
+#include "feature_cache.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
@@ -22,64 +24,6 @@
 namespace vln::data {
 
 namespace {
-
-constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-
-const std::array<std::int8_t, 256>& decode_table() {
-  static const std::array<std::int8_t, 256> table = [] {
-    std::array<std::int8_t, 256> t{};
-    t.fill(-1);
-    for (int i = 0; i < 64; ++i)
-      t[static_cast<unsigned char>(kAlphabet[i])] = static_cast<std::int8_t>(i);
-    return t;
-  }();
-  return table;
-}
-
-/// Decoded size of a padded base64 text, or nullopt-like -1 for a length not a multiple of 4.
-std::ptrdiff_t decoded_size(const char* s, std::size_t n) {
-  if (n % 4 != 0) return -1;
-  if (n == 0) return 0;
-  std::size_t pad = (s[n - 1] == '=') + (n >= 2 && s[n - 2] == '=');
-  return static_cast<std::ptrdiff_t>(n / 4 * 3 - pad);
-}
-
-/// Decode into `out` (capacity >= decoded_size). Returns "" or a problem naming the offset.
-std::string decode_into(const char* s, std::size_t n, std::uint8_t* out) {
-  if (n % 4 != 0) return "base64 length " + std::to_string(n) + " is not a multiple of 4";
-  const auto& table = decode_table();
-  std::size_t o = 0;
-  for (std::size_t i = 0; i < n; i += 4) {
-    int v[4];
-    int pad = 0;
-    for (int k = 0; k < 4; ++k) {
-      unsigned char c = static_cast<unsigned char>(s[i + static_cast<std::size_t>(k)]);
-      if (c == '=' && i + 4 == n && k >= 2) {
-        v[k] = 0;
-        ++pad;
-        continue;
-      }
-      if (pad > 0 || table[c] < 0) {
-        std::ostringstream msg;
-        msg << "invalid base64 character ";
-        if (c >= 0x20 && c < 0x7f)
-          msg << "'" << static_cast<char>(c) << "'";
-        else
-          msg << "0x" << std::hex << static_cast<int>(c) << std::dec;
-        msg << " at offset " << i + static_cast<std::size_t>(k);
-        return msg.str();
-      }
-      v[k] = table[c];
-    }
-    std::uint32_t triple =
-        (static_cast<std::uint32_t>(v[0]) << 18) | (static_cast<std::uint32_t>(v[1]) << 12) |
-        (static_cast<std::uint32_t>(v[2]) << 6) | static_cast<std::uint32_t>(v[3]);
-    out[o++] = static_cast<std::uint8_t>(triple >> 16);
-    if (pad < 2) out[o++] = static_cast<std::uint8_t>(triple >> 8);
-    if (pad < 1) out[o++] = static_cast<std::uint8_t>(triple);
-  }
-  return "";
-}
 
 bool host_is_little_endian() {
   const std::uint32_t probe = 1;
@@ -98,144 +42,158 @@ bool parse_plain_int(const std::string& text, int& value) {
   return true;
 }
 
-constexpr char kCacheMagic[8] = {'V', 'L', 'N', 'F', 'E', 'A', 'T', 'C'};
-// 2: keyed by the TSV's size and content hash (1 used its mtime), checksum trailer.
-constexpr std::uint32_t kCacheVersion = 2;
-
-// Everything here depends only on the TSV's bytes (no path, no time stamp), so identical TSVs
-// give identical caches and a copied dataset keeps its cache.
-struct CacheHeader {
-  char magic[8];
-  std::uint32_t version;
-  std::uint32_t dim;
-  std::uint64_t count;
-  std::uint64_t tsv_size;
-  std::uint64_t tsv_hash;  ///< XXH3_64 of the TSV's bytes
-  std::int32_t image_w, image_h, vfov;
-  std::uint32_t crlf;
-};
-static_assert(sizeof(CacheHeader) == 56, "cache header must have no padding");
-// The file ends in the XXH3_64 of all bytes before it (header, keys, floats).
-constexpr std::size_t kChecksumBytes = sizeof(std::uint64_t);
-
 std::optional<std::uint64_t> file_size(const std::string& path) {
   struct stat st {};
   if (::stat(path.c_str(), &st) != 0) return std::nullopt;
   return static_cast<std::uint64_t>(st.st_size);
 }
 
-std::optional<CacheHeader> read_cache_header(const std::string& cache) {
-  std::ifstream in(cache, std::ios::binary);
-  CacheHeader h{};
-  if (!in || !in.read(reinterpret_cast<char*>(&h), sizeof(h))) return std::nullopt;
-  if (std::memcmp(h.magic, kCacheMagic, sizeof(h.magic)) != 0 || h.version != kCacheVersion)
-    return std::nullopt;
-  return h;
+/// True when no element is NaN or Inf (all exponent bits set): one branch-free pass that the
+/// compiler vectorises, since it runs over every value of a first load.
+bool all_finite(const float* values, std::size_t n) {
+  std::uint32_t special = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    std::uint32_t bits;
+    std::memcpy(&bits, values + i, sizeof(bits));
+    special |= static_cast<std::uint32_t>((~bits & 0x7f800000u) == 0);
+  }
+  return special == 0;
 }
 
-/// Parses TSV rows one line at a time (so a multi-GB file never sits in memory twice).
+/// Where a parsed row goes: false when the store already has its key.
+using RowSink =
+    std::function<bool(const std::string& scan, const std::string& viewpoint, const float* values)>;
+
+/// Parses TSV rows one line at a time (so a multi-GB file never sits in memory twice) and
+/// hands each row's values to a sink.
 class TsvParser {
  public:
-  /// `file_size` (0 = unknown) sizes the value array once from the first row's length, so that
-  /// a multi-GB file is not copied by the array's growth (peak memory ~ the feature bytes).
-  TsvParser(FeatureStore& store, std::string source, std::uint64_t file_size = 0)
-      : store_(store), source_(std::move(source)), file_size_(file_size) {}
+  /// `reserve_for_size` (0 = no reservation) sizes the store's value array once from the first
+  /// row's length, so that a multi-GB file is not copied by the array's growth.
+  TsvParser(FeatureStore& store, std::string source, RowSink sink,
+            std::uint64_t reserve_for_size = 0)
+      : store_(store),
+        source_(std::move(source)),
+        sink_(std::move(sink)),
+        reserve_for_size_(reserve_for_size) {}
 
-  void line(std::string& text, std::size_t line_no) {
-    bool crlf = !text.empty() && text.back() == '\r';
-    if (crlf) text.pop_back();
+  void line(std::string_view text, std::size_t line_no) {
+    const bool crlf = !text.empty() && text.back() == '\r';
+    if (crlf) text.remove_suffix(1);
     if (text.empty()) return;  // blank lines carry no row (as Python's csv reader)
-    std::array<std::size_t, 6> begin{}, end{};
-    std::size_t col = 0, start = 0;
-    // memchr, not a byte loop: the features column is ~400 KB of a real row.
-    for (std::size_t i = 0; start <= text.size(); start = i + 1) {
-      const void* tab = std::memchr(text.data() + start, '\t', text.size() - start);
-      i = tab ? static_cast<std::size_t>(static_cast<const char*>(tab) - text.data()) : text.size();
-      if (col >= 6) fail(line_no, 7, "", "expected 6 tab-separated columns, found more");
-      begin[col] = start;
-      end[col] = i;
-      ++col;
-    }
-    if (col != 6)
-      fail(line_no, static_cast<int>(col) + 1, kNames[col],
-           "expected 6 tab-separated columns (scanId, viewpointId, image_w, image_h, vfov, "
-           "features), found " +
-               std::to_string(col));
-    auto field = [&](int c) { return text.substr(begin[c], end[c] - begin[c]); };
-    std::string scan = field(0), viewpoint = field(1);
+    std::array<std::string_view, 6> fields = split(text, line_no);
+    const std::string scan(fields[0]), viewpoint(fields[1]);
     if (scan.empty()) fail(line_no, 1, kNames[0], "expected a non-empty scan id");
     if (viewpoint.empty()) fail(line_no, 2, kNames[1], "expected a non-empty viewpoint id");
-    int hdr[3];
-    for (int c = 2; c < 5; ++c)
-      if (!parse_plain_int(field(c), hdr[c - 2]))
-        fail(line_no, c + 1, kNames[c],
-             "expected a plain non-negative integer, got '" + field(c) + "'");
-    if (rows_ == 0) {
-      store_.header.image_w = hdr[0];
-      store_.header.image_h = hdr[1];
-      store_.header.vfov = hdr[2];
-      store_.header.line_ending = crlf ? "\r\n" : "\n";
-    } else {
-      const int expected[3] = {store_.header.image_w, store_.header.image_h, store_.header.vfov};
-      for (int c = 0; c < 3; ++c)
-        if (hdr[c] != expected[c])
-          fail(line_no, c + 3, kNames[c + 2],
-               "expected " + std::to_string(expected[c]) + " as on the first row, got " +
-                   std::to_string(hdr[c]));
-    }
-    const char* b64 = text.data() + begin[5];
-    std::size_t b64_len = end[5] - begin[5];
-    std::ptrdiff_t bytes = decoded_size(b64, b64_len);
-    if (bytes < 0)
-      fail(line_no, 6, kNames[5],
-           "base64 length " + std::to_string(b64_len) + " is not a multiple of 4");
-    const std::size_t per_view = sizeof(float) * FeatureStore::kViews;
-    if (store_.dim() == 0) {
-      if (bytes == 0 || static_cast<std::size_t>(bytes) % per_view != 0)
-        fail(line_no, 6, kNames[5],
-             "expected base64 of float32[36][D]: " + std::to_string(bytes) +
-                 " bytes is not a positive multiple of 144");
-      store_ = FeatureStore(static_cast<int>(static_cast<std::size_t>(bytes) / per_view));
-      // Re-apply the header parsed above (the store was just re-created).
-      store_.header.image_w = hdr[0];
-      store_.header.image_h = hdr[1];
-      store_.header.vfov = hdr[2];
-      store_.header.line_ending = crlf ? "\r\n" : "\n";
-    }
-    std::size_t expected_bytes = per_view * static_cast<std::size_t>(store_.dim());
-    if (static_cast<std::size_t>(bytes) != expected_bytes)
-      fail(line_no, 6, kNames[5],
-           "expected float32[36][" + std::to_string(store_.dim()) + "] (" +
-               std::to_string(expected_bytes) + " bytes, D from line " +
-               std::to_string(first_line_) + "), got " + std::to_string(bytes) + " bytes");
-    buffer_.resize(expected_bytes + 3);
-    std::string problem = decode_into(b64, b64_len, buffer_.data());
-    if (!problem.empty()) fail(line_no, 6, kNames[5], problem);
-    floats_.resize(expected_bytes / sizeof(float));
-    std::memcpy(floats_.data(), buffer_.data(), expected_bytes);
-    if (!host_is_little_endian()) {
-      for (auto& f : floats_) {
-        std::uint32_t u;
-        std::memcpy(&u, &f, 4);
-        u = __builtin_bswap32(u);
-        std::memcpy(&f, &u, 4);
-      }
-    }
-    if (store_.find(scan, viewpoint) != nullptr)
-      fail(line_no, 2, kNames[1], "duplicate row for scan " + scan + " viewpoint " + viewpoint);
-    check_finite(line_no, scan, viewpoint);
+    header(fields, crlf, line_no);
+    decode(fields[5], line_no);
+    if (!all_finite(floats_.data(), row_floats())) report_non_finite(line_no, scan, viewpoint);
     if (rows_ == 0) {
       first_line_ = line_no;
-      if (file_size_ > 0)
-        store_.reserve(static_cast<std::size_t>(file_size_ / (text.size() + 1)) * 101 / 100 + 1);
+      if (reserve_for_size_ > 0)
+        store_.reserve(static_cast<std::size_t>(reserve_for_size_ / (text.size() + 1)) * 101 / 100 +
+                       1);
     }
-    store_.add(scan, viewpoint, floats_.data());
+    if (!sink_(scan, viewpoint, floats_.data()))
+      fail(line_no, 2, kNames[1], "duplicate row for scan " + scan + " viewpoint " + viewpoint);
     ++rows_;
   }
 
   std::size_t rows() const { return rows_; }
 
  private:
+  std::size_t row_floats() const {
+    return static_cast<std::size_t>(FeatureStore::kViews) * static_cast<std::size_t>(store_.dim());
+  }
+
+  /// The six columns. The last (features, ~400 KB of a real row) is not searched for a seventh
+  /// tab: the base64 decoder rejects a tab anyway, and features_problem() then names the column.
+  std::array<std::string_view, 6> split(std::string_view text, std::size_t line_no) const {
+    std::array<std::string_view, 6> fields;
+    std::size_t col = 0, start = 0;
+    for (; col < 5; ++col) {
+      const void* tab = std::memchr(text.data() + start, '\t', text.size() - start);
+      if (tab == nullptr) break;
+      const auto at = static_cast<std::size_t>(static_cast<const char*>(tab) - text.data());
+      fields[col] = text.substr(start, at - start);
+      start = at + 1;
+    }
+    fields[col++] = text.substr(start);
+    if (col != 6)
+      fail(line_no, static_cast<int>(col) + 1, kNames[col],
+           "expected 6 tab-separated columns (scanId, viewpointId, image_w, image_h, vfov, "
+           "features), found " +
+               std::to_string(col));
+    return fields;
+  }
+
+  /// image_w, image_h, vfov: the first row sets them, every other row must repeat them.
+  void header(const std::array<std::string_view, 6>& fields, bool crlf, std::size_t line_no) {
+    int hdr[3];
+    for (int c = 2; c < 5; ++c)
+      if (!parse_plain_int(std::string(fields[c]), hdr[c - 2]))
+        fail(line_no, c + 1, kNames[c],
+             "expected a plain non-negative integer, got '" + std::string(fields[c]) + "'");
+    if (rows_ == 0) {
+      header_.image_w = hdr[0];
+      header_.image_h = hdr[1];
+      header_.vfov = hdr[2];
+      header_.line_ending = crlf ? "\r\n" : "\n";
+      store_.header = header_;
+      return;
+    }
+    const int expected[3] = {header_.image_w, header_.image_h, header_.vfov};
+    for (int c = 0; c < 3; ++c)
+      if (hdr[c] != expected[c])
+        fail(line_no, c + 3, kNames[c + 2],
+             "expected " + std::to_string(expected[c]) + " as on the first row, got " +
+                 std::to_string(hdr[c]));
+  }
+
+  /// A problem with the features column, unless it holds a tab: then the row has too many.
+  [[noreturn]] void fail_features(std::string_view b64, std::size_t line_no,
+                                  const std::string& problem) const {
+    if (std::memchr(b64.data(), '\t', b64.size()) != nullptr)
+      fail(line_no, 7, "", "expected 6 tab-separated columns, found more");
+    fail(line_no, 6, kNames[5], problem);
+  }
+
+  /// The features column into floats_ (the first row fixes D and creates the store).
+  void decode(std::string_view b64, std::size_t line_no) {
+    const std::ptrdiff_t bytes = base64::decoded_size(b64.data(), b64.size());
+    if (bytes < 0)
+      fail_features(b64, line_no,
+                    "base64 length " + std::to_string(b64.size()) + " is not a multiple of 4");
+    const std::size_t per_view = sizeof(float) * FeatureStore::kViews;
+    if (store_.dim() == 0) {
+      if (bytes == 0 || static_cast<std::size_t>(bytes) % per_view != 0)
+        fail_features(b64, line_no,
+                      "expected base64 of float32[36][D]: " + std::to_string(bytes) +
+                          " bytes is not a positive multiple of 144");
+      store_ = FeatureStore(static_cast<int>(static_cast<std::size_t>(bytes) / per_view));
+      store_.header = header_;
+      floats_.resize(row_floats() + base64::kOutputSlack / sizeof(float));
+    }
+    const std::size_t expected_bytes = row_floats() * sizeof(float);
+    if (static_cast<std::size_t>(bytes) != expected_bytes)
+      fail_features(b64, line_no,
+                    "expected float32[36][" + std::to_string(store_.dim()) + "] (" +
+                        std::to_string(expected_bytes) + " bytes, D from line " +
+                        std::to_string(first_line_) + "), got " + std::to_string(bytes) + " bytes");
+    // Straight into the row buffer, which stays in the CPU's cache for the checks and the sink.
+    auto* out = reinterpret_cast<std::uint8_t*>(floats_.data());
+    const std::string problem = base64::decode(b64.data(), b64.size(), out);
+    if (!problem.empty()) fail_features(b64, line_no, problem);
+    if (!host_is_little_endian()) {
+      for (std::size_t i = 0; i < row_floats(); ++i) {
+        std::uint32_t u;
+        std::memcpy(&u, &floats_[i], 4);
+        u = __builtin_bswap32(u);
+        std::memcpy(&floats_[i], &u, 4);
+      }
+    }
+  }
+
   [[noreturn]] void fail(std::size_t line_no, int column, const std::string& name,
                          const std::string& problem) const {
     std::string field = "column " + std::to_string(column);
@@ -244,68 +202,66 @@ class TsvParser {
   }
 
   // NaN or Inf would flow silently into every score: refuse them with the row and the element.
-  void check_finite(std::size_t line_no, const std::string& scan,
-                    const std::string& viewpoint) const {
-    for (std::size_t i = 0; i < floats_.size(); ++i) {
-      if (std::isfinite(floats_[i])) continue;
-      const std::size_t dim = static_cast<std::size_t>(store_.dim());
-      std::ostringstream problem;
-      problem << "view " << i / dim << ", element " << i % dim
-              << ": expected a finite float32, got " << floats_[i];
-      throw DataError(
-          source_,
-          "line " + std::to_string(line_no) + " (scan " + scan + ", viewpoint " + viewpoint + ")",
-          "column 6 (features)", problem.str());
-    }
+  [[noreturn]] void report_non_finite(std::size_t line_no, const std::string& scan,
+                                      const std::string& viewpoint) const {
+    std::size_t i = 0;
+    while (std::isfinite(floats_[i])) ++i;
+    const std::size_t dim = static_cast<std::size_t>(store_.dim());
+    std::ostringstream problem;
+    problem << "view " << i / dim << ", element " << i % dim << ": expected a finite float32, got "
+            << floats_[i];
+    throw DataError(
+        source_,
+        "line " + std::to_string(line_no) + " (scan " + scan + ", viewpoint " + viewpoint + ")",
+        "column 6 (features)", problem.str());
   }
 
   static constexpr const char* kNames[7] = {"scanId", "viewpointId", "image_w", "image_h",
                                             "vfov",   "features",    ""};
   FeatureStore& store_;
   std::string source_;
-  std::uint64_t file_size_ = 0;
+  RowSink sink_;
+  std::uint64_t reserve_for_size_ = 0;
+  FeatureHeader header_;
   std::size_t rows_ = 0, first_line_ = 1;
-  std::vector<std::uint8_t> buffer_;
-  std::vector<float> floats_;
+  std::vector<float> floats_;  ///< one row, plus the decoder's slack
 };
 
-/// Parses the TSV at `path` block by block (a multi-GB file never sits in memory whole) and
-/// hashes its bytes on the way, for the cache key.
-FeatureStore parse_tsv_file(const std::string& path, std::uint64_t size, std::uint64_t& tsv_hash) {
+/// Feeds the TSV at `path` to `parser` line by line through one sliding buffer (a multi-GB file
+/// never sits in memory whole, and no line is copied except the one that straddles the end of
+/// a read), hashing its bytes on the way for the cache key.
+std::uint64_t parse_tsv_file(const std::string& path, std::uint64_t size, TsvParser& parser) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw DataError(path, "", "", "cannot open feature TSV");
-  FeatureStore store;
-  TsvParser parser(store, path, size);
   hash::Hasher hasher;
   ProgressBar bar("features " + path, static_cast<std::int64_t>(size >> 20), "MB",
                   size > (64u << 20));
-  std::vector<char> block(std::size_t{4} << 20);
-  std::string line;
-  std::size_t line_no = 0;
+  std::vector<char> buffer(std::size_t{4} << 20);
+  std::size_t held = 0, line_no = 0;  // held: the start of a line not ended yet
   std::uint64_t consumed = 0;
-  while (in) {
-    in.read(block.data(), static_cast<std::streamsize>(block.size()));
+  for (;;) {
+    if (held == buffer.size()) buffer.resize(buffer.size() * 2);  // a line longer than it
+    in.read(buffer.data() + held, static_cast<std::streamsize>(buffer.size() - held));
     const auto got = static_cast<std::size_t>(in.gcount());
-    hasher.update(block.data(), got);
+    if (in.bad()) throw DataError(path, "", "", "read failed");
+    if (got == 0) break;
+    hasher.update(buffer.data() + held, got);
     consumed += got;
-    for (std::size_t pos = 0; pos < got;) {
-      const void* nl = std::memchr(block.data() + pos, '\n', got - pos);
-      const std::size_t end =
-          nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - block.data()) : got;
-      line.append(block.data() + pos, end - pos);
-      pos = end + 1;
-      if (nl == nullptr) break;  // the line continues in the next block
-      parser.line(line, ++line_no);
-      line.clear();
+    const std::size_t end = held + got;
+    std::size_t pos = 0;
+    while (const void* nl = std::memchr(buffer.data() + pos, '\n', end - pos)) {
+      const auto at = static_cast<std::size_t>(static_cast<const char*>(nl) - buffer.data());
+      parser.line(std::string_view(buffer.data() + pos, at - pos), ++line_no);
+      pos = at + 1;
     }
+    std::memmove(buffer.data(), buffer.data() + pos, end - pos);
+    held = end - pos;
     bar.set(static_cast<std::int64_t>(consumed >> 20));
   }
-  if (in.bad()) throw DataError(path, "", "", "read failed");
-  if (!line.empty()) parser.line(line, ++line_no);  // last line without a newline
+  if (held > 0) parser.line(std::string_view(buffer.data(), held), ++line_no);  // no newline
   bar.finish();
   if (parser.rows() == 0) throw DataError(path, "", "", "no feature rows (empty TSV)");
-  tsv_hash = hasher.digest();
-  return store;
+  return hasher.digest();
 }
 
 /// The cache beside `tsv` if it was built from a TSV with these bytes and its checksum holds;
@@ -313,7 +269,7 @@ FeatureStore parse_tsv_file(const std::string& path, std::uint64_t size, std::ui
 /// The TSV is re-hashed unless its stamp (cache_stamp.hpp) says it has not changed since it was.
 std::optional<FeatureStore> read_matching_cache(const std::string& tsv, std::uint64_t tsv_size,
                                                 const std::string& cache) {
-  const std::optional<CacheHeader> h = read_cache_header(cache);
+  const std::optional<feature_cache::Key> h = feature_cache::read_key(cache);
   if (!h || h->tsv_size != tsv_size) return std::nullopt;
   const bool stamped = cache_stamp::matches(tsv, cache, h->tsv_hash);
   const std::optional<cache_stamp::FileId> before = cache_stamp::identify(tsv);
@@ -330,38 +286,41 @@ std::optional<FeatureStore> read_matching_cache(const std::string& tsv, std::uin
 
 }  // namespace
 
+/// Where a first load's rows go while the cache is written: each row's values are streamed to the
+/// cache file as they are decoded (only its key goes to the store), and the finished file is
+/// mapped as the store's values. The TSV's values thus land in memory once, in the page cache,
+/// instead of on the heap and again in the page cache. A cache that cannot be written (a
+/// read-only directory, a full disk) is warned about and the rows go to the heap instead.
+class FeatureCacheSink {
+ public:
+  FeatureCacheSink(FeatureStore& store, std::string cache);
+  ~FeatureCacheSink();
+  std::function<bool(const std::string&, const std::string&, const float*)> sink();
+  /// Write the keys, header and checksum and map the file; false (values on the heap) when the
+  /// cache could not be written.
+  bool finish(feature_cache::Key key);
+
+ private:
+  void open();
+  void give_up(const DataError& e);
+
+  FeatureStore& store_;
+  std::string cache_;
+  bool opened_ = false;
+  std::unique_ptr<feature_cache::Writer> writer_;
+};
+
 std::string base64_encode(const void* data, std::size_t bytes) {
-  const auto* p = static_cast<const std::uint8_t*>(data);
-  std::string out;
-  out.reserve((bytes + 2) / 3 * 4);
-  std::size_t i = 0;
-  for (; i + 3 <= bytes; i += 3) {
-    std::uint32_t t = (static_cast<std::uint32_t>(p[i]) << 16) |
-                      (static_cast<std::uint32_t>(p[i + 1]) << 8) | p[i + 2];
-    out += kAlphabet[(t >> 18) & 63];
-    out += kAlphabet[(t >> 12) & 63];
-    out += kAlphabet[(t >> 6) & 63];
-    out += kAlphabet[t & 63];
-  }
-  std::size_t rest = bytes - i;
-  if (rest > 0) {
-    std::uint32_t t = static_cast<std::uint32_t>(p[i]) << 16;
-    if (rest == 2) t |= static_cast<std::uint32_t>(p[i + 1]) << 8;
-    out += kAlphabet[(t >> 18) & 63];
-    out += kAlphabet[(t >> 12) & 63];
-    out += rest == 2 ? kAlphabet[(t >> 6) & 63] : '=';
-    out += '=';
-  }
-  return out;
+  return base64::encode(data, bytes);
 }
 
 std::vector<std::uint8_t> base64_decode(const std::string& text) {
-  std::ptrdiff_t n = decoded_size(text.data(), text.size());
+  std::ptrdiff_t n = base64::decoded_size(text.data(), text.size());
   if (n < 0)
     throw DataError("base64", "", "",
                     "length " + std::to_string(text.size()) + " is not a multiple of 4");
-  std::vector<std::uint8_t> out(static_cast<std::size_t>(n) + 3);
-  std::string problem = decode_into(text.data(), text.size(), out.data());
+  std::vector<std::uint8_t> out(static_cast<std::size_t>(n) + base64::kOutputSlack);
+  std::string problem = base64::decode(text.data(), text.size(), out.data());
   if (!problem.empty()) throw DataError("base64", "", "", problem);
   out.resize(static_cast<std::size_t>(n));
   return out;
@@ -403,16 +362,22 @@ void FeatureStore::add(const std::string& scan, const std::string& viewpoint, co
   values_.insert(values_.end(), views, views + row_floats());
 }
 
+RowSink FeatureStore::heap_sink() {
+  return [this](const std::string& scan, const std::string& viewpoint, const float* values) {
+    if (index_.count(scan + "_" + viewpoint) != 0) return false;
+    add(scan, viewpoint, values);
+    return true;
+  };
+}
+
 FeatureStore FeatureStore::parse_tsv(const std::string& text, const std::string& source) {
   FeatureStore store;
-  TsvParser parser(store, source);
+  TsvParser parser(store, source, store.heap_sink());
   std::size_t line_no = 0, pos = 0;
-  std::string line;
   while (pos < text.size()) {
     std::size_t nl = text.find('\n', pos);
     if (nl == std::string::npos) nl = text.size();
-    line.assign(text, pos, nl - pos);
-    parser.line(line, ++line_no);
+    parser.line(std::string_view(text).substr(pos, nl - pos), ++line_no);
     pos = nl + 1;
   }
   if (parser.rows() == 0) throw DataError(source, "", "", "no feature rows (empty TSV)");
@@ -431,17 +396,18 @@ FeatureStore FeatureStore::read_tsv(const std::string& path, bool use_cache) {
     }
   }
   const std::optional<cache_stamp::FileId> before = cache_stamp::identify(path);
-  std::uint64_t tsv_hash = 0;
-  FeatureStore store = parse_tsv_file(path, *size, tsv_hash);
-  store.source_ = path;
-  if (use_cache) {
-    try {
-      store.write_cache(cache, *size, tsv_hash);
-      if (before) cache_stamp::write(path, *before, cache, tsv_hash);
-    } catch (const DataError& e) {
-      VLN_WARN("feature cache not written (" << e.what() << "); the TSV will be parsed again");
-    }
+  FeatureStore store;
+  if (!use_cache) {
+    TsvParser parser(store, path, store.heap_sink(), *size);
+    parse_tsv_file(path, *size, parser);
+  } else {
+    FeatureCacheSink sink(store, cache);
+    TsvParser parser(store, path, sink.sink(), 0);
+    const std::uint64_t tsv_hash = parse_tsv_file(path, *size, parser);
+    if (sink.finish({*size, tsv_hash}) && before)
+      cache_stamp::write(path, *before, cache, tsv_hash);
   }
+  store.source_ = path;
   return store;
 }
 
@@ -485,147 +451,89 @@ void FeatureStore::write_tsv_and_cache(const std::string& path) const {
 
 void FeatureStore::write_cache(const std::string& path, std::uint64_t tsv_size,
                                std::uint64_t tsv_hash) const {
-  CacheHeader h{};
-  std::memcpy(h.magic, kCacheMagic, sizeof(h.magic));
-  h.version = kCacheVersion;
-  h.dim = static_cast<std::uint32_t>(dim_);
-  h.count = keys_.size();
-  h.tsv_size = tsv_size;
-  h.tsv_hash = tsv_hash;
-  h.image_w = header.image_w;
-  h.image_h = header.image_h;
-  h.vfov = header.vfov;
-  h.crlf = header.line_ending == "\r\n" ? 1 : 0;
-  std::string bytes(reinterpret_cast<const char*>(&h), sizeof(h));
-  auto put_string = [&bytes](const std::string& s) {
-    std::uint32_t n = static_cast<std::uint32_t>(s.size());
-    bytes.append(reinterpret_cast<const char*>(&n), sizeof(n));
-    bytes += s;
-  };
-  for (std::size_t r = 0; r < keys_.size(); ++r) {
-    put_string(scans_[r]);
-    put_string(viewpoints_[r]);
-  }
-  bytes.append((8 - bytes.size() % 8) % 8, '\0');  // float block 8-byte aligned
-  // The float block is written from where it lies, not appended to `bytes`: a copy of it
-  // doubled the first load's peak memory and time at the official TSV's size.
-  const std::string_view floats(reinterpret_cast<const char*>(values()),
-                                keys_.size() * row_floats() * sizeof(float));
-  hash::Hasher hasher;
-  hasher.update(bytes);
-  hasher.update(floats);
-  const std::uint64_t checksum = hasher.digest();
-  const std::string_view tail(reinterpret_cast<const char*>(&checksum), sizeof(checksum));
-  // Not fsynced: a cache damaged by a crash fails its checksum and is rebuilt, and an fsync of
-  // the official 3 GB took longer than parsing the TSV.
-  io::write_file_atomic(path, {bytes, floats, tail}, /*durable=*/false);
+  feature_cache::Writer writer(path, dim_);
+  for (std::size_t r = 0; r < keys_.size(); ++r) writer.add_row(row(r));
+  writer.finish(scans_, viewpoints_, header, {tsv_size, tsv_hash});
 }
-
-namespace {
-
-// A whole file mapped read-only; empty files are not mapped (size 0, data nullptr).
-struct MappedFile {
-  std::shared_ptr<const void> mapping;
-  const char* data = nullptr;
-  std::uint64_t size = 0;
-};
-
-MappedFile map_file(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw DataError(path, "", "", "cannot open feature cache");
-  struct stat st {};
-  MappedFile file;
-  int map_error = 0;
-  if (::fstat(fd, &st) == 0 && st.st_size > 0) {
-    file.size = static_cast<std::uint64_t>(st.st_size);
-    // MAP_POPULATE: the checksum reads every page anyway; mapping them in one call is several
-    // times cheaper than one page fault per 4 KiB (~0.8 s for a 0.8 GB cache without it).
-    void* base = ::mmap(nullptr, file.size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
-    if (base == MAP_FAILED) {
-      map_error = errno;
-    } else {
-      const std::size_t length = file.size;
-      file.mapping = std::shared_ptr<const void>(
-          base, [length](const void* p) { ::munmap(const_cast<void*>(p), length); });
-      file.data = static_cast<const char*>(base);
-    }
-  }
-  ::close(fd);
-  if (file.size > 0 && file.data == nullptr)
-    throw DataError(path, "", "",
-                    std::string("cannot map feature cache: ") + std::strerror(map_error));
-  return file;
-}
-
-}  // namespace
 
 FeatureStore FeatureStore::read_cache(const std::string& path) {
-  const MappedFile file = map_file(path);
-  CacheHeader h{};
-  if (file.size < sizeof(h) + kChecksumBytes) {
-    throw DataError(path, "", "header", "not a vln feature cache (bad magic)");
-  }
-  std::memcpy(&h, file.data, sizeof(h));
-  if (std::memcmp(h.magic, kCacheMagic, sizeof(h.magic)) != 0)
-    throw DataError(path, "", "header", "not a vln feature cache (bad magic)");
-  if (h.version != kCacheVersion)
-    throw DataError(path, "", "version",
-                    "unsupported cache version " + std::to_string(h.version) + " (expected " +
-                        std::to_string(kCacheVersion) + ")");
-  if (h.dim == 0 || h.dim > (1u << 20)) throw DataError(path, "", "dim", "invalid dimension");
-  FeatureStore store(static_cast<int>(h.dim));
-  store.header.image_w = h.image_w;
-  store.header.image_h = h.image_h;
-  store.header.vfov = h.vfov;
-  store.header.line_ending = h.crlf ? "\r\n" : "\n";
-  const std::uint64_t payload_end = file.size - kChecksumBytes;
-  std::uint64_t offset = sizeof(h);
-  auto get_string = [&](std::string& s) {
-    std::uint32_t n = 0;
-    if (offset + 4 > payload_end) throw DataError(path, "", "keys", "truncated cache");
-    std::memcpy(&n, file.data + offset, sizeof(n));
-    if (offset + 4 + n > payload_end) throw DataError(path, "", "keys", "truncated cache");
-    s.assign(file.data + offset + 4, n);
-    offset += 4 + n;
-  };
-  std::string scan, viewpoint;
-  for (std::uint64_t r = 0; r < h.count; ++r) {
-    get_string(scan);
-    get_string(viewpoint);
+  feature_cache::Contents contents = feature_cache::read(path);
+  FeatureStore store(contents.dim);
+  store.header = contents.header;
+  for (std::size_t r = 0; r < contents.scans.size(); ++r) {
+    const std::string& scan = contents.scans[r];
+    const std::string& viewpoint = contents.viewpoints[r];
     if (store.index_.count(scan + "_" + viewpoint) != 0)
       throw DataError(path, "", "keys", "duplicate key " + scan + "_" + viewpoint);
     store.add_key(scan, viewpoint);
   }
-  offset += (8 - offset % 8) % 8;  // the float block is 8-byte aligned in the file
-  if (offset > payload_end) throw DataError(path, "", "values", "truncated cache");
-  const std::uint64_t value_bytes = h.count * FeatureStore::kViews * h.dim * sizeof(float);
-  if (offset + value_bytes != payload_end)
-    throw DataError(path, "", "values",
-                    "cache size mismatch: expected " +
-                        std::to_string(offset + value_bytes + kChecksumBytes) +
-                        " bytes, file has " + std::to_string(file.size));
-  std::uint64_t stored = 0;
-  std::memcpy(&stored, file.data + payload_end, sizeof(stored));
-  const std::uint64_t computed =
-      hash::content_hash(std::string_view(file.data, static_cast<std::size_t>(payload_end)));
-  if (stored != computed)
-    throw DataError(path, "", "checksum",
-                    "the contents do not match the stored checksum (expected " +
-                        hash::to_hex(stored) + ", computed " + hash::to_hex(computed) +
-                        "): the cache is corrupt");
-  store.mapping_ = file.mapping;
-  store.mapped_values_ = reinterpret_cast<const float*>(file.data + offset);
+  store.mapping_ = std::move(contents.file.pages);
+  store.mapped_values_ = contents.values;
   store.source_ = path;
   return store;
 }
 
 bool FeatureStore::cache_is_fresh(const std::string& tsv_path, const std::string& cache) {
   const std::optional<std::uint64_t> size = file_size(tsv_path);
-  const std::optional<CacheHeader> h = read_cache_header(cache);
-  if (!size || !h || h->tsv_size != *size) return false;
+  const std::optional<feature_cache::Key> key = feature_cache::read_key(cache);
+  if (!size || !key || key->tsv_size != *size) return false;
   try {
-    return h->tsv_hash == hash::file_hash(tsv_path);
+    return key->tsv_hash == hash::file_hash(tsv_path);
   } catch (const DataError&) {
+    return false;
+  }
+}
+
+FeatureCacheSink::FeatureCacheSink(FeatureStore& store, std::string cache)
+    : store_(store), cache_(std::move(cache)) {}
+
+FeatureCacheSink::~FeatureCacheSink() = default;
+
+std::function<bool(const std::string&, const std::string&, const float*)> FeatureCacheSink::sink() {
+  return [this](const std::string& scan, const std::string& viewpoint, const float* values) {
+    if (store_.index_.count(scan + "_" + viewpoint) != 0) return false;
+    if (!opened_) open();
+    if (writer_) {
+      try {
+        writer_->add_row(values);
+        store_.add_key(scan, viewpoint);
+        return true;
+      } catch (const DataError& e) {
+        give_up(e);
+      }
+    }
+    store_.add(scan, viewpoint, values);
+    return true;
+  };
+}
+
+void FeatureCacheSink::open() {
+  opened_ = true;
+  try {
+    writer_ = std::make_unique<feature_cache::Writer>(cache_, store_.dim());
+  } catch (const DataError& e) {
+    VLN_WARN("feature cache not written (" << e.what() << "); the TSV will be parsed again");
+  }
+}
+
+void FeatureCacheSink::give_up(const DataError& e) {
+  VLN_WARN("feature cache not written (" << e.what() << "); the TSV will be parsed again");
+  store_.values_ = writer_->read_back();  // the rows so far exist only in the unfinished file
+  writer_.reset();
+}
+
+bool FeatureCacheSink::finish(feature_cache::Key key) {
+  if (!writer_) return false;
+  try {
+    writer_->finish(store_.scans_, store_.viewpoints_, store_.header, key);
+    feature_cache::Mapping file = writer_->map_finished();
+    store_.mapping_ = std::move(file.pages);
+    store_.mapped_values_ =
+        reinterpret_cast<const float*>(file.data + feature_cache::kValuesOffset);
+    writer_.reset();
+    return true;
+  } catch (const DataError& e) {
+    give_up(e);
     return false;
   }
 }

@@ -83,7 +83,9 @@ void bind_features(py::module_& m) {
       .def_property_readonly("source", &FeatureStore::source)
       .def_property_readonly("memory_mapped", &FeatureStore::memory_mapped,
                              "True when the values are the mapped cache file's pages (a read "
-                             "through a matching cache), False when parsed onto the heap")
+                             "through a matching cache, or a first read that wrote one), False "
+                             "when they are on the heap (use_cache=False, or no cache could be "
+                             "written)")
       .def_property_readonly("image_w", [](const FeatureStore& s) { return s.header.image_w; })
       .def_property_readonly("image_h", [](const FeatureStore& s) { return s.header.image_h; })
       .def_property_readonly(

@@ -12,6 +12,10 @@
 
 #include "vln/core/error.hpp"
 #include "vln/core/hash.hpp"
+// The baseline (SSE2) build of xxHash, to compare the library's hashes with.
+#define XXH_INLINE_ALL
+#include <xxhash.h>
+
 #include "vln/core/io.hpp"
 #include "vln/core/json.hpp"
 #include "vln/core/memory.hpp"
@@ -69,6 +73,28 @@ TEST(Hash, Xxh3KnownValueAndStreamingAgree) {
   EXPECT_EQ(h.digest(), vln::hash::content_hash(text));
   EXPECT_NE(vln::hash::content_hash(text.substr(1)), vln::hash::content_hash(text));
   EXPECT_EQ(vln::hash::to_hex(0x2D06800538D394C2ull), "2d06800538d394c2");
+}
+
+// content_hash and Hasher use the AVX2 build of XXH3 where the CPU has it: the values must be
+// the baseline build's (compiled here, header-only) for short, medium and long inputs, however
+// the stream is cut.
+TEST(Hash, EveryBuildOfXxh3GivesTheSameValues) {
+  std::string text(3u << 20, '\0');
+  std::uint64_t x = 88172645463325252ull;
+  for (auto& c : text) {
+    x ^= x << 13, x ^= x >> 7, x ^= x << 17;
+    c = static_cast<char>(x);
+  }
+  for (std::size_t n : std::vector<std::size_t>{0, 1, 3, 16, 17, 128, 129, 240, 241, 1024, 1025,
+                                                4096, 65537, 3u << 20}) {
+    const std::string_view part(text.data(), n);
+    const std::uint64_t baseline = XXH3_64bits(part.data(), part.size());
+    EXPECT_EQ(vln::hash::content_hash(part), baseline) << n;
+    vln::hash::Hasher h;
+    for (std::size_t at = 0, cut = 1; at < n; at += cut, cut = cut * 7 % 100003 + 1)
+      h.update(part.substr(at, std::min(cut, n - at)));
+    EXPECT_EQ(h.digest(), baseline) << n;
+  }
 }
 
 TEST(Io, AtomicWriteAndRead) {
@@ -315,9 +341,9 @@ TEST(Memory, HeapOnHugePagesAfterPreferHugePages) {
     for (std::size_t i = 0; i < (std::size_t{6} << 20); i += 4096) block[i] = 1;
     const std::string smaps = smaps_block_of(block + (std::size_t{3} << 20));
     const auto field = smaps.find("THPeligible:");
-    const bool eligible =
-        field != std::string::npos && std::atoi(smaps.c_str() + field + 12) == 1;
-    if (!eligible) std::fprintf(stderr, "advised %d, mapping of the block:\n%s", advised, smaps.c_str());
+    const bool eligible = field != std::string::npos && std::atoi(smaps.c_str() + field + 12) == 1;
+    if (!eligible)
+      std::fprintf(stderr, "advised %d, mapping of the block:\n%s", advised, smaps.c_str());
     std::_Exit(advised && eligible ? 0 : 1);
   }
   int status = 0;

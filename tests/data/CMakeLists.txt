@@ -1,5 +1,6 @@
 vln_add_test(test_data_episode LABEL unit SOURCES test_episode.cpp LIBS vln::data)
 vln_add_test(test_data_features LABEL unit SOURCES test_features.cpp LIBS vln::data)
+vln_add_test(test_data_base64 LABEL unit SOURCES test_base64.cpp LIBS vln::data)
 vln_add_test(test_data_dataset LABEL unit SOURCES test_dataset.cpp LIBS vln::data)
 vln_add_test(test_data_generated_instructions LABEL unit SOURCES test_generated_instructions.cpp
   LIBS vln::data)

@@ -1,6 +1,8 @@
 // Feature TSV: exact decode, byte-identical write, binary cache equality/freshness, errors.
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 
+#include <csignal>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -143,8 +145,14 @@ TEST(FeatureStore, CacheValuesAreMemoryMapped) {
   TempDir tmp;
   const std::string tsv = tmp.path() + "/f.tsv";
   fs::copy_file(kFixtures + "/features_tiny.tsv", tsv);
-  const auto parsed = vln::data::FeatureStore::read_tsv(tsv);
+  const auto parsed = vln::data::FeatureStore::read_tsv(tsv, /*use_cache=*/false);
   EXPECT_FALSE(parsed.memory_mapped());
+  EXPECT_FALSE(fs::exists(vln::data::FeatureStore::cache_path(tsv)));
+  // The first load streams the values into the cache it writes and maps that file.
+  const auto first = vln::data::FeatureStore::read_tsv(tsv);
+  ASSERT_TRUE(first.memory_mapped());
+  for (std::size_t r = 0; r < parsed.size(); ++r)
+    EXPECT_EQ(std::memcmp(first.row(r), parsed.row(r), 36 * 3 * sizeof(float)), 0);
   auto mapped = vln::data::FeatureStore::read_tsv(tsv);
   ASSERT_TRUE(mapped.memory_mapped());
   const auto copy = mapped;  // shares the mapping
@@ -246,8 +254,9 @@ TEST(FeatureStore, FlippedCacheByteIsDetectedAndRebuilt) {
   std::string tsv = tsv_with_cache(tmp.path());
   std::string cache = vln::data::FeatureStore::cache_path(tsv);
   const std::string good = vln::io::read_file(cache);
-  // Flip a bit in the last float (before the 8-byte checksum), and one in a key.
-  for (std::size_t at : {good.size() - 9, std::size_t{60}}) {
+  // Flip a bit in the first float (the block starts at byte 64), in the last key (before the
+  // 8-byte checksum) and in the header's padding.
+  for (std::size_t at : {std::size_t{64}, good.size() - 9, std::size_t{60}}) {
     std::string bad = good;
     bad[at] ^= 0x01;
     vln::io::write_file_atomic(cache, bad);
@@ -290,6 +299,44 @@ TEST(FeatureStore, CopiedDatasetReusesItsCacheUnchanged) {
   // And the cache written beside the TSV by write_tsv_and_cache is the same bytes.
   store.write_tsv_and_cache(tmp.path() + "/c.tsv");
   EXPECT_EQ(vln::io::read_file(tmp.path() + "/c.tsv.cache"), cache_bytes);
+}
+
+// A cache that cannot be finished (here: the file size limit, as a full disk would) must not
+// cost the load its values, which until then existed only in the unfinished file.
+TEST(FeatureStore, FirstLoadKeepsItsValuesWhenTheCacheWriteFails) {
+  TempDir tmp;
+  const std::string tsv = tmp.path() + "/f.tsv";
+  fs::copy_file(kFixtures + "/features_tiny.tsv", tsv);
+  const auto expected = vln::data::FeatureStore::read_tsv(tsv, /*use_cache=*/false);
+  ASSERT_EQ(expected.size(), 3u);
+  // The 64-byte header and one row of 36 x 3 floats fit, the second row does not.
+  const rlim_t limit = 64 + 36 * 3 * sizeof(float) + 100;
+  struct rlimit saved {};
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &saved), 0);
+  struct rlimit small = saved;
+  small.rlim_cur = limit;
+  auto* previous = std::signal(SIGXFSZ, SIG_IGN);  // EFBIG instead of the signal
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &small), 0);
+  vln::data::FeatureStore store;
+  std::string error;
+  try {
+    store = vln::data::FeatureStore::read_tsv(tsv);
+  } catch (const std::exception& e) {
+    error = e.what();
+  }
+  ::setrlimit(RLIMIT_FSIZE, &saved);
+  std::signal(SIGXFSZ, previous);
+  ASSERT_EQ(error, "");
+  EXPECT_FALSE(store.memory_mapped());
+  ASSERT_EQ(store.keys(), expected.keys());
+  for (std::size_t r = 0; r < expected.size(); ++r)
+    EXPECT_EQ(std::memcmp(store.row(r), expected.row(r), 36 * 3 * sizeof(float)), 0) << r;
+  std::vector<std::string> left;
+  for (const auto& entry : fs::directory_iterator(tmp.path()))
+    left.push_back(entry.path().filename().string());
+  EXPECT_EQ(left, std::vector<std::string>{"f.tsv"}) << "a cache or its temporary file was left";
+  // Without the limit the next load writes the cache and maps it.
+  EXPECT_TRUE(vln::data::FeatureStore::read_tsv(tsv).memory_mapped());
 }
 
 TEST(FeatureStore, BadCacheIsRejected) {

@@ -1,7 +1,7 @@
 """vln.FeatureStore: the values numpy sees are the TSV's (decoded here independently, as
 EnvDrop's read_img_features does: base64 of float32[36][D]), read through the binary cache, as
-read-only views of the store's memory (the memory-mapped cache file on a second read) that keep
-the store alive.
+read-only views of the store's memory (the memory-mapped cache file once a cache is written; the
+heap without one) that keep the store alive.
 
 usage: test_features.py FEATURES_TSV
 """
@@ -88,13 +88,14 @@ def main(tsv):
         written = os.stat(path + ".cache").st_ino
         cached = vln.FeatureStore(path)  # a cache that did not match would be replaced
         check(os.stat(path + ".cache").st_ino == written, "the second read rebuilt the cache")
-        check(not first.memory_mapped and cached.memory_mapped,
-              "memory_mapped: parsed %s, from the cache %s" % (first.memory_mapped,
-                                                               cached.memory_mapped))
+        uncached = vln.FeatureStore(path, use_cache=False)
+        check(first.memory_mapped and cached.memory_mapped and not uncached.memory_mapped,
+              "memory_mapped: parsed and cached %s, from the cache %s, without one %s"
+              % (first.memory_mapped, cached.memory_mapped, uncached.memory_mapped))
         check(len(cached) == len(expected) and cached.dim == next(iter(expected.values())).shape[1],
               "size %d x %d" % (len(cached), cached.dim))
         check((cached.image_w, cached.image_h, cached.vfov) == (640, 480, 60), "header")
-        for store in (first, cached):
+        for store in (first, cached, uncached):
             check_views(store, expected)
         check_lifetime(path, expected)
         check_errors(cached, tmp)

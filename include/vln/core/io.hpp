@@ -1,6 +1,7 @@
 // File helpers with errors that name the file.
 #pragma once
 
+#include <cstdint>
 #include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <string_view>
@@ -27,6 +28,35 @@ class FileBytes {
   std::size_t size_ = 0;
   std::string owned_;
 };
+/// A file written piece by piece and then put in place atomically: it is written to
+/// "<target>.tmp.<pid>" and renamed over the target by commit(); destroyed without a commit (or
+/// after a failed write or rename), the temporary file is removed and the target is untouched.
+/// After a failure nothing more can be written, but fd() can still read what was. The target
+/// and its checks are those of write_file_atomic below. Errors -> DataError naming `path`.
+class AtomicFileWriter {
+ public:
+  explicit AtomicFileWriter(const std::string& path);
+  ~AtomicFileWriter();
+  AtomicFileWriter(const AtomicFileWriter&) = delete;
+  AtomicFileWriter& operator=(const AtomicFileWriter&) = delete;
+  void append(std::string_view bytes) { write_at(size_, bytes); }
+  /// Overwrite or extend at `offset` (a header whose contents are known last).
+  void write_at(std::uint64_t offset, std::string_view bytes);
+  /// fsync when `durable`, then rename over the target. The descriptor stays open (for mapping
+  /// what was written) until destruction.
+  void commit(bool durable = true);
+  std::uint64_t size() const { return size_; }
+  int fd() const { return fd_; }
+
+ private:
+  [[noreturn]] void fail(const char* what, int err);
+
+  std::string path_, target_, tmp_;
+  int fd_ = -1;
+  std::uint64_t size_ = 0;
+  bool committed_ = false, failed_ = false;
+};
+
 /// Write atomically: to "<target>.tmp.<pid>", fsync, then rename over the target. The target is
 /// `path` with symlinks followed (the link stays a link; an existing file keeps its mode); a
 /// target that exists and is not a regular file (device, FIFO, directory) -> DataError naming

@@ -5,24 +5,26 @@
 // Inf -> DataError naming the line, scan, viewpoint, view and element). Rows end in "\r\n" like
 // Python's csv writer (files with "\n" are read too and written back the way they were read).
 //
-// Binary cache: "<tsv>.cache" beside the TSV (header: magic, version, dim, count, the TSV's size
-// and XXH3_64 content hash, image header; then the keys, the raw float block and an XXH3_64
-// checksum of everything before it). It is used only while the TSV's size and content hash match
-// (an edit that keeps size and time stamp is seen) and its checksum holds; a stale cache is
-// rebuilt from the TSV, a corrupt one too, with a warning (a read-only directory just skips the
-// cache, with a warning). Nothing in it depends on the path or the time stamps, so a copied
-// dataset keeps using its cache and identical TSVs give byte-identical caches. Re-hashing a 4 GB
-// TSV on every load is skipped while "<tsv>.cache.stamp" (src/data/cache_stamp.hpp) records the
-// TSV's and the cache's stat as they are now (device, inode, size, mtime and ctime, which every
-// write changes); a copied dataset re-hashes once and stamps again.
+// Binary cache: "<tsv>.cache" beside the TSV (format: src/data/feature_cache.hpp - a header with
+// the TSV's size and XXH3_64 content hash, the raw float block, the keys, an XXH3_64 checksum).
+// It is used only while the TSV's size and content hash match (an edit that keeps size and time
+// stamp is seen) and its checksum holds; a stale cache is rebuilt from the TSV, a corrupt one
+// too, with a warning (a read-only directory or a full disk just skips the cache, with a
+// warning). Nothing in it depends on the path or the time stamps, so a copied dataset keeps
+// using its cache and identical TSVs give byte-identical caches. Re-hashing a 4 GB TSV on every
+// load is skipped while "<tsv>.cache.stamp" (src/data/cache_stamp.hpp) records the TSV's and
+// the cache's stat as they are now (device, inode, size, mtime and ctime, which every write
+// changes); a copied dataset re-hashes once and stamps again.
 //
-// A store read from a cache keeps its float block in the memory-mapped file (read-only,
-// MAP_PRIVATE; processes reading one dataset share the pages) instead of a heap copy; copies of
-// the store share the mapping, and add() first moves the values to the heap. Caches are only
-// ever replaced by rename (io::write_file_atomic), which leaves a mapped old file intact.
+// A first load streams each decoded row into the cache file and then maps that file; a store
+// read from a cache maps it too. Such a store keeps its float block in the memory-mapped file
+// (read-only, MAP_PRIVATE; processes reading one dataset share the pages) instead of a heap copy;
+// copies of the store share the mapping, and add() first moves the values to the heap. Caches
+// are only ever replaced by rename (io::AtomicFileWriter), which leaves a mapped old file intact.
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -30,6 +32,8 @@
 #include <vector>
 
 namespace vln::data {
+
+class FeatureCacheSink;
 
 struct FeatureHeader {
   int image_w = 640, image_h = 480, vfov = 60;  ///< as in the TSV (the R2R settings; vfov deg)
@@ -60,7 +64,8 @@ class FeatureStore {
   /// 36*dim floats of row `row` (insertion order).
   const float* row(std::size_t row) const { return values() + row * row_floats(); }
   /// True when the values live in a memory-mapped cache file (read_cache, or read_tsv with a
-  /// matching cache), false when they are on the heap (parsed from a TSV, or add()ed).
+  /// cache it used or wrote), false when they are on the heap (parse_tsv, read_tsv without a
+  /// cache or with one it could not write, or add()ed).
   bool memory_mapped() const { return mapping_ != nullptr; }
   const std::string& source() const { return source_; }
   FeatureHeader header;
@@ -88,6 +93,10 @@ class FeatureStore {
   static bool cache_is_fresh(const std::string& tsv_path, const std::string& cache);
 
  private:
+  friend class FeatureCacheSink;
+  using RowSink = std::function<bool(const std::string&, const std::string&, const float*)>;
+  /// Adds parsed rows to the heap (false for a key already there).
+  RowSink heap_sink();
   std::size_t row_floats() const { return static_cast<std::size_t>(kViews) * dim_; }
   const float* values() const { return mapping_ ? mapped_values_ : values_.data(); }
   void add_key(const std::string& scan, const std::string& viewpoint);
