@@ -107,19 +107,77 @@ std::vector<NameMap> envdrop_names() {
   return m;
 }
 
+// nn.LSTM layer 0 (LibTorch's LSTM names it as PyTorch does) <- the reference's nn.LSTM layer 0 or
+// its reverse direction (`suffix` "" or "_reverse").
+void add_lstm_layer(std::vector<NameMap>& out, const std::string& ours,
+                    const std::string& reference, const std::string& suffix) {
+  for (const char* w : {"weight_ih", "weight_hh", "bias_ih", "bias_hh"})
+    out.push_back({ours + "." + w + "_l0", reference + "." + w + "_l0" + suffix});
+}
+
+// Speaker-Follower's speaker (model.py SpeakerEncoderLSTM, SpeakerDecoderLSTM): per route step
+// a VisualSoftDotAttention over the panorama and an LSTMCell, encoder2decoder; the decoder's
+// embedding, LSTMCell, SoftDotAttention and decoder2action (onto the vocabulary).
+std::vector<NameMap> sf_speaker_names() {
+  std::vector<NameMap> m;
+  add_linear(m, "encoder.visual_attention.linear_in_h",
+             "encoder.visual_attention_layer.linear_in_h");
+  add_linear(m, "encoder.visual_attention.linear_in_v",
+             "encoder.visual_attention_layer.linear_in_v");
+  add_lstm(m, "encoder.lstm", "encoder.lstm", "");
+  add_linear(m, "encoder.encoder2decoder", "encoder.encoder2decoder");
+  m.push_back({"decoder.embedding.weight", "decoder.embedding.weight"});
+  add_lstm(m, "decoder.lstm", "decoder.lstm", "");
+  add_linear(m, "decoder.attention.linear_in", "decoder.attention_layer.linear_in", false);
+  add_linear(m, "decoder.attention.linear_out", "decoder.attention_layer.linear_out", false);
+  add_linear(m, "decoder.projection", "decoder.decoder2action");
+  return m;
+}
+
+// EnvDrop's speaker (model.py SpeakerEncoder, SpeakerDecoder): a bidirectional nn.LSTM over the
+// route's candidate features, SoftDotAttention over the views, a second bidirectional nn.LSTM;
+// the decoder's embedding, nn.LSTM, SoftDotAttention and projection.
+std::vector<NameMap> envdrop_speaker_names() {
+  std::vector<NameMap> m;
+  add_lstm_layer(m, "encoder.lstm_forward", "encoder.lstm", "");
+  add_lstm_layer(m, "encoder.lstm_backward", "encoder.lstm", "_reverse");
+  add_linear(m, "encoder.view_attention.linear_in", "encoder.attention_layer.linear_in", false);
+  add_linear(m, "encoder.view_attention.linear_out", "encoder.attention_layer.linear_out", false);
+  add_lstm_layer(m, "encoder.post_lstm_forward", "encoder.post_lstm", "");
+  add_lstm_layer(m, "encoder.post_lstm_backward", "encoder.post_lstm", "_reverse");
+  m.push_back({"decoder.embedding.weight", "decoder.embedding.weight"});
+  add_lstm_layer(m, "decoder.lstm", "decoder.lstm", "");
+  add_linear(m, "decoder.attention.linear_in", "decoder.attention_layer.linear_in", false);
+  add_linear(m, "decoder.attention.linear_out", "decoder.attention_layer.linear_out", false);
+  add_linear(m, "decoder.projection", "decoder.projection");
+  return m;
+}
+
 // Reference tensors that exist but take no part in the forward pass (EnvDrop's view and
 // candidate attentions return the weighted features / scores, never their output layer).
-std::set<std::string> unused_reference_names(const std::string& from) {
-  if (from == "envdrop")
+// EnvDrop's speaker decoder also carries baseline_projection (Linear, ReLU, Dropout, Linear),
+// which its decoder's forward never calls.
+std::set<std::string> unused_reference_names(const std::string& kind) {
+  if (kind == "envdrop")
     return {"decoder.feat_att_layer.linear_out.weight",
             "decoder.candidate_att_layer.linear_out.weight"};
+  if (kind == "envdrop_speaker")
+    return {"decoder.baseline_projection.0.weight", "decoder.baseline_projection.0.bias",
+            "decoder.baseline_projection.3.weight", "decoder.baseline_projection.3.bias"};
   return {};
 }
 
-std::string expected_agent_kind(const std::string& from) {
-  if (from == "seq2seq") return "seq2seq";
-  if (from == "speaker_follower") return "follower";
-  return "envdrop";
+// The agent kinds each reference code base's checkpoints can be imported into.
+std::vector<std::string> importable_kinds(const std::string& from) {
+  if (from == "seq2seq") return {"seq2seq"};
+  if (from == "speaker_follower") return {"follower", "speaker"};
+  return {"envdrop", "envdrop_speaker"};
+}
+
+// The parts of EnvDrop's state_dict checkpoint: the listener's or the speaker's.
+std::vector<std::string> envdrop_parts(const std::string& kind) {
+  if (kind == "envdrop_speaker") return {"encoder", "decoder"};
+  return {"encoder", "decoder", "critic"};
 }
 
 void add_part(ReferenceTensors& out, const std::string& file, const std::string& part,
@@ -129,7 +187,8 @@ void add_part(ReferenceTensors& out, const std::string& file, const std::string&
 }
 
 // ENC DEC state dicts (Seq2Seq, Speaker-Follower) or one EnvDrop checkpoint.
-ReferenceTensors read_reference(const ImportOptions& options, std::int64_t& iteration) {
+ReferenceTensors read_reference(const ImportOptions& options, const std::string& kind,
+                                std::int64_t& iteration) {
   ReferenceTensors out;
   if (options.from != "envdrop") {
     if (options.files.size() != 2)
@@ -146,13 +205,19 @@ ReferenceTensors read_reference(const ImportOptions& options, std::int64_t& iter
                         std::to_string(options.files.size()) + " files");
   const auto& file = options.files[0];
   auto root = read_torch_save(file);
-  for (const char* part : {"encoder", "decoder", "critic"}) {
+  const std::vector<std::string> parts = envdrop_parts(kind);
+  std::string listed;
+  for (const auto& part : parts) listed += (listed.empty() ? "" : ", ") + part;
+  for (const auto& part : parts) {
     auto entry = dict_item(root, part);
     if (!entry)
-      throw DataError(file, "", part, "missing: EnvDrop's checkpoint has encoder, decoder, critic");
+      throw DataError(file, "", part,
+                      "missing: EnvDrop's " +
+                          std::string(kind == "envdrop" ? "listener" : "speaker") +
+                          " checkpoint has " + listed);
     if (auto epoch = dict_item(entry, "epoch"); epoch && epoch->kind == PyObject::Kind::kInt)
       iteration = epoch->integer;
-    add_part(out, file, part, dict_item(entry, "state_dict"), std::string(part) + ".state_dict");
+    add_part(out, file, part, dict_item(entry, "state_dict"), part + ".state_dict");
   }
   return out;
 }
@@ -191,10 +256,10 @@ void check_architecture(const ImportOptions& options, agents::Agent& agent,
                           "reference's (e.g. model.visual_projection)");
 }
 
-void copy_tensors(const ImportOptions& options, agents::Agent& agent,
+void copy_tensors(const ImportOptions& options, const std::string& kind, agents::Agent& agent,
                   const std::vector<NameMap>& names, const ReferenceTensors& reference) {
   auto ours = agent.modules()[0].module->named_parameters();
-  std::set<std::string> used = unused_reference_names(options.from);
+  std::set<std::string> used = unused_reference_names(kind);
   torch::NoGradGuard no_grad;
   for (const auto& n : names) {
     auto it = reference.find(n.reference);
@@ -264,17 +329,20 @@ agents::Recipe import_recipe(const ImportOptions& options) {
     throw DataError("--from", "", "--from",
                     "expected seq2seq, speaker_follower or envdrop, got '" + options.from + "'");
   auto recipe = agents::load_recipe(options.recipe_path, options.overrides);
-  if (recipe.agent_kind != expected_agent_kind(options.from))
+  const std::vector<std::string> kinds = importable_kinds(options.from);
+  if (std::find(kinds.begin(), kinds.end(), recipe.agent_kind) == kinds.end())
     throw DataError(options.recipe_path, "", "agent.kind",
-                    "expected " + expected_agent_kind(options.from) + " for --from " +
-                        options.from + ", got " + recipe.agent_kind);
+                    "expected " + kinds[0] + (kinds.size() > 1 ? " or " + kinds[1] : "") +
+                        " for --from " + options.from + ", got " + recipe.agent_kind);
   configure_runtime(recipe.threads);
   return recipe;
 }
 
-std::vector<NameMap> names_of(const std::string& from) {
-  if (from == "seq2seq") return seq2seq_names();
-  if (from == "envdrop") return envdrop_names();
+std::vector<NameMap> names_of(const std::string& kind) {
+  if (kind == "seq2seq") return seq2seq_names();
+  if (kind == "envdrop") return envdrop_names();
+  if (kind == "envdrop_speaker") return envdrop_speaker_names();
+  if (kind == "speaker") return sf_speaker_names();
   return follower_names();
 }
 }  // namespace
@@ -283,7 +351,7 @@ json reference_shapes(const ImportOptions& options) {
   const auto recipe = import_recipe(options);
   agents::Workspace ws(recipe);
   auto agent = agents::make_agent(ws, parse_device(recipe));
-  const auto names = names_of(options.from);
+  const auto names = names_of(recipe.agent_kind);
   check_architecture(options, *agent, names);
   auto ours = agent->modules()[0].module->named_parameters();
   json out = json::object();
@@ -300,12 +368,12 @@ void import_reference(const ImportOptions& options) {
     throw DataError(options.out_dir, "", "--out", "already holds a run; choose another --out");
   const auto recipe = import_recipe(options);
   std::int64_t iteration = 0;
-  const auto reference = read_reference(options, iteration);
+  const auto reference = read_reference(options, recipe.agent_kind, iteration);
   agents::Workspace ws(recipe);
   auto agent = agents::make_agent(ws, parse_device(recipe));
-  const auto names = names_of(options.from);
+  const auto names = names_of(recipe.agent_kind);
   check_architecture(options, *agent, names);
-  copy_tensors(options, *agent, names, reference);
+  copy_tensors(options, recipe.agent_kind, *agent, names, reference);
   write_run(options, ws, *agent, iteration);
   VLN_INFO("imported " << reference.size() << " reference tensors into " << options.out_dir);
 }

@@ -6,6 +6,10 @@ bases' parameter names and shapes (seeded random weights, tiny sizes):
   - speaker_follower and envdrop: the follower's ENC/DEC snapshots and EnvDrop's state_dict
     checkpoint ({'encoder'|'decoder'|'critic': {'state_dict', 'epoch', 'optimizer'}}) import
     and decode;
+  - the speakers (Speaker-Follower's ENC/DEC snapshots, EnvDrop's {'encoder'|'decoder'}
+    checkpoint): the imported run's teacher-forced logits (vln_import --probe-step) equal
+    Python re-implementations of the reference speakers' forward passes (eval mode) on the same
+    route and words, and vln_eval --run decodes the run's instructions;
   - a missing, extra or mis-shaped tensor is refused (exit 2) naming it.
 Usage: test_reference_import.py BUILD_DIR REPO_DIR. Exit 77 (skipped) without torch."""
 import json
@@ -222,6 +226,194 @@ def envdrop_case(tmp, data):
     print("envdrop: state_dict checkpoint imported and decoded; a missing part is refused")
 
 
+class VisualSoftDotAttention(nn.Module):
+    """Speaker-Follower's attention over the panorama: scores <W_v v, W_h h>, weighted views."""
+
+    def __init__(self, h_dim, v_dim, dot_dim):
+        super().__init__()
+        self.linear_in_h = nn.Linear(h_dim, dot_dim)
+        self.linear_in_v = nn.Linear(v_dim, dot_dim)
+
+    def forward(self, h, views):
+        scores = (self.linear_in_v(views) * self.linear_in_h(h).unsqueeze(1)).sum(2)
+        return torch.bmm(torch.softmax(scores, 1).unsqueeze(1), views).squeeze(1)
+
+
+class SpeakerEncoderLSTM(nn.Module):
+    """Speaker-Follower's speaker encoder (digest 5.3): per route step, attention over the
+    panorama with h_{t-1}, LSTMCell([action ; attended view]), encoder2decoder."""
+
+    def __init__(self, row, hidden, dot):
+        super().__init__()
+        self.visual_attention_layer = VisualSoftDotAttention(hidden, row, dot)
+        self.lstm = nn.LSTMCell(2 * row, hidden)
+        self.encoder2decoder = nn.Linear(hidden, hidden)
+
+    def forward(self, actions, panorama):
+        h = c = torch.zeros(actions.size(0), self.lstm.hidden_size)
+        states = []
+        for t in range(actions.size(1)):
+            view = self.visual_attention_layer(h, panorama[:, t])
+            h, c = self.lstm(torch.cat((actions[:, t], view), 1), (h, c))
+            states.append(h)
+        return torch.stack(states, 1), torch.tanh(self.encoder2decoder(h)), c
+
+
+class SpeakerDecoderLSTM(nn.Module):
+    """Speaker-Follower's speaker decoder: embedding, LSTMCell, attention over the route,
+    decoder2action onto the vocabulary."""
+
+    def __init__(self, vocab, embedding, hidden):
+        super().__init__()
+        self.embedding = nn.Embedding(vocab, embedding)
+        self.lstm = nn.LSTMCell(embedding, hidden)
+        self.attention_layer = SoftDotAttention(hidden)
+        self.decoder2action = nn.Linear(hidden, vocab)
+
+    def forward(self, words, h, c, ctx, mask):
+        logits = []
+        for t in range(words.size(1)):
+            h, c = self.lstm(self.embedding(words[:, t]), (h, c))
+            logits.append(self.decoder2action(self.attention_layer(h, ctx, mask)))
+        return torch.stack(logits, 1)
+
+
+class EnvDropAttention(nn.Module):
+    """EnvDrop's SoftDotAttention(query_dim, ctx_dim): no biases, h~ = tanh(W[weighted ; h])."""
+
+    def __init__(self, query, ctx):
+        super().__init__()
+        self.linear_in = nn.Linear(query, ctx, bias=False)
+        self.linear_out = nn.Linear(query + ctx, query, bias=False)
+
+    def forward(self, h, context, mask=None):
+        attn = torch.bmm(context, self.linear_in(h).unsqueeze(2)).squeeze(2)
+        if mask is not None:
+            attn = attn.masked_fill(mask, -float("inf"))
+        weighted = torch.bmm(torch.softmax(attn, 1).unsqueeze(1), context).squeeze(1)
+        return torch.tanh(self.linear_out(torch.cat((weighted, h), 1)))
+
+
+class EnvDropSpeakerEncoder(nn.Module):
+    """EnvDrop's speaker encoder (digest 6.4): BiLSTM over the route's candidate rows, attention
+    over the views per step, a second BiLSTM."""
+
+    def __init__(self, row, hidden):
+        super().__init__()
+        self.lstm = nn.LSTM(row, hidden // 2, 1, batch_first=True, bidirectional=True)
+        self.attention_layer = EnvDropAttention(hidden, row)
+        self.post_lstm = nn.LSTM(hidden, hidden // 2, 1, batch_first=True, bidirectional=True)
+
+    def forward(self, candidates, views):
+        ctx, _ = self.lstm(candidates)
+        b, t, hidden = ctx.shape
+        x = self.attention_layer(ctx.reshape(b * t, hidden), views.reshape(b * t, views.size(2), -1))
+        x, _ = self.post_lstm(x.view(b, t, hidden))
+        return x
+
+
+class EnvDropSpeakerDecoder(nn.Module):
+    """EnvDrop's speaker decoder: embedding, nn.LSTM, attention over the route, projection; its
+    baseline_projection is saved but never called."""
+
+    def __init__(self, vocab, embedding, hidden):
+        super().__init__()
+        self.embedding = nn.Embedding(vocab, embedding, padding_idx=0)
+        self.lstm = nn.LSTM(embedding, hidden, batch_first=True)
+        self.attention_layer = EnvDropAttention(hidden, hidden)
+        self.projection = nn.Linear(hidden, vocab)
+        self.baseline_projection = nn.Sequential(nn.Linear(hidden, 128), nn.ReLU(),
+                                                 nn.Dropout(0.5), nn.Linear(128, 1))
+
+    def forward(self, words, ctx):
+        x, _ = self.lstm(self.embedding(words))
+        b, n, hidden = x.shape
+        context = ctx.unsqueeze(1).expand(-1, n, -1, -1).reshape(b * n, ctx.size(1), hidden)
+        return self.projection(self.attention_layer(x.reshape(b * n, hidden), context).view(b, n, -1))
+
+
+def compare_probe(tmp, out, inputs, expected, name):
+    probe = os.path.join(tmp, name + "_probe.json")
+    with open(probe, "w") as f:
+        json.dump({k: v.tolist() for k, v in inputs.items()}, f)
+    got = torch.tensor(json.loads(run([vln_import, "--out", out, "--probe-step",
+                                       probe]).stdout)["logits"], dtype=torch.float64)
+    if got.shape != expected.shape:
+        fail("%s logits have shape %s, the reference's %s" % (name, tuple(got.shape),
+                                                               tuple(expected.shape)))
+    diff = (got - expected.double()).abs().max().item()
+    if diff > 1e-5:
+        fail("%s logits differ by %g" % (name, diff))
+    if got.abs().max().item() < 1e-3:
+        fail(name + " logits are all ~0: the comparison would not catch a wrong import")
+    return diff
+
+
+def sf_speaker_case(tmp, data):
+    args = recipe_args("speaker_quick.json", data)
+    shapes = json.loads(run([vln_import, "--from", "speaker_follower"] + args +
+                            ["--print-shapes"]).stdout)
+    vocab, embedding = shapes["decoder"]["embedding.weight"]
+    hidden = shapes["encoder"]["encoder2decoder.weight"][0]
+    dot, row = shapes["encoder"]["visual_attention_layer.linear_in_v.weight"]
+    encoder = SpeakerEncoderLSTM(row, hidden, dot)
+    decoder = SpeakerDecoderLSTM(vocab, embedding, hidden)
+    randomize(encoder, 11)
+    randomize(decoder, 12)
+    enc, dec = os.path.join(tmp, "speaker_enc"), os.path.join(tmp, "speaker_dec")
+    torch.save(encoder.state_dict(), enc)
+    torch.save(decoder.state_dict(), dec, _use_new_zipfile_serialization=False)
+    out = os.path.join(tmp, "runs", "sf_speaker")
+    run([vln_import, "--from", "speaker_follower", enc, dec] + args + ["--out", out])
+    # Routes of one length: the reference steps every route to the batch's longest.
+    torch.manual_seed(13)
+    inputs = {"panorama": torch.rand(2, 3, 36, row) - 0.5, "actions": torch.rand(2, 3, row) - 0.5,
+              "mask": torch.ones(2, 3, dtype=torch.long),
+              "words": torch.randint(1, vocab, (2, 5))}
+    with torch.no_grad():
+        ctx, h0, c0 = encoder(inputs["actions"], inputs["panorama"])
+        expected = decoder(inputs["words"], h0, c0, ctx, torch.zeros(2, 3, dtype=torch.bool))
+    diff = compare_probe(tmp, out, inputs, expected, "speaker_follower speaker")
+    run([vln_eval, "--run", out, "--split", "val_seen"])
+    print("speaker_follower: speaker snapshots imported; teacher-forced logits equal the "
+          "reference forward pass (max diff %.2g); decoded" % diff)
+
+
+def envdrop_speaker_case(tmp, data):
+    args = recipe_args("envdrop_speaker_quick.json", data)
+    shapes = json.loads(run([vln_import, "--from", "envdrop"] + args + ["--print-shapes"]).stdout)
+    if "critic" in shapes:
+        fail("an EnvDrop speaker checkpoint has no critic")
+    vocab, embedding = shapes["decoder"]["embedding.weight"]
+    hidden = shapes["decoder"]["attention_layer.linear_in.weight"][0]
+    row = shapes["encoder"]["lstm.weight_ih_l0"][1]
+    encoder = EnvDropSpeakerEncoder(row, hidden)
+    decoder = EnvDropSpeakerDecoder(vocab, embedding, hidden)
+    randomize(encoder, 21)
+    randomize(decoder, 22)
+    checkpoint = {part: {"epoch": 4321, "state_dict": module.state_dict(),
+                         "optimizer": {"state": {}, "param_groups": [{"lr": 1e-4}]}}
+                  for part, module in (("encoder", encoder), ("decoder", decoder))}
+    path = os.path.join(tmp, "best_val_unseen_bleu")
+    torch.save(checkpoint, path)
+    out = os.path.join(tmp, "runs", "envdrop_speaker")
+    run([vln_import, "--from", "envdrop", path] + args + ["--out", out])
+    torch.manual_seed(23)
+    inputs = {"candidates": torch.rand(2, 3, row) - 0.5, "views": torch.rand(2, 3, 36, row) - 0.5,
+              "lengths": torch.tensor([3, 3]), "words": torch.randint(1, vocab, (2, 4))}
+    with torch.no_grad():
+        expected = decoder(inputs["words"], encoder(inputs["candidates"], inputs["views"]))
+    diff = compare_probe(tmp, out, inputs, expected, "envdrop speaker")
+    run([vln_eval, "--run", out, "--split", "val_seen"])
+    del checkpoint["decoder"]["state_dict"]["projection.bias"]
+    torch.save(checkpoint, path)
+    check_error([vln_import, "--from", "envdrop", path] + args +
+                ["--out", os.path.join(tmp, "runs", "nobias")], "decoder.projection.bias",
+                "missing")
+    print("envdrop: speaker checkpoint imported; teacher-forced logits equal the reference "
+          "forward pass (max diff %.2g); decoded; a missing tensor is refused" % diff)
+
+
 def main():
     with tempfile.TemporaryDirectory() as tmp:
         data = os.path.join(tmp, "world")
@@ -230,6 +422,8 @@ def main():
         seq2seq_case(tmp, data)
         follower_case(tmp, data)
         envdrop_case(tmp, data)
+        sf_speaker_case(tmp, data)
+        envdrop_speaker_case(tmp, data)
 
 
 main()

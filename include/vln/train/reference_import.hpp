@@ -1,8 +1,10 @@
 // Importing trained weights from the reference code bases into a vln run (vln_import):
-// MatterSim's Seq2Seq (encoder + decoder state dicts), Speaker-Follower's follower (encoder +
-// decoder snapshots) and EnvDrop's listener (one state_dict checkpoint with 'encoder',
-// 'decoder', 'critic'). The reference parameter names map one to one onto ours where the
-// architectures agree; anything else is refused, naming the tensor or the recipe key.
+// MatterSim's Seq2Seq (encoder + decoder state dicts), Speaker-Follower's follower or speaker
+// (encoder + decoder snapshots; the recipe's agent.kind, follower or speaker, says which) and
+// EnvDrop's listener or speaker (one state_dict checkpoint with 'encoder', 'decoder' and, for
+// the listener, 'critic'; agent.kind envdrop or envdrop_speaker). The reference parameter names map
+// one to one onto ours where the architectures agree; anything else is refused, naming the tensor
+// or the recipe key.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -30,7 +32,7 @@ void import_reference(const ImportOptions& options);
 
 /// The reference tensors the recipe's model needs, as {"<part>": {"<name>": [sizes]}} with
 /// part encoder / decoder (seq2seq, speaker_follower: the ENC and DEC files) or encoder /
-/// decoder / critic (envdrop: the checkpoint's entries): what a conversion script must save.
+/// decoder (/ critic) (envdrop: the checkpoint's entries): what a conversion script must save.
 nlohmann::json reference_shapes(const ImportOptions& options);
 
 /// "seq2seq", "speaker_follower", "envdrop"

@@ -1,6 +1,7 @@
 // vln_import: convert a reference code base's trained weights (Seq2Seq, Speaker-Follower's
-// follower, EnvDrop's listener; files written by torch.save) into a vln run that vln_eval --run
-// decodes. See docs/import.md. Exit codes: 0 ok, 2 usage/data error, 1 internal error.
+// follower and speaker, EnvDrop's listener and speaker; files written by torch.save) into a vln run
+// that vln_eval --run decodes. See docs/import.md. Exit codes: 0 ok, 2 usage/data error, 1 internal
+// error.
 #include <CLI/CLI.hpp>
 #include <functional>
 #include <iostream>
@@ -9,7 +10,9 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
+#include "vln/models/envdrop_speaker.hpp"
 #include "vln/models/seq2seq.hpp"
+#include "vln/models/speaker.hpp"
 #include "vln/train/reference_import.hpp"
 #include "vln/train/speaker_run.hpp"
 
@@ -36,30 +39,66 @@ torch::Tensor tensor_of(const json& in, const char* key, torch::ScalarType type)
   return torch::tensor(flat, torch::kDouble).reshape(sizes).to(type);
 }
 
-// One Seq2Seq encoder pass and first decoder step in eval mode (no dropout) for the inputs in
-// `input_path` ({"tokens": [[...]], "lengths": [...], "prev_action": [...], "feature":
-// [[...]]}), printed as {"logits": [[...]]}: how the tests compare an import with the
-// reference's forward pass.
+// A tensor of any rank as nested JSON arrays.
+json nested(const torch::Tensor& t) {
+  if (t.dim() == 0) return t.item<double>();
+  json out = json::array();
+  for (std::int64_t i = 0; i < t.size(0); ++i) out.push_back(nested(t[i]));
+  return out;
+}
+
+// Seq2Seq: one encoder pass and the first decoder step for {"tokens", "lengths", "prev_action",
+// "feature"}.
+torch::Tensor seq2seq_probe(vln::models::Seq2SeqModelImpl& model, const json& in) {
+  auto encoded = model.encoder->forward(tensor_of(in, "tokens", torch::kLong),
+                                        tensor_of(in, "lengths", torch::kLong));
+  return model.decoder
+      ->forward(tensor_of(in, "prev_action", torch::kLong), tensor_of(in, "feature", torch::kFloat),
+                encoded.h0, encoded.c0, encoded)
+      .logits;
+}
+
+// Speaker-Follower's speaker: the route {"panorama" [B,T,36,E], "actions" [B,T,E], "mask"
+// [B,T]} encoded, then the words {"words" [B,L]} read teacher-forced: logits [B,L,vocab].
+torch::Tensor speaker_probe(vln::models::SpeakerModelImpl& model, const json& in) {
+  vln::models::RouteInputs route;
+  route.panorama = tensor_of(in, "panorama", torch::kFloat);
+  route.actions = tensor_of(in, "actions", torch::kFloat);
+  route.mask = tensor_of(in, "mask", torch::kLong).to(torch::kBool);
+  return model.decoder->teacher_forced(tensor_of(in, "words", torch::kLong),
+                                       model.encoder->forward(route));
+}
+
+// EnvDrop's speaker: {"candidates" [B,T,R], "views" [B,T,36,R], "lengths" [B]}, then the words
+// {"words" [B,L]} from a zero state: logits [B,L,vocab].
+torch::Tensor envdrop_speaker_probe(vln::models::EnvDropSpeakerModelImpl& model, const json& in) {
+  vln::models::SpeakerRoute route;
+  route.candidates = tensor_of(in, "candidates", torch::kFloat);
+  route.views = tensor_of(in, "views", torch::kFloat);
+  route.lengths = tensor_of(in, "lengths", torch::kLong);
+  return model.decoder->forward(tensor_of(in, "words", torch::kLong), model.encoder->forward(route))
+      .logits;
+}
+
+// The imported run's model in eval mode (no dropout) on the inputs in `input_path`, printed as
+// {"logits": [...]}: how the tests compare an import with the reference's forward pass.
 int probe_step(const std::string& run_dir, const std::string& input_path) {
   auto run = vln::train::load_run(run_dir, "best");
-  auto* model = dynamic_cast<vln::models::Seq2SeqModelImpl*>(run.agent->modules().at(0).module);
-  if (!model) throw vln::DataError(run_dir, "", "--probe-step", "the run is not a seq2seq agent");
-  model->eval();
+  torch::nn::Module* module = run.agent->modules().at(0).module;
+  module->eval();
   torch::NoGradGuard no_grad;
   const json in = vln::io::read_json(input_path);
-  auto encoded = model->encoder->forward(tensor_of(in, "tokens", torch::kLong),
-                                         tensor_of(in, "lengths", torch::kLong));
-  auto out = model->decoder->forward(tensor_of(in, "prev_action", torch::kLong),
-                                     tensor_of(in, "feature", torch::kFloat), encoded.h0,
-                                     encoded.c0, encoded);
-  auto logits = out.logits.to(torch::kDouble).contiguous();
-  json rows = json::array();
-  for (std::int64_t i = 0; i < logits.size(0); ++i) {
-    json row = json::array();
-    for (std::int64_t j = 0; j < logits.size(1); ++j) row.push_back(logits[i][j].item<double>());
-    rows.push_back(row);
-  }
-  std::cout << json{{"logits", rows}}.dump() << "\n";
+  torch::Tensor logits;
+  if (auto* seq2seq = dynamic_cast<vln::models::Seq2SeqModelImpl*>(module))
+    logits = seq2seq_probe(*seq2seq, in);
+  else if (auto* speaker = dynamic_cast<vln::models::SpeakerModelImpl*>(module))
+    logits = speaker_probe(*speaker, in);
+  else if (auto* envdrop = dynamic_cast<vln::models::EnvDropSpeakerModelImpl*>(module))
+    logits = envdrop_speaker_probe(*envdrop, in);
+  else
+    throw vln::DataError(run_dir, "", "--probe-step",
+                         "the run is not a seq2seq agent, a speaker or an EnvDrop speaker");
+  std::cout << json{{"logits", nested(logits.to(torch::kDouble).contiguous())}}.dump() << "\n";
   return 0;
 }
 
@@ -74,15 +113,18 @@ int main(int argc, char** argv) {
   bool print_shapes = false;
   app.add_option("--from", options.from,
                  "seq2seq (FILE = ENC DEC state dicts), speaker_follower (FILE = the follower's "
-                 "ENC DEC snapshots) or envdrop (FILE = one state_dict checkpoint)");
+                 "or the speaker's ENC DEC snapshots) or envdrop (FILE = the listener's or the "
+                 "speaker's state_dict checkpoint); the recipe's agent.kind says which model");
   app.add_option("files", options.files, "The reference checkpoint file(s)");
   app.add_option("--recipe", options.recipe_path,
                  "A vln recipe with the reference's architecture and sizes (recipes/*.json)");
   app.add_option("--set", options.overrides, "Override a recipe key (repeatable)");
   app.add_option("--out", options.out_dir, "The run directory to write (runs/NAME)");
   app.add_option("--probe-step", probe_input,
-                 "Check an imported seq2seq run (--out): print its first decoder step's logits "
-                 "for the inputs in this JSON file (tokens, lengths, prev_action, feature)");
+                 "Check an imported run (--out) against the reference's forward pass: print its "
+                 "logits for the inputs in this JSON file (seq2seq: the first decoder step of "
+                 "tokens, lengths, prev_action, feature; speaker: panorama, actions, mask, words; "
+                 "envdrop_speaker: candidates, views, lengths, words; teacher-forced)");
   app.add_flag("--print-shapes", print_shapes,
                "Print the reference tensors (names, shapes) the recipe's model needs, as JSON, "
                "and exit: what a conversion must torch.save");
