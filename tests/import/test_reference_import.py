@@ -4,8 +4,9 @@ bases' parameter names and shapes (seeded random weights, tiny sizes):
     a Python re-implementation of MatterSim's EncoderLSTM + AttnDecoderLSTM forward pass (eval
     mode) on the same tokens and feature; vln_eval --run decodes the imported run;
   - speaker_follower and envdrop: the follower's ENC/DEC snapshots and EnvDrop's state_dict
-    checkpoint ({'encoder'|'decoder'|'critic': {'state_dict', 'epoch', 'optimizer'}}) import
-    and decode;
+    checkpoint ({'encoder'|'decoder'|'critic': {'state_dict', 'epoch', 'optimizer'}}): the
+    imported run's first decoder step (vln_import --probe-step) gives the logits of Python
+    re-implementations of the reference follower / listener (eval mode), and the runs decode;
   - the speakers (Speaker-Follower's ENC/DEC snapshots, EnvDrop's {'encoder'|'decoder'}
     checkpoint): the imported run's teacher-forced logits (vln_import --probe-step) equal
     Python re-implementations of the reference speakers' forward passes (eval mode) on the same
@@ -189,6 +190,47 @@ def random_state(shapes, seed):
     return {name: torch.rand(size) - 0.5 for name, size in shapes.items()}
 
 
+class EltwiseProdScoring(nn.Module):
+    """Speaker-Follower's candidate scoring: linear_out(W_h h * W_a a_k) per candidate."""
+
+    def __init__(self, h_dim, a_dim, dot_dim):
+        super().__init__()
+        self.linear_in_h = nn.Linear(h_dim, dot_dim)
+        self.linear_in_a = nn.Linear(a_dim, dot_dim)
+        self.linear_out = nn.Linear(dot_dim, 1)
+
+    def forward(self, h, actions):
+        return self.linear_out(self.linear_in_h(h).unsqueeze(1) * self.linear_in_a(actions)).squeeze(2)
+
+
+class FollowerDecoder(nn.Module):
+    """Speaker-Follower's panoramic AttnDecoderLSTM (digest 5.2): attention over the panorama
+    with h_{t-1}, LSTMCell([u_{t-1} ; attended view]), attention over the instruction, scoring
+    of the candidates."""
+
+    def __init__(self, row, hidden, dot):
+        super().__init__()
+        self.visual_attention_layer = VisualSoftDotAttention(hidden, row, dot)
+        self.lstm = nn.LSTMCell(2 * row, hidden)
+        self.attention_layer = SoftDotAttention(hidden)
+        self.decoder2action = EltwiseProdScoring(hidden, row, dot)
+
+    def forward(self, prev_action, panorama, actions, h, c, ctx, mask):
+        view = self.visual_attention_layer(h, panorama)
+        h1, c1 = self.lstm(torch.cat((prev_action, view), 1), (h, c))
+        return self.decoder2action(self.attention_layer(h1, ctx, mask), actions)
+
+
+def instruction(vocab, seed):
+    torch.manual_seed(seed)
+    tokens = torch.randint(1, vocab, (3, 5))
+    lengths = torch.tensor([5, 3, 2])
+    for i, n in enumerate(lengths.tolist()):
+        tokens[i, n:] = 0
+    mask = torch.arange(tokens.size(1)).unsqueeze(0) >= lengths.unsqueeze(1)
+    return tokens, lengths, mask
+
+
 def follower_case(tmp, data):
     args = recipe_args("follower_quick.json", data)
     shapes = json.loads(run([vln_import, "--from", "speaker_follower"] + args +
@@ -196,13 +238,71 @@ def follower_case(tmp, data):
     for name in ("decoder2action.linear_in_h.weight", "visual_attention_layer.linear_in_v.bias"):
         if name not in shapes["decoder"]:
             fail("follower decoder lacks the reference name " + name)
+    vocab, embedding = shapes["encoder"]["embedding.weight"]
+    hidden = shapes["encoder"]["encoder2decoder.weight"][0]
+    dot, row = shapes["decoder"]["visual_attention_layer.linear_in_v.weight"]
+    encoder, decoder = EncoderLSTM(vocab, embedding, hidden), FollowerDecoder(row, hidden, dot)
+    randomize(encoder, 4)
+    randomize(decoder, 5)
     enc, dec = os.path.join(tmp, "f_enc"), os.path.join(tmp, "f_dec")
-    torch.save(random_state(shapes["encoder"], 4), enc)
-    torch.save(random_state(shapes["decoder"], 5), dec)
+    torch.save(encoder.state_dict(), enc)
+    torch.save(decoder.state_dict(), dec)
     out = os.path.join(tmp, "runs", "follower")
     run([vln_import, "--from", "speaker_follower", enc, dec] + args + ["--out", out])
+    tokens, lengths, mask = instruction(vocab, 31)
+    inputs = {"tokens": tokens, "lengths": lengths, "prev_action": torch.rand(3, row) - 0.5,
+              "panorama": torch.rand(3, 36, row) - 0.5, "actions": torch.rand(3, 4, row) - 0.5}
+    with torch.no_grad():
+        ctx, h0, c0 = encoder(tokens, lengths)
+        expected = decoder(inputs["prev_action"], inputs["panorama"], inputs["actions"], h0, c0,
+                           ctx, mask)
+    diff = compare_probe(tmp, out, inputs, expected, "follower")
     run([vln_eval, "--run", out, "--split", "val_seen"])
-    print("speaker_follower: follower snapshots imported and decoded")
+    print("speaker_follower: follower snapshots imported; first-step logits equal the reference "
+          "forward pass (max diff %.2g); decoded" % diff)
+
+
+class EnvDropEncoder(nn.Module):
+    """EnvDrop's EncoderLSTM (digest 6.2): bidirectional, hidden/2 per direction, packed;
+    decoder_init = tanh(encoder2decoder(max over time of the context)) (subout max),
+    c_0 = [c_bwd ; c_fwd]."""
+
+    def __init__(self, vocab, embedding, hidden):
+        super().__init__()
+        self.embedding = nn.Embedding(vocab, embedding, padding_idx=0)
+        self.lstm = nn.LSTM(embedding, hidden // 2, 1, batch_first=True, bidirectional=True)
+        self.encoder2decoder = nn.Linear(hidden, hidden)
+
+    def forward(self, tokens, lengths):
+        packed = nn.utils.rnn.pack_padded_sequence(self.embedding(tokens), lengths,
+                                                   batch_first=True, enforce_sorted=False)
+        out, (h, c) = self.lstm(packed)
+        ctx, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True)
+        init = torch.tanh(self.encoder2decoder(ctx.max(1)[0]))
+        return ctx, init, torch.cat((c[-1], c[-2]), 1)
+
+
+class EnvDropDecoder(nn.Module):
+    """EnvDrop's AttnDecoderLSTM: a~ = tanh(Linear(angle)); view attention with h~_{t-1} (the
+    weighted rows); LSTMCell([a~ ; f~]) from (h~_{t-1}, c); attention over the instruction;
+    candidate logits = the unnormalised attention scores."""
+
+    def __init__(self, action_embedding, row, hidden, angle):
+        super().__init__()
+        self.embedding = nn.Sequential(nn.Linear(angle, action_embedding), nn.Tanh())
+        self.lstm = nn.LSTMCell(action_embedding + row, hidden)
+        self.feat_att_layer = EnvDropAttention(hidden, row)
+        self.attention_layer = EnvDropAttention(hidden, hidden)
+        self.candidate_att_layer = EnvDropAttention(hidden, row)
+
+    def forward(self, angle_input, views, candidates, h_tilde, c, ctx, mask):
+        weights = torch.softmax(torch.bmm(views, self.feat_att_layer.linear_in(h_tilde).unsqueeze(2))
+                                .squeeze(2), 1)
+        view = torch.bmm(weights.unsqueeze(1), views).squeeze(1)
+        h1, c1 = self.lstm(torch.cat((self.embedding(angle_input), view), 1), (h_tilde, c))
+        h_next = self.attention_layer(h1, ctx, mask)
+        query = self.candidate_att_layer.linear_in(h_next).unsqueeze(2)
+        return torch.bmm(candidates, query).squeeze(2)
 
 
 def envdrop_case(tmp, data):
@@ -210,20 +310,39 @@ def envdrop_case(tmp, data):
     shapes = json.loads(run([vln_import, "--from", "envdrop"] + args + ["--print-shapes"]).stdout)
     if "lstm.weight_ih_l0_reverse" not in shapes["encoder"]:
         fail("envdrop encoder lacks the bidirectional LSTM's reverse weights")
+    vocab, embedding = shapes["encoder"]["embedding.weight"]
+    hidden = shapes["encoder"]["encoder2decoder.weight"][0]
+    action_embedding, angle = shapes["decoder"]["embedding.0.weight"]
+    row = shapes["decoder"]["feat_att_layer.linear_in.weight"][0]
+    encoder = EnvDropEncoder(vocab, embedding, hidden)
+    decoder = EnvDropDecoder(action_embedding, row, hidden, angle)
+    randomize(encoder, 6)
+    randomize(decoder, 7)
     checkpoint = {}
-    for i, part in enumerate(("encoder", "decoder", "critic")):
-        checkpoint[part] = {"epoch": 1234, "state_dict": random_state(shapes[part], 6 + i),
+    states = {"encoder": encoder.state_dict(), "decoder": decoder.state_dict(),
+              "critic": random_state(shapes["critic"], 8)}
+    for part, state in states.items():
+        checkpoint[part] = {"epoch": 1234, "state_dict": state,
                             "optimizer": {"state": {}, "param_groups": [{"lr": 1e-4}]}}
     path = os.path.join(tmp, "best_val_unseen")
     torch.save(checkpoint, path)
     out = os.path.join(tmp, "runs", "envdrop")
     run([vln_import, "--from", "envdrop", path] + args + ["--out", out])
+    tokens, lengths, mask = instruction(vocab, 32)
+    inputs = {"tokens": tokens, "lengths": lengths, "angle_input": torch.rand(3, angle) - 0.5,
+              "views": torch.rand(3, 36, row) - 0.5, "candidates": torch.rand(3, 4, row) - 0.5}
+    with torch.no_grad():
+        ctx, h0, c0 = encoder(tokens, lengths)
+        expected = decoder(inputs["angle_input"], inputs["views"], inputs["candidates"], h0, c0,
+                           ctx, mask)
+    diff = compare_probe(tmp, out, inputs, expected, "envdrop listener")
     run([vln_eval, "--run", out, "--split", "val_seen"])
     del checkpoint["critic"]
     torch.save(checkpoint, path)
     check_error([vln_import, "--from", "envdrop", path] + args +
                 ["--out", os.path.join(tmp, "runs", "nocritic")], "critic", "missing")
-    print("envdrop: state_dict checkpoint imported and decoded; a missing part is refused")
+    print("envdrop: state_dict checkpoint imported; first-step logits equal the reference "
+          "forward pass (max diff %.2g); decoded; a missing part is refused" % diff)
 
 
 class VisualSoftDotAttention(nn.Module):

@@ -10,9 +10,11 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
+#include "vln/models/envdrop.hpp"
 #include "vln/models/envdrop_speaker.hpp"
 #include "vln/models/seq2seq.hpp"
 #include "vln/models/speaker.hpp"
+#include "vln/models/speaker_follower.hpp"
 #include "vln/train/reference_import.hpp"
 #include "vln/train/speaker_run.hpp"
 
@@ -58,6 +60,33 @@ torch::Tensor seq2seq_probe(vln::models::Seq2SeqModelImpl& model, const json& in
       .logits;
 }
 
+// Speaker-Follower's follower: the instruction {"tokens", "lengths"} encoded, then the first
+// decoder step for {"prev_action" [B,E], "panorama" [B,36,E], "actions" [B,K,E]}: logits [B,K].
+torch::Tensor follower_probe(vln::models::FollowerModelImpl& model, const json& in) {
+  auto encoded = model.encoder->forward(tensor_of(in, "tokens", torch::kLong),
+                                        tensor_of(in, "lengths", torch::kLong));
+  auto actions = tensor_of(in, "actions", torch::kFloat);
+  auto padding = torch::zeros({actions.size(0), actions.size(1)}, torch::kBool);
+  return model.decoder
+      ->forward(tensor_of(in, "prev_action", torch::kFloat),
+                tensor_of(in, "panorama", torch::kFloat), actions, padding, encoded.h0, encoded.c0,
+                encoded)
+      .logits;
+}
+
+// EnvDrop's listener: the instruction {"tokens", "lengths"} encoded, then the first decoder step
+// for {"angle_input" [B,128], "views" [B,36,R], "candidates" [B,K,R]}: logits [B,K].
+torch::Tensor envdrop_probe(vln::models::EnvDropListenerImpl& model, const json& in) {
+  auto encoded = model.encoder->forward(tensor_of(in, "tokens", torch::kLong),
+                                        tensor_of(in, "lengths", torch::kLong));
+  auto candidates = tensor_of(in, "candidates", torch::kFloat);
+  auto padding = torch::zeros({candidates.size(0), candidates.size(1)}, torch::kBool);
+  return model.decoder
+      ->forward(tensor_of(in, "angle_input", torch::kFloat), tensor_of(in, "views", torch::kFloat),
+                candidates, padding, encoded.h0, encoded.c0, encoded)
+      .logits;
+}
+
 // Speaker-Follower's speaker: the route {"panorama" [B,T,36,E], "actions" [B,T,E], "mask"
 // [B,T]} encoded, then the words {"words" [B,L]} read teacher-forced: logits [B,L,vocab].
 torch::Tensor speaker_probe(vln::models::SpeakerModelImpl& model, const json& in) {
@@ -91,13 +120,17 @@ int probe_step(const std::string& run_dir, const std::string& input_path) {
   torch::Tensor logits;
   if (auto* seq2seq = dynamic_cast<vln::models::Seq2SeqModelImpl*>(module))
     logits = seq2seq_probe(*seq2seq, in);
+  else if (auto* follower = dynamic_cast<vln::models::FollowerModelImpl*>(module))
+    logits = follower_probe(*follower, in);
+  else if (auto* listener = dynamic_cast<vln::models::EnvDropListenerImpl*>(module))
+    logits = envdrop_probe(*listener, in);
   else if (auto* speaker = dynamic_cast<vln::models::SpeakerModelImpl*>(module))
     logits = speaker_probe(*speaker, in);
   else if (auto* envdrop = dynamic_cast<vln::models::EnvDropSpeakerModelImpl*>(module))
     logits = envdrop_speaker_probe(*envdrop, in);
   else
     throw vln::DataError(run_dir, "", "--probe-step",
-                         "the run is not a seq2seq agent, a speaker or an EnvDrop speaker");
+                         "the run's model is none that vln_import imports");
   std::cout << json{{"logits", nested(logits.to(torch::kDouble).contiguous())}}.dump() << "\n";
   return 0;
 }
@@ -122,9 +155,11 @@ int main(int argc, char** argv) {
   app.add_option("--out", options.out_dir, "The run directory to write (runs/NAME)");
   app.add_option("--probe-step", probe_input,
                  "Check an imported run (--out) against the reference's forward pass: print its "
-                 "logits for the inputs in this JSON file (seq2seq: the first decoder step of "
-                 "tokens, lengths, prev_action, feature; speaker: panorama, actions, mask, words; "
-                 "envdrop_speaker: candidates, views, lengths, words; teacher-forced)");
+                 "logits for the inputs in this JSON file: the first decoder step after encoding "
+                 "tokens, lengths (seq2seq: prev_action, feature; follower: prev_action, "
+                 "panorama, actions; envdrop: angle_input, views, candidates), or a speaker's "
+                 "teacher-forced words after its route (speaker: panorama, actions, mask, words; "
+                 "envdrop_speaker: candidates, views, lengths, words)");
   app.add_flag("--print-shapes", print_shapes,
                "Print the reference tensors (names, shapes) the recipe's model needs, as JSON, "
                "and exit: what a conversion must torch.save");
