@@ -58,17 +58,21 @@ def recipe_args(recipe, data):
 class EncoderLSTM(nn.Module):
     """MatterSim's Seq2Seq encoder (reference digest 4): embedding, LSTM, encoder2decoder."""
 
-    def __init__(self, vocab, embedding, hidden):
+    def __init__(self, vocab, embedding, hidden, bidirectional=False):
         super().__init__()
         self.embedding = nn.Embedding(vocab, embedding, padding_idx=0)
-        self.lstm = nn.LSTM(embedding, hidden, 1, batch_first=True)
+        self.lstm = nn.LSTM(embedding, hidden // 2 if bidirectional else hidden, 1,
+                            batch_first=True, bidirectional=bidirectional)
         self.encoder2decoder = nn.Linear(hidden, hidden)
 
-    def forward(self, tokens, lengths):
+    def run(self, tokens, lengths):
         packed = nn.utils.rnn.pack_padded_sequence(self.embedding(tokens), lengths,
                                                    batch_first=True, enforce_sorted=False)
         out, (h, c) = self.lstm(packed)
-        ctx, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True)
+        return nn.utils.rnn.pad_packed_sequence(out, batch_first=True)[0], h, c
+
+    def forward(self, tokens, lengths):
+        ctx, h, c = self.run(tokens, lengths)
         return ctx, torch.tanh(self.encoder2decoder(h[-1])), c[-1]
 
 
@@ -107,6 +111,21 @@ def randomize(module, seed):
             p.uniform_(-0.5, 0.5)
 
 
+def import_snapshots(tmp, source, prefix, args, encoder, decoder, seeds):
+    """Seeded random weights, saved as <prefix>_enc_iter_100 / <prefix>_dec_iter_100 (the
+    decoder in the legacy pre-1.6 format the reference code bases' own era wrote), imported
+    into runs/<prefix>; returns the run directory."""
+    randomize(encoder, seeds[0])
+    randomize(decoder, seeds[1])
+    enc = os.path.join(tmp, prefix + "_enc_iter_100")
+    dec = os.path.join(tmp, prefix + "_dec_iter_100")
+    torch.save(encoder.state_dict(), enc)
+    torch.save(decoder.state_dict(), dec, _use_new_zipfile_serialization=False)
+    out = os.path.join(tmp, "runs", prefix)
+    run([vln_import, "--from", source, enc, dec] + args + ["--out", out])
+    return out
+
+
 def check_error(args, *needles):
     done = run(args, expect=2)
     for needle in needles:
@@ -123,14 +142,7 @@ def seq2seq_case(tmp, data):
     feature = shapes["decoder"]["lstm.weight_ih"][1] - action
     encoder = EncoderLSTM(vocab, shapes["encoder"]["embedding.weight"][1], hidden)
     decoder = AttnDecoderLSTM(action, feature, hidden)
-    randomize(encoder, 1)
-    randomize(decoder, 2)
-    enc, dec = os.path.join(tmp, "s2s_enc_iter_100"), os.path.join(tmp, "s2s_dec_iter_100")
-    torch.save(encoder.state_dict(), enc)
-    # The decoder in the legacy (pre-1.6) format the reference code bases' own era wrote.
-    torch.save(decoder.state_dict(), dec, _use_new_zipfile_serialization=False)
-    out = os.path.join(tmp, "runs", "seq2seq")
-    run([vln_import, "--from", "seq2seq", enc, dec] + args + ["--out", out])
+    out = import_snapshots(tmp, "seq2seq", "s2s", args, encoder, decoder, (1, 2))
 
     torch.manual_seed(3)
     tokens = torch.randint(1, vocab, (3, 5))
@@ -231,6 +243,20 @@ def instruction(vocab, seed):
     return tokens, lengths, mask
 
 
+def check_first_step(tmp, out, name, encoder, decoder, vocab, seed, make_step):
+    """The imported run's first decoder step after encoding a seeded instruction equals the
+    reference modules' (the step inputs, in the decoder's argument order, from make_step), and
+    the run decodes; returns the largest difference."""
+    tokens, lengths, mask = instruction(vocab, seed)
+    step = make_step()
+    with torch.no_grad():
+        ctx, h0, c0 = encoder(tokens, lengths)
+        expected = decoder(*step.values(), h0, c0, ctx, mask)
+    diff = compare_probe(tmp, out, dict(tokens=tokens, lengths=lengths, **step), expected, name)
+    run([vln_eval, "--run", out, "--split", "val_seen"])
+    return diff
+
+
 def follower_case(tmp, data):
     args = recipe_args("follower_quick.json", data)
     shapes = json.loads(run([vln_import, "--from", "speaker_follower"] + args +
@@ -242,44 +268,25 @@ def follower_case(tmp, data):
     hidden = shapes["encoder"]["encoder2decoder.weight"][0]
     dot, row = shapes["decoder"]["visual_attention_layer.linear_in_v.weight"]
     encoder, decoder = EncoderLSTM(vocab, embedding, hidden), FollowerDecoder(row, hidden, dot)
-    randomize(encoder, 4)
-    randomize(decoder, 5)
-    enc, dec = os.path.join(tmp, "f_enc"), os.path.join(tmp, "f_dec")
-    torch.save(encoder.state_dict(), enc)
-    torch.save(decoder.state_dict(), dec)
-    out = os.path.join(tmp, "runs", "follower")
-    run([vln_import, "--from", "speaker_follower", enc, dec] + args + ["--out", out])
-    tokens, lengths, mask = instruction(vocab, 31)
-    inputs = {"tokens": tokens, "lengths": lengths, "prev_action": torch.rand(3, row) - 0.5,
-              "panorama": torch.rand(3, 36, row) - 0.5, "actions": torch.rand(3, 4, row) - 0.5}
-    with torch.no_grad():
-        ctx, h0, c0 = encoder(tokens, lengths)
-        expected = decoder(inputs["prev_action"], inputs["panorama"], inputs["actions"], h0, c0,
-                           ctx, mask)
-    diff = compare_probe(tmp, out, inputs, expected, "follower")
-    run([vln_eval, "--run", out, "--split", "val_seen"])
+    out = import_snapshots(tmp, "speaker_follower", "follower", args, encoder, decoder, (4, 5))
+    diff = check_first_step(tmp, out, "follower", encoder, decoder, vocab, 31, lambda: {
+        "prev_action": torch.rand(3, row) - 0.5, "panorama": torch.rand(3, 36, row) - 0.5,
+        "actions": torch.rand(3, 4, row) - 0.5})
     print("speaker_follower: follower snapshots imported; first-step logits equal the reference "
           "forward pass (max diff %.2g); decoded" % diff)
 
 
-class EnvDropEncoder(nn.Module):
+class EnvDropEncoder(EncoderLSTM):
     """EnvDrop's EncoderLSTM (digest 6.2): bidirectional, hidden/2 per direction, packed;
     decoder_init = tanh(encoder2decoder(max over time of the context)) (subout max),
     c_0 = [c_bwd ; c_fwd]."""
 
     def __init__(self, vocab, embedding, hidden):
-        super().__init__()
-        self.embedding = nn.Embedding(vocab, embedding, padding_idx=0)
-        self.lstm = nn.LSTM(embedding, hidden // 2, 1, batch_first=True, bidirectional=True)
-        self.encoder2decoder = nn.Linear(hidden, hidden)
+        super().__init__(vocab, embedding, hidden, bidirectional=True)
 
     def forward(self, tokens, lengths):
-        packed = nn.utils.rnn.pack_padded_sequence(self.embedding(tokens), lengths,
-                                                   batch_first=True, enforce_sorted=False)
-        out, (h, c) = self.lstm(packed)
-        ctx, _ = nn.utils.rnn.pad_packed_sequence(out, batch_first=True)
-        init = torch.tanh(self.encoder2decoder(ctx.max(1)[0]))
-        return ctx, init, torch.cat((c[-1], c[-2]), 1)
+        ctx, _, c = self.run(tokens, lengths)
+        return ctx, torch.tanh(self.encoder2decoder(ctx.max(1)[0])), torch.cat((c[-1], c[-2]), 1)
 
 
 class EnvDropDecoder(nn.Module):
@@ -305,6 +312,14 @@ class EnvDropDecoder(nn.Module):
         return torch.bmm(candidates, query).squeeze(2)
 
 
+def envdrop_checkpoint(states):
+    """EnvDrop's checkpoint layout (agent.py / speaker.py save): per part its epoch, state dict
+    and optimiser state."""
+    return {part: {"epoch": 1234, "state_dict": state,
+                   "optimizer": {"state": {}, "param_groups": [{"lr": 1e-4}]}}
+            for part, state in states.items()}
+
+
 def envdrop_case(tmp, data):
     args = recipe_args("envdrop_il_quick.json", data)
     shapes = json.loads(run([vln_import, "--from", "envdrop"] + args + ["--print-shapes"]).stdout)
@@ -318,25 +333,16 @@ def envdrop_case(tmp, data):
     decoder = EnvDropDecoder(action_embedding, row, hidden, angle)
     randomize(encoder, 6)
     randomize(decoder, 7)
-    checkpoint = {}
-    states = {"encoder": encoder.state_dict(), "decoder": decoder.state_dict(),
-              "critic": random_state(shapes["critic"], 8)}
-    for part, state in states.items():
-        checkpoint[part] = {"epoch": 1234, "state_dict": state,
-                            "optimizer": {"state": {}, "param_groups": [{"lr": 1e-4}]}}
+    checkpoint = envdrop_checkpoint({"encoder": encoder.state_dict(),
+                                     "decoder": decoder.state_dict(),
+                                     "critic": random_state(shapes["critic"], 8)})
     path = os.path.join(tmp, "best_val_unseen")
     torch.save(checkpoint, path)
     out = os.path.join(tmp, "runs", "envdrop")
     run([vln_import, "--from", "envdrop", path] + args + ["--out", out])
-    tokens, lengths, mask = instruction(vocab, 32)
-    inputs = {"tokens": tokens, "lengths": lengths, "angle_input": torch.rand(3, angle) - 0.5,
-              "views": torch.rand(3, 36, row) - 0.5, "candidates": torch.rand(3, 4, row) - 0.5}
-    with torch.no_grad():
-        ctx, h0, c0 = encoder(tokens, lengths)
-        expected = decoder(inputs["angle_input"], inputs["views"], inputs["candidates"], h0, c0,
-                           ctx, mask)
-    diff = compare_probe(tmp, out, inputs, expected, "envdrop listener")
-    run([vln_eval, "--run", out, "--split", "val_seen"])
+    diff = check_first_step(tmp, out, "envdrop listener", encoder, decoder, vocab, 32, lambda: {
+        "angle_input": torch.rand(3, angle) - 0.5, "views": torch.rand(3, 36, row) - 0.5,
+        "candidates": torch.rand(3, 4, row) - 0.5})
     del checkpoint["critic"]
     torch.save(checkpoint, path)
     check_error([vln_import, "--from", "envdrop", path] + args +
@@ -477,13 +483,7 @@ def sf_speaker_case(tmp, data):
     dot, row = shapes["encoder"]["visual_attention_layer.linear_in_v.weight"]
     encoder = SpeakerEncoderLSTM(row, hidden, dot)
     decoder = SpeakerDecoderLSTM(vocab, embedding, hidden)
-    randomize(encoder, 11)
-    randomize(decoder, 12)
-    enc, dec = os.path.join(tmp, "speaker_enc"), os.path.join(tmp, "speaker_dec")
-    torch.save(encoder.state_dict(), enc)
-    torch.save(decoder.state_dict(), dec, _use_new_zipfile_serialization=False)
-    out = os.path.join(tmp, "runs", "sf_speaker")
-    run([vln_import, "--from", "speaker_follower", enc, dec] + args + ["--out", out])
+    out = import_snapshots(tmp, "speaker_follower", "sf_speaker", args, encoder, decoder, (11, 12))
     # Routes of one length: the reference steps every route to the batch's longest.
     torch.manual_seed(13)
     inputs = {"panorama": torch.rand(2, 3, 36, row) - 0.5, "actions": torch.rand(2, 3, row) - 0.5,
@@ -510,9 +510,8 @@ def envdrop_speaker_case(tmp, data):
     decoder = EnvDropSpeakerDecoder(vocab, embedding, hidden)
     randomize(encoder, 21)
     randomize(decoder, 22)
-    checkpoint = {part: {"epoch": 4321, "state_dict": module.state_dict(),
-                         "optimizer": {"state": {}, "param_groups": [{"lr": 1e-4}]}}
-                  for part, module in (("encoder", encoder), ("decoder", decoder))}
+    checkpoint = envdrop_checkpoint({"encoder": encoder.state_dict(),
+                                     "decoder": decoder.state_dict()})
     path = os.path.join(tmp, "best_val_unseen_bleu")
     torch.save(checkpoint, path)
     out = os.path.join(tmp, "runs", "envdrop_speaker")
