@@ -339,6 +339,30 @@ TEST(FeatureStore, FirstLoadKeepsItsValuesWhenTheCacheWriteFails) {
   EXPECT_TRUE(vln::data::FeatureStore::read_tsv(tsv).memory_mapped());
 }
 
+// A bad row found while the cache is being streamed: the error names the file and line, and
+// neither a cache nor its temporary file is left behind.
+TEST(FeatureStore, BadRowDuringAFirstLoadLeavesNoCache) {
+  TempDir tmp;
+  const std::string tsv = tmp.path() + "/f.tsv";
+  std::string text = vln::io::read_file(kFixtures + "/features_tiny.tsv");
+  const std::size_t second = text.find('\n') + 1;
+  text.insert(text.find('\t', text.find('\t', second) + 1) + 1, "x");  // image_w "x640"
+  vln::io::write_file_atomic(tsv, text);
+  try {
+    vln::data::FeatureStore::read_tsv(tsv);
+    FAIL() << "expected DataError";
+  } catch (const vln::DataError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(tsv), std::string::npos) << what;
+    EXPECT_NE(what.find("line 2"), std::string::npos) << what;
+    EXPECT_NE(what.find("image_w"), std::string::npos) << what;
+  }
+  std::vector<std::string> left;
+  for (const auto& entry : fs::directory_iterator(tmp.path()))
+    left.push_back(entry.path().filename().string());
+  EXPECT_EQ(left, std::vector<std::string>{"f.tsv"});
+}
+
 TEST(FeatureStore, BadCacheIsRejected) {
   TempDir tmp;
   vln::io::write_file_atomic(tmp.path() + "/x.cache", "not a cache at all, definitely not");
