@@ -138,8 +138,7 @@ class TsvParser {
       header_.image_w = hdr[0];
       header_.image_h = hdr[1];
       header_.vfov = hdr[2];
-      header_.line_ending = crlf ? "\r\n" : "\n";
-      store_.header = header_;
+      header_.line_ending = crlf ? "\r\n" : "\n";  // the store gets it once D is known
       return;
     }
     const int expected[3] = {header_.image_w, header_.image_h, header_.vfov};
@@ -295,7 +294,7 @@ class FeatureCacheSink {
  public:
   FeatureCacheSink(FeatureStore& store, std::string cache);
   ~FeatureCacheSink();
-  std::function<bool(const std::string&, const std::string&, const float*)> sink();
+  RowSink sink();
   /// Write the keys, header and checksum and map the file; false (values on the heap) when the
   /// cache could not be written.
   bool finish(feature_cache::Key key);
@@ -395,12 +394,12 @@ FeatureStore FeatureStore::read_tsv(const std::string& path, bool use_cache) {
       return std::move(*cached);
     }
   }
-  const std::optional<cache_stamp::FileId> before = cache_stamp::identify(path);
   FeatureStore store;
   if (!use_cache) {
     TsvParser parser(store, path, store.heap_sink(), *size);
     parse_tsv_file(path, *size, parser);
   } else {
+    const std::optional<cache_stamp::FileId> before = cache_stamp::identify(path);
     FeatureCacheSink sink(store, cache);
     TsvParser parser(store, path, sink.sink(), 0);
     const std::uint64_t tsv_hash = parse_tsv_file(path, *size, parser);
@@ -489,7 +488,7 @@ FeatureCacheSink::FeatureCacheSink(FeatureStore& store, std::string cache)
 
 FeatureCacheSink::~FeatureCacheSink() = default;
 
-std::function<bool(const std::string&, const std::string&, const float*)> FeatureCacheSink::sink() {
+RowSink FeatureCacheSink::sink() {
   return [this](const std::string& scan, const std::string& viewpoint, const float* values) {
     if (store_.index_.count(scan + "_" + viewpoint) != 0) return false;
     if (!opened_) open();

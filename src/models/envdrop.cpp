@@ -112,13 +112,7 @@ EnvDropDecoderImpl::EnvDropDecoderImpl(const EnvDropConfig& config)
     : feature_dim_(config.feature_dim) {
   config.validate();
   const int rows = config.read_dim();
-  if (config.visual_projection > 0) {
-    projection_ = register_module("projection",
-                                  torch::nn::Linear(config.row_dim(), config.visual_projection));
-    projection_norm_ = register_module(
-        "projection_norm",
-        torch::nn::LayerNorm(torch::nn::LayerNormOptions({config.visual_projection})));
-  }
+  projection_ = LearnedProjection(*this, config.row_dim(), config.visual_projection);
   action_in_ =
       register_module("action_in", torch::nn::Linear(config.angle_dim, config.action_embedding));
   dropout_ = register_module("dropout", torch::nn::Dropout(config.dropout));
@@ -138,8 +132,7 @@ torch::Tensor EnvDropDecoderImpl::read_rows(const torch::Tensor& rows) {
                           rows.narrow(2, feature_dim_, angles)},
                          2);
   }
-  if (!projection_) return dropped;
-  return projection_norm_->forward(torch::relu(projection_->forward(dropped)));
+  return projection_.forward(dropped);
 }
 
 EnvDropStep EnvDropDecoderImpl::forward(const torch::Tensor& angle_input,

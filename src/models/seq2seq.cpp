@@ -187,20 +187,26 @@ AttnDecoderLSTMImpl::AttnDecoderLSTMImpl(const Seq2SeqConfig& config)
   attention_ = register_module("attention", SoftDotAttention(config.hidden));
   decoder2action_ =
       register_module("decoder2action", torch::nn::Linear(config.hidden, kNumActionOutputs));
-  if (config.visual_projection > 0) {
-    projection_ = register_module("projection",
-                                  torch::nn::Linear(config.feature_dim, config.visual_projection));
-    projection_norm_ = register_module(
-        "projection_norm",
-        torch::nn::LayerNorm(torch::nn::LayerNormOptions({config.visual_projection})));
-  }
+  projection_ = LearnedProjection(*this, config.feature_dim, config.visual_projection);
+}
+
+LearnedProjection::LearnedProjection(torch::nn::Module& owner, int input, int size) {
+  if (size <= 0) return;
+  linear_ = owner.register_module("projection", torch::nn::Linear(input, size));
+  norm_ = owner.register_module("projection_norm",
+                                torch::nn::LayerNorm(torch::nn::LayerNormOptions({size})));
+}
+
+torch::Tensor LearnedProjection::forward(const torch::Tensor& x) {
+  if (!on()) return x;
+  return norm_->forward(torch::relu(linear_->forward(x)));
 }
 
 torch::Tensor AttnDecoderLSTMImpl::project(const torch::Tensor& feature) {
-  if (!projection_) return feature;
+  if (!projection_.on()) return feature;
   VLN_CHECK(feature.dim() == 2 && feature.size(1) == feature_dim_,
             "feature " << feature.sizes() << " vs feature_dim " << feature_dim_);
-  return projection_norm_->forward(torch::relu(projection_->forward(feature)));
+  return projection_.forward(feature);
 }
 
 torch::Tensor AttnDecoderLSTMImpl::embed_action(const torch::Tensor& actions) {

@@ -86,13 +86,7 @@ FollowerDecoderImpl::FollowerDecoderImpl(const FollowerConfig& config) {
   text_attention_ = register_module("text_attention", SoftDotAttention(config.hidden));
   scoring_ = register_module(
       "scoring", EltwiseProdScoring(config.hidden, config.embedding_dim, config.attention_dim));
-  if (config.visual_projection > 0) {
-    projection_ = register_module(
-        "projection", torch::nn::Linear(config.embedding_dim, config.visual_projection));
-    projection_norm_ = register_module(
-        "projection_norm",
-        torch::nn::LayerNorm(torch::nn::LayerNormOptions({config.visual_projection})));
-  }
+  projection_ = LearnedProjection(*this, config.embedding_dim, config.visual_projection);
 }
 
 FollowerStep FollowerDecoderImpl::forward(const torch::Tensor& prev_action,
@@ -105,8 +99,7 @@ FollowerStep FollowerDecoderImpl::forward(const torch::Tensor& prev_action,
                 action_padding.sizes() == actions.sizes().slice(0, 2),
             "panorama " << panorama.sizes() << " actions " << actions.sizes() << " padding "
                         << action_padding.sizes());
-  auto rows = projection_ ? projection_norm_->forward(torch::relu(projection_->forward(panorama)))
-                          : panorama;
+  auto rows = projection_.forward(panorama);
   auto [attended, visual_weights] = visual_attention_->forward(h, rows);  // query h_{t-1}
   auto input = dropout_->forward(torch::cat({prev_action, attended}, 1));
   auto [h1, c1] = lstm_->forward(input, std::make_tuple(h, c));

@@ -105,8 +105,7 @@ class EnvDropDecoderImpl : public torch::nn::Module {
   torch::Tensor read_rows(const torch::Tensor& rows);
 
   int feature_dim_;
-  torch::nn::Linear projection_{nullptr};  // visual_projection > 0 only
-  torch::nn::LayerNorm projection_norm_{nullptr};
+  LearnedProjection projection_;
   torch::nn::Linear action_in_{nullptr};
   torch::nn::Dropout dropout_{nullptr}, feature_dropout_{nullptr};
   RowAttention view_attention_{nullptr};

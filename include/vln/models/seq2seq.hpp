@@ -124,6 +124,22 @@ class SoftDotAttentionImpl : public torch::nn::Module {
 };
 TORCH_MODULE(SoftDotAttention);
 
+/// The learned projection variant shared by the decoders (model.visual_projection):
+/// g = LayerNorm(ReLU(W x)) of size `size`. Its layers are registered into the owning module as
+/// "projection" and "projection_norm" (the names checkpoints hold), where the constructor is
+/// called, and only when size > 0; forward() is the identity when it is off.
+class LearnedProjection {
+ public:
+  LearnedProjection() = default;
+  LearnedProjection(torch::nn::Module& owner, int input, int size);
+  bool on() const { return !linear_.is_empty(); }
+  torch::Tensor forward(const torch::Tensor& x);
+
+ private:
+  torch::nn::Linear linear_{nullptr};
+  torch::nn::LayerNorm norm_{nullptr};
+};
+
 class AttnDecoderLSTMImpl : public torch::nn::Module {
  public:
   explicit AttnDecoderLSTMImpl(const Seq2SeqConfig& config);
@@ -149,10 +165,9 @@ class AttnDecoderLSTMImpl : public torch::nn::Module {
   torch::nn::LSTMCell lstm_{nullptr};
   SoftDotAttention attention_{nullptr};
   torch::nn::Linear decoder2action_{nullptr};
-  // Registered last ("projection", "projection_norm"), and only when on, so that the off case
-  // creates, names, orders and initialises the parameters exactly as before.
-  torch::nn::Linear projection_{nullptr};
-  torch::nn::LayerNorm projection_norm_{nullptr};
+  // Registered last, and only when on, so that the off case creates, names, orders and
+  // initialises the parameters exactly as before.
+  LearnedProjection projection_;
 };
 TORCH_MODULE(AttnDecoderLSTM);
 

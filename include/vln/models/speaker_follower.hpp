@@ -80,9 +80,8 @@ class FollowerDecoderImpl : public torch::nn::Module {
   torch::nn::LSTMCell lstm_{nullptr};
   SoftDotAttention text_attention_{nullptr};
   EltwiseProdScoring scoring_{nullptr};
-  // config.visual_projection > 0 only; registered last, so parameters are unchanged when off.
-  torch::nn::Linear projection_{nullptr};
-  torch::nn::LayerNorm projection_norm_{nullptr};
+  // Registered last, so parameters are unchanged when off.
+  LearnedProjection projection_;
 };
 TORCH_MODULE(FollowerDecoder);
 

@@ -30,12 +30,12 @@ class JsonlLog {
 /// A validation summary as logged: episodes, sr, spl, ne, osr, tl, steps, ndtw, sdtw, cls.
 nlohmann::json summary_json(const eval::Summary& summary);
 
-/// The selected validation of a checkpoint's trainer state; checkpoints written before the
-/// selection rule kept only the SR, which then wins ties on nothing (NE unknown).
 /// A speaker's best validation NLL (iteration, NLL per token) from a checkpoint's trainer
 /// state; nullopt when it holds none; malformed -> DataError naming `path`.
 std::optional<std::pair<std::int64_t, double>> restore_best_loss(const nlohmann::json& trainer,
                                                                  const std::string& path);
+/// The selected validation of a checkpoint's trainer state; checkpoints written before the
+/// selection rule kept only the SR, which then wins ties on nothing (NE unknown).
 std::optional<ValidationScore> restore_selected(const nlohmann::json& trainer,
                                                 const std::string& path);
 
