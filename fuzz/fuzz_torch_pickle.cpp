@@ -37,8 +37,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   }
   const auto& path = file.write(rest);
   vln::fuzz::expect_data_error_at_most([&] {
-    const auto object = vln::train::read_torch_save(path);
-    (void)vln::train::tensor_dict(object, path, "state_dict");
+    const auto saved = vln::train::read_torch_save(path);
+    (void)vln::train::tensor_dict(saved.root(), path, "state_dict");
   });
   return 0;
 }

@@ -96,6 +96,30 @@ const std::vector<Field>& schema() {
        80,
        {},
        "Instruction length cap in tokens, EOS included (reference 80)."},
+      {"tokenizer.vocabulary",
+       Type::String,
+       "",
+       {},
+       "A word vocabulary file (one token per line, as R2R's `train_vocab.txt`) whose line "
+       "numbers are the token ids; \"\" = built from the train split (`tokenizer.min_count`). "
+       "`vln_import --vocab` sets it to the vocabulary the reference trained with."},
+      {"tokenizer.convention",
+       Type::String,
+       "vln",
+       {"vln", "mattersim", "speaker_follower", "envdrop"},
+       "Where the word vocabulary's start token is (reference digest 2.4, 9): `vln` appends "
+       "`<BOS>` after the words; `mattersim` has none (Seq2Seq only); `speaker_follower` feeds "
+       "id 3 (in MatterSim's file the word \"the\"); `envdrop` appends `<BOS>` (the file must "
+       "not hold it). `vln_import` sets it from `--from`."},
+      {"decode.speaker_rule",
+       Type::String,
+       "reference",
+       {"reference", "strict"},
+       "How a speaker chooses words: `reference` as its code base does (EnvDrop: only `<UNK>` "
+       "forbidden, and an instruction without `<EOS>` within 120 tokens comes out empty, as "
+       "its `shrink` does; Speaker-Follower: nothing forbidden, the words kept); `strict`: "
+       "`<UNK>`, `<PAD>` and a `<BOS>` start token never emitted, and an instruction without "
+       "`<EOS>` keeps its words."},
       {"model.word_embedding", Type::Int, 256, {}, "Word embedding size (reference 256)."},
       {"model.word_vectors",
        Type::String,
@@ -442,6 +466,9 @@ Recipe to_struct(const json& doc, const std::string& source,
   r.vocab_size = t["vocab_size"];
   r.min_count = t["min_count"];
   r.max_instruction_length = t["max_length"];
+  r.vocabulary = t["vocabulary"];
+  r.tokenizer_convention = t["convention"];
+  r.speaker_rule = doc["decode"]["speaker_rule"];
   const auto& m = doc["model"];
   r.word_embedding = m["word_embedding"];
   r.word_vectors = m["word_vectors"];
@@ -511,6 +538,11 @@ Recipe to_struct(const json& doc, const std::string& source,
   require(r.word_vectors.empty() || r.tokenizer_kind == "word", "model.word_vectors",
           "word vectors are looked up by word: they need tokenizer.kind \"word\"");
   require(r.max_instruction_length >= 1, "tokenizer.max_length", "expected >= 1");
+  require(r.vocabulary.empty() || r.tokenizer_kind == "word", "tokenizer.vocabulary",
+          "a vocabulary file is a word vocabulary: it needs tokenizer.kind \"word\"");
+  require(r.tokenizer_convention == "vln" || r.tokenizer_kind == "word", "tokenizer.convention",
+          "the reference conventions place a word vocabulary's start token: they need "
+          "tokenizer.kind \"word\"");
   require(r.min_count >= 1, "tokenizer.min_count", "expected >= 1");
   require(r.tokenizer_kind != "sentencepiece" || r.vocab_size >= 8, "tokenizer.vocab_size",
           "expected >= 8 for sentencepiece");
@@ -573,8 +605,8 @@ Recipe parse_recipe(const json& user, const std::string& source,
     }
     if (!doc.contains(top) || !doc[top].is_object())
       throw DataError(source, "", top,
-                      "unknown recipe section (expected name, data, tokenizer, model, causal, "
-                      "train, ablation)");
+                      "unknown recipe section (expected name, agent, data, tokenizer, decode, "
+                      "model, causal, train, back_translation, ablation)");
     if (!value.is_object())
       throw DataError(source, "", top, std::string("expected an object, got ") + value.type_name());
     for (const auto& [name, v] : value.items()) {

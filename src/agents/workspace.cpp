@@ -48,15 +48,19 @@ Workspace::Workspace(const Recipe& r, const std::string& tokenizer_file) : recip
                         (recipe.features.empty() ? "no-vision" : recipe.features) + "/" +
                         std::to_string(feature_dim());
 
-  if (!tokenizer_file.empty()) {
-    tokenizer = data::load_tokenizer(recipe.tokenizer_kind, tokenizer_file);
+  const auto convention =
+      data::parse_vocabulary_convention(recipe.tokenizer_convention, recipe.source);
+  if (!tokenizer_file.empty() || !recipe.vocabulary.empty()) {
+    tokenizer = data::load_tokenizer(recipe.tokenizer_kind,
+                                     tokenizer_file.empty() ? recipe.vocabulary : tokenizer_file,
+                                     convention);
     return;
   }
   std::vector<std::string> sentences;
   for (const auto& ep : train_episodes) sentences.push_back(ep.instruction);
   if (recipe.tokenizer_kind == "word") {
     tokenizer = std::make_unique<data::WordTokenizer>(
-        data::WordTokenizer::build(sentences, recipe.min_count));
+        data::WordTokenizer::build(sentences, recipe.min_count, convention));
   } else {
     // Trained afresh (deterministic: single-threaded, unshuffled) and kept only in the run dir:
     // the dataset stays read-only and byte-identical.
@@ -68,11 +72,15 @@ Workspace::Workspace(const Recipe& r, const std::string& tokenizer_file) : recip
 nlohmann::json Workspace::data_signature() const {
   std::ostringstream fingerprint;
   fingerprint << std::hex << tokenizer->fingerprint();
-  return {{"vocab_size", tokenizer->vocab_size()},
-          {"tokenizer_kind", tokenizer->kind()},
-          {"tokenizer_fingerprint", fingerprint.str()},
-          {"feature_dim", feature_dim()},
-          {"dataset_fingerprint", dataset_fingerprint}};
+  nlohmann::json out = {{"vocab_size", tokenizer->vocab_size()},
+                        {"tokenizer_kind", tokenizer->kind()},
+                        {"tokenizer_fingerprint", fingerprint.str()},
+                        {"feature_dim", feature_dim()},
+                        {"dataset_fingerprint", dataset_fingerprint}};
+  // Only a reference convention is named: vln's own runs keep the signatures they had.
+  if (recipe.tokenizer_convention != "vln")
+    out["tokenizer_convention"] = recipe.tokenizer_convention;
+  return out;
 }
 
 std::pair<std::vector<float>, std::vector<float>> Workspace::train_feature_statistics() const {

@@ -26,10 +26,15 @@ std::vector<CodePoint> decode_utf8(std::string_view s) {
   std::size_t i = 0;
   while (i < s.size()) {
     auto c = static_cast<unsigned char>(s[i]);
-    std::size_t len = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 1;
+    std::size_t len = c < 0x80           ? 1
+                      : (c >> 5) == 0x6  ? 2
+                      : (c >> 4) == 0xE  ? 3
+                      : (c >> 3) == 0x1E ? 4
+                                         : 1;
     if (i + len > s.size()) len = 1;  // truncated sequence: treat the byte on its own
     std::uint32_t value = len == 1 ? c : (c & (0xFF >> (len + 1)));
-    for (std::size_t k = 1; k < len; ++k) value = (value << 6) | (static_cast<unsigned char>(s[i + k]) & 0x3F);
+    for (std::size_t k = 1; k < len; ++k)
+      value = (value << 6) | (static_cast<unsigned char>(s[i + k]) & 0x3F);
     out.push_back({value, i, i + len});
     i += len;
   }
@@ -82,8 +87,8 @@ std::vector<std::string> split_sentence(std::string_view sentence) {
     bool word = is_word_char(cps[i].value);
     std::size_t j = i;
     while (j < cps.size() && is_word_char(cps[j].value) == word) ++j;
-    std::string piece = strip_lower(
-        std::string_view(stripped).substr(cps[i].begin, cps[j - 1].end - cps[i].begin));
+    std::string piece =
+        strip_lower(std::string_view(stripped).substr(cps[i].begin, cps[j - 1].end - cps[i].begin));
     i = j;
     if (piece.empty()) continue;
     bool all_punct = std::all_of(piece.begin(), piece.end(), is_ascii_punctuation);
@@ -97,20 +102,87 @@ std::vector<std::string> split_sentence(std::string_view sentence) {
   return tokens;
 }
 
-std::uint64_t Tokenizer::fingerprint() const { return stable_hash(serialize()); }
+std::uint64_t Tokenizer::fingerprint() const {
+  return stable_hash(serialize());
+}
 
-void Tokenizer::save(const std::string& path) const { io::write_file_atomic(path, serialize()); }
+void Tokenizer::save(const std::string& path) const {
+  io::write_file_atomic(path, serialize());
+}
 
 // ---- WordTokenizer ------------------------------------------------------------------------
-WordTokenizer::WordTokenizer(std::vector<std::string> vocab, const std::string& source)
-    : vocab_(std::move(vocab)) {
+VocabularyConvention parse_vocabulary_convention(const std::string& name,
+                                                 const std::string& source) {
+  if (name == "vln") return VocabularyConvention::kVln;
+  if (name == "mattersim") return VocabularyConvention::kMatterSim;
+  if (name == "speaker_follower") return VocabularyConvention::kSpeakerFollower;
+  if (name == "envdrop") return VocabularyConvention::kEnvDrop;
+  throw DataError(
+      source, "", "tokenizer.convention",
+      "expected \"vln\", \"mattersim\", \"speaker_follower\" or \"envdrop\", got \"" + name + "\"");
+}
+
+std::string to_string(VocabularyConvention convention) {
+  switch (convention) {
+    case VocabularyConvention::kVln: return "vln";
+    case VocabularyConvention::kMatterSim: return "mattersim";
+    case VocabularyConvention::kSpeakerFollower: return "speaker_follower";
+    case VocabularyConvention::kEnvDrop: return "envdrop";
+  }
+  return "?";
+}
+
+namespace {
+constexpr int kSpeakerFollowerStartId = 3;  // [SF] utils.py vocab_bos_idx
+
+// Where the start token goes, and which "<BOS>" a code base's vocabulary file can hold: a file
+// that breaks its code base's rule was written by something else, and its ids would be another
+// model's (the word ids shifted).
+void place_start_token(std::vector<std::string>& vocab, VocabularyConvention convention,
+                       const std::string& source) {
+  const auto bos = std::find(vocab.begin(), vocab.end(), "<BOS>");
+  const auto line = "line " + std::to_string(bos - vocab.begin() + 1);
+  switch (convention) {
+    case VocabularyConvention::kVln:
+      if (bos == vocab.end()) vocab.push_back("<BOS>");
+      return;
+    case VocabularyConvention::kEnvDrop:
+      if (bos != vocab.end())
+        throw DataError(source, line, "<BOS>",
+                        "EnvDrop's Tokenizer appends <BOS> to its vocabulary itself (it asserts "
+                        "the file has none): this file was not EnvDrop's");
+      vocab.push_back("<BOS>");
+      return;
+    case VocabularyConvention::kMatterSim:
+      if (bos != vocab.end())
+        throw DataError(source, line, "<BOS>",
+                        "MatterSim's build_vocab writes no <BOS>: this file was not MatterSim's "
+                        "(a vln or EnvDrop vocabulary?)");
+      return;
+    case VocabularyConvention::kSpeakerFollower:
+      if (bos != vocab.end() && bos - vocab.begin() != kSpeakerFollowerStartId)
+        throw DataError(source, line, "<BOS>",
+                        "Speaker-Follower's vocabularies hold <BOS> at line 4 (its build_vocab) "
+                        "or not at all (MatterSim's train_vocab.txt): this file was not its");
+      if (vocab.size() <= static_cast<std::size_t>(kSpeakerFollowerStartId))
+        throw DataError(source, "", "",
+                        "Speaker-Follower feeds id 3 as the start token: the vocabulary needs "
+                        "at least 4 entries");
+      return;
+  }
+}
+}  // namespace
+
+WordTokenizer::WordTokenizer(std::vector<std::string> vocab, const std::string& source,
+                             VocabularyConvention convention)
+    : vocab_(std::move(vocab)), convention_(convention) {
   const char* specials[] = {"<PAD>", "<UNK>", "<EOS>"};
   for (int k = 0; k < 3; ++k) {
     if (static_cast<int>(vocab_.size()) <= k || vocab_[static_cast<std::size_t>(k)] != specials[k])
       throw DataError(source, "line " + std::to_string(k + 1), "",
                       std::string("expected the special token ") + specials[k]);
   }
-  if (std::find(vocab_.begin(), vocab_.end(), "<BOS>") == vocab_.end()) vocab_.push_back("<BOS>");
+  place_start_token(vocab_, convention, source);
   for (std::size_t i = 0; i < vocab_.size(); ++i) {
     if (vocab_[i].empty())
       throw DataError(source, "line " + std::to_string(i + 1), "", "empty token");
@@ -118,10 +190,16 @@ WordTokenizer::WordTokenizer(std::vector<std::string> vocab, const std::string& 
       throw DataError(source, "line " + std::to_string(i + 1), "",
                       "duplicate token '" + vocab_[i] + "'");
   }
-  bos_id_ = index_.at("<BOS>");
+  const auto bos = index_.find("<BOS>");
+  dedicated_bos_ = bos != index_.end();
+  if (convention == VocabularyConvention::kSpeakerFollower)
+    bos_id_ = kSpeakerFollowerStartId;
+  else
+    bos_id_ = dedicated_bos_ ? bos->second : -1;
 }
 
-WordTokenizer WordTokenizer::build(const std::vector<std::string>& sentences, int min_count) {
+WordTokenizer WordTokenizer::build(const std::vector<std::string>& sentences, int min_count,
+                                   VocabularyConvention convention) {
   std::unordered_map<std::string, std::size_t> slot;  // word -> position in first-seen order
   std::vector<std::pair<std::string, std::int64_t>> counts;
   for (const auto& sentence : sentences) {
@@ -139,11 +217,10 @@ WordTokenizer WordTokenizer::build(const std::vector<std::string>& sentences, in
     if (count < min_count) break;
     vocab.push_back(word);
   }
-  vocab.push_back("<BOS>");
-  return WordTokenizer(std::move(vocab), "built vocabulary");
+  return WordTokenizer(std::move(vocab), "built vocabulary", convention);
 }
 
-WordTokenizer WordTokenizer::load(const std::string& path) {
+WordTokenizer WordTokenizer::load(const std::string& path, VocabularyConvention convention) {
   std::istringstream in(io::read_file(path));
   std::vector<std::string> vocab;
   std::string line;
@@ -151,7 +228,7 @@ WordTokenizer WordTokenizer::load(const std::string& path) {
     if (!line.empty() && line.back() == '\r') line.pop_back();
     vocab.push_back(line);
   }
-  return WordTokenizer(std::move(vocab), path);
+  return WordTokenizer(std::move(vocab), path, convention);
 }
 
 std::optional<int> WordTokenizer::id(const std::string& token) const {
@@ -172,16 +249,29 @@ std::vector<int> WordTokenizer::encode(std::string_view text) const {
 std::string WordTokenizer::decode(const std::vector<int>& ids) const {
   std::string out;
   for (int id : ids) {
-    if (id == kPadId || id == kEosId || id == bos_id_ || id < 0 || id >= vocab_size()) continue;
+    if (id == kPadId || id == kEosId || id < 0 || id >= vocab_size()) continue;
+    if (dedicated_bos_ && id == bos_id_) continue;
     if (!out.empty()) out += ' ';
     out += vocab_[static_cast<std::size_t>(id)];
   }
   return out;
 }
 
+std::vector<std::string> WordTokenizer::tokens(const std::vector<int>& ids) const {
+  std::vector<std::string> out;
+  out.reserve(ids.size());
+  for (int id : ids) {
+    VLN_CHECK(id >= 0 && id < vocab_size(), "token id " << id << " outside the vocabulary");
+    out.push_back(vocab_[static_cast<std::size_t>(id)]);
+  }
+  return out;
+}
+
+// EnvDrop's file without the <BOS> its Tokenizer appends, so that load() rebuilds the same ids.
 std::string WordTokenizer::serialize() const {
+  const auto end = vocab_.end() - (convention_ == VocabularyConvention::kEnvDrop ? 1 : 0);
   std::string out;
-  for (const auto& token : vocab_) out += token + "\n";
+  for (auto it = vocab_.begin(); it != end; ++it) out += *it + "\n";
   return out;
 }
 
@@ -191,8 +281,8 @@ std::string WordTokenizer::serialize() const {
 namespace {
 struct SpmApi {
   void (*free_buffer)(void*) = nullptr;
-  int (*train)(const char* const*, std::size_t, const char* const*, const char* const*,
-               std::size_t, char**, std::size_t*, char**) = nullptr;
+  int (*train)(const char* const*, std::size_t, const char* const*, const char* const*, std::size_t,
+               char**, std::size_t*, char**) = nullptr;
   void* (*load)(const char*, std::size_t, char**) = nullptr;
   void (*unload)(void*) = nullptr;
   int (*info)(void*, int) = nullptr;
@@ -230,7 +320,8 @@ const SpmApi& spm_api() {
     if (!handle)
       throw DataError(path, "", "tokenizer.kind",
                       std::string("cannot load the sentencepiece module (set "
-                                  "VLN_SENTENCEPIECE_MODULE to its path): ") + dlerror());
+                                  "VLN_SENTENCEPIECE_MODULE to its path): ") +
+                          dlerror());
     SpmApi a;
     bind(handle, "vln_spm_free", a.free_buffer, path);
     bind(handle, "vln_spm_train", a.train, path);
@@ -307,8 +398,8 @@ SentencePieceTokenizer SentencePieceTokenizer::train(const std::vector<std::stri
   char* proto = nullptr;
   char* error = nullptr;
   std::size_t proto_len = 0;
-  if (api.train(sentence_ptrs.data(), sentence_ptrs.size(), keys.data(), values.data(),
-                keys.size(), &proto, &proto_len, &error) != 0)
+  if (api.train(sentence_ptrs.data(), sentence_ptrs.size(), keys.data(), values.data(), keys.size(),
+                &proto, &proto_len, &error) != 0)
     throw DataError("tokenizer", "", "tokenizer.vocab_size",
                     "sentencepiece training failed: " + api.take_error(error));
   std::string model(proto, proto_len);
@@ -336,7 +427,9 @@ SentencePieceTokenizer SentencePieceTokenizer::load(const std::string& path) {
   return from_bytes(io::read_file(path), path);
 }
 
-int SentencePieceTokenizer::vocab_size() const { return impl_->pieces; }
+int SentencePieceTokenizer::vocab_size() const {
+  return impl_->pieces;
+}
 
 std::vector<int> SentencePieceTokenizer::encode(std::string_view text) const {
   std::string normalised;
@@ -367,7 +460,13 @@ std::string SentencePieceTokenizer::decode(const std::vector<int>& ids) const {
   return out;
 }
 
-std::string SentencePieceTokenizer::serialize() const { return impl_->bytes; }
+std::vector<std::string> SentencePieceTokenizer::tokens(const std::vector<int>& ids) const {
+  return split_sentence(decode(ids));
+}
+
+std::string SentencePieceTokenizer::serialize() const {
+  return impl_->bytes;
+}
 
 // ---- helpers ------------------------------------------------------------------------------
 std::vector<std::int64_t> encode_seq2seq(const Tokenizer& tokenizer, std::string_view text,
@@ -380,8 +479,9 @@ std::vector<std::int64_t> encode_seq2seq(const Tokenizer& tokenizer, std::string
   return out;
 }
 
-std::unique_ptr<Tokenizer> load_tokenizer(const std::string& kind, const std::string& path) {
-  if (kind == "word") return std::make_unique<WordTokenizer>(WordTokenizer::load(path));
+std::unique_ptr<Tokenizer> load_tokenizer(const std::string& kind, const std::string& path,
+                                          VocabularyConvention convention) {
+  if (kind == "word") return std::make_unique<WordTokenizer>(WordTokenizer::load(path, convention));
   if (kind == "sentencepiece")
     return std::make_unique<SentencePieceTokenizer>(SentencePieceTokenizer::load(path));
   throw DataError(path, "", "tokenizer.kind",

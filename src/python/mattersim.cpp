@@ -12,9 +12,12 @@
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
 
+#include <climits>
+#include <cmath>
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -59,10 +62,66 @@ std::shared_ptr<const sim::NavigableCache> shared_world(const std::string& dir,
 
 enum class Generation { kNotStarted, kV01, kV02 };
 
+// A 0-d numpy array is a scalar to MatterSim's binding (it converts through __index__ /
+// __float__), though it also passes as a sequence.
+bool is_zero_dim_array(const py::handle& value) {
+  return py::hasattr(value, "ndim") && py::hasattr(value, "shape") &&
+         py::int_(value.attr("ndim")).cast<long>() == 0;
+}
+
 // A list-like argument (v0.2 form), as opposed to a scalar (v0.1 form).
 bool is_list_like(const py::handle& value) {
   return py::isinstance<py::sequence>(value) && !py::isinstance<py::str>(value) &&
-         !py::isinstance<py::bytes>(value);
+         !py::isinstance<py::bytes>(value) && !is_zero_dim_array(value);
+}
+
+std::string type_name(const py::handle& value) {
+  return py::str(py::type::of(value).attr("__name__")).cast<std::string>();
+}
+
+// An integer argument as MatterSim's binding converts it to a C int (anything with __index__:
+// int, bool, numpy integers and 0-d integer arrays; never a float); TypeError otherwise, as the
+// binding raises, naming the call, the argument and, for a value that does not fit, the range.
+long long integer_argument(const py::handle& value, const char* call, const std::string& name) {
+  constexpr long long low = INT_MIN, high = INT_MAX;
+  if (PyFloat_Check(value.ptr()) || !PyIndex_Check(value.ptr()))
+    throw py::type_error(std::string(call) + ": argument '" + name + "': expected int, got " +
+                         type_name(value));
+  const py::int_ index = py::reinterpret_steal<py::int_>(PyNumber_Index(value.ptr()));
+  if (!index) {  // e.g. a 0-d float array, whose __index__ refuses
+    PyErr_Clear();
+    throw py::type_error(std::string(call) + ": argument '" + name + "': expected int, got " +
+                         type_name(value));
+  }
+  int overflow = 0;
+  const long long v = PyLong_AsLongLongAndOverflow(index.ptr(), &overflow);
+  if (overflow != 0 || v < low || v > high)
+    throw py::type_error(std::string(call) + ": argument '" + name + "': " +
+                         py::repr(index).cast<std::string>() + " is out of range (expected an int " +
+                         "from " + std::to_string(low) + " to " + std::to_string(high) + ")");
+  return v;
+}
+
+std::vector<int> integer_list(const py::object& values, const char* call, const char* name) {
+  std::vector<int> out;
+  std::size_t i = 0;
+  for (const auto& v : values)
+    out.push_back(static_cast<int>(
+        integer_argument(v, call, std::string(name) + "[" + std::to_string(i++) + "]")));
+  return out;
+}
+
+// A setter's value that the simulator cannot use, refused when it is set (not at init()).
+void require_config(bool ok, const char* setter, const std::string& problem) {
+  if (!ok) throw DataError(setter, "", "value", problem);
+}
+
+// MatterSim's NavGraph generator: one per process (a magic static), seeded by the first
+// simulator that reaches it with that simulator's setSeed value (default 1).
+std::default_random_engine& viewpoint_generator(int seed) {
+  static std::default_random_engine generator(
+      static_cast<std::default_random_engine::result_type>(seed));
+  return generator;
 }
 
 // `value` as a T; a value of the wrong type raises TypeError naming the call and the argument.
@@ -87,19 +146,38 @@ class MatterSimulator {
     cfg_.discretized = false;
   }
 
-  void setCameraResolution(int width, int height) {
+  void setCameraResolution(const py::object& width, const py::object& height) {
     require_not_started("setCameraResolution");
-    cfg_.width = width;
-    cfg_.height = height;
+    constexpr const char* kCall = "setCameraResolution";
+    const auto w = integer_argument(width, kCall, "width"),
+               h = integer_argument(height, kCall, "height");
+    require_config(w > 0 && h > 0, kCall,
+                   "expected a width and a height > 0 pixels, got " + std::to_string(w) + " x " +
+                       std::to_string(h));
+    cfg_.width = static_cast<int>(w);
+    cfg_.height = static_cast<int>(h);
   }
   void setCameraVFOV(double vfov) {
     require_not_started("setCameraVFOV");
+    require_config(
+        vfov > 0.0 && vfov < M_PI, "setCameraVFOV",
+        "expected radians in (0, pi), got " + py::repr(py::float_(vfov)).cast<std::string>());
     cfg_.vfov = vfov;
   }
-  void setElevationLimits(double min_elevation, double max_elevation) {
+  // MatterSim's own contract: false (limits unchanged) for a min outside (-pi/2, 0) or a max
+  // outside (0, pi/2).
+  bool setElevationLimits(double min_elevation, double max_elevation) {
     require_not_started("setElevationLimits");
+    if (!(min_elevation < 0.0 && min_elevation > -M_PI / 2 && max_elevation > 0.0 &&
+          max_elevation < M_PI / 2))
+      return false;
     cfg_.min_elevation = min_elevation;
     cfg_.max_elevation = max_elevation;
+    return true;
+  }
+  void setSeed(const py::object& seed) {
+    require_not_started("setSeed");
+    seed_ = static_cast<int>(integer_argument(seed, "setSeed", "seed"));
   }
   void setDiscretizedViewingAngles(bool discretized) {
     require_not_started("setDiscretizedViewingAngles");
@@ -121,12 +199,16 @@ class MatterSimulator {
     require_not_started("setPreloadingEnabled");
     preload_ = preload;
   }
-  void setBatchSize(int batch_size) {
+  /// At most kMaxBatch agents: each holds a state, so a batch of 2^40 cannot be allocated.
+  static constexpr long long kMaxBatch = 1 << 20;
+  void setBatchSize(const py::object& batch_size) {
     require_not_started("setBatchSize");
-    if (batch_size < 1)
-      throw DataError("setBatchSize", "", "batchSize",
-                      "expected >= 1, got " + std::to_string(batch_size));
-    batch_size_ = static_cast<std::size_t>(batch_size);
+    const auto size = integer_argument(batch_size, "setBatchSize", "size");
+    if (size < 1 || size > kMaxBatch)
+      throw DataError(
+          "setBatchSize", "", "batchSize",
+          "expected 1 to " + std::to_string(kMaxBatch) + " agents, got " + std::to_string(size));
+    batch_size_ = static_cast<std::size_t>(size);
   }
   void setCacheSize(int /*size*/) { require_not_started("setCacheSize"); }  // textures only
   void setNavGraphPath(const std::string& path) {
@@ -157,6 +239,7 @@ class MatterSimulator {
     require_form("newEpisode", lists, "newEpisode(scanId, viewpointId, heading, elevation)",
                  "newEpisode([scanId, ...], [viewpointId, ...], [heading, ...], [elevation, ...])");
     constexpr const char* kCall = "newEpisode";
+    viewpoint_generator(seed_);  // MatterSim's NavGraph (and its generator) exists from here
     if (lists)
       sim_->newEpisode(
           argument<std::vector<std::string>>(scan_id, kCall, "scanId", "a list of str"),
@@ -177,13 +260,36 @@ class MatterSimulator {
     constexpr const char* kCall = "makeAction";
     if (lists)
       sim_->makeAction(
-          argument<std::vector<int>>(index, kCall, "index", "a list of int"),
+          integer_list(index, kCall, "index"),
           argument<std::vector<double>>(heading, kCall, "heading", "a list of float"),
           argument<std::vector<double>>(elevation, kCall, "elevation", "a list of float"));
     else
-      sim_->makeAction(0, argument<int>(index, kCall, "index", "int"),
+      sim_->makeAction(0, static_cast<int>(integer_argument(index, kCall, "index")),
                        argument<double>(heading, kCall, "heading", "float"),
                        argument<double>(elevation, kCall, "elevation", "float"));
+  }
+
+  // MatterSim HEAD: per scan a random included viewpoint (the process's NavGraph generator:
+  // uniform over the scan's records, then on to the next included one) and a random heading in
+  // [0, 2 pi) from a generator created afresh for the call; elevation 0. v0.2 form only.
+  void newRandomEpisode(const py::object& scan_ids) {
+    require_started("newRandomEpisode");
+    if (generation_ != Generation::kV02 || !is_list_like(scan_ids))
+      throw py::type_error(
+          "newRandomEpisode([scanId, ...]): MatterSim v0.2's call (setBatchSize(n), "
+          "initialize()), one scan per batch item; MatterSim v0.1 has no newRandomEpisode");
+    const auto scans =
+        argument<std::vector<std::string>>(scan_ids, "newRandomEpisode", "scanId", "a list of str");
+    auto& viewpoints = viewpoint_generator(seed_);
+    std::default_random_engine headings;
+    std::uniform_real_distribution<double> heading(0.0, M_PI * 2.0);
+    std::vector<std::string> ids;
+    std::vector<double> heading_values;
+    for (const auto& scan : scans) {
+      ids.push_back(random_viewpoint(scan, viewpoints));
+      heading_values.push_back(heading(headings));
+    }
+    sim_->newEpisode(scans, ids, heading_values, std::vector<double>(scans.size(), 0.0));
   }
 
   // Copies: a state an agent keeps does not change under a later action, as in MatterSim.
@@ -224,6 +330,20 @@ class MatterSimulator {
                            v01_form);
   }
 
+  const std::string& random_viewpoint(const std::string& scan,
+                                      std::default_random_engine& generator) {
+    const auto& graph = sim_->cache().graphs().scan(scan);
+    std::uniform_int_distribution<int> start(0, static_cast<int>(graph.size()) - 1);
+    const auto first = static_cast<std::size_t>(start(generator));
+    for (std::size_t ix = first;;) {
+      if (graph.included(ix)) return graph.id(ix);
+      if (++ix >= graph.size()) ix = 0;
+      if (ix == first)
+        throw DataError(graph.source(), "", "included",
+                        "scan " + scan + " has no included viewpoint");
+    }
+  }
+
   std::string connectivity_dir() const {
     if (!nav_graph_path_.empty()) return nav_graph_path_;
     if (!dataset_path_.empty()) return data::Dataset(dataset_path_).connectivity_dir();
@@ -256,6 +376,7 @@ class MatterSimulator {
   sim::SimConfig cfg_;
   std::string nav_graph_path_, dataset_path_;
   std::size_t batch_size_ = 1;
+  int seed_ = 1;  // MatterSim's randomSeed default
   bool rendering_ = true, depth_ = false, restricted_ = true, preload_ = false;
   Generation generation_ = Generation::kNotStarted;
   std::unique_ptr<sim::Simulator> sim_;
@@ -334,6 +455,9 @@ void bind_mattersim(py::module_& m) {
       .def("setPreloadingEnabled", &S::setPreloadingEnabled, py::arg("value"),
            "load every scan of scans.txt and its navigable tables at init")
       .def("setBatchSize", &S::setBatchSize, py::arg("size"), "v0.2 (initialize) only")
+      .def("setSeed", &S::setSeed, py::arg("seed"),
+           "newRandomEpisode's viewpoint generator seed (default 1; MatterSim: the process's first "
+           "simulator seeds it)")
       .def("setCacheSize", &S::setCacheSize, py::arg("size"), "accepted; textures only")
       .def("setNavGraphPath", &S::setNavGraphPath, py::arg("path"),
            "connectivity directory (scans.txt + <scan>_connectivity.json); default "
@@ -346,6 +470,8 @@ void bind_mattersim(py::module_& m) {
       .def("newEpisode", &S::newEpisode, py::arg("scanId"), py::arg("viewpointId"),
            py::arg("heading"), py::arg("elevation"))
       .def("makeAction", &S::makeAction, py::arg("index"), py::arg("heading"), py::arg("elevation"))
+      .def("newRandomEpisode", &S::newRandomEpisode, py::arg("scanId"),
+           "v0.2: a random included viewpoint and heading per scan, elevation 0")
       .def("getState", &S::getState);
 }
 

@@ -174,6 +174,9 @@ ObjectFacts facts_of(const House& house, const Object& o) {
   return f;
 }
 
+// Every draw from the generator is a statement of its own: C++ leaves the order in which the
+// operands of `a + b` are evaluated unspecified, so two draws in one expression give a world
+// that depends on the compiler. The statements keep the order the first worlds were made in.
 class Writer {
  public:
   Writer(const House& house, Rng& rng) : house_(house), rng_(rng) {}
@@ -224,10 +227,12 @@ class Writer {
     }
     std::string text = "the " + size + room_word(id);
     if (chance(0.1)) {
-      text += pick({" with the ", " with "}) + colour_word(r.wall_colour) +
-              pick({" walls", " painted walls"});
+      const std::string walls = pick({" walls", " painted walls"});
+      const std::string colour = colour_word(r.wall_colour);
+      text += pick({" with the ", " with "}) + colour + walls;
     } else if (chance(0.06)) {
-      text += " with the " + colour_word(r.floor_colour) + pick({" floor", " flooring"});
+      const std::string floor = pick({" floor", " flooring"});
+      text += " with the " + colour_word(r.floor_colour) + floor;
     }
     return text;
   }
@@ -236,7 +241,8 @@ class Writer {
     if (from >= 0 && house_.rooms[static_cast<std::size_t>(from)].type ==
                          house_.rooms[static_cast<std::size_t>(to)].type) {
       out_->rooms.push_back(to);
-      return pick({"another ", "the next ", "a second ", "the other "}) + room_word(to);
+      const std::string word = room_word(to);
+      return pick({"another ", "the next ", "a second ", "the other "}) + word;
     }
     return room(to);
   }
@@ -289,7 +295,8 @@ class Writer {
                                        " in the center of the room"});
       if (details.empty() || chance(0.3)) {
         out_->rooms.push_back(o.room);
-        details = {pick({" in the ", " inside the "}) + room_word(o.room)};
+        const std::string room = room_word(o.room);
+        details = {pick({" in the ", " inside the "}) + room};
       }
       text += pick(details);
     }
@@ -700,20 +707,22 @@ void word_start(Draft& d, const Event& e, int start_room) {
   if (e.object >= 0 && rng.bernoulli(e.side == Side::Ahead ? 0.85 : 0.3)) {
     named.insert(e.object);
     if (e.side == Side::Ahead) {
-      c = straight
-              ? w.pick({"walk towards ", "head towards ", "go toward ", "make your way towards ",
-                        "walk in the direction of "}) +
-                    w.object(e.object, false)
-              : c + w.pick({" to face ", " towards ", " and face "}) + w.object(e.object, false);
+      const std::string obj = w.object(e.object, false);
+      c = straight ? w.pick({"walk towards ", "head towards ", "go toward ",
+                             "make your way towards ", "walk in the direction of "}) +
+                         obj
+                   : c + w.pick({" to face ", " towards ", " and face "}) + obj;
     } else if (straight) {
-      c = "with " + w.object(e.object, false) + w.side(e.side) + ", " + c;
+      const std::string side = w.side(e.side);
+      c = "with " + w.object(e.object, false) + side + ", " + c;
     } else {
-      c += w.pick({" so that ", " so ", " until "}) + w.object(e.object, false) + " is" +
-           w.side(e.side);
+      const std::string side = w.side(e.side);
+      const std::string obj = w.object(e.object, false);
+      c += w.pick({" so that ", " so ", " until "}) + obj + " is" + side;
     }
   } else if (start_room >= 0 && rng.bernoulli(0.15)) {
-    c = w.pick({"starting in ", "from ", "standing in ", "beginning in "}) + w.room(start_room) +
-        ", " + c;
+    const std::string room = w.room(start_room);
+    c = w.pick({"starting in ", "from ", "standing in ", "beginning in "}) + room + ", " + c;
   }
   if (straight && e.object < 0 && rng.bernoulli(0.25)) {
     std::string d = w.distance(e.run);
@@ -755,9 +764,10 @@ void word_turn(Draft& d, const Event& e) {
       t += w.pick({" just after ", " right after "}) + obj;
   } else if (e.toward >= 0 && !named.count(e.toward) && rng.bernoulli(0.6)) {
     named.insert(e.toward);
+    const std::string obj = w.object(e.toward, false);
     t += w.pick({" towards ", " to face ", " and head towards ", " and walk towards ", " and face ",
                  " in the direction of "}) +
-         w.object(e.toward, false);
+         obj;
   } else if (rng.bernoulli(0.2)) {
     std::string d = w.distance(e.run);
     if (!d.empty()) t = rng.bernoulli(0.5) ? "after " + d + ", " + t : t + " after " + d;
@@ -777,16 +787,19 @@ void word_pass(Draft& d, const Event& e) {
   std::string obj = w.object(e.object);
   if (e.side != Side::Ahead && rng.bernoulli(0.5)) {
     double form = rng.uniform();
-    if (form < 0.6)
+    if (form < 0.6) {
+      const std::string side = w.side(e.side);
       rec.text = w.pick({"walk past ", "go past ", "continue past ", "pass ", "walk by ",
                          "move past ", "keep walking past ", "head past ", "walk right past ",
                          "go straight past ", "pass right by ", "stroll past "}) +
-                 obj + w.side(e.side);
-    else if (form < 0.8)
-      rec.text = "keep " + obj + w.side(e.side) + w.pick({"", " as you walk", " as you go"});
-    else
-      rec.text =
-          w.pick({"you will pass ", "you should pass ", "you will see "}) + obj + w.side(e.side);
+                 obj + side;
+    } else if (form < 0.8) {
+      const std::string tail = w.pick({"", " as you walk", " as you go"});
+      rec.text = "keep " + obj + w.side(e.side) + tail;
+    } else {
+      const std::string side = w.side(e.side);
+      rec.text = w.pick({"you will pass ", "you should pass ", "you will see "}) + obj + side;
+    }
   } else if (e.side == Side::Ahead && rng.bernoulli(0.5)) {
     rec.text =
         w.pick({"walk towards ", "head towards ", "go toward ", "move toward ",
@@ -920,11 +933,12 @@ void word_stop(Draft& d, const Event& e) {
                 "stand in the doorway", "stop in the door frame", "wait at the door",
                 "stop at the entrance", "halt in the doorway"});
   } else if (e.to_room >= 0) {
+    const std::string room = w.room(e.to_room);
     c = w.pick({"stop once you are in ", "wait in ", "stop inside ", "stop in ",
                 "stop after entering ", "wait inside ", "stand in ", "halt in ",
                 "stop as soon as you enter ", "come to a stop in ", "remain in ", "pause in ",
                 "stay in "}) +
-        w.room(e.to_room);
+        room;
   } else {
     c = w.pick({"stop", "wait there", "stop there"});
   }

@@ -179,29 +179,84 @@ TEST_F(EnvDropSpeakerTinyWorld, TeacherForcedLossStartsNearUniformFallsAndReache
   EXPECT_LT(last, 0.7 * first) << "first " << first << " last " << last;
 }
 
-TEST_F(EnvDropSpeakerTinyWorld, GreedyNeverWritesUnkAndStopsAt120Tokens) {
+// EnvDrop's shrink: a leading <BOS> dropped, the words up to <EOS>, none when <EOS> never came.
+TEST(SpeakerDecodingRule, EnvDropShrinksAndSpeakerFollowerKeeps) {
+  agents::Recipe recipe;
+  recipe.speaker_rule = "reference";
+  const auto tokenizer = data::WordTokenizer::build({"walk left walk left"}, 1);
+  const auto bos = tokenizer.bos_id();
+  const auto envdrop =
+      agents::speaker_decoding_rule(recipe, tokenizer, agents::SpeakerCodeBase::kEnvDrop);
+  EXPECT_EQ(envdrop.forbidden, std::vector<std::int64_t>{tokenizer.unk_id()});
+  using Ids = std::vector<std::int64_t>;
+  EXPECT_EQ(agents::finish_instruction({bos, 4, 5}, true, envdrop), (Ids{4, 5}));
+  EXPECT_EQ(agents::finish_instruction({4, bos, 0}, true, envdrop), (Ids{4, bos, 0}));
+  EXPECT_EQ(agents::finish_instruction({4, 5}, false, envdrop), Ids{});
+  const auto follower =
+      agents::speaker_decoding_rule(recipe, tokenizer, agents::SpeakerCodeBase::kSpeakerFollower);
+  EXPECT_TRUE(follower.forbidden.empty());
+  EXPECT_EQ(agents::finish_instruction({bos, 4}, false, follower), (Ids{bos, 4}));
+  recipe.speaker_rule = "strict";
+  const auto strict =
+      agents::speaker_decoding_rule(recipe, tokenizer, agents::SpeakerCodeBase::kEnvDrop);
+  EXPECT_EQ(strict.forbidden, (Ids{tokenizer.unk_id(), tokenizer.pad_id(), bos}));
+  EXPECT_EQ(agents::finish_instruction({4, 5}, false, strict), (Ids{4, 5}));
+  // Speaker-Follower's start token is the word at id 3: strict does not forbid a word.
+  const data::WordTokenizer sf({"<PAD>", "<UNK>", "<EOS>", "the", "walk"}, "sf",
+                               data::VocabularyConvention::kSpeakerFollower);
+  EXPECT_EQ(agents::speaker_decoding_rule(recipe, sf, agents::SpeakerCodeBase::kSpeakerFollower)
+                .forbidden,
+            (Ids{sf.unk_id(), sf.pad_id()}));
+}
+
+// EnvDrop's infer_batch masks only <UNK>; its shrink empties an instruction without <EOS>.
+TEST_F(EnvDropSpeakerTinyWorld, GreedyAsEnvDropMasksOnlyUnkAndShrinksUnfinishedToEmpty) {
   agents::Workspace ws(recipe());
   agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
   {
     torch::NoGradGuard no_grad;
     auto bias = projection_bias(agent);
     bias[ws.tokenizer->unk_id()] = 1e4;   // the model's favourite word is <UNK> ...
+    bias[ws.tokenizer->bos_id()] = 1e3;   // ... then <BOS> ...
     bias[ws.tokenizer->eos_id()] = -1e4;  // ... and it never wants to stop
   }
-  const auto ids = agent.generate(batch(ws, 4));
-  ASSERT_EQ(ids.size(), 4u);
-  for (const auto& sentence : ids) {
-    EXPECT_EQ(sentence.size(), static_cast<std::size_t>(agents::EnvDropSpeakerAgent::kMaxDecode));
-    for (auto id : sentence) {
+  const auto rows = agent.generate(batch(ws, 4));
+  ASSERT_EQ(rows.size(), 4u);
+  for (const auto& row : rows) {
+    EXPECT_FALSE(row.ended);
+    ASSERT_EQ(row.ids.size(), static_cast<std::size_t>(agents::EnvDropSpeakerAgent::kMaxDecode));
+    for (auto id : row.ids) EXPECT_EQ(id, ws.tokenizer->bos_id());  // allowed, as in EnvDrop
+  }
+  for (const auto& words : agent.describe(batch(ws, 4), {})) EXPECT_TRUE(words.empty());
+}
+
+TEST_F(EnvDropSpeakerTinyWorld, StrictRuleNeverWritesSpecialsAndKeepsUnfinishedWords) {
+  agents::Workspace ws(recipe({"decode.speaker_rule=strict"}));
+  agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
+  {
+    torch::NoGradGuard no_grad;
+    auto bias = projection_bias(agent);
+    bias[ws.tokenizer->unk_id()] = 1e4;
+    bias[ws.tokenizer->pad_id()] = 1e4;
+    bias[ws.tokenizer->bos_id()] = 1e4;
+    bias[ws.tokenizer->eos_id()] = -1e4;
+  }
+  const auto rows = agent.generate(batch(ws, 4));
+  for (const auto& row : rows) {
+    ASSERT_EQ(row.ids.size(), static_cast<std::size_t>(agents::EnvDropSpeakerAgent::kMaxDecode));
+    for (auto id : row.ids) {
       EXPECT_NE(id, ws.tokenizer->unk_id());
       EXPECT_NE(id, ws.tokenizer->pad_id());
       EXPECT_NE(id, ws.tokenizer->bos_id());
     }
   }
+  for (const auto& words : agent.describe(batch(ws, 4), {}))
+    EXPECT_EQ(words.size(), static_cast<std::size_t>(agents::EnvDropSpeakerAgent::kMaxDecode));
 }
 
+// A speaker trained briefly rarely ends within 120 words; the strict rule keeps those words.
 TEST_F(EnvDropSpeakerTinyWorld, TrainedGreedyDecodingWritesInstructions) {
-  agents::Workspace ws(recipe());
+  agents::Workspace ws(recipe({"decode.speaker_rule=strict"}));
   agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
   train(agent, ws, 40);
   const auto episodes = batch(ws, 8);

@@ -69,6 +69,94 @@ TEST(WordTokenizer, SaveLoadRoundTripAndErrors) {
   fs::remove(path);
 }
 
+// ---- The reference code bases' vocabularies (digest 2.4, 9): ids are the file's lines --------
+namespace {
+using vln::data::VocabularyConvention;
+const Tokens kMatterSimFile = {"<PAD>", "<UNK>", "<EOS>", "the", "walk", "left"};
+
+std::string write_vocab(const Tokens& lines) {
+  auto path = (fs::temp_directory_path() / "vln_test_reference_vocab.txt").string();
+  std::ofstream out(path);
+  for (const auto& l : lines) out << l << "\n";
+  return path;
+}
+
+// The DataError's record of loading `lines` under `convention`, or "" when it loads.
+std::string refusal(const Tokens& lines, VocabularyConvention convention) {
+  try {
+    vln::data::WordTokenizer::load(write_vocab(lines), convention);
+    return "";
+  } catch (const vln::DataError& e) {
+    return e.record();
+  }
+}
+}  // namespace
+
+TEST(ReferenceVocabulary, MatterSimHasNoStartTokenAndKeepsTheFileIds) {
+  auto tok =
+      vln::data::WordTokenizer::load(write_vocab(kMatterSimFile), VocabularyConvention::kMatterSim);
+  EXPECT_EQ(tok.vocab_size(), 6);  // the file's lines, nothing appended
+  EXPECT_FALSE(tok.has_start_token());
+  EXPECT_EQ(tok.bos_id(), -1);
+  EXPECT_EQ(vln::data::encode_seq2seq(tok, "walk the left"),
+            (std::vector<std::int64_t>{5, 3, 4, 2}));
+  EXPECT_EQ(tok.serialize(), "<PAD>\n<UNK>\n<EOS>\nthe\nwalk\nleft\n");
+  // A <BOS> anywhere: not a file MatterSim's build_vocab wrote (ids would be shifted).
+  EXPECT_EQ(refusal({"<PAD>", "<UNK>", "<EOS>", "<BOS>", "the"}, VocabularyConvention::kMatterSim),
+            "line 4");
+  EXPECT_EQ(refusal({"<PAD>", "<UNK>", "<EOS>", "the", "<BOS>"}, VocabularyConvention::kMatterSim),
+            "line 5");
+}
+
+TEST(ReferenceVocabulary, SpeakerFollowerFeedsIdThreeWhateverWordItIs) {
+  auto tok = vln::data::WordTokenizer::load(write_vocab(kMatterSimFile),
+                                            VocabularyConvention::kSpeakerFollower);
+  EXPECT_EQ(tok.vocab_size(), 6);
+  EXPECT_EQ(tok.bos_id(), 3);                 // "the": SF's vocab_bos_idx
+  EXPECT_EQ(tok.decode({3, 4}), "the walk");  // a word, not a special to skip
+  EXPECT_EQ(tok.tokens({3, 1, 4}), (Tokens{"the", "<UNK>", "walk"}));
+  // SF's own build_vocab writes <BOS> at index 3; anywhere else the file is not SF's.
+  auto own = vln::data::WordTokenizer::load(write_vocab({"<PAD>", "<UNK>", "<EOS>", "<BOS>", "x"}),
+                                            VocabularyConvention::kSpeakerFollower);
+  EXPECT_EQ(own.bos_id(), 3);
+  EXPECT_EQ(
+      refusal({"<PAD>", "<UNK>", "<EOS>", "x", "<BOS>"}, VocabularyConvention::kSpeakerFollower),
+      "line 5");
+}
+
+TEST(ReferenceVocabulary, EnvDropAppendsStartTokenAndSavesTheFileItRead) {
+  const auto path = write_vocab(kMatterSimFile);
+  auto tok = vln::data::WordTokenizer::load(path, VocabularyConvention::kEnvDrop);
+  EXPECT_EQ(tok.vocab_size(), 7);  // len(vocab) + 1
+  EXPECT_EQ(tok.bos_id(), 6);
+  EXPECT_EQ(tok.serialize(), "<PAD>\n<UNK>\n<EOS>\nthe\nwalk\nleft\n");  // reloads the same
+  tok.save(path);
+  EXPECT_EQ(vln::data::WordTokenizer::load(path, VocabularyConvention::kEnvDrop).vocab(),
+            tok.vocab());
+  EXPECT_EQ(refusal({"<PAD>", "<UNK>", "<EOS>", "the", "<BOS>"}, VocabularyConvention::kEnvDrop),
+            "line 5");
+}
+
+TEST(ReferenceVocabulary, SpecialsMustSitWhereEveryCodeBasePutsThem) {
+  for (auto convention : {VocabularyConvention::kVln, VocabularyConvention::kMatterSim,
+                          VocabularyConvention::kSpeakerFollower, VocabularyConvention::kEnvDrop}) {
+    EXPECT_EQ(refusal({"<UNK>", "<PAD>", "<EOS>", "the"}, convention), "line 1");
+    EXPECT_EQ(refusal({"<PAD>", "<UNK>", "the", "<EOS>"}, convention), "line 3");
+    EXPECT_EQ(refusal({"<PAD>", "<UNK>", "<EOS>", "the", "", "walk"}, convention), "line 5");
+  }
+  EXPECT_EQ(vln::data::parse_vocabulary_convention("mattersim", "r"),
+            VocabularyConvention::kMatterSim);
+  EXPECT_THROW(vln::data::parse_vocabulary_convention("r2r", "r"), vln::DataError);
+}
+
+TEST(WordTokenizer, TokensKeepSpecialsAndPunctuationOnePerId) {
+  const vln::data::WordTokenizer tok({"<PAD>", "<UNK>", "<EOS>", "walk", ",", "."});
+  const int comma = 4, dot = 5;
+  // Joining and re-splitting would merge ", ," into one token and break "<UNK>" into three.
+  EXPECT_EQ(tok.tokens({comma, comma, dot, 1}), (Tokens{",", ",", ".", "<UNK>"}));
+  EXPECT_EQ(tok.tokens({tok.bos_id(), 0}), (Tokens{"<BOS>", "<PAD>"}));
+}
+
 TEST(SentencePiece, TrainDeterministicRoundTrip) {
   std::vector<std::string> sentences;
   const char* templates[] = {"walk past the %s and turn left", "go into the %s and stop",
@@ -116,8 +204,8 @@ TEST(WordTokenizerR2R, TrainVocabularyMatchesReferenceCount) {
   auto tok = vln::data::WordTokenizer::build(sentences, 5);
   EXPECT_EQ(tok.word_count(), 987);
   EXPECT_EQ(tok.vocab_size(), 991);  // 3 specials + 987 words + <BOS>
-  const Tokens first = {"<PAD>", "<UNK>", "<EOS>", "the", ".", "and", "walk", "turn", "left",
-                        "right", "to", "go", "of"};
+  const Tokens first = {"<PAD>", "<UNK>", "<EOS>", "the", ".",  "and", "walk",
+                        "turn",  "left",  "right", "to",  "go", "of"};
   EXPECT_EQ(Tokens(tok.vocab().begin(), tok.vocab().begin() + 13), first);
   EXPECT_EQ(tok.vocab()[989], "body");
   EXPECT_EQ(tok.vocab()[990], "<BOS>");

@@ -7,6 +7,8 @@ usage: test_mattersim_errors.py GRAPH_FIXTURE_DIR DATASET_DIR
 import math
 import sys
 
+import numpy as np
+
 import MatterSim
 import vln
 from support import check, fail, make_sim
@@ -55,7 +57,102 @@ def check_data_errors(graphs):
     batch = make_sim(graphs, batch_size=2)
     raises(vln.DataError, lambda: batch.newEpisode(["six"], ["a0"], [0], [0]), "batch size")
     raises(vln.DataError, lambda: make_sim("/nonexistent/graphs"), "/nonexistent/graphs")
-    raises(vln.DataError, lambda: MatterSim.Simulator().setBatchSize(0), "expected >= 1")
+    raises(vln.DataError, lambda: MatterSim.Simulator().setBatchSize(0), "expected 1 to")
+    raises(TypeError, lambda: MatterSim.Simulator().setBatchSize(2 ** 40), "argument 'size'",
+           "out of range")
+    raises(TypeError, lambda: sim.makeAction(2 ** 40, 0, 0), "argument 'index'", "out of range")
+    raises(TypeError, lambda: sim.makeAction(-2 ** 31 - 1, 0, 0), "out of range")
+    v02 = make_sim(graphs, batch_size=1)
+    v02.newEpisode(["six"], ["a0"], [0], [0])
+    raises(TypeError, lambda: v02.makeAction([2 ** 40], [0], [0]), "argument 'index[0]'",
+           "out of range")
+
+
+def check_setters_validate_when_called():
+    sim = MatterSim.Simulator()
+    raises(vln.DataError, lambda: sim.setCameraResolution(-1, 480), "setCameraResolution",
+           "-1 x 480")
+    raises(vln.DataError, lambda: sim.setCameraResolution(640, 0), "> 0 pixels")
+    raises(vln.DataError, lambda: sim.setCameraVFOV(float("nan")), "setCameraVFOV", "nan")
+    raises(vln.DataError, lambda: sim.setCameraVFOV(4.0), "(0, pi)")
+    raises(TypeError, lambda: sim.setCameraResolution(640.5, 480), "argument 'width'")
+    # MatterSim's own contract for elevation limits: False, the limits unchanged.
+    check(sim.setElevationLimits(-0.5, 0.5) is True, "valid elevation limits refused")
+    check(sim.setElevationLimits(0.5, 1.0) is False, "invalid elevation limits accepted")
+
+
+def check_numpy_scalars(graphs):
+    """MatterSim's binding converts numpy scalars and 0-d arrays through __index__/__float__."""
+    v01 = make_sim(graphs)
+    v01.newEpisode("six", "a0", np.array(0.0), np.float64(0))
+    v01.makeAction(np.array(1), np.array(0.0), np.int64(0))
+    check(v01.getState().step == 1, "makeAction with 0-d arrays did not act")
+    raises(TypeError, lambda: v01.makeAction(np.array(1.0), 0, 0), "argument 'index'")
+    v02 = make_sim(graphs, batch_size=2)
+    v02.newEpisode(["six", "six"], ["a0", "a0"], np.zeros(2), [np.array(0.0), 0])
+    v02.makeAction(np.array([1, 0]), [np.array(0.0), 0.0], [0, np.int64(0)])
+    check([s.step for s in v02.getState()] == [1, 1], "list form with numpy values did not act")
+
+
+class MinstdRand0:
+    """libstdc++'s std::default_random_engine (minstd_rand0: x <- 16807 x mod (2^31 - 1)) and
+    the two distributions MatterSim draws from, written from the C++ standard's definitions."""
+    MODULUS, LOW = 2 ** 31 - 1, 1
+
+    def __init__(self, seed=1):
+        self.x = seed % self.MODULUS or 1
+
+    def __call__(self):
+        self.x = self.x * 16807 % self.MODULUS
+        return self.x
+
+    def canonical(self):  # generate_canonical<double, 53>: two draws of a 31-bit engine
+        r = float(self.MODULUS - 1 - self.LOW + 1)
+        total = (self() - self.LOW) + (self() - self.LOW) * r
+        value = total / (r * r)
+        return value if value < 1.0 else math.nextafter(1.0, 0.0)
+
+    def uniform_real(self, a, b):
+        return a + (b - a) * self.canonical()
+
+    def uniform_int(self, a, b):  # libstdc++'s downscaling with rejection
+        engine_range = self.MODULUS - 1 - self.LOW
+        wanted = b - a + 1
+        scaling = engine_range // wanted
+        past = wanted * scaling
+        while True:
+            value = self() - self.LOW
+            if value < past:
+                return a + value // scaling
+
+
+def check_random_episode(graphs):
+    """newRandomEpisode as MatterSim HEAD draws it: viewpoints from the process's NavGraph
+    generator (seed 1 unless setSeed; uniform over the records, then on to the next included
+    one), headings from a generator made afresh for each call; elevation 0."""
+    import json
+    import os
+    with open(os.path.join(graphs, "six_connectivity.json")) as f:
+        records = json.load(f)
+    sim = make_sim(graphs, batch_size=4, discretized=False)  # headings kept as drawn
+    viewpoints = MinstdRand0(1)
+    expected = []
+    for _ in range(2):
+        sim.newRandomEpisode(["six"] * 4)
+        headings = MinstdRand0()
+        for state in sim.getState():
+            ix = viewpoints.uniform_int(0, len(records) - 1)
+            while not records[ix]["included"]:
+                ix = (ix + 1) % len(records)
+            heading = headings.uniform_real(0.0, 2 * math.pi)
+            expected.append((records[ix]["image_id"], heading))
+            check(state.location.viewpointId == records[ix]["image_id"],
+                  "newRandomEpisode viewpoint %s, MatterSim's %s" % (state.location.viewpointId,
+                                                                     records[ix]["image_id"]))
+            check(state.heading == heading and state.elevation == 0.0 and state.step == 0,
+                  "newRandomEpisode heading %r, MatterSim's %r" % (state.heading, heading))
+    check(len({vp for vp, _ in expected}) > 1, "every random start is the same viewpoint")
+    raises(TypeError, lambda: make_sim(graphs).newRandomEpisode(["six"]), "v0.2")
 
 
 def check_generations(graphs):
@@ -86,9 +183,6 @@ def check_unsupported(graphs):
     free = configured(graphs)
     free.setRestrictedNavigation(False)
     raises(RuntimeError, free.init, "setRestrictedNavigation(False)")
-    bad = configured(graphs)
-    bad.setCameraVFOV(4.0)
-    raises(vln.DataError, bad.init, "vfov")
 
 
 def check_states(graphs, dataset):
@@ -127,6 +221,9 @@ def main(graphs, dataset):
     check_generations(graphs)
     check_unsupported(graphs)
     check_states(graphs, dataset)
+    check_setters_validate_when_called()
+    check_numpy_scalars(graphs)
+    check_random_episode(graphs)
     print("MatterSim error paths and API generations: ok")
 
 

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "vln/agents/recipe.hpp"
+#include "vln/agents/reference_weights.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/data/episode.hpp"
 #include "vln/eval/results.hpp"
@@ -97,6 +98,10 @@ class Agent {
       const std::vector<const data::Episode*>& /*episodes*/) {
     return std::nullopt;
   }
+
+  /// Weights a reference code base trained can be imported into this agent (vln_import): its
+  /// layout and probe, or null when it has no reference counterpart.
+  virtual ReferenceWeights* reference_weights() { return nullptr; }
 
   /// Everything a checkpoint saves and loads, by stable names.
   virtual std::vector<NamedModule> modules() = 0;

@@ -1,6 +1,7 @@
 // Training recipes: JSON files in recipes/ (schema documented in docs/recipes.md, generated from
 // the table in recipe.cpp, `vln_train --schema`). A recipe is a JSON object of sections
-// ("agent", "data", "tokenizer", "model", "causal", "train", "ablation") whose keys all have
+// ("agent", "data", "tokenizer", "decode", "model", "causal", "train", "back_translation",
+// "ablation") whose keys all have
 // defaults; a file only states what differs. Unknown keys and wrong types are errors naming the key
 // and the file. Every key can be overridden from the command line: "train.iters=200" (the value is
 // parsed as JSON when it parses, else taken as a string).
@@ -32,16 +33,20 @@ struct Recipe {
   int max_val_episodes = 0;             ///< 0 = all; else the first N episodes of each val split
   std::string augmentation;             ///< R2R file of augmented episodes; "" = none
   // ---- tokenizer
-  std::string tokenizer_kind;       ///< "word" (R2R vocabulary) | "sentencepiece"
-  int vocab_size = 0;               ///< sentencepiece vocabulary size (specials included)
-  int min_count = 5;                ///< word tokenizer: minimum train count
-  int max_instruction_length = 80;  ///< tokens, EOS included (reference 80)
+  std::string tokenizer_kind;        ///< "word" (R2R vocabulary) | "sentencepiece"
+  int vocab_size = 0;                ///< sentencepiece vocabulary size (specials included)
+  int min_count = 5;                 ///< word tokenizer: minimum train count
+  int max_instruction_length = 80;   ///< tokens, EOS included (reference 80)
+  std::string vocabulary;            ///< word vocabulary file; "" = built from the train split
+  std::string tokenizer_convention;  ///< "vln" | "mattersim" | "speaker_follower" | "envdrop"
+  // ---- decoding
+  std::string speaker_rule;  ///< "reference" (as the speaker's code base decodes) | "strict"
   // ---- model
   int word_embedding = 256, action_embedding = 32, hidden = 512;
   std::string word_vectors;         ///< GloVe-format text file; "" = learned word embeddings
   bool freeze_word_vectors = true;  ///< with word_vectors: fixed, no embedding dropout
   double dropout = 0.5;
-  int visual_projection = 0;  ///< 0 = off; else g_t = LayerNorm(ReLU(W f_t)) of this size
+  int visual_projection = 0;     ///< 0 = off; else g_t = LayerNorm(ReLU(W f_t)) of this size
   double feature_dropout = 0.3;  ///< EnvDrop: dropout on the visual part of view/candidate rows
   std::string subout;            ///< EnvDrop encoder init: "max" | "tanh"
   // ---- causal understanding module
@@ -52,17 +57,17 @@ struct Recipe {
   std::string causal_target;  ///< "detached" | "live"
   int causal_diagnostic_interval = 50;  ///< iterations between gradient-ratio measurements
   // ---- optimisation
-  std::string feedback;   ///< "teacher" | "sample" (student forcing) | "argmax"
-  std::string optimizer;  ///< "adam" | "rmsprop" | "sgd"
+  std::string feedback;    ///< "teacher" | "sample" (student forcing) | "argmax"
+  std::string optimizer;   ///< "adam" | "rmsprop" | "sgd"
   double ml_weight = 0.2;  ///< EnvDrop `sample`: weight of the teacher-forced IL loss
   double grad_clip = 0;    ///< gradient-norm clip per agent clip group; 0 = off
-  double momentum = 0;    ///< rmsprop / sgd
+  double momentum = 0;     ///< rmsprop / sgd
   double lr = 1e-4;
   std::string lr_schedule;  ///< "constant" | "linear" (linear decay to 0 at the last iter)
   double weight_decay = 5e-4;
   int batch_size = 100;
   int iters = 5000;
-  int pretrain_iters = 0;  ///< first iterations on train + augmentation (then train only)
+  int pretrain_iters = 0;    ///< first iterations on train + augmentation (then train only)
   int val_interval = 100;    ///< iterations between validations (and `last` checkpoints)
   int max_episode_len = 20;  ///< decoder steps per episode
   std::uint64_t seed = 1;

@@ -20,9 +20,10 @@ namespace vln::agents {
 
 struct Workspace {
   /// Loads the dataset named by the recipe. The tokenizer: `tokenizer_file` if non-empty
-  /// (a run's saved tokenizer), else built (word) or trained (sentencepiece) from the train
-  /// split. Nothing is written: the trainer keeps the tokenizer in the run dir, and the dataset
-  /// stays read-only.
+  /// (a run's saved tokenizer), else recipe.vocabulary if set, else built (word) or trained
+  /// (sentencepiece) from the train split; a word vocabulary's start token placed by
+  /// recipe.tokenizer_convention. Nothing is written: the trainer keeps the tokenizer in the run
+  /// dir, and the dataset stays read-only.
   Workspace(const Recipe& recipe, const std::string& tokenizer_file = "");
 
   Recipe recipe;

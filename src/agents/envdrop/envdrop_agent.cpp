@@ -7,6 +7,7 @@
 #include "vln/agents/envdrop/a2c.hpp"
 #include "vln/agents/envdrop/envdrop_beam.hpp"
 #include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
+#include "vln/agents/speaker_decoding.hpp"
 #include "vln/core/error.hpp"
 #include "vln/geom/angles.hpp"
 
@@ -195,6 +196,7 @@ EnvDropAgent::EnvDropAgent(const Workspace& workspace, torch::Device device)
       env_(std::make_shared<const sim::PanoramaCache>(workspace.nav_cache),
            workspace.features.get(), static_cast<std::size_t>(workspace.recipe.batch_size)) {
   refuse_unsupported_options(recipe_);
+  require_start_token(recipe_, *workspace.tokenizer, kind());  // [BOS] + words + [EOS]
   const auto config = network_config(workspace);
   torch::manual_seed(recipe_.seed);
   model_ = models::EnvDropListener(config);

@@ -5,6 +5,7 @@
 
 #include "vln/agents/causal_stats.hpp"
 #include "vln/agents/eval_scope.hpp"
+#include "vln/agents/speaker_decoding.hpp"
 #include "vln/core/error.hpp"
 #include "vln/data/tokenizer.hpp"
 #include "vln/geom/angles.hpp"
@@ -50,6 +51,8 @@ EnvDropSpeakerAgent::EnvDropSpeakerAgent(const Workspace& workspace, torch::Devi
       env_(std::make_shared<const sim::PanoramaCache>(workspace.nav_cache),
            workspace.features.get(), static_cast<std::size_t>(workspace.recipe.batch_size)) {
   refuse_unsupported_options(recipe_);
+  require_start_token(recipe_, *workspace.tokenizer, kind());
+  decoding_ = speaker_decoding_rule(recipe_, *workspace.tokenizer, SpeakerCodeBase::kEnvDrop);
   const auto config = network_config(workspace);
   torch::manual_seed(recipe_.seed);
   model_ = models::EnvDropSpeakerModel(config);
@@ -214,41 +217,42 @@ std::vector<eval::AgentResult> EnvDropSpeakerAgent::decode(const std::vector<con
                   "vln_eval --run RUN --split S (BLEU), not as a route");
 }
 
-std::vector<std::vector<std::int64_t>> EnvDropSpeakerAgent::generate(
+std::vector<EmittedWords> EnvDropSpeakerAgent::generate(
     const std::vector<const data::Episode*>& episodes, const torch::Tensor& visual_mask) {
   EvalScope eval_mode(*model_);
-  const auto encoded = model_->encoder->forward(read_routes(episodes), visual_mask);
+  return greedy(model_->encoder->forward(read_routes(episodes), visual_mask));
+}
+
+// EnvDrop's infer_batch: from <BOS>, argmax over the words the rule allows, until every row
+// chose <EOS> or kMaxDecode steps.
+std::vector<EmittedWords> EnvDropSpeakerAgent::greedy(
+    const models::EnvDropSpeakerEncoding& encoded) {
   const auto& tokenizer = *workspace_.tokenizer;
-  const auto batch = static_cast<std::int64_t>(episodes.size());
+  const auto batch = encoded.context.size(0);
   auto words = torch::full({batch, 1}, tokenizer.bos_id(),
                            torch::TensorOptions().dtype(torch::kLong).device(device_));
-  // EnvDrop forbids <UNK>; <PAD> and <BOS> are never targets, so they are forbidden too.
-  auto forbidden = torch::tensor({static_cast<std::int64_t>(tokenizer.unk_id()),
-                                  static_cast<std::int64_t>(tokenizer.pad_id()),
-                                  static_cast<std::int64_t>(tokenizer.bos_id())},
-                                 torch::kLong)
-                       .to(device_);
-  std::vector<std::vector<std::int64_t>> out(static_cast<std::size_t>(batch));
-  std::vector<bool> done(out.size(), false);
+  const auto forbidden = torch::tensor(decoding_.forbidden, torch::kLong).to(device_);
+  std::vector<EmittedWords> out(static_cast<std::size_t>(batch));
   std::size_t finished = 0;
   torch::Tensor h, c;
   for (int l = 0; l < kMaxDecode && finished < out.size(); ++l) {
     auto step = model_->decoder->forward(words, encoded, h, c);
     h = step.h;
     c = step.c;
-    auto logits =
-        step.logits.select(1, 0).index_fill(1, forbidden, -std::numeric_limits<float>::infinity());
+    auto logits = step.logits.select(1, 0);
+    if (forbidden.numel() > 0)
+      logits = logits.index_fill(1, forbidden, -std::numeric_limits<float>::infinity());
     words = logits.argmax(1).unsqueeze(1);
     auto cpu = words.to(torch::kCPU);
     auto w = cpu.accessor<std::int64_t, 2>();
     for (std::size_t i = 0; i < out.size(); ++i) {
-      if (done[i]) continue;
+      if (out[i].ended) continue;
       const auto word = w[static_cast<std::int64_t>(i)][0];
       if (word == tokenizer.eos_id()) {
-        done[i] = true;
+        out[i].ended = true;
         ++finished;
       } else {
-        out[i].push_back(word);
+        out[i].ids.push_back(word);
       }
     }
   }
@@ -262,11 +266,26 @@ std::vector<std::vector<std::string>> EnvDropSpeakerAgent::describe(
         "--decode", options.mode, "decode",
         "EnvDrop's speaker decodes greedily (infer_batch), got \"" + options.mode + "\"");
   std::vector<std::vector<std::string>> out;
-  for (const auto& sentence : generate(episodes)) {
-    std::vector<int> as_int(sentence.begin(), sentence.end());
-    out.push_back(data::split_sentence(workspace_.tokenizer->decode(as_int)));
-  }
+  for (const auto& row : generate(episodes)) out.push_back(instruction_tokens(row));
   return out;
+}
+
+std::vector<std::string> EnvDropSpeakerAgent::instruction_tokens(const EmittedWords& row) const {
+  const auto ids = finish_instruction(row.ids, row.ended, decoding_);
+  return workspace_.tokenizer->tokens(std::vector<int>(ids.begin(), ids.end()));
+}
+
+// EnvDrop's back-translation keeps an unfinished instruction (its last word replaced by <EOS>)
+// and reads it up to the first <PAD>; the text is what the listener encodes.
+std::string EnvDropSpeakerAgent::back_translated_text(const EmittedWords& row) const {
+  const auto& tokenizer = *workspace_.tokenizer;
+  std::vector<int> ids(row.ids.begin(), row.ids.end());
+  const auto pad = std::find(ids.begin(), ids.end(), tokenizer.pad_id());
+  if (pad != ids.end())
+    ids.erase(pad, ids.end());
+  else if (!row.ended && !ids.empty())
+    ids.pop_back();
+  return tokenizer.decode(ids);
 }
 
 // In chunks of the environment's capacity (recipe.batch_size); each chunk reads its rows of
@@ -288,9 +307,7 @@ std::vector<std::string> EnvDropSpeakerAgent::instructions(
           visual_mask
               .narrow(0, static_cast<std::int64_t>(start), static_cast<std::int64_t>(end - start))
               .narrow(1, 0, static_cast<std::int64_t>(longest));
-    for (const auto& sentence : generate(part, mask))
-      out.push_back(
-          workspace_.tokenizer->decode(std::vector<int>(sentence.begin(), sentence.end())));
+    for (const auto& row : generate(part, mask)) out.push_back(back_translated_text(row));
   }
   return out;
 }

@@ -29,6 +29,10 @@ SpeakerAgent::SpeakerAgent(const Workspace& workspace, torch::Device device)
       env_(workspace.nav_cache, workspace.features.get(),
            static_cast<std::size_t>(workspace.recipe.batch_size)) {
   refuse_unsupported_sf_options(recipe_, kind());
+  require_start_token(recipe_, *workspace.tokenizer, kind());
+  decoding_ =
+      speaker_decoding_rule(recipe_, *workspace.tokenizer, SpeakerCodeBase::kSpeakerFollower);
+  forbidden_ = torch::tensor(decoding_.forbidden, torch::kLong).to(device);
   const auto config = sf_network_config(workspace, env_.embedding_dim(), kAttentionDim);
   torch::manual_seed(recipe_.seed);
   model_ = models::SpeakerModel(config);
@@ -159,7 +163,10 @@ std::vector<std::vector<std::int64_t>> SpeakerAgent::greedy(const models::Speake
     auto step = model_->decoder->forward(words, h, c, encoded);
     h = step.h;
     c = step.c;
-    words = step.logits.argmax(1);
+    auto logits = step.logits;
+    if (forbidden_.numel() > 0)
+      logits = logits.index_fill(1, forbidden_, -std::numeric_limits<float>::infinity());
+    words = logits.argmax(1);
     auto cpu = words.to(torch::kCPU);
     auto w = cpu.accessor<std::int64_t, 1>();
     for (std::size_t i = 0; i < out.size(); ++i) {
@@ -199,6 +206,8 @@ std::vector<std::vector<std::int64_t>> SpeakerAgent::beam(const models::SpeakerE
   for (int l = 0; l < recipe_.max_instruction_length; ++l) {
     auto step = model_->decoder->forward(words, h, c, e);
     auto log_p = torch::log_softmax(step.logits, 1).to(torch::kCPU, torch::kDouble);
+    if (forbidden_.numel() > 0)
+      log_p.index_fill_(1, forbidden_.to(torch::kCPU), -std::numeric_limits<double>::infinity());
     std::vector<double> base(live.size());
     for (std::size_t s = 0; s < live.size(); ++s) base[s] = live[s].score;
     auto total = log_p + torch::tensor(base, torch::kDouble).unsqueeze(1);
@@ -277,10 +286,8 @@ std::vector<std::vector<std::string>> SpeakerAgent::describe(
       options.mode == "beam" ? beam(encoded, batch, options.beam_size) : greedy(encoded, batch);
   std::vector<std::vector<std::string>> out;
   out.reserve(ids.size());
-  for (const auto& sentence : ids) {
-    std::vector<int> as_int(sentence.begin(), sentence.end());
-    out.push_back(data::split_sentence(workspace_.tokenizer->decode(as_int)));
-  }
+  for (const auto& sentence : ids)
+    out.push_back(workspace_.tokenizer->tokens(std::vector<int>(sentence.begin(), sentence.end())));
   return out;
 }
 

@@ -60,7 +60,7 @@ struct BackTranslation {
   double real_ml_weight = 0.2, augmented_ml_weight = 0.6;  ///< EnvDrop's hard-coded weights
 };
 
-class EnvDropAgent : public Agent {
+class EnvDropAgent : public Agent, public ReferenceWeights {
  public:
   /// Builds the listener (torch::manual_seed(recipe.seed) first) on `device`, its optimisers
   /// and an environment; with causal.enabled the module on causal.attach `attended_view` or
@@ -80,6 +80,13 @@ class EnvDropAgent : public Agent {
   std::vector<NamedOptimizer> optimizers() override;
   std::vector<std::vector<torch::Tensor>> gradient_clip_groups() override;
   nlohmann::json signature() const override;
+  ReferenceWeights* reference_weights() override { return this; }
+  /// EnvDrop's listener checkpoint {encoder, decoder, critic} (envdrop_reference.cpp).
+  ReferenceLayout reference_layout() const override;
+  torch::nn::Module& reference_module() override;
+  /// {"tokens", "lengths"} or {"instruction"}, "angle_input" [B,128], "views" [B,36,R],
+  /// "candidates" [B,K,R]: the first decoder step's logits [B,K].
+  nlohmann::json probe(const nlohmann::json& inputs) override;
 
   models::EnvDropListener& model() { return model_; }
 

@@ -2,8 +2,10 @@
 // vln::models::EnvDropSpeakerModel reading a route through EnvDrop's panoramic environment
 // (sim::PanoramicEnv: at each viewpoint of episode.path the 36 view rows and the candidate row of
 // the move to the next viewpoint; a zero row for the final STOP step), trained with teacher
-// forcing (cross-entropy averaged over the non-PAD target tokens), decoding greedily with <UNK>
-// forbidden, at most kMaxDecode tokens. Validated and selected by BLEU (Produces::kInstructions).
+// forcing (cross-entropy averaged over the non-PAD target tokens), decoding greedily at most
+// kMaxDecode tokens, by default as EnvDrop does (only <UNK> forbidden; shrink: an instruction
+// without <EOS> is empty; decode.speaker_rule). Validated and selected by BLEU
+// (Produces::kInstructions).
 //
 // With causal.enabled the Causal Understanding Module on the encoder's attended view
 // (`attended_view`: f~_t, the move's candidate row -> f~_{t+1} along the route, running
@@ -18,13 +20,23 @@
 #include <vector>
 
 #include "vln/agents/agent.hpp"
+#include "vln/agents/speaker_decoding.hpp"
 #include "vln/models/causal_module.hpp"
 #include "vln/models/envdrop_speaker.hpp"
 #include "vln/sim/panoramic_env.hpp"
 
 namespace vln::agents {
 
-class EnvDropSpeakerAgent : public Agent {
+/// One greedily decoded row: the ids chosen before the first <EOS>, and whether one came.
+struct EmittedWords {
+  std::vector<std::int64_t> ids;
+  bool ended = false;
+  bool operator==(const EmittedWords& other) const {
+    return ids == other.ids && ended == other.ended;
+  }
+};
+
+class EnvDropSpeakerAgent : public Agent, public ReferenceWeights {
  public:
   static constexpr int kMaxDecode = 120;  ///< EnvDrop maxDecode
 
@@ -40,7 +52,8 @@ class EnvDropSpeakerAgent : public Agent {
   /// A speaker writes instructions, not routes: refuses (DataError naming --run).
   std::vector<eval::AgentResult> decode(const std::vector<const data::Episode*>& episodes,
                                         const DecodeOptions& options) override;
-  /// One greedy instruction (words) per episode's route; another mode -> DataError (--decode).
+  /// One greedy instruction per episode's route, its tokens as EnvDrop's evaluator reads them
+  /// (decode.speaker_rule; the vocabulary entry of each id); another mode -> DataError.
   std::vector<std::vector<std::string>> describe(const std::vector<const data::Episode*>& episodes,
                                                  const DecodeOptions& options) override;
   std::optional<InstructionNll> instruction_nll(
@@ -48,14 +61,22 @@ class EnvDropSpeakerAgent : public Agent {
   std::vector<NamedModule> modules() override;
   std::vector<NamedOptimizer> optimizers() override;
   nlohmann::json signature() const override;
+  ReferenceWeights* reference_weights() override { return this; }
+  /// EnvDrop's speaker checkpoint {encoder, decoder} (envdrop_speaker_reference.cpp).
+  ReferenceLayout reference_layout() const override;
+  torch::nn::Module& reference_module() override;
+  /// The route "candidates" [B,T,R], "views" [B,T,36,R], "lengths" [B]; then "words" [B,L] from
+  /// a zero state (logits [B,L,vocab]) or "decode": true (the greedy instructions' tokens).
+  nlohmann::json probe(const nlohmann::json& inputs) override;
 
-  /// Greedy token ids (no BOS/EOS) per route, eval mode, no gradient; <UNK>, <PAD> and <BOS>
-  /// are never chosen; at most kMaxDecode tokens. `visual_mask` as the encoder's (undefined =
-  /// none: eval mode draws no feature dropout).
-  std::vector<std::vector<std::int64_t>> generate(const std::vector<const data::Episode*>& episodes,
-                                                  const torch::Tensor& visual_mask = {});
+  /// Greedy rows per route (eval mode, no gradient): the ids before <EOS>, at most kMaxDecode,
+  /// never the rule's forbidden ids. `visual_mask` as the encoder's (undefined = none: eval
+  /// mode draws no feature dropout).
+  std::vector<EmittedWords> generate(const std::vector<const data::Episode*>& episodes,
+                                     const torch::Tensor& visual_mask = {});
 
-  /// generate() as instruction texts (the speaker's tokenizer decodes them), in chunks of
+  /// generate() as the texts back-translation trains on (EnvDrop's rule: an unfinished row
+  /// loses its last word to <EOS>, a row is read up to its first <PAD>), in chunks of
   /// recipe.batch_size; visual_mask [B, T >= each chunk's longest route, F] or undefined.
   std::vector<std::string> instructions(const std::vector<const data::Episode*>& episodes,
                                         const torch::Tensor& visual_mask);
@@ -79,6 +100,9 @@ class EnvDropSpeakerAgent : public Agent {
                        const models::EnvDropSpeakerEncoding& encoded, const torch::Tensor& ce,
                        bool diagnose, StepLosses& out);
   std::vector<torch::Tensor> all_parameters();
+  std::string back_translated_text(const EmittedWords& row) const;
+  std::vector<EmittedWords> greedy(const models::EnvDropSpeakerEncoding& encoded);
+  std::vector<std::string> instruction_tokens(const EmittedWords& row) const;
 
   const Workspace& workspace_;
   const Recipe& recipe_;
@@ -88,6 +112,7 @@ class EnvDropSpeakerAgent : public Agent {
   std::unique_ptr<torch::optim::Optimizer> optimizer_;
   sim::PanoramicEnv env_;
   std::vector<float> candidate_rows_;  ///< scratch for one agent's candidate rows
+  SpeakerDecodingRule decoding_;
 };
 
 }  // namespace vln::agents

@@ -29,7 +29,7 @@ struct RolloutLosses {
   int steps = 0;  ///< decoder steps taken (<= max_episode_len)
 };
 
-class Seq2SeqAgent : public Agent {
+class Seq2SeqAgent : public Agent, public ReferenceWeights {
  public:
   /// Builds the model from the recipe sizes (torch::manual_seed(recipe.seed) first, so the
   /// initialisation is deterministic) on `device`, its optimiser, and an environment batch of
@@ -44,6 +44,13 @@ class Seq2SeqAgent : public Agent {
   std::vector<NamedModule> modules() override;
   std::vector<NamedOptimizer> optimizers() override;
   nlohmann::json signature() const override;
+  ReferenceWeights* reference_weights() override { return this; }
+  /// MatterSim's encoder and decoder state dicts (seq2seq_reference.cpp).
+  ReferenceLayout reference_layout() const override;
+  torch::nn::Module& reference_module() override;
+  /// {"tokens", "lengths"} or {"instruction"}, "prev_action" [B], "feature" [B, F]: the first
+  /// decoder step's logits [B, 6].
+  nlohmann::json probe(const nlohmann::json& inputs) override;
 
   models::Seq2SeqModel& model() { return model_; }
   torch::optim::Optimizer& optimizer() { return *optimizer_; }

@@ -65,7 +65,7 @@ struct SearchTrace {
   std::vector<std::vector<std::pair<std::uint32_t, int>>> expanded;
 };
 
-class FollowerAgent : public Agent {
+class FollowerAgent : public Agent, public ReferenceWeights {
  public:
   /// The dot dimension of the visual attention and the candidate scoring (SF 256).
   static constexpr int kAttentionDim = 256;
@@ -87,6 +87,13 @@ class FollowerAgent : public Agent {
   std::vector<NamedModule> modules() override;
   std::vector<NamedOptimizer> optimizers() override;
   nlohmann::json signature() const override;
+  ReferenceWeights* reference_weights() override { return this; }
+  /// Speaker-Follower's encoder and decoder state dicts (follower_reference.cpp).
+  ReferenceLayout reference_layout() const override;
+  torch::nn::Module& reference_module() override;
+  /// {"tokens", "lengths"} or {"instruction"}, "prev_action" [B,E], "panorama" [B,36,E],
+  /// "actions" [B,K,E]: the first decoder step's logits [B,K].
+  nlohmann::json probe(const nlohmann::json& inputs) override;
 
   models::FollowerModel& model() { return model_; }
   torch::optim::Optimizer& optimizer() { return *optimizer_; }

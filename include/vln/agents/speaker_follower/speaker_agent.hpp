@@ -5,8 +5,10 @@
 // over words, PAD ignored), decoding instructions greedily or with beam search, and scoring an
 // instruction given a route (the speaker score s_S of pragmatic inference).
 //
-// Differences from the reference, on purpose: the decoder starts from the tokenizer's own <BOS>
-// (SF's vocabulary has none and starts from index 3, the word "the"); word embeddings are learned.
+// The decoder starts from the tokenizer's start token: vln's own <BOS>, or with
+// tokenizer.convention speaker_follower (an imported SF speaker) id 3, which in SF's vocabulary
+// is the word "the", as SF feeds it. Decoding masks nothing and keeps an instruction without
+// <EOS>, as SF does (decode.speaker_rule strict forbids <UNK>, <PAD> and a <BOS> start token).
 #pragma once
 
 #include <torch/torch.h>
@@ -16,13 +18,14 @@
 #include <vector>
 
 #include "vln/agents/agent.hpp"
+#include "vln/agents/speaker_decoding.hpp"
 #include "vln/models/causal_module.hpp"
 #include "vln/models/speaker.hpp"
 #include "vln/sim/speaker_follower_env.hpp"
 
 namespace vln::agents {
 
-class SpeakerAgent : public Agent {
+class SpeakerAgent : public Agent, public ReferenceWeights {
  public:
   static constexpr int kAttentionDim = 256;  ///< SF 256
 
@@ -39,8 +42,9 @@ class SpeakerAgent : public Agent {
   /// A speaker writes instructions, not routes: refuses (DataError naming --run).
   std::vector<eval::AgentResult> decode(const std::vector<const data::Episode*>& episodes,
                                         const DecodeOptions& options) override;
-  /// One instruction (words) per episode's route: greedy, or beam search with
-  /// options.beam_size (the highest total log-probability among finished hypotheses).
+  /// One instruction per episode's route (the vocabulary entry of each id, as SF's
+  /// decode_sentence writes them): greedy, or beam search with options.beam_size (the highest
+  /// total log-probability among finished hypotheses).
   std::vector<std::vector<std::string>> describe(const std::vector<const data::Episode*>& episodes,
                                                  const DecodeOptions& options) override;
   std::optional<InstructionNll> instruction_nll(
@@ -48,6 +52,13 @@ class SpeakerAgent : public Agent {
   std::vector<NamedModule> modules() override;
   std::vector<NamedOptimizer> optimizers() override;
   nlohmann::json signature() const override;
+  ReferenceWeights* reference_weights() override { return this; }
+  /// Speaker-Follower's speaker encoder and decoder state dicts (speaker_reference.cpp).
+  ReferenceLayout reference_layout() const override;
+  torch::nn::Module& reference_module() override;
+  /// The route "panorama" [B,T,36,E], "actions" [B,T,E], "mask" [B,T]; then "words" [B,L]
+  /// teacher-forced (logits [B,L,vocab]) or "decode": true (greedy tokens).
+  nlohmann::json probe(const nlohmann::json& inputs) override;
 
   /// s_S per episode: sum over its instruction's words (+ EOS, truncated as in training) of
   /// log P_S(word | route = episode.path from episode.heading, previous words), eval mode,
@@ -77,6 +88,8 @@ class SpeakerAgent : public Agent {
   models::CausalModule causal_{nullptr};  ///< null unless causal.enabled
   std::unique_ptr<torch::optim::Optimizer> optimizer_;
   sim::SpeakerFollowerEnv env_;
+  SpeakerDecodingRule decoding_;
+  torch::Tensor forbidden_;  ///< decoding_.forbidden on the device
 };
 
 }  // namespace vln::agents
