@@ -14,7 +14,10 @@
 namespace {
 std::string archive_with_meta(const std::string& meta) {
   torch::serialize::OutputArchive archive, model_archive;
-  static torch::nn::Linear model(1, 1);
+  static torch::nn::Linear model = [] {
+    torch::manual_seed(1);  // the same archive bytes in every run: a fixed seed repeats itself
+    return torch::nn::Linear(1, 1);
+  }();
   model->save(model_archive);
   archive.write("model", model_archive);
   archive.write("meta", c10::IValue(meta));

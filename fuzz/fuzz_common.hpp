@@ -20,10 +20,17 @@ inline std::string as_text(const std::uint8_t* data, std::size_t size) {
 }
 
 /// A file that holds the input, for parsers that read a path: one per process (libFuzzer runs
-/// inputs one after another), under $TMPDIR, removed at exit.
+/// inputs one after another), removed at exit. In $VLN_FUZZ_SCRATCH (a directory of the target's
+/// own; fuzz/run.sh sets it) its path is the same on every run, so that a fixed seed explores the
+/// same inputs (the parsers' work on a path of another length is other code); else under $TMPDIR
+/// with the process id in its name.
 class ScratchFile {
  public:
   explicit ScratchFile(const std::string& name) {
+    if (const char* dir = std::getenv("VLN_FUZZ_SCRATCH"); dir && *dir) {
+      path_ = std::string(dir) + "/" + name;
+      return;
+    }
     const char* tmp = std::getenv("TMPDIR");
     path_ = std::string(tmp && *tmp ? tmp : "/tmp") + "/vln_fuzz_" + std::to_string(::getpid()) +
             "_" + name;

@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
     store.write_cache((out / "feature_cache" / "tiny.cache").string());
 #ifdef VLN_FUZZ_WITH_TORCH
     fs::create_directories(out / "checkpoint");
+    torch::manual_seed(1);  // the same seed bytes on every run (a fixed fuzzing start)
     torch::nn::Linear model(2, 2);
     vln::train::CheckpointState state;
     state.iteration = 3;

@@ -1,54 +1,41 @@
 #!/usr/bin/env bash
-# Runs every libFuzzer target of a -DVLN_FUZZ=ON build for a bounded time and fails if any of
-# them finds a crash, a leak-free abort, a timeout (> 10 s on one input) or an out-of-memory.
-#   bash fuzz/run.sh <fuzz-build-dir> [seconds per target, default 25] [targets at once, default 2]
-# Each target starts from a fresh corpus: its seeds (fuzz/build manifest.txt: checked-in seeds,
-# fixtures, fuzz/regressions/<name>/, and what vln_fuzz_make_seeds writes). What a target finds
-# is left in <fuzz-build-dir>/fuzz/artifacts/ (crash-*, timeout-*, oom-*): copy such an input
-# into fuzz/regressions/<name>/ once the parser is fixed, so CTest replays it from then on.
+# CI's fuzz step (setup.sh --test): every libFuzzer target of a -DVLN_FUZZ=ON build replays its
+# seeds and every input that once failed (fuzz/regressions/<name>/), then runs a fixed number of
+# mutations from a fixed seed. Nothing depends on the clock, so every run of a commit tries the
+# same inputs and gives the same verdict; open-ended fuzzing is fuzz/explore.sh.
+#   bash fuzz/run.sh <fuzz-build-dir> [targets at once, default 2]
+# Environment: VLN_FUZZ_RUNS scales every target's mutation count (default 1.0).
 set -euo pipefail
-build="${1:?usage: bash fuzz/run.sh <fuzz-build-dir> [seconds] [parallel]}"
-seconds="${2:-25}"
-parallel="${3:-2}"
-here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-work="$build/fuzz"
-manifest="$work/manifest.txt"
-[ -f "$manifest" ] || { echo "fuzz/run.sh: no $manifest (configure with -DVLN_FUZZ=ON)" >&2; exit 2; }
-rm -rf "$work/corpus" "$work/artifacts" "$work/logs" "$work/generated_seeds"
-mkdir -p "$work/corpus" "$work/artifacts" "$work/logs"
-"$work/vln_fuzz_make_seeds" "$here/tests/fixtures/data/features_tiny.tsv" "$work/generated_seeds"
+build="${1:?usage: bash fuzz/run.sh <fuzz-build-dir> [parallel]}"
+parallel="${2:-2}"
+source "$(dirname "${BASH_SOURCE[0]}")/common.sh"
+fuzz_setup "$build"
 
-# Fresh corpus per target, seeded from files and directories (flattened; names kept unique).
-while read -r name seeds; do
-  corpus="$work/corpus/$name"
-  mkdir -p "$corpus"
-  for seed in $seeds; do
-    if [ -d "$seed" ]; then
-      find "$seed" -type f -print0 | while IFS= read -r -d '' f; do
-        cp "$f" "$corpus/$(basename "$(dirname "$f")")_$(basename "$f")"
-      done
-    elif [ -f "$seed" ]; then
-      cp "$seed" "$corpus/"
-    fi
-  done
-done < "$manifest"
+# Mutations per target: about 10 s each on this project's 2-core machine (the targets differ in
+# cost per input by two orders of magnitude).
+runs_of() {
+  local n
+  case "$1" in
+    features_tsv) n=800 ;;  # each input writes and maps a feature cache
+    checkpoint) n=4000 ;;
+    torch_pickle) n=8000 ;;
+    connectivity) n=25000 ;;
+    recipe | feature_cache) n=30000 ;;
+    r2r) n=80000 ;;
+    *) n=100000 ;;
+  esac
+  awk -v n="$n" -v s="${VLN_FUZZ_RUNS:-1}" 'BEGIN { printf "%d", n * s }'
+}
 
 run_one() {
-  local name="$1" work="$2" seconds="$3"
-  local start=$SECONDS
-  if ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS="suppressions=$here/fuzz/lsan.supp" \
-    UBSAN_OPTIONS=print_stacktrace=1 \
-    "$work/fuzz_$name" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
-    -print_final_stats=1 -artifact_prefix="$work/artifacts/$name-" "$work/corpus/$name" \
-    > "$work/logs/$name.log" 2>&1; then
-    echo "[fuzz] $name: ok, $(grep -ao 'stat::number_of_executed_units: *[0-9]*' \
-      "$work/logs/$name.log" | grep -o '[0-9]*$') inputs in $((SECONDS - start)) s"
+  local name="$1" start=$SECONDS
+  if fuzz_target "$name" -seed=1 -use_cmp=0 -reload=0 -runs="$(runs_of "$name")"; then
+    echo "[fuzz] $name: ok, $(fuzz_executed "$name") inputs (seed 1) in $((SECONDS - start)) s"
   else
-    echo "[fuzz] $name: FAILED (log $work/logs/$name.log, input in $work/artifacts/)"
-    tail -n 40 "$work/logs/$name.log"
+    fuzz_report_failure "$name"
     return 1
   fi
 }
-export -f run_one
-export here
-cut -d' ' -f1 "$manifest" | xargs -P "$parallel" -I{} bash -c 'run_one "$@"' _ {} "$work" "$seconds"
+export -f run_one runs_of fuzz_target fuzz_report_failure fuzz_executed
+export fuzz_work fuzz_here
+fuzz_targets | xargs -P "$parallel" -I{} bash -c 'run_one "$@"' _ {}

@@ -5,13 +5,17 @@
 #                                        recipes (with and without the Causal Understanding Module),
 #                                        vln_eval --split val_unseen, print the table
 #   bash scripts/setup.sh --test         install, build, run the whole test suite (unit, integration,
-#                                        r2r), then the sanitizer job (ASan+UBSan, modules without
-#                                        LibTorch) and the fuzz step (libFuzzer, every parser)
+#                                        r2r), then one clang ASan+UBSan build for the sanitizer job
+#                                        (the modules without LibTorch and their unit tests) and the
+#                                        fuzz step (libFuzzer, every parser: its seeds, every
+#                                        regression input, a fixed number of mutations from a fixed
+#                                        seed - the same verdict on every run)
 #   bash scripts/setup.sh                install and build only
 #
 # Non-interactive and idempotent; run as root (or with sudo) on Debian 12. Environment:
 #   VLN_BUILD_DIR (default build), VLN_JOBS (default nproc), VLN_SKIP_INSTALL=1 to skip apt,
-#   VLN_FUZZ_SECONDS (default 30: each fuzz target's time in --test), VLN_PYTHON_SITE (where the
+#   VLN_FUZZ_RUNS (default 1: scales each fuzz target's mutation count in --test; open-ended
+#   fuzzing is bash fuzz/explore.sh <build>-sanitize), VLN_PYTHON_SITE (where the
 #   vln.pth that makes `import MatterSim, vln` work goes; default: Debian's site directory for local
 #   additions, /usr/local/lib/python3.X/dist-packages, as root, else the user's site directory).
 set -euo pipefail
@@ -24,11 +28,12 @@ jobs="${VLN_JOBS:-$(nproc)}"
 
 packages=(
   build-essential cmake ninja-build pkg-config git
+  clang lld                                # the builds: clang + lld with a precompiled LibTorch header
   libtorch-dev libgloo-dev libopenblas-dev            # OpenBLAS: without it LibTorch uses the reference BLAS (~20x slower)
   libembree-dev libopencv-dev libeigen3-dev nlohmann-json3-dev
   libsentencepiece-dev libboost-graph-dev libcli11-dev libxxhash-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  clang libfuzzer-14-dev libclang-rt-14-dev   # the fuzz step of --test (libFuzzer, ASan, UBSan)
+  libfuzzer-14-dev libclang-rt-14-dev      # the fuzz step of --test (libFuzzer, ASan, UBSan)
   python3-nltk                            # test_eval_bleu_r2r: our BLEU against NLTK's corpus_bleu
   pybind11-dev python3-dev python3-numpy  # src/python: the MatterSim and vln Python modules
   python3-torch                           # python_reference_import: torch.save'd reference state dicts (same version as LibTorch)
@@ -51,8 +56,24 @@ install_packages() {
   $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
 }
 
+# configure <dir> <build type> [cmake options...]: clang and lld. With one precompiled
+# <torch/torch.h> (VLN_PRECOMPILE_TORCH) clang builds the tree 2.5x faster than g++ on this
+# project's 2-core machine; both compilers give byte-identical worlds and training logs.
+configure() {
+  local dir="$1" type="$2"
+  shift 2
+  # CMake cannot switch the compiler of a configured directory: one of another compiler
+  # starts afresh.
+  if [ -f "$dir/CMakeCache.txt" ] && ! grep -q '^CMAKE_CXX_COMPILER:[A-Z]*=.*clang++' "$dir/CMakeCache.txt"; then
+    rm -rf "$dir/CMakeCache.txt" "$dir/CMakeFiles"
+  fi
+  CC=clang CXX=clang++ cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE="$type" \
+    -DCMAKE_EXE_LINKER_FLAGS=-fuse-ld=lld -DCMAKE_SHARED_LINKER_FLAGS=-fuse-ld=lld \
+    -DCMAKE_MODULE_LINKER_FLAGS=-fuse-ld=lld "$@"
+}
+
 build() {
-  cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release
+  configure "$build_dir" Release
   cmake --build "$build_dir" -j "$jobs"
   install_python_path
 }
@@ -79,31 +100,22 @@ install_python_path() {
 run_tests() {
   # Unit, integration and r2r tests (r2r skip visibly when ../shared/data is absent).
   (cd "$build_dir" && ctest --output-on-failure -j "$jobs" --timeout 900)
-  sanitizer_tests
-  fuzz_parsers
+  sanitized_tests_and_fuzzing
 }
 
-# Sanitizer job: every module that does not link LibTorch (the world builder and its Embree ray
-# caster included) under AddressSanitizer + UBSan, with their unit tests.
-sanitizer_tests() {
-  local asan_dir="${build_dir}-asan"
-  cmake -S . -B "$asan_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DVLN_WITH_TORCH=OFF -DVLN_WITH_EMBREE=ON -DVLN_BUILD_BENCH=OFF -DVLN_BUILD_TOOLS=OFF \
-    -DVLN_SANITIZE=address,undefined
-  cmake --build "$asan_dir" -j "$jobs"
-  (cd "$asan_dir" && ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=print_stacktrace=1 \
+# One clang build with AddressSanitizer + UBSan serves both the sanitizer job - every module
+# that does not link LibTorch, the world builder and its Embree ray caster included, with their
+# unit tests - and the fuzz step: every parser's libFuzzer target (those of LibTorch formats built
+# from their parser's own source) replays its seeds and regression inputs, then mutates a fixed
+# number of inputs from a fixed seed; any crash, leak, UB, timeout or out-of-memory fails.
+sanitized_tests_and_fuzzing() {
+  local dir="${build_dir}-sanitize"
+  configure "$dir" RelWithDebInfo -DVLN_WITH_TORCH=OFF -DVLN_WITH_EMBREE=ON \
+    -DVLN_BUILD_BENCH=OFF -DVLN_BUILD_TOOLS=OFF -DVLN_SANITIZE=address,undefined -DVLN_FUZZ=ON
+  cmake --build "$dir" -j "$jobs"
+  (cd "$dir" && ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=print_stacktrace=1 \
     ctest --output-on-failure -j "$jobs" -L unit --timeout 900)
-}
-
-# Fuzz step: every parser's libFuzzer target (clang, ASan + UBSan) for a bounded time each
-# (VLN_FUZZ_SECONDS, default 30); any crash, leak, timeout or out-of-memory fails the job.
-fuzz_parsers() {
-  local fuzz_dir="${build_dir}-fuzz"
-  CC=clang CXX=clang++ cmake -S . -B "$fuzz_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DVLN_FUZZ=ON -DVLN_BUILD_TESTS=OFF -DVLN_BUILD_BENCH=OFF -DVLN_BUILD_TOOLS=OFF \
-    -DVLN_WITH_EMBREE=OFF
-  cmake --build "$fuzz_dir" -j "$jobs" --target vln_fuzzers
-  bash fuzz/run.sh "$fuzz_dir" "${VLN_FUZZ_SECONDS:-30}" "$jobs"
+  bash fuzz/run.sh "$dir" "$jobs"
 }
 
 quickstart() {

@@ -12,6 +12,15 @@
 #include "vln/core/io.hpp"
 #include "vln/core/rng.hpp"
 
+// AddressSanitizer, as gcc (__SANITIZE_ADDRESS__) and clang (__has_feature) announce it.
+#if defined(__SANITIZE_ADDRESS__)
+#define VLN_UNDER_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define VLN_UNDER_ASAN 1
+#endif
+#endif
+
 namespace vln::data {
 namespace {
 
@@ -312,7 +321,7 @@ const SpmApi& spm_api() {
     std::string path = env ? env : "libvln_sentencepiece.so";
 #endif
     int flags = RTLD_NOW | RTLD_LOCAL;
-#if !defined(__SANITIZE_ADDRESS__) && !defined(VLN_NO_DEEPBIND)
+#if !defined(VLN_UNDER_ASAN) && !defined(VLN_NO_DEEPBIND)
     flags |= RTLD_DEEPBIND;  // sentencepiece binds to its own protobuf (ASan forbids DEEPBIND)
 #endif
     void* handle = dlopen(path.c_str(), flags);

@@ -112,6 +112,20 @@ TEST(TorchPickle, LegacyStateDictReadsItsTensor) {
   EXPECT_TRUE(tensors.at("w").equal(torch::tensor({1.5f, -2.f, 0.25f})));
 }
 
+// PyTorch 0.3 pickled tensors with _rebuild_tensor (no requires_grad, no hooks) and Python 2
+// pickled an OrderedDict as OrderedDict([[key, value], ...]).
+TEST(TorchPickle, PyTorchZeroThreeAndPythonTwoLayoutsRead) {
+  const std::string pid = "(" + unicode("storage") + global("torch", "FloatStorage") +
+                          unicode("0") + unicode("cpu") + long8(2) + "N" + "tQ";
+  const std::string v1 = global("torch._utils", "_rebuild_tensor") + "(" + pid + int1(0) +
+                         long8(2) + "\x85" + int1(1) + "\x85" + "tR";
+  const std::string py2_dict =
+      global("collections", "OrderedDict") + "(](" + unicode("w") + v1 + "lat" + "R";
+  const auto path = write("py2", legacy_file(py2_dict, {"0"}, floats({4.f, 5.f})));
+  const auto saved = read_torch_save(path);
+  EXPECT_TRUE(tensor_dict(saved.root(), path, "").at("w").equal(torch::tensor({4.f, 5.f})));
+}
+
 TEST(TorchPickle, Float64WeightsBecomeFloat32AndNonFiniteOnesAreRefused) {
   const auto path = write("double", legacy_file(state_dict(tensor("DoubleStorage", "0", 2)), {"0"},
                                                 doubles({0.5, -3.25})));
