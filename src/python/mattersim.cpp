@@ -96,9 +96,10 @@ long long integer_argument(const py::handle& value, const char* call, const std:
   int overflow = 0;
   const long long v = PyLong_AsLongLongAndOverflow(index.ptr(), &overflow);
   if (overflow != 0 || v < low || v > high)
-    throw py::type_error(std::string(call) + ": argument '" + name + "': " +
-                         py::repr(index).cast<std::string>() + " is out of range (expected an int " +
-                         "from " + std::to_string(low) + " to " + std::to_string(high) + ")");
+    throw py::type_error(std::string(call) + ": argument '" + name +
+                         "': " + py::repr(index).cast<std::string>() +
+                         " is out of range (expected an int " + "from " + std::to_string(low) +
+                         " to " + std::to_string(high) + ")");
   return v;
 }
 
