@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Where a recipe's training plateaus (issue 27): the same recipe trained at several budgets
+# (train.iters), each its own run with its own learning-rate schedule, checkpoints selected on
+# val_unseen, every run decoded on val_seen, val_unseen and test. A budget that gains < 1 SR
+# point on val_unseen over half of it is at the plateau.
+#   bash eval/plateau/run_budgets.sh RECIPE SEED ITERS...     (from the repository root)
+# e.g. bash eval/plateau/run_budgets.sh follower 1 2000 4000 8000 16000
+# Runs go to runs/plateau/<recipe>_s<seed>_i<iters> (validation every iters/8 iterations); a run
+# that has its results is reused (its run.json names the commit it was trained at). One run at a
+# time, one thread (the machine's other core stays free). Environment: VLN_BUILD_DIR.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/../.."
+recipe="${1:?usage: run_budgets.sh RECIPE SEED ITERS...}"
+seed="${2:?seed}"
+shift 2
+bin="${VLN_BUILD_DIR:-build}/bin"
+world=data/synthetic_r2r
+export OPENBLAS_NUM_THREADS=1
+[ -f "$world/R2R_aug_paths.json" ] || "$bin/vln_world" build --preset r2r --seed 1 --out "$world" --force
+mkdir -p runs/plateau
+for iters in "$@"; do
+  out="runs/plateau/${recipe}_s${seed}_i${iters}"
+  if [ ! -f "$out/results_test.json" ]; then
+    resume=()
+    [ -f "$out/checkpoints/last.pt" ] && resume=(--resume)
+    "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$out" \
+      --set train.seed="$seed" --set train.iters="$iters" \
+      --set train.val_interval="$(( iters / 8 ))" --no-progress "${resume[@]}" \
+      >> "$out.train.log" 2>&1
+    for split in val_seen val_unseen test; do
+      "$bin/vln_eval" --split "$split" --run "$out" > "$out.eval_$split.txt" 2>&1
+    done
+  fi
+  echo "$out done"
+done
