@@ -42,7 +42,7 @@ void BM_TrainIteration(benchmark::State& state) {
   const int blas_threads = static_cast<int>(state.range(1));
   const bool causal = state.range(2) != 0;
   auto recipe =
-      vln::agents::load_recipe(std::string(VLN_SOURCE_DIR) + "/recipes/seq2seq_causal.json",
+      vln::recipe::load_recipe(std::string(VLN_SOURCE_DIR) + "/recipes/seq2seq_causal.json",
                                {"data.dir=\"" + tiny_world() + "\"", "tokenizer.min_count=1",
                                 std::string("causal.enabled=") + (causal ? "true" : "false")});
   vln::agents::Workspace ws(recipe);

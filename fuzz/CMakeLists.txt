@@ -8,10 +8,9 @@
 #   otherwise:    fuzz_<name>_replay, the same target under a plain main() (replay_main.cpp),
 #                 which CTest runs on the seeds and on every input that once crashed
 #                 (fuzz/regressions/<name>/), so those stay fixed in every build.
-# The parsers of LibTorch formats (checkpoints, torch.save files) and the recipe parser are built
-# from their own source files with the torch-free modules and LibTorch, not through the module
-# libraries that hold them, so that the sanitizer build (VLN_WITH_TORCH OFF) compiles no agent,
-# model or trainer.
+# The parsers of LibTorch formats (checkpoints, torch.save files) are built from their own source
+# files with the torch-free modules and LibTorch, not through the module libraries that hold
+# them, so that the sanitizer build (VLN_WITH_TORCH OFF) compiles no agent, model or trainer.
 # Seeds: fuzz/seeds/<name>/ (small, checked in), the checked-in fixtures named below, and the
 # inputs vln_fuzz_make_seeds writes with our own writers (a feature cache, checkpoints).
 set(VLN_FUZZ_SEED_OUT ${CMAKE_CURRENT_BINARY_DIR}/generated_seeds)
@@ -22,7 +21,6 @@ if(NOT VLN_WITH_TORCH)
 endif()
 set(vln_checkpoint_parser ${PROJECT_SOURCE_DIR}/src/train/checkpoint.cpp)
 set(vln_torch_save_parser ${PROJECT_SOURCE_DIR}/src/train/torch_pickle.cpp)
-set(vln_recipe_parser ${PROJECT_SOURCE_DIR}/src/agents/recipe.cpp)
 
 add_executable(vln_fuzz_make_seeds make_seeds.cpp)
 target_link_libraries(vln_fuzz_make_seeds PRIVATE vln::data vln_warnings vln_sanitize)
@@ -76,8 +74,7 @@ if(TARGET vln_eval)
   vln_add_fuzzer(results LIBS vln::eval SEEDS ${fixtures}/eval/results_hand.json)
 endif()
 file(GLOB recipes ${PROJECT_SOURCE_DIR}/recipes/*.json)
-vln_add_fuzzer(recipe SOURCES ${vln_recipe_parser} LIBS vln::core nlohmann_json::nlohmann_json
-  SEEDS ${recipes})
+vln_add_fuzzer(recipe LIBS vln::recipe SEEDS ${recipes})
 if(TORCH_FOUND AND TARGET vln_eval)
   vln_add_fuzzer(checkpoint SOURCES ${vln_checkpoint_parser} LIBS vln::eval ${TORCH_LIBRARIES}
     SEEDS ${VLN_FUZZ_SEED_OUT}/checkpoint)

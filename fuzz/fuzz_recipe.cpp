@@ -3,7 +3,7 @@
 #include <vector>
 
 #include "fuzz_common.hpp"
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 
 namespace {
 constexpr const char kSetMarker[] = "\n--set\n";
@@ -30,6 +30,6 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (marker != std::string::npos)
     overrides = split_lines(input.substr(marker + sizeof(kSetMarker) - 1));
   const auto& path = file.write(recipe);
-  vln::fuzz::expect_data_error_at_most([&] { (void)vln::agents::load_recipe(path, overrides); });
+  vln::fuzz::expect_data_error_at_most([&] { (void)vln::recipe::load_recipe(path, overrides); });
   return 0;
 }

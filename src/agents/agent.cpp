@@ -1,10 +1,5 @@
 #include "vln/agents/agent.hpp"
 
-#include "vln/agents/envdrop/envdrop_agent.hpp"
-#include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
-#include "vln/agents/seq2seq/seq2seq_agent.hpp"
-#include "vln/agents/speaker_follower/follower_agent.hpp"
-#include "vln/agents/speaker_follower/speaker_agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
 #include "vln/data/word_vectors.hpp"
@@ -26,18 +21,6 @@ std::vector<std::vector<std::string>> Agent::describe(const std::vector<const da
                                                       const DecodeOptions&) {
   throw DataError("agent", kind(), "agent.kind",
                   "this agent follows instructions; only a speaker writes them");
-}
-
-std::unique_ptr<Agent> make_agent(const Workspace& workspace, torch::Device device) {
-  const auto& kind = workspace.recipe.agent_kind;
-  if (kind == "seq2seq") return std::make_unique<Seq2SeqAgent>(workspace, device);
-  if (kind == "follower") return std::make_unique<FollowerAgent>(workspace, device);
-  if (kind == "speaker") return std::make_unique<SpeakerAgent>(workspace, device);
-  if (kind == "envdrop") return std::make_unique<EnvDropAgent>(workspace, device);
-  if (kind == "envdrop_speaker") return std::make_unique<EnvDropSpeakerAgent>(workspace, device);
-  throw recipe_error(workspace.recipe, "agent.kind",
-                     "unknown agent \"" + kind +
-                         "\" (expected seq2seq, follower, speaker, envdrop or envdrop_speaker)");
 }
 
 std::optional<std::pair<torch::Tensor, torch::Tensor>> recipe_word_vectors(const Workspace& ws) {
@@ -64,23 +47,23 @@ std::optional<std::pair<torch::Tensor, torch::Tensor>> recipe_word_vectors(const
 
 std::unique_ptr<torch::optim::Optimizer> make_optimizer(const Recipe& recipe,
                                                         std::vector<torch::Tensor> parameters) {
-  const auto& name = recipe.optimizer;
-  if (name == "adam")
-    return std::make_unique<torch::optim::Adam>(
-        std::move(parameters),
-        torch::optim::AdamOptions(recipe.lr).weight_decay(recipe.weight_decay));
-  if (name == "rmsprop")
-    return std::make_unique<torch::optim::RMSprop>(std::move(parameters),
-                                                   torch::optim::RMSpropOptions(recipe.lr)
-                                                       .weight_decay(recipe.weight_decay)
-                                                       .momentum(recipe.momentum));
-  if (name == "sgd")
-    return std::make_unique<torch::optim::SGD>(std::move(parameters),
-                                               torch::optim::SGDOptions(recipe.lr)
-                                                   .weight_decay(recipe.weight_decay)
-                                                   .momentum(recipe.momentum));
-  throw recipe_error(recipe, "train.optimizer",
-                     "unknown optimiser \"" + name + "\" (expected adam, rmsprop or sgd)");
+  switch (recipe.optimizer) {
+    case recipe::Optimizer::kAdam:
+      return std::make_unique<torch::optim::Adam>(
+          std::move(parameters),
+          torch::optim::AdamOptions(recipe.lr).weight_decay(recipe.weight_decay));
+    case recipe::Optimizer::kRmsprop:
+      return std::make_unique<torch::optim::RMSprop>(std::move(parameters),
+                                                     torch::optim::RMSpropOptions(recipe.lr)
+                                                         .weight_decay(recipe.weight_decay)
+                                                         .momentum(recipe.momentum));
+    case recipe::Optimizer::kSgd:
+      return std::make_unique<torch::optim::SGD>(std::move(parameters),
+                                                 torch::optim::SGDOptions(recipe.lr)
+                                                     .weight_decay(recipe.weight_decay)
+                                                     .momentum(recipe.momentum));
+  }
+  VLN_CHECK(false, "optimizer " << recipe::to_string(recipe.optimizer));
 }
 
 }  // namespace vln::agents

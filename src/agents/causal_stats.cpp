@@ -4,14 +4,14 @@
 
 namespace vln::agents {
 
-models::CausalModule learned_target_module(const Recipe& recipe, int visual_dim, int action_dim,
+models::CausalModule learned_target_module(const recipe::Recipe& recipe, int visual_dim, int action_dim,
                                            torch::Device device) {
   if (!recipe.causal) return models::CausalModule(nullptr);
   models::CausalModuleConfig c;
   c.visual_dim = c.target_dim = visual_dim;
   c.action_dim = action_dim;
   c.alpha = recipe.causal_alpha;
-  c.detach_target = recipe.causal_target == "detached";
+  c.detach_target = recipe.causal_target == recipe::CausalTarget::kDetached;
   c.statistics = models::TargetStatistics::kRunning;  // a learned target moves with training
   models::CausalModule module(c);
   module->to(device);

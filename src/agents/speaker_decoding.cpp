@@ -2,10 +2,10 @@
 
 namespace vln::agents {
 
-SpeakerDecodingRule speaker_decoding_rule(const Recipe& recipe, const data::Tokenizer& tokenizer,
+SpeakerDecodingRule speaker_decoding_rule(const recipe::Recipe& recipe, const data::Tokenizer& tokenizer,
                                           SpeakerCodeBase code_base) {
   SpeakerDecodingRule rule;
-  if (recipe.speaker_rule == "strict") {
+  if (recipe.speaker_rule == recipe::SpeakerRule::kStrict) {
     rule.forbidden = {tokenizer.unk_id(), tokenizer.pad_id()};
     const auto bos = tokenizer.bos_id();
     // A start token that is also a word (Speaker-Follower's id 3) stays a word.
@@ -28,12 +28,12 @@ std::vector<std::int64_t> finish_instruction(const std::vector<std::int64_t>& em
   return {emitted.begin() + (drop ? 1 : 0), emitted.end()};
 }
 
-void require_start_token(const Recipe& recipe, const data::Tokenizer& tokenizer,
+void require_start_token(const recipe::Recipe& recipe, const data::Tokenizer& tokenizer,
                          const std::string& kind) {
   if (tokenizer.has_start_token()) return;
-  throw recipe_error(recipe, "tokenizer.convention",
+  throw recipe::recipe_error(recipe, "tokenizer.convention",
                      "agent.kind " + kind + " feeds a start token, and a \"" +
-                         recipe.tokenizer_convention +
+                         data::to_string(recipe.tokenizer_convention) +
                          "\" vocabulary has none (MatterSim's serves Seq2Seq only)");
 }
 

@@ -48,17 +48,16 @@ Workspace::Workspace(const Recipe& r, const std::string& tokenizer_file) : recip
                         (recipe.features.empty() ? "no-vision" : recipe.features) + "/" +
                         std::to_string(feature_dim());
 
-  const auto convention =
-      data::parse_vocabulary_convention(recipe.tokenizer_convention, recipe.source);
+  const auto convention = recipe.tokenizer_convention;
   if (!tokenizer_file.empty() || !recipe.vocabulary.empty()) {
-    tokenizer = data::load_tokenizer(recipe.tokenizer_kind,
+    tokenizer = data::load_tokenizer(recipe::to_string(recipe.tokenizer_kind),
                                      tokenizer_file.empty() ? recipe.vocabulary : tokenizer_file,
                                      convention);
     return;
   }
   std::vector<std::string> sentences;
   for (const auto& ep : train_episodes) sentences.push_back(ep.instruction);
-  if (recipe.tokenizer_kind == "word") {
+  if (recipe.tokenizer_kind == recipe::TokenizerKind::kWord) {
     tokenizer = std::make_unique<data::WordTokenizer>(
         data::WordTokenizer::build(sentences, recipe.min_count, convention));
   } else {
@@ -78,8 +77,8 @@ nlohmann::json Workspace::data_signature() const {
                         {"feature_dim", feature_dim()},
                         {"dataset_fingerprint", dataset_fingerprint}};
   // Only a reference convention is named: vln's own runs keep the signatures they had.
-  if (recipe.tokenizer_convention != "vln")
-    out["tokenizer_convention"] = recipe.tokenizer_convention;
+  if (recipe.tokenizer_convention != data::VocabularyConvention::kVln)
+    out["tokenizer_convention"] = data::to_string(recipe.tokenizer_convention);
   return out;
 }
 
@@ -112,8 +111,8 @@ std::pair<std::vector<float>, std::vector<float>> Workspace::train_feature_stati
   return {mean, std};
 }
 
-std::string tokenizer_file_name(const std::string& tokenizer_kind) {
-  return tokenizer_kind == "word" ? "tokenizer.txt" : "tokenizer.model";
+std::string tokenizer_file_name(recipe::TokenizerKind tokenizer_kind) {
+  return tokenizer_kind == recipe::TokenizerKind::kWord ? "tokenizer.txt" : "tokenizer.model";
 }
 
 std::string Workspace::split_path(const std::string& split) const {

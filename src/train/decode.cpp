@@ -2,7 +2,7 @@
 
 #include <algorithm>
 
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
@@ -14,8 +14,8 @@
 
 namespace vln::train {
 
-using agents::load_recipe;
-using agents::Recipe;
+using recipe::load_recipe;
+using recipe::Recipe;
 using nlohmann::json;
 
 namespace {

@@ -6,10 +6,7 @@
 #include <iomanip>
 #include <sstream>
 
-#include "vln/agents/envdrop/envdrop_beam.hpp"
-#include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
-#include "vln/agents/speaker_follower/follower_agent.hpp"
-#include "vln/agents/speaker_follower/speaker_agent.hpp"
+#include "vln/agents/agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
@@ -145,75 +142,6 @@ std::pair<double, json> choose_lambda(const SplitCandidates& selection,
   return {best_lambda, sweep};
 }
 
-// EnvDrop's listener: the completed routes of its beam search as candidates (s_F = the summed
-// log pi; the physical trajectory is the route itself: this search walks no tree).
-std::vector<std::vector<agents::RouteCandidate>> envdrop_candidates(
-    agents::EnvDropAgent& listener, const agents::Workspace& ws,
-    const std::vector<const data::Episode*>& batch, const agents::DecodeOptions& search) {
-  if (search.mode != "beam")
-    throw DataError("--search", search.mode, "--search",
-                    "EnvDrop's listener proposes candidates with beam search only");
-  listener.set_training(false);
-  agents::EnvDropBeamOptions options;
-  options.beam_size = search.beam_size;
-  options.max_steps = ws.recipe.max_episode_len;
-  std::vector<std::vector<agents::RouteCandidate>> out;
-  const auto found = agents::envdrop_beam_search(listener, ws, batch, options);
-  for (std::size_t i = 0; i < found.size(); ++i) {
-    auto& routes = out.emplace_back();
-    for (const auto& r : found[i]) {
-      agents::RouteCandidate c;
-      c.score = r.log_prob;
-      for (const auto& point : r.result.trajectory)
-        if (c.route.empty() || c.route.back() != point.viewpoint)
-          c.route.push_back(point.viewpoint);
-      c.start_heading = batch[i]->heading;
-      c.trajectory = c.physical_ending = r.result.trajectory;  // no tree: the route itself
-      routes.push_back(std::move(c));
-    }
-  }
-  return out;
-}
-
-// EnvDrop's speaker: s_S = sum of log P(words + EOS | route) under teacher forcing, eval mode.
-std::vector<double> envdrop_speaker_scores(agents::EnvDropSpeakerAgent& speaker,
-                                           const agents::Workspace& ws,
-                                           const std::vector<const data::Episode*>& episodes) {
-  torch::NoGradGuard no_grad;
-  speaker.set_training(false);
-  const auto device = speaker.model()->parameters().front().device();
-  std::vector<double> out;
-  const auto chunk = static_cast<std::size_t>(ws.recipe.batch_size);
-  for (std::size_t start = 0; start < episodes.size(); start += chunk) {
-    const std::vector<const data::Episode*> part(
-        episodes.begin() + static_cast<std::ptrdiff_t>(start),
-        episodes.begin() + static_cast<std::ptrdiff_t>(std::min(episodes.size(), start + chunk)));
-    std::vector<std::vector<std::int64_t>> rows;
-    std::size_t longest = 1;
-    for (const auto* ep : part) {
-      rows.push_back(speaker.targets(ep->instruction));
-      longest = std::max(longest, rows.back().size());
-    }
-    auto targets = torch::zeros(
-        {static_cast<std::int64_t>(rows.size()), static_cast<std::int64_t>(longest)}, torch::kLong);
-    for (std::size_t i = 0; i < rows.size(); ++i)
-      for (std::size_t l = 0; l < rows[i].size(); ++l)
-        targets[static_cast<std::int64_t>(i)][static_cast<std::int64_t>(l)] = rows[i][l];
-    targets = targets.to(device);
-    const auto bos = torch::full({targets.size(0), 1}, ws.tokenizer->bos_id(), targets.options());
-    const auto inputs = torch::cat({bos, targets.narrow(1, 0, targets.size(1) - 1)}, 1);
-    const auto encoded = speaker.model()->encoder->forward(speaker.read_routes(part));
-    const auto log_p =
-        torch::log_softmax(speaker.model()->decoder->forward(inputs, encoded).logits, 2)
-            .gather(2, targets.unsqueeze(2))
-            .squeeze(2) *
-        targets.ne(0).to(torch::kFloat);
-    auto sums = log_p.sum(1).to(torch::kCPU, torch::kDouble);
-    for (std::int64_t i = 0; i < sums.size(0); ++i) out.push_back(sums[i].item<double>());
-  }
-  return out;
-}
-
 void check_options(const PragmaticOptions& options, const std::string& split) {
   if (options.search.mode != "beam" && options.search.mode != "state_factored")
     throw DataError("--search", options.search.mode, "--search",
@@ -260,26 +188,23 @@ PragmaticDecode decode_pragmatic(const std::string& run_dir, const std::string& 
   if (!connectivity.empty()) overrides.push_back("data.connectivity=" + json(connectivity).dump());
   LoadedRun follower_run = load_run(run_dir, checkpoint, overrides);
   LoadedRun speaker_run = load_run(options.speaker_run, options.speaker_checkpoint, overrides);
-  auto* follower = dynamic_cast<agents::FollowerAgent*>(follower_run.agent.get());
-  auto* listener = dynamic_cast<agents::EnvDropAgent*>(follower_run.agent.get());
-  auto* speaker = dynamic_cast<agents::SpeakerAgent*>(speaker_run.agent.get());
-  auto* envdrop_speaker = dynamic_cast<agents::EnvDropSpeakerAgent*>(speaker_run.agent.get());
-  if (!follower && !listener)
+  auto* proposer = follower_run.agent->route_proposer();
+  auto* scorer = speaker_run.agent->route_scorer();
+  if (!proposer)
     throw DataError(run_dir, "", "--run",
-                    "pragmatic inference needs a follower or envdrop run (agent.kind follower, "
-                    "envdrop)");
-  if (!speaker && !envdrop_speaker)
+                    "pragmatic inference needs a listener whose search proposes routes; agent.kind " +
+                        follower_run.agent->kind() + " has none");
+  if (!scorer)
     throw DataError(options.speaker_run, "", "--speaker",
-                    "is not a speaker run (agent.kind speaker, envdrop_speaker)");
+                    "pragmatic inference needs a speaker that scores routes; agent.kind " +
+                        speaker_run.agent->kind() + " does not");
   const auto& ws = *follower_run.workspace;
   const auto batch = static_cast<std::size_t>(ws.recipe.batch_size);
   CandidateSource candidates = [&](const std::vector<const data::Episode*>& b) {
-    return follower ? follower->candidates(b, options.search)
-                    : envdrop_candidates(*listener, ws, b, options.search);
+    return proposer->propose_routes(b, options.search);
   };
   SpeakerScores speaker_scores = [&](const std::vector<const data::Episode*>& routes) {
-    return speaker ? speaker->score(routes)
-                   : envdrop_speaker_scores(*envdrop_speaker, *speaker_run.workspace, routes);
+    return scorer->score_routes(routes);
   };
   auto search = [&](std::vector<data::Episode> split_episodes, const std::string& name) {
     return score_split(candidates, speaker_scores, std::move(split_episodes), batch, progress,

@@ -68,7 +68,7 @@ json blas_info() {
 
 }  // namespace
 
-json build_info(const agents::Recipe& recipe) {
+json build_info(const recipe::Recipe& recipe) {
   json info;
 #if defined(__clang__)
   info["compiler"] = std::string("clang ") + __clang_version__;
@@ -95,7 +95,7 @@ json build_info(const agents::Recipe& recipe) {
 
 nlohmann::json run_origin(const agents::Workspace& ws, agents::Agent& agent,
                           const std::string& command_line) {
-  const agents::Recipe& recipe = ws.recipe;
+  const recipe::Recipe& recipe = ws.recipe;
   std::int64_t parameters = 0;
   for (const auto& p : agent.parameters()) parameters += p.numel();
   return {{"seed", recipe.seed},

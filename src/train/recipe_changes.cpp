@@ -8,10 +8,10 @@
 
 namespace vln::train {
 
-using agents::default_recipe;
+using recipe::default_recipe;
 using nlohmann::json;
 
-void record_changes(const std::string& run_dir, const agents::Recipe& recipe,
+void record_changes(const std::string& run_dir, const recipe::Recipe& recipe,
                     const std::vector<RecipeChange>& changes, std::int64_t iteration) {
   io::write_file_atomic(run_dir + "/recipe.json", recipe.resolved.dump(2) + "\n");
   const std::string run_path = run_dir + "/run.json";

@@ -7,7 +7,8 @@
 #include <sstream>
 
 #include "vln/agents/agent.hpp"
-#include "vln/agents/recipe.hpp"
+#include "vln/agents/registry.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/hash.hpp"
@@ -120,7 +121,7 @@ void refuse_vocabulary_mismatch(const ImportOptions& options, const agents::Work
                       " rows, one per word of the vocabulary "
                       "it was trained with; the vocabulary " +
                       options.vocabulary + " gives " + std::to_string(ws.tokenizer->vocab_size()) +
-                      " ids under the " + ws.recipe.tokenizer_convention +
+                      " ids under the " + data::to_string(ws.recipe.tokenizer_convention) +
                       " convention (docs/import.md): the checkpoint and the vocabulary do not "
                       "belong together");
 }
@@ -205,17 +206,17 @@ std::string source_convention(const std::string& from) {
   return from;  // speaker_follower, envdrop
 }
 
-agents::Recipe import_recipe(const ImportOptions& options) {
+recipe::Recipe import_recipe(const ImportOptions& options) {
   const auto& sources = reference_sources();
   if (std::find(sources.begin(), sources.end(), options.from) == sources.end())
     throw DataError("--from", "", "--from",
                     "expected seq2seq, speaker_follower or envdrop, got '" + options.from + "'");
   auto overrides = options.overrides;
-  const auto plain = agents::load_recipe(options.recipe_path, overrides);
-  if (plain.tokenizer_kind != "word")
+  const auto plain = recipe::load_recipe(options.recipe_path, overrides);
+  if (plain.tokenizer_kind != recipe::TokenizerKind::kWord)
     throw DataError(options.recipe_path, "", "tokenizer.kind",
                     "the reference code bases use a word vocabulary: expected \"word\", got \"" +
-                        plain.tokenizer_kind + "\"");
+                        recipe::to_string(plain.tokenizer_kind) + "\"");
   if (options.vocabulary.empty())
     throw DataError("--vocab", "", "--vocab",
                     "the vocabulary the reference trained with is required (its "
@@ -223,7 +224,8 @@ agents::Recipe import_recipe(const ImportOptions& options) {
                     "the checkpoint's word ids, which vln does not guess");
   overrides.push_back("tokenizer.vocabulary=" + nlohmann::json(options.vocabulary).dump());
   overrides.push_back("tokenizer.convention=" + source_convention(options.from));
-  auto recipe = agents::load_recipe(options.recipe_path, overrides);
+  auto recipe = recipe::load_recipe(options.recipe_path, overrides);
+  agents::check_recipe(recipe);
   configure_runtime(recipe.threads);
   return recipe;
 }

@@ -14,7 +14,7 @@
 
 namespace vln::train {
 
-using agents::Recipe;
+using recipe::Recipe;
 
 torch::Device parse_device(const Recipe& recipe) {
   torch::Device device(torch::kCPU);

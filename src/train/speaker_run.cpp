@@ -1,3 +1,4 @@
+#include "vln/agents/registry.hpp"
 #include "vln/train/speaker_run.hpp"
 
 #include <algorithm>
@@ -54,7 +55,8 @@ LoadedRun load_run(const std::string& run_dir, const std::string& checkpoint,
   const std::string recipe_path = run_dir + "/recipe.json";
   if (!io::exists(recipe_path))
     throw DataError(run_dir, "", "--run", "not a training run (no recipe.json)");
-  agents::Recipe recipe = agents::load_recipe(recipe_path, overrides);
+  recipe::Recipe recipe = recipe::load_recipe(recipe_path, overrides);
+  agents::check_recipe(recipe);
   LoadedRun out;
   out.checkpoint_path = checkpoint_file(run_dir, checkpoint);
   if (!io::exists(out.checkpoint_path))

@@ -11,8 +11,7 @@
 #include <utility>
 
 #include "vln/agents/agent.hpp"
-#include "vln/agents/envdrop/envdrop_agent.hpp"
-#include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/hash.hpp"
@@ -32,7 +31,7 @@
 namespace vln::train {
 namespace {
 
-using agents::Recipe;
+using recipe::Recipe;
 using nlohmann::json;
 
 // Training diverged at `iteration`: the error names the iteration, the learning rate and what
@@ -137,37 +136,27 @@ void initialise_from_listener(const Recipe& recipe, const std::string& run_dir,
 }
 
 // back_translation.speaker_run: EnvDrop's back-translation (digest 6.5) with that speaker run's
-// best checkpoint, over the paths of data.augmentation. The loaded run must outlive the agent.
+// best checkpoint, over the paths of data.augmentation (the recipe checks have made sure the
+// keys fit together). The loaded run must outlive the agent.
 std::optional<LoadedRun> attach_back_translation(const Recipe& recipe, agents::Agent& agent) {
-  const auto& keys = recipe.resolved.at("back_translation");
-  const auto run_dir = keys.at("speaker_run").get<std::string>();
-  if (run_dir.empty()) return std::nullopt;
-  const std::string key = "back_translation.speaker_run";
-  auto* listener = dynamic_cast<agents::EnvDropAgent*>(&agent);
-  if (!listener)
-    throw recipe_error(
-        recipe, key,
-        "back-translation trains agent.kind \"envdrop\", not \"" + recipe.agent_kind + "\"");
-  if (recipe.augmentation.empty())
-    throw recipe_error(recipe, "data.augmentation",
-                       "back-translation draws its paths from data.augmentation (e.g. the "
-                       "world's R2R_aug_paths.json)");
-  if (recipe.pretrain_iters > 0)
-    throw recipe_error(recipe, "train.pretrain_iters",
-                       "back-translation mixes real and augmented batches itself: set 0");
-  LoadedRun speaker = load_run(run_dir, "best");
-  auto* writer = dynamic_cast<agents::EnvDropSpeakerAgent*>(speaker.agent.get());
+  const auto& keys = recipe.back_translation;
+  if (!keys.enabled()) return std::nullopt;
+  auto* listener = agent.back_translation_listener();
+  VLN_CHECK(listener, "agent.kind " << agent.kind() << " passed check_recipe");
+  LoadedRun speaker = load_run(keys.speaker_run, "best");
+  auto* writer = speaker.agent->back_translation_speaker();
   if (!writer)
-    throw recipe_error(recipe, key, run_dir + " is not an agent.kind \"envdrop_speaker\" run");
+    throw recipe_error(recipe, "back_translation.speaker_run",
+                       keys.speaker_run + " is an agent.kind \"" + speaker.agent->kind() +
+                           "\" run, which does not write back-translated instructions");
   agents::BackTranslation bt;
   bt.speaker = writer;
   bt.paths = path_episodes(data::read_r2r(recipe.augmentation));
-  bt.scope = agents::parse_env_drop_scope(recipe, "back_translation.mask_scope",
-                                          keys.at("mask_scope").get<std::string>());
-  bt.real_ml_weight = keys.at("real_ml_weight").get<double>();
-  bt.augmented_ml_weight = keys.at("augmented_ml_weight").get<double>();
+  bt.scope = keys.mask_scope;
+  bt.real_ml_weight = keys.real_ml_weight;
+  bt.augmented_ml_weight = keys.augmented_ml_weight;
   listener->set_back_translation(std::move(bt));
-  initialise_from_listener(recipe, keys.at("listener_run").get<std::string>(), agent);
+  initialise_from_listener(recipe, keys.listener_run, agent);
   return std::optional<LoadedRun>(std::move(speaker));
 }
 
@@ -340,7 +329,7 @@ void Training::restore(const std::vector<RecipeChange>& changes) {
 }
 
 double Training::learning_rate(std::int64_t iter) const {
-  if (recipe_.lr_schedule == "linear")
+  if (recipe_.lr_schedule == recipe::LrSchedule::kLinear)
     return recipe_.lr * (1.0 - static_cast<double>(iter) / static_cast<double>(recipe_.iters));
   return recipe_.lr;
 }
@@ -629,6 +618,7 @@ std::unique_ptr<ProcessGroup> make_group(const Recipe& recipe, const TrainOption
 
 TrainSummary train_run(const Recipe& recipe, const TrainOptions& options) {
   VLN_CHECK(!options.run_dir.empty(), "no run dir");
+  agents::check_recipe(recipe);  // its agent's combinations, before any data is read
   // Before the run dir is touched: a rank 0 that refuses it then ends the others' rendezvous.
   auto group = make_group(recipe, options);
   RunPaths paths{options.run_dir,

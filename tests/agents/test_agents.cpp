@@ -10,6 +10,7 @@
 
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/seq2seq/seq2seq_agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
@@ -31,13 +32,13 @@ class AgentsTinyWorld : public ::testing::Test {
     g_world.clear();
   }
 
-  static agents::Recipe recipe(std::vector<std::string> extra = {}) {
+  static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {
         "data.dir=\"" + g_world + "\"", "data.features=synthetic", "model.word_embedding=16",
         "model.action_embedding=8",     "model.hidden=24",         "train.batch_size=8",
         "tokenizer.min_count=1",        "model.dropout=0"};
     sets.insert(sets.end(), extra.begin(), extra.end());
-    return agents::parse_recipe(nlohmann::json::object(), "test", sets);
+    return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
   }
 
   static std::vector<const data::Episode*> batch(const agents::Workspace& ws, std::size_t n) {
@@ -73,12 +74,14 @@ TEST_F(AgentsTinyWorld, FactoryBuildsTheRecipesAgentAndRefusesUnknownKinds) {
   ASSERT_EQ(agent->optimizers().size(), 1u);
   EXPECT_EQ(agent->signature()["agent"], "seq2seq");
   EXPECT_EQ(agent->signature()["model"]["hidden"], 24);
-  // agent.kind is checked by the recipe schema, naming the key.
+  // agent.kind is checked against the registration table, naming the key and the kinds.
   try {
-    recipe({"agent.kind=\"hamt\""});
+    agents::check_recipe(recipe({"agent.kind=\"hamt\""}));
     FAIL() << "accepted an unknown agent";
   } catch (const DataError& e) {
     EXPECT_EQ(e.field(), "agent.kind");
+    EXPECT_NE(std::string(e.what()).find("registered: seq2seq, follower"), std::string::npos)
+        << e.what();
   }
   // Decoding through the interface gives one result per episode, greedy only.
   auto results = agent->decode(batch(ws, 3), agents::DecodeOptions{});
@@ -144,7 +147,7 @@ TEST_F(AgentsTinyWorld, CausalGradientReachesThePolicyOnlyThroughLearnedAttachme
     agents::Seq2SeqAgent agent(ws, torch::kCPU);
     agents::EnvBatch env(ws.nav_cache, ws.features.get(), 8);
     torch::manual_seed(3);
-    auto losses = agent.train_rollout(env, batch(ws, 8), "teacher");
+    auto losses = agent.train_rollout(env, batch(ws, 8), recipe::Feedback::kTeacher);
     ASSERT_GT(losses.causal_transitions, 0) << c.attach;
     EXPECT_GT(losses.causal.item<double>(), 0.0) << c.attach;
     EXPECT_GT(gradient_mass(agent, losses.causal, "causal."), 0.0) << c.attach;
@@ -180,7 +183,7 @@ TEST_F(AgentsTinyWorld, DetachedTargetGetsNoGradientLiveTargetDoes) {
     }
     agents::EnvBatch env(ws.nav_cache, ws.features.get(), 8);
     torch::manual_seed(3);
-    auto losses = agent.train_rollout(env, batch(ws, 8), "teacher");
+    auto losses = agent.train_rollout(env, batch(ws, 8), recipe::Feedback::kTeacher);
     ASSERT_GT(losses.causal.item<double>(), 0.0);
     const double mass = gradient_mass(agent, losses.causal, "decoder.projection");
     if (target == "detached") {

@@ -13,6 +13,7 @@
 
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/envdrop/envdrop_agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/data/dataset.hpp"
@@ -39,14 +40,14 @@ class EnvDropTinyWorld : public ::testing::Test {
     g_world.clear();
   }
 
-  static agents::Recipe recipe(std::vector<std::string> extra = {}) {
+  static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {
         "data.dir=\"" + g_world + "\"", "data.features=synthetic",  "agent.kind=envdrop",
         "model.word_embedding=16",      "model.action_embedding=8", "model.hidden=24",
         "train.batch_size=8",           "train.max_episode_len=8",  "train.optimizer=rmsprop",
         "train.weight_decay=0",         "tokenizer.min_count=1"};
     sets.insert(sets.end(), extra.begin(), extra.end());
-    return agents::parse_recipe(nlohmann::json::object(), "test", sets);
+    return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
   }
 
   static std::vector<const data::Episode*> batch(const agents::Workspace& ws, std::size_t n,

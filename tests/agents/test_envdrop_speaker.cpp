@@ -14,6 +14,7 @@
 
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/envdrop/env_dropout.hpp"
 #include "vln/agents/envdrop/envdrop_agent.hpp"
 #include "vln/agents/envdrop/envdrop_beam.hpp"
@@ -43,7 +44,7 @@ class EnvDropSpeakerTinyWorld : public ::testing::Test {
     g_world.clear();
   }
 
-  static agents::Recipe recipe(std::vector<std::string> extra = {}) {
+  static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"",
                                      "data.features=synthetic",
                                      "agent.kind=envdrop_speaker",
@@ -55,7 +56,7 @@ class EnvDropSpeakerTinyWorld : public ::testing::Test {
                                      "model.feature_dropout=0",
                                      "train.lr=0.01"};
     sets.insert(sets.end(), extra.begin(), extra.end());
-    return agents::parse_recipe(nlohmann::json::object(), "test", sets);
+    return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
   }
 
   static std::vector<const data::Episode*> batch(const agents::Workspace& ws, std::size_t n,
@@ -181,8 +182,8 @@ TEST_F(EnvDropSpeakerTinyWorld, TeacherForcedLossStartsNearUniformFallsAndReache
 
 // EnvDrop's shrink: a leading <BOS> dropped, the words up to <EOS>, none when <EOS> never came.
 TEST(SpeakerDecodingRule, EnvDropShrinksAndSpeakerFollowerKeeps) {
-  agents::Recipe recipe;
-  recipe.speaker_rule = "reference";
+  recipe::Recipe recipe;
+  recipe.speaker_rule = recipe::SpeakerRule::kReference;
   const auto tokenizer = data::WordTokenizer::build({"walk left walk left"}, 1);
   const auto bos = tokenizer.bos_id();
   const auto envdrop =
@@ -196,7 +197,7 @@ TEST(SpeakerDecodingRule, EnvDropShrinksAndSpeakerFollowerKeeps) {
       agents::speaker_decoding_rule(recipe, tokenizer, agents::SpeakerCodeBase::kSpeakerFollower);
   EXPECT_TRUE(follower.forbidden.empty());
   EXPECT_EQ(agents::finish_instruction({bos, 4}, false, follower), (Ids{bos, 4}));
-  recipe.speaker_rule = "strict";
+  recipe.speaker_rule = recipe::SpeakerRule::kStrict;
   const auto strict =
       agents::speaker_decoding_rule(recipe, tokenizer, agents::SpeakerCodeBase::kEnvDrop);
   EXPECT_EQ(strict.forbidden, (Ids{tokenizer.unk_id(), tokenizer.pad_id(), bos}));
@@ -371,7 +372,7 @@ TEST_F(EnvDropSpeakerTinyWorld, CausalModuleOnTheAttendedViewAddsATermThatReache
 // ---- Environmental dropout (digest 6.5) -----------------------------------------------------
 
 TEST(EnvironmentDropout, MaskValuesAreZeroOrTheInverseKeepProbability) {
-  agents::EnvironmentDropout drop(4096, 0.4, agents::EnvDropScope::kBatch, 7);
+  agents::EnvironmentDropout drop(4096, 0.4, agents::MaskScope::kBatch, 7);
   const auto& m = drop.mask("scanA", "v1");
   const auto kept = m.gt(0);
   EXPECT_TRUE(torch::allclose(m.masked_select(kept),
@@ -381,22 +382,22 @@ TEST(EnvironmentDropout, MaskValuesAreZeroOrTheInverseKeepProbability) {
 }
 
 TEST(EnvironmentDropout, ScopesShareTheMaskAsNamedAndRolloutsDiffer) {
-  using agents::EnvDropScope;
+  using agents::MaskScope;
   auto same = [](const torch::Tensor& a, const torch::Tensor& b) { return a.equal(b); };
-  agents::EnvironmentDropout batch(256, 0.4, EnvDropScope::kBatch, 1);
+  agents::EnvironmentDropout batch(256, 0.4, MaskScope::kBatch, 1);
   EXPECT_TRUE(same(batch.mask("A", "v1"), batch.mask("B", "v2")));  // one mask per rollout
   EXPECT_EQ(batch.drawn(), 1u);
-  agents::EnvironmentDropout scan(256, 0.4, EnvDropScope::kScan, 1);
+  agents::EnvironmentDropout scan(256, 0.4, MaskScope::kScan, 1);
   EXPECT_TRUE(same(scan.mask("A", "v1"), scan.mask("A", "v2")));
   EXPECT_FALSE(same(scan.mask("A", "v1"), scan.mask("B", "v1")));
-  agents::EnvironmentDropout viewpoint(256, 0.4, EnvDropScope::kViewpoint, 1);
+  agents::EnvironmentDropout viewpoint(256, 0.4, MaskScope::kViewpoint, 1);
   EXPECT_TRUE(same(viewpoint.mask("A", "v1"), viewpoint.mask("A", "v1")));
   EXPECT_FALSE(same(viewpoint.mask("A", "v1"), viewpoint.mask("A", "v2")));
   EXPECT_FALSE(same(viewpoint.mask("A", "v1"), viewpoint.mask("B", "v1")));
   // Another rollout (seed) draws another mask; the same seed the same one, in any order.
-  agents::EnvironmentDropout next(256, 0.4, EnvDropScope::kBatch, 2);
+  agents::EnvironmentDropout next(256, 0.4, MaskScope::kBatch, 2);
   EXPECT_FALSE(same(batch.mask("A", "v1"), next.mask("A", "v1")));
-  agents::EnvironmentDropout again(256, 0.4, EnvDropScope::kScan, 1);
+  agents::EnvironmentDropout again(256, 0.4, MaskScope::kScan, 1);
   again.mask("B", "v9");
   EXPECT_TRUE(same(again.mask("A", "v5"), scan.mask("A", "v1")));
 }
@@ -406,7 +407,7 @@ TEST_F(EnvDropSpeakerTinyWorld, RouteMasksAreOneMaskAlongTheRouteAndTheSpeakerRe
   agents::EnvDropSpeakerAgent agent(ws, torch::kCPU);
   auto episodes = batch(ws, 4);
   const auto dim = ws.feature_dim();
-  agents::EnvironmentDropout drop(dim, 0.4, agents::EnvDropScope::kBatch, 3);
+  agents::EnvironmentDropout drop(dim, 0.4, agents::MaskScope::kBatch, 3);
   const auto masks = agents::route_masks(drop, episodes);
   ASSERT_EQ(masks.dim(), 3);
   EXPECT_EQ(masks.size(0), 4);
@@ -414,7 +415,7 @@ TEST_F(EnvDropSpeakerTinyWorld, RouteMasksAreOneMaskAlongTheRouteAndTheSpeakerRe
   const auto first = masks[0][0];
   for (std::int64_t b = 0; b < masks.size(0); ++b)  // every step of every route: one mask
     for (std::int64_t t = 0; t < masks.size(1); ++t) EXPECT_TRUE(masks[b][t].equal(first));
-  agents::EnvironmentDropout per_viewpoint(dim, 0.4, agents::EnvDropScope::kViewpoint, 3);
+  agents::EnvironmentDropout per_viewpoint(dim, 0.4, agents::MaskScope::kViewpoint, 3);
   const auto along = agents::route_masks(per_viewpoint, episodes);
   EXPECT_FALSE(along[0][0].equal(along[0][1]));  // the route's first two viewpoints differ
   // The encoder applies the mask instead of feature dropout: an all-ones mask is no mask (eval
@@ -432,7 +433,7 @@ TEST_F(EnvDropSpeakerTinyWorld, RouteMasksAreOneMaskAlongTheRouteAndTheSpeakerRe
 
 // ---- Back-translation with environmental dropout (digest 6.5) -------------------------------
 
-agents::Recipe listener_recipe(std::vector<std::string> extra = {}) {
+recipe::Recipe listener_recipe(std::vector<std::string> extra = {}) {
   std::vector<std::string> sets = {
       "data.dir=\"" + g_world + "\"", "data.features=synthetic",         "agent.kind=envdrop",
       "model.word_embedding=16",      "model.action_embedding=8",        "model.hidden=24",
@@ -440,7 +441,7 @@ agents::Recipe listener_recipe(std::vector<std::string> extra = {}) {
       "train.weight_decay=0",         "tokenizer.min_count=1",           "model.dropout=0",
       "model.feature_dropout=0",      "data.val_splits=[\"val_unseen\"]"};
   sets.insert(sets.end(), extra.begin(), extra.end());
-  return agents::parse_recipe(nlohmann::json::object(), "test", sets);
+  return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
 }
 
 TEST_F(EnvDropSpeakerTinyWorld, ListenerRolloutReadsOneEnvironmentalMaskPerScopeAndRollout) {
@@ -452,7 +453,7 @@ TEST_F(EnvDropSpeakerTinyWorld, ListenerRolloutReadsOneEnvironmentalMaskPerScope
   const auto dim = ws.feature_dim();
   const auto plain = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
   EXPECT_TRUE(plain.environment_masks.empty());
-  agents::EnvironmentDropout first(dim, 0.4, agents::EnvDropScope::kBatch, 11);
+  agents::EnvironmentDropout first(dim, 0.4, agents::MaskScope::kBatch, 11);
   agent.set_environment_dropout(&first);
   const auto a = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
   ASSERT_GE(a.environment_masks.size(), 2u);
@@ -460,11 +461,11 @@ TEST_F(EnvDropSpeakerTinyWorld, ListenerRolloutReadsOneEnvironmentalMaskPerScope
   for (const auto& step : a.environment_masks)  // every agent, every step: the one mask
     for (std::int64_t b = 0; b < step.size(0); ++b) EXPECT_TRUE(step[b].equal(reference));
   EXPECT_GT(std::abs(a.ml_loss.item<double>() - plain.ml_loss.item<double>()), 1e-6);
-  agents::EnvironmentDropout second(dim, 0.4, agents::EnvDropScope::kBatch, 12);
+  agents::EnvironmentDropout second(dim, 0.4, agents::MaskScope::kBatch, 12);
   agent.set_environment_dropout(&second);
   const auto b = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
   EXPECT_FALSE(b.environment_masks[0][0].equal(reference));  // another rollout, another mask
-  agents::EnvironmentDropout per_viewpoint(dim, 0.4, agents::EnvDropScope::kViewpoint, 11);
+  agents::EnvironmentDropout per_viewpoint(dim, 0.4, agents::MaskScope::kViewpoint, 11);
   agent.set_environment_dropout(&per_viewpoint);
   const auto c = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
   EXPECT_FALSE(c.environment_masks[0][0].equal(c.environment_masks[1][0]));  // it moved
@@ -517,6 +518,7 @@ TEST_F(EnvDropSpeakerTinyWorld, BackTranslationTrainsFourRolloutsAndResumesLikeA
   // A speaker of another kind is refused naming the key.
   auto wrong = bt;
   wrong.resolved["back_translation"]["speaker_run"] = (tmp / "whole").string();
+  wrong.back_translation.speaker_run = (tmp / "whole").string();
   options.run_dir = (tmp / "wrong").string();
   options.resume = false;
   try {
@@ -535,7 +537,7 @@ TEST_F(EnvDropSpeakerTinyWorld, BackTranslationStartsFromTheListenerRunAndRefuse
   fs::remove_all(tmp);
   train::TrainOptions options;
   options.progress = false;
-  auto run = [&](const agents::Recipe& r, const std::string& name) {
+  auto run = [&](const recipe::Recipe& r, const std::string& name) {
     options.run_dir = (tmp / name).string();
     train::train_run(r, options);
     return options.run_dir;

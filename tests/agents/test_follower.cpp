@@ -11,6 +11,7 @@
 
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
@@ -35,13 +36,13 @@ class FollowerTinyWorld : public ::testing::Test {
     g_world.clear();
   }
 
-  static agents::Recipe recipe(std::vector<std::string> extra = {}) {
+  static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {
         "data.dir=\"" + g_world + "\"", "data.features=synthetic", "agent.kind=follower",
         "model.word_embedding=16",      "model.hidden=24",         "train.batch_size=8",
         "train.max_episode_len=10",     "tokenizer.min_count=1",   "model.dropout=0"};
     sets.insert(sets.end(), extra.begin(), extra.end());
-    return agents::parse_recipe(nlohmann::json::object(), "test", sets);
+    return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
   }
 
   static std::vector<const data::Episode*> batch(const agents::Workspace& ws, std::size_t n) {
@@ -306,7 +307,7 @@ TEST_F(FollowerTinyWorld, TeacherForcedRolloutFollowsTheShortestPath) {
   sim::SpeakerFollowerEnv env(ws.nav_cache, ws.features.get(), 8);
   const auto episodes = batch(ws, 8);
   std::vector<eval::AgentResult> results;
-  auto rollout = agent.rollout(env, episodes, "teacher", /*train=*/true, &results);
+  auto rollout = agent.rollout(env, episodes, recipe::Feedback::kTeacher, /*train=*/true, &results);
   EXPECT_TRUE(std::isfinite(rollout.loss.item<double>()));
   ASSERT_EQ(results.size(), episodes.size());
   for (std::size_t i = 0; i < episodes.size(); ++i) {

@@ -13,6 +13,7 @@
 
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
@@ -27,7 +28,7 @@ namespace {
 
 std::string g_world;
 
-agents::Recipe recipe(std::vector<std::string> extra = {}) {
+recipe::Recipe make_recipe(std::vector<std::string> extra = {}) {
   std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"",
                                    "data.features=synthetic",
                                    "agent.kind=follower",
@@ -40,7 +41,7 @@ agents::Recipe recipe(std::vector<std::string> extra = {}) {
                                    "train.lr=0.005",
                                    "train.feedback=teacher"};
   sets.insert(sets.end(), extra.begin(), extra.end());
-  return agents::parse_recipe(nlohmann::json::object(), "test", sets);
+  return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
 }
 
 // One workspace and a follower trained for a few teacher-forced steps, shared by the tests.
@@ -56,7 +57,7 @@ class FollowerSearch : public ::testing::Test {
   static void SetUpTestSuite() {
     g_world = vln::test::build_tiny_world("vln_follower_search");
     g_trained = new Trained;
-    g_trained->ws = std::make_unique<agents::Workspace>(recipe());
+    g_trained->ws = std::make_unique<agents::Workspace>(make_recipe());
     g_trained->agent = std::make_unique<agents::FollowerAgent>(*g_trained->ws, torch::kCPU);
     auto& agent = *g_trained->agent;
     const auto& train = g_trained->ws->train_episodes;
@@ -276,7 +277,7 @@ TEST_F(FollowerSearch, EvaluateRunNamesTheResultsByDecoding) {
   train::TrainOptions options;
   options.run_dir = dir;
   options.progress = false;
-  train::train_run(recipe({"train.iters=4", "train.val_interval=4",
+  train::train_run(make_recipe({"train.iters=4", "train.val_interval=4",
                            "data.val_splits=[\"val_seen\"]", "data.max_val_episodes=8"}),
                    options);
   const auto greedy = train::evaluate_run(dir, "val_seen", "last", "", "", false);
@@ -291,7 +292,7 @@ TEST_F(FollowerSearch, EvaluateRunNamesTheResultsByDecoding) {
                DataError);
   fs::remove_all(dir);
 
-  agents::Workspace ws(recipe({"agent.kind=seq2seq"}));
+  agents::Workspace ws(make_recipe({"agent.kind=seq2seq"}));
   auto seq2seq = agents::make_agent(ws, torch::kCPU);
   try {
     seq2seq->decode(val_batches(2).front(), agents::DecodeOptions{"beam", 3});

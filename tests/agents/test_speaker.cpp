@@ -12,6 +12,7 @@
 
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/agents/speaker_follower/speaker_agent.hpp"
 #include "vln/core/error.hpp"
@@ -33,13 +34,13 @@ class SpeakerTinyWorld : public ::testing::Test {
     g_world.clear();
   }
 
-  static agents::Recipe recipe(std::vector<std::string> extra = {}) {
+  static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {
         "data.dir=\"" + g_world + "\"", "data.features=synthetic", "agent.kind=speaker",
         "model.word_embedding=16",      "model.hidden=32",         "train.batch_size=8",
         "tokenizer.min_count=1",        "model.dropout=0",         "train.lr=0.01"};
     sets.insert(sets.end(), extra.begin(), extra.end());
-    return agents::parse_recipe(nlohmann::json::object(), "test", sets);
+    return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
   }
 
   static std::vector<const data::Episode*> batch(const agents::Workspace& ws, std::size_t n,

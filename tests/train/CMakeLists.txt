@@ -1,4 +1,3 @@
-vln_add_test(test_recipe LABEL unit SOURCES test_recipe.cpp LIBS vln::train)
 vln_add_test(test_selection LABEL unit SOURCES test_selection.cpp LIBS vln::train)
 vln_add_test(test_torch_pickle LABEL unit SOURCES test_torch_pickle.cpp LIBS vln::train)
 # The trainer tests build the synthetic tiny world in a temp dir (needs the world module).

@@ -13,6 +13,7 @@
 
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/core/error.hpp"
 #include "vln/train/device_check.hpp"
 #include "vln/train/runtime.hpp"
@@ -24,13 +25,13 @@ namespace {
 
 std::string g_world;
 
-agents::Recipe recipe(const std::vector<std::string>& extra) {
+recipe::Recipe make_recipe(const std::vector<std::string>& extra) {
   std::vector<std::string> sets = {
       "data.dir=\"" + g_world + "\"", "data.features=synthetic", "model.word_embedding=16",
       "model.action_embedding=8",     "model.hidden=24",         "train.batch_size=4",
       "train.max_episode_len=6",      "tokenizer.min_count=1"};
   sets.insert(sets.end(), extra.begin(), extra.end());
-  return agents::parse_recipe(nlohmann::json::object(), "device test recipe", sets);
+  return recipe::parse_recipe(nlohmann::json::object(), "device test recipe", sets);
 }
 
 std::string joined(const std::vector<std::string>& lines) {
@@ -42,7 +43,7 @@ std::string joined(const std::vector<std::string>& lines) {
 // Two training steps (losses checked), then a decode; the agent's state checked after each.
 void train_and_decode(const std::vector<std::string>& sets, torch::Device device) {
   SCOPED_TRACE(joined(sets) + "device " + device.str());
-  agents::Workspace ws(recipe(sets));
+  agents::Workspace ws(make_recipe(sets));
   auto agent = agents::make_agent(ws, device);
   EXPECT_EQ(joined(train::agent_tensors_off_device(*agent, device)), "");
   std::vector<const data::Episode*> batch;
@@ -114,7 +115,7 @@ TEST_F(Device, TheCheckReportsATensorOffTheDevice) {
 TEST_F(Device, CudaWithoutACudaLibTorchIsADataErrorNamingTrainDevice) {
   if (torch::cuda::is_available()) GTEST_SKIP() << "this LibTorch has CUDA";
   try {
-    train::parse_device(recipe({"train.device=\"cuda\""}));
+    train::parse_device(make_recipe({"train.device=\"cuda\""}));
     FAIL() << "cuda accepted";
   } catch (const DataError& e) {
     EXPECT_EQ(e.field(), "train.device");

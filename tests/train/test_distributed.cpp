@@ -19,6 +19,7 @@
 
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/core/error.hpp"
 #include "vln/train/checkpoint.hpp"
 #include "vln/train/distributed.hpp"
@@ -73,7 +74,7 @@ std::string common_args(int iters) {
 }
 
 std::vector<torch::Tensor> trained_parameters(const std::string& run_dir) {
-  auto recipe = agents::load_recipe(run_dir + "/recipe.json");
+  auto recipe = recipe::load_recipe(run_dir + "/recipe.json");
   agents::Workspace ws(recipe, run_dir + "/tokenizer.txt");
   auto agent = agents::make_agent(ws, torch::kCPU);
   train::load_checkpoint(run_dir + "/checkpoints/last.pt", agent->signature(), agent->modules(), {},

@@ -55,7 +55,7 @@ class SpeakerFollowerTraining : public ::testing::Test {
     return dir.string();
   }
 
-  static agents::Recipe recipe(const std::string& kind, std::vector<std::string> extra = {}) {
+  static recipe::Recipe recipe(const std::string& kind, std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"", "data.features=synthetic",
                                      "agent.kind=" + kind,          "model.word_embedding=16",
                                      "model.hidden=32",             "train.batch_size=8",
@@ -63,10 +63,10 @@ class SpeakerFollowerTraining : public ::testing::Test {
                                      "train.lr=0.005",              "train.max_episode_len=10",
                                      "tokenizer.min_count=1"};
     sets.insert(sets.end(), extra.begin(), extra.end());
-    return agents::parse_recipe(json::object(), "test recipe", sets);
+    return recipe::parse_recipe(json::object(), "test recipe", sets);
   }
 
-  static train::TrainSummary train_into(const agents::Recipe& r, const std::string& dir,
+  static train::TrainSummary train_into(const recipe::Recipe& r, const std::string& dir,
                                         std::int64_t stop_after = -1, bool resume = false) {
     train::TrainOptions options;
     options.run_dir = dir;

@@ -48,7 +48,7 @@ class TinyWorld : public ::testing::Test {
   }
 
   // A small, fast recipe on the tiny world.
-  static agents::Recipe recipe(std::vector<std::string> extra = {}) {
+  static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"",
                                      "data.features=synthetic",
                                      "model.word_embedding=16",
@@ -60,7 +60,7 @@ class TinyWorld : public ::testing::Test {
                                      "train.lr=0.003",
                                      "tokenizer.min_count=1"};
     sets.insert(sets.end(), extra.begin(), extra.end());
-    return agents::parse_recipe(json::object(), "test recipe", sets);
+    return recipe::parse_recipe(json::object(), "test recipe", sets);
   }
 };
 
@@ -72,7 +72,7 @@ std::vector<json> read_log(const std::string& dir) {
   return lines;
 }
 
-std::vector<torch::Tensor> parameters_of(const std::string& checkpoint, const agents::Recipe& r) {
+std::vector<torch::Tensor> parameters_of(const std::string& checkpoint, const recipe::Recipe& r) {
   agents::Workspace ws(
       r, fs::path(checkpoint).parent_path().parent_path().string() + "/tokenizer.txt");
   agents::Seq2SeqAgent agent(ws, torch::kCPU);
@@ -140,7 +140,7 @@ TEST_F(TinyWorld, CausalLossZeroWhenDisabledPositiveAndTrainableWhenEnabled) {
     std::vector<const data::Episode*> batch;
     for (std::size_t i = 0; i < 8; ++i) batch.push_back(&ws.train_episodes[i]);
     torch::manual_seed(5);
-    auto losses = agent.train_rollout(env, batch, "teacher");
+    auto losses = agent.train_rollout(env, batch, recipe::Feedback::kTeacher);
     std::int64_t causal_params = 0;
     for (const auto& p : agent.model()->named_parameters())
       if (p.key().rfind("causal.", 0) == 0) causal_params += p.value().numel();
@@ -586,7 +586,7 @@ double eval_loss(agents::Seq2SeqAgent& agent, const agents::Workspace& ws,
   agents::EnvBatch env(ws.nav_cache, features, episodes.size());
   agent.model()->eval();
   torch::manual_seed(5);
-  return agent.train_rollout(env, episodes, "teacher").total.item<double>();
+  return agent.train_rollout(env, episodes, recipe::Feedback::kTeacher).total.item<double>();
 }
 
 std::string trajectory_key(const eval::AgentResult& r) {
@@ -852,7 +852,7 @@ TEST(EpisodeBatcher, DeterministicWrapAroundAndRestore) {
 TEST(TrainerR2R, NoVisionSmoke) {
   std::string r2r = std::string(VLN_SHARED_DATA) + "/r2r";
   if (!fs::exists(r2r + "/R2R_train.json")) GTEST_SKIP() << "real R2R data not found at " << r2r;
-  auto r = agents::parse_recipe(
+  auto r = recipe::parse_recipe(
       json::object(), "r2r smoke",
       {"data.dir=\"" + r2r + "\"",
        "data.connectivity=\"" + std::string(VLN_SHARED_DATA) + "/connectivity\"",

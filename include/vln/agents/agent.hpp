@@ -17,7 +17,8 @@
 #include <utility>
 #include <vector>
 
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
+#include "vln/agents/capabilities.hpp"
 #include "vln/agents/reference_weights.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/data/episode.hpp"
@@ -102,6 +103,11 @@ class Agent {
   /// Weights a reference code base trained can be imported into this agent (vln_import): its
   /// layout and probe, or null when it has no reference counterpart.
   virtual ReferenceWeights* reference_weights() { return nullptr; }
+  /// The optional capabilities of capabilities.hpp, or null where the agent has none.
+  virtual RouteProposer* route_proposer() { return nullptr; }
+  virtual RouteScorer* route_scorer() { return nullptr; }
+  virtual BackTranslationSpeaker* back_translation_speaker() { return nullptr; }
+  virtual BackTranslationListener* back_translation_listener() { return nullptr; }
 
   /// Everything a checkpoint saves and loads, by stable names.
   virtual std::vector<NamedModule> modules() = 0;
@@ -115,10 +121,6 @@ class Agent {
   /// Put every module in train (true) or eval (false) mode.
   void set_training(bool on);
 };
-
-/// The agent named by recipe.agent_kind, built on `workspace` (which must outlive it) with its
-/// parameters initialised from recipe.seed on `device`.
-std::unique_ptr<Agent> make_agent(const Workspace& workspace, torch::Device device);
 
 /// recipe.word_vectors for the workspace's word vocabulary as {vectors [vocab, dim] float,
 /// found [vocab] bool} on the CPU, or nullopt when the recipe names none. DataError naming

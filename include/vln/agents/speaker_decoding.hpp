@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/data/tokenizer.hpp"
 
 namespace vln::agents {
@@ -24,7 +24,7 @@ struct SpeakerDecodingRule {
 /// `reference`: EnvDrop forbids only <UNK> and shrinks (a leading <BOS> dropped, no <EOS> ->
 /// empty); Speaker-Follower forbids nothing and keeps the words. `strict` (either): <UNK>,
 /// <PAD> and a dedicated <BOS> start token forbidden, the words kept.
-SpeakerDecodingRule speaker_decoding_rule(const Recipe& recipe, const data::Tokenizer& tokenizer,
+SpeakerDecodingRule speaker_decoding_rule(const recipe::Recipe& recipe, const data::Tokenizer& tokenizer,
                                           SpeakerCodeBase code_base);
 
 /// The instruction of one decoded row under `rule`: `emitted` holds the ids chosen before the
@@ -34,7 +34,7 @@ std::vector<std::int64_t> finish_instruction(const std::vector<std::int64_t>& em
 
 /// DataError naming tokenizer.convention when the vocabulary has no start token (MatterSim's)
 /// and agent `kind` feeds one.
-void require_start_token(const Recipe& recipe, const data::Tokenizer& tokenizer,
+void require_start_token(const recipe::Recipe& recipe, const data::Tokenizer& tokenizer,
                          const std::string& kind);
 
 }  // namespace vln::agents

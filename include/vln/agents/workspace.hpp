@@ -9,7 +9,7 @@
 #include <utility>
 #include <vector>
 
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/data/episode.hpp"
 #include "vln/data/features.hpp"
 #include "vln/data/tokenizer.hpp"
@@ -17,6 +17,10 @@
 #include "vln/sim/simulator.hpp"
 
 namespace vln::agents {
+
+// Every agent reads its recipe.
+using recipe::Recipe;
+using recipe::recipe_error;
 
 struct Workspace {
   /// Loads the dataset named by the recipe. The tokenizer: `tokenizer_file` if non-empty
@@ -50,6 +54,6 @@ struct Workspace {
 };
 
 /// The file name of the tokenizer kept in a run directory for `tokenizer_kind`.
-std::string tokenizer_file_name(const std::string& tokenizer_kind);
+std::string tokenizer_file_name(recipe::TokenizerKind tokenizer_kind);
 
 }  // namespace vln::agents

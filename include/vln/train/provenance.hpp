@@ -6,7 +6,7 @@
 #include <string>
 
 #include "vln/agents/agent.hpp"
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/agents/workspace.hpp"
 
 namespace vln::train {
@@ -16,7 +16,7 @@ namespace vln::train {
 std::string git_revision();
 
 /// The build and runtime facts a rerun elsewhere is compared against.
-nlohmann::json build_info(const agents::Recipe& recipe);
+nlohmann::json build_info(const recipe::Recipe& recipe);
 
 /// What every run.json records of a run's origin, whoever made it (the trainer, vln_import):
 /// seed, git revision, build, command line, recipe source, agent kind and signature, the

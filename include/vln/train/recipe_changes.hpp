@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 
 namespace vln::train {
 
@@ -27,7 +27,7 @@ std::vector<RecipeChange> accepted_changes(const nlohmann::json& saved, const nl
 
 /// Accepted changes are kept: recipe.json becomes the new resolved recipe, and run.json's
 /// "resume_changes" lists every change with the iteration it took effect at.
-void record_changes(const std::string& run_dir, const agents::Recipe& recipe,
+void record_changes(const std::string& run_dir, const recipe::Recipe& recipe,
                     const std::vector<RecipeChange>& changes, std::int64_t iteration);
 
 }  // namespace vln::train

@@ -7,7 +7,7 @@
 
 #include <cstdint>
 
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 
 namespace vln::train {
 
@@ -17,7 +17,7 @@ void configure_runtime(int threads);
 
 /// recipe.device as a torch::Device; one this LibTorch cannot use -> DataError naming
 /// train.device.
-torch::Device parse_device(const agents::Recipe& recipe);
+torch::Device parse_device(const recipe::Recipe& recipe);
 
 /// Seed of iteration `iter`'s torch RNG (dropout, sampling): a function of (seed, iter) only.
 std::uint64_t iteration_seed(std::uint64_t seed, std::int64_t iter);

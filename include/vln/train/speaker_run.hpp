@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "vln/agents/agent.hpp"
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/core/progress.hpp"
 #include "vln/data/episode.hpp"

@@ -27,7 +27,7 @@
 #include <string>
 #include <vector>
 
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/train/curves.hpp"
 #include "vln/train/decode.hpp"
 #include "vln/train/distributed.hpp"
@@ -74,6 +74,6 @@ struct TrainSummary {
 
 /// Train per the recipe into options.run_dir, holding its lock. Errors are vln::DataError (bad
 /// data/recipe, a run dir in use, a changed key on --resume, an empty split, divergence).
-TrainSummary train_run(const agents::Recipe& recipe, const TrainOptions& options);
+TrainSummary train_run(const recipe::Recipe& recipe, const TrainOptions& options);
 
 }  // namespace vln::train

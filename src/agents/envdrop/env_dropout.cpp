@@ -9,16 +9,7 @@
 
 namespace vln::agents {
 
-EnvDropScope parse_env_drop_scope(const Recipe& recipe, const std::string& key,
-                                  const std::string& value) {
-  if (value == "batch") return EnvDropScope::kBatch;
-  if (value == "scan") return EnvDropScope::kScan;
-  if (value == "viewpoint") return EnvDropScope::kViewpoint;
-  throw recipe_error(recipe, key,
-                     "expected \"batch\", \"scan\" or \"viewpoint\", got \"" + value + "\"");
-}
-
-EnvironmentDropout::EnvironmentDropout(int feature_dim, double p, EnvDropScope scope,
+EnvironmentDropout::EnvironmentDropout(int feature_dim, double p, MaskScope scope,
                                        std::uint64_t rollout_seed)
     : feature_dim_(feature_dim), p_(p), scope_(scope), seed_(rollout_seed) {
   VLN_CHECK(feature_dim > 0 && p >= 0.0 && p < 1.0, "feature_dim " << feature_dim << " p " << p);
@@ -26,9 +17,9 @@ EnvironmentDropout::EnvironmentDropout(int feature_dim, double p, EnvDropScope s
 
 std::string EnvironmentDropout::key(const std::string& scan, const std::string& viewpoint) const {
   switch (scope_) {
-    case EnvDropScope::kBatch: return "";
-    case EnvDropScope::kScan: return scan;
-    case EnvDropScope::kViewpoint: return scan + "/" + viewpoint;
+    case MaskScope::kBatch: return "";
+    case MaskScope::kScan: return scan;
+    case MaskScope::kViewpoint: return scan + "/" + viewpoint;
   }
   return "";
 }

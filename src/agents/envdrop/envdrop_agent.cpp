@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "vln/agents/causal_stats.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/envdrop/a2c.hpp"
 #include "vln/agents/envdrop/envdrop_beam.hpp"
 #include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
@@ -17,35 +18,6 @@ namespace {
 
 constexpr std::int64_t kIgnoreTarget = -1;  // CE ignore_index for agents that ended
 
-// One name per configuration: with the projection the attended row is the learned g~_t, and
-// only `visual_projection` names that attachment.
-void refuse_unsupported_attachment(const Recipe& recipe) {
-  if (!recipe.causal) return;
-  const bool projected = recipe.visual_projection > 0;
-  if (recipe.causal_attach == "visual_projection" && projected) return;
-  if ((recipe.causal_attach == "attended_view" || recipe.causal_attach == "candidate") &&
-      !projected)
-    return;
-  throw recipe_error(recipe, "causal.attach",
-                     projected ? "with model.visual_projection > 0 the envdrop listener attaches "
-                                 "the module to visual_projection (the attended projected row), "
-                                 "got \"" +
-                                     recipe.causal_attach + "\""
-                               : "the envdrop listener attaches the module to attended_view or "
-                                 "candidate (visual_projection needs model.visual_projection > "
-                                 "0), got \"" +
-                                     recipe.causal_attach + "\"");
-}
-
-void refuse_unsupported_options(const Recipe& recipe) {
-  refuse_unsupported_attachment(recipe);
-  if (recipe.feedback != "teacher" && recipe.feedback != "sample")
-    throw recipe_error(
-        recipe, "train.feedback",
-        "the envdrop listener trains with teacher (IL) or sample (IL + A2C), got \"" +
-            recipe.feedback + "\"");
-}
-
 models::EnvDropConfig network_config(const Workspace& workspace) {
   const Recipe& recipe = workspace.recipe;
   models::EnvDropConfig config;
@@ -57,7 +29,7 @@ models::EnvDropConfig network_config(const Workspace& workspace) {
   config.feature_dim = workspace.feature_dim();
   config.dropout = recipe.dropout;
   config.feature_dropout = recipe.feature_dropout;
-  config.subout = recipe.subout;
+  config.subout = recipe::to_string(recipe.subout);
   config.visual_projection = recipe.visual_projection;
   return config;
 }
@@ -67,7 +39,8 @@ models::EnvDropConfig network_config(const Workspace& workspace) {
 models::CausalModule causal_module(const Recipe& recipe, const models::EnvDropConfig& config,
                                    torch::Device device) {
   const int action_dim =
-      recipe.causal_attach == "candidate" ? config.read_dim() : config.action_embedding;
+      recipe.causal_attach == recipe::CausalAttachment::kCandidate ? config.read_dim()
+                                                                   : config.action_embedding;
   return learned_target_module(recipe, config.read_dim(), action_dim, device);
 }
 
@@ -195,7 +168,7 @@ EnvDropAgent::EnvDropAgent(const Workspace& workspace, torch::Device device)
       device_(device),
       env_(std::make_shared<const sim::PanoramaCache>(workspace.nav_cache),
            workspace.features.get(), static_cast<std::size_t>(workspace.recipe.batch_size)) {
-  refuse_unsupported_options(recipe_);
+  check_recipe(workspace.recipe, kind());  // the registration table's combinations
   require_start_token(recipe_, *workspace.tokenizer, kind());  // [BOS] + words + [EOS]
   const auto config = network_config(workspace);
   torch::manual_seed(recipe_.seed);
@@ -209,7 +182,7 @@ EnvDropAgent::EnvDropAgent(const Workspace& workspace, torch::Device device)
 }
 
 int EnvDropAgent::batches_per_step() const {
-  return recipe_.feedback == "sample" ? 2 : 1;
+  return recipe_.feedback == recipe::Feedback::kSample ? 2 : 1;
 }
 
 std::vector<torch::Tensor> EnvDropAgent::all_parameters() {
@@ -248,7 +221,7 @@ nlohmann::json EnvDropAgent::signature() const {
                 {"subout", config.subout}};
   if (config.visual_projection > 0) s["model"]["visual_projection"] = config.visual_projection;
   s["causal"] = {{"enabled", recipe_.causal},
-                 {"attach", recipe_.causal ? recipe_.causal_attach : std::string()}};
+                 {"attach", recipe_.causal ? recipe::to_string(recipe_.causal_attach) : ""}};
   return s;
 }
 
@@ -271,7 +244,7 @@ StepLosses EnvDropAgent::train_step(const std::vector<const data::Episode*>& epi
                                     bool diagnose) {
   VLN_CHECK(!episodes.empty(), "empty training batch");
   set_training(true);
-  const bool reinforce = recipe_.feedback == "sample";
+  const bool reinforce = recipe_.feedback == recipe::Feedback::kSample;
   // `sample`: the first half is the IL batch, the second "the next batch" of the RL rollout
   // (the trainer hands batch_size x 2 episodes); a single episode serves both.
   const std::size_t half = reinforce ? (episodes.size() + 1) / 2 : episodes.size();
@@ -330,7 +303,7 @@ void EnvDropAgent::add_back_translation(std::size_t count, models::CausalLoss* c
   std::vector<const data::Episode*> batch;
   for (std::int64_t i = 0; i < drawn.size(0); ++i)
     batch.push_back(&paths[static_cast<std::size_t>(drawn[i].item<std::int64_t>())]);
-  const bool reinforce = recipe_.feedback == "sample";
+  const bool reinforce = recipe_.feedback == recipe::Feedback::kSample;
   const std::size_t half = reinforce ? (batch.size() + 1) / 2 : batch.size();
   const std::vector<const data::Episode*> il_batch(batch.begin(), batch.begin() + half);
   std::vector<const data::Episode*> rl_batch(batch.begin() + half, batch.end());
@@ -359,7 +332,7 @@ EnvDropRollout EnvDropAgent::back_translated_rollout(const std::vector<const dat
   EnvironmentDropout dropout(workspace_.feature_dim(), recipe_.feature_dropout,
                              back_translation_->scope, seed);
   auto& speaker = *back_translation_->speaker;
-  const auto texts = speaker.instructions(paths, route_masks(dropout, paths).to(device_));
+  const auto texts = speaker.back_translate(paths, route_masks(dropout, paths).to(device_));
   std::vector<data::Episode> written;
   written.reserve(paths.size());
   for (std::size_t i = 0; i < paths.size(); ++i) {
@@ -391,7 +364,34 @@ void EnvDropAgent::add_causal_term(models::CausalLoss& causal, int rollouts,
     if (r.defined()) rows.push_back(r);
   const auto representation = rows.empty() ? torch::Tensor() : torch::cat(rows, 0);
   add_causal_diagnostics(weighted, policy_loss, all_parameters(), representation,
-                         recipe_.causal_attach, out.stats);
+                         recipe::to_string(recipe_.causal_attach), out.stats);
+}
+
+std::vector<std::vector<RouteCandidate>> EnvDropAgent::propose_routes(
+    const std::vector<const data::Episode*>& episodes, const DecodeOptions& search) {
+  if (search.mode != "beam")
+    throw DataError("--search", search.mode, "--search",
+                    "EnvDrop's listener proposes candidates with beam search only");
+  set_training(false);
+  EnvDropBeamOptions options;
+  options.beam_size = search.beam_size;
+  options.max_steps = recipe_.max_episode_len;
+  std::vector<std::vector<RouteCandidate>> out;
+  const auto found = envdrop_beam_search(*this, workspace_, episodes, options);
+  for (std::size_t i = 0; i < found.size(); ++i) {
+    auto& routes = out.emplace_back();
+    for (const auto& r : found[i]) {
+      RouteCandidate c;
+      c.score = r.log_prob;
+      for (const auto& point : r.result.trajectory)
+        if (c.route.empty() || c.route.back() != point.viewpoint)
+          c.route.push_back(point.viewpoint);
+      c.start_heading = episodes[i]->heading;
+      c.trajectory = c.physical_ending = r.result.trajectory;  // no tree: the route itself
+      routes.push_back(std::move(c));
+    }
+  }
+  return out;
 }
 
 // The best completed route of the beam search (envdrop_beam.hpp) per episode.
@@ -591,7 +591,7 @@ EnvDropRollout EnvDropAgent::rollout(sim::PanoramicEnv& env,
   out.ml_loss = out.rl_loss = zero;
   CausalTracker tracker;
   tracker.loss = causal;
-  tracker.candidate_action = recipe_.causal_attach == "candidate";
+  tracker.candidate_action = recipe_.causal_attach == recipe::CausalAttachment::kCandidate;
   RlRecord rl;
   for (int t = 0; t < recipe_.max_episode_len; ++t) {
     const std::vector<int> teacher = env.teacher_choices();

@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "vln/agents/causal_stats.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/eval_scope.hpp"
 #include "vln/agents/speaker_decoding.hpp"
 #include "vln/core/error.hpp"
@@ -13,16 +14,6 @@
 namespace vln::agents {
 
 namespace {
-
-void refuse_unsupported_options(const Recipe& recipe) {
-  if (recipe.visual_projection > 0)
-    throw recipe_error(recipe, "model.visual_projection",
-                       "EnvDrop's speaker has no visual projection (set 0)");
-  if (recipe.causal && recipe.causal_attach != "attended_view")
-    throw recipe_error(recipe, "causal.attach",
-                       "EnvDrop's speaker attaches the module to attended_view, got \"" +
-                           recipe.causal_attach + "\"");
-}
 
 models::EnvDropSpeakerConfig network_config(const Workspace& workspace) {
   const Recipe& recipe = workspace.recipe;
@@ -50,7 +41,7 @@ EnvDropSpeakerAgent::EnvDropSpeakerAgent(const Workspace& workspace, torch::Devi
       device_(device),
       env_(std::make_shared<const sim::PanoramaCache>(workspace.nav_cache),
            workspace.features.get(), static_cast<std::size_t>(workspace.recipe.batch_size)) {
-  refuse_unsupported_options(recipe_);
+  check_recipe(workspace.recipe, kind());  // the registration table's combinations
   require_start_token(recipe_, *workspace.tokenizer, kind());
   decoding_ = speaker_decoding_rule(recipe_, *workspace.tokenizer, SpeakerCodeBase::kEnvDrop);
   const auto config = network_config(workspace);
@@ -207,7 +198,7 @@ void EnvDropSpeakerAgent::add_causal_term(const models::SpeakerRoute& route,
   add_causal_stats(causal, out.stats);
   if (diagnose && !representations.empty())
     add_causal_diagnostics(causal.weighted(), ce, all_parameters(), torch::cat(representations, 0),
-                           recipe_.causal_attach, out.stats);
+                           recipe::to_string(recipe_.causal_attach), out.stats);
 }
 
 std::vector<eval::AgentResult> EnvDropSpeakerAgent::decode(const std::vector<const data::Episode*>&,
@@ -290,7 +281,7 @@ std::string EnvDropSpeakerAgent::back_translated_text(const EmittedWords& row) c
 
 // In chunks of the environment's capacity (recipe.batch_size); each chunk reads its rows of
 // the mask over its own route length.
-std::vector<std::string> EnvDropSpeakerAgent::instructions(
+std::vector<std::string> EnvDropSpeakerAgent::back_translate(
     const std::vector<const data::Episode*>& episodes, const torch::Tensor& visual_mask) {
   std::vector<std::string> out;
   const auto chunk = static_cast<std::size_t>(recipe_.batch_size);
@@ -308,6 +299,30 @@ std::vector<std::string> EnvDropSpeakerAgent::instructions(
               .narrow(0, static_cast<std::int64_t>(start), static_cast<std::int64_t>(end - start))
               .narrow(1, 0, static_cast<std::int64_t>(longest));
     for (const auto& row : generate(part, mask)) out.push_back(back_translated_text(row));
+  }
+  return out;
+}
+
+std::vector<double> EnvDropSpeakerAgent::score_routes(
+    const std::vector<const data::Episode*>& episodes) {
+  EvalScope eval_mode(*model_);
+  std::vector<double> out;
+  const auto chunk = static_cast<std::size_t>(recipe_.batch_size);
+  for (std::size_t start = 0; start < episodes.size(); start += chunk) {
+    const std::vector<const data::Episode*> part(
+        episodes.begin() + static_cast<std::ptrdiff_t>(start),
+        episodes.begin() + static_cast<std::ptrdiff_t>(std::min(episodes.size(), start + chunk)));
+    const auto targets = padded_targets(part);
+    const auto bos = torch::full({targets.size(0), 1}, workspace_.tokenizer->bos_id(),
+                                 targets.options());
+    const auto inputs = torch::cat({bos, targets.narrow(1, 0, targets.size(1) - 1)}, 1);
+    const auto encoded = model_->encoder->forward(read_routes(part));
+    const auto log_p = torch::log_softmax(model_->decoder->forward(inputs, encoded).logits, 2)
+                           .gather(2, targets.unsqueeze(2))
+                           .squeeze(2) *
+                       targets.ne(0).to(torch::kFloat);
+    auto sums = log_p.sum(1).to(torch::kCPU, torch::kDouble);
+    for (std::int64_t i = 0; i < sums.size(0); ++i) out.push_back(sums[i].item<double>());
   }
   return out;
 }
@@ -330,7 +345,7 @@ nlohmann::json EnvDropSpeakerAgent::signature() const {
                 {"hidden", config.hidden},
                 {"row_dim", config.row_dim()}};
   s["causal"] = {{"enabled", recipe_.causal},
-                 {"attach", recipe_.causal ? recipe_.causal_attach : std::string()}};
+                 {"attach", recipe_.causal ? recipe::to_string(recipe_.causal_attach) : ""}};
   return s;
 }
 

@@ -4,11 +4,25 @@
 #include <cstring>
 
 #include "vln/agents/causal_stats.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
 #include "vln/data/tokenizer.hpp"
 
 namespace vln::agents {
+
+namespace {
+// The Seq2Seq model's attachments (the registration table admits no other for seq2seq).
+models::CausalAttachment model_attachment(recipe::CausalAttachment attach) {
+  switch (attach) {
+    case recipe::CausalAttachment::kVisualProjection:
+      return models::CausalAttachment::kVisualProjection;
+    case recipe::CausalAttachment::kAttendedContext:
+      return models::CausalAttachment::kAttendedContext;
+    default: return models::CausalAttachment::kInputFeature;
+  }
+}
+}  // namespace
 
 Seq2SeqAgent::Seq2SeqAgent(const Workspace& workspace, torch::Device device)
     : workspace_(workspace),
@@ -17,6 +31,7 @@ Seq2SeqAgent::Seq2SeqAgent(const Workspace& workspace, torch::Device device)
       device_(device),
       env_(workspace.nav_cache, workspace.features.get(),
            static_cast<std::size_t>(workspace.recipe.batch_size)) {
+  check_recipe(workspace.recipe, kind());  // the registration table's combinations
   models::Seq2SeqConfig config;
   config.vocab_size = workspace.tokenizer->vocab_size();
   config.word_embedding = recipe_.word_embedding;
@@ -27,12 +42,8 @@ Seq2SeqAgent::Seq2SeqAgent(const Workspace& workspace, torch::Device device)
   config.visual_projection = recipe_.visual_projection;
   config.causal = recipe_.causal;
   config.causal_alpha = recipe_.causal_alpha;
-  if (recipe_.causal_attach == "attended_view")
-    throw recipe_error(recipe_, "causal.attach",
-                       "attended_view is the follower's attachment; seq2seq attaches the module "
-                       "to input_feature, visual_projection or attended_context");
-  config.causal_attach = models::parse_causal_attachment(recipe_.causal_attach);
-  config.causal_detach_target = recipe_.causal_target == "detached";
+  config.causal_attach = model_attachment(recipe_.causal_attach);
+  config.causal_detach_target = recipe_.causal_target == recipe::CausalTarget::kDetached;
   torch::manual_seed(recipe_.seed);
   model_ = models::Seq2SeqModel(config);
   // A fixed target (the view feature) is standardised with the train split's statistics; they
@@ -61,7 +72,8 @@ StepLosses Seq2SeqAgent::train_step(const std::vector<const data::Episode*>& epi
   out.stats["causal_mse_per_dim"] = losses.causal_mse_per_dim;
   if (diagnose)
     add_causal_diagnostics(losses.causal * recipe_.causal_alpha, losses.il, model_->parameters(),
-                           losses.representation, recipe_.causal_attach, out.stats);
+                           losses.representation, recipe::to_string(recipe_.causal_attach),
+                           out.stats);
   return out;
 }
 
@@ -89,7 +101,7 @@ nlohmann::json Seq2SeqAgent::signature() const {
                 {"hidden", recipe_.hidden},
                 {"visual_projection", recipe_.visual_projection}};
   s["causal"] = {{"enabled", recipe_.causal},
-                 {"attach", recipe_.causal ? recipe_.causal_attach : std::string()}};
+                 {"attach", recipe_.causal ? recipe::to_string(recipe_.causal_attach) : ""}};
   return s;
 }
 
@@ -113,7 +125,7 @@ torch::Tensor Seq2SeqAgent::features(const EnvBatch& env) const {
 
 RolloutLosses Seq2SeqAgent::train_rollout(EnvBatch& env,
                                           const std::vector<const data::Episode*>& episodes,
-                                          const std::string& feedback) {
+                                          recipe::Feedback feedback) {
   return rollout(env, episodes, feedback, true, nullptr, true);
 }
 
@@ -123,14 +135,14 @@ std::vector<eval::AgentResult> Seq2SeqAgent::decode_greedy(
   bool was_training = model_->is_training();
   model_->eval();
   std::vector<eval::AgentResult> results;
-  rollout(env, episodes, "argmax", false, &results, false);
+  rollout(env, episodes, recipe::Feedback::kArgmax, false, &results, false);
   model_->train(was_training);
   return results;
 }
 
 RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
                                     const std::vector<const data::Episode*>& episodes,
-                                    const std::string& feedback, bool train,
+                                    recipe::Feedback feedback, bool train,
                                     std::vector<eval::AgentResult>* results,
                                     bool keep_representation) {
   using namespace models;
@@ -180,12 +192,12 @@ RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
                           torch::nn::functional::CrossEntropyFuncOptions().ignore_index(kIgnore));
     }
     torch::Tensor action;
-    if (feedback == "teacher") {
+    if (feedback == recipe::Feedback::kTeacher) {
       action = target;
-    } else if (feedback == "sample") {
+    } else if (feedback == recipe::Feedback::kSample) {
       action = torch::multinomial(torch::softmax(logits.detach(), 1), 1).squeeze(1).to(torch::kCPU);
     } else {
-      VLN_CHECK(feedback == "argmax", "feedback " << feedback);
+      VLN_CHECK(feedback == recipe::Feedback::kArgmax, "feedback " << to_string(feedback));
       action = logits.detach().argmax(1).to(torch::kCPU);
     }
     auto chosen = action.accessor<std::int64_t, 1>();

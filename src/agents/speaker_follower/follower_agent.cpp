@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "vln/agents/causal_stats.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/speaker_follower/shared.hpp"
 #include "vln/core/error.hpp"
 #include "vln/data/tokenizer.hpp"
@@ -22,7 +23,7 @@ FollowerAgent::FollowerAgent(const Workspace& workspace, torch::Device device)
       device_(device),
       env_(workspace.nav_cache, workspace.features.get(),
            static_cast<std::size_t>(workspace.recipe.batch_size)) {
-  refuse_unsupported_sf_options(recipe_, kind());
+  check_recipe(workspace.recipe, kind());  // the registration table's combinations
   const auto config = sf_network_config(workspace, env_.embedding_dim(), kAttentionDim);
   torch::manual_seed(recipe_.seed);
   model_ = models::FollowerModel(config);
@@ -54,7 +55,8 @@ StepLosses FollowerAgent::train_step(const std::vector<const data::Episode*>& ep
   add_causal_stats(causal, out.stats);
   if (diagnose)
     add_causal_diagnostics(causal.weighted(), rollout_losses.loss, all_parameters(),
-                           rollout_losses.representation, recipe_.causal_attach, out.stats);
+                           rollout_losses.representation,
+                           recipe::to_string(recipe_.causal_attach), out.stats);
   return out;
 }
 
@@ -96,7 +98,7 @@ std::vector<eval::AgentResult> FollowerAgent::decode_greedy(
   const bool was_training = model_->is_training();
   model_->eval();
   std::vector<eval::AgentResult> results;
-  rollout(env, episodes, "argmax", /*train=*/false, &results);
+  rollout(env, episodes, recipe::Feedback::kArgmax, /*train=*/false, &results);
   model_->train(was_training);
   return results;
 }
@@ -132,13 +134,13 @@ FollowerAgent::StepInputs FollowerAgent::step_inputs(const sim::SpeakerFollowerE
 }
 
 std::vector<int> FollowerAgent::choose(const torch::Tensor& logits, const std::vector<int>& teacher,
-                                       const std::string& feedback) const {
-  if (feedback == "teacher") return teacher;
+                                       recipe::Feedback feedback) const {
+  if (feedback == recipe::Feedback::kTeacher) return teacher;
   torch::Tensor picked;
-  if (feedback == "sample") {
+  if (feedback == recipe::Feedback::kSample) {
     picked = torch::multinomial(torch::softmax(logits.detach(), 1), 1).squeeze(1);
   } else {
-    VLN_CHECK(feedback == "argmax", "feedback " << feedback);
+    VLN_CHECK(feedback == recipe::Feedback::kArgmax, "feedback " << to_string(feedback));
     picked = logits.detach().argmax(1);
   }
   picked = picked.to(torch::kCPU, torch::kLong);
@@ -151,7 +153,7 @@ std::vector<int> FollowerAgent::choose(const torch::Tensor& logits, const std::v
 
 FollowerRollout FollowerAgent::rollout(sim::SpeakerFollowerEnv& env,
                                        const std::vector<const data::Episode*>& episodes,
-                                       const std::string& feedback, bool train,
+                                       recipe::Feedback feedback, bool train,
                                        std::vector<eval::AgentResult>* results) {
   const auto batch = static_cast<std::int64_t>(episodes.size());
   std::vector<std::vector<std::int64_t>> sequences;

@@ -189,13 +189,6 @@ std::vector<std::vector<RouteCandidate>> collect(const std::vector<EpisodeSearch
 
 }  // namespace
 
-std::vector<data::TrajectoryPoint> RouteCandidate::physical_trajectory() const {
-  std::vector<data::TrajectoryPoint> walk;
-  if (explored) walk = *explored;
-  walk.insert(walk.end(), physical_ending.begin(), physical_ending.end());
-  return walk;
-}
-
 sim::SpeakerFollowerEnv& FollowerAgent::search_env(std::size_t agents) {
   if (!search_env_ || search_env_->capacity() < agents)
     search_env_ = std::make_unique<sim::SpeakerFollowerEnv>(workspace_.nav_cache,

@@ -1,36 +1,9 @@
 #include "vln/agents/speaker_follower/shared.hpp"
 
 #include "vln/agents/causal_stats.hpp"
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 
 namespace vln::agents {
-
-void refuse_unsupported_sf_options(const Recipe& recipe, const std::string& kind) {
-  const bool follower = kind == "follower";
-  const bool projected = recipe.visual_projection > 0;
-  if (!follower && projected)
-    throw recipe_error(
-        recipe, "model.visual_projection",
-        "the " + kind + " has no visual projection (set 0 for agent.kind \"" + kind + "\")");
-  if (!recipe.causal) return;
-  const std::string& attach = recipe.causal_attach;
-  if (!follower && attach != "attended_view")
-    throw recipe_error(recipe, "causal.attach",
-                       "the " + kind + " attaches the module to attended_view (agent.kind \"" +
-                           kind + "\"), got \"" + attach + "\"");
-  if (follower && attach != "attended_view" && attach != "candidate" &&
-      attach != "visual_projection")
-    throw recipe_error(recipe, "causal.attach",
-                       "the follower attaches the module to attended_view, candidate or "
-                       "visual_projection, got \"" +
-                           attach + "\"");
-  // One name per configuration: f~_t over projected rows is the visual_projection attachment.
-  if (follower && projected && attach != "visual_projection")
-    throw recipe_error(recipe, "causal.attach",
-                       "with model.visual_projection > 0 the follower's f~_t is the projection: "
-                       "use \"visual_projection\", got \"" +
-                           attach + "\"");
-}
 
 models::FollowerConfig sf_network_config(const Workspace& workspace, int embedding_dim,
                                          int attention_dim) {
@@ -63,7 +36,7 @@ nlohmann::json sf_signature(const Workspace& workspace, const std::string& kind,
   // Only when on, so the signatures of runs made before the option still match.
   if (config.visual_projection > 0) s["model"]["visual_projection"] = config.visual_projection;
   s["causal"] = {{"enabled", recipe.causal},
-                 {"attach", recipe.causal ? recipe.causal_attach : std::string()}};
+                 {"attach", recipe.causal ? recipe::to_string(recipe.causal_attach) : ""}};
   return s;
 }
 

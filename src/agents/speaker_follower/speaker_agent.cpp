@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "vln/agents/causal_stats.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/eval_scope.hpp"
 #include "vln/agents/speaker_follower/shared.hpp"
 #include "vln/core/error.hpp"
@@ -28,7 +29,7 @@ SpeakerAgent::SpeakerAgent(const Workspace& workspace, torch::Device device)
       device_(device),
       env_(workspace.nav_cache, workspace.features.get(),
            static_cast<std::size_t>(workspace.recipe.batch_size)) {
-  refuse_unsupported_sf_options(recipe_, kind());
+  check_recipe(workspace.recipe, kind());  // the registration table's combinations
   require_start_token(recipe_, *workspace.tokenizer, kind());
   decoding_ =
       speaker_decoding_rule(recipe_, *workspace.tokenizer, SpeakerCodeBase::kSpeakerFollower);
@@ -139,7 +140,7 @@ StepLosses SpeakerAgent::train_step(const std::vector<const data::Episode*>& epi
   add_causal_stats(causal, out.stats);
   if (diagnose && !representations.empty())
     add_causal_diagnostics(causal.weighted(), nll, all_parameters(), torch::cat(representations, 0),
-                           recipe_.causal_attach, out.stats);
+                           recipe::to_string(recipe_.causal_attach), out.stats);
   return out;
 }
 

@@ -12,7 +12,7 @@ void draw_episodes(const DrawRequest& request, const eval::Evaluator& evaluator,
                    const graph::NavGraphSet& graphs);
 
 #ifdef VLN_HAVE_TRAIN
-/// The data directory and connectivity of the run's recipe.json (read by agents::load_recipe).
+/// The data directory and connectivity of the run's recipe.json (read by recipe::load_recipe).
 RunDataset trained_run_dataset(const std::string& run_dir);
 /// Decode with the run's checkpoint as the request says (train::decode_run).
 RunDecode decode_trained_run(const RunRequest& request, const std::vector<data::Episode>& episodes);

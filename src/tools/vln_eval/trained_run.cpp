@@ -1,5 +1,5 @@
 #include "extensions.hpp"
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/train/decode.hpp"
@@ -13,7 +13,7 @@ RunDataset trained_run_dataset(const std::string& run_dir) {
   const std::string recipe_path = run_dir + "/recipe.json";
   if (!io::exists(recipe_path))
     throw DataError(run_dir, "", "--run", "not a training run (no recipe.json)");
-  const agents::Recipe recipe = agents::load_recipe(recipe_path);
+  const recipe::Recipe recipe = recipe::load_recipe(recipe_path);
   return {recipe.data_dir, recipe.connectivity, recipe.agent_kind};
 }
 

@@ -13,7 +13,7 @@
 
 #include "common/cli_main.hpp"
 #include "launcher.hpp"
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
 #include "vln/train/distributed.hpp"
@@ -40,7 +40,7 @@ void watch_stop_signals() {
   sigaction(SIGTERM, &action, nullptr);
 }
 // --nproc N: checked here once (not N times), then N ranks of this command.
-int launch(int nproc, int dist_timeout, const vln::agents::Recipe& recipe, int argc, char** argv) {
+int launch(int nproc, int dist_timeout, const vln::recipe::Recipe& recipe, int argc, char** argv) {
   if (std::getenv("WORLD_SIZE") != nullptr)
     throw vln::DataError("--nproc", "", "--nproc",
                          "WORLD_SIZE is already set (a rank started by torchrun or --nproc): pass "
@@ -99,7 +99,7 @@ int main(int argc, char** argv) {
   return vln::tools::parse_and_run(app, argc, argv, "vln_train", [&]() -> int {
     vln::log::set_level(vln::log::parse_level(log_level, "--log-level"));
     if (schema) {
-      std::cout << vln::agents::recipe_schema_markdown();
+      std::cout << vln::recipe::recipe_schema_markdown();
       return 0;
     }
     if (recipe_path.empty())
@@ -109,7 +109,7 @@ int main(int argc, char** argv) {
     if (!connectivity.empty())
       overrides.insert(overrides.begin(),
                        "data.connectivity=" + nlohmann::json(connectivity).dump());
-    auto recipe = vln::agents::load_recipe(recipe_path, overrides);
+    auto recipe = vln::recipe::load_recipe(recipe_path, overrides);
     if (nproc > 1) return launch(nproc, dist_timeout, recipe, argc, argv);
     vln::train::TrainOptions options;
     options.run_dir =

@@ -2,6 +2,7 @@
 // the visual feature channels, values 0 or 1 / (1 - p), shared by every view and candidate row
 // a rollout reads at every step, so a back-translated episode happens in a consistently
 // "different" environment. EnvDrop draws one mask for the whole batch; the scope is a choice:
+// recipe::MaskScope (back_translation.mask_scope):
 //  - kBatch: one mask for the rollout (the reference);
 //  - kScan: one mask per scan of the batch;
 //  - kViewpoint: one mask per (scan, viewpoint) (EnvDrop's unused viewpoint_drop_mask).
@@ -16,21 +17,17 @@
 #include <string>
 #include <vector>
 
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/data/episode.hpp"
 
 namespace vln::agents {
 
-enum class EnvDropScope { kBatch, kScan, kViewpoint };
-
-/// "batch" | "scan" | "viewpoint"; anything else -> DataError naming `key` of the recipe.
-EnvDropScope parse_env_drop_scope(const Recipe& recipe, const std::string& key,
-                                  const std::string& value);
+using recipe::MaskScope;
 
 class EnvironmentDropout {
  public:
   /// feature_dim visual channels (> 0), drop probability p in [0, 1).
-  EnvironmentDropout(int feature_dim, double p, EnvDropScope scope, std::uint64_t rollout_seed);
+  EnvironmentDropout(int feature_dim, double p, MaskScope scope, std::uint64_t rollout_seed);
 
   /// The mask [feature_dim] float for a row read at (scan, viewpoint) under this scope.
   const torch::Tensor& mask(const std::string& scan, const std::string& viewpoint);
@@ -44,7 +41,7 @@ class EnvironmentDropout {
 
   int feature_dim_;
   double p_;
-  EnvDropScope scope_;
+  MaskScope scope_;
   std::uint64_t seed_;
   std::map<std::string, torch::Tensor> cache_;
 };

@@ -50,17 +50,10 @@ struct EnvDropRollout {
   std::vector<torch::Tensor> environment_masks;
 };
 
-class EnvDropSpeakerAgent;
-
-/// Back-translation with environmental dropout (digest 6.5): recipe keys back_translation.*.
-struct BackTranslation {
-  EnvDropSpeakerAgent* speaker = nullptr;  ///< its best checkpoint loaded; outlives the agent
-  std::vector<data::Episode> paths;        ///< the augmentation paths (instructions ignored)
-  EnvDropScope scope = EnvDropScope::kBatch;
-  double real_ml_weight = 0.2, augmented_ml_weight = 0.6;  ///< EnvDrop's hard-coded weights
-};
-
-class EnvDropAgent : public Agent, public ReferenceWeights {
+class EnvDropAgent : public Agent,
+                     public ReferenceWeights,
+                     public RouteProposer,
+                     public BackTranslationListener {
  public:
   /// Builds the listener (torch::manual_seed(recipe.seed) first) on `device`, its optimisers
   /// and an environment; with causal.enabled the module on causal.attach `attended_view` or
@@ -90,12 +83,20 @@ class EnvDropAgent : public Agent, public ReferenceWeights {
 
   models::EnvDropListener& model() { return model_; }
 
+  RouteProposer* route_proposer() override { return this; }
+  /// The completed routes of its beam search (search.mode "beam"; envdrop_beam.hpp) as
+  /// candidates: s_F = the summed log pi; the physical trajectory is the route itself (this
+  /// search walks no tree).
+  std::vector<std::vector<RouteCandidate>> propose_routes(
+      const std::vector<const data::Episode*>& episodes, const DecodeOptions& search) override;
+
+  BackTranslationListener* back_translation_listener() override { return this; }
   /// Turns on back-translation: every train_step adds, after the real batch (IL weighted by
   /// real_ml_weight instead of train.ml_weight), the same rollouts on as many augmentation
   /// paths drawn at random, each rollout with its own environmental-dropout mask under which
   /// the speaker writes the instruction and the listener reads every view and candidate row
   /// (feature dropout off), IL weighted by augmented_ml_weight. Needs features.
-  void set_back_translation(BackTranslation back_translation);
+  void set_back_translation(BackTranslation back_translation) override;
   /// Rollouts read their rows through `dropout` (null = ordinary feature dropout).
   void set_environment_dropout(EnvironmentDropout* dropout) { environment_dropout_ = dropout; }
 

@@ -36,7 +36,10 @@ struct EmittedWords {
   }
 };
 
-class EnvDropSpeakerAgent : public Agent, public ReferenceWeights {
+class EnvDropSpeakerAgent : public Agent,
+                            public ReferenceWeights,
+                            public RouteScorer,
+                            public BackTranslationSpeaker {
  public:
   static constexpr int kMaxDecode = 120;  ///< EnvDrop maxDecode
 
@@ -75,11 +78,16 @@ class EnvDropSpeakerAgent : public Agent, public ReferenceWeights {
   std::vector<EmittedWords> generate(const std::vector<const data::Episode*>& episodes,
                                      const torch::Tensor& visual_mask = {});
 
+  BackTranslationSpeaker* back_translation_speaker() override { return this; }
   /// generate() as the texts back-translation trains on (EnvDrop's rule: an unfinished row
   /// loses its last word to <EOS>, a row is read up to its first <PAD>), in chunks of
   /// recipe.batch_size; visual_mask [B, T >= each chunk's longest route, F] or undefined.
-  std::vector<std::string> instructions(const std::vector<const data::Episode*>& episodes,
-                                        const torch::Tensor& visual_mask);
+  std::vector<std::string> back_translate(const std::vector<const data::Episode*>& episodes,
+                                          const torch::Tensor& visual_mask) override;
+  RouteScorer* route_scorer() override { return this; }
+  /// s_S = the sum of log P(words + EOS | route) under teacher forcing, in chunks of
+  /// recipe.batch_size, eval mode.
+  std::vector<double> score_routes(const std::vector<const data::Episode*>& episodes) override;
 
   /// The decoder targets of one instruction: words + EOS, cut to tokenizer.max_length.
   std::vector<std::int64_t> targets(const std::string& instruction) const;

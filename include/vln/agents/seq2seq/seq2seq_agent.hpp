@@ -61,7 +61,7 @@ class Seq2SeqAgent : public Agent, public ReferenceWeights {
   /// "sample"), plus the causal loss when the module is on (with its learned h_v rows kept).
   /// Trajectories are not recorded.
   RolloutLosses train_rollout(EnvBatch& env, const std::vector<const data::Episode*>& episodes,
-                              const std::string& feedback);
+                              recipe::Feedback feedback);
   /// Greedy decoding (eval mode, no grad) on a caller's environment -> one results entry per
   /// episode: the start state, then the state after every step until <end> (not appended) or
   /// max_episode_len.
@@ -81,7 +81,7 @@ class Seq2SeqAgent : public Agent, public ReferenceWeights {
   };
 
   RolloutLosses rollout(EnvBatch& env, const std::vector<const data::Episode*>& episodes,
-                        const std::string& feedback, bool train,
+                        recipe::Feedback feedback, bool train,
                         std::vector<eval::AgentResult>* results, bool keep_representation);
   /// Adds the transition to the causal loss per causal.attach; returns the learned h_v_t it
   /// used (undefined for input_feature).

@@ -31,41 +31,13 @@ struct FollowerRollout {
   torch::Tensor representation;
 };
 
-/// One completed route of a search (beam or state-factored), what pragmatic rescoring needs.
-struct RouteCandidate {
-  /// s_F = sum over the route's decisions of log P_F(chosen action) (log-softmax over the action
-  /// list; STOP included when the route stopped), in the model's eval mode.
-  double score = 0;
-  /// The decisions, as indices into each step's SF action list (kSfStop = 0; candidate k is
-  /// k + 1); ends with kSfStop iff `stopped`.
-  std::vector<int> actions;
-  /// True when the route chose STOP; false when it was completed as it stood at the step limit
-  /// (max_episode_len decisions, all moves).
-  bool stopped = false;
-  /// The panoramic route: viewpoint ids, the start first, then one per move.
-  std::vector<std::string> route;
-  double start_heading = 0;  ///< radians, the episode's start heading
-  /// The route acted out: start + the state after every low-level action (a results entry).
-  std::vector<data::TrajectoryPoint> trajectory;
-  /// The search's walk over every state it expanded, in order, along the search tree (up to the
-  /// common ancestor, down to the next state: consecutive points are the same or neighbouring
-  /// viewpoints); one point per panoramic state (viewpoint, heading, elevation). Shared by the
-  /// episode's candidates: one copy per episode, not one per candidate (thousands of points).
-  std::shared_ptr<const std::vector<data::TrajectoryPoint>> explored;
-  /// The walk on from the end of `explored` down to this route's last state.
-  std::vector<data::TrajectoryPoint> physical_ending;
-  /// explored + physical_ending: every state the search visited, ending with this route's last
-  /// state. For --physical-traversal (digest 5.5).
-  std::vector<data::TrajectoryPoint> physical_trajectory() const;
-};
-
 /// What a search expanded, per episode (for tests and diagnostics).
 struct SearchTrace {
   /// Per episode: the (viewpoint index, view index) of every expanded state, in order.
   std::vector<std::vector<std::pair<std::uint32_t, int>>> expanded;
 };
 
-class FollowerAgent : public Agent, public ReferenceWeights {
+class FollowerAgent : public Agent, public ReferenceWeights, public RouteProposer {
  public:
   /// The dot dimension of the visual attention and the candidate scoring (SF 256).
   static constexpr int kAttentionDim = 256;
@@ -95,6 +67,13 @@ class FollowerAgent : public Agent, public ReferenceWeights {
   /// "actions" [B,K,E]: the first decoder step's logits [B,K].
   nlohmann::json probe(const nlohmann::json& inputs) override;
 
+  RouteProposer* route_proposer() override { return this; }
+  /// candidates(): options.mode beam or state_factored.
+  std::vector<std::vector<RouteCandidate>> propose_routes(
+      const std::vector<const data::Episode*>& episodes, const DecodeOptions& search) override {
+    return candidates(episodes, search);
+  }
+
   models::FollowerModel& model() { return model_; }
   torch::optim::Optimizer& optimizer() { return *optimizer_; }
 
@@ -105,7 +84,7 @@ class FollowerAgent : public Agent, public ReferenceWeights {
   /// the state after every low-level action).
   FollowerRollout rollout(sim::SpeakerFollowerEnv& env,
                           const std::vector<const data::Episode*>& episodes,
-                          const std::string& feedback, bool train,
+                          recipe::Feedback feedback, bool train,
                           std::vector<eval::AgentResult>* results = nullptr);
   /// Greedy decoding (eval mode, no grad) on a caller's environment.
   std::vector<eval::AgentResult> decode_greedy(sim::SpeakerFollowerEnv& env,
@@ -158,7 +137,7 @@ class FollowerAgent : public Agent, public ReferenceWeights {
   std::vector<torch::Tensor> all_parameters();
   /// The chosen action per agent (-1 for ended ones), by `feedback`.
   std::vector<int> choose(const torch::Tensor& logits, const std::vector<int>& teacher,
-                          const std::string& feedback) const;
+                          recipe::Feedback feedback) const;
 
   const Workspace& workspace_;
   const Recipe& recipe_;

@@ -15,12 +15,6 @@
 
 namespace vln::agents {
 
-/// DataError naming the key for what agent.kind `kind` does not have: the speaker attaches the
-/// module to attended_view only and has no visual projection; the follower attaches it to
-/// attended_view, candidate (the same transition: SF's action embedding u_t is the chosen
-/// candidate's row) or, with model.visual_projection > 0 and only then, visual_projection.
-void refuse_unsupported_sf_options(const Recipe& recipe, const std::string& kind);
-
 /// The recipe's sizes for SF networks over rows of `embedding_dim` values.
 models::FollowerConfig sf_network_config(const Workspace& workspace, int embedding_dim,
                                          int attention_dim);

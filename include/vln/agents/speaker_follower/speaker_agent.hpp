@@ -25,7 +25,7 @@
 
 namespace vln::agents {
 
-class SpeakerAgent : public Agent, public ReferenceWeights {
+class SpeakerAgent : public Agent, public ReferenceWeights, public RouteScorer {
  public:
   static constexpr int kAttentionDim = 256;  ///< SF 256
 
@@ -59,6 +59,11 @@ class SpeakerAgent : public Agent, public ReferenceWeights {
   /// The route "panorama" [B,T,36,E], "actions" [B,T,E], "mask" [B,T]; then "words" [B,L]
   /// teacher-forced (logits [B,L,vocab]) or "decode": true (greedy tokens).
   nlohmann::json probe(const nlohmann::json& inputs) override;
+
+  RouteScorer* route_scorer() override { return this; }
+  std::vector<double> score_routes(const std::vector<const data::Episode*>& episodes) override {
+    return score(episodes);
+  }
 
   /// s_S per episode: sum over its instruction's words (+ EOS, truncated as in training) of
   /// log P_S(word | route = episode.path from episode.heading, previous words), eval mode,

@@ -1,4 +1,4 @@
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 
 #include <algorithm>
 #include <cerrno>
@@ -12,7 +12,7 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 
-namespace vln::agents {
+namespace vln::recipe {
 namespace {
 
 using nlohmann::json;
@@ -33,14 +33,15 @@ const std::vector<Field>& schema() {
       {"agent.kind",
        Type::String,
        "seq2seq",
-       {"seq2seq", "follower", "speaker", "envdrop", "envdrop_speaker"},
-       "The agent trained and decoded (`vln::agents::make_agent`): `seq2seq` (Anderson et al. "
-       "2018, low-level actions), `follower` (Speaker-Follower's follower, Fried et al. 2018, "
-       "panoramic actions), `speaker` (Speaker-Follower's speaker: writes an instruction for a "
-       "route; validated and selected by BLEU) or `envdrop` (EnvDrop's listener, Tan et al. "
-       "2019, panoramic actions, IL or IL + A2C) or `envdrop_speaker` (EnvDrop's speaker: "
-       "candidate-feature route encoder with two bidirectional LSTMs and view attention; "
-       "validated and selected by BLEU)."},
+       {},
+       "The agent trained and decoded, one of the registered agents (the table of "
+       "`vln::agents::agent_kinds()`, listed below with the `causal.attach` values each "
+       "accepts): `seq2seq` (Anderson et al. 2018, low-level actions), `follower` "
+       "(Speaker-Follower's follower, Fried et al. 2018, panoramic actions), `speaker` "
+       "(Speaker-Follower's speaker: writes an instruction for a route; validated and selected by "
+       "BLEU), `envdrop` (EnvDrop's listener, Tan et al. 2019, panoramic actions, IL or IL + A2C) "
+       "or `envdrop_speaker` (EnvDrop's speaker: candidate-feature route encoder with two "
+       "bidirectional LSTMs and view attention; validated and selected by BLEU)."},
       {"data.dir",
        Type::String,
        "data/synthetic_r2r",
@@ -340,6 +341,20 @@ const Field* find_field(const std::string& key) {
   return nullptr;
 }
 
+// A string-valued key's value as its enum: the index of the value in the schema's allowed list
+// (check_value has refused any other value before).
+template <class E>
+E enum_at(const json& value, const char* key) {
+  const auto& allowed = find_field(key)->allowed;
+  const auto it = std::find(allowed.begin(), allowed.end(), value.get<std::string>());
+  VLN_CHECK(it != allowed.end(), key << " = " << value.dump() << " passed validation");
+  return static_cast<E>(it - allowed.begin());
+}
+
+std::string name_at(const char* key, int index) {
+  return find_field(key)->allowed.at(static_cast<std::size_t>(index));
+}
+
 bool type_matches(Type t, const json& v) {
   switch (t) {
     case Type::Int: return v.is_number_integer();
@@ -441,6 +456,26 @@ void check_number_text(const std::string& text, const std::string& assignment,
                     "number " + text + " underflows to 0 (smallest magnitude 2.2e-308)");
 }
 
+// back_translation.* with the rest of the recipe: the keys a speaker run needs beside it.
+void check_back_translation(const Recipe& r) {
+  const auto& bt = r.back_translation;
+  auto require = [&r](bool ok, const char* key, const std::string& problem) {
+    if (!ok) throw recipe_error(r, key, problem);
+  };
+  require(bt.real_ml_weight >= 0, "back_translation.real_ml_weight", "expected >= 0");
+  require(bt.augmented_ml_weight >= 0, "back_translation.augmented_ml_weight", "expected >= 0");
+  require(bt.enabled() || bt.listener_run.empty(), "back_translation.listener_run",
+          "a listener to start back-translation from, but no back_translation.speaker_run");
+  if (!bt.enabled()) return;
+  require(!r.augmentation.empty(), "data.augmentation",
+          "back-translation draws its paths from data.augmentation (e.g. the world's "
+          "R2R_aug_paths.json)");
+  require(r.pretrain_iters == 0, "train.pretrain_iters",
+          "back-translation mixes real and augmented batches itself: set 0");
+  require(!r.features.empty(), "back_translation.speaker_run",
+          "environmental dropout masks the visual features: set data.features");
+}
+
 Recipe to_struct(const json& doc, const std::string& source,
                  const std::map<std::string, std::string>& set_by) {
   Recipe r;
@@ -462,13 +497,14 @@ Recipe to_struct(const json& doc, const std::string& source,
   r.max_val_episodes = d["max_val_episodes"];
   r.augmentation = d["augmentation"];
   const auto& t = doc["tokenizer"];
-  r.tokenizer_kind = t["kind"];
+  r.tokenizer_kind = enum_at<TokenizerKind>(t["kind"], "tokenizer.kind");
   r.vocab_size = t["vocab_size"];
   r.min_count = t["min_count"];
   r.max_instruction_length = t["max_length"];
   r.vocabulary = t["vocabulary"];
-  r.tokenizer_convention = t["convention"];
-  r.speaker_rule = doc["decode"]["speaker_rule"];
+  r.tokenizer_convention =
+      data::parse_vocabulary_convention(t["convention"].get<std::string>(), source);
+  r.speaker_rule = enum_at<SpeakerRule>(doc["decode"]["speaker_rule"], "decode.speaker_rule");
   const auto& m = doc["model"];
   r.word_embedding = m["word_embedding"];
   r.word_vectors = m["word_vectors"];
@@ -478,21 +514,21 @@ Recipe to_struct(const json& doc, const std::string& source,
   r.dropout = m["dropout"];
   r.visual_projection = m["visual_projection"];
   r.feature_dropout = m["feature_dropout"];
-  r.subout = m["subout"];
+  r.subout = enum_at<Subout>(m["subout"], "model.subout");
   const auto& c = doc["causal"];
   r.causal = c["enabled"];
   r.causal_alpha = c["alpha"];
-  r.causal_attach = c["attach"];
-  r.causal_target = c["target"];
+  r.causal_attach = enum_at<CausalAttachment>(c["attach"], "causal.attach");
+  r.causal_target = enum_at<CausalTarget>(c["target"], "causal.target");
   r.causal_diagnostic_interval = c["diagnostic_interval"];
   const auto& o = doc["train"];
-  r.feedback = o["feedback"];
-  r.optimizer = o["optimizer"];
+  r.feedback = enum_at<Feedback>(o["feedback"], "train.feedback");
+  r.optimizer = enum_at<Optimizer>(o["optimizer"], "train.optimizer");
   r.ml_weight = o["ml_weight"];
   r.grad_clip = o["grad_clip"];
   r.momentum = o["momentum"];
   r.lr = o["lr"];
-  r.lr_schedule = o["lr_schedule"];
+  r.lr_schedule = enum_at<LrSchedule>(o["lr_schedule"], "train.lr_schedule");
   r.weight_decay = o["weight_decay"];
   r.batch_size = o["batch_size"];
   r.iters = o["iters"];
@@ -502,6 +538,12 @@ Recipe to_struct(const json& doc, const std::string& source,
   std::int64_t seed = o["seed"];
   r.threads = o["threads"];
   r.device = o["device"];
+  const auto& bt = doc["back_translation"];
+  r.back_translation.speaker_run = bt["speaker_run"];
+  r.back_translation.listener_run = bt["listener_run"];
+  r.back_translation.mask_scope = enum_at<MaskScope>(bt["mask_scope"], "back_translation.mask_scope");
+  r.back_translation.real_ml_weight = bt["real_ml_weight"];
+  r.back_translation.augmented_ml_weight = bt["augmented_ml_weight"];
   r.zero_vision = doc["ablation"]["zero_vision"];
   r.empty_instruction = doc["ablation"]["empty_instruction"];
 
@@ -532,19 +574,22 @@ Recipe to_struct(const json& doc, const std::string& source,
   require(r.momentum >= 0, "train.momentum", "expected >= 0");
   require(r.visual_projection >= 0, "model.visual_projection", "expected >= 0 (0 = off)");
   require(r.causal_diagnostic_interval >= 1, "causal.diagnostic_interval", "expected >= 1");
-  require(!(r.causal && r.causal_attach == "visual_projection" && r.visual_projection == 0),
+  require(!(r.causal && r.causal_attach == CausalAttachment::kVisualProjection &&
+            r.visual_projection == 0),
           "model.visual_projection",
           "causal.attach \"visual_projection\" needs a projection size > 0");
-  require(r.word_vectors.empty() || r.tokenizer_kind == "word", "model.word_vectors",
+  const bool words = r.tokenizer_kind == TokenizerKind::kWord;
+  require(r.word_vectors.empty() || words, "model.word_vectors",
           "word vectors are looked up by word: they need tokenizer.kind \"word\"");
   require(r.max_instruction_length >= 1, "tokenizer.max_length", "expected >= 1");
-  require(r.vocabulary.empty() || r.tokenizer_kind == "word", "tokenizer.vocabulary",
+  require(r.vocabulary.empty() || words, "tokenizer.vocabulary",
           "a vocabulary file is a word vocabulary: it needs tokenizer.kind \"word\"");
-  require(r.tokenizer_convention == "vln" || r.tokenizer_kind == "word", "tokenizer.convention",
+  require(r.tokenizer_convention == data::VocabularyConvention::kVln || words,
+          "tokenizer.convention",
           "the reference conventions place a word vocabulary's start token: they need "
           "tokenizer.kind \"word\"");
   require(r.min_count >= 1, "tokenizer.min_count", "expected >= 1");
-  require(r.tokenizer_kind != "sentencepiece" || r.vocab_size >= 8, "tokenizer.vocab_size",
+  require(words || r.vocab_size >= 8, "tokenizer.vocab_size",
           "expected >= 8 for sentencepiece");
   require(r.max_train_episodes >= 0, "data.max_train_episodes", "expected >= 0");
   require(r.max_val_episodes >= 0, "data.max_val_episodes", "expected >= 0");
@@ -554,10 +599,24 @@ Recipe to_struct(const json& doc, const std::string& source,
   require(!(r.causal && r.features.empty()), "causal.enabled",
           "the causal module predicts the next view feature, so it needs data.features "
           "(no-vision mode has none)");
+  check_back_translation(r);
   return r;
 }
 
 }  // namespace
+
+std::string to_string(TokenizerKind v) { return name_at("tokenizer.kind", static_cast<int>(v)); }
+std::string to_string(data::VocabularyConvention v) { return data::to_string(v); }
+std::string to_string(SpeakerRule v) { return name_at("decode.speaker_rule", static_cast<int>(v)); }
+std::string to_string(Subout v) { return name_at("model.subout", static_cast<int>(v)); }
+std::string to_string(CausalAttachment v) { return name_at("causal.attach", static_cast<int>(v)); }
+std::string to_string(CausalTarget v) { return name_at("causal.target", static_cast<int>(v)); }
+std::string to_string(Feedback v) { return name_at("train.feedback", static_cast<int>(v)); }
+std::string to_string(Optimizer v) { return name_at("train.optimizer", static_cast<int>(v)); }
+std::string to_string(LrSchedule v) { return name_at("train.lr_schedule", static_cast<int>(v)); }
+std::string to_string(MaskScope v) {
+  return name_at("back_translation.mask_scope", static_cast<int>(v));
+}
 
 DataError recipe_error(const Recipe& recipe, const std::string& key, const std::string& problem) {
   auto it = recipe.set_by.find(key);
@@ -649,4 +708,4 @@ std::string recipe_schema_markdown() {
   return out.str();
 }
 
-}  // namespace vln::agents
+}  // namespace vln::recipe

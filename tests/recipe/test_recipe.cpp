@@ -3,11 +3,11 @@
 
 #include <filesystem>
 
-#include "vln/agents/recipe.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/core/error.hpp"
 
 using nlohmann::json;
-using vln::agents::parse_recipe;
+using vln::recipe::parse_recipe;
 
 namespace {
 vln::DataError expect_error(const std::function<void()>& fn) {
@@ -32,7 +32,7 @@ TEST(Recipe, DefaultsAreTheReferenceSeq2Seq) {
   EXPECT_EQ(r.iters, 5000);
   EXPECT_EQ(r.max_episode_len, 20);
   EXPECT_EQ(r.max_instruction_length, 80);
-  EXPECT_EQ(r.feedback, "teacher");
+  EXPECT_EQ(r.feedback, vln::recipe::Feedback::kTeacher);
   EXPECT_FALSE(r.causal);
   EXPECT_EQ(r.val_splits, (std::vector<std::string>{"val_seen", "val_unseen"}));
   EXPECT_EQ(r.resolved["train"]["lr"], 1e-4);
@@ -66,7 +66,7 @@ TEST(Recipe, SetOverrides) {
       {"train.iters=200", "train.feedback=sample", "causal.alpha=2", "causal.enabled=true",
        "data.features=synthetic", "name=123", "data.val_splits=[\"val_unseen\"]"});
   EXPECT_EQ(r.iters, 200);
-  EXPECT_EQ(r.feedback, "sample");
+  EXPECT_EQ(r.feedback, vln::recipe::Feedback::kSample);
   EXPECT_DOUBLE_EQ(r.causal_alpha, 2.0);
   EXPECT_TRUE(r.causal);
   EXPECT_EQ(r.name, "123");
@@ -95,7 +95,7 @@ TEST(Recipe, ShippedRecipesParseAndTwinsDifferOnlyInTheModule) {
   int count = 0;
   for (const auto& entry : fs::directory_iterator(dir)) {
     if (entry.path().extension() != ".json") continue;
-    EXPECT_NO_THROW(vln::agents::load_recipe(entry.path().string())) << entry.path();
+    EXPECT_NO_THROW(vln::recipe::load_recipe(entry.path().string())) << entry.path();
     ++count;
   }
   EXPECT_GE(count, 7);
@@ -107,17 +107,17 @@ TEST(Recipe, ShippedRecipesParseAndTwinsDifferOnlyInTheModule) {
   for (auto [a, b] : {std::pair{"seq2seq", "seq2seq_causal"},
                       {"seq2seq_student", "seq2seq_student_causal"},
                       {"seq2seq_quick", "seq2seq_causal_quick"}}) {
-    auto ra = vln::agents::load_recipe((dir / (std::string(a) + ".json")).string());
-    auto rb = vln::agents::load_recipe((dir / (std::string(b) + ".json")).string());
+    auto ra = vln::recipe::load_recipe((dir / (std::string(a) + ".json")).string());
+    auto rb = vln::recipe::load_recipe((dir / (std::string(b) + ".json")).string());
     EXPECT_FALSE(ra.causal);
     EXPECT_TRUE(rb.causal);
     EXPECT_EQ(strip(ra.resolved), strip(rb.resolved)) << a << " vs " << b;
   }
-  auto tf = vln::agents::load_recipe((dir / "seq2seq.json").string());
-  auto sf = vln::agents::load_recipe((dir / "seq2seq_student.json").string());
-  EXPECT_EQ(tf.feedback, "teacher");
-  EXPECT_EQ(sf.feedback, "sample");
-  auto ref = vln::agents::load_recipe((dir / "seq2seq_r2r_reference.json").string());
+  auto tf = vln::recipe::load_recipe((dir / "seq2seq.json").string());
+  auto sf = vln::recipe::load_recipe((dir / "seq2seq_student.json").string());
+  EXPECT_EQ(tf.feedback, vln::recipe::Feedback::kTeacher);
+  EXPECT_EQ(sf.feedback, vln::recipe::Feedback::kSample);
+  auto ref = vln::recipe::load_recipe((dir / "seq2seq_r2r_reference.json").string());
   EXPECT_EQ(ref.hidden, 512);
   EXPECT_EQ(ref.batch_size, 100);
   EXPECT_EQ(ref.iters, 5000);
@@ -167,8 +167,8 @@ TEST(Recipe, NumbersOutOfRangeBlameTheirSource) {
 TEST(Recipe, EpisodeLengthAndThreadsAreBounded) {
   auto r =
       parse_recipe(json::object(), "ok.json", {"train.max_episode_len=1000", "train.threads=256"});
-  EXPECT_EQ(r.max_episode_len, vln::agents::kMaxEpisodeLen);
-  EXPECT_EQ(r.threads, vln::agents::kMaxThreads);
+  EXPECT_EQ(r.max_episode_len, vln::recipe::kMaxEpisodeLen);
+  EXPECT_EQ(r.threads, vln::recipe::kMaxThreads);
   auto len = expect_error([] {
     parse_recipe(json{{"train", {{"max_episode_len", 1000000000}}}}, "len.json");
   });
@@ -180,5 +180,5 @@ TEST(Recipe, EpisodeLengthAndThreadsAreBounded) {
   EXPECT_EQ(threads.file(), "--set");
   EXPECT_EQ(threads.field(), "train.threads");
   EXPECT_NE(std::string(threads.what()).find("1 to 256"), std::string::npos) << threads.what();
-  EXPECT_NE(vln::agents::recipe_schema_markdown().find("1 to 1000"), std::string::npos);
+  EXPECT_NE(vln::recipe::recipe_schema_markdown().find("1 to 1000"), std::string::npos);
 }
