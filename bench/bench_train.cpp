@@ -51,7 +51,7 @@ void BM_TrainIteration(benchmark::State& state) {
   vln::agents::Seq2SeqAgent agent(ws, torch::kCPU);
   auto& optimizer = agent.optimizer();
   const auto batch_size = static_cast<std::size_t>(recipe.batch_size);
-  vln::agents::EnvBatch env(ws.nav_cache, ws.features.get(), batch_size);
+  vln::sim::LowLevelEnv env(ws.nav_cache, ws.features.get(), batch_size);
   vln::train::EpisodeBatcher batcher(ws.train_episodes.size(), 1);
   agent.model()->train();
   auto iteration = [&] {

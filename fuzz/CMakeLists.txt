@@ -20,7 +20,7 @@ if(NOT VLN_WITH_TORCH)
   find_package(Torch QUIET)  # only for the LibTorch-format parsers below
 endif()
 set(vln_checkpoint_parser ${PROJECT_SOURCE_DIR}/src/train/checkpoint.cpp)
-set(vln_torch_save_parser ${PROJECT_SOURCE_DIR}/src/train/torch_pickle.cpp)
+set(vln_torch_save_parser ${PROJECT_SOURCE_DIR}/src/interop/torch_pickle.cpp)
 
 add_executable(vln_fuzz_make_seeds make_seeds.cpp)
 target_link_libraries(vln_fuzz_make_seeds PRIVATE vln::data vln_warnings vln_sanitize)

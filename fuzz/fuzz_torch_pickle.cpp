@@ -9,7 +9,7 @@
 #include <caffe2/serialize/inline_container.h>
 
 #include "fuzz_common.hpp"
-#include "vln/train/torch_pickle.hpp"
+#include "vln/interop/torch_pickle.hpp"
 
 namespace {
 std::string zip_with_pickle(const std::string& pickle) {
@@ -37,8 +37,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   }
   const auto& path = file.write(rest);
   vln::fuzz::expect_data_error_at_most([&] {
-    const auto saved = vln::train::read_torch_save(path);
-    (void)vln::train::tensor_dict(saved.root(), path, "state_dict");
+    const auto saved = vln::interop::read_torch_save(path);
+    (void)vln::interop::tensor_dict(saved.root(), path, "state_dict");
   });
   return 0;
 }

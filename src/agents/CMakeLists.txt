@@ -1,8 +1,8 @@
 # Agents: the workspace, environment batches, the Agent interface and its
 # implementations (one folder each: rollouts, losses, decoding).
 vln_add_module(agents
-  SOURCES workspace.cpp env.cpp agent.cpp causal_stats.cpp speaker_decoding.cpp
-          reference_weights.cpp registry.cpp capabilities.cpp
+  SOURCES workspace.cpp agent.cpp causal_stats.cpp speaker_decoding.cpp
+          reference_weights.cpp registry.cpp capabilities.cpp decoding.cpp
           seq2seq/seq2seq_agent.cpp seq2seq/seq2seq_reference.cpp
           speaker_follower/follower_agent.cpp speaker_follower/follower_search.cpp
           speaker_follower/speaker_agent.cpp speaker_follower/shared.cpp

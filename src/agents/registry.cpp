@@ -31,29 +31,29 @@ std::vector<AgentKind> built_in() {
                  {CausalAttachment::kInputFeature, CausalAttachment::kAttendedContext},
                  {CausalAttachment::kInputFeature, CausalAttachment::kVisualProjection,
                   CausalAttachment::kAttendedContext},
-                 true, all, false});
+                 true, all, false, Produces::kRoutes});
   out.push_back({"follower", "Speaker-Follower's panoramic follower (Fried et al. 2018)",
                  factory<FollowerAgent>(),
                  {CausalAttachment::kAttendedView, CausalAttachment::kCandidate},
                  {CausalAttachment::kVisualProjection},
-                 true, all, false});
+                 true, all, false, Produces::kRoutes});
   out.push_back({"speaker",
                  "Speaker-Follower's speaker: writes an instruction for a route (BLEU)",
                  factory<SpeakerAgent>(),
                  {CausalAttachment::kAttendedView},
                  {},
-                 false, {}, false});
+                 false, {}, false, Produces::kInstructions});
   out.push_back({"envdrop", "EnvDrop's listener (Tan et al. 2019): IL or IL + A2C",
                  factory<EnvDropAgent>(),
                  {CausalAttachment::kAttendedView, CausalAttachment::kCandidate},
                  {CausalAttachment::kVisualProjection},
-                 true, {Feedback::kTeacher, Feedback::kSample}, true});
+                 true, {Feedback::kTeacher, Feedback::kSample}, true, Produces::kRoutes});
   out.push_back({"envdrop_speaker",
                  "EnvDrop's speaker: two bidirectional LSTMs over the route (BLEU)",
                  factory<EnvDropSpeakerAgent>(),
                  {CausalAttachment::kAttendedView},
                  {},
-                 false, {}, false});
+                 false, {}, false, Produces::kInstructions});
   return out;
 }
 

@@ -1,4 +1,6 @@
 #include "vln/train/trainer.hpp"
+#include "vln/agents/decoding.hpp"
+#include "vln/train/run_dir.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -26,9 +28,12 @@
 #include "vln/train/run_lock.hpp"
 #include "vln/train/run_log.hpp"
 #include "vln/train/selection.hpp"
-#include "vln/train/speaker_run.hpp"
 
 namespace vln::train {
+
+using agents::decode_episodes;
+using agents::describe_episodes;
+using agents::one_episode_per_path;
 namespace {
 
 using recipe::Recipe;

@@ -65,6 +65,21 @@ double gradient_mass(agents::Seq2SeqAgent& agent, const torch::Tensor& loss,
 
 }  // namespace
 
+// Every registered kind builds through make_agent and says what its table entry says (vln_eval
+// reads the table to score a run without building its agent).
+TEST_F(AgentsTinyWorld, EveryRegisteredKindBuildsAndProducesWhatItsEntrySays) {
+  ASSERT_GE(agents::agent_kinds().size(), 5u);
+  for (const auto& kind : agents::agent_kinds()) {
+    SCOPED_TRACE(kind.name);
+    agents::Workspace ws(recipe({"agent.kind=" + kind.name}));
+    const auto agent = agents::make_agent(ws, torch::kCPU);
+    EXPECT_EQ(agent->kind(), kind.name);
+    EXPECT_EQ(agent->produces(), kind.produces);
+    EXPECT_EQ(agent->back_translation_listener() != nullptr, kind.back_translation);
+  }
+  EXPECT_NE(agents::agent_kinds_markdown().find("| `envdrop` |"), std::string::npos);
+}
+
 TEST_F(AgentsTinyWorld, FactoryBuildsTheRecipesAgentAndRefusesUnknownKinds) {
   agents::Workspace ws(recipe());
   auto agent = agents::make_agent(ws, torch::kCPU);
@@ -145,7 +160,7 @@ TEST_F(AgentsTinyWorld, CausalGradientReachesThePolicyOnlyThroughLearnedAttachme
     agents::Workspace ws(recipe({"causal.enabled=true", "causal.attach=\"" + c.attach + "\"",
                                  "model.visual_projection=" + std::to_string(c.projection)}));
     agents::Seq2SeqAgent agent(ws, torch::kCPU);
-    agents::EnvBatch env(ws.nav_cache, ws.features.get(), 8);
+    sim::LowLevelEnv env(ws.nav_cache, ws.features.get(), 8);
     torch::manual_seed(3);
     auto losses = agent.train_rollout(env, batch(ws, 8), recipe::Feedback::kTeacher);
     ASSERT_GT(losses.causal_transitions, 0) << c.attach;
@@ -181,7 +196,7 @@ TEST_F(AgentsTinyWorld, DetachedTargetGetsNoGradientLiveTargetDoes) {
       torch::NoGradGuard no_grad;
       for (auto& p : agent.model()->causal->parameters()) p.zero_();
     }
-    agents::EnvBatch env(ws.nav_cache, ws.features.get(), 8);
+    sim::LowLevelEnv env(ws.nav_cache, ws.features.get(), 8);
     torch::manual_seed(3);
     auto losses = agent.train_rollout(env, batch(ws, 8), recipe::Feedback::kTeacher);
     ASSERT_GT(losses.causal.item<double>(), 0.0);

@@ -20,7 +20,7 @@
 #include "vln/eval/metrics.hpp"
 #include "vln/eval/reference_agents.hpp"
 #include "vln/train/checkpoint.hpp"
-#include "vln/train/decode.hpp"
+#include "vln/decode/decode.hpp"
 #include "vln/train/trainer.hpp"
 
 namespace fs = std::filesystem;
@@ -357,7 +357,7 @@ TEST_F(EnvDropTinyWorld, ImitationPlusRlTrainingBeatsTheRandomAgent) {
   options.progress = false;
   EXPECT_EQ(train::train_run(r, options).iterations, 120);
   const auto episodes = data::Dataset(g_world).load_episodes("val_seen");
-  const auto decoded = train::decode_run(dir, episodes, "last", "", "", false);
+  const auto decoded = decode::decode_run(dir, episodes, "last", "", "", false);
   eval::Evaluator evaluator(*decoded.graphs, episodes, "val_seen");
   const auto trained = evaluator.evaluate(decoded.results, "envdrop").summary;
   const auto random =

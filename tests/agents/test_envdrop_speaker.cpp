@@ -22,9 +22,9 @@
 #include "vln/core/error.hpp"
 #include "vln/data/dataset.hpp"
 #include "vln/geom/angles.hpp"
-#include "vln/train/decode.hpp"
-#include "vln/train/pragmatic.hpp"
-#include "vln/train/speaker_run.hpp"
+#include "vln/decode/decode.hpp"
+#include "vln/decode/pragmatic.hpp"
+#include "vln/decode/speaker_run.hpp"
 #include "vln/train/trainer.hpp"
 
 namespace fs = std::filesystem;
@@ -283,7 +283,7 @@ TEST_F(EnvDropSpeakerTinyWorld, TrainerSelectsByBleuAndTheRunWritesInstructions)
   EXPECT_EQ(summary.iterations, 6);
   EXPECT_GE(summary.best_bleu, 0.0);
   EXPECT_TRUE(fs::exists(run + "/checkpoints/best_val_unseen.pt"));
-  auto evaluation = train::evaluate_speaker_run(run, "val_unseen", "best", "", {}, false);
+  auto evaluation = decode::evaluate_speaker_run(run, "val_unseen", "best", "", {}, false);
   EXPECT_GT(evaluation.paths_scored, 0);
   EXPECT_TRUE(fs::exists(evaluation.instructions_path));
   fs::remove_all(run);
@@ -630,25 +630,25 @@ TEST_F(EnvDropSpeakerTinyWorld, PragmaticRescoringOfTheListenersBeamUsesTheEnvDr
   options.run_dir = (tmp / "listener").string();
   train::train_run(listener_recipe({"train.iters=6", "train.val_interval=6"}), options);
   const auto episodes = data::Dataset(g_world).load_episodes("val_unseen");
-  train::PragmaticOptions pragmatic;
+  decode::PragmaticOptions pragmatic;
   pragmatic.search = {"beam", 3};
   pragmatic.speaker_run = speaker;
   pragmatic.lambda = 0.0;
-  const auto by_listener = train::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes,
+  const auto by_listener = decode::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes,
                                                    pragmatic, "", "", false);
   const auto beam =
-      train::decode_run(options.run_dir, episodes, "best", "", "", false, "", {"beam", 3});
+      decode::decode_run(options.run_dir, episodes, "best", "", "", false, "", {"beam", 3});
   ASSERT_EQ(by_listener.results.size(), beam.results.size());
   for (std::size_t i = 0; i < beam.results.size(); ++i)
     EXPECT_EQ(distinct_viewpoints(by_listener.results[i]), distinct_viewpoints(beam.results[i]))
         << i;
   pragmatic.lambda = 0.95;
-  const auto rescored = train::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes,
+  const auto rescored = decode::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes,
                                                 pragmatic, "", "", false);
   EXPECT_EQ(rescored.results.size(), episodes.size());
   EXPECT_GT(rescored.choice["sigma_speaker"].get<double>(), 0.0);
   pragmatic.search = {"state_factored", 3};
-  EXPECT_THROW(train::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes, pragmatic,
+  EXPECT_THROW(decode::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes, pragmatic,
                                        "", "", false),
                DataError);
   fs::remove_all(tmp);

@@ -16,7 +16,7 @@
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
 #include "vln/data/dataset.hpp"
-#include "vln/train/decode.hpp"
+#include "vln/decode/decode.hpp"
 #include "vln/train/trainer.hpp"
 
 namespace fs = std::filesystem;
@@ -370,7 +370,7 @@ TEST_F(FollowerTinyWorld, ShortTrainingLowersTheLoss) {
   EXPECT_LT(last / n_last, 0.8 * (first / n_first)) << "loss did not go down";
   // The checkpoint loads back into a follower that decodes every episode of a split.
   const auto episodes = data::Dataset(g_world).load_episodes("val_seen");
-  const auto decoded = train::decode_run(dir, episodes, "last", "", "", false);
+  const auto decoded = decode::decode_run(dir, episodes, "last", "", "", false);
   EXPECT_EQ(decoded.checkpoint_iteration, 60);
   ASSERT_EQ(decoded.results.size(), episodes.size());
   EXPECT_EQ(decoded.results.back().instr_id, episodes.back().instr_id);

@@ -18,7 +18,7 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/data/dataset.hpp"
-#include "vln/train/decode.hpp"
+#include "vln/decode/decode.hpp"
 #include "vln/train/trainer.hpp"
 
 namespace fs = std::filesystem;
@@ -280,14 +280,14 @@ TEST_F(FollowerSearch, EvaluateRunNamesTheResultsByDecoding) {
   train::train_run(make_recipe({"train.iters=4", "train.val_interval=4",
                            "data.val_splits=[\"val_seen\"]", "data.max_val_episodes=8"}),
                    options);
-  const auto greedy = train::evaluate_run(dir, "val_seen", "last", "", "", false);
+  const auto greedy = decode::evaluate_run(dir, "val_seen", "last", "", "", false);
   EXPECT_EQ(greedy.results_path, dir + "/results_val_seen_last.json");
-  const auto beam = train::evaluate_run(dir, "val_seen", "last", "", "", false, "",
+  const auto beam = decode::evaluate_run(dir, "val_seen", "last", "", "", false, "",
                                         agents::DecodeOptions{"beam", 3});
   EXPECT_EQ(beam.results_path, dir + "/results_val_seen_last_beam3.json");
   EXPECT_TRUE(io::exists(greedy.results_path));
   EXPECT_TRUE(io::exists(beam.results_path));
-  EXPECT_THROW(train::evaluate_run(dir, "val_seen", "last", "", "", false, "",
+  EXPECT_THROW(decode::evaluate_run(dir, "val_seen", "last", "", "", false, "",
                                    agents::DecodeOptions{"pragmatic", 3}),
                DataError);
   fs::remove_all(dir);

@@ -1,11 +1,10 @@
 vln_add_test(test_selection LABEL unit SOURCES test_selection.cpp LIBS vln::train)
-vln_add_test(test_torch_pickle LABEL unit SOURCES test_torch_pickle.cpp LIBS vln::train)
 # The trainer tests build the synthetic tiny world in a temp dir (needs the world module).
 if(TARGET vln_world)
-  vln_add_test(test_trainer LABEL integration SOURCES test_trainer.cpp LIBS vln::train vln::world
+  vln_add_test(test_trainer LABEL integration SOURCES test_trainer.cpp LIBS vln::decode vln::world
     R2R_SUITES)
   vln_add_test(test_speaker_follower_training LABEL integration
-    SOURCES test_speaker_follower_training.cpp LIBS vln::train vln::world)
+    SOURCES test_speaker_follower_training.cpp LIBS vln::decode vln::world)
 endif()
 if(TARGET vln_train_cli)
   vln_add_test(test_train_cli LABEL integration SOURCES test_train_cli.cpp LIBS)
@@ -28,9 +27,9 @@ endif()
 # Data-parallel training: vln_train ranks over Gloo on 127.0.0.1 (tiny world).
 if(TARGET vln_train_cli AND TARGET vln_world)
   vln_add_test(test_distributed LABEL integration SOURCES test_distributed.cpp
-    LIBS vln::train vln::world)
+    LIBS vln::decode vln::world)
   target_compile_definitions(test_distributed PRIVATE
     VLN_TRAIN_BIN="$<TARGET_FILE:vln_train_cli>" VLN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(test_distributed vln_train_cli)
-  vln_add_test(test_device LABEL integration SOURCES test_device.cpp LIBS vln::train vln::world)
+  vln_add_test(test_device LABEL integration SOURCES test_device.cpp LIBS vln::decode vln::world)
 endif()

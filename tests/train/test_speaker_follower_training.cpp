@@ -16,9 +16,9 @@
 #include "vln/data/dataset.hpp"
 #include "vln/data/generated_instructions.hpp"
 #include "vln/eval/bleu.hpp"
-#include "vln/train/decode.hpp"
-#include "vln/train/pragmatic.hpp"
-#include "vln/train/speaker_run.hpp"
+#include "vln/decode/decode.hpp"
+#include "vln/decode/pragmatic.hpp"
+#include "vln/decode/speaker_run.hpp"
 #include "vln/train/selection.hpp"
 #include "vln/train/trainer.hpp"
 #include "vln/world/builder.hpp"
@@ -110,7 +110,7 @@ TEST_F(SpeakerFollowerTraining, SpeakerIsValidatedAndSelectedByBleu) {
 
 TEST_F(SpeakerFollowerTraining, SpeakerRunWritesItsInstructionsAndTheirBleu) {
   const auto& dir = speaker_run();
-  auto evaluated = train::evaluate_speaker_run(dir, "val_unseen", "best", "", {}, false);
+  auto evaluated = decode::evaluate_speaker_run(dir, "val_unseen", "best", "", {}, false);
   ASSERT_TRUE(fs::exists(evaluated.instructions_path));
   ASSERT_TRUE(fs::exists(evaluated.r2r_path));
   // The written file scores the same as the run said (what vln_eval --instructions reads).
@@ -130,7 +130,7 @@ TEST_F(SpeakerFollowerTraining, AugmentationIsOneInstructionPerPathWithProvenanc
   const auto& dir = speaker_run();
   const std::string paths = g_world + "/" + world::kAugPathsFile;
   const auto out = temp("aug") + ".json";
-  auto summary = train::augment_with_speaker(dir, paths, out, "best", {}, false, false);
+  auto summary = decode::augment_with_speaker(dir, paths, out, "best", {}, false, false);
   const auto written = data::read_r2r(out);
   const auto source = data::read_r2r(paths);
   ASSERT_EQ(written.size(), source.size());
@@ -143,9 +143,9 @@ TEST_F(SpeakerFollowerTraining, AugmentationIsOneInstructionPerPathWithProvenanc
   EXPECT_EQ(provenance["speaker_run"], dir);
   EXPECT_EQ(provenance["paths"], summary.paths);
   // Never overwritten silently; the same speaker writes the same bytes again.
-  EXPECT_THROW(train::augment_with_speaker(dir, paths, out, "best", {}, false, false), DataError);
+  EXPECT_THROW(decode::augment_with_speaker(dir, paths, out, "best", {}, false, false), DataError);
   const auto first = io::read_file(out);
-  train::augment_with_speaker(dir, paths, out, "best", {}, true, false);
+  decode::augment_with_speaker(dir, paths, out, "best", {}, true, false);
   EXPECT_EQ(io::read_file(out), first);
   fs::remove(out);
   fs::remove(summary.provenance_path);
@@ -153,7 +153,7 @@ TEST_F(SpeakerFollowerTraining, AugmentationIsOneInstructionPerPathWithProvenanc
 
 TEST_F(SpeakerFollowerTraining, PretrainingOnAugmentationThenFineTuningResumesExactly) {
   const auto aug = temp("aug_for_follower") + ".json";
-  train::augment_with_speaker(speaker_run(), g_world + "/" + world::kAugPathsFile, aug, "best", {},
+  decode::augment_with_speaker(speaker_run(), g_world + "/" + world::kAugPathsFile, aug, "best", {},
                               false, false);
   const auto r = recipe("follower", {"data.augmentation=\"" + aug + "\"", "train.pretrain_iters=5"});
   const auto straight = temp("pretrain_straight"), resumed = temp("pretrain_resumed");
@@ -191,11 +191,11 @@ TEST_F(SpeakerFollowerTraining, PretrainingOnAugmentationThenFineTuningResumesEx
 
 TEST(PragmaticChoice, LambdaWeighsTheStandardisedScores) {
   const std::vector<double> speaker = {-10, -2, -6}, follower = {-1, -5, -2};
-  EXPECT_EQ(train::pragmatic_choice(speaker, follower, 0.0, 1, 1), 0u);  // the follower's best
-  EXPECT_EQ(train::pragmatic_choice(speaker, follower, 1.0, 1, 1), 1u);  // the speaker's best
+  EXPECT_EQ(decode::pragmatic_choice(speaker, follower, 0.0, 1, 1), 0u);  // the follower's best
+  EXPECT_EQ(decode::pragmatic_choice(speaker, follower, 1.0, 1, 1), 1u);  // the speaker's best
   // 0.5: -5.5, -3.5, -4 -> 1; with the speaker's spread 4x wider its votes count a quarter.
-  EXPECT_EQ(train::pragmatic_choice(speaker, follower, 0.5, 1, 1), 1u);
-  EXPECT_EQ(train::pragmatic_choice(speaker, follower, 0.5, 4, 1), 0u);
+  EXPECT_EQ(decode::pragmatic_choice(speaker, follower, 0.5, 1, 1), 1u);
+  EXPECT_EQ(decode::pragmatic_choice(speaker, follower, 0.5, 4, 1), 0u);
 }
 
 TEST_F(SpeakerFollowerTraining, PragmaticDecodingRescoresTheSearchAndChoosesLambdaElsewhere) {
@@ -203,14 +203,14 @@ TEST_F(SpeakerFollowerTraining, PragmaticDecodingRescoresTheSearchAndChoosesLamb
   train_into(recipe("follower", {"train.iters=16", "train.val_interval=16"}), follower);
   data::Dataset dataset(g_world);
   const auto episodes = dataset.load_episodes("val_unseen");
-  train::PragmaticOptions options;
+  decode::PragmaticOptions options;
   options.search = {"beam", 3};
   options.speaker_run = speaker_run();
   // lambda 0 is the follower alone: the beam search's own best route.
   options.lambda = 0.0;
-  auto zero = train::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "",
+  auto zero = decode::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "",
                                       false);
-  auto beam = train::decode_run(follower, episodes, "best", "", "", false, "", {"beam", 3});
+  auto beam = decode::decode_run(follower, episodes, "best", "", "", false, "", {"beam", 3});
   ASSERT_EQ(zero.results.size(), beam.results.size());
   for (std::size_t i = 0; i < beam.results.size(); ++i) {
     const auto &a = zero.results[i].trajectory, &b = beam.results[i].trajectory;
@@ -224,7 +224,7 @@ TEST_F(SpeakerFollowerTraining, PragmaticDecodingRescoresTheSearchAndChoosesLamb
   // Chosen on val_seen: the sweep is recorded and the choice is on it.
   options.lambda.reset();
   options.lambda_split = "val_seen";
-  auto chosen = train::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "",
+  auto chosen = decode::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "",
                                         false);
   ASSERT_TRUE(chosen.choice.contains("sweep"));
   EXPECT_EQ(chosen.choice["sweep"].size(), 21u);
@@ -234,12 +234,12 @@ TEST_F(SpeakerFollowerTraining, PragmaticDecodingRescoresTheSearchAndChoosesLamb
   EXPECT_GT(chosen.choice["sigma_speaker"].get<double>(), 0.0);
   // Choosing lambda on the reported split is refused unless asked for.
   options.lambda_split = "val_unseen";
-  EXPECT_THROW(train::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "",
+  EXPECT_THROW(decode::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "",
                                        false),
                DataError);
   // A speaker run is not a follower.
   options.lambda = 0.5;
-  EXPECT_THROW(train::decode_pragmatic(speaker_run(), "best", "val_unseen", episodes, options, "",
+  EXPECT_THROW(decode::decode_pragmatic(speaker_run(), "best", "val_unseen", episodes, options, "",
                                        "", false),
                DataError);
   fs::remove_all(follower);

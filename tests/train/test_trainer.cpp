@@ -16,6 +16,8 @@
 #include "vln/core/log.hpp"
 #include "vln/core/rng.hpp"
 #include "vln/data/dataset.hpp"
+#include "vln/decode/decode.hpp"
+#include "vln/eval/metrics.hpp"
 #include "vln/eval/reference_agents.hpp"
 #include "vln/train/batcher.hpp"
 #include "vln/train/checkpoint.hpp"
@@ -87,7 +89,7 @@ std::vector<torch::Tensor> parameters_of(const std::string& checkpoint, const re
 TEST_F(TinyWorld, TeacherActionsReachTheGoal) {
   auto r = recipe();
   agents::Workspace ws(r);
-  agents::EnvBatch env(ws.nav_cache, ws.features.get(), ws.train_episodes.size());
+  sim::LowLevelEnv env(ws.nav_cache, ws.features.get(), ws.train_episodes.size());
   std::vector<const data::Episode*> all;
   for (const auto& e : ws.train_episodes) all.push_back(&e);
   env.reset(all);
@@ -136,7 +138,7 @@ TEST_F(TinyWorld, CausalLossZeroWhenDisabledPositiveAndTrainableWhenEnabled) {
     auto r = recipe({std::string("causal.enabled=") + (causal ? "true" : "false")});
     agents::Workspace ws(r);
     agents::Seq2SeqAgent agent(ws, torch::kCPU);
-    agents::EnvBatch env(ws.nav_cache, ws.features.get(), 8);
+    sim::LowLevelEnv env(ws.nav_cache, ws.features.get(), 8);
     std::vector<const data::Episode*> batch;
     for (std::size_t i = 0; i < 8; ++i) batch.push_back(&ws.train_episodes[i]);
     torch::manual_seed(5);
@@ -189,11 +191,11 @@ TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
 
   // Greedy SR on the (48-path) training split beats the random agent's mean SR over 5 seeds:
   // the tiny world is too small to generalise from, but the agent must learn what it saw.
-  auto eval_run = train::evaluate_run(dir, "train", "last", "", "", false);
+  auto eval_run = decode::evaluate_run(dir, "train", "last", "", "", false);
   // Named by checkpoint: the last one's results never pass for the selected one's.
   EXPECT_EQ(eval_run.results_path, dir + "/results_train_last.json");
   EXPECT_FALSE(fs::exists(dir + "/results_train.json"));
-  EXPECT_THROW(train::evaluate_run(dir, "train", "/tmp/elsewhere.pt", "", "", false), DataError);
+  EXPECT_THROW(decode::evaluate_run(dir, "train", "/tmp/elsewhere.pt", "", "", false), DataError);
   data::Dataset dataset(g_world);
   graph::NavGraphSet graphs(dataset.connectivity_dir());
   auto episodes = dataset.load_episodes("train");
@@ -213,7 +215,7 @@ TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
   EXPECT_EQ(reread.summary.spl, eval_run.report.summary.spl);
   // decode_run hands on the graphs it decoded on (evaluate_run and vln_eval score with them
   // rather than reading the connectivity a second time): the dataset's own.
-  auto decoded = train::decode_run(dir, episodes, "last", "", "", false);
+  auto decoded = decode::decode_run(dir, episodes, "last", "", "", false);
   ASSERT_TRUE(decoded.graphs);
   EXPECT_EQ(decoded.graphs->dir(), graphs.dir());
   EXPECT_EQ(eval::write_results(decoded.results), io::read_file(eval_run.results_path));
@@ -228,7 +230,7 @@ TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
   };
   const auto as_trained = eval::read_results(eval_run.results_path);
   for (const std::string input : {"vision", "language"}) {
-    auto ablated = train::evaluate_run(dir, "train", "last", "", "", false, input);
+    auto ablated = decode::evaluate_run(dir, "train", "last", "", "", false, input);
     EXPECT_EQ(ablated.results_path, dir + "/results_train_last_no_" + input + ".json");
     const auto results = eval::read_results(ablated.results_path);
     ASSERT_EQ(results.size(), as_trained.size());
@@ -247,7 +249,7 @@ TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
       }
     }
   }
-  EXPECT_THROW(train::evaluate_run(dir, "train", "last", "", "", false, "colour"), DataError);
+  EXPECT_THROW(decode::evaluate_run(dir, "train", "last", "", "", false, "colour"), DataError);
   fs::remove_all(dir);
 }
 
@@ -428,7 +430,7 @@ TEST_F(TinyWorld, CheckpointThatDoesNotMatchIsRefused) {
   edited["model"]["hidden"] = 32;
   io::write_file_atomic(dir + "/recipe.json", edited.dump(2));
   try {
-    train::evaluate_run(dir, "val_seen", "last", "", "", false);
+    decode::evaluate_run(dir, "val_seen", "last", "", "", false);
     FAIL() << "accepted";
   } catch (const DataError& e) {
     EXPECT_EQ(e.field(), "signature.model.hidden");
@@ -440,7 +442,7 @@ TEST_F(TinyWorld, CheckpointThatDoesNotMatchIsRefused) {
   edited["data"]["features"] = "";
   io::write_file_atomic(dir + "/recipe.json", edited.dump(2));
   try {
-    train::evaluate_run(dir, "val_seen", "last", "", "", false);
+    decode::evaluate_run(dir, "val_seen", "last", "", "", false);
     FAIL() << "accepted";
   } catch (const DataError& e) {
     EXPECT_EQ(e.field(), "signature.dataset_fingerprint");
@@ -569,7 +571,7 @@ TEST_F(TinyWorld, CorruptedCheckpointTensorsAreRefused) {
   corrupted[payloads.front().first] ^= 0x01;
   io::write_file_atomic(dir + "/checkpoints/last.pt", corrupted);
   try {
-    train::evaluate_run(dir, "val_seen", "last", "", "", false);
+    decode::evaluate_run(dir, "val_seen", "last", "", "", false);
     FAIL() << "evaluated a corrupted checkpoint";
   } catch (const DataError& e) {
     EXPECT_EQ(e.file(), last);
@@ -583,7 +585,7 @@ namespace {
 double eval_loss(agents::Seq2SeqAgent& agent, const agents::Workspace& ws,
                  const data::FeatureStore* features,
                  const std::vector<const data::Episode*>& episodes) {
-  agents::EnvBatch env(ws.nav_cache, features, episodes.size());
+  sim::LowLevelEnv env(ws.nav_cache, features, episodes.size());
   agent.model()->eval();
   torch::manual_seed(5);
   return agent.train_rollout(env, episodes, recipe::Feedback::kTeacher).total.item<double>();
@@ -621,7 +623,7 @@ TEST_F(TinyWorld, ZeroVisionHidesTheFeaturesFromTheModel) {
     const auto batch = first_episodes(ws, 8);
     const double real = eval_loss(agent, ws, ws.features.get(), batch);
     const double changed = eval_loss(agent, ws, &other, batch);
-    agents::EnvBatch env_real(ws.nav_cache, ws.features.get(), 8),
+    sim::LowLevelEnv env_real(ws.nav_cache, ws.features.get(), 8),
         env_other(ws.nav_cache, &other, 8);
     const auto decoded_real = agent.decode_greedy(env_real, batch);
     const auto decoded_other = agent.decode_greedy(env_other, batch);
@@ -661,7 +663,7 @@ TEST_F(TinyWorld, EmptyInstructionMakesTheWordingsOfAPathAlike) {
     }
     EXPECT_EQ(encodings, (std::set<std::vector<std::int64_t>>{{2}}));
     EXPECT_EQ(losses.size(), 1u);
-    agents::EnvBatch env(ws.nav_cache, ws.features.get(), 3);
+    sim::LowLevelEnv env(ws.nav_cache, ws.features.get(), 3);
     const auto decoded = agent.decode_greedy(env, path);
     EXPECT_EQ(trajectory_key(decoded[0]), trajectory_key(decoded[1]));
     EXPECT_EQ(trajectory_key(decoded[0]), trajectory_key(decoded[2]));
@@ -685,7 +687,7 @@ TEST_F(TinyWorld, NoVisionDecoderAndSentencepieceTokenizer) {
   EXPECT_EQ(input_width(without), 8);
   const auto batch = first_episodes(blind, 4);
   EXPECT_TRUE(std::isfinite(eval_loss(without, blind, nullptr, batch)));
-  agents::EnvBatch env(blind.nav_cache, nullptr, 4);
+  sim::LowLevelEnv env(blind.nav_cache, nullptr, 4);
   const auto decoded = without.decode_greedy(env, batch);
   ASSERT_EQ(decoded.size(), 4u);
   EXPECT_EQ(decoded[0].trajectory.front().viewpoint, batch[0]->path.front());
@@ -828,7 +830,7 @@ TEST_F(TinyWorld, TrainingLeavesTheDatasetUnchanged) {
   EXPECT_EQ(file_hashes(g_world), before);
   EXPECT_FALSE(fs::exists(g_world + "/tokenizers"));
   ASSERT_TRUE(fs::exists(dir + "/tokenizer.model"));
-  EXPECT_NO_THROW(train::evaluate_run(dir, "val_seen", "last", "", "", false));
+  EXPECT_NO_THROW(decode::evaluate_run(dir, "val_seen", "last", "", "", false));
   EXPECT_EQ(file_hashes(g_world), before);
   fs::remove_all(dir);
 }

@@ -24,6 +24,9 @@ struct AgentKind {
   bool visual_projection = false;          ///< accepts model.visual_projection > 0
   std::vector<recipe::Feedback> feedback;  ///< train.feedback it trains with; empty: not read
   bool back_translation = false;           ///< takes back_translation.* (as the listener)
+  /// What its decoding produces (the built agent's produces() says the same; tested): how
+  /// vln_eval scores a run of it without building one.
+  Produces produces = Produces::kRoutes;
 };
 
 /// Every registered kind: the built-in ones (seq2seq, follower, speaker, envdrop,

@@ -29,7 +29,7 @@
 
 #include "vln/recipe/recipe.hpp"
 #include "vln/train/curves.hpp"
-#include "vln/train/decode.hpp"
+#include "vln/agents/agent.hpp"
 #include "vln/train/distributed.hpp"
 #include "vln/train/runtime.hpp"
 

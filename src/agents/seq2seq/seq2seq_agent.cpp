@@ -110,7 +110,7 @@ std::vector<std::int64_t> Seq2SeqAgent::encode(const std::string& instruction) c
                               recipe_.max_instruction_length);
 }
 
-torch::Tensor Seq2SeqAgent::features(const EnvBatch& env) const {
+torch::Tensor Seq2SeqAgent::features(const sim::LowLevelEnv& env) const {
   if (feature_dim_ == 0) return {};
   auto n = static_cast<std::int64_t>(env.size());
   if (recipe_.zero_vision)
@@ -123,14 +123,14 @@ torch::Tensor Seq2SeqAgent::features(const EnvBatch& env) const {
   return cpu.to(device_);
 }
 
-RolloutLosses Seq2SeqAgent::train_rollout(EnvBatch& env,
+RolloutLosses Seq2SeqAgent::train_rollout(sim::LowLevelEnv& env,
                                           const std::vector<const data::Episode*>& episodes,
                                           recipe::Feedback feedback) {
   return rollout(env, episodes, feedback, true, nullptr, true);
 }
 
 std::vector<eval::AgentResult> Seq2SeqAgent::decode_greedy(
-    EnvBatch& env, const std::vector<const data::Episode*>& episodes) {
+    sim::LowLevelEnv& env, const std::vector<const data::Episode*>& episodes) {
   torch::NoGradGuard no_grad;
   bool was_training = model_->is_training();
   model_->eval();
@@ -140,7 +140,7 @@ std::vector<eval::AgentResult> Seq2SeqAgent::decode_greedy(
   return results;
 }
 
-RolloutLosses Seq2SeqAgent::rollout(EnvBatch& env,
+RolloutLosses Seq2SeqAgent::rollout(sim::LowLevelEnv& env,
                                     const std::vector<const data::Episode*>& episodes,
                                     recipe::Feedback feedback, bool train,
                                     std::vector<eval::AgentResult>* results,

@@ -8,7 +8,7 @@
 
 #include "common/cli_main.hpp"
 #include "vln/core/log.hpp"
-#include "vln/train/speaker_run.hpp"
+#include "vln/decode/speaker_run.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{
@@ -37,7 +37,7 @@ int main(int argc, char** argv) {
   return vln::tools::parse_and_run(app, argc, argv, "vln_augment", [&] {
     vln::log::set_level(vln::log::parse_level(log_level, "--log-level"));
     vln::agents::DecodeOptions options{decode, decode == "beam" ? beam : 1};
-    auto summary = vln::train::augment_with_speaker(speaker, paths, out, checkpoint, options,
+    auto summary = vln::decode::augment_with_speaker(speaker, paths, out, checkpoint, options,
                                                     overwrite, !no_progress);
     std::cout << "wrote " << summary.paths << " instructions to " << summary.out_path
               << " (provenance " << summary.provenance_path << ")\n";

@@ -57,7 +57,7 @@ struct Options {
   std::string speaker_run, search = "state_factored", lambda_split = "val_seen";
   std::optional<double> lambda;
   bool select_on_reported_split = false, physical_traversal = false;
-  std::string run_kind;  ///< agent.kind of --run (its recipe)
+  bool run_writes_instructions = false;  ///< --run is a speaker's (its agent kind says)
 };
 
 // The results-file tag of the decoding asked for: "" (greedy), "beam10", ..., and for
@@ -189,8 +189,7 @@ int score_instructions(const Options& opt) {
 
 int run(const Options& opt, const EvalExtensions& ext) {
   if (!opt.instructions_file.empty()) return score_instructions(opt);
-  if (!opt.run_dir.empty() && (opt.run_kind == "speaker" || opt.run_kind == "envdrop_speaker"))
-    return describe_run(opt, ext);
+  if (!opt.run_dir.empty() && opt.run_writes_instructions) return describe_run(opt, ext);
   auto pending_results = read_results_async(opt.results_file);
   data::Dataset dataset(opt.data_dir, opt.connectivity_dir);
   const std::string split_path = dataset.split_path(opt.split);
@@ -436,7 +435,7 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
                       "decoded");
     if (!opt.run_dir.empty()) {
       const RunDataset trained_on = ext.run_dataset(opt.run_dir);
-      opt.run_kind = trained_on.agent_kind;
+      opt.run_writes_instructions = trained_on.writes_instructions;
       if (app.count("--data") == 0) {  // a run knows its dataset: default to its recipe's
         opt.data_dir = trained_on.data_dir;
         if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;

@@ -30,7 +30,7 @@ inline constexpr const char* kEvalFullName = "vln_eval_full";
 /// The dataset a trained run was trained on (its recipe.json).
 struct RunDataset {
   std::string data_dir, connectivity_dir;
-  std::string agent_kind;  ///< agent.kind: a speaker run is scored by BLEU
+  bool writes_instructions = false;  ///< a speaker's run: its instructions are scored by BLEU
 };
 
 /// --run: what to decode, and how (--decode greedy|beam|state_factored|pragmatic, --beam K;

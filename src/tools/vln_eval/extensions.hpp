@@ -14,9 +14,9 @@ void draw_episodes(const DrawRequest& request, const eval::Evaluator& evaluator,
 #ifdef VLN_HAVE_TRAIN
 /// The data directory and connectivity of the run's recipe.json (read by recipe::load_recipe).
 RunDataset trained_run_dataset(const std::string& run_dir);
-/// Decode with the run's checkpoint as the request says (train::decode_run).
+/// Decode with the run's checkpoint as the request says (decode::decode_run).
 RunDecode decode_trained_run(const RunRequest& request, const std::vector<data::Episode>& episodes);
-/// A speaker run's instructions for request.split and their BLEU (train::evaluate_speaker_run).
+/// A speaker run's instructions for request.split and their BLEU (decode::evaluate_speaker_run).
 SpeakerScore describe_trained_run(const RunRequest& request);
 #endif
 

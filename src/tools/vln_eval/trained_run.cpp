@@ -1,10 +1,11 @@
 #include "extensions.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/recipe/recipe.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
-#include "vln/train/decode.hpp"
-#include "vln/train/pragmatic.hpp"
-#include "vln/train/speaker_run.hpp"
+#include "vln/decode/decode.hpp"
+#include "vln/decode/pragmatic.hpp"
+#include "vln/decode/speaker_run.hpp"
 #include "vln/train/trainer.hpp"
 
 namespace vln::tools {
@@ -14,20 +15,21 @@ RunDataset trained_run_dataset(const std::string& run_dir) {
   if (!io::exists(recipe_path))
     throw DataError(run_dir, "", "--run", "not a training run (no recipe.json)");
   const recipe::Recipe recipe = recipe::load_recipe(recipe_path);
-  return {recipe.data_dir, recipe.connectivity, recipe.agent_kind};
+  const bool writes = agents::agent_kind(recipe).produces == agents::Produces::kInstructions;
+  return {recipe.data_dir, recipe.connectivity, writes};
 }
 
 namespace {
 
 RunDecode decode_pragmatic(const RunRequest& request, const std::vector<data::Episode>& episodes) {
-  train::PragmaticOptions options;
+  decode::PragmaticOptions options;
   options.search = {request.search, request.beam};
   options.speaker_run = request.speaker_run;
   options.lambda = request.lambda;
   options.lambda_split = request.lambda_split;
   options.select_on_reported_split = request.select_on_reported_split;
   options.physical_traversal = request.physical_traversal;
-  auto decoded = train::decode_pragmatic(request.run_dir, request.checkpoint, request.split,
+  auto decoded = decode::decode_pragmatic(request.run_dir, request.checkpoint, request.split,
                                          episodes, options, request.data_dir,
                                          request.connectivity_dir);
   RunDecode out;
@@ -43,7 +45,7 @@ RunDecode decode_pragmatic(const RunRequest& request, const std::vector<data::Ep
 
 SpeakerScore describe_trained_run(const RunRequest& request) {
   agents::DecodeOptions decoding{request.decode, request.decode == "beam" ? request.beam : 1};
-  auto evaluated = train::evaluate_speaker_run(request.run_dir, request.split, request.checkpoint,
+  auto evaluated = decode::evaluate_speaker_run(request.run_dir, request.split, request.checkpoint,
                                                request.data_dir, decoding);
   return {evaluated.score, evaluated.instructions_path, evaluated.r2r_path,
           evaluated.checkpoint_path, evaluated.checkpoint_iteration};
@@ -55,8 +57,8 @@ RunDecode decode_trained_run(const RunRequest& request,
   agents::DecodeOptions decoding;
   decoding.mode = request.decode;
   decoding.beam_size = request.beam;
-  train::DecodedRun decoded =
-      train::decode_run(request.run_dir, episodes, request.checkpoint, request.data_dir,
+  decode::DecodedRun decoded =
+      decode::decode_run(request.run_dir, episodes, request.checkpoint, request.data_dir,
                         request.connectivity_dir, true, request.ablate, decoding);
   RunDecode out;
   out.results = std::move(decoded.results);

@@ -9,13 +9,13 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
-#include "vln/train/reference_import.hpp"
+#include "vln/interop/reference_import.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{
       "Import trained weights from a reference code base (files written by torch.save) into a "
       "vln run that vln_eval --run decodes (docs/import.md)."};
-  vln::train::ImportOptions options;
+  vln::interop::ImportOptions options;
   std::string log_level = "info", probe_input;
   bool print_shapes = false;
   app.add_option("--from", options.from,
@@ -51,20 +51,20 @@ int main(int argc, char** argv) {
   return vln::tools::parse_and_run(app, argc, argv, "vln_import", [&]() -> int {
     vln::log::set_level(vln::log::parse_level(log_level, "--log-level"));
     if (!probe_input.empty()) {
-      std::cout << vln::train::probe_run(options.out_dir, vln::io::read_json(probe_input)).dump()
+      std::cout << vln::interop::probe_run(options.out_dir, vln::io::read_json(probe_input)).dump()
                 << "\n";
       return 0;
     }
     if (options.recipe_path.empty())
       throw vln::DataError("--recipe", "", "--recipe", "a recipe file is required");
     if (print_shapes) {
-      std::cout << vln::train::reference_shapes(options).dump(2) << "\n";
+      std::cout << vln::interop::reference_shapes(options).dump(2) << "\n";
       return 0;
     }
     if (options.out_dir.empty())
       throw vln::DataError("--out", "", "--out", "a run directory is required");
     for (int i = 0; i < argc; ++i) options.command_line += (i ? " " : "") + std::string(argv[i]);
-    vln::train::import_reference(options);
+    vln::interop::import_reference(options);
     std::cout << "vln_import: wrote " << options.out_dir << "\n";
     return 0;
   });

@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "vln/agents/agent.hpp"
-#include "vln/agents/env.hpp"
+#include "vln/sim/low_level_env.hpp"
 #include "vln/models/seq2seq.hpp"
 
 namespace vln::agents {
@@ -60,12 +60,12 @@ class Seq2SeqAgent : public Agent, public ReferenceWeights {
   /// against the teacher at every visited state, next input by `feedback` ("teacher" |
   /// "sample"), plus the causal loss when the module is on (with its learned h_v rows kept).
   /// Trajectories are not recorded.
-  RolloutLosses train_rollout(EnvBatch& env, const std::vector<const data::Episode*>& episodes,
+  RolloutLosses train_rollout(sim::LowLevelEnv& env, const std::vector<const data::Episode*>& episodes,
                               recipe::Feedback feedback);
   /// Greedy decoding (eval mode, no grad) on a caller's environment -> one results entry per
   /// episode: the start state, then the state after every step until <end> (not appended) or
   /// max_episode_len.
-  std::vector<eval::AgentResult> decode_greedy(EnvBatch& env,
+  std::vector<eval::AgentResult> decode_greedy(sim::LowLevelEnv& env,
                                                const std::vector<const data::Episode*>& episodes);
 
   /// The encoder input of one instruction (Seq2Seq convention; ablations applied).
@@ -80,13 +80,13 @@ class Seq2SeqAgent : public Agent, public ReferenceWeights {
     torch::Tensor valid;                      ///< [B] bool
   };
 
-  RolloutLosses rollout(EnvBatch& env, const std::vector<const data::Episode*>& episodes,
+  RolloutLosses rollout(sim::LowLevelEnv& env, const std::vector<const data::Episode*>& episodes,
                         recipe::Feedback feedback, bool train,
                         std::vector<eval::AgentResult>* results, bool keep_representation);
   /// Adds the transition to the causal loss per causal.attach; returns the learned h_v_t it
   /// used (undefined for input_feature).
   torch::Tensor add_transition(models::CausalLoss& causal, const Transition& t) const;
-  torch::Tensor features(const EnvBatch& env) const;
+  torch::Tensor features(const sim::LowLevelEnv& env) const;
 
   const Workspace& workspace_;
   const Recipe& recipe_;
@@ -94,7 +94,7 @@ class Seq2SeqAgent : public Agent, public ReferenceWeights {
   torch::Device device_;
   models::Seq2SeqModel model_{nullptr};
   std::unique_ptr<torch::optim::Optimizer> optimizer_;
-  EnvBatch env_;
+  sim::LowLevelEnv env_;
 };
 
 }  // namespace vln::agents

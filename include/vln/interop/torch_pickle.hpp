@@ -24,7 +24,7 @@
 #include <utility>
 #include <vector>
 
-namespace vln::train {
+namespace vln::interop {
 
 /// One unpickled Python value.
 struct PyObject {
@@ -86,4 +86,4 @@ PyRef dict_item(PyRef dict, const std::string& key);
 std::map<std::string, torch::Tensor> tensor_dict(PyRef dict, const std::string& path,
                                                  const std::string& field);
 
-}  // namespace vln::train
+}  // namespace vln::interop

@@ -1,4 +1,5 @@
-// An environment batch for low-level (Seq2Seq) agents: R2R episodes + vln::sim::Simulator +
+// The environment batch of low-level (Seq2Seq) agents, beside PanoramicEnv and
+// SpeakerFollowerEnv: R2R episodes + vln::sim::Simulator +
 // FeatureStore -> per-agent observations (current view feature, navigable count, shortest-path
 // teacher action, distance to goal). Torch-free.
 #pragma once
@@ -10,12 +11,12 @@
 
 #include "vln/data/episode.hpp"
 #include "vln/data/features.hpp"
-#include "vln/eval/results.hpp"
+#include "vln/data/trajectory.hpp"
 #include "vln/sim/simulator.hpp"
 
-namespace vln::agents {
+namespace vln::sim {
 
-struct Observation {
+struct LowLevelObservation {
   std::string scan, viewpoint;
   std::uint32_t ix = 0;               ///< panorama index in the scan
   double heading = 0, elevation = 0;  ///< radians (MatterSim convention)
@@ -26,17 +27,17 @@ struct Observation {
   const float* feature = nullptr;     ///< dim floats of view `view_index`, or nullptr (no-vision)
 };
 
-class EnvBatch {
+class LowLevelEnv {
  public:
   /// features may be null (no-vision mode). capacity = largest batch that reset() accepts.
-  EnvBatch(std::shared_ptr<const sim::NavigableCache> cache, const data::FeatureStore* features,
+  LowLevelEnv(std::shared_ptr<const NavigableCache> cache, const data::FeatureStore* features,
            std::size_t capacity);
 
   /// Start one agent per episode (episodes.size() <= capacity) at its path's start with its
   /// heading and elevation 0. A missing feature row -> DataError naming the feature file.
   void reset(const std::vector<const data::Episode*>& episodes);
   std::size_t size() const { return episodes_.size(); }
-  const std::vector<Observation>& observations() const { return observations_; }
+  const std::vector<LowLevelObservation>& observations() const { return observations_; }
   const data::Episode& episode(std::size_t i) const { return *episodes_[i]; }
 
   /// One low-level action per agent: 0..4 = left, right, up, down, forward (navigable index 1,
@@ -49,18 +50,18 @@ class EnvBatch {
  private:
   void observe(std::size_t i);
 
-  std::shared_ptr<const sim::NavigableCache> cache_;
+  std::shared_ptr<const NavigableCache> cache_;
   const data::FeatureStore* features_;
-  sim::Simulator sim_;
+  Simulator sim_;
   std::vector<const data::Episode*> episodes_;
   std::vector<std::uint32_t> goal_ix_;
   std::vector<const float*> panorama_features_;  // 36 x dim per agent, refreshed on moves
-  std::vector<Observation> observations_;
+  std::vector<LowLevelObservation> observations_;
 };
 
 /// Trajectory point for the results file from an observation.
-inline eval::TrajectoryPoint trajectory_point(const Observation& o) {
+inline data::TrajectoryPoint trajectory_point(const LowLevelObservation& o) {
   return {o.viewpoint, o.heading, o.elevation};
 }
 
-}  // namespace vln::agents
+}  // namespace vln::sim

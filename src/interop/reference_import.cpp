@@ -1,4 +1,5 @@
-#include "vln/train/reference_import.hpp"
+#include "vln/interop/reference_import.hpp"
+#include "vln/train/run_dir.hpp"
 
 #include <algorithm>
 #include <filesystem>
@@ -17,10 +18,17 @@
 #include "vln/train/checkpoint.hpp"
 #include "vln/train/provenance.hpp"
 #include "vln/train/runtime.hpp"
-#include "vln/train/speaker_run.hpp"
-#include "vln/train/torch_pickle.hpp"
+#include "vln/interop/torch_pickle.hpp"
 
-namespace vln::train {
+namespace vln::interop {
+
+using train::load_run;
+using train::LoadedRun;
+using train::parse_device;
+using train::configure_runtime;
+using train::run_origin;
+using train::CheckpointState;
+using train::save_checkpoint;
 
 using nlohmann::json;
 
@@ -287,4 +295,4 @@ json probe_run(const std::string& run_dir, const json& inputs) {
   return weights->probe(inputs);
 }
 
-}  // namespace vln::train
+}  // namespace vln::interop

@@ -13,11 +13,11 @@
 #include <string>
 
 #include "vln/core/error.hpp"
-#include "vln/train/torch_pickle.hpp"
+#include "vln/interop/torch_pickle.hpp"
 
 namespace fs = std::filesystem;
-using vln::train::read_torch_save;
-using vln::train::tensor_dict;
+using vln::interop::read_torch_save;
+using vln::interop::tensor_dict;
 
 namespace {
 
@@ -165,7 +165,7 @@ TEST(TorchPickle, AListThatHoldsItselfIsReadAndReleased) {
       "a";
   const auto path = write("cycle", legacy_file(std::string(ops, sizeof ops - 1), {}, ""));
   const auto saved = read_torch_save(path);
-  ASSERT_EQ(saved.root()->kind, vln::train::PyObject::Kind::kList);
+  ASSERT_EQ(saved.root()->kind, vln::interop::PyObject::Kind::kList);
   ASSERT_EQ(saved.root()->items.size(), 1u);
   EXPECT_EQ(saved.root()->items[0], saved.root());
   EXPECT_THROW(tensor_dict(saved.root(), path, "state_dict"), vln::DataError);

@@ -21,7 +21,7 @@
 #include "vln/eval/results.hpp"
 #include "vln/graph/nav_graph.hpp"
 
-namespace vln::train {
+namespace vln::decode {
 
 struct PragmaticOptions {
   /// The follower's candidate search: "beam" or "state_factored" with beam_size K (the
@@ -65,4 +65,4 @@ std::size_t pragmatic_choice(const std::vector<double>& speaker_scores,
                              const std::vector<double>& follower_scores, double lambda,
                              double sigma_speaker, double sigma_follower);
 
-}  // namespace vln::train
+}  // namespace vln::decode

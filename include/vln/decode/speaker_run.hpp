@@ -18,31 +18,7 @@
 #include "vln/data/generated_instructions.hpp"
 #include "vln/eval/bleu.hpp"
 
-namespace vln::train {
-
-/// A run's agent with a checkpoint loaded, ready to decode.
-struct LoadedRun {
-  std::unique_ptr<agents::Workspace> workspace;  ///< the agent refers to it: keep together
-  std::unique_ptr<agents::Agent> agent;
-  std::string checkpoint_path;
-  std::int64_t checkpoint_iteration = 0;
-};
-
-/// Loads `run_dir`'s recipe (with `overrides`, "section.key=value"), its saved tokenizer and the
-/// checkpoint "best" (or "") = checkpoints/best_val_unseen.pt, "last", or a path. DataError: not
-/// a run, no such checkpoint, a checkpoint that does not match.
-LoadedRun load_run(const std::string& run_dir, const std::string& checkpoint,
-                   const std::vector<std::string>& overrides = {});
-
-/// The speaker's instruction for each of `episodes` (in order), decoded in batches of
-/// `batch_size` with `options`, ticking `bar` if given.
-data::GeneratedInstructions describe_episodes(agents::Agent& speaker,
-                                        const std::vector<data::Episode>& episodes,
-                                        std::size_t batch_size,
-                                        const agents::DecodeOptions& options, ProgressBar* bar);
-
-/// The first episode of each path (the speaker describes a route once), in file order.
-std::vector<data::Episode> one_episode_per_path(const std::vector<data::Episode>& episodes);
+namespace vln::decode {
 
 struct SpeakerEvaluation {
   double bleu = 0, unpenalized_bleu = 0;  ///< x100, as the reference reports
@@ -80,4 +56,4 @@ AugmentationSummary augment_with_speaker(const std::string& run_dir,
                                          const agents::DecodeOptions& options = {},
                                          bool overwrite = false, bool progress = true);
 
-}  // namespace vln::train
+}  // namespace vln::decode

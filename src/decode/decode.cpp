@@ -1,4 +1,6 @@
-#include "vln/train/decode.hpp"
+#include "vln/decode/decode.hpp"
+#include "vln/agents/decoding.hpp"
+#include "vln/train/run_dir.hpp"
 
 #include <algorithm>
 
@@ -10,9 +12,13 @@
 #include "vln/eval/results.hpp"
 #include "vln/train/checkpoint.hpp"
 #include "vln/train/runtime.hpp"
-#include "vln/train/speaker_run.hpp"
+#include "vln/decode/speaker_run.hpp"
 
-namespace vln::train {
+namespace vln::decode {
+
+using train::load_run;
+using train::LoadedRun;
+using agents::decode_episodes;
 
 using recipe::load_recipe;
 using recipe::Recipe;
@@ -20,29 +26,7 @@ using nlohmann::json;
 
 namespace {
 
-std::vector<const data::Episode*> pointers(const std::vector<data::Episode>& episodes,
-                                           std::size_t begin, std::size_t end) {
-  std::vector<const data::Episode*> out;
-  for (std::size_t i = begin; i < end; ++i) out.push_back(&episodes[i]);
-  return out;
-}
-
 }  // namespace
-
-std::vector<eval::AgentResult> decode_episodes(agents::Agent& agent,
-                                               const std::vector<data::Episode>& episodes,
-                                               std::size_t batch_size, ProgressBar* bar,
-                                               const agents::DecodeOptions& options) {
-  std::vector<eval::AgentResult> results;
-  results.reserve(episodes.size());
-  for (std::size_t begin = 0; begin < episodes.size(); begin += batch_size) {
-    std::size_t end = std::min(episodes.size(), begin + batch_size);
-    auto batch = agent.decode(pointers(episodes, begin, end), options);
-    for (auto& r : batch) results.push_back(std::move(r));
-    if (bar) bar->tick(static_cast<std::int64_t>(end - begin));
-  }
-  return results;
-}
 
 DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episode>& episodes,
                       const std::string& checkpoint, const std::string& data_dir,
@@ -58,10 +42,10 @@ DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episod
     overrides.push_back("ablation.empty_instruction=true");
   else if (!ablate.empty())
     throw DataError(run_dir, "", "--ablate", "expected vision or language, got '" + ablate + "'");
-  // Pragmatic inference needs a speaker run beside the follower: train::decode_pragmatic.
+  // Pragmatic inference needs a speaker run beside the follower: decode::decode_pragmatic.
   if (decoding.mode == "pragmatic")
     throw DataError(run_dir, "", "--decode",
-                    "pragmatic decoding is train::decode_pragmatic (vln_eval --decode pragmatic "
+                    "pragmatic decoding is decode::decode_pragmatic (vln_eval --decode pragmatic "
                     "--speaker RUN), not a mode of one agent");
   LoadedRun run = load_run(run_dir, checkpoint, overrides);
   const auto batch_size = run.workspace->recipe.batch_size;
@@ -105,4 +89,4 @@ RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
   return out;
 }
 
-}  // namespace vln::train
+}  // namespace vln::decode

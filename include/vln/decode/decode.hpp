@@ -13,14 +13,7 @@
 #include "vln/eval/metrics.hpp"
 #include "vln/graph/nav_graph.hpp"
 
-namespace vln::train {
-
-/// Decode `episodes` in batches of `batch_size` with `agent` (`options`: greedy by default, or
-/// the agent's beam / state-factored search), ticking `bar` if given.
-std::vector<eval::AgentResult> decode_episodes(agents::Agent& agent,
-                                               const std::vector<data::Episode>& episodes,
-                                               std::size_t batch_size, ProgressBar* bar,
-                                               const agents::DecodeOptions& options = {});
+namespace vln::decode {
 
 struct RunEvaluation {
   eval::EvalReport report;
@@ -65,4 +58,4 @@ RunEvaluation evaluate_run(const std::string& run_dir, const std::string& split,
                            const std::string& ablate = "",
                            const agents::DecodeOptions& decoding = {});
 
-}  // namespace vln::train
+}  // namespace vln::decode

@@ -1,5 +1,7 @@
 #include "vln/agents/registry.hpp"
-#include "vln/train/speaker_run.hpp"
+#include "vln/agents/decoding.hpp"
+#include "vln/train/run_dir.hpp"
+#include "vln/decode/speaker_run.hpp"
 
 #include <algorithm>
 #include <set>
@@ -13,17 +15,17 @@
 #include "vln/train/provenance.hpp"
 #include "vln/train/runtime.hpp"
 
-namespace vln::train {
+namespace vln::decode {
+
+using train::load_run;
+using train::LoadedRun;
+using agents::describe_episodes;
+using agents::one_episode_per_path;
+using train::git_revision;
 
 using nlohmann::json;
 
 namespace {
-
-std::string checkpoint_file(const std::string& run_dir, const std::string& checkpoint) {
-  if (checkpoint.empty() || checkpoint == "best") return run_dir + "/checkpoints/best_val_unseen.pt";
-  if (checkpoint == "last") return run_dir + "/checkpoints/last.pt";
-  return checkpoint;
-}
 
 void require_speaker(const agents::Agent& agent, const std::string& run_dir) {
   if (agent.produces() != agents::Produces::kInstructions)
@@ -50,53 +52,6 @@ std::vector<data::Episode> route_episodes(const std::vector<data::R2RPath>& path
 
 }  // namespace
 
-LoadedRun load_run(const std::string& run_dir, const std::string& checkpoint,
-                   const std::vector<std::string>& overrides) {
-  const std::string recipe_path = run_dir + "/recipe.json";
-  if (!io::exists(recipe_path))
-    throw DataError(run_dir, "", "--run", "not a training run (no recipe.json)");
-  recipe::Recipe recipe = recipe::load_recipe(recipe_path, overrides);
-  agents::check_recipe(recipe);
-  LoadedRun out;
-  out.checkpoint_path = checkpoint_file(run_dir, checkpoint);
-  if (!io::exists(out.checkpoint_path))
-    throw DataError(out.checkpoint_path, "", "--checkpoint", "no such checkpoint");
-  configure_runtime(recipe.threads);
-  const torch::Device device = parse_device(recipe);
-  out.workspace = std::make_unique<agents::Workspace>(
-      recipe, run_dir + "/" + agents::tokenizer_file_name(recipe.tokenizer_kind));
-  out.agent = agents::make_agent(*out.workspace, device);
-  auto state = load_checkpoint(out.checkpoint_path, out.agent->signature(),
-                               out.agent->modules(), {}, /*restore_rng=*/false);
-  out.checkpoint_iteration = state.iteration;
-  return out;
-}
-
-data::GeneratedInstructions describe_episodes(agents::Agent& speaker,
-                                        const std::vector<data::Episode>& episodes,
-                                        std::size_t batch_size,
-                                        const agents::DecodeOptions& options, ProgressBar* bar) {
-  data::GeneratedInstructions out;
-  out.reserve(episodes.size());
-  for (std::size_t begin = 0; begin < episodes.size(); begin += batch_size) {
-    const std::size_t end = std::min(episodes.size(), begin + batch_size);
-    std::vector<const data::Episode*> batch;
-    for (std::size_t i = begin; i < end; ++i) batch.push_back(&episodes[i]);
-    auto words = speaker.describe(batch, options);
-    for (std::size_t i = begin; i < end; ++i)
-      out.push_back({episodes[i].instr_id, std::move(words[i - begin])});
-    if (bar) bar->tick(static_cast<std::int64_t>(end - begin));
-  }
-  return out;
-}
-
-std::vector<data::Episode> one_episode_per_path(const std::vector<data::Episode>& episodes) {
-  std::vector<data::Episode> out;
-  std::set<std::int64_t> seen;
-  for (const auto& e : episodes)
-    if (seen.insert(e.path_id).second) out.push_back(e);
-  return out;
-}
 
 SpeakerEvaluation evaluate_speaker_run(const std::string& run_dir, const std::string& split,
                                        const std::string& checkpoint, const std::string& data_dir,
@@ -176,4 +131,4 @@ AugmentationSummary augment_with_speaker(const std::string& run_dir,
   return out;
 }
 
-}  // namespace vln::train
+}  // namespace vln::decode

@@ -1,4 +1,5 @@
-#include "vln/train/pragmatic.hpp"
+#include "vln/decode/pragmatic.hpp"
+#include "vln/train/run_dir.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -14,9 +15,12 @@
 #include "vln/data/dataset.hpp"
 #include "vln/eval/metrics.hpp"
 #include "vln/eval/results.hpp"
-#include "vln/train/speaker_run.hpp"
+#include "vln/decode/speaker_run.hpp"
 
-namespace vln::train {
+namespace vln::decode {
+
+using train::load_run;
+using train::LoadedRun;
 
 using nlohmann::json;
 
@@ -246,4 +250,4 @@ PragmaticDecode decode_pragmatic(const std::string& run_dir, const std::string& 
   return out;
 }
 
-}  // namespace vln::train
+}  // namespace vln::decode

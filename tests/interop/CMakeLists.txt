@@ -1,3 +1,5 @@
+# The torch.save reader on hand-written pickles (hostile and damaged ones included).
+vln_add_test(test_torch_pickle LABEL unit SOURCES test_torch_pickle.cpp LIBS vln::interop)
 # vln_import against state dicts that python3-torch writes with the reference parameter names.
 # Runs with Debian's /usr/bin/python3 (where python3-torch installs); skipped (77) without torch.
 if(TARGET vln_import AND TARGET vln_world_tool AND TARGET vln_eval_full)

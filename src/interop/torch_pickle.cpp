@@ -1,4 +1,4 @@
-#include "vln/train/torch_pickle.hpp"
+#include "vln/interop/torch_pickle.hpp"
 
 #include <caffe2/serialize/inline_container.h>
 
@@ -15,7 +15,7 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 
-namespace vln::train {
+namespace vln::interop {
 
 namespace {
 
@@ -713,4 +713,4 @@ std::map<std::string, torch::Tensor> tensor_dict(PyRef dict, const std::string& 
   return out;
 }
 
-}  // namespace vln::train
+}  // namespace vln::interop

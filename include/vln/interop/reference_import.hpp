@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-namespace vln::train {
+namespace vln::interop {
 
 struct ImportOptions {
   std::string from;                    ///< "seq2seq" | "speaker_follower" | "envdrop"
@@ -47,4 +47,4 @@ nlohmann::json reference_shapes(const ImportOptions& options);
 /// "seq2seq", "speaker_follower", "envdrop"
 const std::vector<std::string>& reference_sources();
 
-}  // namespace vln::train
+}  // namespace vln::interop
