@@ -7,6 +7,7 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/json.hpp"
+#include "vln/core/json_records.hpp"
 #include "vln/data/pyjson.hpp"
 
 namespace vln::data {
@@ -77,180 +78,73 @@ std::vector<R2RPath> parse_r2r_checked(std::string_view text, const std::string&
   return out;
 }
 
-// Fast reader: nlohmann SAX events straight into R2RPaths, no DOM. It accepts only files the
-// checked reader accepts and gives the same values (path_id as get<int64_t>(), numbers as
-// get<double>() convert them); on anything else - malformed JSON, a wrong type, a missing or
-// repeated key, an empty scan or path, a duplicate path_id - it stops (a handler returns false)
-// and the caller falls back to the checked reader for the exact error. Unknown keys are skipped.
-// Strings are copied out of the lexer's token buffer rather than moved: the buffer then keeps its
-// capacity for the next token, which costs fewer allocations than regrowing it every time.
-class R2RSax {
+// The fast reader's format (core/json_records.hpp): path_id (an integer, as get<int64_t>()),
+// scan (non-empty), path (a non-empty list of viewpoints), heading, distance (numbers as
+// get<double>()), instructions (strings); a duplicate path_id declines; other keys are skipped,
+// as the checked reader does.
+class R2RFormat {
  public:
-  explicit R2RSax(std::vector<R2RPath>& out) : out_(out) {}
+  explicit R2RFormat(std::vector<R2RPath>& out) : out_(out) {}
 
-  bool complete() const { return state_ == State::kDone; }
-
-  bool null() { return skip_scalar(); }
-  bool boolean(bool /*value*/) { return skip_scalar(); }
-  bool number_integer(std::int64_t value) { return integer(value, static_cast<double>(value)); }
-  // get<int64_t>() casts an unsigned path_id; get<double>() converts the unsigned value itself.
-  bool number_unsigned(std::uint64_t value) {
-    return integer(static_cast<std::int64_t>(value), static_cast<double>(value));
+  int field(const std::string& key) const {
+    static const char* const names[] = {"path_id", "scan", "path", "heading", "distance",
+                                        "instructions"};
+    for (int i = 0; i < 6; ++i)
+      if (key == names[i]) return i;
+    return -1;
   }
-  bool number_float(double value, const std::string& /*text*/) {
-    if (state_ != State::kValue) return skip_scalar();
-    if (field_ == kPathId) return false;  // not an integer
-    return real(value);
+  unsigned required() const {
+    return bit(kPathId) | bit(kScan) | bit(kPath) | bit(kHeading) | bit(kInstructions);
   }
-  bool binary(nlohmann::json::binary_t& /*value*/) { return false; }
-  bool parse_error(std::size_t /*byte*/, const std::string& /*token*/,
-                   const nlohmann::json::exception& /*error*/) {
-    return false;
+  void begin_record() { out_.emplace_back(); }
+  bool end_record(unsigned seen) {
+    out_.back().has_distance = (seen & bit(kDistance)) != 0;
+    return path_ids_.insert(out_.back().path_id).second;
   }
 
-  bool string(std::string& value) {
-    if (state_ == State::kStrings) {
+  bool string_value(int field, int depth, const std::string& value) {
+    if (depth == 1) {
       strings_.push_back(value);
       return true;
     }
-    if (state_ != State::kValue) return skip_scalar();
-    if (field_ != kScan || value.empty()) return false;
+    if (field != kScan || value.empty()) return false;
     out_.back().scan = value;
-    state_ = State::kEntry;
     return true;
   }
-
-  bool start_object(std::size_t /*elements*/) {
-    if (skip_.active()) return skip_open();
-    switch (state_) {
-      case State::kList:
-        out_.emplace_back();
-        seen_ = 0;
-        state_ = State::kEntry;
-        return true;
-      default: return false;
-    }
-  }
-
-  bool key(std::string& name) {
-    if (skip_.active()) return true;
-    if (state_ != State::kEntry) return false;
-    unsigned field = 0;
-    if (name == "path_id") {
-      field = kPathId;
-    } else if (name == "scan") {
-      field = kScan;
-    } else if (name == "path") {
-      field = kPath;
-    } else if (name == "heading") {
-      field = kHeading;
-    } else if (name == "distance") {
-      field = kDistance;
-    } else if (name == "instructions") {
-      field = kInstructions;
-    } else {
-      skip_.begin();
-      return true;
-    }
-    if (seen_ & field) return false;  // repeated key: the DOM keeps the last; let it decide
-    seen_ |= field;
-    field_ = field;
-    state_ = State::kValue;
-    return true;
-  }
-
-  bool end_object() {
-    if (skip_.active()) return skip_close();
-    constexpr unsigned required = kPathId | kScan | kPath | kHeading | kInstructions;
-    if (state_ != State::kEntry || (seen_ & required) != required) return false;
-    R2RPath& p = out_.back();
-    p.has_distance = (seen_ & kDistance) != 0;
-    if (!path_ids_.insert(p.path_id).second) return false;
-    state_ = State::kList;
-    return true;
-  }
-
-  bool start_array(std::size_t /*elements*/) {
-    if (skip_.active()) return skip_open();
-    switch (state_) {
-      case State::kStart: state_ = State::kList; return true;
-      case State::kValue:
-        if (field_ != kPath && field_ != kInstructions) return false;
-        strings_.clear();
-        state_ = State::kStrings;
-        return true;
-      default: return false;
-    }
-  }
-
-  bool end_array() {
-    if (skip_.active()) return skip_close();
-    switch (state_) {
-      case State::kList: state_ = State::kDone; return true;
-      case State::kStrings:
-        if (field_ == kPath && strings_.empty()) return false;
-        (field_ == kPath ? out_.back().path : out_.back().instructions)
-            .assign(std::make_move_iterator(strings_.begin()),
-                    std::make_move_iterator(strings_.end()));
-        state_ = State::kEntry;
-        return true;
-      default: return false;
-    }
-  }
-
- private:
-  enum class State {
-    kStart,    // before the top-level list
-    kList,     // in the list, between entries
-    kEntry,    // in an entry object, between keys
-    kValue,    // the value of field_ comes next
-    kStrings,  // inside the string list of field_ (path or instructions)
-    kDone,     // the top-level list has ended
-  };
-  // Keys of an entry, as bits of seen_.
-  static constexpr unsigned kPathId = 1, kScan = 2, kPath = 4, kHeading = 8, kDistance = 16,
-                            kInstructions = 32;
-
-  // An integer token, as get<int64_t>() (for path_id) and get<double>() (otherwise) read it.
-  bool integer(std::int64_t as_integer, double as_double) {
-    if (state_ != State::kValue) return skip_scalar();
-    if (field_ != kPathId) return real(as_double);
-    out_.back().path_id = as_integer;
-    state_ = State::kEntry;
-    return true;
-  }
-  bool real(double value) {
-    if (field_ == kHeading) {
+  bool number_value(int field, int depth, double value, const std::int64_t* integer) {
+    if (depth != 0) return false;
+    if (field == kPathId) {
+      if (!integer) return false;  // not an integer
+      out_.back().path_id = *integer;
+    } else if (field == kHeading) {
       out_.back().heading = value;
-    } else if (field_ == kDistance) {
+    } else if (field == kDistance) {
       out_.back().distance = value;
     } else {
       return false;
     }
-    state_ = State::kEntry;
     return true;
   }
-  // Events inside an ignored key's value; any other unexpected event declines the file.
-  bool skip_scalar() {
-    if (!skip_.active()) return false;
-    skip_.scalar();
+  bool bool_value(int, int, bool) { return false; }
+  bool open_list(int field, int depth) {
+    if (depth != 0 || (field != kPath && field != kInstructions)) return false;
+    strings_.clear();
     return true;
   }
-  bool skip_open() {
-    skip_.open();
-    return true;
-  }
-  bool skip_close() {
-    skip_.close();
+  bool close_list(int field, int /*depth*/) {
+    if (field == kPath && strings_.empty()) return false;
+    (field == kPath ? out_.back().path : out_.back().instructions)
+        .assign(std::make_move_iterator(strings_.begin()), std::make_move_iterator(strings_.end()));
     return true;
   }
 
+ private:
+  static constexpr int kPathId = 0, kScan = 1, kPath = 2, kHeading = 3, kDistance = 4,
+                       kInstructions = 5;
+  static constexpr unsigned bit(int field) { return 1u << field; }
+
   std::vector<R2RPath>& out_;
   std::unordered_set<std::int64_t> path_ids_;
-  State state_ = State::kStart;
-  unsigned field_ = 0;  // the key whose value is being read
-  unsigned seen_ = 0;   // keys met so far in the current entry
-  json::SkippedValue skip_;
   // The string list being read; kept across entries so that each list is allocated once, at
   // its final size.
   std::vector<std::string> strings_;
@@ -260,8 +154,8 @@ class R2RSax {
 
 std::vector<R2RPath> parse_r2r(std::string_view text, const std::string& source) {
   std::vector<R2RPath> out;
-  R2RSax sax(out);
-  if (nlohmann::json::sax_parse(text.begin(), text.end(), &sax) && sax.complete()) return out;
+  R2RFormat format(out);
+  if (json::read_records(text, format)) return out;
   return parse_r2r_checked(text, source);
 }
 

@@ -8,6 +8,7 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/json.hpp"
+#include "vln/core/json_records.hpp"
 #include "vln/data/pyjson.hpp"
 
 namespace vln::eval {
@@ -68,163 +69,67 @@ std::vector<AgentResult> parse_results_checked(std::string_view text, const std:
   return out;
 }
 
-// Fast reader: nlohmann SAX events straight into AgentResults, no DOM. It accepts only files the
-// checked reader accepts, and gives the same values (numbers as get<double>() converts them);
-// on anything else - malformed JSON, a wrong type, a missing or repeated key, an empty
-// trajectory - it stops (a handler returns false) and the caller falls back to the checked
-// reader for the exact error. Keys other than instr_id and trajectory are skipped, as there.
-// Strings are copied out of the lexer's token buffer rather than moved: the buffer then keeps its
-// capacity for the next token, which costs fewer allocations than regrowing it every time.
-class ResultsSax {
+// The fast reader's format (core/json_records.hpp): instr_id and trajectory, a non-empty list
+// of [viewpoint, heading, elevation] points (numbers as get<double>() converts them); any other
+// key is skipped, as the checked reader does.
+class ResultsFormat {
  public:
-  explicit ResultsSax(std::vector<AgentResult>& out) : out_(out) {}
+  explicit ResultsFormat(std::vector<AgentResult>& out) : out_(out) {}
 
-  bool complete() const { return state_ == State::kDone; }
-
-  bool null() { return skip_scalar(); }
-  bool boolean(bool /*value*/) { return skip_scalar(); }
-  bool number_integer(std::int64_t value) { return number(static_cast<double>(value)); }
-  bool number_unsigned(std::uint64_t value) { return number(static_cast<double>(value)); }
-  bool number_float(double value, const std::string& /*text*/) { return number(value); }
-  bool binary(nlohmann::json::binary_t& /*value*/) { return false; }
-  bool parse_error(std::size_t /*byte*/, const std::string& /*token*/,
-                   const nlohmann::json::exception& /*error*/) {
-    return false;
+  int field(const std::string& key) const {
+    if (key == "instr_id") return kInstrId;
+    if (key == "trajectory") return kTrajectory;
+    return -1;
   }
+  unsigned required() const { return 1u << kInstrId | 1u << kTrajectory; }
+  void begin_record() { out_.emplace_back(); }
+  bool end_record(unsigned /*seen*/) { return true; }
 
-  bool string(std::string& value) {
-    if (skip_.active()) return skip_scalar();
-    switch (state_) {
-      case State::kInstrId:
-        out_.back().instr_id = value;
-        state_ = State::kEntry;
-        return true;
-      case State::kPoint:
-        if (coordinate_ != 0) return false;
-        points_.back().viewpoint = value;
-        ++coordinate_;
-        return true;
-      default: return false;
+  bool string_value(int field, int depth, const std::string& value) {
+    if (field == kInstrId && depth == 0) {
+      out_.back().instr_id = value;
+      return true;
     }
-  }
-
-  bool start_object(std::size_t /*elements*/) {
-    if (skip_.active()) return skip_open();
-    switch (state_) {
-      case State::kList:
-        out_.emplace_back();
-        has_instr_id_ = has_trajectory_ = false;
-        state_ = State::kEntry;
-        return true;
-      default: return false;
-    }
-  }
-
-  bool key(std::string& name) {
-    if (skip_.active()) return true;
-    if (state_ != State::kEntry) return false;
-    if (name == "instr_id") {
-      if (has_instr_id_) return false;  // repeated key: the DOM keeps the last; let it decide
-      has_instr_id_ = true;
-      state_ = State::kInstrId;
-    } else if (name == "trajectory") {
-      if (has_trajectory_) return false;
-      has_trajectory_ = true;
-      state_ = State::kTrajectoryValue;
-    } else {
-      skip_.begin();
-    }
-    return true;
-  }
-
-  bool end_object() {
-    if (skip_.active()) return skip_close();
-    if (state_ != State::kEntry || !has_instr_id_ || !has_trajectory_) return false;
-    state_ = State::kList;
-    return true;
-  }
-
-  bool start_array(std::size_t /*elements*/) {
-    if (skip_.active()) return skip_open();
-    switch (state_) {
-      case State::kStart: state_ = State::kList; return true;
-      case State::kTrajectoryValue:
-        points_.clear();
-        state_ = State::kTrajectory;
-        return true;
-      case State::kTrajectory:
-        points_.emplace_back();
-        coordinate_ = 0;
-        state_ = State::kPoint;
-        return true;
-      default: return false;
-    }
-  }
-
-  bool end_array() {
-    if (skip_.active()) return skip_close();
-    switch (state_) {
-      case State::kList: state_ = State::kDone; return true;
-      case State::kTrajectory:
-        if (points_.empty()) return false;
-        out_.back().trajectory.assign(std::make_move_iterator(points_.begin()),
-                                      std::make_move_iterator(points_.end()));
-        state_ = State::kEntry;
-        return true;
-      case State::kPoint:
-        if (coordinate_ != 3) return false;
-        state_ = State::kTrajectory;
-        return true;
-      default: return false;
-    }
-  }
-
- private:
-  enum class State {
-    kStart,            // before the top-level list
-    kList,             // in the list, between entries
-    kEntry,            // in an entry object, between keys
-    kInstrId,          // the value of "instr_id" comes next
-    kTrajectoryValue,  // the value of "trajectory" comes next
-    kTrajectory,       // in the trajectory list, between points
-    kPoint,            // in a [viewpoint, heading, elevation] point
-    kDone,             // the top-level list has ended
-  };
-
-  bool number(double value) {
-    if (skip_.active()) return skip_scalar();
-    if (state_ != State::kPoint) return false;
-    TrajectoryPoint& point = points_.back();
-    if (coordinate_ == 1) {
-      point.heading = value;
-    } else if (coordinate_ == 2) {
-      point.elevation = value;
-    } else {
-      return false;
-    }
+    if (field != kTrajectory || depth != 2 || coordinate_ != 0) return false;
+    points_.back().viewpoint = value;
     ++coordinate_;
     return true;
   }
-  // Events inside an ignored key's value; any other unexpected event declines the file.
-  bool skip_scalar() {
-    if (!skip_.active()) return false;
-    skip_.scalar();
+  bool number_value(int field, int depth, double value, const std::int64_t* /*integer*/) {
+    if (field != kTrajectory || depth != 2) return false;
+    if (coordinate_ == 1)
+      points_.back().heading = value;
+    else if (coordinate_ == 2)
+      points_.back().elevation = value;
+    else
+      return false;
+    ++coordinate_;
     return true;
   }
-  bool skip_open() {
-    skip_.open();
+  bool bool_value(int, int, bool) { return false; }
+  bool open_list(int field, int depth) {
+    if (field != kTrajectory) return false;
+    if (depth == 0) {
+      points_.clear();
+      return true;
+    }
+    if (depth != 1) return false;
+    points_.emplace_back();
+    coordinate_ = 0;
     return true;
   }
-  bool skip_close() {
-    skip_.close();
+  bool close_list(int /*field*/, int depth) {
+    if (depth == 1) return coordinate_ == 3;  // a point ended
+    if (points_.empty()) return false;
+    out_.back().trajectory.assign(std::make_move_iterator(points_.begin()),
+                                  std::make_move_iterator(points_.end()));
     return true;
   }
 
+ private:
+  static constexpr int kInstrId = 0, kTrajectory = 1;
   std::vector<AgentResult>& out_;
-  State state_ = State::kStart;
   int coordinate_ = 0;  // index of the next value in the current point
-  json::SkippedValue skip_;
-  bool has_instr_id_ = false, has_trajectory_ = false;
   // The trajectory being read; kept across entries so that each result's trajectory is
   // allocated once, at its final size.
   std::vector<TrajectoryPoint> points_;
@@ -234,8 +139,8 @@ class ResultsSax {
 
 std::vector<AgentResult> parse_results(std::string_view text, const std::string& source) {
   std::vector<AgentResult> out;
-  ResultsSax sax(out);
-  if (nlohmann::json::sax_parse(text.begin(), text.end(), &sax) && sax.complete()) return out;
+  ResultsFormat format(out);
+  if (json::read_records(text, format)) return out;
   return parse_results_checked(text, source);
 }
 

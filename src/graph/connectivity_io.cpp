@@ -9,6 +9,7 @@
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/json.hpp"
+#include "vln/core/json_records.hpp"
 #include "vln/graph/nav_graph.hpp"
 
 namespace vln::graph {
@@ -86,178 +87,75 @@ std::vector<Panorama> parse_records(const nlohmann::json& root, const std::strin
   return out;
 }
 
-// Fast reader: nlohmann SAX events straight into Panoramas, no DOM. It accepts only files that
-// parse_records() accepts and gives the same values (numbers as get<double>() converts them); on
-// anything else - malformed JSON, a wrong type, a missing or repeated key, a pose that is not 16
-// numbers - it stops (a handler returns false) and the caller falls back to parse_records() for
-// the exact error. Unknown keys are skipped, as there.
-// Strings are copied out of the lexer's token buffer rather than moved: the buffer then keeps its
-// capacity for the next token, which costs fewer allocations than regrowing it every time.
-class ConnectivitySax {
+// The fast reader's format (core/json_records.hpp): image_id, pose (16 numbers), included,
+// visible and unobstructed (lists of booleans), height (numbers as get<double>()); other keys
+// are skipped, as parse_records() does.
+class ConnectivityFormat {
  public:
-  explicit ConnectivitySax(std::vector<Panorama>& out) : out_(out) {}
+  explicit ConnectivityFormat(std::vector<Panorama>& out) : out_(out) {}
 
-  bool complete() const { return state_ == State::kDone; }
-
-  bool null() { return skip_scalar(); }
-  bool boolean(bool value) {
-    if (state_ == State::kBools) {
-      bools_.push_back(value);
-      return true;
-    }
-    if (state_ != State::kValue) return skip_scalar();
-    if (field_ != kIncluded) return false;
-    out_.back().included = value;
-    state_ = State::kRecord;
-    return true;
+  int field(const std::string& key) const {
+    static const char* const names[] = {"image_id", "pose", "included", "visible",
+                                        "unobstructed", "height"};
+    for (int i = 0; i < 6; ++i)
+      if (key == names[i]) return i;
+    return -1;
   }
-  bool number_integer(std::int64_t value) { return number(static_cast<double>(value)); }
-  bool number_unsigned(std::uint64_t value) { return number(static_cast<double>(value)); }
-  bool number_float(double value, const std::string& /*text*/) { return number(value); }
-  bool binary(nlohmann::json::binary_t& /*value*/) { return false; }
-  bool parse_error(std::size_t /*byte*/, const std::string& /*token*/,
-                   const nlohmann::json::exception& /*error*/) {
-    return false;
+  unsigned required() const {
+    return bit(kImageId) | bit(kPose) | bit(kIncluded) | bit(kVisible) | bit(kUnobstructed);
   }
+  void begin_record() { out_.emplace_back(); }
+  bool end_record(unsigned /*seen*/) { return true; }
 
-  bool string(std::string& value) {
-    if (state_ != State::kValue) return skip_scalar();
-    if (field_ != kImageId) return false;
+  bool string_value(int field, int depth, const std::string& value) {
+    if (field != kImageId || depth != 0) return false;
     out_.back().image_id = value;
-    state_ = State::kRecord;
     return true;
   }
-
-  bool start_object(std::size_t /*elements*/) {
-    if (skip_.active()) return skip_open();
-    switch (state_) {
-      case State::kList:
-        out_.emplace_back();
-        seen_ = 0;
-        state_ = State::kRecord;
-        return true;
-      default: return false;
-    }
-  }
-
-  bool key(std::string& name) {
-    if (skip_.active()) return true;
-    if (state_ != State::kRecord) return false;
-    unsigned field = 0;
-    if (name == "image_id") {
-      field = kImageId;
-    } else if (name == "pose") {
-      field = kPose;
-    } else if (name == "included") {
-      field = kIncluded;
-    } else if (name == "visible") {
-      field = kVisible;
-    } else if (name == "unobstructed") {
-      field = kUnobstructed;
-    } else if (name == "height") {
-      field = kHeight;
-    } else {
-      skip_.begin();
-      return true;
-    }
-    if (seen_ & field) return false;  // repeated key: the DOM keeps the last; let it decide
-    seen_ |= field;
-    field_ = field;
-    state_ = State::kValue;
-    return true;
-  }
-
-  bool end_object() {
-    if (skip_.active()) return skip_close();
-    constexpr unsigned required = kImageId | kPose | kIncluded | kVisible | kUnobstructed;
-    if (state_ != State::kRecord || (seen_ & required) != required) return false;
-    state_ = State::kList;
-    return true;
-  }
-
-  bool start_array(std::size_t /*elements*/) {
-    if (skip_.active()) return skip_open();
-    switch (state_) {
-      case State::kStart: state_ = State::kList; return true;
-      case State::kValue:
-        if (field_ == kPose) {
-          pose_size_ = 0;
-          state_ = State::kPose;
-        } else if (field_ == kVisible || field_ == kUnobstructed) {
-          bools_.clear();
-          state_ = State::kBools;
-        } else {
-          return false;
-        }
-        return true;
-      default: return false;
-    }
-  }
-
-  bool end_array() {
-    if (skip_.active()) return skip_close();
-    switch (state_) {
-      case State::kList: state_ = State::kDone; return true;
-      case State::kPose:
-        if (pose_size_ != 16) return false;
-        state_ = State::kRecord;
-        return true;
-      case State::kBools:
-        (field_ == kVisible ? out_.back().visible : out_.back().unobstructed)
-            .assign(bools_.begin(), bools_.end());
-        state_ = State::kRecord;
-        return true;
-      default: return false;
-    }
-  }
-
- private:
-  enum class State {
-    kStart,   // before the top-level list
-    kList,    // in the list, between records
-    kRecord,  // in a record object, between keys
-    kValue,   // the value of field_ comes next
-    kPose,    // inside the pose list
-    kBools,   // inside the boolean list of field_ (visible or unobstructed)
-    kDone,    // the top-level list has ended
-  };
-  // Keys of a record, as bits of seen_.
-  static constexpr unsigned kImageId = 1, kPose = 2, kIncluded = 4, kVisible = 8,
-                            kUnobstructed = 16, kHeight = 32;
-
-  bool number(double value) {
-    if (state_ == State::kPose) {
+  bool number_value(int field, int depth, double value, const std::int64_t* /*integer*/) {
+    if (field == kPose && depth == 1) {
       if (pose_size_ == 16) return false;
       out_.back().pose[pose_size_++] = value;
       return true;
     }
-    if (state_ != State::kValue) return skip_scalar();
-    if (field_ != kHeight) return false;
+    if (field != kHeight || depth != 0) return false;
     out_.back().height = value;
-    state_ = State::kRecord;
     return true;
   }
-  // Events inside an ignored key's value; any other unexpected event declines the file.
-  bool skip_scalar() {
-    if (!skip_.active()) return false;
-    skip_.scalar();
+  bool bool_value(int field, int depth, bool value) {
+    if (depth == 1) {  // open_list admits a list of visible, unobstructed or pose only
+      if (field == kPose) return false;
+      bools_.push_back(value);
+      return true;
+    }
+    if (field != kIncluded || depth != 0) return false;
+    out_.back().included = value;
     return true;
   }
-  bool skip_open() {
-    skip_.open();
+  bool open_list(int field, int depth) {
+    if (depth != 0) return false;
+    if (field == kPose) {
+      pose_size_ = 0;
+      return true;
+    }
+    if (field != kVisible && field != kUnobstructed) return false;
+    bools_.clear();
     return true;
   }
-  bool skip_close() {
-    skip_.close();
+  bool close_list(int field, int /*depth*/) {
+    if (field == kPose) return pose_size_ == 16;
+    (field == kVisible ? out_.back().visible : out_.back().unobstructed)
+        .assign(bools_.begin(), bools_.end());
     return true;
   }
 
+ private:
+  static constexpr int kImageId = 0, kPose = 1, kIncluded = 2, kVisible = 3, kUnobstructed = 4,
+                       kHeight = 5;
+  static constexpr unsigned bit(int field) { return 1u << field; }
+
   std::vector<Panorama>& out_;
-  State state_ = State::kStart;
-  unsigned field_ = 0;  // the key whose value is being read
-  unsigned seen_ = 0;   // keys met so far in the current record
   std::size_t pose_size_ = 0;
-  json::SkippedValue skip_;
   // The boolean list being read, one byte per flag (appending to a std::vector<bool> bit by bit
   // is an out-of-line call per element); kept across records so its capacity is reused.
   std::vector<char> bools_;
@@ -359,8 +257,8 @@ ScanGraph read_connectivity(const std::string& path, const std::string& scan_id)
   {
     const io::FileBytes bytes(path);
     const std::string_view text = bytes.view();
-    ConnectivitySax sax(panoramas);
-    if (!nlohmann::json::sax_parse(text.begin(), text.end(), &sax) || !sax.complete()) {
+    ConnectivityFormat format(panoramas);
+    if (!json::read_records(text, format)) {
       // The checked DOM reader gives the exact error (io::read_json: line and column of
       // malformed JSON; parse_records: the record and field), or reads what the fast one declined.
       panoramas = parse_records(io::read_json(path), path);

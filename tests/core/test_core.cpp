@@ -18,6 +18,7 @@
 
 #include "vln/core/io.hpp"
 #include "vln/core/json.hpp"
+#include "vln/core/json_records.hpp"
 #include "vln/core/memory.hpp"
 #include "vln/core/progress.hpp"
 #include "vln/core/rng.hpp"
@@ -50,12 +51,16 @@ TEST(Rng, SameSeedSameSequenceDifferentSeedDiffers) {
 }
 
 TEST(Rng, ShuffleIsAPermutation) {
-  vln::Rng r(1);
-  std::vector<int> v{0, 1, 2, 3, 4, 5, 6, 7};
+  const std::vector<int> identity{0, 1, 2, 3, 4, 5, 6, 7};
+  vln::Rng r(1), again(1);
+  auto v = identity, w = identity;
   r.shuffle(v);
+  again.shuffle(w);
   auto sorted = v;
   std::sort(sorted.begin(), sorted.end());
-  EXPECT_EQ(sorted, (std::vector<int>{0, 1, 2, 3, 4, 5, 6, 7}));
+  EXPECT_EQ(sorted, identity);  // every element once ...
+  EXPECT_NE(v, identity);       // ... moved (an identity "shuffle" fails here) ...
+  EXPECT_EQ(v, w);              // ... and the same order for the same seed
 }
 
 TEST(StableHash, KnownValue) {
@@ -256,6 +261,56 @@ TEST(Json, GetNamesKeyAndType) {
   }
   EXPECT_THROW(vln::json::get<int>(obj, "path", ctx, "an integer"), vln::DataError);
   EXPECT_EQ(vln::json::get<int>(obj, "scan", ctx, "an integer"), 5);
+}
+
+// The fast-reader skeleton of json_records.hpp with a two-field format: {"id": str, "xs":
+// [[num...]...]} records; anything the format does not take declines (the caller's checked
+// reader then names the error).
+namespace {
+struct PairsFormat {
+  std::vector<std::pair<std::string, std::vector<double>>> out;
+  int field(const std::string& key) const { return key == "id" ? 0 : key == "xs" ? 1 : -1; }
+  unsigned required() const { return 1u; }
+  void begin_record() { out.emplace_back(); }
+  bool end_record(unsigned seen) { return !(seen & 2u) || !out.back().second.empty(); }
+  bool string_value(int field, int depth, const std::string& v) {
+    if (field != 0 || depth != 0) return false;
+    out.back().first = v;
+    return true;
+  }
+  bool number_value(int field, int depth, double v, const std::int64_t*) {
+    if (field != 1 || depth != 2) return false;
+    out.back().second.push_back(v);
+    return true;
+  }
+  bool bool_value(int, int, bool) { return false; }
+  bool open_list(int field, int depth) { return field == 1 && depth <= 1; }
+  bool close_list(int, int) { return true; }
+};
+bool accepted(const std::string& text) {
+  PairsFormat format;
+  return vln::json::read_records(text, format);
+}
+}  // namespace
+
+TEST(JsonRecords, ReadsFlatRecordsAndDeclinesAnythingElse) {
+  PairsFormat format;
+  ASSERT_TRUE(vln::json::read_records(
+      R"([{"id": "a", "xs": [[1, 2.5], [3]], "note": {"skipped": [1, {"x": null}]}}, {"id": "b"}])",
+      format));
+  ASSERT_EQ(format.out.size(), 2u);
+  EXPECT_EQ(format.out[0].first, "a");
+  EXPECT_EQ(format.out[0].second, (std::vector<double>{1, 2.5, 3}));
+  EXPECT_EQ(format.out[1].first, "b");
+  EXPECT_TRUE(accepted("[]"));
+  EXPECT_FALSE(accepted(R"([{"xs": [[1]]}])"));                 // a required field missing
+  EXPECT_FALSE(accepted(R"([{"id": "a", "id": "b"}])"));      // a repeated key
+  EXPECT_FALSE(accepted(R"([{"id": null}])"));                // null
+  EXPECT_FALSE(accepted(R"([{"id": "a", "xs": [{"x": 1}]}])"));  // an object inside a value
+  EXPECT_FALSE(accepted(R"([{"id": "a", "xs": [[[1]]]}])"));  // a list the format refuses
+  EXPECT_FALSE(accepted(R"([{"id": "a", "xs": []}])"));       // the format's end_record check
+  EXPECT_FALSE(accepted(R"({"id": "a"})"));                   // not a list
+  EXPECT_FALSE(accepted(R"([{"id": "a"})"));                  // malformed
 }
 
 TEST(ThreadPool, CoversAllIndicesAndRethrows) {
