@@ -4,6 +4,6 @@ if(NOT TARGET vln_graph OR NOT TARGET vln_sim)
   return()
 endif()
 vln_add_module(eval
-  SOURCES results.cpp metrics.cpp report.cpp reference_agents.cpp bleu.cpp
+  SOURCES results.cpp metrics.cpp report.cpp reference_agents.cpp bleu.cpp statistics.cpp
   PUBLIC_DEPS vln::graph vln::data vln::core
   PRIVATE_DEPS vln::sim vln::geom)

@@ -2,6 +2,7 @@ if(NOT TARGET vln_eval)
   return()
 endif()
 vln_add_test(test_eval_metrics LABEL unit SOURCES test_metrics.cpp LIBS vln::eval vln::graph vln::data)
+vln_add_test(test_eval_statistics LABEL unit SOURCES test_statistics.cpp LIBS vln::eval)
 # Suite BleuR2R compares with NLTK (Debian python3-nltk, /usr/bin/python3) on the real val splits.
 vln_add_test(test_eval_bleu LABEL unit SOURCES test_bleu.cpp LIBS vln::eval vln::data
   nlohmann_json::nlohmann_json R2R_SUITES)

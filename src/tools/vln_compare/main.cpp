@@ -13,7 +13,6 @@
 // "{split}" is replaced by the split name. Every file is scored by vln::eval, the same code path
 // as vln_eval.
 #include <CLI/CLI.hpp>
-#include <boost/math/distributions/students_t.hpp>
 #include <cmath>
 #include <filesystem>
 #include <iomanip>
@@ -29,31 +28,12 @@
 #include "vln/data/dataset.hpp"
 #include "vln/eval/metrics.hpp"
 #include "vln/eval/results.hpp"
+#include "vln/eval/statistics.hpp"
 #include "vln/graph/nav_graph.hpp"
 
 namespace {
 
 using vln::DataError;
-
-struct Metric {
-  std::string key, header;
-  bool percent;  ///< rates shown x100, as in the paper
-  double (*get)(const vln::eval::Summary&);
-};
-
-const std::vector<Metric>& all_metrics() {
-  static const std::vector<Metric> metrics = {
-      {"ne", "NE", false, [](const vln::eval::Summary& s) { return s.nav_error; }},
-      {"osr", "OSR", true, [](const vln::eval::Summary& s) { return s.oracle_rate; }},
-      {"sr", "SR", true, [](const vln::eval::Summary& s) { return s.success_rate; }},
-      {"spl", "SPL", true, [](const vln::eval::Summary& s) { return s.spl; }},
-      {"tl", "TL", false, [](const vln::eval::Summary& s) { return s.trajectory_length; }},
-      {"ndtw", "nDTW", true, [](const vln::eval::Summary& s) { return s.ndtw; }},
-      {"sdtw", "SDTW", true, [](const vln::eval::Summary& s) { return s.sdtw; }},
-      {"cls", "CLS", true, [](const vln::eval::Summary& s) { return s.cls; }},
-  };
-  return metrics;
-}
 
 std::vector<std::string> split_list(const std::string& text, char sep) {
   std::vector<std::string> out;
@@ -78,8 +58,6 @@ void warn_if_older_than_checkpoint(const std::string& results, const std::string
 struct Row {
   std::string label;
   std::vector<std::string> sources;
-  // split -> one Summary per source
-  std::map<std::string, std::vector<vln::eval::Summary>> summaries;
 };
 
 // The results file of `source` for `split`: "{split}" replaced, or a run directory's
@@ -101,46 +79,53 @@ std::string results_path(const std::string& source, const std::string& split) {
   return path;
 }
 
-double mean(const std::vector<double>& v) {
-  double s = 0;
-  for (double x : v) s += x;
-  return s / static_cast<double>(v.size());
-}
-/// Sample standard deviation (n - 1), 0 for a single value.
-double stddev(const std::vector<double>& v) {
-  if (v.size() < 2) return 0.0;
-  double m = mean(v), s = 0;
-  for (double x : v) s += (x - m) * (x - m);
-  return std::sqrt(s / static_cast<double>(v.size() - 1));
+std::vector<const vln::eval::SummaryMetric*> parse_metrics(const std::string& text) {
+  std::vector<const vln::eval::SummaryMetric*> out;
+  for (const auto& key : split_list(text, ','))
+    out.push_back(&vln::eval::summary_metric(key, "--metrics"));
+  return out;
 }
 
-/// Half-width of the two-sided 95 % confidence interval of a mean of n >= 2 values (Student's t
-/// with n - 1 degrees of freedom: seeds are few, so the normal 1.96 would be too narrow).
-double ci95_half_width(const std::vector<double>& v) {
-  const double n = static_cast<double>(v.size());
-  const boost::math::students_t t(n - 1);
-  return boost::math::quantile(boost::math::complement(t, 0.025)) * stddev(v) / std::sqrt(n);
-}
-
-enum class Spread { StandardDeviation, ConfidenceInterval };
-
-/// "mean ± sd" or "mean [low, high]" (95 % CI of the mean); a single value alone.
-std::string cell(const std::vector<double>& values, bool percent, bool signed_value,
-                 Spread spread) {
-  std::ostringstream os;
-  double scale = percent ? 100.0 : 1.0;
-  os << std::fixed << std::setprecision(percent ? 1 : 2);
-  if (signed_value) os << std::showpos;
-  const double m = mean(values);
-  os << m * scale;
-  if (values.size() < 2) return os.str();
-  if (spread == Spread::StandardDeviation) {
-    os << std::noshowpos << " ± " << stddev(values) * scale;
-  } else {
-    const double half = ci95_half_width(values);
-    os << " [" << (m - half) * scale << ", " << (m + half) * scale << "]";
+std::vector<Row> parse_rows(const std::vector<std::string>& specs) {
+  std::vector<Row> rows;
+  for (const auto& spec : specs) {
+    auto eq = spec.find('=');
+    if (eq == std::string::npos || eq == 0 || eq + 1 == spec.size())
+      throw DataError("--row", "", spec, "expected LABEL=SOURCE[,SOURCE...]");
+    rows.push_back(Row{spec.substr(0, eq), split_list(spec.substr(eq + 1), ',')});
   }
-  return os.str();
+  return rows;
+}
+
+std::vector<std::pair<std::string, std::string>> parse_pairs(const std::vector<std::string>& specs) {
+  std::vector<std::pair<std::string, std::string>> out;
+  for (const auto& spec : specs) {
+    const auto colon = spec.find(':');
+    if (colon == std::string::npos)
+      throw DataError("--paired", "", spec, "expected A:B naming two --row labels");
+    out.emplace_back(spec.substr(0, colon), spec.substr(colon + 1));
+  }
+  return out;
+}
+
+// Every source of every row scored on every split, by vln::eval as vln_eval scores it.
+std::vector<vln::eval::ComparisonRow> score_rows(const std::vector<Row>& rows,
+                                                 const std::vector<std::string>& splits,
+                                                 const vln::data::Dataset& dataset,
+                                                 const vln::eval::EvalOptions& options) {
+  std::vector<vln::eval::ComparisonRow> out;
+  for (const auto& row : rows) out.push_back({row.label, row.sources.size(), {}});
+  vln::graph::NavGraphSet graphs(dataset.connectivity_dir());
+  for (const auto& split : splits) {
+    vln::eval::Evaluator evaluator(graphs, dataset.load_episodes(split), dataset.split_path(split));
+    for (std::size_t r = 0; r < rows.size(); ++r)
+      for (const auto& source : rows[r].sources) {
+        const std::string path = results_path(source, split);
+        const auto report = evaluator.evaluate(vln::eval::read_results(path), path, options);
+        out[r].summaries[split].push_back(report.summary);
+      }
+  }
+  return out;
 }
 
 }  // namespace
@@ -179,86 +164,20 @@ int main(int argc, char** argv) {
   app.add_option("--title", title, "heading printed above the table");
   app.add_option("--out", out_file, "also write the table to this file");
   return vln::tools::parse_and_run(app, argc, argv, "vln_compare", [&]() -> int {
-    const Spread spread =
-        spread_text == "ci95" ? Spread::ConfidenceInterval : Spread::StandardDeviation;
-    std::vector<std::string> splits = split_list(splits_text, ',');
-    std::vector<const Metric*> metrics;
-    for (const auto& key : split_list(metrics_text, ',')) {
-      const Metric* found = nullptr;
-      for (const auto& m : all_metrics())
-        if (m.key == key) found = &m;
-      if (!found)
-        throw DataError("--metrics", "", key,
-                        "unknown metric; expected ne, osr, sr, spl, tl, ndtw, sdtw or cls");
-      metrics.push_back(found);
-    }
-    std::vector<Row> rows;
-    for (const auto& spec : row_specs) {
-      auto eq = spec.find('=');
-      if (eq == std::string::npos || eq == 0 || eq + 1 == spec.size())
-        throw DataError("--row", "", spec, "expected LABEL=SOURCE[,SOURCE...]");
-      rows.push_back(Row{spec.substr(0, eq), split_list(spec.substr(eq + 1), ','), {}});
-    }
-
+    const auto spread = spread_text == "ci95" ? vln::eval::Spread::kConfidenceInterval
+                                              : vln::eval::Spread::kStandardDeviation;
+    const auto splits = split_list(splits_text, ',');
+    const auto metrics = parse_metrics(metrics_text);
+    const auto rows = parse_rows(row_specs);
+    const auto pairs = parse_pairs(paired_specs);
     vln::eval::EvalOptions options;
     options.instructions =
         all_instructions ? vln::eval::InstructionRule::kAll : vln::eval::InstructionRule::kOfficial;
-    vln::data::Dataset dataset(data_dir, connectivity_dir);
-    vln::graph::NavGraphSet graphs(dataset.connectivity_dir());
-    for (const auto& split : splits) {
-      vln::eval::Evaluator evaluator(graphs, dataset.load_episodes(split),
-                                     dataset.split_path(split));
-      for (auto& row : rows)
-        for (const auto& source : row.sources) {
-          std::string path = results_path(source, split);
-          auto report = evaluator.evaluate(vln::eval::read_results(path), path, options);
-          row.summaries[split].push_back(report.summary);
-        }
-    }
-
-    std::ostringstream table;
-    if (!title.empty()) table << "### " << title << "\n\n";
-    table << "| agent | n |";
-    for (const auto& split : splits)
-      for (const auto* m : metrics) table << ' ' << split << ' ' << m->header << " |";
-    table << "\n|---|---|";
-    for (std::size_t i = 0; i < splits.size() * metrics.size(); ++i) table << "---|";
-    table << '\n';
-    auto values_of = [&](const Row& row, const std::string& split, const Metric& m) {
-      std::vector<double> v;
-      for (const auto& s : row.summaries.at(split)) v.push_back(m.get(s));
-      return v;
-    };
-    for (const auto& row : rows) {
-      table << "| " << row.label << " | " << row.sources.size() << " |";
-      for (const auto& split : splits)
-        for (const auto* m : metrics)
-          table << ' ' << cell(values_of(row, split, *m), m->percent, false, spread) << " |";
-      table << '\n';
-    }
-    for (const auto& spec : paired_specs) {
-      auto colon = spec.find(':');
-      const Row* a = nullptr;
-      const Row* b = nullptr;
-      for (const auto& row : rows) {
-        if (colon != std::string::npos && row.label == spec.substr(0, colon)) a = &row;
-        if (colon != std::string::npos && row.label == spec.substr(colon + 1)) b = &row;
-      }
-      if (!a || !b) throw DataError("--paired", "", spec, "expected A:B naming two --row labels");
-      if (a->sources.size() != b->sources.size())
-        throw DataError("--paired", "", spec, "rows have different numbers of sources");
-      table << "| " << b->label << " − " << a->label << " (paired) | " << a->sources.size() << " |";
-      for (const auto& split : splits)
-        for (const auto* m : metrics) {
-          auto va = values_of(*a, split, *m), vb = values_of(*b, split, *m);
-          std::vector<double> diff;
-          for (std::size_t i = 0; i < va.size(); ++i) diff.push_back(vb[i] - va[i]);
-          table << ' ' << cell(diff, m->percent, true, spread) << " |";
-        }
-      table << '\n';
-    }
-    std::cout << table.str();
-    if (!out_file.empty()) vln::io::write_file_atomic(out_file, table.str());
+    const vln::data::Dataset dataset(data_dir, connectivity_dir);
+    const std::string table = vln::eval::comparison_table(
+        score_rows(rows, splits, dataset, options), splits, metrics, pairs, spread, title);
+    std::cout << table;
+    if (!out_file.empty()) vln::io::write_file_atomic(out_file, table);
     return 0;
   });
 }
