@@ -163,7 +163,7 @@ TEST_F(AgentsTinyWorld, CausalGradientReachesThePolicyOnlyThroughLearnedAttachme
     sim::LowLevelEnv env(ws.nav_cache, ws.features.get(), 8);
     torch::manual_seed(3);
     auto losses = agent.train_rollout(env, batch(ws, 8), recipe::Feedback::kTeacher);
-    ASSERT_GT(losses.causal_transitions, 0) << c.attach;
+    ASSERT_GT(losses.causal_stats["causal_transitions"].get<std::int64_t>(), 0) << c.attach;
     EXPECT_GT(losses.causal.item<double>(), 0.0) << c.attach;
     EXPECT_GT(gradient_mass(agent, losses.causal, "causal."), 0.0) << c.attach;
     EXPECT_GT(gradient_mass(agent, losses.causal, "decoder.action_embedding"), 0.0) << c.attach;
@@ -176,8 +176,8 @@ TEST_F(AgentsTinyWorld, CausalGradientReachesThePolicyOnlyThroughLearnedAttachme
         << c.attach;
     EXPECT_EQ(gradient_mass(agent, losses.causal, "encoder.") > 0, c.reaches_encoder) << c.attach;
     // R^2 statistics exist and the standardised MSE reads as about 1 - R^2 at initialisation.
-    EXPECT_TRUE(std::isfinite(losses.causal_r2)) << c.attach;
-    EXPECT_NEAR(losses.causal_r2, 1.0 - losses.causal_mse_per_dim, 0.5) << c.attach;
+    EXPECT_TRUE(std::isfinite(losses.causal_stats["causal_r2"].get<double>())) << c.attach;
+    EXPECT_NEAR(losses.causal_stats["causal_r2"].get<double>(), 1.0 - losses.causal_stats["causal_mse_per_dim"].get<double>(), 0.5) << c.attach;
     // The diagnostics of a training step on the interface.
     auto step = agent.train_step(batch(ws, 8), /*diagnose=*/true);
     EXPECT_TRUE(step.stats.contains("causal_grad_ratio")) << c.attach;

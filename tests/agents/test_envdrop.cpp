@@ -231,7 +231,7 @@ TEST_F(EnvDropTinyWorld, TeacherForcedRolloutReachesEveryGoal) {
                         8);
   const auto episodes = batch(ws, 8);
   std::vector<eval::AgentResult> results;
-  auto rollout = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher, nullptr, &results);
+  auto rollout = agent.rollout(env, episodes, recipe::Feedback::kTeacher, nullptr, &results);
   EXPECT_GT(rollout.ml_loss.item<double>(), 0.0);
   ASSERT_EQ(results.size(), episodes.size());
   for (std::size_t i = 0; i < episodes.size(); ++i) {

@@ -451,11 +451,11 @@ TEST_F(EnvDropSpeakerTinyWorld, ListenerRolloutReadsOneEnvironmentalMaskPerScope
                         8);
   auto episodes = batch(ws, 4);
   const auto dim = ws.feature_dim();
-  const auto plain = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
+  const auto plain = agent.rollout(env, episodes, recipe::Feedback::kTeacher);
   EXPECT_TRUE(plain.environment_masks.empty());
   agents::EnvironmentDropout first(dim, 0.4, agents::MaskScope::kBatch, 11);
   agent.set_environment_dropout(&first);
-  const auto a = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
+  const auto a = agent.rollout(env, episodes, recipe::Feedback::kTeacher);
   ASSERT_GE(a.environment_masks.size(), 2u);
   const auto reference = first.mask("", "");
   for (const auto& step : a.environment_masks)  // every agent, every step: the one mask
@@ -463,11 +463,11 @@ TEST_F(EnvDropSpeakerTinyWorld, ListenerRolloutReadsOneEnvironmentalMaskPerScope
   EXPECT_GT(std::abs(a.ml_loss.item<double>() - plain.ml_loss.item<double>()), 1e-6);
   agents::EnvironmentDropout second(dim, 0.4, agents::MaskScope::kBatch, 12);
   agent.set_environment_dropout(&second);
-  const auto b = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
+  const auto b = agent.rollout(env, episodes, recipe::Feedback::kTeacher);
   EXPECT_FALSE(b.environment_masks[0][0].equal(reference));  // another rollout, another mask
   agents::EnvironmentDropout per_viewpoint(dim, 0.4, agents::MaskScope::kViewpoint, 11);
   agent.set_environment_dropout(&per_viewpoint);
-  const auto c = agent.rollout(env, episodes, agents::EnvDropFeedback::kTeacher);
+  const auto c = agent.rollout(env, episodes, recipe::Feedback::kTeacher);
   EXPECT_FALSE(c.environment_masks[0][0].equal(c.environment_masks[1][0]));  // it moved
   EXPECT_TRUE(
       c.environment_masks[0][0].equal(per_viewpoint.mask(episodes[0]->scan, episodes[0]->path[0])));

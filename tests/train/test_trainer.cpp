@@ -153,10 +153,10 @@ TEST_F(TinyWorld, CausalLossZeroWhenDisabledPositiveAndTrainableWhenEnabled) {
       continue;
     }
     EXPECT_GT(losses.causal.item<double>(), 0.0);
-    EXPECT_GT(losses.causal_transitions, 0);
+    EXPECT_GT(losses.causal_stats["causal_transitions"].get<std::int64_t>(), 0);
     // Teacher transitions exclude the stop step: every episode of length L moves L-1 times
     // at most... and at least once; the count is bounded by (steps x batch).
-    EXPECT_LE(losses.causal_transitions, static_cast<std::int64_t>(losses.steps) * 8);
+    EXPECT_LE(losses.causal_stats["causal_transitions"].get<std::int64_t>(), static_cast<std::int64_t>(losses.steps) * 8);
     EXPECT_NEAR(losses.total.item<double>(),
                 losses.il.item<double>() + losses.causal.item<double>(), 1e-4);
     losses.total.backward();

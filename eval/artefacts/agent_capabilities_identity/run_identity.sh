@@ -5,7 +5,8 @@
 # On data/synthetic_small: the quick recipes in full, every other recipe shortened (40
 # iterations, validation every 20 on 100 episodes); follower_augmented* pre-train on
 # instructions written by OUT's speaker_quick (vln_augment), the back-translation recipes start
-# from OUT's envdrop_il_rl_quick and envdrop_speaker_quick. Each run's selected checkpoint is
+# from OUT's envdrop_il_rl_quick and envdrop_speaker_quick (the full-size ones from OUT's
+# shortened envdrop_il_rl and envdrop_speaker). Each run's selected checkpoint is
 # decoded on val_seen, val_unseen and test; the follower and EnvDrop's listener also with beam
 # search and with pragmatic inference (their quick speaker). OUT/hashes.txt: SHA-256 of every
 # results and instructions file, of every log.jsonl and of the augmentation file (not of
@@ -44,16 +45,26 @@ train envdrop_bt_quick envdrop_bt_quick "${bt[@]}"
 train envdrop_bt_causal_quick envdrop_bt_causal_quick "${bt[@]}"
 "$bin/vln_augment" --speaker "$out/speaker_quick" --paths "$world/R2R_aug_paths.json" \
   --out "$out/R2R_speaker_aug.json" --no-progress > "$out/augment.log" 2>&1
-for recipe in recipes/*.json; do
-  r=$(basename "$recipe" .json)
-  case $r in *_quick) continue ;; esac
-  extra=()
-  case $r in
-    follower_augmented*) extra=(--set "data.augmentation=\"$out/R2R_speaker_aug.json\""
-                                --set train.pretrain_iters=20) ;;
-    envdrop_bt*) extra=("${bt[@]}") ;;
-  esac
-  train "$r" "$r" "${short[@]}" "${extra[@]}"
+# The full-size back-translation recipes need a listener and a speaker of their own size: they
+# come after every other recipe, from OUT's shortened envdrop_il_rl and envdrop_speaker.
+bt_full=(--set "back_translation.speaker_run=\"$out/envdrop_speaker\""
+         --set "back_translation.listener_run=\"$out/envdrop_il_rl\""
+         --set "data.augmentation=\"$world/R2R_aug_paths.json\"")
+for pass in others back_translation; do
+  for recipe in recipes/*.json; do
+    r=$(basename "$recipe" .json)
+    case $r in *_quick) continue ;; esac
+    extra=()
+    case $r in
+      envdrop_bt*) [ $pass = back_translation ] || continue; extra=("${bt_full[@]}") ;;
+      *) [ $pass = others ] || continue ;;
+    esac
+    case $r in
+      follower_augmented*) extra=(--set "data.augmentation=\"$out/R2R_speaker_aug.json\""
+                                  --set train.pretrain_iters=20) ;;
+    esac
+    train "$r" "$r" "${short[@]}" "${extra[@]}"
+  done
 done
 for pair in follower_quick:speaker_quick envdrop_il_rl_quick:envdrop_speaker_quick; do
   run=$out/${pair%%:*}

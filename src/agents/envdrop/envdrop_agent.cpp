@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "vln/agents/causal_stats.hpp"
+#include "vln/agents/eval_scope.hpp"
 #include "vln/agents/registry.hpp"
 #include "vln/agents/envdrop/a2c.hpp"
 #include "vln/agents/envdrop/envdrop_beam.hpp"
@@ -95,14 +96,6 @@ class FeatureDropoutOff {
 }  // namespace
 
 // ---- Per-step records -----------------------------------------------------------------------
-
-struct EnvDropAgent::StepInputs {
-  torch::Tensor angle;             ///< [B, 128] angle feature of each agent's heading and elevation
-  torch::Tensor views;             ///< [B, 36, R]
-  torch::Tensor candidates;        ///< [B, K, R] (STOP's zero row at each agent's candidate count)
-  torch::Tensor padding;           ///< [B, K] bool
-  torch::Tensor environment_mask;  ///< [B, feature_dim] with environmental dropout, else undefined
-};
 
 // What the reward needs to know of the agents before the step moves them.
 struct EnvDropAgent::StepChoices {
@@ -255,7 +248,7 @@ StepLosses EnvDropAgent::train_step(const std::vector<const data::Episode*>& epi
   std::unique_ptr<models::CausalLoss> causal;
   if (causal_) causal = std::make_unique<models::CausalLoss>(causal_);
   StepLosses out;
-  auto il = rollout(env_, il_batch, EnvDropFeedback::kTeacher, causal.get());
+  auto il = rollout(env_, il_batch, recipe::Feedback::kTeacher, causal.get());
   const double il_weight = !reinforce          ? 1.0
                            : back_translation_ ? back_translation_->real_ml_weight
                                                : recipe_.ml_weight;
@@ -266,7 +259,7 @@ StepLosses EnvDropAgent::train_step(const std::vector<const data::Episode*>& epi
   std::vector<torch::Tensor> policy_terms = {il_term};
   std::vector<torch::Tensor> representations = {il.representation};
   if (reinforce) {
-    auto rl = rollout(env_, rl_batch, EnvDropFeedback::kSample, causal.get());
+    auto rl = rollout(env_, rl_batch, recipe::Feedback::kSample, causal.get());
     out.terms.emplace_back("rl", rl.rl_loss);
     policy_terms.push_back(rl.rl_loss);
     representations.push_back(rl.representation);
@@ -308,14 +301,14 @@ void EnvDropAgent::add_back_translation(std::size_t count, models::CausalLoss* c
   const std::vector<const data::Episode*> il_batch(batch.begin(), batch.begin() + half);
   std::vector<const data::Episode*> rl_batch(batch.begin() + half, batch.end());
   if (rl_batch.empty()) rl_batch = il_batch;
-  auto il = back_translated_rollout(il_batch, EnvDropFeedback::kTeacher, causal);
+  auto il = back_translated_rollout(il_batch, recipe::Feedback::kTeacher, causal);
   auto il_term =
       il.ml_loss * (back_translation_->augmented_ml_weight / static_cast<double>(il_batch.size()));
   out.terms.emplace_back("bt_il", il_term);
   policy_terms.push_back(il_term);
   representations.push_back(il.representation);
   if (!reinforce) return;
-  auto rl = back_translated_rollout(rl_batch, EnvDropFeedback::kSample, causal);
+  auto rl = back_translated_rollout(rl_batch, recipe::Feedback::kSample, causal);
   out.terms.emplace_back("bt_rl", rl.rl_loss);
   policy_terms.push_back(rl.rl_loss);
   representations.push_back(rl.representation);
@@ -323,7 +316,7 @@ void EnvDropAgent::add_back_translation(std::size_t count, models::CausalLoss* c
 }
 
 EnvDropRollout EnvDropAgent::back_translated_rollout(const std::vector<const data::Episode*>& paths,
-                                                     EnvDropFeedback feedback,
+                                                     recipe::Feedback feedback,
                                                      models::CausalLoss* causal) {
   // A seed per rollout from the iteration's generator: resuming replays the same masks.
   const auto seed = static_cast<std::uint64_t>(
@@ -372,7 +365,7 @@ std::vector<std::vector<RouteCandidate>> EnvDropAgent::propose_routes(
   if (search.mode != "beam")
     throw DataError("--search", search.mode, "--search",
                     "EnvDrop's listener proposes candidates with beam search only");
-  set_training(false);
+  EvalScope eval_mode(*model_);
   EnvDropBeamOptions options;
   options.beam_size = search.beam_size;
   options.max_steps = recipe_.max_episode_len;
@@ -399,8 +392,7 @@ std::vector<eval::AgentResult> EnvDropAgent::beam_decode(
     const std::vector<const data::Episode*>& episodes, const DecodeOptions& options) {
   if (options.beam_size < 1)
     throw DataError("--beam", std::to_string(options.beam_size), "beam", "expected >= 1");
-  const bool was_training = model_->is_training();
-  model_->eval();
+  EvalScope eval_mode(*model_);
   EnvDropBeamOptions search;
   search.beam_size = options.beam_size;
   search.mask_visited = options.mode == "beam_submit";
@@ -408,7 +400,6 @@ std::vector<eval::AgentResult> EnvDropAgent::beam_decode(
   std::vector<eval::AgentResult> out;
   for (auto& routes : envdrop_beam_search(*this, workspace_, episodes, search))
     out.push_back(std::move(routes.front().result));
-  model_->train(was_training);
   return out;
 }
 
@@ -420,12 +411,9 @@ std::vector<eval::AgentResult> EnvDropAgent::decode(
     throw DataError("--decode", options.mode, "decode",
                     "the envdrop listener decodes with greedy, beam or beam_submit, got \"" +
                         options.mode + "\"");
-  torch::NoGradGuard no_grad;
-  const bool was_training = model_->is_training();
-  model_->eval();
+  EvalScope eval_mode(*model_);
   std::vector<eval::AgentResult> results;
-  rollout(env_, episodes, EnvDropFeedback::kArgmax, nullptr, &results);
-  model_->train(was_training);
+  rollout(env_, episodes, recipe::Feedback::kArgmax, nullptr, &results);
   return results;
 }
 
@@ -481,9 +469,9 @@ EnvDropAgent::StepInputs EnvDropAgent::step_inputs(const sim::PanoramicEnv& env)
 }
 
 std::vector<int> EnvDropAgent::choose(const torch::Tensor& logits, const std::vector<int>& teacher,
-                                      EnvDropFeedback feedback) const {
-  if (feedback == EnvDropFeedback::kTeacher) return teacher;
-  torch::Tensor picked = feedback == EnvDropFeedback::kSample
+                                      recipe::Feedback feedback) const {
+  if (feedback == recipe::Feedback::kTeacher) return teacher;
+  torch::Tensor picked = feedback == recipe::Feedback::kSample
                              ? torch::multinomial(torch::softmax(logits.detach(), 1), 1).squeeze(1)
                              : logits.detach().argmax(1);
   picked = picked.to(torch::kCPU, torch::kLong);
@@ -580,7 +568,7 @@ torch::Tensor EnvDropAgent::a2c_loss(const RlRecord& rl, const std::vector<doubl
 
 EnvDropRollout EnvDropAgent::rollout(sim::PanoramicEnv& env,
                                      const std::vector<const data::Episode*>& episodes,
-                                     EnvDropFeedback feedback, models::CausalLoss* causal,
+                                     recipe::Feedback feedback, models::CausalLoss* causal,
                                      std::vector<eval::AgentResult>* results) {
   auto encoded = encode_batch(episodes);
   auto h_tilde = encoded.h0, c = encoded.c0;  // EnvDrop: the encoder's h0 serves as h~_0
@@ -603,16 +591,16 @@ EnvDropRollout EnvDropAgent::rollout(sim::PanoramicEnv& env,
     h_tilde = step.h_tilde;
     c = step.c;
     tracker.observe(step);
-    if (feedback == EnvDropFeedback::kTeacher)
+    if (feedback == recipe::Feedback::kTeacher)
       out.ml_loss = out.ml_loss + summed_cross_entropy(step.logits, teacher, device_);
     const StepChoices choices = before_step(env, teacher, choose(step.logits, teacher, feedback));
     for (int a : choices.chosen) out.decisions += a != -1;
     tracker.remember(step, choices.chosen, choices.candidate_counts, device_);
     env.step(choices.chosen);
-    if (feedback == EnvDropFeedback::kSample) record_rl_step(rl, step, in.padding, choices, env);
+    if (feedback == recipe::Feedback::kSample) record_rl_step(rl, step, in.padding, choices, env);
     out.steps = t + 1;
   }
-  if (feedback == EnvDropFeedback::kSample)
+  if (feedback == recipe::Feedback::kSample)
     out.rl_loss = a2c_loss(rl, bootstrap_values(env, h_tilde, c, encoded), out.rl_stats);
   if (!tracker.representations.empty()) out.representation = torch::cat(tracker.representations, 0);
   if (results) *results = trajectories(env, episodes);

@@ -22,38 +22,6 @@ struct Expansion {
   int choice = 0;  ///< candidate index; == candidate count: STOP
 };
 
-struct Inputs {
-  torch::Tensor angle, views, candidates, padding;
-};
-
-// The decoder's inputs for the env's agents, as EnvDropAgent's rollout builds them.
-Inputs read_inputs(const sim::PanoramicEnv& env, bool zero_vision, torch::Device device) {
-  const auto batch = static_cast<std::int64_t>(env.size());
-  const std::int64_t rows = env.candidate_feature_dim(), views = geom::kViewCount;
-  std::int64_t most = 1;
-  for (std::size_t i = 0; i < env.size(); ++i)
-    most = std::max(most, static_cast<std::int64_t>(env.observation(i).candidates.size()) + 1);
-  Inputs in;
-  in.angle = torch::empty({batch, sim::kAngleFeatureSize}, torch::kFloat);
-  in.views = torch::empty({batch, views, rows}, torch::kFloat);
-  in.candidates = torch::zeros({batch, most, rows}, torch::kFloat);
-  in.padding = torch::ones({batch, most}, torch::kBool);
-  for (std::int64_t i = 0; i < batch; ++i) {
-    const auto agent = static_cast<std::size_t>(i);
-    const auto& o = env.observation(agent);
-    sim::angle_feature(o.heading, o.elevation, in.angle.data_ptr<float>() + i * in.angle.size(1));
-    env.view_features(agent, in.views.data_ptr<float>() + i * views * rows);
-    env.candidate_features(agent, in.candidates.data_ptr<float>() + i * most * rows);
-    in.padding[i].narrow(0, 0, static_cast<std::int64_t>(o.candidates.size()) + 1).fill_(false);
-  }
-  if (zero_vision && env.feature_dim() > 0) {
-    in.views.narrow(2, 0, env.feature_dim()).zero_();
-    in.candidates.narrow(2, 0, env.feature_dim()).zero_();
-  }
-  return {in.angle.to(device), in.views.to(device), in.candidates.to(device),
-          in.padding.to(device)};
-}
-
 // Every expansion of every live hypothesis (masked candidates left out), best first; ties keep
 // the (hypothesis, candidate) order, so a beam of one takes the argmax as greedy decoding does.
 std::vector<Expansion> expansions(const std::vector<Hypothesis>& live, const sim::PanoramicEnv& env,
@@ -81,7 +49,6 @@ class EpisodeSearch {
  public:
   EpisodeSearch(EnvDropAgent& agent, const Workspace& workspace, const EnvDropBeamOptions& options)
       : agent_(agent),
-        workspace_(workspace),
         options_(options),
         env_(std::make_shared<const sim::PanoramaCache>(workspace.nav_cache),
              workspace.features.get(), static_cast<std::size_t>(options.beam_size)),
@@ -100,7 +67,7 @@ class EpisodeSearch {
     live[0].visited = {live[0].state.ix};
     std::vector<Hypothesis> finished;
     for (int t = 0; t < options_.max_steps && !live.empty(); ++t)
-      live = step(episode, live, encoded, finished, device);
+      live = step(episode, live, encoded, finished);
     for (auto& h : live) finished.push_back(std::move(h));  // out of steps: as they stand
     std::stable_sort(finished.begin(), finished.end(),
                      [](const Hypothesis& a, const Hypothesis& b) { return a.score > b.score; });
@@ -116,7 +83,7 @@ class EpisodeSearch {
  private:
   std::vector<Hypothesis> step(const data::Episode& episode, const std::vector<Hypothesis>& live,
                                const models::EncoderOutput& encoded,
-                               std::vector<Hypothesis>& finished, torch::Device device) {
+                               std::vector<Hypothesis>& finished) {
     const auto n = static_cast<std::int64_t>(live.size());
     env_.reset(std::vector<const data::Episode*>(live.size(), &episode));
     std::vector<torch::Tensor> h, c;
@@ -125,7 +92,7 @@ class EpisodeSearch {
       h.push_back(live[i].h_tilde);
       c.push_back(live[i].c);
     }
-    const auto in = read_inputs(env_, workspace_.recipe.zero_vision, device);
+    const auto in = agent_.step_inputs(env_);
     models::EncoderOutput context;
     context.context = encoded.context.expand({n, encoded.context.size(1), encoded.context.size(2)});
     context.pad_mask = encoded.pad_mask.expand({n, encoded.pad_mask.size(1)});
@@ -155,7 +122,6 @@ class EpisodeSearch {
   }
 
   EnvDropAgent& agent_;
-  const Workspace& workspace_;
   EnvDropBeamOptions options_;
   sim::PanoramicEnv env_, mover_;
 };

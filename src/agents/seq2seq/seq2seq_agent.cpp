@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "vln/agents/causal_stats.hpp"
+#include "vln/agents/eval_scope.hpp"
 #include "vln/agents/registry.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/log.hpp"
@@ -66,10 +67,7 @@ StepLosses Seq2SeqAgent::train_step(const std::vector<const data::Episode*>& epi
   out.stats["steps"] = losses.steps;
   if (!model_->causal) return out;
   out.terms.emplace_back("causal", losses.causal);
-  out.stats["causal_transitions"] = losses.causal_transitions;
-  out.stats["causal_r2"] = losses.causal_r2;
-  out.stats["causal_r2_vs_copy"] = losses.causal_r2_vs_copy;
-  out.stats["causal_mse_per_dim"] = losses.causal_mse_per_dim;
+  out.stats.update(losses.causal_stats);
   if (diagnose)
     add_causal_diagnostics(losses.causal * recipe_.causal_alpha, losses.il, model_->parameters(),
                            losses.representation, recipe::to_string(recipe_.causal_attach),
@@ -131,14 +129,69 @@ RolloutLosses Seq2SeqAgent::train_rollout(sim::LowLevelEnv& env,
 
 std::vector<eval::AgentResult> Seq2SeqAgent::decode_greedy(
     sim::LowLevelEnv& env, const std::vector<const data::Episode*>& episodes) {
-  torch::NoGradGuard no_grad;
-  bool was_training = model_->is_training();
-  model_->eval();
+  EvalScope eval_mode(*model_);
   std::vector<eval::AgentResult> results;
   rollout(env, episodes, recipe::Feedback::kArgmax, false, &results, false);
-  model_->train(was_training);
   return results;
 }
+
+namespace {
+
+// The episodes' trajectories start at the environment's start states.
+void start_results(std::vector<eval::AgentResult>* results,
+                   const std::vector<const data::Episode*>& episodes, const sim::LowLevelEnv& env) {
+  if (!results) return;
+  results->assign(episodes.size(), {});
+  for (std::size_t i = 0; i < episodes.size(); ++i) {
+    (*results)[i].instr_id = episodes[i]->instr_id;
+    (*results)[i].trajectory.push_back(trajectory_point(env.observations()[i]));
+  }
+}
+
+// The actions taken at one step: the teacher's, sampled from the policy, or its argmax (CPU).
+torch::Tensor take_actions(const torch::Tensor& logits, const torch::Tensor& target,
+                           recipe::Feedback feedback) {
+  if (feedback == recipe::Feedback::kTeacher) return target;
+  if (feedback == recipe::Feedback::kSample)
+    return torch::multinomial(torch::softmax(logits.detach(), 1), 1).squeeze(1).to(torch::kCPU);
+  VLN_CHECK(feedback == recipe::Feedback::kArgmax, "feedback " << to_string(feedback));
+  return logits.detach().argmax(1).to(torch::kCPU);
+}
+
+// What one step's actions do: the environment's action per agent (-1: none), the decoder's next
+// input, and which agents made a real transition (not <end>); `ended` is updated.
+struct StepDecision {
+  std::vector<std::int64_t> env_actions, next_inputs;
+  std::vector<std::int64_t> valid;  // 1 for a transition t -> t+1 with a real action
+};
+StepDecision decide(const torch::Tensor& action, std::vector<bool>& ended) {
+  auto chosen = action.accessor<std::int64_t, 1>();
+  StepDecision out{std::vector<std::int64_t>(ended.size(), -1),
+                   std::vector<std::int64_t>(ended.size(), models::kIgnore),
+                   std::vector<std::int64_t>(ended.size(), 0)};
+  for (std::size_t i = 0; i < ended.size(); ++i) {
+    if (ended[i]) continue;
+    const std::int64_t a = chosen[static_cast<std::int64_t>(i)];
+    out.next_inputs[i] = a;
+    if (a == models::kEnd) {
+      ended[i] = true;
+    } else {
+      out.env_actions[i] = a;
+      out.valid[i] = 1;
+    }
+  }
+  return out;
+}
+
+void record_moves(std::vector<eval::AgentResult>* results, const sim::LowLevelEnv& env,
+                  const std::vector<bool>& ended, const std::vector<std::int64_t>& env_actions) {
+  if (!results) return;
+  for (std::size_t i = 0; i < ended.size(); ++i)
+    if (!ended[i] && env_actions[i] >= 0)
+      (*results)[i].trajectory.push_back(trajectory_point(env.observations()[i]));
+}
+
+}  // namespace
 
 RolloutLosses Seq2SeqAgent::rollout(sim::LowLevelEnv& env,
                                     const std::vector<const data::Episode*>& episodes,
@@ -154,13 +207,7 @@ RolloutLosses Seq2SeqAgent::rollout(sim::LowLevelEnv& env,
   auto h = encoded.h0, c = encoded.c0;
 
   env.reset(episodes);
-  if (results) {
-    results->assign(episodes.size(), {});
-    for (std::size_t i = 0; i < episodes.size(); ++i) {
-      (*results)[i].instr_id = episodes[i]->instr_id;
-      (*results)[i].trajectory.push_back(trajectory_point(env.observations()[i]));
-    }
-  }
+  start_results(results, episodes, env);
   std::vector<bool> ended(episodes.size(), false);
   auto long_options = torch::TensorOptions().dtype(torch::kLong);
   auto prev_action = torch::full({batch}, kStart, long_options).to(device_);
@@ -182,47 +229,19 @@ RolloutLosses Seq2SeqAgent::rollout(sim::LowLevelEnv& env,
       nav_counts[i] = obs[i].navigable_count;
       targets[i] = ended[i] ? std::int64_t{kIgnore} : obs[i].teacher_action;
     }
-    auto nav = torch::tensor(nav_counts, long_options);
     auto target = torch::tensor(targets, long_options);
-    auto logits = mask_forward(out.logits, nav);
-    if (train) {
+    auto logits = mask_forward(out.logits, torch::tensor(nav_counts, long_options));
+    if (train)
       losses.il =
           losses.il + torch::nn::functional::cross_entropy(
                           logits, target.to(device_),
                           torch::nn::functional::CrossEntropyFuncOptions().ignore_index(kIgnore));
-    }
-    torch::Tensor action;
-    if (feedback == recipe::Feedback::kTeacher) {
-      action = target;
-    } else if (feedback == recipe::Feedback::kSample) {
-      action = torch::multinomial(torch::softmax(logits.detach(), 1), 1).squeeze(1).to(torch::kCPU);
-    } else {
-      VLN_CHECK(feedback == recipe::Feedback::kArgmax, "feedback " << to_string(feedback));
-      action = logits.detach().argmax(1).to(torch::kCPU);
-    }
-    auto chosen = action.accessor<std::int64_t, 1>();
-    std::vector<std::int64_t> env_actions(episodes.size(), -1);
-    std::vector<std::int64_t> next_inputs(episodes.size(), kIgnore);
-    std::vector<std::uint8_t> valid_rows(episodes.size(), 0);
-    for (std::size_t i = 0; i < episodes.size(); ++i) {
-      if (ended[i]) continue;
-      std::int64_t a = chosen[static_cast<std::int64_t>(i)];
-      next_inputs[i] = a;
-      if (a == kEnd) {
-        ended[i] = true;
-      } else {
-        env_actions[i] = a;
-        valid_rows[i] = 1;  // transition t -> t+1 with a real action
-      }
-    }
-    auto next_input = torch::tensor(next_inputs, long_options);
-    auto valid =
-        torch::tensor(std::vector<std::int64_t>(valid_rows.begin(), valid_rows.end()), long_options)
-            .to(torch::kBool);
-    env.step(env_actions);
+    const StepDecision step = decide(take_actions(logits, target, feedback), ended);
+    auto valid = torch::tensor(step.valid, long_options).to(torch::kBool);
+    env.step(step.env_actions);
     auto next_feature = features(env);
     auto next_visual = model_->decoder->project(next_feature);
-    auto next_input_device = next_input.to(device_);
+    auto next_input_device = torch::tensor(step.next_inputs, long_options).to(device_);
     if (causal && train) {
       const Transition transition{
           feature,          visual,      out.h_tilde,
@@ -232,11 +251,7 @@ RolloutLosses Seq2SeqAgent::rollout(sim::LowLevelEnv& env,
       if (keep_representation && h_v.defined())
         representations.push_back(h_v.detach().index({transition.valid}));
     }
-    if (results) {
-      for (std::size_t i = 0; i < episodes.size(); ++i)
-        if (!ended[i] && env_actions[i] >= 0)
-          (*results)[i].trajectory.push_back(trajectory_point(env.observations()[i]));
-    }
+    record_moves(results, env, ended, step.env_actions);
     prev_action = next_input_device;
     feature = next_feature;
     visual = next_visual;
@@ -245,10 +260,7 @@ RolloutLosses Seq2SeqAgent::rollout(sim::LowLevelEnv& env,
   }
   if (causal) {
     losses.causal = causal->loss();
-    losses.causal_transitions = causal->valid_transitions();
-    losses.causal_r2 = causal->r2();
-    losses.causal_r2_vs_copy = causal->r2_vs_copy();
-    losses.causal_mse_per_dim = causal->mse_per_dim();
+    add_causal_stats(*causal, losses.causal_stats);
     losses.total = losses.il + causal->weighted();
     if (!representations.empty()) losses.representation = torch::cat(representations, 0);
   } else {

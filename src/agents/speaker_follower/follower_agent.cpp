@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "vln/agents/causal_stats.hpp"
+#include "vln/agents/eval_scope.hpp"
 #include "vln/agents/registry.hpp"
 #include "vln/agents/speaker_follower/shared.hpp"
 #include "vln/core/error.hpp"
@@ -94,12 +95,9 @@ std::vector<std::int64_t> FollowerAgent::encode(const std::string& instruction) 
 
 std::vector<eval::AgentResult> FollowerAgent::decode_greedy(
     sim::SpeakerFollowerEnv& env, const std::vector<const data::Episode*>& episodes) {
-  torch::NoGradGuard no_grad;
-  const bool was_training = model_->is_training();
-  model_->eval();
+  EvalScope eval_mode(*model_);
   std::vector<eval::AgentResult> results;
   rollout(env, episodes, recipe::Feedback::kArgmax, /*train=*/false, &results);
-  model_->train(was_training);
   return results;
 }
 

@@ -7,6 +7,7 @@
 #include <queue>
 
 #include "vln/agents/speaker_follower/follower_agent.hpp"
+#include "vln/agents/eval_scope.hpp"
 #include "vln/core/error.hpp"
 
 namespace vln::agents {
@@ -455,9 +456,7 @@ std::vector<std::vector<RouteCandidate>> FollowerAgent::candidates(
   if (options.beam_size < 1)
     throw DataError("--beam", std::to_string(options.beam_size), "beam",
                     "expected a beam size of at least 1");
-  torch::NoGradGuard no_grad;
-  const bool was_training = model_->is_training();
-  model_->eval();
+  EvalScope eval_mode(*model_);
   const auto beam_size = static_cast<std::size_t>(options.beam_size);
   SearchContext ctx;
   std::vector<std::vector<std::int64_t>> sequences;
@@ -484,10 +483,8 @@ std::vector<std::vector<RouteCandidate>> FollowerAgent::candidates(
     return step.log_probs;
   };
   const int max_len = recipe_.max_episode_len;
-  auto out = beam ? beam_search(ctx, env, beam_size, max_len, expand, trace)
-                  : state_factored_search(ctx, env, beam_size, max_len, expand, trace);
-  model_->train(was_training);
-  return out;
+  return beam ? beam_search(ctx, env, beam_size, max_len, expand, trace)
+              : state_factored_search(ctx, env, beam_size, max_len, expand, trace);
 }
 
 }  // namespace vln::agents

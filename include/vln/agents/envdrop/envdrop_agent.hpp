@@ -30,13 +30,6 @@
 
 namespace vln::agents {
 
-/// How a rollout picks its actions.
-enum class EnvDropFeedback {
-  kTeacher,  ///< the candidate teacher's (CE accumulated)
-  kSample,   ///< sampled from the policy (A2C accumulated)
-  kArgmax,   ///< the policy's best (decoding; nothing accumulated)
-};
-
 /// One rollout's losses and counts.
 struct EnvDropRollout {
   torch::Tensor ml_loss;  ///< kTeacher: CE summed over batch and steps (not yet / B)
@@ -104,26 +97,36 @@ class EnvDropAgent : public Agent,
   /// given, receives the module's transitions. With `results`, one entry per episode with the
   /// environment's trajectory.
   EnvDropRollout rollout(sim::PanoramicEnv& env, const std::vector<const data::Episode*>& episodes,
-                         EnvDropFeedback feedback, models::CausalLoss* causal = nullptr,
+                         recipe::Feedback feedback, models::CausalLoss* causal = nullptr,
                          std::vector<eval::AgentResult>* results = nullptr);
 
   /// EnvDrop's encoding of an instruction: <BOS> words <EOS>, at most tokenizer.max_length
   /// tokens with the last forced to <EOS> when cut (ablation.empty_instruction applied).
   std::vector<std::int64_t> encode(const std::string& instruction) const;
 
+  /// One decoder step's inputs for the agents of an environment, on the device.
+  struct StepInputs {
+    torch::Tensor angle;       ///< [B, 128] angle feature of each agent's heading and elevation
+    torch::Tensor views;       ///< [B, 36, R]
+    torch::Tensor candidates;  ///< [B, K, R] (STOP's zero row at each agent's candidate count)
+    torch::Tensor padding;     ///< [B, K] bool
+    torch::Tensor environment_mask;  ///< [B, feature_dim] with environmental dropout
+  };
+  /// The rows as the rollout reads them (ablation.zero_vision and environmental dropout
+  /// applied); the beam search reads the same.
+  StepInputs step_inputs(const sim::PanoramicEnv& env) const;
+
  private:
-  struct StepInputs;
   struct RlRecord;
   struct CausalTracker;
   struct StepChoices;
   static StepChoices before_step(const sim::PanoramicEnv& env, const std::vector<int>& teacher,
                                  std::vector<int> chosen);
 
-  StepInputs step_inputs(const sim::PanoramicEnv& env) const;
   models::EncoderOutput encode_batch(const std::vector<const data::Episode*>& episodes);
   /// The chosen candidate per agent (-1 for ended agents), by `feedback`.
   std::vector<int> choose(const torch::Tensor& logits, const std::vector<int>& teacher,
-                          EnvDropFeedback feedback) const;
+                          recipe::Feedback feedback) const;
   /// Records one sampled step: log pi(a_t), H(pi_t), V(h_t) and the rewards of the transitions.
   void record_rl_step(RlRecord& rl, const models::EnvDropStep& step, const torch::Tensor& padding,
                       const StepChoices& choices, const sim::PanoramicEnv& env);
@@ -144,7 +147,7 @@ class EnvDropAgent : public Agent,
                             std::vector<torch::Tensor>& representations, StepLosses& out);
   /// A rollout of speaker-written episodes on `paths` under a fresh environmental mask.
   EnvDropRollout back_translated_rollout(const std::vector<const data::Episode*>& paths,
-                                         EnvDropFeedback feedback, models::CausalLoss* causal);
+                                         recipe::Feedback feedback, models::CausalLoss* causal);
   void add_causal_term(models::CausalLoss& causal, int rollouts, const torch::Tensor& policy_loss,
                        const std::vector<torch::Tensor>& representations, bool diagnose,
                        StepLosses& out);

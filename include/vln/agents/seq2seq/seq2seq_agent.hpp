@@ -19,10 +19,9 @@ namespace vln::agents {
 /// Loss terms of one Seq2Seq rollout. total = il + alpha * causal is what is optimised.
 struct RolloutLosses {
   torch::Tensor total, il, causal;  ///< 0-dim; each a sum over steps of per-step batch means
-  std::int64_t causal_transitions = 0;
-  /// The causal predictor's R^2 (standardised target), against the copy baseline
-  /// (h_{v,t+1} = h_{v,t}), and its MSE per dimension (~1 - R^2); NaN when undefined.
-  double causal_r2 = 0, causal_r2_vs_copy = 0, causal_mse_per_dim = 0;
+  /// What every agent logs of its module (add_causal_stats): transitions, R^2 against the
+  /// standardised target and the copy baseline, MSE per dimension, the smallest target sd.
+  nlohmann::json causal_stats = nlohmann::json::object();
   /// Rows of the learned h_v the module saw (detached; visual_projection / attended_context
   /// only, and only when asked for), for the collapse check.
   torch::Tensor representation;
