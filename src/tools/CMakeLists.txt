@@ -13,6 +13,18 @@ function(vln_add_tool name)
   install(TARGETS ${name} RUNTIME DESTINATION bin)
 endfunction()
 
+# vln_add_tool_library(NAME SOURCES ... LIBS ...): a tool's command line as a static library
+# (run_vln_<tool>(argc, argv)) that its executable and the tests driving it in-process link.
+function(vln_add_tool_library name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_library(${name} STATIC ${ARG_SOURCES})
+  target_link_libraries(${name} PUBLIC ${ARG_LIBS} PRIVATE vln_warnings vln_sanitize)
+  target_include_directories(${name} PUBLIC ${VLN_TOOLS_DIR})
+  if(TARGET CLI11::CLI11)
+    target_link_libraries(${name} PRIVATE CLI11::CLI11)
+  endif()
+endfunction()
+
 file(GLOB vln_tool_dirs LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*)
 foreach(dir ${vln_tool_dirs})
   if(IS_DIRECTORY ${dir} AND EXISTS ${dir}/CMakeLists.txt)

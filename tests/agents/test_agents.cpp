@@ -20,21 +20,12 @@ using namespace vln;
 
 namespace {
 
-std::string g_world;
 
 class AgentsTinyWorld : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_agents_tiny");
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(g_world);
-    g_world.clear();
-  }
-
   static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {
-        "data.dir=\"" + g_world + "\"", "data.features=synthetic", "model.word_embedding=16",
+        "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic", "model.word_embedding=16",
         "model.action_embedding=8",     "model.hidden=24",         "train.batch_size=8",
         "tokenizer.min_count=1",        "model.dropout=0"};
     sets.insert(sets.end(), extra.begin(), extra.end());

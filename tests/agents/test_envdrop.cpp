@@ -28,21 +28,12 @@ using namespace vln;
 
 namespace {
 
-std::string g_world;
 
 class EnvDropTinyWorld : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_envdrop_tiny");
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(g_world);
-    g_world.clear();
-  }
-
   static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {
-        "data.dir=\"" + g_world + "\"", "data.features=synthetic",  "agent.kind=envdrop",
+        "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic",  "agent.kind=envdrop",
         "model.word_embedding=16",      "model.action_embedding=8", "model.hidden=24",
         "train.batch_size=8",           "train.max_episode_len=8",  "train.optimizer=rmsprop",
         "train.weight_decay=0",         "tokenizer.min_count=1"};
@@ -356,7 +347,7 @@ TEST_F(EnvDropTinyWorld, ImitationPlusRlTrainingBeatsTheRandomAgent) {
   options.run_dir = dir;
   options.progress = false;
   EXPECT_EQ(train::train_run(r, options).iterations, 120);
-  const auto episodes = data::Dataset(g_world).load_episodes("val_seen");
+  const auto episodes = data::Dataset(vln::test::tiny_world()).load_episodes("val_seen");
   const auto decoded = decode::decode_run(dir, episodes, "last", "", "", false);
   eval::Evaluator evaluator(*decoded.graphs, episodes, "val_seen");
   const auto trained = evaluator.evaluate(decoded.results, "envdrop").summary;

@@ -32,20 +32,11 @@ using namespace vln;
 
 namespace {
 
-std::string g_world;
 
 class EnvDropSpeakerTinyWorld : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_envdrop_speaker_tiny");
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(g_world);
-    g_world.clear();
-  }
-
   static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
-    std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"",
+    std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"",
                                      "data.features=synthetic",
                                      "agent.kind=envdrop_speaker",
                                      "model.word_embedding=16",
@@ -435,7 +426,7 @@ TEST_F(EnvDropSpeakerTinyWorld, RouteMasksAreOneMaskAlongTheRouteAndTheSpeakerRe
 
 recipe::Recipe listener_recipe(std::vector<std::string> extra = {}) {
   std::vector<std::string> sets = {
-      "data.dir=\"" + g_world + "\"", "data.features=synthetic",         "agent.kind=envdrop",
+      "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic",         "agent.kind=envdrop",
       "model.word_embedding=16",      "model.action_embedding=8",        "model.hidden=24",
       "train.batch_size=4",           "train.max_episode_len=6",         "train.optimizer=rmsprop",
       "train.weight_decay=0",         "tokenizer.min_count=1",           "model.dropout=0",
@@ -496,7 +487,7 @@ TEST_F(EnvDropSpeakerTinyWorld, BackTranslationTrainsFourRolloutsAndResumesLikeA
   const auto bt =
       listener_recipe({"train.feedback=sample", "train.iters=4", "train.val_interval=2",
                        "back_translation.speaker_run=\"" + options.run_dir + "\"",
-                       "data.augmentation=\"" + g_world + "/R2R_aug_paths.json\"",
+                       "data.augmentation=\"" + vln::test::tiny_world() + "/R2R_aug_paths.json\"",
                        "model.feature_dropout=0.4", "back_translation.mask_scope=scan"});
   options.run_dir = (tmp / "whole").string();
   train::train_run(bt, options);
@@ -549,7 +540,7 @@ TEST_F(EnvDropSpeakerTinyWorld, BackTranslationStartsFromTheListenerRunAndRefuse
   auto bt = [&](std::vector<std::string> extra) {
     extra.insert(extra.end(), {"train.iters=1", "train.val_interval=1",
                                "back_translation.speaker_run=\"" + speaker + "\"",
-                               "data.augmentation=\"" + g_world + "/R2R_aug_paths.json\""});
+                               "data.augmentation=\"" + vln::test::tiny_world() + "/R2R_aug_paths.json\""});
     return listener_recipe(extra);
   };
   const auto scratch = train_records(run(bt({}), "scratch"));
@@ -629,7 +620,7 @@ TEST_F(EnvDropSpeakerTinyWorld, PragmaticRescoringOfTheListenersBeamUsesTheEnvDr
   const auto speaker = options.run_dir;
   options.run_dir = (tmp / "listener").string();
   train::train_run(listener_recipe({"train.iters=6", "train.val_interval=6"}), options);
-  const auto episodes = data::Dataset(g_world).load_episodes("val_unseen");
+  const auto episodes = data::Dataset(vln::test::tiny_world()).load_episodes("val_unseen");
   decode::PragmaticOptions pragmatic;
   pragmatic.search = {"beam", 3};
   pragmatic.speaker_run = speaker;

@@ -24,21 +24,12 @@ using namespace vln;
 
 namespace {
 
-std::string g_world;
 
 class FollowerTinyWorld : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_follower_tiny");
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(g_world);
-    g_world.clear();
-  }
-
   static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {
-        "data.dir=\"" + g_world + "\"", "data.features=synthetic", "agent.kind=follower",
+        "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic", "agent.kind=follower",
         "model.word_embedding=16",      "model.hidden=24",         "train.batch_size=8",
         "train.max_episode_len=10",     "tokenizer.min_count=1",   "model.dropout=0"};
     sets.insert(sets.end(), extra.begin(), extra.end());
@@ -369,7 +360,7 @@ TEST_F(FollowerTinyWorld, ShortTrainingLowersTheLoss) {
   ASSERT_EQ(n_last, 10);
   EXPECT_LT(last / n_last, 0.8 * (first / n_first)) << "loss did not go down";
   // The checkpoint loads back into a follower that decodes every episode of a split.
-  const auto episodes = data::Dataset(g_world).load_episodes("val_seen");
+  const auto episodes = data::Dataset(vln::test::tiny_world()).load_episodes("val_seen");
   const auto decoded = decode::decode_run(dir, episodes, "last", "", "", false);
   EXPECT_EQ(decoded.checkpoint_iteration, 60);
   ASSERT_EQ(decoded.results.size(), episodes.size());

@@ -26,10 +26,9 @@ using namespace vln;
 
 namespace {
 
-std::string g_world;
 
 recipe::Recipe make_recipe(std::vector<std::string> extra = {}) {
-  std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"",
+  std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"",
                                    "data.features=synthetic",
                                    "agent.kind=follower",
                                    "model.word_embedding=16",
@@ -55,7 +54,6 @@ Trained* g_trained = nullptr;
 class FollowerSearch : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    g_world = vln::test::build_tiny_world("vln_follower_search");
     g_trained = new Trained;
     g_trained->ws = std::make_unique<agents::Workspace>(make_recipe());
     g_trained->agent = std::make_unique<agents::FollowerAgent>(*g_trained->ws, torch::kCPU);
@@ -68,12 +66,11 @@ class FollowerSearch : public ::testing::Test {
       agent.train_step(batch, false).total.backward();
       agent.optimizer().step();
     }
-    g_trained->val = data::Dataset(g_world).load_episodes("val_seen");
+    g_trained->val = data::Dataset(vln::test::tiny_world()).load_episodes("val_seen");
   }
   static void TearDownTestSuite() {
     delete g_trained;
     g_trained = nullptr;
-    fs::remove_all(g_world);
   }
 
   static agents::FollowerAgent& agent() { return *g_trained->agent; }

@@ -22,21 +22,12 @@ using namespace vln;
 
 namespace {
 
-std::string g_world;
 
 class SpeakerTinyWorld : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_speaker_tiny");
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(g_world);
-    g_world.clear();
-  }
-
   static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
     std::vector<std::string> sets = {
-        "data.dir=\"" + g_world + "\"", "data.features=synthetic", "agent.kind=speaker",
+        "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic", "agent.kind=speaker",
         "model.word_embedding=16",      "model.hidden=32",         "train.batch_size=8",
         "tokenizer.min_count=1",        "model.dropout=0",         "train.lr=0.01"};
     sets.insert(sets.end(), extra.begin(), extra.end());

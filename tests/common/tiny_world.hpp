@@ -1,10 +1,12 @@
-// The tiny synthetic world the agent and trainer tests train on, built into a temp dir.
+// The tiny synthetic world the agent, trainer and tool tests train on: one per test process,
+// built on first use into a temp dir and removed when the process exits.
 #pragma once
 
 #include <unistd.h>
 
 #include <filesystem>
 #include <string>
+#include <system_error>
 
 #include "vln/core/log.hpp"
 #include "vln/world/builder.hpp"
@@ -23,6 +25,20 @@ inline std::string build_tiny_world(const std::string& name) {
   log::set_level(log::Level::Warn);
   world::build_world(config, dir.string());
   return dir.string();
+}
+
+/// This process's tiny world (build_tiny_world on the first call), removed at exit. Tests must
+/// not write into it.
+inline const std::string& tiny_world() {
+  struct BuiltWorld {
+    std::string dir;
+    ~BuiltWorld() {
+      std::error_code ignored;
+      std::filesystem::remove_all(dir, ignored);
+    }
+  };
+  static const BuiltWorld world{build_tiny_world("vln_tiny_world")};
+  return world.dir;
 }
 
 }  // namespace vln::test

@@ -13,74 +13,19 @@
 #include <string>
 
 #include "vln/core/error.hpp"
+#include "../common/torch_save_bytes.hpp"
 #include "vln/interop/torch_pickle.hpp"
 
 namespace fs = std::filesystem;
 using vln::interop::read_torch_save;
 using vln::interop::tensor_dict;
+using namespace vln::test::torch_save_bytes;
 
 namespace {
 
-// ---- A few pickle opcodes, as Python's pickler (protocol 2) writes them ---------------------
-std::string unicode(const std::string& s) {
-  std::string out = "X";
-  const auto n = static_cast<std::uint32_t>(s.size());
-  out.append(reinterpret_cast<const char*>(&n), 4);
-  return out + s;
-}
-std::string global(const std::string& module, const std::string& name) {
-  return "c" + module + "\n" + name + "\n";
-}
-std::string int1(int v) {
-  return std::string("K") + static_cast<char>(v);
-}
-std::string long8(std::int64_t v) {  // LONG1 of 8 bytes
-  std::string out = "\x8a\x08";
-  out.append(reinterpret_cast<const char*>(&v), 8);
-  return out;
-}
-const std::string kOrderedDict = global("collections", "OrderedDict") + ")R";
-
-// _rebuild_tensor_v2(persistent storage `key` of `count` elements, 0, (count,), (1,), False,
-// OrderedDict()).
-std::string tensor(const std::string& storage_type, const std::string& key, std::int64_t count) {
-  const std::string pid = "(" + unicode("storage") + global("torch", storage_type) + unicode(key) +
-                          unicode("cpu") + long8(count) + "N" + "tQ";
-  return global("torch._utils", "_rebuild_tensor_v2") + "(" + pid + int1(0) + long8(count) +
-         "\x85" + int1(1) + "\x85" + "\x89" + kOrderedDict + "tR";
-}
-
-// The legacy layout: magic number, protocol version, system info, the object, the storage keys,
-// then each storage's element count and bytes.
-std::string legacy_file(const std::string& object_ops, const std::vector<std::string>& keys,
-                        const std::string& storage_bytes) {
-  std::string out = "\x80\x02\x8a\x0a";
-  out += std::string("\x6c\xfc\x9c\x46\xf9\x20\x6a\xa8\x50\x19", 10) + ".";
-  out += "\x80\x02M\xe9\x03.";  // 1001
-  out += "\x80\x02}.";
-  out += "\x80\x02" + object_ops + ".";
-  out += "\x80\x02](";
-  for (const auto& k : keys) out += unicode(k);
-  out += "e.";
-  return out + storage_bytes;
-}
-
-std::string floats(const std::vector<float>& values) {
-  const std::int64_t n = static_cast<std::int64_t>(values.size());
-  std::string out(reinterpret_cast<const char*>(&n), 8);
-  out.append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(float));
-  return out;
-}
-std::string doubles(const std::vector<double>& values) {
-  const std::int64_t n = static_cast<std::int64_t>(values.size());
-  std::string out(reinterpret_cast<const char*>(&n), 8);
-  out.append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(double));
-  return out;
-}
-
 // {"w": tensor} as an OrderedDict.
 std::string state_dict(const std::string& tensor_ops) {
-  return kOrderedDict + unicode("w") + tensor_ops + "s";
+  return ordered_dict() + unicode("w") + tensor_ops + "s";
 }
 
 std::string write(const std::string& name, const std::string& bytes) {

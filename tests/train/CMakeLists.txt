@@ -10,11 +10,10 @@ if(TARGET vln_train_cli)
   vln_add_test(test_train_cli LABEL integration SOURCES test_train_cli.cpp LIBS)
   target_compile_definitions(test_train_cli PRIVATE VLN_TRAIN_BIN="$<TARGET_FILE:vln_train_cli>")
   add_dependencies(test_train_cli vln_train_cli)
-  # The signal test trains on a tiny world built by the vln_world tool.
-  if(TARGET vln_world_tool)
-    target_compile_definitions(test_train_cli PRIVATE
-      VLN_WORLD_BIN="$<TARGET_FILE:vln_world_tool>")
-    add_dependencies(test_train_cli vln_world_tool)
+  # The signal test trains on the tiny world (tests/common/tiny_world.hpp).
+  if(TARGET vln_world)
+    target_link_libraries(test_train_cli PRIVATE vln::world)
+    target_compile_definitions(test_train_cli PRIVATE VLN_WITH_WORLD=1)
   endif()
 endif()
 # The Speaker-Follower pipeline script resumes after an interruption in every stage.

@@ -23,11 +23,10 @@ using namespace vln;
 
 namespace {
 
-std::string g_world;
 
 recipe::Recipe make_recipe(const std::vector<std::string>& extra) {
   std::vector<std::string> sets = {
-      "data.dir=\"" + g_world + "\"", "data.features=synthetic", "model.word_embedding=16",
+      "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic", "model.word_embedding=16",
       "model.action_embedding=8",     "model.hidden=24",         "train.batch_size=4",
       "train.max_episode_len=6",      "tokenizer.min_count=1"};
   sets.insert(sets.end(), extra.begin(), extra.end());
@@ -76,13 +75,6 @@ std::vector<torch::Device> devices() {
 
 class Device : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_device_tiny");
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(g_world);
-    g_world.clear();
-  }
 };
 
 }  // namespace

@@ -29,7 +29,6 @@ using namespace vln;
 
 namespace {
 
-std::string g_world;
 
 std::string temp_path(const std::string& name) {
   return (fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()))).string();
@@ -63,7 +62,7 @@ Result run_train(const std::string& args) {
 // update scales with the gradient, so a sum in place of the mean would show).
 std::string common_args(int iters) {
   return std::string("--recipe ") + VLN_SOURCE_DIR + "/recipes/seq2seq_quick.json --data " +
-         g_world +
+         vln::test::tiny_world() +
          " --no-progress --set model.word_embedding=16 --set model.action_embedding=8"
          " --set model.hidden=24 --set model.dropout=0 --set train.batch_size=32"
          " --set train.feedback=teacher --set train.max_episode_len=3 --set train.optimizer=sgd"
@@ -95,13 +94,6 @@ double largest_difference(const std::vector<torch::Tensor>& a,
 
 class Distributed : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_dist_tiny");
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(g_world);
-    g_world.clear();
-  }
 };
 
 }  // namespace
@@ -143,7 +135,7 @@ TEST_F(Distributed, TwoRanksOfSixteenTrainWhatOneProcessOfThirtyTwoTrains) {
 TEST_F(Distributed, EnvDropImitationMatchesForAnyEpisodeLengths) {
   const std::string args =
       std::string("--recipe ") + VLN_SOURCE_DIR + "/recipes/envdrop_il_quick.json --data " +
-      g_world +
+      vln::test::tiny_world() +
       " --no-progress --set model.word_embedding=16 --set model.action_embedding=8"
       " --set model.hidden=24 --set model.dropout=0 --set model.feature_dropout=0"
       " --set train.batch_size=32 --set train.optimizer=sgd --set train.lr=0.02"

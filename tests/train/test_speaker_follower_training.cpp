@@ -29,7 +29,6 @@ using nlohmann::json;
 
 namespace {
 
-std::string g_world;
 
 std::vector<json> read_log(const std::string& dir) {
   std::vector<json> lines;
@@ -41,14 +40,6 @@ std::vector<json> read_log(const std::string& dir) {
 
 class SpeakerFollowerTraining : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_sf_training");
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(g_world);
-    g_world.clear();
-  }
-
   static std::string temp(const std::string& name) {
     auto dir = fs::temp_directory_path() / ("vln_sf_" + name + "_" + std::to_string(::getpid()));
     fs::remove_all(dir);
@@ -56,7 +47,7 @@ class SpeakerFollowerTraining : public ::testing::Test {
   }
 
   static recipe::Recipe recipe(const std::string& kind, std::vector<std::string> extra = {}) {
-    std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"", "data.features=synthetic",
+    std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic",
                                      "agent.kind=" + kind,          "model.word_embedding=16",
                                      "model.hidden=32",             "train.batch_size=8",
                                      "train.iters=8",               "train.val_interval=4",
@@ -114,7 +105,7 @@ TEST_F(SpeakerFollowerTraining, SpeakerRunWritesItsInstructionsAndTheirBleu) {
   ASSERT_TRUE(fs::exists(evaluated.instructions_path));
   ASSERT_TRUE(fs::exists(evaluated.r2r_path));
   // The written file scores the same as the run said (what vln_eval --instructions reads).
-  data::Dataset dataset(g_world);
+  data::Dataset dataset(vln::test::tiny_world());
   const auto episodes = dataset.load_episodes("val_unseen");
   const auto again = eval::score_instructions(
       episodes, data::read_generated_instructions(evaluated.instructions_path), "file",
@@ -128,7 +119,7 @@ TEST_F(SpeakerFollowerTraining, SpeakerRunWritesItsInstructionsAndTheirBleu) {
 
 TEST_F(SpeakerFollowerTraining, AugmentationIsOneInstructionPerPathWithProvenanceAndDeterministic) {
   const auto& dir = speaker_run();
-  const std::string paths = g_world + "/" + world::kAugPathsFile;
+  const std::string paths = vln::test::tiny_world() + "/" + world::kAugPathsFile;
   const auto out = temp("aug") + ".json";
   auto summary = decode::augment_with_speaker(dir, paths, out, "best", {}, false, false);
   const auto written = data::read_r2r(out);
@@ -153,7 +144,7 @@ TEST_F(SpeakerFollowerTraining, AugmentationIsOneInstructionPerPathWithProvenanc
 
 TEST_F(SpeakerFollowerTraining, PretrainingOnAugmentationThenFineTuningResumesExactly) {
   const auto aug = temp("aug_for_follower") + ".json";
-  decode::augment_with_speaker(speaker_run(), g_world + "/" + world::kAugPathsFile, aug, "best", {},
+  decode::augment_with_speaker(speaker_run(), vln::test::tiny_world() + "/" + world::kAugPathsFile, aug, "best", {},
                               false, false);
   const auto r = recipe("follower", {"data.augmentation=\"" + aug + "\"", "train.pretrain_iters=5"});
   const auto straight = temp("pretrain_straight"), resumed = temp("pretrain_resumed");
@@ -201,7 +192,7 @@ TEST(PragmaticChoice, LambdaWeighsTheStandardisedScores) {
 TEST_F(SpeakerFollowerTraining, PragmaticDecodingRescoresTheSearchAndChoosesLambdaElsewhere) {
   const auto follower = temp("pragmatic_follower");
   train_into(recipe("follower", {"train.iters=16", "train.val_interval=16"}), follower);
-  data::Dataset dataset(g_world);
+  data::Dataset dataset(vln::test::tiny_world());
   const auto episodes = dataset.load_episodes("val_unseen");
   decode::PragmaticOptions options;
   options.search = {"beam", 3};

@@ -13,6 +13,10 @@
 #include <string>
 #include <vector>
 
+#ifdef VLN_WITH_WORLD
+#include "../common/tiny_world.hpp"
+#endif
+
 namespace fs = std::filesystem;
 
 namespace {
@@ -118,17 +122,12 @@ std::string read_text(const std::string& path) {
 }
 }  // namespace
 
-#ifdef VLN_WORLD_BIN
+#ifdef VLN_WITH_WORLD
 // SIGTERM during training: a second trainer on the same run dir is refused while it runs; the
 // signal checkpoints the last finished iteration and exits 143; --resume then ends where an
 // uninterrupted run ends, log line for log line.
 TEST(TrainCli, SigtermCheckpointsAndResumeFinishesLikeAnUninterruptedRun) {
-  const auto world = temp_path("vln_train_cli_world");
-  fs::remove_all(world);
-  ASSERT_EQ(std::system((std::string(VLN_WORLD_BIN) + " build --preset tiny --no-progress --out " +
-                         world + " > /dev/null 2>&1")
-                            .c_str()),
-            0);
+  const std::string& world = vln::test::tiny_world();
   auto recipe = write_recipe("{}");
   const std::string common =
       "--recipe " + recipe + " --data " + world +
@@ -188,6 +187,5 @@ TEST(TrainCli, SigtermCheckpointsAndResumeFinishesLikeAnUninterruptedRun) {
   fs::remove(recipe);
   fs::remove_all(interrupted);
   fs::remove_all(straight);
-  fs::remove_all(world);
 }
-#endif  // VLN_WORLD_BIN
+#endif  // VLN_WITH_WORLD

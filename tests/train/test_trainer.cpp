@@ -31,18 +31,9 @@ using nlohmann::json;
 
 namespace {
 
-std::string g_world;
 
 class TinyWorld : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    if (g_world.empty()) g_world = vln::test::build_tiny_world("vln_train_tiny");
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(g_world);
-    g_world.clear();
-  }
-
   static std::string run_dir(const std::string& name) {
     auto dir = fs::temp_directory_path() / ("vln_train_" + name + "_" + std::to_string(::getpid()));
     fs::remove_all(dir);
@@ -51,7 +42,7 @@ class TinyWorld : public ::testing::Test {
 
   // A small, fast recipe on the tiny world.
   static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
-    std::vector<std::string> sets = {"data.dir=\"" + g_world + "\"",
+    std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"",
                                      "data.features=synthetic",
                                      "model.word_embedding=16",
                                      "model.action_embedding=8",
@@ -196,7 +187,7 @@ TEST_F(TinyWorld, ShortTrainingLowersLossAndBeatsRandomAgent) {
   EXPECT_EQ(eval_run.results_path, dir + "/results_train_last.json");
   EXPECT_FALSE(fs::exists(dir + "/results_train.json"));
   EXPECT_THROW(decode::evaluate_run(dir, "train", "/tmp/elsewhere.pt", "", "", false), DataError);
-  data::Dataset dataset(g_world);
+  data::Dataset dataset(vln::test::tiny_world());
   graph::NavGraphSet graphs(dataset.connectivity_dir());
   auto episodes = dataset.load_episodes("train");
   eval::Evaluator evaluator(graphs, episodes, "train");
@@ -739,11 +730,11 @@ TEST_F(TinyWorld, EmptySplitsAreRefusedBeforeTraining) {
   auto data = run_dir("empty_split_data");
   fs::create_directories(data);
   for (const char* split : {"R2R_train.json", "R2R_val_unseen.json"})
-    fs::copy_file(g_world + "/" + split, data + "/" + split);
+    fs::copy_file(vln::test::tiny_world() + "/" + split, data + "/" + split);
   io::write_file_atomic(data + "/R2R_val_seen.json", "[]\n");
   const std::vector<std::string> elsewhere = {
-      "data.dir=\"" + data + "\"", "data.connectivity=\"" + g_world + "/connectivity\"",
-      "data.features=\"" + g_world + "/features/synthetic.tsv\""};
+      "data.dir=\"" + data + "\"", "data.connectivity=\"" + vln::test::tiny_world() + "/connectivity\"",
+      "data.features=\"" + vln::test::tiny_world() + "/features/synthetic.tsv\""};
   auto with = [&](std::vector<std::string> extra) {
     extra.insert(extra.begin(), elsewhere.begin(), elsewhere.end());
     return recipe(extra);
@@ -820,18 +811,18 @@ std::map<std::string, std::uint64_t> file_hashes(const std::string& dir) {
 // stored in <data>/tokenizers/) every file of the world is unchanged, and the run dir keeps the
 // tokenizer, with which the run evaluates.
 TEST_F(TinyWorld, TrainingLeavesTheDatasetUnchanged) {
-  const auto before = file_hashes(g_world);
+  const auto before = file_hashes(vln::test::tiny_world());
   auto dir = run_dir("readonly_data");
   train::TrainOptions o;
   o.run_dir = dir;
   o.progress = false;
   auto r = recipe({"train.iters=4", "tokenizer.kind=sentencepiece", "tokenizer.vocab_size=60"});
   train::train_run(r, o);
-  EXPECT_EQ(file_hashes(g_world), before);
-  EXPECT_FALSE(fs::exists(g_world + "/tokenizers"));
+  EXPECT_EQ(file_hashes(vln::test::tiny_world()), before);
+  EXPECT_FALSE(fs::exists(vln::test::tiny_world() + "/tokenizers"));
   ASSERT_TRUE(fs::exists(dir + "/tokenizer.model"));
   EXPECT_NO_THROW(decode::evaluate_run(dir, "val_seen", "last", "", "", false));
-  EXPECT_EQ(file_hashes(g_world), before);
+  EXPECT_EQ(file_hashes(vln::test::tiny_world()), before);
   fs::remove_all(dir);
 }
 

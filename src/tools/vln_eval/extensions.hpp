@@ -6,6 +6,10 @@
 
 namespace vln::tools {
 
+/// What vln_eval_full adds: draw_episodes and, with the train module, the trained-run functions
+/// below. Its main and the tests that drive its command line in-process use this.
+EvalExtensions full_eval_extensions();
+
 /// Pictures of the first request.count scored episodes (split order) into request.dir.
 void draw_episodes(const DrawRequest& request, const eval::Evaluator& evaluator,
                    const eval::EvalReport& report, const std::vector<eval::AgentResult>& results,

@@ -4,12 +4,5 @@
 #include "extensions.hpp"
 
 int main(int argc, char** argv) {
-  vln::tools::EvalExtensions full;
-  full.draw = vln::tools::draw_episodes;
-#ifdef VLN_HAVE_TRAIN
-  full.run_dataset = vln::tools::trained_run_dataset;
-  full.decode = vln::tools::decode_trained_run;
-  full.describe = vln::tools::describe_trained_run;
-#endif
-  return vln::tools::run_vln_eval(argc, argv, full);
+  return vln::tools::run_vln_eval(argc, argv, vln::tools::full_eval_extensions());
 }
