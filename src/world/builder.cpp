@@ -247,6 +247,118 @@ std::string scan_id(std::uint64_t seed, std::size_t index) {
   return id + suffix;
 }
 
+namespace {
+
+// Which scan index goes to which split (0 train and val_seen, 2 val_unseen, 3 test): a seeded
+// shuffle, so splits are not index ranges.
+std::vector<int> scan_splits(const WorldConfig& config, std::size_t total) {
+  std::vector<int> split_of(total);
+  for (std::size_t i = 0; i < total; ++i)
+    split_of[i] = i < static_cast<std::size_t>(config.train_scans)                             ? 0
+                  : i < static_cast<std::size_t>(config.train_scans + config.val_unseen_scans) ? 2
+                                                                                               : 3;
+  Rng split_rng(stable_hash("splits/" + std::to_string(config.seed)));
+  split_rng.shuffle(split_of);
+  return split_of;
+}
+
+// Paths per scan and split: each split's paths spread over its scans (val_seen over train's).
+std::vector<std::array<int, 4>> path_counts(const WorldConfig& config,
+                                            const std::vector<int>& split_of) {
+  std::array<std::vector<int>, 4> per_scan_counts;
+  per_scan_counts[0] = distribute(config.train_paths, config.train_scans);
+  per_scan_counts[1] = distribute(config.val_seen_paths, config.train_scans);
+  per_scan_counts[2] = distribute(config.val_unseen_paths, config.val_unseen_scans);
+  per_scan_counts[3] = distribute(config.test_paths, config.test_scans);
+  std::vector<std::array<int, 4>> counts(split_of.size(), {0, 0, 0, 0});
+  std::array<int, 4> seen{0, 0, 0, 0};
+  for (std::size_t i = 0; i < split_of.size(); ++i) {
+    int s = split_of[i];
+    if (s == 0) {
+      counts[i][0] = per_scan_counts[0][static_cast<std::size_t>(seen[0])];
+      counts[i][1] = per_scan_counts[1][static_cast<std::size_t>(seen[0]++)];
+    } else {
+      counts[i][static_cast<std::size_t>(s)] =
+          per_scan_counts[static_cast<std::size_t>(s)][static_cast<std::size_t>(seen[s]++)];
+    }
+  }
+  return counts;
+}
+
+std::vector<ScanResult> build_scans(const WorldConfig& config, const std::string& scene_dir,
+                                    const std::vector<std::array<int, 4>>& counts) {
+  const std::size_t total = counts.size();
+  std::vector<ScanResult> results(total);
+  ProgressBar bar("world " + config.preset, static_cast<std::int64_t>(total), "scans",
+                  config.progress);
+  std::mutex bar_mutex;
+  int threads = config.threads > 0 ? config.threads : default_num_threads();
+  parallel_for(total, threads, [&](std::size_t i) {
+    results[i] = build_scan(config, i, scene_dir, counts[i]);
+    std::lock_guard<std::mutex> lock(bar_mutex);
+    bar.tick(1, results[i].scan);
+  });
+  bar.finish();
+  return results;
+}
+
+// path_ids: sequential over splits, then scans in index order; augmentation paths after every
+// split's, so no path_id collides.
+void number_paths(std::vector<ScanResult>& results) {
+  std::int64_t next_id = 1;
+  for (int s = 0; s < 4; ++s)
+    for (ScanResult& r : results)
+      for (data::R2RPath& p : r.paths[static_cast<std::size_t>(s)]) p.path_id = next_id++;
+  for (ScanResult& r : results)
+    for (data::R2RPath& p : r.aug_paths) p.path_id = next_id++;
+}
+
+BuildSummary summarise(const std::vector<ScanResult>& results) {
+  BuildSummary summary;
+  for (const ScanResult& r : results) {
+    summary.viewpoints += r.viewpoint_ids.size();
+    summary.rays += r.rays;
+    summary.train_paths += r.paths[0].size();
+    summary.val_seen_paths += r.paths[1].size();
+    summary.val_unseen_paths += r.paths[2].size();
+    summary.test_paths += r.paths[3].size();
+    summary.aug_paths += r.aug_paths.size();
+  }
+  summary.scans = results.size();
+  return summary;
+}
+
+void write_world_info(const std::string& out_dir, const WorldConfig& config,
+                      const std::vector<int>& split_of, const std::vector<ScanResult>& results,
+                      const BuildSummary& summary) {
+  nlohmann::json info;
+  info["generator"] = "vln_world";
+  info["preset"] = config.preset;
+  info["seed"] = config.seed;
+  info["feature_dim"] = config.features.dim;
+  info["feature_file"] = "features/" + config.feature_name + ".tsv";
+  info["feature_render"] = {config.camera.width, config.camera.height};
+  info["scans"] = summary.scans;
+  info["viewpoints"] = summary.viewpoints;
+  nlohmann::json split_scans = nlohmann::json::object();
+  for (int s : {0, 2, 3}) {
+    nlohmann::json list = nlohmann::json::array();
+    for (std::size_t i = 0; i < results.size(); ++i)
+      if (split_of[i] == s) list.push_back(results[i].scan);
+    split_scans[s == 0 ? "train_and_val_seen" : kSplits[s]] = list;
+  }
+  info["split_scans"] = split_scans;
+  info["paths"] = {{"train", summary.train_paths},
+                   {"val_seen", summary.val_seen_paths},
+                   {"val_unseen", summary.val_unseen_paths},
+                   {"test", summary.test_paths}};
+  info["aug_paths"] = {{"factor", config.aug_paths_factor}, {"paths", summary.aug_paths}};
+  if (config.aug_paths_factor > 0) info["aug_paths"]["file"] = kAugPathsFile;
+  io::write_file_atomic(out_dir + "/world.json", info.dump(2) + "\n");
+}
+
+}  // namespace
+
 BuildSummary build_world(const WorldConfig& config, const std::string& out_dir) {
   auto t0 = std::chrono::steady_clock::now();
   if (config.train_scans < 1 || config.val_unseen_scans < 0 || config.test_scans < 0)
@@ -261,89 +373,12 @@ BuildSummary build_world(const WorldConfig& config, const std::string& out_dir) 
 
   const std::size_t total =
       static_cast<std::size_t>(config.train_scans + config.val_unseen_scans + config.test_scans);
-  // Which scan index goes to which split: a seeded shuffle, so splits are not index ranges.
-  std::vector<int> split_of(total);
-  for (std::size_t i = 0; i < total; ++i)
-    split_of[i] = i < static_cast<std::size_t>(config.train_scans)                             ? 0
-                  : i < static_cast<std::size_t>(config.train_scans + config.val_unseen_scans) ? 2
-                                                                                               : 3;
-  Rng split_rng(stable_hash("splits/" + std::to_string(config.seed)));
-  split_rng.shuffle(split_of);
-  std::array<std::vector<int>, 4> per_scan_counts;
-  per_scan_counts[0] = distribute(config.train_paths, config.train_scans);
-  per_scan_counts[1] = distribute(config.val_seen_paths, config.train_scans);
-  per_scan_counts[2] = distribute(config.val_unseen_paths, config.val_unseen_scans);
-  per_scan_counts[3] = distribute(config.test_paths, config.test_scans);
-  std::vector<std::array<int, 4>> counts(total, {0, 0, 0, 0});
-  std::array<int, 4> seen{0, 0, 0, 0};
-  for (std::size_t i = 0; i < total; ++i) {
-    int s = split_of[i];
-    if (s == 0) {
-      counts[i][0] = per_scan_counts[0][static_cast<std::size_t>(seen[0])];
-      counts[i][1] = per_scan_counts[1][static_cast<std::size_t>(seen[0]++)];
-    } else {
-      counts[i][static_cast<std::size_t>(s)] =
-          per_scan_counts[static_cast<std::size_t>(s)][static_cast<std::size_t>(seen[s]++)];
-    }
-  }
-
-  std::vector<ScanResult> results(total);
-  ProgressBar bar("world " + config.preset, static_cast<std::int64_t>(total), "scans",
-                  config.progress);
-  std::mutex bar_mutex;
-  int threads = config.threads > 0 ? config.threads : default_num_threads();
-  parallel_for(total, threads, [&](std::size_t i) {
-    results[i] = build_scan(config, i, scene_dir, counts[i]);
-    std::lock_guard<std::mutex> lock(bar_mutex);
-    bar.tick(1, results[i].scan);
-  });
-  bar.finish();
-
-  // path_ids: sequential over splits, then scans in index order.
-  std::int64_t next_id = 1;
-  BuildSummary summary;
-  for (int s = 0; s < 4; ++s)
-    for (ScanResult& r : results)
-      for (data::R2RPath& p : r.paths[static_cast<std::size_t>(s)]) p.path_id = next_id++;
-  // Augmentation paths after every split's, so no path_id collides.
-  for (ScanResult& r : results)
-    for (data::R2RPath& p : r.aug_paths) p.path_id = next_id++;
-  for (const ScanResult& r : results) {
-    summary.viewpoints += r.viewpoint_ids.size();
-    summary.rays += r.rays;
-    summary.train_paths += r.paths[0].size();
-    summary.val_seen_paths += r.paths[1].size();
-    summary.val_unseen_paths += r.paths[2].size();
-    summary.test_paths += r.paths[3].size();
-    summary.aug_paths += r.aug_paths.size();
-  }
-  summary.scans = total;
+  const std::vector<int> split_of = scan_splits(config, total);
+  std::vector<ScanResult> results = build_scans(config, scene_dir, path_counts(config, split_of));
+  number_paths(results);
+  BuildSummary summary = summarise(results);
   write_dataset_files(out_dir, config, results);
-
-  nlohmann::json info;
-  info["generator"] = "vln_world";
-  info["preset"] = config.preset;
-  info["seed"] = config.seed;
-  info["feature_dim"] = config.features.dim;
-  info["feature_file"] = "features/" + config.feature_name + ".tsv";
-  info["feature_render"] = {config.camera.width, config.camera.height};
-  info["scans"] = total;
-  info["viewpoints"] = summary.viewpoints;
-  nlohmann::json split_scans = nlohmann::json::object();
-  for (int s : {0, 2, 3}) {
-    nlohmann::json list = nlohmann::json::array();
-    for (std::size_t i = 0; i < total; ++i)
-      if (split_of[i] == s) list.push_back(results[i].scan);
-    split_scans[s == 0 ? "train_and_val_seen" : kSplits[s]] = list;
-  }
-  info["split_scans"] = split_scans;
-  info["paths"] = {{"train", summary.train_paths},
-                   {"val_seen", summary.val_seen_paths},
-                   {"val_unseen", summary.val_unseen_paths},
-                   {"test", summary.test_paths}};
-  info["aug_paths"] = {{"factor", config.aug_paths_factor}, {"paths", summary.aug_paths}};
-  if (config.aug_paths_factor > 0) info["aug_paths"]["file"] = kAugPathsFile;
-  io::write_file_atomic(out_dir + "/world.json", info.dump(2) + "\n");
+  write_world_info(out_dir, config, split_of, results, summary);
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return summary;
 }

@@ -114,9 +114,13 @@ std::vector<graph::Panorama> connectivity_records(
   return out;
 }
 
-}  // namespace
+using BoolMatrix = std::vector<std::vector<bool>>;
 
-NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& rng) {
+// Viewpoints: one in every doorway, then dart throwing inside each room (random candidates,
+// greedy minimum separation) until its free floor area is covered at the nominal spacing;
+// fills space around furniture better than a grid.
+std::vector<Viewpoint> place_viewpoints(const HouseScene& scene, const NavConfig& config,
+                                        Rng& rng) {
   const House& house = scene.house();
   std::vector<Viewpoint> points;
   auto eye_height = [&] { return rng.uniform(config.camera_height_min, config.camera_height_max); };
@@ -128,8 +132,6 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
     v.door = d.id;
     points.push_back(v);
   }
-  // Inside rooms: dart throwing (random candidates, greedy minimum separation) until the free
-  // floor area is covered at the nominal spacing; fills space around furniture better than a grid.
   const double min_separation = config.min_separation_factor * config.spacing;
   for (const Room& room : house.rooms) {
     const Rect& r = room.bounds;
@@ -161,12 +163,14 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
       ++placed;
     }
   }
-  const std::size_t n = points.size();
-  if (std::getenv("VLN_WORLD_DEBUG")) std::fprintf(stderr, "placed %zu viewpoints\n", n);
-  VLN_CHECK(n >= 2, "house " << house.scan_id << " has " << n << " viewpoints");
+  return points;
+}
 
-  // Candidate edges: short, and every clearance ray along the segment is free.
-  std::vector<std::vector<bool>> candidate(n, std::vector<bool>(n, false));
+// Candidate edges: short, and every clearance ray along the segment is free.
+BoolMatrix candidate_edges(const HouseScene& scene, const NavConfig& config,
+                           const std::vector<Viewpoint>& points) {
+  const std::size_t n = points.size();
+  BoolMatrix candidate(n, std::vector<bool>(n, false));
   std::vector<std::pair<std::size_t, std::size_t>> pairs;
   RayBatch rays;
   std::vector<float> t_far;
@@ -195,11 +199,21 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
       candidate[pairs[p].first][pairs[p].second] = candidate[pairs[p].second][pairs[p].first] =
           true;
   }
+  return candidate;
+}
 
-  auto d = [&](std::size_t i, std::size_t j) {
-    return dist3(points[i].position, points[j].position);
-  };
-  std::vector<std::vector<bool>> edge(n, std::vector<bool>(n, false));
+double distance(const std::vector<Viewpoint>& points, std::size_t i, std::size_t j) {
+  return dist3(points[i].position, points[j].position);
+}
+
+// A Gabriel-like graph of the candidates: an edge i-j stays unless a third viewpoint k, a
+// candidate neighbour of both ends, has d_ik^2 + d_kj^2 < beta d_ij^2 (beta 1: k inside the
+// circle on i-j as diameter).
+BoolMatrix skeleton_edges(const std::vector<Viewpoint>& points, const BoolMatrix& candidate,
+                          double beta) {
+  const std::size_t n = points.size();
+  const auto d = [&](std::size_t i, std::size_t j) { return distance(points, i, j); };
+  BoolMatrix edge(n, std::vector<bool>(n, false));
   for (std::size_t i = 0; i < n; ++i)
     for (std::size_t j = i + 1; j < n; ++j) {
       if (!candidate[i][j]) continue;
@@ -207,52 +221,71 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
       bool witnessed = false;
       for (std::size_t k = 0; k < n && !witnessed; ++k)
         if (k != i && k != j && candidate[i][k] && candidate[k][j])
-          witnessed = d(i, k) * d(i, k) + d(k, j) * d(k, j) < config.gabriel_beta * dij2;
+          witnessed = d(i, k) * d(i, k) + d(k, j) * d(k, j) < beta * dij2;
       if (!witnessed) edge[i][j] = edge[j][i] = true;
     }
-  if (config.behind_neighbor_deg > 0) {
-    const double limit = geom::deg2rad(config.behind_neighbor_deg);
-    auto heading = [&](std::size_t from, std::size_t to) {
-      return geom::heading_of_direction(points[to].position[0] - points[from].position[0],
-                                        points[to].position[1] - points[from].position[1]);
-    };
-    std::vector<std::pair<std::size_t, std::size_t>> behind;
-    for (std::size_t i = 0; i < n; ++i)
-      for (std::size_t j = 0; j < n; ++j) {
-        if (!edge[i][j]) continue;
-        for (std::size_t k = 0; k < n; ++k)
-          if (k != j && edge[i][k] && edge[k][j] && d(i, k) < d(i, j) &&
-              std::abs(geom::wrap_to_pi(heading(i, j) - heading(i, k))) < limit) {
-            behind.push_back({i, j});
-            break;
-          }
-      }
-    // All at once, so the result does not depend on the order; every dropped edge keeps a
-    // path through strictly shorter edges (i -> k -> j), so no component splits.
-    for (auto [i, j] : behind) edge[i][j] = edge[j][i] = false;
-  }
-  // Connect components with the shortest unobstructed candidates, then keep the largest.
-  for (;;) {
-    UnionFind uf(n);
-    for (std::size_t i = 0; i < n; ++i)
-      for (std::size_t j = i + 1; j < n; ++j)
-        if (edge[i][j]) uf.unite(i, j);
-    double best = 1e9;
-    std::size_t bi = 0, bj = 0;
-    for (std::size_t i = 0; i < n; ++i)
-      for (std::size_t j = i + 1; j < n; ++j)
-        if (candidate[i][j] && uf.find(i) != uf.find(j) && d(i, j) < best) {
-          best = d(i, j);
-          bi = i;
-          bj = j;
+  return edge;
+}
+
+// Drops i -> j where a shorter edge i -> k heads within `limit_deg` of it and k reaches j.
+void drop_edges_behind_neighbours(const std::vector<Viewpoint>& points, double limit_deg,
+                                  BoolMatrix& edge) {
+  const std::size_t n = points.size();
+  const auto d = [&](std::size_t i, std::size_t j) { return distance(points, i, j); };
+  const double limit = geom::deg2rad(limit_deg);
+  auto heading = [&](std::size_t from, std::size_t to) {
+    return geom::heading_of_direction(points[to].position[0] - points[from].position[0],
+                                      points[to].position[1] - points[from].position[1]);
+  };
+  std::vector<std::pair<std::size_t, std::size_t>> behind;
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t j = 0; j < n; ++j) {
+      if (!edge[i][j]) continue;
+      for (std::size_t k = 0; k < n; ++k)
+        if (k != j && edge[i][k] && edge[k][j] && d(i, k) < d(i, j) &&
+            std::abs(geom::wrap_to_pi(heading(i, j) - heading(i, k))) < limit) {
+          behind.push_back({i, j});
+          break;
         }
-    if (best >= 1e9) break;
-    edge[bi][bj] = edge[bj][bi] = true;
-  }
+    }
+  // All at once, so the result does not depend on the order; every dropped edge keeps a
+  // path through strictly shorter edges (i -> k -> j), so no component splits.
+  for (auto [i, j] : behind) edge[i][j] = edge[j][i] = false;
+}
+
+UnionFind components(const BoolMatrix& edge) {
+  const std::size_t n = edge.size();
   UnionFind uf(n);
   for (std::size_t i = 0; i < n; ++i)
     for (std::size_t j = i + 1; j < n; ++j)
       if (edge[i][j]) uf.unite(i, j);
+  return uf;
+}
+
+// Joins components with the shortest unobstructed candidate between them, one at a time.
+void connect_components(const std::vector<Viewpoint>& points, const BoolMatrix& candidate,
+                        BoolMatrix& edge) {
+  const std::size_t n = points.size();
+  for (;;) {
+    UnionFind uf = components(edge);
+    double best = 1e9;
+    std::size_t bi = 0, bj = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t j = i + 1; j < n; ++j)
+        if (candidate[i][j] && uf.find(i) != uf.find(j) && distance(points, i, j) < best) {
+          best = distance(points, i, j);
+          bi = i;
+          bj = j;
+        }
+    if (best >= 1e9) return;
+    edge[bi][bj] = edge[bj][bi] = true;
+  }
+}
+
+// The viewpoints of the largest component, in index order.
+std::vector<std::size_t> largest_component(const BoolMatrix& edge) {
+  const std::size_t n = edge.size();
+  UnionFind uf = components(edge);
   std::vector<std::size_t> component_size(n, 0);
   for (std::size_t i = 0; i < n; ++i) ++component_size[uf.find(i)];
   std::size_t keep_root = static_cast<std::size_t>(
@@ -260,18 +293,39 @@ NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& 
   std::vector<std::size_t> kept;
   for (std::size_t i = 0; i < n; ++i)
     if (uf.find(i) == keep_root) kept.push_back(i);
+  return kept;
+}
 
+// The kept viewpoints, renumbered and named, with their edges and lines of sight.
+NavGraph kept_graph(const HouseScene& scene, const std::vector<Viewpoint>& points,
+                    const std::vector<std::size_t>& kept, const BoolMatrix& edge) {
+  const std::string& scan = scene.house().scan_id;
   std::vector<Viewpoint> viewpoints;
   for (std::size_t a = 0; a < kept.size(); ++a) {
     viewpoints.push_back(points[kept[a]]);
-    viewpoints.back().id = viewpoint_id(house.scan_id, a);
+    viewpoints.back().id = viewpoint_id(scan, a);
   }
-  std::vector<std::vector<bool>> unobstructed(kept.size(), std::vector<bool>(kept.size(), false));
+  BoolMatrix unobstructed(kept.size(), std::vector<bool>(kept.size(), false));
   for (std::size_t a = 0; a < kept.size(); ++a)
     for (std::size_t b = 0; b < kept.size(); ++b) unobstructed[a][b] = edge[kept[a]][kept[b]];
   std::vector<graph::Panorama> records =
       connectivity_records(viewpoints, unobstructed, line_of_sight(scene, viewpoints));
-  return NavGraph{std::move(viewpoints), graph::ScanGraph(house.scan_id, std::move(records))};
+  return NavGraph{std::move(viewpoints), graph::ScanGraph(scan, std::move(records))};
+}
+
+}  // namespace
+
+NavGraph build_nav_graph(const HouseScene& scene, const NavConfig& config, Rng& rng) {
+  const std::vector<Viewpoint> points = place_viewpoints(scene, config, rng);
+  const std::size_t n = points.size();
+  if (std::getenv("VLN_WORLD_DEBUG")) std::fprintf(stderr, "placed %zu viewpoints\n", n);
+  VLN_CHECK(n >= 2, "house " << scene.house().scan_id << " has " << n << " viewpoints");
+  const BoolMatrix candidate = candidate_edges(scene, config, points);
+  BoolMatrix edge = skeleton_edges(points, candidate, config.gabriel_beta);
+  if (config.behind_neighbor_deg > 0)
+    drop_edges_behind_neighbours(points, config.behind_neighbor_deg, edge);
+  connect_components(points, candidate, edge);
+  return kept_graph(scene, points, largest_component(edge), edge);
 }
 
 std::vector<SampledPath> sample_paths(const NavGraph& graph, std::size_t count,

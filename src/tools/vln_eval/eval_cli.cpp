@@ -256,10 +256,13 @@ int run(const Options& opt, const EvalExtensions& ext) {
   return 0;
 }
 
-}  // namespace
+// The command line's options that others refer to (excludes, needs, counts).
+struct OptionHandles {
+  CLI::Option *results = nullptr, *agent = nullptr, *out = nullptr, *jumps = nullptr,
+              *all = nullptr, *draw = nullptr, *action_space = nullptr;
+};
 
-int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
-  CLI::App app{
+constexpr const char* kDescription =
       "vln_eval - score R2R results files exactly as the official evaluation (NE, OSR, SR, SPL, "
       "TL, steps, nDTW, SDTW, CLS), run a reference agent and score it, or decode a trained run "
       "(--run) and score it.\n\n"
@@ -285,19 +288,21 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       "Two executables, one command line: vln_eval scores without loading LibTorch or OpenCV "
       "(milliseconds per call); for --run (LibTorch) and --draw (OpenCV) it hands the same "
       "arguments on to vln_eval_full, installed beside it.\n\n"
-      "Exit codes: 0 ok, 2 usage or data error, 1 internal error.",
-      "vln_eval"};
-  Options opt;
-  auto* results_opt = app.add_option("--results", opt.results_file, "results JSON file to score")
+      "Exit codes: 0 ok, 2 usage or data error, 1 internal error.";
+
+// What to score and how: results files, reference agents, the dataset, the output and pictures.
+OptionHandles add_scoring_options(CLI::App& app, Options& opt) {
+  OptionHandles h;
+  h.results = app.add_option("--results", opt.results_file, "results JSON file to score")
                           ->check(CLI::ExistingFile);
-  auto* agent_opt = app.add_option("--agent", opt.agent,
+  h.agent = app.add_option("--agent", opt.agent,
                                    "run a reference agent instead: shortest (graph shortest path), "
                                    "stop (stays at the start), random (MatterSim RandomAgent), "
                                    "teacher (the Seq2Seq low-level teacher acted out: forward = "
                                    "navigable index 1, --teacher-steps actions at most; the "
                                    "ceiling of a perfect imitator)")
                         ->check(CLI::IsMember({"shortest", "stop", "random", "teacher"}));
-  results_opt->excludes(agent_opt);
+  h.results->excludes(h.agent);
   app.add_option("--seed", opt.seed, "seed of the random agent, 0..18446744073709551615")
       ->capture_default_str();
   app.add_option("--teacher-steps", opt.teacher_steps,
@@ -306,7 +311,7 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
                  "(EnvDrop's maxAction)")
       ->check(CLI::Range(0, 1000))
       ->capture_default_str();
-  auto* action_space_opt =
+  h.action_space =
       app.add_option("--action-space", opt.action_space,
                      "action space of --agent teacher: low-level (the Seq2Seq teacher) or "
                      "panoramic (EnvDrop's candidate teacher: the next viewpoint on the shortest "
@@ -320,20 +325,20 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       ->capture_default_str();
   app.add_option("--connectivity", opt.connectivity_dir,
                  "connectivity directory (scans.txt + <scan>_connectivity.json)");
-  auto* out_opt =
+  h.out =
       app.add_option("--out", opt.out_file,
                      "write the results file here (with --run also into the run directory, unless "
                      "the checkpoint is not the run's)");
   app.add_flag("--json", opt.json, "print every aggregate and per-episode value as JSON");
-  auto* jumps_opt = app.add_flag(
+  h.jumps = app.add_flag(
       "--allow-jumps", opt.allow_jumps,
       "do not require consecutive viewpoints to be graph neighbours (SF/EnvDrop do not "
       "check)");
-  auto* all_opt =
+  h.all =
       app.add_flag("--all-instructions", opt.all_instructions,
                    "score every instruction of the split (the convention of later code bases), not "
                    "only <path_id>_0..2 as the official eval.py; the report names the rule used");
-  auto* draw_opt = app.add_option(
+  h.draw = app.add_option(
       "--draw", opt.draw_dir,
       "also draw the first --draw-count scored episodes (split order) as pictures "
       "DIR/<instr_id>.png: the graph from above, the reference path, the trajectory, "
@@ -342,6 +347,11 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
       ->check(CLI::Range(1, 100000))
       ->capture_default_str();
   app.add_option("--log-level", opt.log_level, "debug|info|warn|error|off")->capture_default_str();
+  return h;
+}
+
+// --run and how to decode it; --instructions.
+void add_run_options(CLI::App& app, Options& opt, const OptionHandles& h) {
   auto* run_opt = app.add_option("--run", opt.run_dir,
                                  "decode a trained run directory runs/NAME on --split (greedily "
                                  "unless --decode) and score it (results go into the run "
@@ -351,7 +361,7 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
                  "(results_<split>_last.json), or a checkpoint file (inside the run: "
                  "results_<split>_checkpoint_<name>.json; from elsewhere: only with --out)")
       ->needs(run_opt);
-  run_opt->excludes(results_opt)->excludes(agent_opt);
+  run_opt->excludes(h.results)->excludes(h.agent);
   auto* instructions_opt =
       app.add_option("--instructions", opt.instructions_file,
                      "score a generated-instructions file (a speaker's output) instead: BLEU "
@@ -359,7 +369,7 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
           ->check(CLI::ExistingFile);
   // Trajectory options mean nothing for instructions.
   for (CLI::Option* other :
-       {results_opt, agent_opt, run_opt, out_opt, draw_opt, jumps_opt, all_opt})
+       {h.results, h.agent, run_opt, h.out, h.draw, h.jumps, h.all})
     instructions_opt->excludes(other);
   app.add_option("--ablate", opt.ablate,
                  "with --run: decode with the view features zeroed (vision) or the instruction "
@@ -423,38 +433,51 @@ int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
                "with --decode pragmatic: the trajectory is every state the search visited, in "
                "order (what the leaderboard requires; TL is the whole search's walk)")
       ->needs(speaker_opt);
-  return vln::tools::parse_and_run(app, argc, argv, "vln_eval", [&]() -> int {
-    log::set_level(log::parse_level(opt.log_level, "--log-level"));
-    const bool have_input = !opt.results_file.empty() || !opt.agent.empty() ||
-                            !opt.run_dir.empty() || !opt.instructions_file.empty();
-    if (ext.hand_on_to_full && !opt.run_dir.empty()) exec_full(argc, argv, "--run");
-    if (ext.hand_on_to_full && !opt.draw_dir.empty()) exec_full(argc, argv, "--draw");
-    if (!opt.run_dir.empty() && !ext.decode)
-      throw DataError(opt.run_dir, "", "--run",
-                      "this build has no LibTorch (VLN_WITH_TORCH=OFF): trained runs cannot be "
-                      "decoded");
-    if (!opt.run_dir.empty()) {
-      const RunDataset trained_on = ext.run_dataset(opt.run_dir);
-      opt.run_writes_instructions = trained_on.writes_instructions;
-      if (app.count("--data") == 0) {  // a run knows its dataset: default to its recipe's
-        opt.data_dir = trained_on.data_dir;
-        if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;
-      }
+}
+
+int checked_run(const CLI::App& app, Options& opt, const OptionHandles& h,
+                const EvalExtensions& ext, int argc, char** argv) {
+  log::set_level(log::parse_level(opt.log_level, "--log-level"));
+  const bool have_input = !opt.results_file.empty() || !opt.agent.empty() ||
+                          !opt.run_dir.empty() || !opt.instructions_file.empty();
+  if (ext.hand_on_to_full && !opt.run_dir.empty()) exec_full(argc, argv, "--run");
+  if (ext.hand_on_to_full && !opt.draw_dir.empty()) exec_full(argc, argv, "--draw");
+  if (!opt.run_dir.empty() && !ext.decode)
+    throw DataError(opt.run_dir, "", "--run",
+                    "this build has no LibTorch (VLN_WITH_TORCH=OFF): trained runs cannot be "
+                    "decoded");
+  if (!opt.run_dir.empty()) {
+    const RunDataset trained_on = ext.run_dataset(opt.run_dir);
+    opt.run_writes_instructions = trained_on.writes_instructions;
+    if (app.count("--data") == 0) {  // a run knows its dataset: default to its recipe's
+      opt.data_dir = trained_on.data_dir;
+      if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;
     }
-    if (opt.decode == "pragmatic" && opt.speaker_run.empty())
-      throw DataError("--decode", "pragmatic", "--speaker",
-                      "pragmatic inference rescores with a speaker: give --speaker RUN");
-    if (app.count("--beam") > 0 && opt.decode == "greedy")
-      throw DataError("--beam", "", "beam", "applies to --decode beam|state_factored only");
-    if (action_space_opt->count() > 0 && opt.agent != "teacher")
-      throw DataError("--action-space", "", "action-space", "applies to --agent teacher only");
-    if (!have_input) {
-      std::cerr << "vln_eval: give --results FILE, --agent shortest|stop|random|teacher, --run "
-                   "DIR or --instructions FILE (see --help)\n";
-      return 2;
-    }
-    return run(opt, ext);
-  });
+  }
+  if (opt.decode == "pragmatic" && opt.speaker_run.empty())
+    throw DataError("--decode", "pragmatic", "--speaker",
+                    "pragmatic inference rescores with a speaker: give --speaker RUN");
+  if (app.count("--beam") > 0 && opt.decode == "greedy")
+    throw DataError("--beam", "", "beam", "applies to --decode beam|state_factored only");
+  if (h.action_space->count() > 0 && opt.agent != "teacher")
+    throw DataError("--action-space", "", "action-space", "applies to --agent teacher only");
+  if (!have_input) {
+    std::cerr << "vln_eval: give --results FILE, --agent shortest|stop|random|teacher, --run "
+                 "DIR or --instructions FILE (see --help)\n";
+    return 2;
+  }
+  return run(opt, ext);
+}
+
+}  // namespace
+
+int run_vln_eval(int argc, char** argv, const EvalExtensions& ext) {
+  CLI::App app{kDescription, "vln_eval"};
+  Options opt;
+  const OptionHandles handles = add_scoring_options(app, opt);
+  add_run_options(app, opt, handles);
+  return parse_and_run(app, argc, argv, "vln_eval",
+                       [&] { return checked_run(app, opt, handles, ext, argc, argv); });
 }
 
 }  // namespace vln::tools
