@@ -49,7 +49,6 @@ endif()
 
 # ---- Third-party packages (all Debian; scripts/setup.sh installs them) ----------------------
 find_package(Threads REQUIRED)
-find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.9 REQUIRED)
 find_package(Boost 1.74 REQUIRED)          # header-only Boost.Graph
 find_package(CLI11 QUIET CONFIG)

@@ -30,7 +30,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   clang lld                                # the builds: clang + lld with a precompiled LibTorch header
   libtorch-dev libgloo-dev libopenblas-dev            # OpenBLAS: without it LibTorch uses the reference BLAS (~20x slower)
-  libembree-dev libopencv-dev libeigen3-dev nlohmann-json3-dev
+  libembree-dev libopencv-dev nlohmann-json3-dev
   libsentencepiece-dev libboost-graph-dev libcli11-dev libxxhash-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libfuzzer-14-dev libclang-rt-14-dev      # the fuzz step of --test (libFuzzer, ASan, UBSan)

@@ -41,7 +41,8 @@ std::optional<std::pair<torch::Tensor, torch::Tensor>> recipe_word_vectors(const
   const auto vocab = static_cast<std::int64_t>(read.found.size());
   auto vectors = torch::from_blob(read.values.data(), {vocab, read.dim}, torch::kFloat).clone();
   auto found = torch::zeros({vocab}, torch::kBool);
-  for (std::int64_t i = 0; i < vocab; ++i) found[i] = static_cast<bool>(read.found[static_cast<std::size_t>(i)]);
+  for (std::int64_t i = 0; i < vocab; ++i)
+    found[i] = static_cast<bool>(read.found[static_cast<std::size_t>(i)]);
   return std::make_pair(vectors, found);
 }
 

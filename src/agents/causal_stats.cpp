@@ -4,8 +4,8 @@
 
 namespace vln::agents {
 
-models::CausalModule learned_target_module(const recipe::Recipe& recipe, int visual_dim, int action_dim,
-                                           torch::Device device) {
+models::CausalModule learned_target_module(const recipe::Recipe& recipe, int visual_dim,
+                                           int action_dim, torch::Device device) {
   if (!recipe.causal) return models::CausalModule(nullptr);
   models::CausalModuleConfig c;
   c.visual_dim = c.target_dim = visual_dim;

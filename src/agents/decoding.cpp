@@ -32,9 +32,10 @@ std::vector<eval::AgentResult> decode_episodes(agents::Agent& agent,
 }
 
 data::GeneratedInstructions describe_episodes(agents::Agent& speaker,
-                                        const std::vector<data::Episode>& episodes,
-                                        std::size_t batch_size,
-                                        const agents::DecodeOptions& options, ProgressBar* bar) {
+                                              const std::vector<data::Episode>& episodes,
+                                              std::size_t batch_size,
+                                              const agents::DecodeOptions& options,
+                                              ProgressBar* bar) {
   data::GeneratedInstructions out;
   out.reserve(episodes.size());
   for (std::size_t begin = 0; begin < episodes.size(); begin += batch_size) {

@@ -31,29 +31,46 @@ std::vector<AgentKind> built_in() {
                  {CausalAttachment::kInputFeature, CausalAttachment::kAttendedContext},
                  {CausalAttachment::kInputFeature, CausalAttachment::kVisualProjection,
                   CausalAttachment::kAttendedContext},
-                 true, all, false, Produces::kRoutes});
-  out.push_back({"follower", "Speaker-Follower's panoramic follower (Fried et al. 2018)",
+                 true,
+                 all,
+                 false,
+                 Produces::kRoutes});
+  out.push_back({"follower",
+                 "Speaker-Follower's panoramic follower (Fried et al. 2018)",
                  factory<FollowerAgent>(),
                  {CausalAttachment::kAttendedView, CausalAttachment::kCandidate},
                  {CausalAttachment::kVisualProjection},
-                 true, all, false, Produces::kRoutes});
+                 true,
+                 all,
+                 false,
+                 Produces::kRoutes});
   out.push_back({"speaker",
                  "Speaker-Follower's speaker: writes an instruction for a route (BLEU)",
                  factory<SpeakerAgent>(),
                  {CausalAttachment::kAttendedView},
                  {},
-                 false, {}, false, Produces::kInstructions});
-  out.push_back({"envdrop", "EnvDrop's listener (Tan et al. 2019): IL or IL + A2C",
+                 false,
+                 {},
+                 false,
+                 Produces::kInstructions});
+  out.push_back({"envdrop",
+                 "EnvDrop's listener (Tan et al. 2019): IL or IL + A2C",
                  factory<EnvDropAgent>(),
                  {CausalAttachment::kAttendedView, CausalAttachment::kCandidate},
                  {CausalAttachment::kVisualProjection},
-                 true, {Feedback::kTeacher, Feedback::kSample}, true, Produces::kRoutes});
+                 true,
+                 {Feedback::kTeacher, Feedback::kSample},
+                 true,
+                 Produces::kRoutes});
   out.push_back({"envdrop_speaker",
                  "EnvDrop's speaker: two bidirectional LSTMs over the route (BLEU)",
                  factory<EnvDropSpeakerAgent>(),
                  {CausalAttachment::kAttendedView},
                  {},
-                 false, {}, false, Produces::kInstructions});
+                 false,
+                 {},
+                 false,
+                 Produces::kInstructions});
   return out;
 }
 
@@ -77,10 +94,13 @@ std::string names() {
 
 }  // namespace
 
-const std::vector<AgentKind>& agent_kinds() { return table(); }
+const std::vector<AgentKind>& agent_kinds() {
+  return table();
+}
 
 void register_agent(AgentKind kind) {
-  for (const auto& k : table()) VLN_CHECK(k.name != kind.name, "agent.kind " << kind.name << " twice");
+  for (const auto& k : table())
+    VLN_CHECK(k.name != kind.name, "agent.kind " << kind.name << " twice");
   table().push_back(std::move(kind));
 }
 
@@ -91,7 +111,9 @@ const AgentKind& agent_kind(const Recipe& recipe) {
                      "unknown agent \"" + recipe.agent_kind + "\" (registered: " + names() + ")");
 }
 
-void check_recipe(const Recipe& recipe) { check_recipe(recipe, agent_kind(recipe).name); }
+void check_recipe(const Recipe& recipe) {
+  check_recipe(recipe, agent_kind(recipe).name);
+}
 
 void check_recipe(const Recipe& recipe, const std::string& name) {
   const auto found = std::find_if(table().begin(), table().end(),
@@ -103,8 +125,8 @@ void check_recipe(const Recipe& recipe, const std::string& name) {
     throw recipe_error(recipe, "model.visual_projection",
                        "agent.kind " + kind.name + " has no visual projection (set 0)");
   const auto& accepted = projected ? kind.projected_attachments : kind.attachments;
-  if (recipe.causal && std::find(accepted.begin(), accepted.end(), recipe.causal_attach) ==
-                           accepted.end())
+  if (recipe.causal &&
+      std::find(accepted.begin(), accepted.end(), recipe.causal_attach) == accepted.end())
     throw recipe_error(recipe, "causal.attach",
                        "agent.kind " + kind.name + " attaches the module to " +
                            quoted_list(accepted) +
@@ -117,8 +139,9 @@ void check_recipe(const Recipe& recipe, const std::string& name) {
                            ", got \"" + recipe::to_string(recipe.feedback) + "\"");
   if (recipe.back_translation.enabled() && !kind.back_translation)
     throw recipe_error(recipe, "back_translation.speaker_run",
-                       "agent.kind " + kind.name + " takes no part in back-translation as the "
-                       "listener");
+                       "agent.kind " + kind.name +
+                           " takes no part in back-translation as the "
+                           "listener");
 }
 
 std::string agent_kinds_markdown() {

@@ -2,7 +2,8 @@
 
 namespace vln::agents {
 
-SpeakerDecodingRule speaker_decoding_rule(const recipe::Recipe& recipe, const data::Tokenizer& tokenizer,
+SpeakerDecodingRule speaker_decoding_rule(const recipe::Recipe& recipe,
+                                          const data::Tokenizer& tokenizer,
                                           SpeakerCodeBase code_base) {
   SpeakerDecodingRule rule;
   if (recipe.speaker_rule == recipe::SpeakerRule::kStrict) {
@@ -32,9 +33,9 @@ void require_start_token(const recipe::Recipe& recipe, const data::Tokenizer& to
                          const std::string& kind) {
   if (tokenizer.has_start_token()) return;
   throw recipe::recipe_error(recipe, "tokenizer.convention",
-                     "agent.kind " + kind + " feeds a start token, and a \"" +
-                         data::to_string(recipe.tokenizer_convention) +
-                         "\" vocabulary has none (MatterSim's serves Seq2Seq only)");
+                             "agent.kind " + kind + " feeds a start token, and a \"" +
+                                 data::to_string(recipe.tokenizer_convention) +
+                                 "\" vocabulary has none (MatterSim's serves Seq2Seq only)");
 }
 
 }  // namespace vln::agents

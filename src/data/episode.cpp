@@ -87,11 +87,9 @@ class R2RFormat {
   explicit R2RFormat(std::vector<R2RPath>& out) : out_(out) {}
 
   int field(const std::string& key) const {
-    static const char* const names[] = {"path_id", "scan", "path", "heading", "distance",
-                                        "instructions"};
-    for (int i = 0; i < 6; ++i)
-      if (key == names[i]) return i;
-    return -1;
+    static const char* const names[] = {"path_id", "scan",     "path",
+                                        "heading", "distance", "instructions"};
+    return json::field_index(key, names);
   }
   unsigned required() const {
     return bit(kPathId) | bit(kScan) | bit(kPath) | bit(kHeading) | bit(kInstructions);
@@ -223,6 +221,21 @@ std::vector<Episode> expand_episodes(const std::vector<R2RPath>& paths) {
       e.instruction = p.instructions[k];
       out.push_back(std::move(e));
     }
+  }
+  return out;
+}
+
+std::vector<Episode> route_episodes(const std::vector<R2RPath>& paths, const std::string& suffix) {
+  std::vector<Episode> out;
+  out.reserve(paths.size());
+  for (const auto& p : paths) {
+    Episode e;
+    e.instr_id = std::to_string(p.path_id) + "_" + suffix;
+    e.path_id = p.path_id;
+    e.scan = p.scan;
+    e.path = p.path;
+    e.heading = p.heading;
+    out.push_back(std::move(e));
   }
   return out;
 }

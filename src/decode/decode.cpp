@@ -1,32 +1,30 @@
 #include "vln/decode/decode.hpp"
-#include "vln/agents/decoding.hpp"
-#include "vln/train/run_dir.hpp"
 
 #include <algorithm>
 
-#include "vln/recipe/recipe.hpp"
+#include "vln/agents/decoding.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/data/dataset.hpp"
-#include "vln/eval/results.hpp"
-#include "vln/train/checkpoint.hpp"
-#include "vln/train/runtime.hpp"
 #include "vln/decode/speaker_run.hpp"
+#include "vln/eval/results.hpp"
+#include "vln/recipe/recipe.hpp"
+#include "vln/train/checkpoint.hpp"
+#include "vln/train/run_dir.hpp"
+#include "vln/train/runtime.hpp"
 
 namespace vln::decode {
 
+using agents::decode_episodes;
 using train::load_run;
 using train::LoadedRun;
-using agents::decode_episodes;
 
+using nlohmann::json;
 using recipe::load_recipe;
 using recipe::Recipe;
-using nlohmann::json;
 
-namespace {
-
-}  // namespace
+namespace {}  // namespace
 
 DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episode>& episodes,
                       const std::string& checkpoint, const std::string& data_dir,
@@ -54,8 +52,8 @@ DecodedRun decode_run(const std::string& run_dir, const std::vector<data::Episod
   out.checkpoint_iteration = run.checkpoint_iteration;
   out.batch_size = batch_size;
   ProgressBar bar("decode", static_cast<std::int64_t>(episodes.size()), "episodes", progress);
-  out.results = decode_episodes(*run.agent, episodes, static_cast<std::size_t>(batch_size), &bar,
-                                decoding);
+  out.results =
+      decode_episodes(*run.agent, episodes, static_cast<std::size_t>(batch_size), &bar, decoding);
   bar.finish();
   out.graphs = run.workspace->graphs;
   return out;

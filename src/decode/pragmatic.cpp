@@ -1,5 +1,4 @@
 #include "vln/decode/pragmatic.hpp"
-#include "vln/train/run_dir.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -13,9 +12,10 @@
 #include "vln/core/log.hpp"
 #include "vln/core/progress.hpp"
 #include "vln/data/dataset.hpp"
+#include "vln/decode/speaker_run.hpp"
 #include "vln/eval/metrics.hpp"
 #include "vln/eval/results.hpp"
-#include "vln/decode/speaker_run.hpp"
+#include "vln/train/run_dir.hpp"
 
 namespace vln::decode {
 
@@ -195,9 +195,10 @@ PragmaticDecode decode_pragmatic(const std::string& run_dir, const std::string& 
   auto* proposer = follower_run.agent->route_proposer();
   auto* scorer = speaker_run.agent->route_scorer();
   if (!proposer)
-    throw DataError(run_dir, "", "--run",
-                    "pragmatic inference needs a listener whose search proposes routes; agent.kind " +
-                        follower_run.agent->kind() + " has none");
+    throw DataError(
+        run_dir, "", "--run",
+        "pragmatic inference needs a listener whose search proposes routes; agent.kind " +
+            follower_run.agent->kind() + " has none");
   if (!scorer)
     throw DataError(options.speaker_run, "", "--speaker",
                     "pragmatic inference needs a speaker that scores routes; agent.kind " +

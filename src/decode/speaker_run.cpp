@@ -1,11 +1,10 @@
-#include "vln/agents/registry.hpp"
-#include "vln/agents/decoding.hpp"
-#include "vln/train/run_dir.hpp"
 #include "vln/decode/speaker_run.hpp"
 
 #include <algorithm>
 #include <set>
 
+#include "vln/agents/decoding.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
@@ -13,15 +12,16 @@
 #include "vln/eval/bleu.hpp"
 #include "vln/train/checkpoint.hpp"
 #include "vln/train/provenance.hpp"
+#include "vln/train/run_dir.hpp"
 #include "vln/train/runtime.hpp"
 
 namespace vln::decode {
 
-using train::load_run;
-using train::LoadedRun;
 using agents::describe_episodes;
 using agents::one_episode_per_path;
 using train::git_revision;
+using train::load_run;
+using train::LoadedRun;
 
 using nlohmann::json;
 
@@ -30,28 +30,12 @@ namespace {
 void require_speaker(const agents::Agent& agent, const std::string& run_dir) {
   if (agent.produces() != agents::Produces::kInstructions)
     throw DataError(run_dir, "", "--speaker",
-                    "is a " + agent.kind() + " run; instructions come from a speaker run "
-                    "(agent.kind speaker)");
-}
-
-// An episode per path with no instruction: what the speaker describes.
-std::vector<data::Episode> route_episodes(const std::vector<data::R2RPath>& paths) {
-  std::vector<data::Episode> out;
-  out.reserve(paths.size());
-  for (const auto& p : paths) {
-    data::Episode e;
-    e.instr_id = std::to_string(p.path_id) + "_0";
-    e.path_id = p.path_id;
-    e.scan = p.scan;
-    e.path = p.path;
-    e.heading = p.heading;
-    out.push_back(std::move(e));
-  }
-  return out;
+                    "is a " + agent.kind() +
+                        " run; instructions come from a speaker run "
+                        "(agent.kind speaker)");
 }
 
 }  // namespace
-
 
 SpeakerEvaluation evaluate_speaker_run(const std::string& run_dir, const std::string& split,
                                        const std::string& checkpoint, const std::string& data_dir,
@@ -82,7 +66,8 @@ SpeakerEvaluation evaluate_speaker_run(const std::string& run_dir, const std::st
   data::save_generated_instructions(out.instructions_path, generated);
   data::save_generated_as_r2r(out.r2r_path, data::read_r2r(split_file), generated,
                               out.instructions_path, split_file);
-  const auto score = eval::score_instructions(episodes, generated, out.instructions_path, split_file);
+  const auto score =
+      eval::score_instructions(episodes, generated, out.instructions_path, split_file);
   out.bleu = 100 * score.bleu.bleu;
   out.unpenalized_bleu = 100 * score.bleu.unpenalized_bleu;
   out.paths_scored = static_cast<std::int64_t>(score.paths_scored);
@@ -93,10 +78,8 @@ SpeakerEvaluation evaluate_speaker_run(const std::string& run_dir, const std::st
   return out;
 }
 
-AugmentationSummary augment_with_speaker(const std::string& run_dir,
-                                         const std::string& paths_file,
-                                         const std::string& out_path,
-                                         const std::string& checkpoint,
+AugmentationSummary augment_with_speaker(const std::string& run_dir, const std::string& paths_file,
+                                         const std::string& out_path, const std::string& checkpoint,
                                          const agents::DecodeOptions& options, bool overwrite,
                                          bool progress) {
   if (!overwrite && io::exists(out_path))
@@ -105,11 +88,11 @@ AugmentationSummary augment_with_speaker(const std::string& run_dir,
   if (paths.empty()) throw DataError(paths_file, "", "--paths", "no paths in the file");
   LoadedRun run = load_run(run_dir, checkpoint);
   require_speaker(*run.agent, run_dir);
-  const auto routes = route_episodes(paths);
+  const auto routes = data::route_episodes(paths, "0");
   ProgressBar bar("augment", static_cast<std::int64_t>(routes.size()), "paths", progress);
   const auto generated =
-      describe_episodes(*run.agent, routes, static_cast<std::size_t>(run.workspace->recipe.batch_size),
-                        options, &bar);
+      describe_episodes(*run.agent, routes,
+                        static_cast<std::size_t>(run.workspace->recipe.batch_size), options, &bar);
   bar.finish();
   AugmentationSummary out;
   out.paths = static_cast<std::int64_t>(paths.size());

@@ -25,8 +25,8 @@ double sample_sd(const std::vector<double>& values) {
 }
 
 Interval t_interval(const std::vector<double>& values, double level) {
-  VLN_CHECK(values.size() >= 2 && level > 0 && level < 1,
-            values.size() << " values, level " << level);
+  VLN_CHECK(values.size() >= 2 && level > 0 && level < 1, values.size()
+                                                              << " values, level " << level);
   const double n = static_cast<double>(values.size());
   const boost::math::students_t t(n - 1);
   const double half = boost::math::quantile(boost::math::complement(t, (1 - level) / 2)) *
@@ -35,8 +35,7 @@ Interval t_interval(const std::vector<double>& values, double level) {
   return {m - half, m + half};
 }
 
-std::vector<double> paired_differences(const std::vector<double>& a,
-                                       const std::vector<double>& b) {
+std::vector<double> paired_differences(const std::vector<double>& a, const std::vector<double>& b) {
   VLN_CHECK(a.size() == b.size(), a.size() << " vs " << b.size() << " paired values");
   std::vector<double> out;
   out.reserve(a.size());

@@ -1,1 +1,1 @@
-vln_add_module(geom SOURCES angles.cpp PUBLIC_DEPS vln::core Eigen3::Eigen)
+vln_add_module(geom SOURCES angles.cpp PUBLIC_DEPS vln::core)

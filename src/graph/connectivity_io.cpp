@@ -95,11 +95,9 @@ class ConnectivityFormat {
   explicit ConnectivityFormat(std::vector<Panorama>& out) : out_(out) {}
 
   int field(const std::string& key) const {
-    static const char* const names[] = {"image_id", "pose", "included", "visible",
-                                        "unobstructed", "height"};
-    for (int i = 0; i < 6; ++i)
-      if (key == names[i]) return i;
-    return -1;
+    static const char* const names[] = {"image_id", "pose",         "included",
+                                        "visible",  "unobstructed", "height"};
+    return json::field_index(key, names);
   }
   unsigned required() const {
     return bit(kImageId) | bit(kPose) | bit(kIncluded) | bit(kVisible) | bit(kUnobstructed);

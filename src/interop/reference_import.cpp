@@ -1,33 +1,34 @@
 #include "vln/interop/reference_import.hpp"
-#include "vln/train/run_dir.hpp"
 
 #include <algorithm>
 #include <filesystem>
 #include <map>
+#include <memory>
 #include <set>
 #include <sstream>
 
 #include "vln/agents/agent.hpp"
 #include "vln/agents/registry.hpp"
-#include "vln/recipe/recipe.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/hash.hpp"
 #include "vln/core/io.hpp"
 #include "vln/core/log.hpp"
+#include "vln/interop/torch_pickle.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/train/checkpoint.hpp"
 #include "vln/train/provenance.hpp"
+#include "vln/train/run_dir.hpp"
 #include "vln/train/runtime.hpp"
-#include "vln/interop/torch_pickle.hpp"
 
 namespace vln::interop {
 
+using train::CheckpointState;
+using train::configure_runtime;
 using train::load_run;
 using train::LoadedRun;
 using train::parse_device;
-using train::configure_runtime;
 using train::run_origin;
-using train::CheckpointState;
 using train::save_checkpoint;
 
 using nlohmann::json;
@@ -251,16 +252,32 @@ agents::ReferenceLayout importable_layout(const ImportOptions& options, agents::
                         ", not " + options.from);
   return layout;
 }
+
+// The recipe's agent, built for an import, with its reference layout checked against it.
+struct ImportTarget {
+  std::unique_ptr<agents::Workspace> workspace;
+  std::unique_ptr<agents::Agent> agent;
+  agents::ReferenceLayout layout;
+  agents::ReferenceWeights* weights = nullptr;
+};
+
+ImportTarget import_target(const ImportOptions& options) {
+  ImportTarget t;
+  const auto recipe = import_recipe(options);
+  t.workspace = std::make_unique<agents::Workspace>(recipe);
+  t.agent = agents::make_agent(*t.workspace, parse_device(recipe));
+  t.layout = importable_layout(options, *t.agent);
+  t.weights = t.agent->reference_weights();
+  check_architecture(options, *t.agent, *t.weights, t.layout);
+  return t;
+}
+
 }  // namespace
 
 json reference_shapes(const ImportOptions& options) {
-  const auto recipe = import_recipe(options);
-  agents::Workspace ws(recipe);
-  auto agent = agents::make_agent(ws, parse_device(recipe));
-  const auto layout = importable_layout(options, *agent);
-  auto& weights = *agent->reference_weights();
-  check_architecture(options, *agent, weights, layout);
-  auto ours = weights.reference_module().named_parameters();
+  const ImportTarget target = import_target(options);
+  const auto& layout = target.layout;
+  auto ours = target.weights->reference_module().named_parameters();
   json out = json::object();
   for (const auto& n : layout.names) {
     const auto dot = n.reference.find('.');
@@ -273,16 +290,11 @@ json reference_shapes(const ImportOptions& options) {
 void import_reference(const ImportOptions& options) {
   if (io::exists(options.out_dir + "/checkpoints/last.pt"))
     throw DataError(options.out_dir, "", "--out", "already holds a run; choose another --out");
-  const auto recipe = import_recipe(options);
-  agents::Workspace ws(recipe);
-  auto agent = agents::make_agent(ws, parse_device(recipe));
-  const auto layout = importable_layout(options, *agent);
-  auto& weights = *agent->reference_weights();
-  check_architecture(options, *agent, weights, layout);
+  ImportTarget target = import_target(options);
   std::int64_t iteration = 0;
-  const auto reference = read_reference(options, layout, iteration);
-  copy_tensors(options, ws, weights, layout, reference);
-  write_run(options, ws, *agent, iteration);
+  const auto reference = read_reference(options, target.layout, iteration);
+  copy_tensors(options, *target.workspace, *target.weights, target.layout, reference);
+  write_run(options, *target.workspace, *target.agent, iteration);
   VLN_INFO("imported " << reference.size() << " reference tensors into " << options.out_dir);
 }
 

@@ -476,15 +476,13 @@ void check_back_translation(const Recipe& r) {
           "environmental dropout masks the visual features: set data.features");
 }
 
-Recipe to_struct(const json& doc, const std::string& source,
-                 const std::map<std::string, std::string>& set_by) {
+// The schema-checked document's values into the struct (enums parsed, train.seed >= 0).
+Recipe read_values(const json& doc, const std::string& source,
+                   const std::map<std::string, std::string>& set_by) {
   Recipe r;
   r.resolved = doc;
   r.source = source;
   r.set_by = set_by;
-  auto require = [&r](bool ok, const char* key, const std::string& problem) {
-    if (!ok) throw recipe_error(r, key, problem);
-  };
   r.name = doc["name"];
   r.agent_kind = doc["agent"]["kind"];
   const auto& d = doc["data"];
@@ -541,14 +539,22 @@ Recipe to_struct(const json& doc, const std::string& source,
   const auto& bt = doc["back_translation"];
   r.back_translation.speaker_run = bt["speaker_run"];
   r.back_translation.listener_run = bt["listener_run"];
-  r.back_translation.mask_scope = enum_at<MaskScope>(bt["mask_scope"], "back_translation.mask_scope");
+  r.back_translation.mask_scope =
+      enum_at<MaskScope>(bt["mask_scope"], "back_translation.mask_scope");
   r.back_translation.real_ml_weight = bt["real_ml_weight"];
   r.back_translation.augmented_ml_weight = bt["augmented_ml_weight"];
   r.zero_vision = doc["ablation"]["zero_vision"];
   r.empty_instruction = doc["ablation"]["empty_instruction"];
-
-  require(seed >= 0, "train.seed", "expected >= 0");
+  if (seed < 0) throw recipe_error(r, "train.seed", "expected >= 0");
   r.seed = static_cast<std::uint64_t>(seed);
+  return r;
+}
+
+// Ranges and the combinations every agent shares (an agent's own: agents::check_recipe).
+void check_values(const Recipe& r) {
+  auto require = [&r](bool ok, const char* key, const std::string& problem) {
+    if (!ok) throw recipe_error(r, key, problem);
+  };
   require(r.batch_size >= 1, "train.batch_size", "expected >= 1");
   require(r.iters >= 0, "train.iters", "expected >= 0");
   require(r.pretrain_iters >= 0 && r.pretrain_iters <= r.iters, "train.pretrain_iters",
@@ -589,8 +595,7 @@ Recipe to_struct(const json& doc, const std::string& source,
           "the reference conventions place a word vocabulary's start token: they need "
           "tokenizer.kind \"word\"");
   require(r.min_count >= 1, "tokenizer.min_count", "expected >= 1");
-  require(words || r.vocab_size >= 8, "tokenizer.vocab_size",
-          "expected >= 8 for sentencepiece");
+  require(words || r.vocab_size >= 8, "tokenizer.vocab_size", "expected >= 8 for sentencepiece");
   require(r.max_train_episodes >= 0, "data.max_train_episodes", "expected >= 0");
   require(r.max_val_episodes >= 0, "data.max_val_episodes", "expected >= 0");
   require(!r.data_dir.empty(), "data.dir", "expected a dataset directory");
@@ -600,20 +605,44 @@ Recipe to_struct(const json& doc, const std::string& source,
           "the causal module predicts the next view feature, so it needs data.features "
           "(no-vision mode has none)");
   check_back_translation(r);
+}
+
+Recipe to_struct(const json& doc, const std::string& source,
+                 const std::map<std::string, std::string>& set_by) {
+  Recipe r = read_values(doc, source, set_by);
+  check_values(r);
   return r;
 }
 
 }  // namespace
 
-std::string to_string(TokenizerKind v) { return name_at("tokenizer.kind", static_cast<int>(v)); }
-std::string to_string(data::VocabularyConvention v) { return data::to_string(v); }
-std::string to_string(SpeakerRule v) { return name_at("decode.speaker_rule", static_cast<int>(v)); }
-std::string to_string(Subout v) { return name_at("model.subout", static_cast<int>(v)); }
-std::string to_string(CausalAttachment v) { return name_at("causal.attach", static_cast<int>(v)); }
-std::string to_string(CausalTarget v) { return name_at("causal.target", static_cast<int>(v)); }
-std::string to_string(Feedback v) { return name_at("train.feedback", static_cast<int>(v)); }
-std::string to_string(Optimizer v) { return name_at("train.optimizer", static_cast<int>(v)); }
-std::string to_string(LrSchedule v) { return name_at("train.lr_schedule", static_cast<int>(v)); }
+std::string to_string(TokenizerKind v) {
+  return name_at("tokenizer.kind", static_cast<int>(v));
+}
+std::string to_string(data::VocabularyConvention v) {
+  return data::to_string(v);
+}
+std::string to_string(SpeakerRule v) {
+  return name_at("decode.speaker_rule", static_cast<int>(v));
+}
+std::string to_string(Subout v) {
+  return name_at("model.subout", static_cast<int>(v));
+}
+std::string to_string(CausalAttachment v) {
+  return name_at("causal.attach", static_cast<int>(v));
+}
+std::string to_string(CausalTarget v) {
+  return name_at("causal.target", static_cast<int>(v));
+}
+std::string to_string(Feedback v) {
+  return name_at("train.feedback", static_cast<int>(v));
+}
+std::string to_string(Optimizer v) {
+  return name_at("train.optimizer", static_cast<int>(v));
+}
+std::string to_string(LrSchedule v) {
+  return name_at("train.lr_schedule", static_cast<int>(v));
+}
 std::string to_string(MaskScope v) {
   return name_at("back_translation.mask_scope", static_cast<int>(v));
 }

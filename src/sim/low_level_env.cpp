@@ -7,7 +7,7 @@
 namespace vln::sim {
 
 LowLevelEnv::LowLevelEnv(std::shared_ptr<const NavigableCache> cache,
-                   const data::FeatureStore* features, std::size_t capacity)
+                         const data::FeatureStore* features, std::size_t capacity)
     : cache_(cache), features_(features), sim_(cache, capacity) {}
 
 void LowLevelEnv::reset(const std::vector<const data::Episode*>& episodes) {
@@ -39,8 +39,7 @@ void LowLevelEnv::observe(std::size_t i) {
   o.elevation = state.elevation;
   o.view_index = state.viewIndex;
   o.navigable_count = static_cast<int>(state.navigableLocations.size());
-  o.teacher_action =
-      static_cast<std::int64_t>(teacher_action(graph, state, goal_ix_[i]).action);
+  o.teacher_action = static_cast<std::int64_t>(teacher_action(graph, state, goal_ix_[i]).action);
   o.distance_to_goal = graph.distance(o.ix, goal_ix_[i]);
   if (features_) {
     if (moved) panorama_features_[i] = features_->at(o.scan, o.viewpoint);

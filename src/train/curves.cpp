@@ -132,8 +132,8 @@ std::vector<viz::Chart> training_charts(LoggedCurves& curves) {
                       {series}});
   }
   if (!curves.diagnostics.empty()) {
-    viz::Chart chart{"causal module: fit (train, trailing mean) and gradient ratio", "iteration",
-                     "", {}};
+    viz::Chart chart{
+        "causal module: fit (train, trailing mean) and gradient ratio", "iteration", "", {}};
     for (const auto& [key, label] : kDiagnosticKeys) {
       auto it = curves.diagnostics.find(key);
       if (it == curves.diagnostics.end()) continue;

@@ -8,8 +8,8 @@
 
 namespace vln::train {
 
-using recipe::default_recipe;
 using nlohmann::json;
+using recipe::default_recipe;
 
 void record_changes(const std::string& run_dir, const recipe::Recipe& recipe,
                     const std::vector<RecipeChange>& changes, std::int64_t iteration) {

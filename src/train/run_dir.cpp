@@ -11,7 +11,8 @@ namespace vln::train {
 namespace {
 
 std::string checkpoint_file(const std::string& run_dir, const std::string& checkpoint) {
-  if (checkpoint.empty() || checkpoint == "best") return run_dir + "/checkpoints/best_val_unseen.pt";
+  if (checkpoint.empty() || checkpoint == "best")
+    return run_dir + "/checkpoints/best_val_unseen.pt";
   if (checkpoint == "last") return run_dir + "/checkpoints/last.pt";
   return checkpoint;
 }
@@ -34,8 +35,8 @@ LoadedRun load_run(const std::string& run_dir, const std::string& checkpoint,
   out.workspace = std::make_unique<agents::Workspace>(
       recipe, run_dir + "/" + agents::tokenizer_file_name(recipe.tokenizer_kind));
   out.agent = agents::make_agent(*out.workspace, device);
-  auto state = load_checkpoint(out.checkpoint_path, out.agent->signature(),
-                               out.agent->modules(), {}, /*restore_rng=*/false);
+  auto state = load_checkpoint(out.checkpoint_path, out.agent->signature(), out.agent->modules(),
+                               {}, /*restore_rng=*/false);
   out.checkpoint_iteration = state.iteration;
   return out;
 }

@@ -1,6 +1,4 @@
 #include "vln/train/trainer.hpp"
-#include "vln/agents/decoding.hpp"
-#include "vln/train/run_dir.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -13,6 +11,7 @@
 #include <utility>
 
 #include "vln/agents/agent.hpp"
+#include "vln/agents/decoding.hpp"
 #include "vln/agents/registry.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/core/error.hpp"
@@ -25,6 +24,7 @@
 #include "vln/train/checkpoint.hpp"
 #include "vln/train/provenance.hpp"
 #include "vln/train/recipe_changes.hpp"
+#include "vln/train/run_dir.hpp"
 #include "vln/train/run_lock.hpp"
 #include "vln/train/run_log.hpp"
 #include "vln/train/selection.hpp"
@@ -36,8 +36,8 @@ using agents::describe_episodes;
 using agents::one_episode_per_path;
 namespace {
 
-using recipe::Recipe;
 using nlohmann::json;
+using recipe::Recipe;
 
 // Training diverged at `iteration`: the error names the iteration, the learning rate and what
 // became of the checkpoints, blamed on train.lr where the recipe (or --set) gave it.
@@ -99,22 +99,6 @@ std::vector<data::Episode> augmentation_episodes(const Recipe& recipe) {
   return episodes;
 }
 
-// One episode per path, without instruction: what a back-translating speaker describes.
-std::vector<data::Episode> path_episodes(const std::vector<data::R2RPath>& paths) {
-  std::vector<data::Episode> out;
-  out.reserve(paths.size());
-  for (const auto& p : paths) {
-    data::Episode e;
-    e.instr_id = std::to_string(p.path_id) + "_bt";
-    e.path_id = p.path_id;
-    e.scan = p.scan;
-    e.path = p.path;
-    e.heading = p.heading;
-    out.push_back(std::move(e));
-  }
-  return out;
-}
-
 // back_translation.listener_run: the networks (not the optimisers) of that run's best
 // checkpoint copied into `agent`, whose signature must match.
 void initialise_from_listener(const Recipe& recipe, const std::string& run_dir,
@@ -156,7 +140,7 @@ std::optional<LoadedRun> attach_back_translation(const Recipe& recipe, agents::A
                            "\" run, which does not write back-translated instructions");
   agents::BackTranslation bt;
   bt.speaker = writer;
-  bt.paths = path_episodes(data::read_r2r(recipe.augmentation));
+  bt.paths = data::route_episodes(data::read_r2r(recipe.augmentation), "bt");
   bt.scope = keys.mask_scope;
   bt.real_ml_weight = keys.real_ml_weight;
   bt.augmented_ml_weight = keys.augmented_ml_weight;

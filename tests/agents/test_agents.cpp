@@ -4,6 +4,8 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <set>
 #include <string>
 #include <vector>
@@ -20,14 +22,17 @@ using namespace vln;
 
 namespace {
 
-
 class AgentsTinyWorld : public ::testing::Test {
  protected:
   static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
-    std::vector<std::string> sets = {
-        "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic", "model.word_embedding=16",
-        "model.action_embedding=8",     "model.hidden=24",         "train.batch_size=8",
-        "tokenizer.min_count=1",        "model.dropout=0"};
+    std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"",
+                                     "data.features=synthetic",
+                                     "model.word_embedding=16",
+                                     "model.action_embedding=8",
+                                     "model.hidden=24",
+                                     "train.batch_size=8",
+                                     "tokenizer.min_count=1",
+                                     "model.dropout=0"};
     sets.insert(sets.end(), extra.begin(), extra.end());
     return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
   }
@@ -69,6 +74,11 @@ TEST_F(AgentsTinyWorld, EveryRegisteredKindBuildsAndProducesWhatItsEntrySays) {
     EXPECT_EQ(agent->back_translation_listener() != nullptr, kind.back_translation);
   }
   EXPECT_NE(agents::agent_kinds_markdown().find("| `envdrop` |"), std::string::npos);
+  // docs/recipes.md lists the built-in kinds as vln_train --schema prints them.
+  std::ifstream in(std::string(VLN_SOURCE_DIR) + "/docs/recipes.md");
+  const std::string docs((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(docs.find(agents::agent_kinds_markdown()), std::string::npos)
+      << "docs/recipes.md's agent table differs from vln_train --schema";
 }
 
 TEST_F(AgentsTinyWorld, FactoryBuildsTheRecipesAgentAndRefusesUnknownKinds) {
@@ -168,7 +178,9 @@ TEST_F(AgentsTinyWorld, CausalGradientReachesThePolicyOnlyThroughLearnedAttachme
     EXPECT_EQ(gradient_mass(agent, losses.causal, "encoder.") > 0, c.reaches_encoder) << c.attach;
     // R^2 statistics exist and the standardised MSE reads as about 1 - R^2 at initialisation.
     EXPECT_TRUE(std::isfinite(losses.causal_stats["causal_r2"].get<double>())) << c.attach;
-    EXPECT_NEAR(losses.causal_stats["causal_r2"].get<double>(), 1.0 - losses.causal_stats["causal_mse_per_dim"].get<double>(), 0.5) << c.attach;
+    EXPECT_NEAR(losses.causal_stats["causal_r2"].get<double>(),
+                1.0 - losses.causal_stats["causal_mse_per_dim"].get<double>(), 0.5)
+        << c.attach;
     // The diagnostics of a training step on the interface.
     auto step = agent.train_step(batch(ws, 8), /*diagnose=*/true);
     EXPECT_TRUE(step.stats.contains("causal_grad_ratio")) << c.attach;

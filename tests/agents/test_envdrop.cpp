@@ -13,14 +13,14 @@
 
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
-#include "vln/agents/registry.hpp"
 #include "vln/agents/envdrop/envdrop_agent.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/core/error.hpp"
 #include "vln/data/dataset.hpp"
+#include "vln/decode/decode.hpp"
 #include "vln/eval/metrics.hpp"
 #include "vln/eval/reference_agents.hpp"
 #include "vln/train/checkpoint.hpp"
-#include "vln/decode/decode.hpp"
 #include "vln/train/trainer.hpp"
 
 namespace fs = std::filesystem;
@@ -28,15 +28,20 @@ using namespace vln;
 
 namespace {
 
-
 class EnvDropTinyWorld : public ::testing::Test {
  protected:
   static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
-    std::vector<std::string> sets = {
-        "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic",  "agent.kind=envdrop",
-        "model.word_embedding=16",      "model.action_embedding=8", "model.hidden=24",
-        "train.batch_size=8",           "train.max_episode_len=8",  "train.optimizer=rmsprop",
-        "train.weight_decay=0",         "tokenizer.min_count=1"};
+    std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"",
+                                     "data.features=synthetic",
+                                     "agent.kind=envdrop",
+                                     "model.word_embedding=16",
+                                     "model.action_embedding=8",
+                                     "model.hidden=24",
+                                     "train.batch_size=8",
+                                     "train.max_episode_len=8",
+                                     "train.optimizer=rmsprop",
+                                     "train.weight_decay=0",
+                                     "tokenizer.min_count=1"};
     sets.insert(sets.end(), extra.begin(), extra.end());
     return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
   }

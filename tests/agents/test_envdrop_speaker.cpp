@@ -14,24 +14,23 @@
 
 #include "../common/tiny_world.hpp"
 #include "vln/agents/agent.hpp"
-#include "vln/agents/registry.hpp"
 #include "vln/agents/envdrop/env_dropout.hpp"
 #include "vln/agents/envdrop/envdrop_agent.hpp"
 #include "vln/agents/envdrop/envdrop_beam.hpp"
 #include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/core/error.hpp"
 #include "vln/data/dataset.hpp"
-#include "vln/geom/angles.hpp"
 #include "vln/decode/decode.hpp"
 #include "vln/decode/pragmatic.hpp"
 #include "vln/decode/speaker_run.hpp"
+#include "vln/geom/angles.hpp"
 #include "vln/train/trainer.hpp"
 
 namespace fs = std::filesystem;
 using namespace vln;
 
 namespace {
-
 
 class EnvDropSpeakerTinyWorld : public ::testing::Test {
  protected:
@@ -425,12 +424,20 @@ TEST_F(EnvDropSpeakerTinyWorld, RouteMasksAreOneMaskAlongTheRouteAndTheSpeakerRe
 // ---- Back-translation with environmental dropout (digest 6.5) -------------------------------
 
 recipe::Recipe listener_recipe(std::vector<std::string> extra = {}) {
-  std::vector<std::string> sets = {
-      "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic",         "agent.kind=envdrop",
-      "model.word_embedding=16",      "model.action_embedding=8",        "model.hidden=24",
-      "train.batch_size=4",           "train.max_episode_len=6",         "train.optimizer=rmsprop",
-      "train.weight_decay=0",         "tokenizer.min_count=1",           "model.dropout=0",
-      "model.feature_dropout=0",      "data.val_splits=[\"val_unseen\"]"};
+  std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"",
+                                   "data.features=synthetic",
+                                   "agent.kind=envdrop",
+                                   "model.word_embedding=16",
+                                   "model.action_embedding=8",
+                                   "model.hidden=24",
+                                   "train.batch_size=4",
+                                   "train.max_episode_len=6",
+                                   "train.optimizer=rmsprop",
+                                   "train.weight_decay=0",
+                                   "tokenizer.min_count=1",
+                                   "model.dropout=0",
+                                   "model.feature_dropout=0",
+                                   "data.val_splits=[\"val_unseen\"]"};
   sets.insert(sets.end(), extra.begin(), extra.end());
   return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
 }
@@ -538,9 +545,10 @@ TEST_F(EnvDropSpeakerTinyWorld, BackTranslationStartsFromTheListenerRunAndRefuse
           "speaker");
   const auto listener = run(listener_recipe({"train.iters=6", "train.val_interval=6"}), "listener");
   auto bt = [&](std::vector<std::string> extra) {
-    extra.insert(extra.end(), {"train.iters=1", "train.val_interval=1",
-                               "back_translation.speaker_run=\"" + speaker + "\"",
-                               "data.augmentation=\"" + vln::test::tiny_world() + "/R2R_aug_paths.json\""});
+    extra.insert(extra.end(),
+                 {"train.iters=1", "train.val_interval=1",
+                  "back_translation.speaker_run=\"" + speaker + "\"",
+                  "data.augmentation=\"" + vln::test::tiny_world() + "/R2R_aug_paths.json\""});
     return listener_recipe(extra);
   };
   const auto scratch = train_records(run(bt({}), "scratch"));
@@ -626,7 +634,7 @@ TEST_F(EnvDropSpeakerTinyWorld, PragmaticRescoringOfTheListenersBeamUsesTheEnvDr
   pragmatic.speaker_run = speaker;
   pragmatic.lambda = 0.0;
   const auto by_listener = decode::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes,
-                                                   pragmatic, "", "", false);
+                                                    pragmatic, "", "", false);
   const auto beam =
       decode::decode_run(options.run_dir, episodes, "best", "", "", false, "", {"beam", 3});
   ASSERT_EQ(by_listener.results.size(), beam.results.size());
@@ -635,12 +643,12 @@ TEST_F(EnvDropSpeakerTinyWorld, PragmaticRescoringOfTheListenersBeamUsesTheEnvDr
         << i;
   pragmatic.lambda = 0.95;
   const auto rescored = decode::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes,
-                                                pragmatic, "", "", false);
+                                                 pragmatic, "", "", false);
   EXPECT_EQ(rescored.results.size(), episodes.size());
   EXPECT_GT(rescored.choice["sigma_speaker"].get<double>(), 0.0);
   pragmatic.search = {"state_factored", 3};
   EXPECT_THROW(decode::decode_pragmatic(options.run_dir, "best", "val_unseen", episodes, pragmatic,
-                                       "", "", false),
+                                        "", "", false),
                DataError);
   fs::remove_all(tmp);
 }

@@ -24,14 +24,18 @@ using namespace vln;
 
 namespace {
 
-
 class FollowerTinyWorld : public ::testing::Test {
  protected:
   static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
-    std::vector<std::string> sets = {
-        "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic", "agent.kind=follower",
-        "model.word_embedding=16",      "model.hidden=24",         "train.batch_size=8",
-        "train.max_episode_len=10",     "tokenizer.min_count=1",   "model.dropout=0"};
+    std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"",
+                                     "data.features=synthetic",
+                                     "agent.kind=follower",
+                                     "model.word_embedding=16",
+                                     "model.hidden=24",
+                                     "train.batch_size=8",
+                                     "train.max_episode_len=10",
+                                     "tokenizer.min_count=1",
+                                     "model.dropout=0"};
     sets.insert(sets.end(), extra.begin(), extra.end());
     return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
   }

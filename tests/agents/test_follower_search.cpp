@@ -26,7 +26,6 @@ using namespace vln;
 
 namespace {
 
-
 recipe::Recipe make_recipe(std::vector<std::string> extra = {}) {
   std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"",
                                    "data.features=synthetic",
@@ -275,17 +274,17 @@ TEST_F(FollowerSearch, EvaluateRunNamesTheResultsByDecoding) {
   options.run_dir = dir;
   options.progress = false;
   train::train_run(make_recipe({"train.iters=4", "train.val_interval=4",
-                           "data.val_splits=[\"val_seen\"]", "data.max_val_episodes=8"}),
+                                "data.val_splits=[\"val_seen\"]", "data.max_val_episodes=8"}),
                    options);
   const auto greedy = decode::evaluate_run(dir, "val_seen", "last", "", "", false);
   EXPECT_EQ(greedy.results_path, dir + "/results_val_seen_last.json");
   const auto beam = decode::evaluate_run(dir, "val_seen", "last", "", "", false, "",
-                                        agents::DecodeOptions{"beam", 3});
+                                         agents::DecodeOptions{"beam", 3});
   EXPECT_EQ(beam.results_path, dir + "/results_val_seen_last_beam3.json");
   EXPECT_TRUE(io::exists(greedy.results_path));
   EXPECT_TRUE(io::exists(beam.results_path));
   EXPECT_THROW(decode::evaluate_run(dir, "val_seen", "last", "", "", false, "",
-                                   agents::DecodeOptions{"pragmatic", 3}),
+                                    agents::DecodeOptions{"pragmatic", 3}),
                DataError);
   fs::remove_all(dir);
 

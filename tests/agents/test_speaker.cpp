@@ -22,14 +22,18 @@ using namespace vln;
 
 namespace {
 
-
 class SpeakerTinyWorld : public ::testing::Test {
  protected:
   static recipe::Recipe recipe(std::vector<std::string> extra = {}) {
-    std::vector<std::string> sets = {
-        "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic", "agent.kind=speaker",
-        "model.word_embedding=16",      "model.hidden=32",         "train.batch_size=8",
-        "tokenizer.min_count=1",        "model.dropout=0",         "train.lr=0.01"};
+    std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"",
+                                     "data.features=synthetic",
+                                     "agent.kind=speaker",
+                                     "model.word_embedding=16",
+                                     "model.hidden=32",
+                                     "train.batch_size=8",
+                                     "tokenizer.min_count=1",
+                                     "model.dropout=0",
+                                     "train.lr=0.01"};
     sets.insert(sets.end(), extra.begin(), extra.end());
     return recipe::parse_recipe(nlohmann::json::object(), "test", sets);
   }

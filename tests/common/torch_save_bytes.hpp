@@ -32,7 +32,8 @@ inline std::string ordered_dict() {
 
 // _rebuild_tensor_v2(persistent storage `key` of `count` elements, 0, (count,), (1,), False,
 // OrderedDict()).
-inline std::string tensor(const std::string& storage_type, const std::string& key, std::int64_t count) {
+inline std::string tensor(const std::string& storage_type, const std::string& key,
+                          std::int64_t count) {
   const std::string pid = "(" + unicode("storage") + global("torch", storage_type) + unicode(key) +
                           unicode("cpu") + long8(count) + "N" + "tQ";
   return global("torch._utils", "_rebuild_tensor_v2") + "(" + pid + int1(0) + long8(count) +
@@ -42,7 +43,7 @@ inline std::string tensor(const std::string& storage_type, const std::string& ke
 // The legacy layout: magic number, protocol version, system info, the object, the storage keys,
 // then each storage's element count and bytes.
 inline std::string legacy_file(const std::string& object_ops, const std::vector<std::string>& keys,
-                        const std::string& storage_bytes) {
+                               const std::string& storage_bytes) {
   std::string out = "\x80\x02\x8a\x0a";
   out += std::string("\x6c\xfc\x9c\x46\xf9\x20\x6a\xa8\x50\x19", 10) + ".";
   out += "\x80\x02M\xe9\x03.";  // 1001
@@ -66,7 +67,6 @@ inline std::string doubles(const std::vector<double>& values) {
   out.append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(double));
   return out;
 }
-
 
 /// A plain dict (EMPTY_DICT, MARK, key value ..., SETITEMS) of already-pickled values.
 inline std::string dict(const std::vector<std::pair<std::string, std::string>>& items) {

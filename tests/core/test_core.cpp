@@ -303,14 +303,14 @@ TEST(JsonRecords, ReadsFlatRecordsAndDeclinesAnythingElse) {
   EXPECT_EQ(format.out[0].second, (std::vector<double>{1, 2.5, 3}));
   EXPECT_EQ(format.out[1].first, "b");
   EXPECT_TRUE(accepted("[]"));
-  EXPECT_FALSE(accepted(R"([{"xs": [[1]]}])"));                 // a required field missing
-  EXPECT_FALSE(accepted(R"([{"id": "a", "id": "b"}])"));      // a repeated key
-  EXPECT_FALSE(accepted(R"([{"id": null}])"));                // null
+  EXPECT_FALSE(accepted(R"([{"xs": [[1]]}])"));                  // a required field missing
+  EXPECT_FALSE(accepted(R"([{"id": "a", "id": "b"}])"));         // a repeated key
+  EXPECT_FALSE(accepted(R"([{"id": null}])"));                   // null
   EXPECT_FALSE(accepted(R"([{"id": "a", "xs": [{"x": 1}]}])"));  // an object inside a value
-  EXPECT_FALSE(accepted(R"([{"id": "a", "xs": [[[1]]]}])"));  // a list the format refuses
-  EXPECT_FALSE(accepted(R"([{"id": "a", "xs": []}])"));       // the format's end_record check
-  EXPECT_FALSE(accepted(R"({"id": "a"})"));                   // not a list
-  EXPECT_FALSE(accepted(R"([{"id": "a"})"));                  // malformed
+  EXPECT_FALSE(accepted(R"([{"id": "a", "xs": [[[1]]]}])"));     // a list the format refuses
+  EXPECT_FALSE(accepted(R"([{"id": "a", "xs": []}])"));          // the format's end_record check
+  EXPECT_FALSE(accepted(R"({"id": "a"})"));                      // not a list
+  EXPECT_FALSE(accepted(R"([{"id": "a"})"));                     // malformed
 }
 
 TEST(ThreadPool, CoversAllIndicesAndRethrows) {

@@ -34,7 +34,8 @@ TEST(Statistics, CellsShowRatesInPercentAndTheChosenSpread) {
   EXPECT_EQ(format_cell({1.25}, false, false, Spread::kStandardDeviation), "1.25");
   EXPECT_EQ(format_cell({-0.05, 0.05}, true, true, Spread::kStandardDeviation), "+0.0 ± 7.1");
   // n = 2: t(0.975, 1) = 12.7062; half = 12.7062 * 0.0707107 / sqrt(2) = 0.635310.
-  EXPECT_EQ(format_cell({0.5, 0.6}, true, false, Spread::kConfidenceInterval), "55.0 [-8.5, 118.5]");
+  EXPECT_EQ(format_cell({0.5, 0.6}, true, false, Spread::kConfidenceInterval),
+            "55.0 [-8.5, 118.5]");
 }
 
 TEST(Statistics, ComparisonTableHasRowsAndPairedDifferences) {

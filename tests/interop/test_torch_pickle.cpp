@@ -12,8 +12,8 @@
 #include <limits>
 #include <string>
 
-#include "vln/core/error.hpp"
 #include "../common/torch_save_bytes.hpp"
+#include "vln/core/error.hpp"
 #include "vln/interop/torch_pickle.hpp"
 
 namespace fs = std::filesystem;

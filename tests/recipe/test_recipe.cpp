@@ -2,9 +2,11 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 
-#include "vln/recipe/recipe.hpp"
 #include "vln/core/error.hpp"
+#include "vln/recipe/recipe.hpp"
 
 using nlohmann::json;
 using vln::recipe::parse_recipe;
@@ -181,4 +183,14 @@ TEST(Recipe, EpisodeLengthAndThreadsAreBounded) {
   EXPECT_EQ(threads.field(), "train.threads");
   EXPECT_NE(std::string(threads.what()).find("1 to 256"), std::string::npos) << threads.what();
   EXPECT_NE(vln::recipe::recipe_schema_markdown().find("1 to 1000"), std::string::npos);
+}
+
+// docs/recipes.md holds the schema table as vln_train --schema prints it (regenerate it from
+// there when a key changes).
+TEST(Recipe, DocsHoldTheSchemaTable) {
+  std::ifstream in(std::string(VLN_SOURCE_DIR) + "/docs/recipes.md");
+  ASSERT_TRUE(in) << "docs/recipes.md";
+  const std::string docs((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(docs.find(vln::recipe::recipe_schema_markdown()), std::string::npos)
+      << "docs/recipes.md's key table differs from vln_train --schema";
 }

@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "../common/tiny_world.hpp"
@@ -62,18 +63,40 @@ void refuse_search(const agents::DecodeOptions& options, const std::string& kind
     throw DataError("--decode", "", "--decode", kind + " decodes greedily only");
 }
 
-class ToyWalker : public agents::Agent,
-                  public agents::RouteProposer,
-                  public agents::ReferenceWeights {
+// What both toys share: one network, its optimiser, a signature of the data and the kind.
+template <class Net>
+class ToyAgent : public agents::Agent {
  public:
-  ToyWalker(const agents::Workspace& ws, torch::Device device) : ws_(ws) {
+  ToyAgent(const agents::Workspace& ws, torch::Device device, std::string module_name)
+      : ws_(ws), module_name_(std::move(module_name)) {
     net_->to(device);
     optimizer_ = agents::make_optimizer(ws.recipe, net_->parameters());
   }
+  std::vector<agents::NamedModule> modules() override { return {{module_name_, net_.get()}}; }
+  std::vector<agents::NamedOptimizer> optimizers() override {
+    return {{"optimizer", optimizer_.get()}};
+  }
+  json signature() const override {
+    json s = ws_.data_signature();
+    s["agent"] = kind();
+    return s;
+  }
+
+ protected:
+  const agents::Workspace& ws_;
+  const std::string module_name_;
+  std::shared_ptr<Net> net_ = std::make_shared<Net>();
+  std::unique_ptr<torch::optim::Optimizer> optimizer_;
+};
+
+class ToyWalker : public ToyAgent<WalkerNet>,
+                  public agents::RouteProposer,
+                  public agents::ReferenceWeights {
+ public:
+  ToyWalker(const agents::Workspace& ws, torch::Device device) : ToyAgent(ws, device, "walker") {}
   std::string kind() const override { return "toy_walker"; }
 
-  agents::StepLosses train_step(const std::vector<const data::Episode*>& episodes,
-                                bool) override {
+  agents::StepLosses train_step(const std::vector<const data::Episode*>& episodes, bool) override {
     agents::StepLosses out;
     out.total = -torch::log_sigmoid(net_->reach).sum();
     out.terms = {{"reach", out.total}};
@@ -92,8 +115,7 @@ class ToyWalker : public agents::Agent,
     return out;
   }
   std::vector<std::vector<agents::RouteCandidate>> propose_routes(
-      const std::vector<const data::Episode*>& episodes,
-      const agents::DecodeOptions&) override {
+      const std::vector<const data::Episode*>& episodes, const agents::DecodeOptions&) override {
     std::vector<std::vector<agents::RouteCandidate>> out;
     for (const auto* e : episodes) {
       agents::RouteCandidate stay, whole;
@@ -121,28 +143,11 @@ class ToyWalker : public agents::Agent,
 
   agents::RouteProposer* route_proposer() override { return this; }
   agents::ReferenceWeights* reference_weights() override { return this; }
-  std::vector<agents::NamedModule> modules() override { return {{"walker", net_.get()}}; }
-  std::vector<agents::NamedOptimizer> optimizers() override {
-    return {{"optimizer", optimizer_.get()}};
-  }
-  json signature() const override {
-    json s = ws_.data_signature();
-    s["agent"] = kind();
-    return s;
-  }
-
- private:
-  const agents::Workspace& ws_;
-  std::shared_ptr<WalkerNet> net_ = std::make_shared<WalkerNet>();
-  std::unique_ptr<torch::optim::Optimizer> optimizer_;
 };
 
-class ToyWriter : public agents::Agent, public agents::RouteScorer {
+class ToyWriter : public ToyAgent<WriterNet>, public agents::RouteScorer {
  public:
-  ToyWriter(const agents::Workspace& ws, torch::Device device) : ws_(ws) {
-    net_->to(device);
-    optimizer_ = agents::make_optimizer(ws.recipe, net_->parameters());
-  }
+  ToyWriter(const agents::Workspace& ws, torch::Device device) : ToyAgent(ws, device, "writer") {}
   std::string kind() const override { return "toy_writer"; }
   agents::Produces produces() const override { return agents::Produces::kInstructions; }
 
@@ -168,20 +173,6 @@ class ToyWriter : public agents::Agent, public agents::RouteScorer {
   }
 
   agents::RouteScorer* route_scorer() override { return this; }
-  std::vector<agents::NamedModule> modules() override { return {{"writer", net_.get()}}; }
-  std::vector<agents::NamedOptimizer> optimizers() override {
-    return {{"optimizer", optimizer_.get()}};
-  }
-  json signature() const override {
-    json s = ws_.data_signature();
-    s["agent"] = kind();
-    return s;
-  }
-
- private:
-  const agents::Workspace& ws_;
-  std::shared_ptr<WriterNet> net_ = std::make_shared<WriterNet>();
-  std::unique_ptr<torch::optim::Optimizer> optimizer_;
 };
 
 template <class A>
@@ -217,9 +208,11 @@ Outcome vln_train(std::vector<std::string> args) {
   return run_cli(tools::run_vln_train, "vln_train", std::move(args));
 }
 Outcome vln_eval(std::vector<std::string> args) {
-  return run_cli([](int argc, char** argv) {
-    return tools::run_vln_eval(argc, argv, tools::full_eval_extensions());
-  }, "vln_eval", std::move(args));
+  return run_cli(
+      [](int argc, char** argv) {
+        return tools::run_vln_eval(argc, argv, tools::full_eval_extensions());
+      },
+      "vln_eval", std::move(args));
 }
 Outcome vln_import(std::vector<std::string> args) {
   return run_cli(tools::run_vln_import, "vln_import", std::move(args));
@@ -238,15 +231,20 @@ class FourthAgent : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     for (const char* kind : {"toy_walker", "toy_writer"}) {
-      const json recipe = {
-          {"agent", {{"kind", kind}}},
-          {"data",
-           {{"dir", vln::test::tiny_world()}, {"features", "synthetic"},
-            {"val_splits", {"val_seen", "val_unseen"}}}},
-          {"tokenizer", {{"min_count", 1}}},
-          {"train",
-           {{"iters", 40}, {"val_interval", 10}, {"batch_size", 8}, {"optimizer", "adam"},
-            {"lr", 0.2}, {"weight_decay", 0.0}, {"threads", 1}}}};
+      const json recipe = {{"agent", {{"kind", kind}}},
+                           {"data",
+                            {{"dir", vln::test::tiny_world()},
+                             {"features", "synthetic"},
+                             {"val_splits", {"val_seen", "val_unseen"}}}},
+                           {"tokenizer", {{"min_count", 1}}},
+                           {"train",
+                            {{"iters", 40},
+                             {"val_interval", 10},
+                             {"batch_size", 8},
+                             {"optimizer", "adam"},
+                             {"lr", 0.2},
+                             {"weight_decay", 0.0},
+                             {"threads", 1}}}};
       io::write_file_atomic(recipe_path(kind), recipe.dump(2));
     }
   }
@@ -339,9 +337,8 @@ TEST_F(FourthAgent, TrainsResumesAndDecodesThroughTheTools) {
 
 TEST_F(FourthAgent, WritesScoresAndRescoresRoutesPragmatically) {
   const auto walker = path("walker_for_pragmatic"), writer = path("writer");
-  ASSERT_EQ(vln_train({"--recipe", recipe_path("toy_walker"), "--no-progress", "--out", walker})
-                .code,
-            0);
+  ASSERT_EQ(
+      vln_train({"--recipe", recipe_path("toy_walker"), "--no-progress", "--out", walker}).code, 0);
   const auto trained =
       vln_train({"--recipe", recipe_path("toy_writer"), "--no-progress", "--out", writer});
   ASSERT_EQ(trained.code, 0) << trained.err;
@@ -359,19 +356,19 @@ TEST_F(FourthAgent, WritesScoresAndRescoresRoutesPragmatically) {
   const auto expected = eval::score_instructions(
       split, data::read_generated_instructions(writer + "/instructions_val_seen.json"), "written",
       "val_seen");
-  EXPECT_NEAR(json::parse(described.out).at("bleu").get<double>(), 100 * expected.bleu.bleu,
-              1e-9);
+  EXPECT_NEAR(json::parse(described.out).at("bleu").get<double>(), 100 * expected.bleu.bleu, 1e-9);
 
   // Pragmatic inference: alone, the walker's search prefers staying (SR 0); rescored with the
   // writer, lambda chosen on val_seen, it takes the whole path (SR 1).
-  const std::vector<std::string> pragmatic = {"--run",    walker, "--split",  "val_unseen",
-                                              "--decode", "pragmatic", "--speaker", writer,
-                                              "--search", "beam", "--beam", "2", "--json"};
+  const std::vector<std::string> pragmatic = {
+      "--run", walker,     "--split", "val_unseen", "--decode", "pragmatic", "--speaker",
+      writer,  "--search", "beam",    "--beam",     "2",        "--json"};
   auto listener_only = pragmatic;
   listener_only.insert(listener_only.end(), {"--lambda", "0"});
   EXPECT_DOUBLE_EQ(metrics(vln_eval(listener_only)).at("success_rate").get<double>(), 0.0);
   EXPECT_DOUBLE_EQ(metrics(vln_eval(pragmatic)).at("success_rate").get<double>(), 1.0);
-  const auto choice = io::read_json(walker + "/results_val_unseen_pragmatic_beam2.json.pragmatic.json");
+  const auto choice =
+      io::read_json(walker + "/results_val_unseen_pragmatic_beam2.json.pragmatic.json");
   EXPECT_EQ(choice.at("lambda_split"), "val_seen");
   EXPECT_GT(choice.at("lambda").get<double>(), 0.0);
   // The walker scores no routes: as the speaker it is refused, naming its kind.
@@ -407,16 +404,16 @@ TEST_F(FourthAgent, ImportsWeightsThroughVlnImport) {
   const auto probed = vln_import({"--probe-step", path("probe.json"), "--out", imported});
   ASSERT_EQ(probed.code, 0) << probed.err;
   EXPECT_DOUBLE_EQ(json::parse(probed.out).at("logits").at(0).get<double>(), 6.0);
-  EXPECT_DOUBLE_EQ(
-      metrics(vln_eval({"--run", imported, "--split", "val_unseen", "--json"}))
-          .at("success_rate")
-          .get<double>(),
-      1.0);
+  EXPECT_DOUBLE_EQ(metrics(vln_eval({"--run", imported, "--split", "val_unseen", "--json"}))
+                       .at("success_rate")
+                       .get<double>(),
+                   1.0);
   EXPECT_EQ(io::read_json(imported + "/run.json").at("imported").at("from"), "envdrop");
 
   // A tensor the layout does not name is refused, naming it; nothing is written.
   const auto extra_file =
-      save("extra.pt", bytes::dict({{"reach", reach}, {"stride", bytes::tensor("FloatStorage", "1", 2)}}),
+      save("extra.pt",
+           bytes::dict({{"reach", reach}, {"stride", bytes::tensor("FloatStorage", "1", 2)}}),
            {"0", "1"}, bytes::floats({6.f}) + bytes::floats({0.f, 0.f}));
   const auto extra = vln_import({"--from", "envdrop", extra_file, "--vocab", vocab, "--recipe",
                                  recipe_path("toy_walker"), "--out", path("extra")});

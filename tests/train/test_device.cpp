@@ -23,12 +23,15 @@ using namespace vln;
 
 namespace {
 
-
 recipe::Recipe make_recipe(const std::vector<std::string>& extra) {
-  std::vector<std::string> sets = {
-      "data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic", "model.word_embedding=16",
-      "model.action_embedding=8",     "model.hidden=24",         "train.batch_size=4",
-      "train.max_episode_len=6",      "tokenizer.min_count=1"};
+  std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"",
+                                   "data.features=synthetic",
+                                   "model.word_embedding=16",
+                                   "model.action_embedding=8",
+                                   "model.hidden=24",
+                                   "train.batch_size=4",
+                                   "train.max_episode_len=6",
+                                   "tokenizer.min_count=1"};
   sets.insert(sets.end(), extra.begin(), extra.end());
   return recipe::parse_recipe(nlohmann::json::object(), "device test recipe", sets);
 }

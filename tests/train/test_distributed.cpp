@@ -29,7 +29,6 @@ using namespace vln;
 
 namespace {
 
-
 std::string temp_path(const std::string& name) {
   return (fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()))).string();
 }

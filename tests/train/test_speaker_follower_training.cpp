@@ -15,10 +15,10 @@
 #include "vln/core/io.hpp"
 #include "vln/data/dataset.hpp"
 #include "vln/data/generated_instructions.hpp"
-#include "vln/eval/bleu.hpp"
 #include "vln/decode/decode.hpp"
 #include "vln/decode/pragmatic.hpp"
 #include "vln/decode/speaker_run.hpp"
+#include "vln/eval/bleu.hpp"
 #include "vln/train/selection.hpp"
 #include "vln/train/trainer.hpp"
 #include "vln/world/builder.hpp"
@@ -28,7 +28,6 @@ using namespace vln;
 using nlohmann::json;
 
 namespace {
-
 
 std::vector<json> read_log(const std::string& dir) {
   std::vector<json> lines;
@@ -47,11 +46,16 @@ class SpeakerFollowerTraining : public ::testing::Test {
   }
 
   static recipe::Recipe recipe(const std::string& kind, std::vector<std::string> extra = {}) {
-    std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"", "data.features=synthetic",
-                                     "agent.kind=" + kind,          "model.word_embedding=16",
-                                     "model.hidden=32",             "train.batch_size=8",
-                                     "train.iters=8",               "train.val_interval=4",
-                                     "train.lr=0.005",              "train.max_episode_len=10",
+    std::vector<std::string> sets = {"data.dir=\"" + vln::test::tiny_world() + "\"",
+                                     "data.features=synthetic",
+                                     "agent.kind=" + kind,
+                                     "model.word_embedding=16",
+                                     "model.hidden=32",
+                                     "train.batch_size=8",
+                                     "train.iters=8",
+                                     "train.val_interval=4",
+                                     "train.lr=0.005",
+                                     "train.max_episode_len=10",
                                      "tokenizer.min_count=1"};
     sets.insert(sets.end(), extra.begin(), extra.end());
     return recipe::parse_recipe(json::object(), "test recipe", sets);
@@ -114,7 +118,8 @@ TEST_F(SpeakerFollowerTraining, SpeakerRunWritesItsInstructionsAndTheirBleu) {
   EXPECT_EQ(static_cast<std::int64_t>(again.paths_scored), evaluated.paths_scored);
   EXPECT_GT(evaluated.paths_scored, 0);
   // The readable copy has one instruction per path of the split.
-  EXPECT_EQ(data::read_r2r(evaluated.r2r_path).size(), data::read_r2r(dataset.split_path("val_unseen")).size());
+  EXPECT_EQ(data::read_r2r(evaluated.r2r_path).size(),
+            data::read_r2r(dataset.split_path("val_unseen")).size());
 }
 
 TEST_F(SpeakerFollowerTraining, AugmentationIsOneInstructionPerPathWithProvenanceAndDeterministic) {
@@ -144,9 +149,10 @@ TEST_F(SpeakerFollowerTraining, AugmentationIsOneInstructionPerPathWithProvenanc
 
 TEST_F(SpeakerFollowerTraining, PretrainingOnAugmentationThenFineTuningResumesExactly) {
   const auto aug = temp("aug_for_follower") + ".json";
-  decode::augment_with_speaker(speaker_run(), vln::test::tiny_world() + "/" + world::kAugPathsFile, aug, "best", {},
-                              false, false);
-  const auto r = recipe("follower", {"data.augmentation=\"" + aug + "\"", "train.pretrain_iters=5"});
+  decode::augment_with_speaker(speaker_run(), vln::test::tiny_world() + "/" + world::kAugPathsFile,
+                               aug, "best", {}, false, false);
+  const auto r =
+      recipe("follower", {"data.augmentation=\"" + aug + "\"", "train.pretrain_iters=5"});
   const auto straight = temp("pretrain_straight"), resumed = temp("pretrain_resumed");
   train_into(r, straight);
   auto log = read_log(straight);
@@ -199,8 +205,8 @@ TEST_F(SpeakerFollowerTraining, PragmaticDecodingRescoresTheSearchAndChoosesLamb
   options.speaker_run = speaker_run();
   // lambda 0 is the follower alone: the beam search's own best route.
   options.lambda = 0.0;
-  auto zero = decode::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "",
-                                      false);
+  auto zero =
+      decode::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "", false);
   auto beam = decode::decode_run(follower, episodes, "best", "", "", false, "", {"beam", 3});
   ASSERT_EQ(zero.results.size(), beam.results.size());
   for (std::size_t i = 0; i < beam.results.size(); ++i) {
@@ -215,8 +221,8 @@ TEST_F(SpeakerFollowerTraining, PragmaticDecodingRescoresTheSearchAndChoosesLamb
   // Chosen on val_seen: the sweep is recorded and the choice is on it.
   options.lambda.reset();
   options.lambda_split = "val_seen";
-  auto chosen = decode::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "",
-                                        false);
+  auto chosen =
+      decode::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "", false);
   ASSERT_TRUE(chosen.choice.contains("sweep"));
   EXPECT_EQ(chosen.choice["sweep"].size(), 21u);
   EXPECT_EQ(chosen.choice["lambda_split"], "val_seen");
@@ -225,13 +231,13 @@ TEST_F(SpeakerFollowerTraining, PragmaticDecodingRescoresTheSearchAndChoosesLamb
   EXPECT_GT(chosen.choice["sigma_speaker"].get<double>(), 0.0);
   // Choosing lambda on the reported split is refused unless asked for.
   options.lambda_split = "val_unseen";
-  EXPECT_THROW(decode::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "",
-                                       false),
-               DataError);
+  EXPECT_THROW(
+      decode::decode_pragmatic(follower, "best", "val_unseen", episodes, options, "", "", false),
+      DataError);
   // A speaker run is not a follower.
   options.lambda = 0.5;
   EXPECT_THROW(decode::decode_pragmatic(speaker_run(), "best", "val_unseen", episodes, options, "",
-                                       "", false),
+                                        "", false),
                DataError);
   fs::remove_all(follower);
 }

@@ -31,7 +31,6 @@ using nlohmann::json;
 
 namespace {
 
-
 class TinyWorld : public ::testing::Test {
  protected:
   static std::string run_dir(const std::string& name) {
@@ -147,7 +146,8 @@ TEST_F(TinyWorld, CausalLossZeroWhenDisabledPositiveAndTrainableWhenEnabled) {
     EXPECT_GT(losses.causal_stats["causal_transitions"].get<std::int64_t>(), 0);
     // Teacher transitions exclude the stop step: every episode of length L moves L-1 times
     // at most... and at least once; the count is bounded by (steps x batch).
-    EXPECT_LE(losses.causal_stats["causal_transitions"].get<std::int64_t>(), static_cast<std::int64_t>(losses.steps) * 8);
+    EXPECT_LE(losses.causal_stats["causal_transitions"].get<std::int64_t>(),
+              static_cast<std::int64_t>(losses.steps) * 8);
     EXPECT_NEAR(losses.total.item<double>(),
                 losses.il.item<double>() + losses.causal.item<double>(), 1e-4);
     losses.total.backward();
@@ -733,7 +733,8 @@ TEST_F(TinyWorld, EmptySplitsAreRefusedBeforeTraining) {
     fs::copy_file(vln::test::tiny_world() + "/" + split, data + "/" + split);
   io::write_file_atomic(data + "/R2R_val_seen.json", "[]\n");
   const std::vector<std::string> elsewhere = {
-      "data.dir=\"" + data + "\"", "data.connectivity=\"" + vln::test::tiny_world() + "/connectivity\"",
+      "data.dir=\"" + data + "\"",
+      "data.connectivity=\"" + vln::test::tiny_world() + "/connectivity\"",
       "data.features=\"" + vln::test::tiny_world() + "/features/synthetic.tsv\""};
   auto with = [&](std::vector<std::string> extra) {
     extra.insert(extra.begin(), elsewhere.begin(), elsewhere.end());

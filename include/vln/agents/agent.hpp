@@ -17,12 +17,12 @@
 #include <utility>
 #include <vector>
 
-#include "vln/recipe/recipe.hpp"
 #include "vln/agents/capabilities.hpp"
 #include "vln/agents/reference_weights.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/data/episode.hpp"
 #include "vln/eval/results.hpp"
+#include "vln/recipe/recipe.hpp"
 
 namespace vln::agents {
 

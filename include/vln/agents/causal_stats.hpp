@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include "vln/recipe/recipe.hpp"
 #include "vln/models/causal_module.hpp"
+#include "vln/recipe/recipe.hpp"
 
 namespace vln::agents {
 
@@ -18,8 +18,8 @@ inline constexpr double kCollapseVariance = 1e-4;
 /// The module the recipe asks for (causal.enabled, alpha, target) on a learned representation
 /// h_v of `visual_dim` (also the target's size) and an action of `action_dim`: running target
 /// statistics, on `device`. A null module when causal.enabled is false.
-models::CausalModule learned_target_module(const recipe::Recipe& recipe, int visual_dim, int action_dim,
-                                           torch::Device device);
+models::CausalModule learned_target_module(const recipe::Recipe& recipe, int visual_dim,
+                                           int action_dim, torch::Device device);
 
 /// causal_transitions, causal_r2, causal_r2_vs_copy, causal_mse_per_dim of a rollout's loss.
 void add_causal_stats(const models::CausalLoss& causal, nlohmann::json& stats);

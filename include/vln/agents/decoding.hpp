@@ -23,9 +23,9 @@ std::vector<eval::AgentResult> decode_episodes(Agent& agent,
 /// The speaker's instruction for each of `episodes` (in order), decoded in batches of
 /// `batch_size` with `options`, ticking `bar` if given.
 data::GeneratedInstructions describe_episodes(Agent& speaker,
-                                        const std::vector<data::Episode>& episodes,
-                                        std::size_t batch_size,
-                                        const DecodeOptions& options, ProgressBar* bar);
+                                              const std::vector<data::Episode>& episodes,
+                                              std::size_t batch_size, const DecodeOptions& options,
+                                              ProgressBar* bar);
 
 /// The first episode of each path (the speaker describes a route once), in file order.
 std::vector<data::Episode> one_episode_per_path(const std::vector<data::Episode>& episodes);

@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include "vln/recipe/recipe.hpp"
 #include "vln/data/tokenizer.hpp"
+#include "vln/recipe/recipe.hpp"
 
 namespace vln::agents {
 
@@ -24,7 +24,8 @@ struct SpeakerDecodingRule {
 /// `reference`: EnvDrop forbids only <UNK> and shrinks (a leading <BOS> dropped, no <EOS> ->
 /// empty); Speaker-Follower forbids nothing and keeps the words. `strict` (either): <UNK>,
 /// <PAD> and a dedicated <BOS> start token forbidden, the words kept.
-SpeakerDecodingRule speaker_decoding_rule(const recipe::Recipe& recipe, const data::Tokenizer& tokenizer,
+SpeakerDecodingRule speaker_decoding_rule(const recipe::Recipe& recipe,
+                                          const data::Tokenizer& tokenizer,
                                           SpeakerCodeBase code_base);
 
 /// The instruction of one decoded row under `rule`: `emitted` holds the ids chosen before the

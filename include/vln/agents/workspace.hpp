@@ -9,11 +9,11 @@
 #include <utility>
 #include <vector>
 
-#include "vln/recipe/recipe.hpp"
 #include "vln/data/episode.hpp"
 #include "vln/data/features.hpp"
 #include "vln/data/tokenizer.hpp"
 #include "vln/graph/nav_graph.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/sim/simulator.hpp"
 
 namespace vln::agents {

@@ -24,6 +24,7 @@
 // them (the buffer then keeps its capacity for the next token, fewer allocations than a move).
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -32,6 +33,14 @@
 #include "vln/core/json.hpp"
 
 namespace vln::json {
+
+/// A Format's field(): the index of `key` in its field names, -1 (skip) for any other key.
+template <std::size_t N>
+int field_index(const std::string& key, const char* const (&names)[N]) {
+  for (std::size_t i = 0; i < N; ++i)
+    if (key == names[i]) return static_cast<int>(i);
+  return -1;
+}
 
 template <class Format>
 class RecordSax {

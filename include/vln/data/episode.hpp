@@ -47,6 +47,9 @@ std::vector<Episode> expand_episodes(const std::vector<R2RPath>& paths);
 /// Same, taking the paths' strings instead of copying them (for a temporary, e.g. a split just
 /// read); `paths` is left valid but unspecified.
 std::vector<Episode> expand_episodes(std::vector<R2RPath>&& paths);
+/// One episode per path without an instruction (what a speaker describes), instr_id
+/// "<path_id>_<suffix>".
+std::vector<Episode> route_episodes(const std::vector<R2RPath>& paths, const std::string& suffix);
 /// "<dataset_dir>/R2R_<split>.json"
 std::string split_file(const std::string& dataset_dir, const std::string& split);
 /// "<path_id>_<k>"

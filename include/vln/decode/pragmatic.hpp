@@ -27,12 +27,12 @@ struct PragmaticOptions {
   /// The follower's candidate search: "beam" or "state_factored" with beam_size K (the
   /// reference's pragmatic runs: state-factored, K = 40).
   agents::DecodeOptions search{"state_factored", 40};
-  std::string speaker_run;                 ///< a speaker run directory (required)
+  std::string speaker_run;                  ///< a speaker run directory (required)
   std::string speaker_checkpoint = "best";  ///< "best" | "last" | a path
-  std::optional<double> lambda;            ///< fixed lambda in [0, 1]; else chosen on lambda_split
-  std::string lambda_split = "val_seen";   ///< where lambda is chosen
-  bool select_on_reported_split = false;   ///< allow lambda_split == the reported split
-  std::vector<double> lambda_grid;         ///< empty = 0, 0.05, ..., 1 (and 0.95, the paper's)
+  std::optional<double> lambda;             ///< fixed lambda in [0, 1]; else chosen on lambda_split
+  std::string lambda_split = "val_seen";    ///< where lambda is chosen
+  bool select_on_reported_split = false;    ///< allow lambda_split == the reported split
+  std::vector<double> lambda_grid;          ///< empty = 0, 0.05, ..., 1 (and 0.95, the paper's)
   /// The results trajectory is every state the search visited, in order (the leaderboard's
   /// rule; TL becomes the search's whole walk), instead of the chosen route.
   bool physical_traversal = false;

@@ -11,19 +11,19 @@
 #include <vector>
 
 #include "vln/agents/agent.hpp"
-#include "vln/recipe/recipe.hpp"
 #include "vln/agents/workspace.hpp"
 #include "vln/core/progress.hpp"
 #include "vln/data/episode.hpp"
 #include "vln/data/generated_instructions.hpp"
 #include "vln/eval/bleu.hpp"
+#include "vln/recipe/recipe.hpp"
 
 namespace vln::decode {
 
 struct SpeakerEvaluation {
   double bleu = 0, unpenalized_bleu = 0;  ///< x100, as the reference reports
   std::int64_t paths_scored = 0, paths_skipped = 0;
-  eval::InstructionScore score;  ///< the whole score (precisions, lengths) for reports
+  eval::InstructionScore score;   ///< the whole score (precisions, lengths) for reports
   std::string instructions_path;  ///< the reference's {"instr_id": {"words": [...]}} file
   std::string r2r_path;           ///< the same instructions in R2R format, for reading
   std::string checkpoint_path;
@@ -49,8 +49,7 @@ struct AugmentationSummary {
 /// path) beside `<out_path>.provenance.json` (the speaker run, checkpoint and its SHA-256,
 /// iteration, decoding, the paths file and its SHA-256, git revision). Refuses to overwrite an
 /// existing `out_path` unless `overwrite`.
-AugmentationSummary augment_with_speaker(const std::string& run_dir,
-                                         const std::string& paths_file,
+AugmentationSummary augment_with_speaker(const std::string& run_dir, const std::string& paths_file,
                                          const std::string& out_path,
                                          const std::string& checkpoint = "best",
                                          const agents::DecodeOptions& options = {},

@@ -25,8 +25,7 @@ struct Interval {
 Interval t_interval(const std::vector<double>& values, double level = 0.95);
 
 /// b[i] - a[i] (the same sources in the same order: seeds paired); sizes must match.
-std::vector<double> paired_differences(const std::vector<double>& a,
-                                       const std::vector<double>& b);
+std::vector<double> paired_differences(const std::vector<double>& a, const std::vector<double>& b);
 
 /// A metric of an eval::Summary as a comparison table shows it.
 struct SummaryMetric {

@@ -28,7 +28,13 @@ enum class TokenizerKind { kWord, kSentencePiece };
 enum class SpeakerRule { kReference, kStrict };
 enum class Subout { kMax, kTanh };
 /// Where the Causal Understanding Module sits (the agents accept a subset each).
-enum class CausalAttachment { kInputFeature, kVisualProjection, kAttendedContext, kAttendedView, kCandidate };
+enum class CausalAttachment {
+  kInputFeature,
+  kVisualProjection,
+  kAttendedContext,
+  kAttendedView,
+  kCandidate
+};
 enum class CausalTarget { kDetached, kLive };
 enum class Feedback { kTeacher, kSample, kArgmax };
 enum class Optimizer { kAdam, kRmsprop, kSgd };
@@ -83,7 +89,7 @@ struct Recipe {
   std::string word_vectors;         ///< GloVe-format text file; "" = learned word embeddings
   bool freeze_word_vectors = true;  ///< with word_vectors: fixed, no embedding dropout
   double dropout = 0.5;
-  int visual_projection = 0;  ///< 0 = off; else g_t = LayerNorm(ReLU(W f_t)) of this size
+  int visual_projection = 0;     ///< 0 = off; else g_t = LayerNorm(ReLU(W f_t)) of this size
   double feature_dropout = 0.3;  ///< EnvDrop: dropout on the visual part of view/candidate rows
   Subout subout = Subout::kMax;  ///< EnvDrop encoder init
   // ---- causal understanding module

@@ -31,7 +31,7 @@ class LowLevelEnv {
  public:
   /// features may be null (no-vision mode). capacity = largest batch that reset() accepts.
   LowLevelEnv(std::shared_ptr<const NavigableCache> cache, const data::FeatureStore* features,
-           std::size_t capacity);
+              std::size_t capacity);
 
   /// Start one agent per episode (episodes.size() <= capacity) at its path's start with its
   /// heading and elevation 0. A missing feature row -> DataError naming the feature file.

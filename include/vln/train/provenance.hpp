@@ -6,8 +6,8 @@
 #include <string>
 
 #include "vln/agents/agent.hpp"
-#include "vln/recipe/recipe.hpp"
 #include "vln/agents/workspace.hpp"
+#include "vln/recipe/recipe.hpp"
 
 namespace vln::train {
 

@@ -27,9 +27,9 @@
 #include <string>
 #include <vector>
 
+#include "vln/agents/agent.hpp"
 #include "vln/recipe/recipe.hpp"
 #include "vln/train/curves.hpp"
-#include "vln/agents/agent.hpp"
 #include "vln/train/distributed.hpp"
 #include "vln/train/runtime.hpp"
 

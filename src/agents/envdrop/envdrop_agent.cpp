@@ -4,11 +4,11 @@
 #include <limits>
 
 #include "vln/agents/causal_stats.hpp"
-#include "vln/agents/eval_scope.hpp"
-#include "vln/agents/registry.hpp"
 #include "vln/agents/envdrop/a2c.hpp"
 #include "vln/agents/envdrop/envdrop_beam.hpp"
 #include "vln/agents/envdrop/envdrop_speaker_agent.hpp"
+#include "vln/agents/eval_scope.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/speaker_decoding.hpp"
 #include "vln/core/error.hpp"
 #include "vln/geom/angles.hpp"
@@ -39,9 +39,9 @@ models::EnvDropConfig network_config(const Workspace& workspace) {
 // (a candidate row). h_v and the target are the attended row, projected or not.
 models::CausalModule causal_module(const Recipe& recipe, const models::EnvDropConfig& config,
                                    torch::Device device) {
-  const int action_dim =
-      recipe.causal_attach == recipe::CausalAttachment::kCandidate ? config.read_dim()
-                                                                   : config.action_embedding;
+  const int action_dim = recipe.causal_attach == recipe::CausalAttachment::kCandidate
+                             ? config.read_dim()
+                             : config.action_embedding;
   return learned_target_module(recipe, config.read_dim(), action_dim, device);
 }
 

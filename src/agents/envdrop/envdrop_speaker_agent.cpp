@@ -4,8 +4,8 @@
 #include <limits>
 
 #include "vln/agents/causal_stats.hpp"
-#include "vln/agents/registry.hpp"
 #include "vln/agents/eval_scope.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/speaker_decoding.hpp"
 #include "vln/core/error.hpp"
 #include "vln/data/tokenizer.hpp"
@@ -313,8 +313,8 @@ std::vector<double> EnvDropSpeakerAgent::score_routes(
         episodes.begin() + static_cast<std::ptrdiff_t>(start),
         episodes.begin() + static_cast<std::ptrdiff_t>(std::min(episodes.size(), start + chunk)));
     const auto targets = padded_targets(part);
-    const auto bos = torch::full({targets.size(0), 1}, workspace_.tokenizer->bos_id(),
-                                 targets.options());
+    const auto bos =
+        torch::full({targets.size(0), 1}, workspace_.tokenizer->bos_id(), targets.options());
     const auto inputs = torch::cat({bos, targets.narrow(1, 0, targets.size(1) - 1)}, 1);
     const auto encoded = model_->encoder->forward(read_routes(part));
     const auto log_p = torch::log_softmax(model_->decoder->forward(inputs, encoded).logits, 2)

@@ -56,8 +56,8 @@ StepLosses FollowerAgent::train_step(const std::vector<const data::Episode*>& ep
   add_causal_stats(causal, out.stats);
   if (diagnose)
     add_causal_diagnostics(causal.weighted(), rollout_losses.loss, all_parameters(),
-                           rollout_losses.representation,
-                           recipe::to_string(recipe_.causal_attach), out.stats);
+                           rollout_losses.representation, recipe::to_string(recipe_.causal_attach),
+                           out.stats);
   return out;
 }
 

@@ -6,8 +6,8 @@
 #include <map>
 #include <queue>
 
-#include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/agents/eval_scope.hpp"
+#include "vln/agents/speaker_follower/follower_agent.hpp"
 #include "vln/core/error.hpp"
 
 namespace vln::agents {

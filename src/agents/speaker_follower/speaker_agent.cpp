@@ -4,8 +4,8 @@
 #include <limits>
 
 #include "vln/agents/causal_stats.hpp"
-#include "vln/agents/registry.hpp"
 #include "vln/agents/eval_scope.hpp"
+#include "vln/agents/registry.hpp"
 #include "vln/agents/speaker_follower/shared.hpp"
 #include "vln/core/error.hpp"
 #include "vln/data/tokenizer.hpp"

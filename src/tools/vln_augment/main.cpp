@@ -38,7 +38,7 @@ int main(int argc, char** argv) {
     vln::log::set_level(vln::log::parse_level(log_level, "--log-level"));
     vln::agents::DecodeOptions options{decode, decode == "beam" ? beam : 1};
     auto summary = vln::decode::augment_with_speaker(speaker, paths, out, checkpoint, options,
-                                                    overwrite, !no_progress);
+                                                     overwrite, !no_progress);
     std::cout << "wrote " << summary.paths << " instructions to " << summary.out_path
               << " (provenance " << summary.provenance_path << ")\n";
     return 0;

@@ -97,7 +97,8 @@ std::vector<Row> parse_rows(const std::vector<std::string>& specs) {
   return rows;
 }
 
-std::vector<std::pair<std::string, std::string>> parse_pairs(const std::vector<std::string>& specs) {
+std::vector<std::pair<std::string, std::string>> parse_pairs(
+    const std::vector<std::string>& specs) {
   std::vector<std::pair<std::string, std::string>> out;
   for (const auto& spec : specs) {
     const auto colon = spec.find(':');

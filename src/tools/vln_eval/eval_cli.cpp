@@ -263,45 +263,45 @@ struct OptionHandles {
 };
 
 constexpr const char* kDescription =
-      "vln_eval - score R2R results files exactly as the official evaluation (NE, OSR, SR, SPL, "
-      "TL, steps, nDTW, SDTW, CLS), run a reference agent and score it, or decode a trained run "
-      "(--run) and score it.\n\n"
-      "Datasets: --data is a dataset directory (R2R_<split>.json, connectivity/, features/), "
-      "by default data/synthetic_small, the embedded synthetic world the quickstart builds. For "
-      "the real benchmark:\n"
-      "  vln_eval --results FILE --split val_unseen --data ../shared/data/r2r "
-      "--connectivity ../shared/data/connectivity\n"
-      "(R2R files are also found in <data>/r2r/, and connectivity defaults to <data>/connectivity "
-      "or, if that is absent, <data>/../connectivity).\n\n"
-      "Results files: [{\"instr_id\": \"<path_id>_<k>\", \"trajectory\": [[viewpoint, heading, "
-      "elevation], ...]}], first entry = the start. As the official R2R eval.py, the instr_ids "
-      "<path_id>_0..2 of each path are scored and must be present; other instructions of the split "
-      "(val_seen path 757 has a fourth) are ignored with a warning, unless --all-instructions. "
-      "Other extra ids are ignored with a warning; a duplicated id is scored once (first entry). "
-      "Trajectories must move along graph edges (repeats are fine) unless --allow-jumps.\n\n"
-      "Generated instructions (--instructions FILE): a speaker's output in Speaker-Follower's "
-      "format, {\"<instr_id>\": {\"words\": [...]}, ...}, one instruction per path (under one "
-      "or every instr_id of the path); every path of the split needs one. Scored as its "
-      "eval_speaker.py does: corpus BLEU-4 with multi-bleu.perl's rules against the path's "
-      "first 3 instructions (R2R tokenizer), paths with fewer than 3 skipped; prints bleu and "
-      "unpenalized_bleu x100.\n\n"
-      "Two executables, one command line: vln_eval scores without loading LibTorch or OpenCV "
-      "(milliseconds per call); for --run (LibTorch) and --draw (OpenCV) it hands the same "
-      "arguments on to vln_eval_full, installed beside it.\n\n"
-      "Exit codes: 0 ok, 2 usage or data error, 1 internal error.";
+    "vln_eval - score R2R results files exactly as the official evaluation (NE, OSR, SR, SPL, "
+    "TL, steps, nDTW, SDTW, CLS), run a reference agent and score it, or decode a trained run "
+    "(--run) and score it.\n\n"
+    "Datasets: --data is a dataset directory (R2R_<split>.json, connectivity/, features/), "
+    "by default data/synthetic_small, the embedded synthetic world the quickstart builds. For "
+    "the real benchmark:\n"
+    "  vln_eval --results FILE --split val_unseen --data ../shared/data/r2r "
+    "--connectivity ../shared/data/connectivity\n"
+    "(R2R files are also found in <data>/r2r/, and connectivity defaults to <data>/connectivity "
+    "or, if that is absent, <data>/../connectivity).\n\n"
+    "Results files: [{\"instr_id\": \"<path_id>_<k>\", \"trajectory\": [[viewpoint, heading, "
+    "elevation], ...]}], first entry = the start. As the official R2R eval.py, the instr_ids "
+    "<path_id>_0..2 of each path are scored and must be present; other instructions of the split "
+    "(val_seen path 757 has a fourth) are ignored with a warning, unless --all-instructions. "
+    "Other extra ids are ignored with a warning; a duplicated id is scored once (first entry). "
+    "Trajectories must move along graph edges (repeats are fine) unless --allow-jumps.\n\n"
+    "Generated instructions (--instructions FILE): a speaker's output in Speaker-Follower's "
+    "format, {\"<instr_id>\": {\"words\": [...]}, ...}, one instruction per path (under one "
+    "or every instr_id of the path); every path of the split needs one. Scored as its "
+    "eval_speaker.py does: corpus BLEU-4 with multi-bleu.perl's rules against the path's "
+    "first 3 instructions (R2R tokenizer), paths with fewer than 3 skipped; prints bleu and "
+    "unpenalized_bleu x100.\n\n"
+    "Two executables, one command line: vln_eval scores without loading LibTorch or OpenCV "
+    "(milliseconds per call); for --run (LibTorch) and --draw (OpenCV) it hands the same "
+    "arguments on to vln_eval_full, installed beside it.\n\n"
+    "Exit codes: 0 ok, 2 usage or data error, 1 internal error.";
 
 // What to score and how: results files, reference agents, the dataset, the output and pictures.
 OptionHandles add_scoring_options(CLI::App& app, Options& opt) {
   OptionHandles h;
   h.results = app.add_option("--results", opt.results_file, "results JSON file to score")
-                          ->check(CLI::ExistingFile);
+                  ->check(CLI::ExistingFile);
   h.agent = app.add_option("--agent", opt.agent,
-                                   "run a reference agent instead: shortest (graph shortest path), "
-                                   "stop (stays at the start), random (MatterSim RandomAgent), "
-                                   "teacher (the Seq2Seq low-level teacher acted out: forward = "
-                                   "navigable index 1, --teacher-steps actions at most; the "
-                                   "ceiling of a perfect imitator)")
-                        ->check(CLI::IsMember({"shortest", "stop", "random", "teacher"}));
+                           "run a reference agent instead: shortest (graph shortest path), "
+                           "stop (stays at the start), random (MatterSim RandomAgent), "
+                           "teacher (the Seq2Seq low-level teacher acted out: forward = "
+                           "navigable index 1, --teacher-steps actions at most; the "
+                           "ceiling of a perfect imitator)")
+                ->check(CLI::IsMember({"shortest", "stop", "random", "teacher"}));
   h.results->excludes(h.agent);
   app.add_option("--seed", opt.seed, "seed of the random agent, 0..18446744073709551615")
       ->capture_default_str();
@@ -368,8 +368,7 @@ void add_run_options(CLI::App& app, Options& opt, const OptionHandles& h) {
                      "against the split's instructions, as Speaker-Follower's eval_speaker.py")
           ->check(CLI::ExistingFile);
   // Trajectory options mean nothing for instructions.
-  for (CLI::Option* other :
-       {h.results, h.agent, run_opt, h.out, h.draw, h.jumps, h.all})
+  for (CLI::Option* other : {h.results, h.agent, run_opt, h.out, h.draw, h.jumps, h.all})
     instructions_opt->excludes(other);
   app.add_option("--ablate", opt.ablate,
                  "with --run: decode with the view features zeroed (vision) or the instruction "
@@ -438,8 +437,8 @@ void add_run_options(CLI::App& app, Options& opt, const OptionHandles& h) {
 int checked_run(const CLI::App& app, Options& opt, const OptionHandles& h,
                 const EvalExtensions& ext, int argc, char** argv) {
   log::set_level(log::parse_level(opt.log_level, "--log-level"));
-  const bool have_input = !opt.results_file.empty() || !opt.agent.empty() ||
-                          !opt.run_dir.empty() || !opt.instructions_file.empty();
+  const bool have_input = !opt.results_file.empty() || !opt.agent.empty() || !opt.run_dir.empty() ||
+                          !opt.instructions_file.empty();
   if (ext.hand_on_to_full && !opt.run_dir.empty()) exec_full(argc, argv, "--run");
   if (ext.hand_on_to_full && !opt.draw_dir.empty()) exec_full(argc, argv, "--draw");
   if (!opt.run_dir.empty() && !ext.decode)

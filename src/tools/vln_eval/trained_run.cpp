@@ -1,11 +1,11 @@
 #include "extensions.hpp"
 #include "vln/agents/registry.hpp"
-#include "vln/recipe/recipe.hpp"
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
 #include "vln/decode/decode.hpp"
 #include "vln/decode/pragmatic.hpp"
 #include "vln/decode/speaker_run.hpp"
+#include "vln/recipe/recipe.hpp"
 #include "vln/train/trainer.hpp"
 
 namespace vln::tools {
@@ -29,9 +29,9 @@ RunDecode decode_pragmatic(const RunRequest& request, const std::vector<data::Ep
   options.lambda_split = request.lambda_split;
   options.select_on_reported_split = request.select_on_reported_split;
   options.physical_traversal = request.physical_traversal;
-  auto decoded = decode::decode_pragmatic(request.run_dir, request.checkpoint, request.split,
-                                         episodes, options, request.data_dir,
-                                         request.connectivity_dir);
+  auto decoded =
+      decode::decode_pragmatic(request.run_dir, request.checkpoint, request.split, episodes,
+                               options, request.data_dir, request.connectivity_dir);
   RunDecode out;
   out.results = std::move(decoded.results);
   out.graphs = std::move(decoded.graphs);
@@ -46,7 +46,7 @@ RunDecode decode_pragmatic(const RunRequest& request, const std::vector<data::Ep
 SpeakerScore describe_trained_run(const RunRequest& request) {
   agents::DecodeOptions decoding{request.decode, request.decode == "beam" ? request.beam : 1};
   auto evaluated = decode::evaluate_speaker_run(request.run_dir, request.split, request.checkpoint,
-                                               request.data_dir, decoding);
+                                                request.data_dir, decoding);
   return {evaluated.score, evaluated.instructions_path, evaluated.r2r_path,
           evaluated.checkpoint_path, evaluated.checkpoint_iteration};
 }
@@ -59,7 +59,7 @@ RunDecode decode_trained_run(const RunRequest& request,
   decoding.beam_size = request.beam;
   decode::DecodedRun decoded =
       decode::decode_run(request.run_dir, episodes, request.checkpoint, request.data_dir,
-                        request.connectivity_dir, true, request.ablate, decoding);
+                         request.connectivity_dir, true, request.ablate, decoding);
   RunDecode out;
   out.results = std::move(decoded.results);
   out.graphs = std::move(decoded.graphs);

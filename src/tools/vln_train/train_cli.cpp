@@ -54,7 +54,8 @@ class StopSignals {
   StopSignals& operator=(const StopSignals&) = delete;
 
  private:
-  struct sigaction previous_int_ {}, previous_term_ {};
+  struct sigaction previous_int_ {
+  }, previous_term_{};
 };
 
 struct Arguments {
@@ -143,7 +144,8 @@ train::TrainOptions train_options(const Arguments& a, int argc, char** argv) {
 // One write per message: the ranks of a data-parallel run share stderr.
 int report_stop(const train::TrainSummary& summary, const std::string& run_dir) {
   std::ostringstream message;
-  message << "vln_train: stopped by " << (summary.stopped_by_signal == SIGINT ? "SIGINT" : "SIGTERM");
+  message << "vln_train: stopped by "
+          << (summary.stopped_by_signal == SIGINT ? "SIGINT" : "SIGTERM");
   if (std::filesystem::exists(run_dir + "/checkpoints/last.pt"))
     message << " after iteration " << summary.iterations
             << "; checkpoints/last.pt holds it: continue with --resume --out " << run_dir << "\n";
@@ -184,7 +186,8 @@ int train(Arguments& a, int argc, char** argv) {
     std::cout << recipe::recipe_schema_markdown() << "\n" << agents::agent_kinds_markdown();
     return 0;
   }
-  if (a.recipe_path.empty()) throw DataError("--recipe", "", "--recipe", "a recipe file is required");
+  if (a.recipe_path.empty())
+    throw DataError("--recipe", "", "--recipe", "a recipe file is required");
   if (!a.data_dir.empty())
     a.overrides.insert(a.overrides.begin(), "data.dir=" + nlohmann::json(a.data_dir).dump());
   if (!a.connectivity.empty())

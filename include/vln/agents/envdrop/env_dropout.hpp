@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
-#include "vln/recipe/recipe.hpp"
 #include "vln/data/episode.hpp"
+#include "vln/recipe/recipe.hpp"
 
 namespace vln::agents {
 

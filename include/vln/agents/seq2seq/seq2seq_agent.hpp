@@ -11,8 +11,8 @@
 #include <vector>
 
 #include "vln/agents/agent.hpp"
-#include "vln/sim/low_level_env.hpp"
 #include "vln/models/seq2seq.hpp"
+#include "vln/sim/low_level_env.hpp"
 
 namespace vln::agents {
 
@@ -59,7 +59,8 @@ class Seq2SeqAgent : public Agent, public ReferenceWeights {
   /// against the teacher at every visited state, next input by `feedback` ("teacher" |
   /// "sample"), plus the causal loss when the module is on (with its learned h_v rows kept).
   /// Trajectories are not recorded.
-  RolloutLosses train_rollout(sim::LowLevelEnv& env, const std::vector<const data::Episode*>& episodes,
+  RolloutLosses train_rollout(sim::LowLevelEnv& env,
+                              const std::vector<const data::Episode*>& episodes,
                               recipe::Feedback feedback);
   /// Greedy decoding (eval mode, no grad) on a caller's environment -> one results entry per
   /// episode: the start state, then the state after every step until <end> (not appended) or
