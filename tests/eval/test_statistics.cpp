@@ -63,3 +63,76 @@ TEST(Statistics, ComparisonTableHasRowsAndPairedDifferences) {
                vln::DataError);
   EXPECT_THROW(summary_metric("bleu", "--metrics"), vln::DataError);
 }
+
+// One run, one house, episodes {0, 1}: a draw's mean is 0, 0.5 or 1 (1/4, 1/2, 1/4), so the 95 %
+// percentile interval of 2000 draws is [0, 1] around the mean 0.5.
+TEST(Statistics, BootstrapOfTwoEpisodesSpansWhatTheirDrawsCanGive) {
+  const EpisodeTable table{{"h", "h"}, {{0.0, 1.0}}};
+  const auto e = bootstrap_mean(table);
+  EXPECT_DOUBLE_EQ(e.value, 0.5);
+  EXPECT_DOUBLE_EQ(e.interval.low, 0.0);
+  EXPECT_DOUBLE_EQ(e.interval.high, 1.0);
+  EXPECT_EQ(e.runs, 1u);
+  EXPECT_EQ(e.houses, 1u);
+  EXPECT_EQ(e.episodes, 2u);
+  // Constant values: the interval is the value.
+  const auto flat = bootstrap_mean({{"a", "b", "c"}, {{0.25, 0.25, 0.25}, {0.25, 0.25, 0.25}}});
+  EXPECT_DOUBLE_EQ(flat.interval.low, 0.25);
+  EXPECT_DOUBLE_EQ(flat.interval.high, 0.25);
+}
+
+// Houses are the cluster: two houses of ten episodes, one all successes and one all failures. A
+// draw of two houses gives 0, 0.5 or 1, so the interval is [0, 1]; resampling the twenty
+// episodes alone would give about 0.5 +- 0.22.
+TEST(Statistics, BootstrapResamplesHousesBeforeEpisodes) {
+  EpisodeTable table;
+  for (int e = 0; e < 20; ++e) table.houses.push_back(e < 10 ? "A" : "B");
+  table.runs.push_back(std::vector<double>(20, 0.0));
+  for (int e = 0; e < 10; ++e) table.runs[0][static_cast<std::size_t>(e)] = 1.0;
+  const auto e = bootstrap_mean(table);
+  EXPECT_DOUBLE_EQ(e.value, 0.5);
+  EXPECT_EQ(e.houses, 2u);
+  EXPECT_DOUBLE_EQ(e.interval.low, 0.0);
+  EXPECT_DOUBLE_EQ(e.interval.high, 1.0);
+}
+
+// Runs are resampled too: two seeds whose values differ everywhere by 0.5 (one house, equal
+// episodes) give draws 0.25, 0.5 and 0.75 around 0.5.
+TEST(Statistics, BootstrapResamplesSeeds) {
+  const EpisodeTable table{{"h", "h"}, {{0.25, 0.25}, {0.75, 0.75}}};
+  const auto e = bootstrap_mean(table);
+  EXPECT_DOUBLE_EQ(e.value, 0.5);
+  EXPECT_DOUBLE_EQ(e.interval.low, 0.25);
+  EXPECT_DOUBLE_EQ(e.interval.high, 0.75);
+  // The same seed draws the same interval; another seed may differ but not the value.
+  EXPECT_DOUBLE_EQ(bootstrap_mean(table).interval.low, e.interval.low);
+}
+
+// Paired differences: b = a + 0.1 on every episode of every run: exactly +0.1, interval too.
+TEST(Statistics, PairedBootstrapDifferenceIsSecondMinusFirst) {
+  const EpisodeTable a{{"x", "y", "y"}, {{0.0, 1.0, 0.5}, {1.0, 0.0, 0.0}}};
+  EpisodeTable b = a;
+  for (auto& run : b.runs)
+    for (auto& v : run) v += 0.1;
+  const auto d = bootstrap_paired_difference(a, b);
+  EXPECT_NEAR(d.value, 0.1, 1e-12);
+  EXPECT_NEAR(d.interval.low, 0.1, 1e-12);
+  EXPECT_NEAR(d.interval.high, 0.1, 1e-12);
+  EpisodeTable fewer = b;
+  fewer.runs.pop_back();
+  EXPECT_THROW(bootstrap_paired_difference(a, fewer), vln::InternalError);
+}
+
+// {1, 2, 3}: of the 8 sign patterns, only +++ and --- reach |sum| 6: p = 2/8. Five equal
+// differences: 2/32, the smallest p five paired seeds can give. A zero mean: p = 1.
+TEST(Statistics, SignFlipPValuesCountTheFlipsAsExtremeAsObserved) {
+  EXPECT_DOUBLE_EQ(sign_flip_p_value({1, 2, 3}), 0.25);
+  EXPECT_DOUBLE_EQ(sign_flip_p_value({0.1, 0.1, 0.1, 0.1, 0.1}), 2.0 / 32);
+  EXPECT_DOUBLE_EQ(sign_flip_p_value({1, -1}), 1.0);
+  // {3, -1}: the flips' sums are 2, -4, 4, -2: all reach |2|.
+  EXPECT_DOUBLE_EQ(sign_flip_p_value({3, -1}), 1.0);
+  // {3, 1}: sums 4, 2, -2, -4: two of four reach 4.
+  EXPECT_DOUBLE_EQ(sign_flip_p_value({3, 1}), 0.5);
+  // Beyond 20 differences, Monte Carlo flips: 25 equal positive ones are (almost) never matched.
+  EXPECT_LT(sign_flip_p_value(std::vector<double>(25, 1.0), 20000), 0.001);
+}

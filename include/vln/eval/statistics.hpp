@@ -1,8 +1,10 @@
 // Statistics over seeds for comparing agents: means, sample standard deviations, Student's t
-// intervals of a mean, paired differences; and the comparison table vln_compare prints (rows =
-// agents, columns = split x metric).
+// intervals of a mean, paired differences; bootstrap intervals over seeds, houses and episodes,
+// and sign-flip permutation p-values (vln_study report); and the comparison table vln_compare
+// prints (rows = agents, columns = split x metric).
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <string>
 #include <utility>
@@ -26,6 +28,39 @@ Interval t_interval(const std::vector<double>& values, double level = 0.95);
 
 /// b[i] - a[i] (the same sources in the same order: seeds paired); sizes must match.
 std::vector<double> paired_differences(const std::vector<double>& a, const std::vector<double>& b);
+
+/// One metric's per-episode values for several runs (seeds) of an agent on the same episodes.
+struct EpisodeTable {
+  std::vector<std::string> houses;        ///< per episode: its house (scan), the cluster
+  std::vector<std::vector<double>> runs;  ///< runs[r][e]: run r's value on episode e
+};
+
+struct BootstrapOptions {
+  int resamples = 2000;
+  double level = 0.95;
+  std::uint64_t seed = 1;  ///< the resampling is deterministic given it
+};
+
+/// A statistic with its interval and what it was computed over.
+struct Estimate {
+  double value = 0;
+  Interval interval;
+  std::size_t runs = 0, houses = 0, episodes = 0;
+};
+
+/// The mean over runs of each run's mean over the episodes, with a percentile interval from a
+/// bootstrap that draws (with replacement) the runs, then the houses, then each drawn house's
+/// episodes: the uncertainty of training (seeds) and of a finite set of test houses together.
+/// Every run must cover the same episodes; DataError-free: sizes are checked (InternalError).
+Estimate bootstrap_mean(const EpisodeTable& table, const BootstrapOptions& options = {});
+/// The same of b - a, runs paired by index (the same seed) and episodes by index.
+Estimate bootstrap_paired_difference(const EpisodeTable& a, const EpisodeTable& b,
+                                     const BootstrapOptions& options = {});
+/// Two-sided p-value of the mean of paired `differences` under H0 "each difference is as likely
+/// negative as positive": the share of sign flips whose mean is at least as far from 0 as the
+/// observed one, over all 2^n flips for n <= 20 (exact), else `samples` random flips from `seed`.
+double sign_flip_p_value(const std::vector<double>& differences, int samples = 100000,
+                         std::uint64_t seed = 1);
 
 /// A metric of an eval::Summary as a comparison table shows it.
 struct SummaryMetric {
