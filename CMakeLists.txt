@@ -77,7 +77,7 @@ endfunction()
 
 # ---- Modules, in dependency order (arrows point one way) ------------------------------------
 # A module folder joins the build once it has a CMakeLists.txt.
-foreach(module core geom graph data recipe sim eval viz)
+foreach(module core geom graph data recipe sim eval viz study)
   if(EXISTS ${PROJECT_SOURCE_DIR}/src/${module}/CMakeLists.txt)
     add_subdirectory(src/${module})
   endif()

@@ -26,7 +26,7 @@ function(vln_add_test name)
 endfunction()
 
 # Each module's tests live in tests/<module>/CMakeLists.txt (added once present).
-set(vln_test_dirs core geom graph data recipe sim eval viz)
+set(vln_test_dirs core geom graph data recipe sim eval viz study)
 if(VLN_WITH_EMBREE)
   list(APPEND vln_test_dirs world)
 endif()

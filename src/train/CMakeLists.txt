@@ -7,6 +7,5 @@ vln_add_module(train
   PUBLIC_DEPS vln::core vln::data vln::sim vln::eval vln::viz vln::models vln::agents
               nlohmann_json::nlohmann_json ${TORCH_LIBRARIES}
   PRIVATE_DEPS ${CMAKE_DL_LIBS})
-# Recorded in every run directory (run.json): the checkout's git revision and the build type.
-target_compile_definitions(vln_train PRIVATE VLN_TRAIN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  VLN_BUILD_TYPE="${CMAKE_BUILD_TYPE}")
+# Recorded in every run directory (run.json) beside the checkout's git revision (core).
+target_compile_definitions(vln_train PRIVATE VLN_BUILD_TYPE="${CMAKE_BUILD_TYPE}")

@@ -5,35 +5,17 @@
 #include <torch/torch.h>
 #include <torch/version.h>
 
-#include <cstdio>
 #include <cstdlib>
 #include <sstream>
 
+#include "vln/core/revision.hpp"
+
 namespace vln::train {
-namespace {
 
 using nlohmann::json;
 
-std::string run_command(const std::string& command) {
-  std::string out;
-  if (FILE* pipe = popen(command.c_str(), "r")) {
-    char buf[256];
-    while (std::fgets(buf, sizeof buf, pipe)) out += buf;
-    if (pclose(pipe) != 0) out.clear();
-  }
-  while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
-  return out;
-}
-
-}  // namespace
-
 std::string git_revision() {
-#ifdef VLN_TRAIN_SOURCE_DIR
-  std::string rev = run_command("git -C '" VLN_TRAIN_SOURCE_DIR "' rev-parse HEAD 2>/dev/null");
-#else
-  std::string rev = run_command("git rev-parse HEAD 2>/dev/null");
-#endif
-  return rev.empty() ? "unknown" : rev;
+  return source_revision();
 }
 
 namespace {

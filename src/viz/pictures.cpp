@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <utility>
 
 #include "vln/core/error.hpp"
 #include "vln/core/io.hpp"
@@ -179,6 +180,83 @@ void draw_chart(cv::Mat& canvas, const Chart& chart, int top, int width, int hei
   }
 }
 
+// The y range of a dot plot: every value, estimate, interval end and the reference line.
+std::pair<double, double> dot_plot_range(const DotPlot& plot) {
+  double y0 = std::numeric_limits<double>::infinity(), y1 = -y0;
+  auto take = [&](double v) {
+    if (std::isfinite(v)) y0 = std::min(y0, v), y1 = std::max(y1, v);
+  };
+  for (const auto& g : plot.groups) {
+    for (double v : g.values) take(v);
+    take(g.estimate), take(g.low), take(g.high);
+  }
+  take(plot.reference);
+  return {y0, y1};
+}
+
+void draw_dot_plot(cv::Mat& canvas, const DotPlot& plot, int top, int width, int height) {
+  const int left = 64, right = 24, title_h = 26, bottom = 36;
+  const cv::Rect area(left, top + title_h, width - left - right, height - title_h - bottom);
+  const std::string title =
+      plot.y_label.empty() ? plot.title : plot.title + " (" + plot.y_label + ")";
+  cv::putText(canvas, fit(title, width - 20), {10, top + 18}, kFont, 0.5, kBlack, 1, cv::LINE_AA);
+  const auto range = dot_plot_range(plot);
+  double y0 = range.first, y1 = range.second;
+  if (!std::isfinite(y0) || plot.groups.empty()) {
+    cv::rectangle(canvas, area, kAxis, 1);
+    cv::putText(canvas, "no data yet", {area.x + 10, area.y + 24}, kFont, kFontScale, kAxis, 1,
+                cv::LINE_AA);
+    return;
+  }
+  if (y1 == y0) y0 -= 0.5, y1 += 0.5;
+  const double step = tick_step(y1 - y0, 5);
+  y0 = std::floor(y0 / step) * step, y1 = std::ceil(y1 / step) * step;
+  auto py = [&](double y) {
+    return static_cast<int>(
+        std::lround(area.y + area.height - 1 - (y - y0) / (y1 - y0) * (area.height - 1)));
+  };
+  for (double y = y0; y <= y1 + step * 1e-6; y += step) {
+    const int v = py(y);
+    cv::line(canvas, {area.x + 1, v}, {area.x + area.width - 2, v}, kGrid, 1);
+    const std::string label = tick_label(y, step);
+    int baseline = 0;
+    const int w = cv::getTextSize(label, kFont, 0.4, 1, &baseline).width;
+    cv::putText(canvas, label, {area.x - w - 6, v + 4}, kFont, 0.4, kAxis, 1, cv::LINE_AA);
+  }
+  if (std::isfinite(plot.reference))
+    cv::line(canvas, {area.x + 1, py(plot.reference)},
+             {area.x + area.width - 2, py(plot.reference)}, kAxis, 1, cv::LINE_AA);
+  cv::rectangle(canvas, area, kAxis, 1);
+  const double slot = static_cast<double>(area.width) / static_cast<double>(plot.groups.size());
+  for (std::size_t k = 0; k < plot.groups.size(); ++k) {
+    const auto& g = plot.groups[k];
+    const cv::Scalar colour = scalar(series_colour(k));
+    const int centre =
+        static_cast<int>(std::lround(area.x + slot * (static_cast<double>(k) + 0.5)));
+    // The dots spread side by side left of the interval bar.
+    const int n = static_cast<int>(g.values.size());
+    for (int i = 0; i < n; ++i)
+      if (std::isfinite(g.values[static_cast<std::size_t>(i)]))
+        cv::circle(canvas,
+                   {centre - 12 - 7 * (n - 1 - i), py(g.values[static_cast<std::size_t>(i)])}, 4,
+                   colour, cv::FILLED, cv::LINE_AA);
+    if (std::isfinite(g.low) && std::isfinite(g.high)) {
+      const int x = centre + 6;
+      cv::line(canvas, {x, py(g.low)}, {x, py(g.high)}, kBlack, 2, cv::LINE_AA);
+      cv::line(canvas, {x - 5, py(g.low)}, {x + 5, py(g.low)}, kBlack, 2, cv::LINE_AA);
+      cv::line(canvas, {x - 5, py(g.high)}, {x + 5, py(g.high)}, kBlack, 2, cv::LINE_AA);
+    }
+    if (std::isfinite(g.estimate))
+      cv::line(canvas, {centre - 2, py(g.estimate)}, {centre + 14, py(g.estimate)}, colour, 3,
+               cv::LINE_AA);
+    const std::string label = fit(g.label, static_cast<int>(slot) - 6);
+    int baseline = 0;
+    const int w = cv::getTextSize(label, kFont, 0.4, 1, &baseline).width;
+    cv::putText(canvas, label, {centre - w / 2, area.y + area.height + 16}, kFont, 0.4, kBlack, 1,
+                cv::LINE_AA);
+  }
+}
+
 }  // namespace
 
 Colour series_colour(std::size_t i) {
@@ -215,6 +293,18 @@ void write_charts_png(const std::string& path, const std::vector<Chart>& charts,
       throw DataError(path, "chart " + std::to_string(i), "", e.what());
     }
   }
+  write_png(path, canvas);
+}
+
+void write_dot_plots_png(const std::string& path, const std::vector<DotPlot>& plots, int width,
+                         int panel_height) {
+  if (plots.empty()) throw DataError(path, "", "", "no plot to draw");
+  if (width < 200 || panel_height < 120)
+    throw DataError(path, "", "", "a plot panel needs at least 200 x 120 pixels");
+  cv::Mat canvas(panel_height * static_cast<int>(plots.size()), width, CV_8UC3,
+                 cv::Scalar(255, 255, 255));
+  for (std::size_t i = 0; i < plots.size(); ++i)
+    draw_dot_plot(canvas, plots[i], static_cast<int>(i) * panel_height, width, panel_height);
   write_png(path, canvas);
 }
 

@@ -54,6 +54,29 @@ struct Chart {
 void write_charts_png(const std::string& path, const std::vector<Chart>& charts, int width = 800,
                       int panel_height = 300);
 
+/// A group of a dot plot: one dot per value (a seed's result), and an estimate with its interval
+/// (a bar with caps and a tick), NaN where there is none.
+struct DotGroup {
+  std::string label;
+  std::vector<double> values;
+  double estimate = std::numeric_limits<double>::quiet_NaN();
+  double low = std::numeric_limits<double>::quiet_NaN();
+  double high = std::numeric_limits<double>::quiet_NaN();
+};
+
+struct DotPlot {
+  std::string title, y_label;
+  std::vector<DotGroup> groups;  ///< left to right, coloured in the series order
+  /// A horizontal reference line (e.g. 0 for differences); NaN = none.
+  double reference = std::numeric_limits<double>::quiet_NaN();
+};
+
+/// The plots stacked top to bottom in one PNG, each `width` x `panel_height` pixels: per group its
+/// dots side by side, its interval and estimate, its label below. No plot -> DataError; an
+/// unwritable path -> DataError naming it.
+void write_dot_plots_png(const std::string& path, const std::vector<DotPlot>& plots,
+                         int width = 800, int panel_height = 260);
+
 /// Writes 8-bit BGR pixels (`row_stride` bytes per row) as PNG at a fixed compression level, so
 /// identical pixels give identical files; atomically. Failure -> DataError naming `path`.
 void write_png_bgr(const std::string& path, const unsigned char* bgr, int width, int height,
