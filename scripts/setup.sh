@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # vln set-up: install every Debian package the project needs, configure, build, then run one job.
 #
-#   bash scripts/setup.sh --quickstart   install, build, build the synthetic world, train the quick
-#                                        recipes (with and without the Causal Understanding Module),
-#                                        vln_eval --split val_unseen, print the table
+#   bash scripts/setup.sh --quickstart   install, build, build the synthetic world, run the quick
+#                                        with/without study (vln_study: the quick recipes without
+#                                        and with the Causal Understanding Module), print its
+#                                        val_unseen tables and write its HTML report
 #   bash scripts/setup.sh --test         install, build, run the whole test suite (unit, integration,
 #                                        r2r), then one clang ASan+UBSan build for the sanitizer job
 #                                        (the modules without LibTorch and their unit tests) and the
@@ -37,6 +38,7 @@ packages=(
   python3-nltk                            # test_eval_bleu_r2r: our BLEU against NLTK's corpus_bleu
   pybind11-dev python3-dev python3-numpy  # src/python: the MatterSim and vln Python modules
   python3-torch                           # python_reference_import: torch.save'd reference state dicts (same version as LibTorch)
+  chromium                                # test_study_cli: the study report opened in a headless browser
 )
 
 install_packages() {
@@ -121,68 +123,35 @@ sanitized_tests_and_fuzzing() {
 quickstart() {
   local bin="$build_dir/bin"
   local world="data/synthetic_small"
-  # The quickstart's own outputs: rerunning it starts them afresh (trained runs elsewhere in
-  # runs/ are never touched).
-  local runs="runs/quickstart"
-  rm -rf "$runs"
-  mkdir -p "$runs"
   "$bin/vln_world" build --preset small --seed 1 --out "$world" --force
-  # The module's with/without pair differs only by the causal loss: both decode through the
-  # same learned projection g_t (causal.attach visual_projection); seq2seq_quick is the
-  # reference architecture.
-  local recipes="seq2seq_quick seq2seq_projection_quick seq2seq_projection_causal_quick
-                 follower_quick follower_causal_quick speaker_quick speaker_causal_quick
-                 envdrop_il_rl_quick envdrop_il_rl_causal_quick"
-  for recipe in $recipes; do
-    "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$runs/$recipe"
-  done
-  for recipe in $recipes; do
-    echo "== $recipe (val_unseen) =="
-    if [[ $recipe == speaker* ]]; then  # a speaker: its instructions and their BLEU
-      "$bin/vln_eval" --split val_unseen --data "$world" --run "$runs/$recipe"
-    else
-      "$bin/vln_eval" --split val_unseen --data "$world" --run "$runs/$recipe" \
-        --draw "$runs/$recipe/pictures" --draw-count 6
-    fi
-  done
-  # Pragmatic inference: each follower's beam candidates rescored by the speaker trained the
-  # same way (with or without the module), lambda chosen on val_seen.
-  for pair in follower_quick:speaker_quick follower_causal_quick:speaker_causal_quick; do
-    echo "== ${pair%%:*} + ${pair##*:}, pragmatic (val_unseen) =="
-    "$bin/vln_eval" --split val_unseen --data "$world" --run "$runs/${pair%%:*}" \
-      --decode pragmatic --speaker "$runs/${pair##*:}" --search beam --beam 5 \
-      --lambda-split val_seen | tail -n 3
-  done
+  # The with/without comparison is a study (docs/study.md): the quick recipes without and with
+  # the module, trained two at a time, decoded greedily and (followers) with pragmatic inference
+  # by the speaker trained the same way; a rerun reuses every run of the same commit and world.
+  # The Seq2Seq pair differs only by the causal loss: both decode through the same learned
+  # projection g_t (causal.attach visual_projection); seq2seq is the reference architecture.
+  local study="studies/quickstart"
+  "$bin/vln_study" run eval/study/plans/quickstart.json --study "$study"
+  "$bin/vln_study" report "$study" --resamples 1000
+  local agents="runs/quickstart_agents"
+  mkdir -p "$agents"
   for agent in shortest random stop teacher; do
     "$bin/vln_eval" --agent "$agent" --seed 1 --split val_unseen --data "$world" \
-      --out "$runs/agent_${agent}_val_unseen.json" > /dev/null
+      --out "$agents/agent_${agent}_val_unseen.json" > /dev/null
   done
   "$bin/vln_eval" --agent teacher --action-space panoramic --split val_unseen --data "$world" \
-    --out "$runs/agent_teacher_panoramic_val_unseen.json" > /dev/null
+    --out "$agents/agent_teacher_panoramic_val_unseen.json" > /dev/null
   echo
   "$bin/vln_compare" --data "$world" --splits val_unseen --metrics ne,osr,sr,spl,tl,ndtw \
-    --title "val_unseen, synthetic small world (seed 1)" \
-    --row "Shortest=$runs/agent_shortest_{split}.json" \
-    --row "Random=$runs/agent_random_{split}.json" \
-    --row "Stop=$runs/agent_stop_{split}.json" \
-    --row "Teacher (low-level, 20 actions)=$runs/agent_teacher_{split}.json" \
-    --row "Teacher (panoramic, EnvDrop candidates)=$runs/agent_teacher_panoramic_{split}.json" \
-    --row "Seq2Seq=$runs/seq2seq_quick" \
-    --row "Seq2Seq, projection g_t=$runs/seq2seq_projection_quick" \
-    --row "Seq2Seq, projection g_t + CUM=$runs/seq2seq_projection_causal_quick" \
-    --row "Speaker-Follower follower (panoramic)=$runs/follower_quick" \
-    --row "Speaker-Follower follower + CUM=$runs/follower_causal_quick" \
-    --row "Speaker-Follower pragmatic (beam 5)=$runs/follower_quick/results_{split}_pragmatic_beam5.json" \
-    --row "Speaker-Follower pragmatic + CUM=$runs/follower_causal_quick/results_{split}_pragmatic_beam5.json" \
-    --row "EnvDrop listener (IL + RL)=$runs/envdrop_il_rl_quick" \
-    --row "EnvDrop listener (IL + RL) + CUM=$runs/envdrop_il_rl_causal_quick" \
-    --paired "Seq2Seq, projection g_t:Seq2Seq, projection g_t + CUM" \
-    --paired "Speaker-Follower follower (panoramic):Speaker-Follower follower + CUM" \
-    --paired "Speaker-Follower pragmatic (beam 5):Speaker-Follower pragmatic + CUM" \
-    --paired "EnvDrop listener (IL + RL):EnvDrop listener (IL + RL) + CUM"
+    --title "Reference agents, val_unseen, synthetic small world" \
+    --row "Shortest=$agents/agent_shortest_{split}.json" \
+    --row "Random=$agents/agent_random_{split}.json" \
+    --row "Stop=$agents/agent_stop_{split}.json" \
+    --row "Teacher (low-level, 20 actions)=$agents/agent_teacher_{split}.json" \
+    --row "Teacher (panoramic, EnvDrop candidates)=$agents/agent_teacher_panoramic_{split}.json"
   echo
-  echo "pictures: $runs/<recipe>/curves.png (loss and validation curves) and"
-  echo "          $runs/<recipe>/pictures/<instr_id>.png (the first val_unseen episodes)"
+  cat "$study/report/tables.md"
+  echo "report: $study/report/index.html (tables, per-seed values, training curves with and"
+  echo "        without, episodes side by side); each run's curves.png in $study/runs/<arm>/s1/"
 }
 
 # Sourced (tests/python/test_setup_pth.py), it only defines the functions above.

@@ -10,6 +10,8 @@
 #include <utility>
 #include <vector>
 
+#include "vln/study/study.hpp"
+
 namespace vln::study {
 
 /// Starts argv (argv[0] a path) with stdout and stderr appended to `log` ("" = inherited).
@@ -25,8 +27,5 @@ int wait_process(pid_t pid);
 
 /// A child that has ended, without waiting: its pid and exit code (as wait_process).
 std::optional<std::pair<pid_t, int>> ended_child();
-
-/// The argv as one shell-quoted line (for logs and `vln_study commands`).
-std::string shell_line(const std::vector<std::string>& argv);
 
 }  // namespace vln::study

@@ -103,6 +103,9 @@ Environment current_environment(const Plan& plan);
 /// connectivity/*.json, features/*.tsv): two worlds with equal fingerprints are the same data.
 std::string world_fingerprint(const std::string& dir);
 
+/// argv as one shell-quoted line (`vln_study commands`, the logs).
+std::string shell_line(const std::vector<std::string>& argv);
+
 /// Whether a run's log.jsonl holds the closing selection record of iteration `iters`.
 bool training_finished(const std::string& run_dir, std::int64_t iters);
 

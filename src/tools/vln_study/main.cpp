@@ -33,11 +33,8 @@ Study existing(const std::string& dir) {
 int print_commands(const Study& study, int stage) {
   const Environment env = current_environment(study.plan());
   for (const auto& cell : study.cells())
-    if (stage == 0 || cell.stage == stage) {
-      std::string line;
-      for (const auto& a : study.cell_command(cell, env)) line += (line.empty() ? "" : " ") + a;
-      std::cout << line << "\n";
-    }
+    if (stage == 0 || cell.stage == stage)
+      std::cout << shell_line(study.cell_command(cell, env)) << "\n";
   return 0;
 }
 
