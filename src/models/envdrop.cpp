@@ -7,6 +7,7 @@
 
 #include "vln/core/error.hpp"
 #include "vln/models/config_checks.hpp"
+#include "vln/models/lstm_sequence.hpp"
 
 namespace vln::models {
 
@@ -50,24 +51,21 @@ EnvDropEncoderImpl::EnvDropEncoderImpl(const EnvDropConfig& config)
       register_module("encoder2decoder", torch::nn::Linear(config.hidden, config.hidden));
 }
 
-// Stepping a cell over the padded batch and freezing each sequence outside its tokens gives a
-// packed LSTM's result: the backward direction starts at each sequence's last token.
+// A cell run over the padded batch with each sequence frozen outside its tokens gives a packed
+// LSTM's result; the backward direction runs over the time-reversed batch, so it starts at each
+// sequence's last token. run_lstm: one input GEMM per direction instead of one per token.
 EnvDropEncoderImpl::Direction EnvDropEncoderImpl::run(torch::nn::LSTMCell& cell,
                                                       const torch::Tensor& embeds,
                                                       const torch::Tensor& lengths, bool backward) {
   const auto batch = embeds.size(0), steps = embeds.size(1);
-  auto h = torch::zeros({batch, direction_hidden_}, embeds.options());
-  auto c = torch::zeros({batch, direction_hidden_}, embeds.options());
-  std::vector<torch::Tensor> outputs(static_cast<std::size_t>(steps));
-  for (std::int64_t k = 0; k < steps; ++k) {
-    const std::int64_t t = backward ? steps - 1 - k : k;
-    auto [h_next, c_next] = cell->forward(embeds.select(1, t), std::make_tuple(h, c));
-    auto active = lengths.gt(t).unsqueeze(1);  // [B, 1]
-    h = torch::where(active, h_next, h);
-    c = torch::where(active, c_next, c);
-    outputs[static_cast<std::size_t>(t)] = h_next * active.to(h_next.dtype());
+  auto zeros = torch::zeros({batch, direction_hidden_}, embeds.options());
+  auto active = torch::arange(steps, lengths.options()).unsqueeze(0).lt(lengths.unsqueeze(1));
+  if (!backward) {
+    auto run = run_lstm(cell, embeds, zeros, zeros, active);
+    return {run.outputs, run.h, run.c};
   }
-  return {torch::stack(outputs, 1), h, c};
+  auto run = run_lstm(cell, embeds.flip(1), zeros, zeros, active.flip(1));
+  return {run.outputs.flip(1), run.h, run.c};
 }
 
 EncoderOutput EnvDropEncoderImpl::forward(const torch::Tensor& tokens,

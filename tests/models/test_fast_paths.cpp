@@ -1,10 +1,12 @@
 // The fast forms of the recurrent and attention networks against their plain definitions:
 // run_lstm against stepping the LSTMCell, the speaker's teacher-forced decoder against stepping
-// forward(), the re-associated attention and scoring against projecting every row.
+// forward(), the re-associated attention and scoring against projecting every row, EnvDrop's
+// encoder against stepping both directions token by token.
 #include <gtest/gtest.h>
 
 #include <vector>
 
+#include "vln/models/envdrop.hpp"
 #include "vln/models/lstm_sequence.hpp"
 #include "vln/models/speaker.hpp"
 
@@ -153,4 +155,56 @@ TEST(EltwiseProdScoring, EqualsProjectingEveryCandidate) {
   auto w = parameter(*scoring, "linear_in_a.weight");
   expect_close(gradients_of(logits.pow(2).sum(), {w})[0],
                gradients_of(expected.pow(2).sum(), {w})[0]);
+}
+
+// EnvDrop's encoder against its plain definition: each direction's LSTMCell stepped token by
+// token, a row frozen outside its length, the backward one from each row's last token.
+TEST(EnvDropEncoder, EqualsSteppingBothDirectionsInValuesAndGradients) {
+  torch::manual_seed(13);
+  EnvDropConfig config;
+  config.vocab_size = 9;
+  config.word_embedding = 4;
+  config.hidden = 6;
+  EnvDropEncoder encoder(config);
+  encoder->eval();  // dropout off: the two forms draw their masks differently
+  auto tokens =
+      torch::tensor({3, 4, 5, 6, 2, 7, 8, 0, 0, 0, 5, 0, 0, 0, 0}, torch::kLong).view({3, 5});
+  auto lengths = torch::tensor({5, 3, 1}, torch::kLong);
+  auto fast = encoder->forward(tokens, lengths);
+
+  auto embeds = torch::nn::functional::embedding(tokens, parameter(*encoder, "embedding.weight"));
+  auto step_direction = [&](const std::string& name, bool backward) {
+    auto w_ih = parameter(*encoder, name + ".weight_ih"),
+         w_hh = parameter(*encoder, name + ".weight_hh");
+    auto b = parameter(*encoder, name + ".bias_ih") + parameter(*encoder, name + ".bias_hh");
+    auto h = torch::zeros({3, 3}), c = torch::zeros({3, 3});
+    std::vector<torch::Tensor> outputs(5);
+    for (int k = 0; k < 5; ++k) {
+      const int t = backward ? 4 - k : k;
+      auto gates = (torch::matmul(embeds.select(1, t), w_ih.t()) + torch::matmul(h, w_hh.t()) + b)
+                       .chunk(4, 1);
+      auto c_next = torch::sigmoid(gates[1]) * c + torch::sigmoid(gates[0]) * torch::tanh(gates[2]);
+      auto h_next = torch::sigmoid(gates[3]) * torch::tanh(c_next);
+      auto on = lengths.gt(t).unsqueeze(1);
+      h = torch::where(on, h_next, h);
+      c = torch::where(on, c_next, c);
+      outputs[static_cast<std::size_t>(t)] = h_next * on.to(torch::kFloat);
+    }
+    return std::make_tuple(torch::stack(outputs, 1), h, c);
+  };
+  auto [fwd_out, fwd_h, fwd_c] = step_direction("lstm_forward", false);
+  auto [bwd_out, bwd_h, bwd_c] = step_direction("lstm_backward", true);
+  auto context = torch::cat({fwd_out, bwd_out}, 2);
+  expect_close(fast.context, context);
+  expect_close(fast.c0, torch::cat({bwd_c, fwd_c}, 1));
+  auto h0 = torch::tanh(torch::nn::functional::linear(std::get<0>(context.max(1)),
+                                                      parameter(*encoder, "encoder2decoder.weight"),
+                                                      parameter(*encoder, "encoder2decoder.bias")));
+  expect_close(fast.h0, h0);
+  EXPECT_TRUE(fast.pad_mask.equal(torch::arange(5).unsqueeze(0).ge(lengths.unsqueeze(1))));
+  auto w = parameter(*encoder, "lstm_backward.weight_hh");
+  auto fast_grad = gradients_of((fast.context.pow(2).sum() + fast.h0.sum()), {w})[0];
+  auto plain_grad = gradients_of((context.pow(2).sum() + h0.sum()), {w})[0];
+  expect_close(fast_grad, plain_grad);
+  EXPECT_GT(fast_grad.abs().sum().item<double>(), 0.0);
 }

@@ -1,0 +1,176 @@
+// Training-step time per agent and size (issue 28): one full training iteration as vln_train
+// runs it (the agent's train_step, backward, gradient clipping, every optimiser's step) for the
+// shipped recipes on data/synthetic_r2r (the synthetic sizes) and for the *_r2r_reference
+// recipes (hidden 512, batch 64, features 2048 + angles) on the same world with random 2048-d
+// features for the train scans. Counters: median_s and median_cpu_s (median wall and process
+// CPU seconds per iteration over the timed iterations; CPU time is what a loaded machine does
+// not inflate), params, peak_rss_mb. bench/train_step.sh runs each one in its own process
+// beside bench/python's PyTorch eager re-implementation of the same network and step.
+// The world: VLN_BENCH_DATA, else <source>/data/synthetic_r2r (vln_world build --preset r2r).
+#include <benchmark/benchmark.h>
+#include <dlfcn.h>
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <ctime>
+#include <filesystem>
+#include <random>
+#include <set>
+
+#include <torch/csrc/autograd/profiler_legacy.h>
+
+#include "vln/agents/registry.hpp"
+#include "vln/core/log.hpp"
+#include "vln/train/batcher.hpp"
+#include "vln/train/runtime.hpp"
+
+namespace {
+
+constexpr int kReferenceFeatureDim = 2048;
+constexpr int kWarmupIterations = 3;
+
+std::string bench_world() {
+  if (const char* dir = std::getenv("VLN_BENCH_DATA")) return dir;
+  return std::string(VLN_SOURCE_DIR) + "/data/synthetic_r2r";
+}
+
+void set_openblas_threads(int n) {
+  using SetThreads = void (*)(int);
+  if (auto fn = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads")))
+    fn(n);
+}
+
+// Random N(0, 1) features of the reference dimension for every included viewpoint of the train
+// episodes' scans (what one training step can visit); the values do not change the step's cost.
+std::unique_ptr<vln::data::FeatureStore> reference_features(const vln::agents::Workspace& ws) {
+  std::set<std::string> scans;
+  for (const auto& ep : ws.train_episodes) scans.insert(ep.scan);
+  auto store = std::make_unique<vln::data::FeatureStore>(kReferenceFeatureDim);
+  std::mt19937 gen(1);
+  std::normal_distribution<float> normal;
+  std::vector<float> views(static_cast<std::size_t>(vln::data::FeatureStore::kViews) *
+                           kReferenceFeatureDim);
+  for (const auto& scan : scans) {
+    const auto& graph = ws.graphs->scan(scan);
+    for (std::size_t ix = 0; ix < graph.panoramas().size(); ++ix) {
+      if (!graph.included(ix)) continue;
+      std::generate(views.begin(), views.end(), [&] { return normal(gen); });
+      store->add(scan, graph.id(ix), views.data());
+    }
+  }
+  return store;
+}
+
+double peak_rss_mb() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<double>(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
+}
+
+// CPU seconds of every thread of the process: what a loaded machine does not inflate.
+double process_cpu_seconds() {
+  timespec now{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &now);
+  return static_cast<double>(now.tv_sec) + 1e-9 * static_cast<double>(now.tv_nsec);
+}
+
+double median(std::vector<double> values) {
+  std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+  return values[values.size() / 2];
+}
+
+std::int64_t parameter_count(vln::agents::Agent& agent) {
+  std::int64_t n = 0;
+  for (const auto& p : agent.parameters()) n += p.numel();
+  return n;
+}
+
+void train_step(benchmark::State& state, const std::string& recipe_name, bool reference_size,
+                int threads) {
+  const std::string world = bench_world();
+  if (!std::filesystem::exists(world + "/R2R_train.json")) {
+    state.SkipWithError(("no world at " + world +
+                         ": vln_world build --preset r2r --seed 1 --out data/synthetic_r2r")
+                            .c_str());
+    return;
+  }
+  vln::log::set_level(vln::log::Level::Warn);
+  std::vector<std::string> sets = {"data.dir=\"" + world + "\"", "data.features=synthetic",
+                                   "train.threads=" + std::to_string(threads)};
+  auto recipe = vln::recipe::load_recipe(
+      std::string(VLN_SOURCE_DIR) + "/recipes/" + recipe_name + ".json", sets);
+  vln::agents::Workspace ws(recipe);
+  if (reference_size) ws.features = reference_features(ws);
+  vln::train::configure_runtime(threads);
+  set_openblas_threads(1);
+  auto agent = vln::agents::make_agent(ws, torch::kCPU);
+  agent->set_training(true);
+  const auto batch_episodes =
+      static_cast<std::size_t>(recipe.batch_size) * agent->batches_per_step();
+  vln::train::EpisodeBatcher batcher(ws.train_episodes.size(), recipe.seed);
+  std::int64_t iter = 0;
+  auto iteration = [&] {
+    torch::manual_seed(recipe.seed + iter++);
+    std::vector<const vln::data::Episode*> batch;
+    for (auto i : batcher.next(batch_episodes)) batch.push_back(&ws.train_episodes[i]);
+    auto losses = agent->train_step(batch, false);
+    for (const auto& named : agent->optimizers()) named.optimizer->zero_grad();
+    losses.total.backward();
+    if (recipe.grad_clip > 0)
+      for (const auto& group : agent->gradient_clip_groups())
+        torch::nn::utils::clip_grad_norm_(group, recipe.grad_clip);
+    for (const auto& named : agent->optimizers()) named.optimizer->step();
+    benchmark::DoNotOptimize(losses.total.item<double>());
+  };
+  for (int i = 0; i < kWarmupIterations; ++i) iteration();  // caches, allocator pools
+  // VLN_BENCH_PROFILE=<file>: LibTorch's profiler over the timed iterations (a Chrome trace;
+  // bench/op_profile.py sums it per operator).
+  std::unique_ptr<torch::autograd::profiler::RecordProfile> profile;
+  if (const char* path = std::getenv("VLN_BENCH_PROFILE"))
+    profile = std::make_unique<torch::autograd::profiler::RecordProfile>(std::string(path));
+  std::vector<double> wall, cpu;
+  for (auto _ : state) {
+    const auto start = std::chrono::steady_clock::now();
+    const double cpu_start = process_cpu_seconds();
+    iteration();
+    cpu.push_back(process_cpu_seconds() - cpu_start);
+    wall.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  }
+  profile.reset();
+  state.counters["median_s"] = median(wall);
+  state.counters["median_cpu_s"] = median(cpu);
+  state.counters["params"] = static_cast<double>(parameter_count(*agent));
+  state.counters["peak_rss_mb"] = peak_rss_mb();
+  state.SetLabel(recipe_name + " threads " + std::to_string(threads));
+  torch::set_num_threads(1);
+}
+
+// BM_TrainStep/<recipe>/threads:<n>, 20 timed iterations each.
+const bool registered = [] {
+  const std::vector<std::pair<std::string, bool>> recipes = {
+      {"seq2seq", false},
+      {"follower", false},
+      {"speaker", false},
+      {"envdrop_il_rl", false},
+      {"envdrop_speaker", false},
+      {"seq2seq_r2r_reference", true},
+      {"follower_r2r_reference", true},
+      {"speaker_r2r_reference", true},
+      {"envdrop_r2r_reference", true},
+      {"envdrop_speaker_r2r_reference", true}};
+  for (const auto& [name, reference] : recipes)
+    for (int threads : {1, 2})
+      benchmark::RegisterBenchmark(
+          ("BM_TrainStep/" + name + "/threads:" + std::to_string(threads)).c_str(),
+          [name = name, reference = reference, threads](benchmark::State& state) {
+            train_step(state, name, reference, threads);
+          })
+          ->Iterations(20)
+          ->Unit(benchmark::kMillisecond)
+          ->UseRealTime();
+  return true;
+}();
+
+}  // namespace
