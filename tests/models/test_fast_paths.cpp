@@ -44,11 +44,20 @@ SpeakerConfig tiny_speaker() {
 
 }  // namespace
 
-TEST(RunLstm, EqualsSteppingTheCellInValuesAndGradients) {
+// Both kernels of run_lstm: the CPU's plain loops (false) and the ATen ops other devices run.
+class RunLstmKernels : public ::testing::TestWithParam<bool> {
+ protected:
+  void SetUp() override { use_portable_lstm_kernels(GetParam()); }
+  void TearDown() override { use_portable_lstm_kernels(false); }
+};
+INSTANTIATE_TEST_SUITE_P(CpuLoopsAndPortable, RunLstmKernels, ::testing::Bool());
+
+TEST_P(RunLstmKernels, EqualsSteppingTheCellInValuesAndGradients) {
   torch::manual_seed(3);
   torch::nn::LSTMCell cell(4, 6);
   auto inputs = torch::randn({3, 5, 4}, torch::requires_grad());
-  auto h0 = torch::randn({3, 6}), c0 = torch::randn({3, 6});
+  auto h0 = torch::randn({3, 6}, torch::requires_grad()),
+       c0 = torch::randn({3, 6}, torch::requires_grad());
   auto lengths = torch::tensor({5, 2, 4});
   auto active = torch::arange(5).unsqueeze(0).lt(lengths.unsqueeze(1));  // [3, 5]
 
@@ -68,13 +77,73 @@ TEST(RunLstm, EqualsSteppingTheCellInValuesAndGradients) {
   expect_close(fast.c, c);
   EXPECT_TRUE(fast.outputs.select(1, 4)[1].eq(0).all().item<bool>());  // past row 1's end
 
-  // Any functional of the outputs: the same gradient for every parameter and the inputs.
-  auto weights = torch::randn({3, 5, 6});
-  std::vector<torch::Tensor> wrt = {inputs, cell->weight_ih, cell->weight_hh, cell->bias_ih,
-                                    cell->bias_hh};
-  auto fast_grads = gradients_of((fast.outputs * weights).sum() + fast.c.sum(), wrt);
-  auto stepped_grads = gradients_of((stepped * weights).sum() + c.sum(), wrt);
+  // Any functional of the outputs and final state: the same gradient for every parameter, the
+  // inputs and the initial state.
+  auto weights = torch::randn({3, 5, 6}), h_weights = torch::randn({3, 6});
+  std::vector<torch::Tensor> wrt = {
+      inputs, cell->weight_ih, cell->weight_hh, cell->bias_ih, cell->bias_hh, h0, c0};
+  auto fast_grads =
+      gradients_of((fast.outputs * weights).sum() + (fast.h * h_weights).sum() + fast.c.sum(), wrt);
+  auto stepped_grads =
+      gradients_of((stepped * weights).sum() + (h * h_weights).sum() + c.sum(), wrt);
+  for (std::size_t i = 0; i < wrt.size(); ++i) {
+    expect_close(fast_grads[i], stepped_grads[i]);
+    EXPECT_GT(stepped_grads[i].abs().sum().item<double>(), 0.0) << i;
+  }
+}
+
+TEST_P(RunLstmKernels, EqualsSteppingTheCellWithoutAMask) {
+  torch::manual_seed(5);
+  torch::nn::LSTMCell cell(3, 4);
+  auto inputs = torch::randn({2, 6, 3}, torch::requires_grad());
+  auto h0 = torch::randn({2, 4}), c0 = torch::randn({2, 4});
+  auto fast = run_lstm(cell, inputs, h0, c0);
+  auto h = h0, c = c0;
+  std::vector<torch::Tensor> outputs;
+  for (int t = 0; t < 6; ++t) {
+    std::tie(h, c) = cell->forward(inputs.select(1, t), std::make_tuple(h, c));
+    outputs.push_back(h);
+  }
+  auto stepped = torch::stack(outputs, 1);
+  expect_close(fast.outputs, stepped);
+  expect_close(fast.h, h);
+  std::vector<torch::Tensor> wrt = {inputs, cell->weight_hh};
+  auto fast_grads = gradients_of(fast.outputs.pow(2).sum() + fast.c.sum(), wrt);
+  auto stepped_grads = gradients_of(stepped.pow(2).sum() + c.sum(), wrt);
   for (std::size_t i = 0; i < wrt.size(); ++i) expect_close(fast_grads[i], stepped_grads[i]);
+}
+
+// Double precision: the hand-written backward pass against autograd through the stepped cell
+// to 1e-10, so a formula error cannot hide in float rounding.
+TEST_P(RunLstmKernels, BackwardMatchesAutogradInDoublePrecision) {
+  torch::manual_seed(17);
+  torch::nn::LSTMCell cell(3, 5);
+  cell->to(torch::kDouble);
+  auto inputs = torch::randn({4, 7, 3}, torch::dtype(torch::kDouble).requires_grad(true));
+  auto h0 = torch::randn({4, 5}, torch::dtype(torch::kDouble).requires_grad(true));
+  auto c0 = torch::randn({4, 5}, torch::dtype(torch::kDouble).requires_grad(true));
+  // Rows frozen after their end and (the backward direction's form) before their start.
+  auto active = torch::tensor({1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0,  //
+                               0, 0, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0},
+                              torch::kBool)
+                    .view({4, 7});
+  auto fast = run_lstm(cell, inputs, h0, c0, active);
+  auto h = h0, c = c0;
+  std::vector<torch::Tensor> outputs;
+  for (int t = 0; t < 7; ++t) {
+    auto [h_next, c_next] = cell->forward(inputs.select(1, t), std::make_tuple(h, c));
+    auto on = active.select(1, t).unsqueeze(1);
+    h = torch::where(on, h_next, h);
+    c = torch::where(on, c_next, c);
+    outputs.push_back(h_next * on.to(torch::kDouble));
+  }
+  auto stepped = torch::stack(outputs, 1);
+  auto weights = torch::randn({4, 7, 5}, torch::kDouble);
+  std::vector<torch::Tensor> wrt = {inputs,          h0,           c0, cell->weight_ih,
+                                    cell->weight_hh, cell->bias_hh};
+  auto fast_grads = gradients_of((fast.outputs * weights).sum() + fast.h.sum() - fast.c.sum(), wrt);
+  auto plain_grads = gradients_of((stepped * weights).sum() + h.sum() - c.sum(), wrt);
+  for (std::size_t i = 0; i < wrt.size(); ++i) expect_close(fast_grads[i], plain_grads[i], 1e-10);
 }
 
 TEST(RunLstm, RefusesAnEmptySequence) {

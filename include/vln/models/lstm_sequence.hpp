@@ -2,7 +2,11 @@
 //
 // The input projection W_ih x_t + b_ih + b_hh of every step is one GEMM over [B*L, I] (and its
 // weight gradient one GEMM in the backward pass) instead of L small ones; only the recurrent
-// product h_{t-1} W_hh^T stays inside the loop. The cell is LSTMCell's (gate order i, f, g, o)
+// product h_{t-1} W_hh^T stays inside the loop. The whole sequence is one autograd node: the
+// forward pass records nothing, the backward pass is back-propagation through time written out
+// (per step one elementwise pass and one GEMM), so a step costs a handful of operator calls
+// instead of some thirty recorded ones and their backward nodes. On the CPU the elementwise
+// parts are plain loops; elsewhere ATen ops. The cell is LSTMCell's (gate order i, f, g, o)
 // with the module's own parameters, so checkpoints and results keep their meaning; values agree
 // with stepping the module to float rounding.
 #pragma once
@@ -21,5 +25,9 @@ struct LstmSequence {
 LstmSequence run_lstm(torch::nn::LSTMCell& cell, const torch::Tensor& inputs,
                       const torch::Tensor& h0, const torch::Tensor& c0,
                       const torch::Tensor& active = {});
+
+/// true: the elementwise parts as ATen ops on the CPU too (what other devices run), so tests
+/// can compare both kernels; false (the default): plain loops on the CPU. Not thread-safe.
+void use_portable_lstm_kernels(bool on);
 
 }  // namespace vln::models
