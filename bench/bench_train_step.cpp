@@ -1,7 +1,7 @@
 // Training-step time per agent and size (issue 28): one full training iteration as vln_train
 // runs it (the agent's train_step, backward, gradient clipping, every optimiser's step) for the
 // shipped recipes on data/synthetic_r2r (the synthetic sizes) and for the *_r2r_reference
-// recipes (hidden 512, batch 64, features 2048 + angles) on the same world with random 2048-d
+// recipes (hidden 512, batch 64-100 as each recipe says, features 2048 + angles) on the same world with random 2048-d
 // features for the train scans. Counters: median_s and median_cpu_s (median wall and process
 // CPU seconds per iteration over the timed iterations; CPU time is what a loaded machine does
 // not inflate), params, peak_rss_mb. bench/train_step.sh runs each one in its own process
