@@ -1,25 +1,25 @@
 // Training-step time per agent and size (issue 28): one full training iteration as vln_train
 // runs it (the agent's train_step, backward, gradient clipping, every optimiser's step) for the
 // shipped recipes on data/synthetic_r2r (the synthetic sizes) and for the *_r2r_reference
-// recipes (hidden 512, batch 64-100 as each recipe says, features 2048 + angles) on the same world with random 2048-d
-// features for the train scans. Counters: median_s and median_cpu_s (median wall and process
-// CPU seconds per iteration over the timed iterations; CPU time is what a loaded machine does
-// not inflate), params, peak_rss_mb. bench/train_step.sh runs each one in its own process
-// beside bench/python's PyTorch eager re-implementation of the same network and step.
-// The world: VLN_BENCH_DATA, else <source>/data/synthetic_r2r (vln_world build --preset r2r).
+// recipes (hidden 512, batch 64-100 as each recipe says, features 2048 + angles) on the same world
+// with random 2048-d features for the train scans. Counters: median_s and median_cpu_s (median wall
+// and process CPU seconds per iteration over the timed iterations; CPU time is what a loaded
+// machine does not inflate), params, peak_rss_mb. bench/train_step.sh runs each one in its own
+// process beside bench/python's PyTorch eager re-implementation of the same network and step. The
+// world: VLN_BENCH_DATA, else <source>/data/synthetic_r2r (vln_world build --preset r2r).
 #include <benchmark/benchmark.h>
 #include <dlfcn.h>
 #include <sys/resource.h>
+#include <torch/csrc/autograd/profiler_legacy.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <ctime>
 #include <filesystem>
+#include <functional>
 #include <random>
 #include <set>
-
-#include <torch/csrc/autograd/profiler_legacy.h>
 
 #include "vln/agents/registry.hpp"
 #include "vln/core/log.hpp"
@@ -87,6 +87,34 @@ std::int64_t parameter_count(vln::agents::Agent& agent) {
   return n;
 }
 
+// The FLOPs of one iteration's matrix products (mm, addmm, bmm; forward and backward) from
+// their operand shapes, recorded by LibTorch's profiler over one extra iteration. Composite ops
+// (linear, matmul) reach one of these, so each product counts once.
+double gemm_flops(const std::function<void()>& iteration) {
+  namespace profiler = torch::autograd::profiler;
+  using torch::profiler::impl::ProfilerConfig;
+  using torch::profiler::impl::ProfilerState;
+  profiler::enableProfilerLegacy(ProfilerConfig(ProfilerState::CPU, /*report_input_shapes=*/true));
+  iteration();
+  double flops = 0;
+  for (const auto& events : profiler::disableProfilerLegacy())
+    for (const auto& event : events) {
+      if (event.kind() != profiler::EventKind::PushRange) continue;
+      const std::string name = event.name();
+      const auto shapes = event.shapes();
+      auto matrix = [&](std::size_t i, std::size_t dims) {
+        return shapes.size() > i && shapes[i].size() == dims;
+      };
+      if (name == "aten::mm" && matrix(0, 2) && matrix(1, 2))
+        flops += 2.0 * shapes[0][0] * shapes[0][1] * shapes[1][1];
+      else if ((name == "aten::addmm" || name == "aten::addmm_") && matrix(1, 2) && matrix(2, 2))
+        flops += 2.0 * shapes[1][0] * shapes[1][1] * shapes[2][1];
+      else if (name == "aten::bmm" && matrix(0, 3) && matrix(1, 3))
+        flops += 2.0 * shapes[0][0] * shapes[0][1] * shapes[0][2] * shapes[1][2];
+    }
+  return flops;
+}
+
 void train_step(benchmark::State& state, const std::string& recipe_name, bool reference_size,
                 int threads) {
   const std::string world = bench_world();
@@ -139,6 +167,7 @@ void train_step(benchmark::State& state, const std::string& recipe_name, bool re
     wall.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
   profile.reset();
+  if (std::getenv("VLN_BENCH_FLOPS")) state.counters["gemm_gflop"] = gemm_flops(iteration) / 1e9;
   state.counters["median_s"] = median(wall);
   state.counters["median_cpu_s"] = median(cpu);
   state.counters["params"] = static_cast<double>(parameter_count(*agent));
@@ -146,6 +175,21 @@ void train_step(benchmark::State& state, const std::string& recipe_name, bool re
   state.SetLabel(recipe_name + " threads " + std::to_string(threads));
   torch::set_num_threads(1);
 }
+
+// The machine's single-thread GEMM rate (float, n x n x n products, LibTorch's BLAS), the bound
+// a step's GEMM FLOPs are set against: counter gflop_per_s.
+void BM_GemmRate(benchmark::State& state) {
+  const auto n = state.range(0);
+  torch::set_num_threads(1);
+  set_openblas_threads(1);
+  auto a = torch::randn({n, n}), b = torch::randn({n, n}), c = torch::empty({n, n});
+  for (auto _ : state) torch::mm_out(c, a, b);
+  state.counters["gflop_per_s"] = benchmark::Counter(
+      2.0 * static_cast<double>(n * n * n) * static_cast<double>(state.iterations()) / 1e9,
+      benchmark::Counter::kIsRate);
+}
+// CPU time, not wall: what the machine's load inflates least (as BM_TrainStep's median_cpu_s).
+BENCHMARK(BM_GemmRate)->Arg(256)->Arg(1024)->Unit(benchmark::kMillisecond);
 
 // BM_TrainStep/<recipe>/threads:<n>, 20 timed iterations each.
 const bool registered = [] {

@@ -184,10 +184,48 @@ void step_back(const Step& s, const Tensor& c_prev, const Tensor& dy, const Tens
 
 // ---- The sequence as one autograd node ---------------------------------------------------------
 
+// How the rows are visited. When the batch's rows can be ordered so that every step's active
+// rows are a prefix (sequences frozen after their end, or, reversed, before their start: what
+// packing a batch gives), `order` is that permutation (undefined: the identity) and `rows` the
+// prefix length per step, so each step's GEMM and elementwise pass touch only running rows, as
+// a packed LSTM does. Otherwise `rows` is empty and every step runs all rows with the mask.
+struct Schedule {
+  Tensor order, inverse;
+  std::vector<std::int64_t> rows;
+  bool packed() const { return !rows.empty(); }
+  Tensor to_schedule(const Tensor& t, std::int64_t dim) const {
+    return order.defined() ? t.index_select(dim, order) : t;
+  }
+  Tensor to_caller(const Tensor& t, std::int64_t dim) const {
+    return order.defined() ? t.index_select(dim, inverse) : t;
+  }
+};
+
+Schedule schedule_of(const Tensor& active, std::int64_t batch, std::int64_t steps) {
+  Schedule s;
+  if (active.numel() == 0) {
+    s.rows.assign(static_cast<std::size_t>(steps), batch);
+    return s;
+  }
+  auto order = std::get<1>(torch::sort(active.sum(1), /*stable=*/true, 0, /*descending=*/true));
+  auto sorted = active.index_select(0, order);
+  auto running = sorted.sum(0);  // [L]
+  auto prefix = torch::arange(batch, running.options()).unsqueeze(1).lt(running.unsqueeze(0));
+  if (!sorted.equal(prefix)) return s;
+  auto counts = running.to(torch::kCPU, torch::kLong);
+  s.rows.assign(counts.data_ptr<std::int64_t>(), counts.data_ptr<std::int64_t>() + steps);
+  if (!order.equal(torch::arange(batch, order.options()))) {
+    s.order = order;
+    s.inverse = torch::argsort(order);
+  }
+  return s;
+}
+
 // The forward pass runs without recording, into preallocated time-major buffers; the backward
 // pass is back-propagation through time by hand: per step one elementwise pass and one GEMM
 // (dh_{t-1} = d_gates W_hh), then dX, dW_ih and dW_hh as one GEMM each over every step.
-// Saved: the gate activations, every c_t, tanh of every update and every h_{t-1}.
+// Saved: the gate activations, every c_t, tanh of every update and every h_{t-1}, in the
+// schedule's row order.
 class LstmSequenceFunction : public torch::autograd::Function<LstmSequenceFunction> {
  public:
   // inputs [B, L, I]; h0, c0 [B, H]; w_ih [4H, I]; w_hh [4H, H]; b_ih, b_hh [4H]; active [B, L]
@@ -196,24 +234,36 @@ class LstmSequenceFunction : public torch::autograd::Function<LstmSequenceFuncti
                                const Tensor& c0, const Tensor& w_ih, const Tensor& w_hh,
                                const Tensor& b_ih, const Tensor& b_hh, const Tensor& active) {
     const auto batch = inputs.size(0), steps = inputs.size(1), hidden = h0.size(1);
-    auto x = inputs.transpose(0, 1).reshape({steps * batch, inputs.size(2)});  // time-major
+    const auto plan = schedule_of(active, batch, steps);
+    auto x = plan.to_schedule(inputs, 0).transpose(0, 1).reshape({steps * batch, inputs.size(2)});
     auto gates = torch::addmm(b_ih + b_hh, x, w_ih.t()).view({steps, batch, 4 * hidden});
     auto cells = torch::empty({steps + 1, batch, hidden}, h0.options());   // c_{t-1} per step
     auto states = torch::empty({steps + 1, batch, hidden}, h0.options());  // h_{t-1} per step
     auto tanh_cells = torch::empty({steps, batch, hidden}, h0.options());
     auto outputs = torch::empty({steps, batch, hidden}, h0.options());
-    cells[0].copy_(c0);
-    states[0].copy_(h0);
+    cells[0].copy_(plan.to_schedule(c0, 0));
+    states[0].copy_(plan.to_schedule(h0, 0));
     const auto w_hh_t = w_hh.t();
-    const auto partly = partly_inactive_steps(active, steps);
+    const auto partly = plan.packed() ? std::vector<bool>() : partly_inactive_steps(active, steps);
     for (std::int64_t t = 0; t < steps; ++t) {
-      Step s{gates[t], cells[t + 1], tanh_cells[t], states[t + 1], outputs[t], Tensor()};
-      if (partly[static_cast<std::size_t>(t)]) s.on = active.select(1, t).contiguous();
-      s.gates.addmm_(states[t], w_hh_t);
-      run_step(s, cells[t], states[t], hidden);
+      const auto n = plan.packed() ? plan.rows[static_cast<std::size_t>(t)] : batch;
+      if (n < batch) {  // packed: the finished rows keep their state
+        states[t + 1].narrow(0, n, batch - n).copy_(states[t].narrow(0, n, batch - n));
+        cells[t + 1].narrow(0, n, batch - n).copy_(cells[t].narrow(0, n, batch - n));
+        outputs[t].narrow(0, n, batch - n).zero_();
+        if (n == 0) continue;
+      }
+      Step s{gates[t].narrow(0, 0, n),      cells[t + 1].narrow(0, 0, n),
+             tanh_cells[t].narrow(0, 0, n), states[t + 1].narrow(0, 0, n),
+             outputs[t].narrow(0, 0, n),    Tensor()};
+      if (!plan.packed() && partly[static_cast<std::size_t>(t)])
+        s.on = active.select(1, t).contiguous();
+      s.gates.addmm_(states[t].narrow(0, 0, n), w_hh_t);
+      run_step(s, cells[t].narrow(0, 0, n), states[t].narrow(0, 0, n), hidden);
     }
     ctx->save_for_backward({x, w_ih, w_hh, gates, cells, tanh_cells, states, active});
-    return {outputs.transpose(0, 1).contiguous(), states[steps].clone(), cells[steps].clone()};
+    return {plan.to_caller(outputs, 1).transpose(0, 1).contiguous(),
+            plan.to_caller(states[steps], 0).clone(), plan.to_caller(cells[steps], 0).clone()};
   }
 
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
@@ -221,27 +271,52 @@ class LstmSequenceFunction : public torch::autograd::Function<LstmSequenceFuncti
     const auto &x = saved[0], &w_ih = saved[1], &w_hh = saved[2], &gates = saved[3],
                &cells = saved[4], &tanh_cells = saved[5], &states = saved[6], &active = saved[7];
     const auto steps = gates.size(0), batch = gates.size(1), hidden = states.size(2);
+    const auto plan = schedule_of(active, batch, steps);
     auto zeros = [&] { return torch::zeros({batch, hidden}, states.options()); };
-    // [L, B, H] contiguous, or undefined when no output has a gradient
-    auto dy = grads[0].defined() ? grads[0].transpose(0, 1).contiguous() : Tensor();
-    Tensor dh = grads[1].defined() ? grads[1].contiguous().clone() : zeros();
-    Tensor dc = grads[2].defined() ? grads[2].contiguous().clone() : zeros();
+    // [L, B, H] contiguous in the schedule's order, or undefined when no output has a gradient
+    auto dy =
+        grads[0].defined() ? plan.to_schedule(grads[0], 0).transpose(0, 1).contiguous() : Tensor();
+    Tensor dh = grads[1].defined() ? plan.to_schedule(grads[1], 0).contiguous().clone() : zeros();
+    Tensor dc = grads[2].defined() ? plan.to_schedule(grads[2], 0).contiguous().clone() : zeros();
     Tensor keep = zeros();
     auto d_gates = torch::empty_like(gates);
-    const auto partly = partly_inactive_steps(active, steps);
+    const auto partly = plan.packed() ? std::vector<bool>() : partly_inactive_steps(active, steps);
     for (std::int64_t t = steps - 1; t >= 0; --t) {
-      Step s{gates[t], cells[t + 1], tanh_cells[t], states[t + 1], Tensor(), Tensor()};
-      if (partly[static_cast<std::size_t>(t)]) s.on = active.select(1, t).contiguous();
+      const auto n = plan.packed() ? plan.rows[static_cast<std::size_t>(t)] : batch;
       auto dg = d_gates[t];
-      step_back(s, cells[t], dy.defined() ? dy[t] : Tensor(), dh, dc, dg, keep, hidden);
-      torch::addmm_out(dh, keep, dg, w_hh);  // dh_{t-1}
+      if (n < batch) {  // packed: finished rows pass dh, dc straight through
+        dg.narrow(0, n, batch - n).zero_();
+        if (n == 0) continue;
+      }
+      Step s{gates[t].narrow(0, 0, n),
+             cells[t + 1].narrow(0, 0, n),
+             tanh_cells[t].narrow(0, 0, n),
+             states[t + 1].narrow(0, 0, n),
+             Tensor(),
+             Tensor()};
+      if (!plan.packed() && partly[static_cast<std::size_t>(t)])
+        s.on = active.select(1, t).contiguous();
+      auto dh_n = dh.narrow(0, 0, n), dc_n = dc.narrow(0, 0, n), dg_n = dg.narrow(0, 0, n),
+           keep_n = keep.narrow(0, 0, n);
+      step_back(s, cells[t].narrow(0, 0, n), dy.defined() ? dy[t].narrow(0, 0, n) : Tensor(), dh_n,
+                dc_n, dg_n, keep_n, hidden);
+      torch::addmm_out(dh_n, keep_n, dg_n, w_hh);  // dh_{t-1}
     }
     auto flat = d_gates.view({steps * batch, 4 * hidden});
-    auto d_inputs = torch::mm(flat, w_ih).view({steps, batch, -1}).transpose(0, 1).contiguous();
+    auto d_inputs = plan.to_caller(torch::mm(flat, w_ih).view({steps, batch, -1}), 1)
+                        .transpose(0, 1)
+                        .contiguous();
     auto d_w_ih = torch::mm(flat.t(), x);
     auto d_w_hh = torch::mm(flat.t(), states.narrow(0, 0, steps).reshape({steps * batch, hidden}));
     auto d_bias = flat.sum(0);
-    return {d_inputs, dh, dc, d_w_ih, d_w_hh, d_bias, d_bias.clone(), Tensor()};
+    return {d_inputs,
+            plan.to_caller(dh, 0),
+            plan.to_caller(dc, 0),
+            d_w_ih,
+            d_w_hh,
+            d_bias,
+            d_bias.clone(),
+            Tensor()};
   }
 };
 

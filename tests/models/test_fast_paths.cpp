@@ -114,36 +114,43 @@ TEST_P(RunLstmKernels, EqualsSteppingTheCellWithoutAMask) {
 }
 
 // Double precision: the hand-written backward pass against autograd through the stepped cell
-// to 1e-10, so a formula error cannot hide in float rounding.
+// to 1e-10, so a formula error cannot hide in float rounding. Two masks: rows frozen after
+// their end in no particular order (run packed: rows reordered so each step's running rows are
+// a prefix), and ends mixed with starts (no such order: every row runs masked).
 TEST_P(RunLstmKernels, BackwardMatchesAutogradInDoublePrecision) {
-  torch::manual_seed(17);
-  torch::nn::LSTMCell cell(3, 5);
-  cell->to(torch::kDouble);
-  auto inputs = torch::randn({4, 7, 3}, torch::dtype(torch::kDouble).requires_grad(true));
-  auto h0 = torch::randn({4, 5}, torch::dtype(torch::kDouble).requires_grad(true));
-  auto c0 = torch::randn({4, 5}, torch::dtype(torch::kDouble).requires_grad(true));
-  // Rows frozen after their end and (the backward direction's form) before their start.
-  auto active = torch::tensor({1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0,  //
-                               0, 0, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0},
-                              torch::kBool)
-                    .view({4, 7});
-  auto fast = run_lstm(cell, inputs, h0, c0, active);
-  auto h = h0, c = c0;
-  std::vector<torch::Tensor> outputs;
-  for (int t = 0; t < 7; ++t) {
-    auto [h_next, c_next] = cell->forward(inputs.select(1, t), std::make_tuple(h, c));
-    auto on = active.select(1, t).unsqueeze(1);
-    h = torch::where(on, h_next, h);
-    c = torch::where(on, c_next, c);
-    outputs.push_back(h_next * on.to(torch::kDouble));
+  const std::vector<std::vector<int>> masks = {
+      {1, 1, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0},
+      {1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0}};
+  for (const auto& values : masks) {
+    torch::manual_seed(17);
+    torch::nn::LSTMCell cell(3, 5);
+    cell->to(torch::kDouble);
+    auto inputs = torch::randn({4, 7, 3}, torch::dtype(torch::kDouble).requires_grad(true));
+    auto h0 = torch::randn({4, 5}, torch::dtype(torch::kDouble).requires_grad(true));
+    auto c0 = torch::randn({4, 5}, torch::dtype(torch::kDouble).requires_grad(true));
+    auto active = torch::tensor(values, torch::kLong).view({4, 7}).to(torch::kBool);
+    auto fast = run_lstm(cell, inputs, h0, c0, active);
+    auto h = h0, c = c0;
+    std::vector<torch::Tensor> outputs;
+    for (int t = 0; t < 7; ++t) {
+      auto [h_next, c_next] = cell->forward(inputs.select(1, t), std::make_tuple(h, c));
+      auto on = active.select(1, t).unsqueeze(1);
+      h = torch::where(on, h_next, h);
+      c = torch::where(on, c_next, c);
+      outputs.push_back(h_next * on.to(torch::kDouble));
+    }
+    auto stepped = torch::stack(outputs, 1);
+    expect_close(fast.outputs, stepped, 1e-10);
+    expect_close(fast.h, h, 1e-10);
+    expect_close(fast.c, c, 1e-10);
+    auto weights = torch::randn({4, 7, 5}, torch::kDouble);
+    std::vector<torch::Tensor> wrt = {inputs,          h0,           c0, cell->weight_ih,
+                                      cell->weight_hh, cell->bias_hh};
+    auto fast_grads =
+        gradients_of((fast.outputs * weights).sum() + fast.h.sum() - fast.c.sum(), wrt);
+    auto plain_grads = gradients_of((stepped * weights).sum() + h.sum() - c.sum(), wrt);
+    for (std::size_t i = 0; i < wrt.size(); ++i) expect_close(fast_grads[i], plain_grads[i], 1e-10);
   }
-  auto stepped = torch::stack(outputs, 1);
-  auto weights = torch::randn({4, 7, 5}, torch::kDouble);
-  std::vector<torch::Tensor> wrt = {inputs,          h0,           c0, cell->weight_ih,
-                                    cell->weight_hh, cell->bias_hh};
-  auto fast_grads = gradients_of((fast.outputs * weights).sum() + fast.h.sum() - fast.c.sum(), wrt);
-  auto plain_grads = gradients_of((stepped * weights).sum() + h.sum() - c.sum(), wrt);
-  for (std::size_t i = 0; i < wrt.size(); ++i) expect_close(fast_grads[i], plain_grads[i], 1e-10);
 }
 
 TEST(RunLstm, RefusesAnEmptySequence) {
