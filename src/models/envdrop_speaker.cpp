@@ -5,6 +5,7 @@
 
 #include "vln/core/error.hpp"
 #include "vln/models/config_checks.hpp"
+#include "vln/models/lstm_sequence.hpp"
 
 namespace vln::models {
 
@@ -89,17 +90,25 @@ torch::Tensor EnvDropSpeakerEncoderImpl::drop_visual(const torch::Tensor& rows,
                     last);
 }
 
-// A fused LSTM per direction; the backward one reads each route reversed within its length,
-// so padding never reaches a route's states (what packing gives the reference's LSTM).
+// One LSTM pass per direction (run_lstm, packed: each route stops at its length); the backward
+// one reads each route reversed within its length, so padding never reaches a route's states
+// (what packing gives the reference's LSTM). Outputs are 0 at padding.
 torch::Tensor EnvDropSpeakerEncoderImpl::bidirectional(torch::nn::LSTM& forward_lstm,
                                                        torch::nn::LSTM& backward_lstm,
                                                        const torch::Tensor& x,
                                                        const torch::Tensor& lengths) {
   const auto index = reversal_index(lengths, x.size(1));
-  auto fwd = std::get<0>(forward_lstm->forward(x));
-  auto bwd = reverse_within(std::get<0>(backward_lstm->forward(reverse_within(x, index))), index);
   auto valid = torch::arange(x.size(1), lengths.options()).unsqueeze(0).lt(lengths.unsqueeze(1));
-  return torch::cat({fwd, bwd}, 2) * valid.unsqueeze(2).to(x.dtype());
+  const auto batch = x.size(0);
+  auto zeros = [&](torch::nn::LSTM& lstm) {
+    return torch::zeros({batch, lstm->options.hidden_size()}, x.options());
+  };
+  auto run = [&](torch::nn::LSTM& lstm, const torch::Tensor& input) {
+    return run_lstm(lstm_weights(lstm), input, zeros(lstm), zeros(lstm), valid).outputs;
+  };
+  auto fwd = run(forward_lstm, x);
+  auto bwd = reverse_within(run(backward_lstm, reverse_within(x, index)), index);
+  return torch::cat({fwd, bwd}, 2);
 }
 
 EnvDropSpeakerEncoding EnvDropSpeakerEncoderImpl::forward(const SpeakerRoute& route,
@@ -144,14 +153,15 @@ EnvDropSpeakerStep EnvDropSpeakerDecoderImpl::forward(const torch::Tensor& words
                                                       const torch::Tensor& h,
                                                       const torch::Tensor& c) {
   auto embeds = dropout_->forward(embedding_->forward(words));
-  auto zeros = [&] { return torch::zeros({1, words.size(0), hidden_}, embeds.options()); };
-  auto state = std::make_tuple(h.defined() ? h : zeros(), c.defined() ? c : zeros());
-  auto [x, hc] = lstm_->forward(embeds, state);
-  auto attended =
-      attention_->forward_sequence(dropout_->forward(x), encoded.context, encoded.pad_mask);
+  auto zeros = [&] { return torch::zeros({words.size(0), hidden_}, embeds.options()); };
+  auto run = run_lstm(lstm_weights(lstm_), embeds, h.defined() ? h.squeeze(0) : zeros(),
+                      c.defined() ? c.squeeze(0) : zeros());
+  auto attended = attention_->forward_sequence(dropout_->forward(run.outputs), encoded.context,
+                                               encoded.pad_mask);
   EnvDropSpeakerStep out;
   out.logits = projection_->forward(dropout_->forward(attended));
-  std::tie(out.h, out.c) = hc;
+  out.h = run.h.unsqueeze(0);  // [1, B, H], the LSTM module's state layout
+  out.c = run.c.unsqueeze(0);
   return out;
 }
 

@@ -326,7 +326,21 @@ void use_portable_lstm_kernels(bool on) {
   portable_kernels = on;
 }
 
-LstmSequence run_lstm(torch::nn::LSTMCell& cell, const torch::Tensor& inputs,
+LstmWeights lstm_weights(torch::nn::LSTMCell& cell) {
+  return {cell->weight_ih, cell->weight_hh, cell->bias_ih, cell->bias_hh};
+}
+
+LstmWeights lstm_weights(torch::nn::LSTM& lstm) {
+  const auto& options = lstm->options;
+  VLN_CHECK(options.num_layers() == 1 && !options.bidirectional() && options.bias() &&
+                options.proj_size() == 0,
+            "run_lstm takes one unidirectional layer with biases");
+  auto params = lstm->named_parameters(/*recurse=*/false);
+  return {params["weight_ih_l0"], params["weight_hh_l0"], params["bias_ih_l0"],
+          params["bias_hh_l0"]};
+}
+
+LstmSequence run_lstm(const LstmWeights& weights, const torch::Tensor& inputs,
                       const torch::Tensor& h0, const torch::Tensor& c0,
                       const torch::Tensor& active) {
   VLN_CHECK(inputs.dim() == 3 && h0.dim() == 2 && h0.sizes() == c0.sizes() &&
@@ -335,9 +349,15 @@ LstmSequence run_lstm(torch::nn::LSTMCell& cell, const torch::Tensor& inputs,
   VLN_CHECK(inputs.size(1) > 0, "an empty sequence");
   // No mask: an empty one (an undefined tensor cannot be an autograd function's input).
   auto mask = active.defined() ? active.to(torch::kBool) : torch::empty({0}, torch::kBool);
-  auto out = LstmSequenceFunction::apply(inputs, h0, c0, cell->weight_ih, cell->weight_hh,
-                                         cell->bias_ih, cell->bias_hh, mask);
+  auto out = LstmSequenceFunction::apply(inputs, h0, c0, weights.w_ih, weights.w_hh, weights.b_ih,
+                                         weights.b_hh, mask);
   return {out[0], out[1], out[2]};
+}
+
+LstmSequence run_lstm(torch::nn::LSTMCell& cell, const torch::Tensor& inputs,
+                      const torch::Tensor& h0, const torch::Tensor& c0,
+                      const torch::Tensor& active) {
+  return run_lstm(lstm_weights(cell), inputs, h0, c0, active);
 }
 
 }  // namespace vln::models

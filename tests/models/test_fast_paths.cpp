@@ -6,6 +6,7 @@
 
 #include <vector>
 
+#include "vln/core/error.hpp"
 #include "vln/models/envdrop.hpp"
 #include "vln/models/lstm_sequence.hpp"
 #include "vln/models/speaker.hpp"
@@ -283,4 +284,29 @@ TEST(EnvDropEncoder, EqualsSteppingBothDirectionsInValuesAndGradients) {
   auto plain_grad = gradients_of((context.pow(2).sum() + h0.sum()), {w})[0];
   expect_close(fast_grad, plain_grad);
   EXPECT_GT(fast_grad.abs().sum().item<double>(), 0.0);
+}
+
+// A one-layer LSTM module's own forward against run_lstm with its weights (the EnvDrop speaker's
+// encoders and decoder), unmasked and, where a row has ended, on the rows still running.
+TEST(RunLstm, EqualsTheLstmModuleWithItsWeights) {
+  torch::manual_seed(19);
+  torch::nn::LSTM lstm(torch::nn::LSTMOptions(3, 4).batch_first(true));
+  auto inputs = torch::randn({2, 5, 3}, torch::requires_grad());
+  auto h0 = torch::randn({2, 4}), c0 = torch::randn({2, 4});
+  auto [outputs, state] = lstm->forward(inputs, std::make_tuple(h0.unsqueeze(0), c0.unsqueeze(0)));
+  auto fast = run_lstm(lstm_weights(lstm), inputs, h0, c0);
+  expect_close(fast.outputs, outputs);
+  expect_close(fast.h, std::get<0>(state).squeeze(0));
+  expect_close(fast.c, std::get<1>(state).squeeze(0));
+  auto w = lstm->named_parameters()["weight_hh_l0"];
+  expect_close(gradients_of(fast.outputs.pow(2).sum(), {inputs, w})[1],
+               gradients_of(outputs.pow(2).sum(), {inputs, w})[1]);
+
+  auto active = torch::tensor({1, 1, 1, 1, 1, 1, 1, 0, 0, 0}, torch::kBool).view({2, 5});
+  auto masked = run_lstm(lstm_weights(lstm), inputs, h0, c0, active);
+  expect_close(masked.outputs[0], outputs[0]);
+  expect_close(masked.outputs[1].narrow(0, 0, 2), outputs[1].narrow(0, 0, 2));
+  EXPECT_TRUE(masked.outputs[1].narrow(0, 2, 3).eq(0).all().item<bool>());
+  torch::nn::LSTM two_layers(torch::nn::LSTMOptions(3, 4).num_layers(2));
+  EXPECT_THROW(lstm_weights(two_layers), vln::InternalError);
 }

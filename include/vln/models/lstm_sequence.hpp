@@ -20,8 +20,19 @@ struct LstmSequence {
   torch::Tensor h, c;     ///< [B, H] the state after the last active step of each row
 };
 
+/// One LSTM layer's parameters (LSTMCell's, or a one-layer unidirectional LSTM's *_l0).
+struct LstmWeights {
+  torch::Tensor w_ih, w_hh, b_ih, b_hh;  ///< [4H, I], [4H, H], [4H], [4H]; gates i, f, g, o
+};
+LstmWeights lstm_weights(torch::nn::LSTMCell& cell);
+/// A one-layer unidirectional LSTM's; another layout -> InternalError.
+LstmWeights lstm_weights(torch::nn::LSTM& lstm);
+
 /// `inputs` [B, L, I]; `h0`, `c0` [B, H]; `active` [B, L] bool or undefined (all active): a row
 /// whose step is inactive keeps its state (a sequence frozen after its end, as packing gives).
+LstmSequence run_lstm(const LstmWeights& weights, const torch::Tensor& inputs,
+                      const torch::Tensor& h0, const torch::Tensor& c0,
+                      const torch::Tensor& active = {});
 LstmSequence run_lstm(torch::nn::LSTMCell& cell, const torch::Tensor& inputs,
                       const torch::Tensor& h0, const torch::Tensor& c0,
                       const torch::Tensor& active = {});
