@@ -151,11 +151,12 @@ EnvDropSpeakerDecoderImpl::EnvDropSpeakerDecoderImpl(const EnvDropSpeakerConfig&
 EnvDropSpeakerStep EnvDropSpeakerDecoderImpl::forward(const torch::Tensor& words,
                                                       const EnvDropSpeakerEncoding& encoded,
                                                       const torch::Tensor& h,
-                                                      const torch::Tensor& c) {
+                                                      const torch::Tensor& c,
+                                                      const torch::Tensor& running) {
   auto embeds = dropout_->forward(embedding_->forward(words));
   auto zeros = [&] { return torch::zeros({words.size(0), hidden_}, embeds.options()); };
   auto run = run_lstm(lstm_weights(lstm_), embeds, h.defined() ? h.squeeze(0) : zeros(),
-                      c.defined() ? c.squeeze(0) : zeros());
+                      c.defined() ? c.squeeze(0) : zeros(), running);
   auto attended = attention_->forward_sequence(dropout_->forward(run.outputs), encoded.context,
                                                encoded.pad_mask);
   EnvDropSpeakerStep out;

@@ -192,7 +192,12 @@ void step_back(const Step& s, const Tensor& c_prev, const Tensor& dy, const Tens
 struct Schedule {
   Tensor order, inverse;
   std::vector<std::int64_t> rows;
+  Tensor running;  ///< packed with padding: the time-major flat positions (t B + row) that run
   bool packed() const { return !rows.empty(); }
+  /// x [L B, D] -> its running positions' rows (all of them when nothing is padding)
+  Tensor running_rows(const Tensor& x) const {
+    return running.defined() ? x.index_select(0, running) : x;
+  }
   Tensor to_schedule(const Tensor& t, std::int64_t dim) const {
     return order.defined() ? t.index_select(dim, order) : t;
   }
@@ -214,6 +219,12 @@ Schedule schedule_of(const Tensor& active, std::int64_t batch, std::int64_t step
   if (!sorted.equal(prefix)) return s;
   auto counts = running.to(torch::kCPU, torch::kLong);
   s.rows.assign(counts.data_ptr<std::int64_t>(), counts.data_ptr<std::int64_t>() + steps);
+  std::vector<std::int64_t> positions;
+  for (std::int64_t t = 0; t < steps; ++t)
+    for (std::int64_t r = 0; r < s.rows[static_cast<std::size_t>(t)]; ++r)
+      positions.push_back(t * batch + r);
+  if (static_cast<std::int64_t>(positions.size()) < steps * batch)
+    s.running = torch::tensor(positions, torch::kLong).to(active.device());
   if (!order.equal(torch::arange(batch, order.options()))) {
     s.order = order;
     s.inverse = torch::argsort(order);
@@ -235,8 +246,17 @@ class LstmSequenceFunction : public torch::autograd::Function<LstmSequenceFuncti
                                const Tensor& b_ih, const Tensor& b_hh, const Tensor& active) {
     const auto batch = inputs.size(0), steps = inputs.size(1), hidden = h0.size(1);
     const auto plan = schedule_of(active, batch, steps);
-    auto x = plan.to_schedule(inputs, 0).transpose(0, 1).reshape({steps * batch, inputs.size(2)});
-    auto gates = torch::addmm(b_ih + b_hh, x, w_ih.t()).view({steps, batch, 4 * hidden});
+    // The input projection of the running positions only (a packed batch's GEMM); the gates of
+    // padding positions stay unwritten: no step reads them.
+    auto x = plan.running_rows(
+        plan.to_schedule(inputs, 0).transpose(0, 1).reshape({steps * batch, inputs.size(2)}));
+    auto projected = torch::addmm(b_ih + b_hh, x, w_ih.t());
+    auto gates = projected;
+    if (plan.running.defined()) {
+      gates = torch::empty({steps * batch, 4 * hidden}, projected.options());
+      gates.index_copy_(0, plan.running, projected);
+    }
+    gates = gates.view({steps, batch, 4 * hidden});
     auto cells = torch::empty({steps + 1, batch, hidden}, h0.options());   // c_{t-1} per step
     auto states = torch::empty({steps + 1, batch, hidden}, h0.options());  // h_{t-1} per step
     auto tanh_cells = torch::empty({steps, batch, hidden}, h0.options());
@@ -302,12 +322,16 @@ class LstmSequenceFunction : public torch::autograd::Function<LstmSequenceFuncti
                 dc_n, dg_n, keep_n, hidden);
       torch::addmm_out(dh_n, keep_n, dg_n, w_hh);  // dh_{t-1}
     }
-    auto flat = d_gates.view({steps * batch, 4 * hidden});
-    auto d_inputs = plan.to_caller(torch::mm(flat, w_ih).view({steps, batch, -1}), 1)
-                        .transpose(0, 1)
-                        .contiguous();
+    // The weight-sized products over the running positions only (padding's gradients are 0).
+    auto flat = plan.running_rows(d_gates.view({steps * batch, 4 * hidden}));
+    auto d_x = torch::mm(flat, w_ih);
+    if (plan.running.defined())
+      d_x =
+          torch::zeros({steps * batch, x.size(1)}, d_x.options()).index_copy_(0, plan.running, d_x);
+    auto d_inputs = plan.to_caller(d_x.view({steps, batch, -1}), 1).transpose(0, 1).contiguous();
     auto d_w_ih = torch::mm(flat.t(), x);
-    auto d_w_hh = torch::mm(flat.t(), states.narrow(0, 0, steps).reshape({steps * batch, hidden}));
+    auto d_w_hh = torch::mm(
+        flat.t(), plan.running_rows(states.narrow(0, 0, steps).reshape({steps * batch, hidden})));
     auto d_bias = flat.sum(0);
     return {d_inputs,
             plan.to_caller(dh, 0),

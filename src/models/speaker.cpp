@@ -77,11 +77,12 @@ SpeakerStep SpeakerDecoderImpl::forward(const torch::Tensor& words, const torch:
 }
 
 torch::Tensor SpeakerDecoderImpl::teacher_forced(const torch::Tensor& words,
-                                                 const SpeakerEncoding& encoded) {
+                                                 const SpeakerEncoding& encoded,
+                                                 const torch::Tensor& running) {
   // The LSTM reads only the words, so everything but its recurrence runs once over all steps.
   auto input = embedding_->forward(words);  // [B, L, W]
   if (embedding_dropout_) input = dropout_->forward(input);
-  auto run = run_lstm(lstm_, input, encoded.h0, encoded.c0);
+  auto run = run_lstm(lstm_, input, encoded.h0, encoded.c0, running);
   auto h_tilde = attention_->forward_sequence(dropout_->forward(run.outputs), encoded.context,
                                               encoded.pad_mask);
   return projection_->forward(dropout_->forward(h_tilde));  // [B, L, vocab]
@@ -109,10 +110,11 @@ torch::Tensor SpeakerModelImpl::target_log_probs(const SpeakerEncoding& encoded,
   // The decoder reads BOS, then each target but the last.
   auto bos = torch::full({targets.size(0), 1}, bos_id, targets.options());
   auto words = torch::cat({bos, targets.slice(1, 0, targets.size(1) - 1)}, 1);
-  auto log_p = torch::log_softmax(decoder->teacher_forced(words, encoded), 2)
+  const auto real = targets.ne(0);  // PAD (0) contributes nothing: the LSTM skips it
+  auto log_p = torch::log_softmax(decoder->teacher_forced(words, encoded, real), 2)
                    .gather(2, targets.unsqueeze(2))
                    .squeeze(2);
-  return log_p * targets.ne(0).to(log_p.dtype());  // PAD (0) contributes nothing
+  return log_p * real.to(log_p.dtype());
 }
 
 }  // namespace vln::models

@@ -601,7 +601,9 @@ TEST_F(EnvDropSpeakerTinyWorld, ListenerBeamOfOneIsGreedyAndWiderBeamsNeverScore
   for (std::size_t i = 0; i < episodes.size(); ++i) {
     ASSERT_FALSE(wide_routes[i].empty());
     EXPECT_LE(wide_routes[i].size(), 4u);
-    EXPECT_GE(wide_routes[i].front().log_prob, narrow_routes[i].front().log_prob - 1e-9) << i;
+    // 1e-5: the same route scored in batches of other compositions differs by float rounding
+    // (a packed encoder's per-step GEMMs run over however many rows are still running).
+    EXPECT_GE(wide_routes[i].front().log_prob, narrow_routes[i].front().log_prob - 1e-5) << i;
     EXPECT_LE(wide_routes[i].front().log_prob, 0.0);
   }
   // beam_submit: no route comes back to a viewpoint it left.

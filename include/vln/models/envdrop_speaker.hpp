@@ -90,8 +90,12 @@ class EnvDropSpeakerDecoderImpl : public torch::nn::Module {
  public:
   explicit EnvDropSpeakerDecoderImpl(const EnvDropSpeakerConfig& config);
   /// words [B, L] int64 read in order from (h, c) ([1, B, hidden]; undefined = zeros).
+  /// `running` [B, L] bool (undefined: all): the positions whose logits matter (a prefix of each
+  /// row, as teacher forcing's non-PAD targets); the LSTM stops each row after its last one, as
+  /// a packed LSTM, and those logits are unchanged (h, c are then each row's at its end).
   EnvDropSpeakerStep forward(const torch::Tensor& words, const EnvDropSpeakerEncoding& encoded,
-                             const torch::Tensor& h = {}, const torch::Tensor& c = {});
+                             const torch::Tensor& h = {}, const torch::Tensor& c = {},
+                             const torch::Tensor& running = {});
 
  private:
   int hidden_;

@@ -59,8 +59,11 @@ class SpeakerDecoderImpl : public torch::nn::Module {
   /// forward() over a whole known word sequence from (encoded.h0, encoded.c0), as teacher
   /// forcing reads it: words [B, L] int64 (the word read at each step) -> logits
   /// [B, L, vocab]. Equal to stepping forward() (in eval mode; dropout masks are drawn per
-  /// sequence rather than per step), several times faster.
-  torch::Tensor teacher_forced(const torch::Tensor& words, const SpeakerEncoding& encoded);
+  /// sequence rather than per step), several times faster. `running` [B, L] bool (undefined: all):
+  /// the positions whose logits matter (a prefix of each row); the LSTM stops each row after its
+  /// last one, as a packed LSTM, and those logits are unchanged.
+  torch::Tensor teacher_forced(const torch::Tensor& words, const SpeakerEncoding& encoded,
+                               const torch::Tensor& running = {});
   /// As EncoderLSTM::use_word_vectors (freeze: no training, no embedding dropout).
   void use_word_vectors(const torch::Tensor& vectors, const torch::Tensor& found, bool freeze);
 

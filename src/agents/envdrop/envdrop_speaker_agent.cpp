@@ -172,7 +172,8 @@ torch::Tensor EnvDropSpeakerAgent::teacher_forced_ce(
   const auto bos =
       torch::full({targets.size(0), 1}, workspace_.tokenizer->bos_id(), targets.options());
   const auto inputs = torch::cat({bos, targets.narrow(1, 0, targets.size(1) - 1)}, 1);
-  const auto logits = model_->decoder->forward(inputs, encoded).logits;
+  const auto real = targets.ne(workspace_.tokenizer->pad_id());  // the LSTM skips PAD
+  const auto logits = model_->decoder->forward(inputs, encoded, {}, {}, real).logits;
   return torch::nn::functional::cross_entropy(logits.reshape({-1, logits.size(2)}),
                                               targets.reshape({-1}),
                                               torch::nn::functional::CrossEntropyFuncOptions()
@@ -317,10 +318,12 @@ std::vector<double> EnvDropSpeakerAgent::score_routes(
         torch::full({targets.size(0), 1}, workspace_.tokenizer->bos_id(), targets.options());
     const auto inputs = torch::cat({bos, targets.narrow(1, 0, targets.size(1) - 1)}, 1);
     const auto encoded = model_->encoder->forward(read_routes(part));
-    const auto log_p = torch::log_softmax(model_->decoder->forward(inputs, encoded).logits, 2)
-                           .gather(2, targets.unsqueeze(2))
-                           .squeeze(2) *
-                       targets.ne(0).to(torch::kFloat);
+    const auto real = targets.ne(0);  // the LSTM skips PAD
+    const auto log_p =
+        torch::log_softmax(model_->decoder->forward(inputs, encoded, {}, {}, real).logits, 2)
+            .gather(2, targets.unsqueeze(2))
+            .squeeze(2) *
+        real.to(torch::kFloat);
     auto sums = log_p.sum(1).to(torch::kCPU, torch::kDouble);
     for (std::int64_t i = 0; i < sums.size(0); ++i) out.push_back(sums[i].item<double>());
   }
