@@ -18,8 +18,10 @@
 #include <ctime>
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <random>
 #include <set>
+#include <sstream>
 
 #include "vln/agents/registry.hpp"
 #include "vln/core/log.hpp"
@@ -90,13 +92,23 @@ std::int64_t parameter_count(vln::agents::Agent& agent) {
 // The FLOPs of one iteration's matrix products (mm, addmm, bmm; forward and backward) from
 // their operand shapes, recorded by LibTorch's profiler over one extra iteration. Composite ops
 // (linear, matmul) reach one of these, so each product counts once.
-double gemm_flops(const std::function<void()>& iteration) {
+// With verbose, the ten shapes with the most FLOPs go to stderr.
+double gemm_flops(const std::function<void()>& iteration, bool verbose) {
   namespace profiler = torch::autograd::profiler;
   using torch::profiler::impl::ProfilerConfig;
   using torch::profiler::impl::ProfilerState;
   profiler::enableProfilerLegacy(ProfilerConfig(ProfilerState::CPU, /*report_input_shapes=*/true));
   iteration();
   double flops = 0;
+  std::map<std::string, std::pair<double, int>> by_shape;
+  auto count = [&](const std::string& name, double m, double k, double n, double batch = 1) {
+    const double f = 2.0 * batch * m * k * n;
+    flops += f;
+    std::ostringstream key;
+    key << name << " " << batch << "x[" << m << "x" << k << "]x[" << k << "x" << n << "]";
+    by_shape[key.str()].first += f;
+    by_shape[key.str()].second += 1;
+  };
   for (const auto& events : profiler::disableProfilerLegacy())
     for (const auto& event : events) {
       if (event.kind() != profiler::EventKind::PushRange) continue;
@@ -106,12 +118,20 @@ double gemm_flops(const std::function<void()>& iteration) {
         return shapes.size() > i && shapes[i].size() == dims;
       };
       if (name == "aten::mm" && matrix(0, 2) && matrix(1, 2))
-        flops += 2.0 * shapes[0][0] * shapes[0][1] * shapes[1][1];
+        count(name, shapes[0][0], shapes[0][1], shapes[1][1]);
       else if ((name == "aten::addmm" || name == "aten::addmm_") && matrix(1, 2) && matrix(2, 2))
-        flops += 2.0 * shapes[1][0] * shapes[1][1] * shapes[2][1];
+        count(name, shapes[1][0], shapes[1][1], shapes[2][1]);
       else if (name == "aten::bmm" && matrix(0, 3) && matrix(1, 3))
-        flops += 2.0 * shapes[0][0] * shapes[0][1] * shapes[0][2] * shapes[1][2];
+        count(name, shapes[0][1], shapes[0][2], shapes[1][2], shapes[0][0]);
     }
+  if (verbose) {
+    std::vector<std::pair<double, std::string>> top;
+    for (const auto& [key, value] : by_shape)
+      top.emplace_back(value.first, key + " (" + std::to_string(value.second) + " calls)");
+    std::sort(top.rbegin(), top.rend());
+    for (std::size_t i = 0; i < std::min<std::size_t>(10, top.size()); ++i)
+      std::fprintf(stderr, "  %6.3f GFLOP  %s\n", top[i].first / 1e9, top[i].second.c_str());
+  }
   return flops;
 }
 
@@ -167,7 +187,8 @@ void train_step(benchmark::State& state, const std::string& recipe_name, bool re
     wall.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
   profile.reset();
-  if (std::getenv("VLN_BENCH_FLOPS")) state.counters["gemm_gflop"] = gemm_flops(iteration) / 1e9;
+  if (const char* flops = std::getenv("VLN_BENCH_FLOPS"))
+    state.counters["gemm_gflop"] = gemm_flops(iteration, std::string(flops) == "verbose") / 1e9;
   state.counters["median_s"] = median(wall);
   state.counters["median_cpu_s"] = median(cpu);
   state.counters["params"] = static_cast<double>(parameter_count(*agent));

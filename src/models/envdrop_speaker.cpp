@@ -6,6 +6,7 @@
 #include "vln/core/error.hpp"
 #include "vln/models/config_checks.hpp"
 #include "vln/models/lstm_sequence.hpp"
+#include "vln/models/running_rows.hpp"
 
 namespace vln::models {
 
@@ -158,9 +159,11 @@ EnvDropSpeakerStep EnvDropSpeakerDecoderImpl::forward(const torch::Tensor& words
   auto run = run_lstm(lstm_weights(lstm_), embeds, h.defined() ? h.squeeze(0) : zeros(),
                       c.defined() ? c.squeeze(0) : zeros(), running);
   auto attended = attention_->forward_sequence(dropout_->forward(run.outputs), encoded.context,
-                                               encoded.pad_mask);
+                                               encoded.pad_mask, running);
+  const RunningRows rows(running);  // the projection too: only where logits count
   EnvDropSpeakerStep out;
-  out.logits = projection_->forward(dropout_->forward(attended));
+  out.logits = rows.scatter(projection_->forward(rows.gather(dropout_->forward(attended))),
+                            words.size(0), words.size(1));
   out.h = run.h.unsqueeze(0);  // [1, B, H], the LSTM module's state layout
   out.c = run.c.unsqueeze(0);
   return out;

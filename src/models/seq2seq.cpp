@@ -5,6 +5,7 @@
 #include "vln/core/error.hpp"
 #include "vln/models/config_checks.hpp"
 #include "vln/models/lstm_sequence.hpp"
+#include "vln/models/running_rows.hpp"
 
 namespace vln::models {
 
@@ -165,13 +166,17 @@ std::pair<torch::Tensor, torch::Tensor> SoftDotAttentionImpl::forward(
 
 torch::Tensor SoftDotAttentionImpl::forward_sequence(const torch::Tensor& queries,
                                                      const torch::Tensor& context,
-                                                     const torch::Tensor& pad_mask) {
+                                                     const torch::Tensor& pad_mask,
+                                                     const torch::Tensor& running) {
   // L queries at once: the dot products are real [L x D] x [D x R] GEMMs per batch row.
-  auto targets = linear_in_->forward(queries);                    // [B, L, D]
+  const RunningRows rows(running);
+  const auto batch = queries.size(0), steps = queries.size(1);
+  auto targets = rows.scatter(linear_in_->forward(rows.gather(queries)), batch, steps);
   auto scores = torch::matmul(targets, context.transpose(1, 2));  // [B, L, R]
   scores = scores.masked_fill(pad_mask.unsqueeze(1), -std::numeric_limits<float>::infinity());
   auto weighted = torch::matmul(torch::softmax(scores, 2), context);  // [B, L, D]
-  return torch::tanh(linear_out_->forward(torch::cat({weighted, queries}, 2)));
+  auto joined = torch::cat({rows.gather(weighted), rows.gather(queries)}, 1);
+  return rows.scatter(torch::tanh(linear_out_->forward(joined)), batch, steps);
 }
 
 // ---- Decoder ------------------------------------------------------------------------------

@@ -5,6 +5,7 @@
 
 #include "vln/core/error.hpp"
 #include "vln/models/lstm_sequence.hpp"
+#include "vln/models/running_rows.hpp"
 
 namespace vln::models {
 
@@ -84,8 +85,10 @@ torch::Tensor SpeakerDecoderImpl::teacher_forced(const torch::Tensor& words,
   if (embedding_dropout_) input = dropout_->forward(input);
   auto run = run_lstm(lstm_, input, encoded.h0, encoded.c0, running);
   auto h_tilde = attention_->forward_sequence(dropout_->forward(run.outputs), encoded.context,
-                                              encoded.pad_mask);
-  return projection_->forward(dropout_->forward(h_tilde));  // [B, L, vocab]
+                                              encoded.pad_mask, running);
+  const RunningRows rows(running);  // the projection too: only where logits count
+  return rows.scatter(projection_->forward(rows.gather(dropout_->forward(h_tilde))), words.size(0),
+                      words.size(1));  // [B, L, vocab]
 }
 
 void SpeakerDecoderImpl::use_word_vectors(const torch::Tensor& vectors, const torch::Tensor& found,

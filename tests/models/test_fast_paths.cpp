@@ -310,3 +310,32 @@ TEST(RunLstm, EqualsTheLstmModuleWithItsWeights) {
   torch::nn::LSTM two_layers(torch::nn::LSTMOptions(3, 4).num_layers(2));
   EXPECT_THROW(lstm_weights(two_layers), vln::InternalError);
 }
+
+// A teacher-forced speaker decoder told which positions count: the same logits there, in train
+// mode too (the dropout masks are drawn over the same shapes in the same order), the same
+// gradients of a loss over them, zeros elsewhere.
+TEST(SpeakerDecoder, RunningPositionsOnlyChangeNothingWhereLogitsCount) {
+  SpeakerModel model(tiny_speaker());
+  model->train();
+  SpeakerEncoding encoded;
+  torch::manual_seed(23);
+  encoded.context = torch::randn({2, 3, 7});
+  encoded.pad_mask = torch::tensor({0, 0, 1, 0, 0, 0}, torch::kBool).view({2, 3});
+  encoded.h0 = torch::randn({2, 7});
+  encoded.c0 = torch::randn({2, 7});
+  auto words = torch::tensor({3, 4, 5, 6, 7, 2, 0, 0}, torch::kLong).view({2, 4});
+  auto running = words.ne(0);
+  torch::manual_seed(29);
+  auto all = model->decoder->teacher_forced(words, encoded);
+  torch::manual_seed(29);
+  auto packed = model->decoder->teacher_forced(words, encoded, running);
+  auto on = running.unsqueeze(2).to(torch::kFloat);
+  expect_close(packed * on, all * on);
+  EXPECT_TRUE(packed.index({running.logical_not()}).eq(0).all().item<bool>());
+  auto w = parameter(*model->decoder, "projection.weight");
+  auto u = parameter(*model->decoder, "attention.linear_out.weight");
+  auto g_all = gradients_of((all * on).pow(2).sum(), {w, u});
+  auto g_packed = gradients_of((packed * on).pow(2).sum(), {w, u});
+  expect_close(g_packed[0], g_all[0]);
+  expect_close(g_packed[1], g_all[1]);
+}

@@ -115,9 +115,11 @@ class SoftDotAttentionImpl : public torch::nn::Module {
                                                   const torch::Tensor& context,
                                                   const torch::Tensor& pad_mask);
   /// forward() for every query of a sequence at once (their weights are not returned):
-  /// queries [B, L, D], context [B, R, D], pad_mask [B, R] -> h~ [B, L, D].
+  /// queries [B, L, D], context [B, R, D], pad_mask [B, R] -> h~ [B, L, D]. `running` [B, L]
+  /// bool (undefined: all): the queries that count; the two linear layers run on those rows
+  /// only and h~ is 0 elsewhere (the running rows' values are unchanged).
   torch::Tensor forward_sequence(const torch::Tensor& queries, const torch::Tensor& context,
-                                 const torch::Tensor& pad_mask);
+                                 const torch::Tensor& pad_mask, const torch::Tensor& running = {});
 
  private:
   torch::nn::Linear linear_in_{nullptr}, linear_out_{nullptr};
