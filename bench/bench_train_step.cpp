@@ -212,7 +212,14 @@ void BM_GemmRate(benchmark::State& state) {
 // CPU time, not wall: what the machine's load inflates least (as BM_TrainStep's median_cpu_s).
 BENCHMARK(BM_GemmRate)->Arg(256)->Arg(1024)->Unit(benchmark::kMillisecond);
 
-// BM_TrainStep/<recipe>/threads:<n>, 20 timed iterations each.
+// 20, or VLN_BENCH_ITERATIONS (e.g. more for a perf profile, so set-up is a small share of it).
+std::int64_t timed_iterations() {
+  const char* text = std::getenv("VLN_BENCH_ITERATIONS");
+  const long n = text ? std::strtol(text, nullptr, 10) : 20;
+  return n > 0 ? n : 20;
+}
+
+// BM_TrainStep/<recipe>/threads:<n>, timed_iterations() each.
 const bool registered = [] {
   const std::vector<std::pair<std::string, bool>> recipes = {
       {"seq2seq", false},
@@ -232,7 +239,7 @@ const bool registered = [] {
           [name = name, reference = reference, threads](benchmark::State& state) {
             train_step(state, name, reference, threads);
           })
-          ->Iterations(20)
+          ->Iterations(timed_iterations())
           ->Unit(benchmark::kMillisecond)
           ->UseRealTime();
   return true;
