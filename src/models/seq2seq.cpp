@@ -4,6 +4,7 @@
 
 #include "vln/core/error.hpp"
 #include "vln/models/config_checks.hpp"
+#include "vln/models/dot_attention.hpp"
 #include "vln/models/lstm_sequence.hpp"
 #include "vln/models/running_rows.hpp"
 
@@ -153,13 +154,9 @@ SoftDotAttentionImpl::SoftDotAttentionImpl(int dim) {
 
 std::pair<torch::Tensor, torch::Tensor> SoftDotAttentionImpl::forward(
     const torch::Tensor& h, const torch::Tensor& context, const torch::Tensor& pad_mask) {
-  // Batched dot products as broadcast multiply + sum: LibTorch's CPU bmm runs one tiny GEMM
-  // per batch row for these [1 x D] x [D x L] shapes, several times slower (forward + backward).
-  auto target = linear_in_->forward(h).unsqueeze(1);  // [B, 1, D]
-  auto scores = (context * target).sum(2);            // [B, L]
-  scores = scores.masked_fill(pad_mask, -std::numeric_limits<float>::infinity());
-  auto weights = torch::softmax(scores, 1);
-  auto weighted = (context * weights.unsqueeze(2)).sum(1);  // [B, D]
+  // One query per row: LibTorch's CPU bmm would run one tiny GEMM per batch row for these
+  // [1 x D] x [D x L] shapes; dot_attention is one pass over the context each way.
+  auto [weighted, weights] = dot_attention(linear_in_->forward(h), context, pad_mask);
   auto h_tilde = torch::tanh(linear_out_->forward(torch::cat({weighted, h}, 1)));
   return {h_tilde, weights};
 }

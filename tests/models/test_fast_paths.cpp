@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "vln/core/error.hpp"
+#include "vln/models/dot_attention.hpp"
 #include "vln/models/envdrop.hpp"
 #include "vln/models/lstm_sequence.hpp"
 #include "vln/models/speaker.hpp"
@@ -338,4 +339,28 @@ TEST(SpeakerDecoder, RunningPositionsOnlyChangeNothingWhereLogitsCount) {
   auto g_packed = gradients_of((packed * on).pow(2).sum(), {w, u});
   expect_close(g_packed[0], g_all[0]);
   expect_close(g_packed[1], g_all[1]);
+}
+
+// The single-query attention's fused form against the plain one, in double precision to 1e-10
+// (values and both inputs' gradients, through weighted and through weights), with a mask.
+TEST(DotAttention, EqualsThePlainFormInValuesAndGradients) {
+  torch::manual_seed(31);
+  auto options = torch::dtype(torch::kDouble).requires_grad(true);
+  auto query = torch::randn({3, 4}, options), rows = torch::randn({3, 5, 4}, options);
+  auto mask =
+      torch::tensor({0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 0, 1, 0, 1, 1}, torch::kBool).view({3, 5});
+  auto [weighted, weights] = dot_attention(query, rows, mask);
+  auto [plain_weighted, plain_weights] = dot_attention_plain(query, rows, mask);
+  expect_close(weighted, plain_weighted, 1e-10);
+  expect_close(weights, plain_weights, 1e-10);
+  EXPECT_TRUE(weights.index({mask}).eq(0).all().item<bool>());
+  auto a = torch::randn({3, 4}, torch::kDouble), c = torch::randn({3, 5}, torch::kDouble);
+  auto fast = gradients_of((weighted * a).sum() + (weights * c).sum(), {query, rows});
+  auto plain = gradients_of((plain_weighted * a).sum() + (plain_weights * c).sum(), {query, rows});
+  expect_close(fast[0], plain[0], 1e-10);
+  expect_close(fast[1], plain[1], 1e-10);
+  auto again = dot_attention(query, rows, mask).first;  // only through weighted
+  auto plain_again = dot_attention_plain(query, rows, mask).first;
+  expect_close(gradients_of(again.pow(2).sum(), {rows})[0],
+               gradients_of(plain_again.pow(2).sum(), {rows})[0], 1e-10);
 }

@@ -1,0 +1,136 @@
+#include "vln/models/dot_attention.hpp"
+
+#include <ATen/Dispatch.h>
+
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "vln/core/error.hpp"
+
+namespace vln::models {
+namespace {
+
+using torch::Tensor;
+using torch::autograd::AutogradContext;
+using torch::autograd::variable_list;
+
+template <typename T>
+void forward_cpu(const Tensor& query, const Tensor& rows, const Tensor& mask, Tensor& weighted,
+                 Tensor& weights) {
+  const auto batch = rows.size(0), length = rows.size(1), dim = rows.size(2);
+  const T* q = query.data_ptr<T>();
+  const T* r = rows.data_ptr<T>();
+  const bool* m = mask.data_ptr<bool>();
+  T* out = weighted.data_ptr<T>();
+  T* w = weights.data_ptr<T>();
+  for (std::int64_t b = 0; b < batch; ++b) {
+    const T* qb = q + b * dim;
+    const T* rb = r + b * length * dim;
+    T* wb = w + b * length;
+    T top = -std::numeric_limits<T>::infinity();
+    for (std::int64_t l = 0; l < length; ++l) {
+      T score = 0;
+      for (std::int64_t d = 0; d < dim; ++d) score += rb[l * dim + d] * qb[d];
+      wb[l] = m[b * length + l] ? -std::numeric_limits<T>::infinity() : score;
+      top = std::max(top, wb[l]);
+    }
+    T total = 0;
+    for (std::int64_t l = 0; l < length; ++l) total += (wb[l] = std::exp(wb[l] - top));
+    T* ob = out + b * dim;
+    for (std::int64_t d = 0; d < dim; ++d) ob[d] = 0;
+    for (std::int64_t l = 0; l < length; ++l) {
+      wb[l] /= total;
+      for (std::int64_t d = 0; d < dim; ++d) ob[d] += wb[l] * rb[l * dim + d];
+    }
+  }
+}
+
+// From the gradients of weighted (g_out [B, D]) and of weights (g_w [B, L], may be undefined)
+// to those of query and rows.
+template <typename T>
+void backward_cpu(const Tensor& query, const Tensor& rows, const Tensor& weights,
+                  const Tensor& g_out, const Tensor& g_w, Tensor& g_query, Tensor& g_rows) {
+  const auto batch = rows.size(0), length = rows.size(1), dim = rows.size(2);
+  const T* q = query.data_ptr<T>();
+  const T* r = rows.data_ptr<T>();
+  const T* w = weights.data_ptr<T>();
+  const T* go = g_out.data_ptr<T>();
+  const T* gw = g_w.defined() ? g_w.data_ptr<T>() : nullptr;
+  T* gq = g_query.data_ptr<T>();
+  T* gr = g_rows.data_ptr<T>();
+  std::vector<T> g_scores(static_cast<std::size_t>(length));
+  for (std::int64_t b = 0; b < batch; ++b) {
+    const T *qb = q + b * dim, *rb = r + b * length * dim, *wb = w + b * length,
+            *gob = go + b * dim;
+    T dot = 0;  // sum_l w_l g_l: the softmax's backward
+    for (std::int64_t l = 0; l < length; ++l) {
+      T g = gw ? gw[b * length + l] : 0;
+      for (std::int64_t d = 0; d < dim; ++d) g += gob[d] * rb[l * dim + d];
+      g_scores[static_cast<std::size_t>(l)] = g;
+      dot += wb[l] * g;
+    }
+    T* gqb = gq + b * dim;
+    for (std::int64_t d = 0; d < dim; ++d) gqb[d] = 0;
+    for (std::int64_t l = 0; l < length; ++l) {
+      const T gs = wb[l] * (g_scores[static_cast<std::size_t>(l)] - dot);
+      T* grl = gr + (b * length + l) * dim;
+      const T* rl = rb + l * dim;
+      for (std::int64_t d = 0; d < dim; ++d) {
+        grl[d] = wb[l] * gob[d] + gs * qb[d];
+        gqb[d] += gs * rl[d];
+      }
+    }
+  }
+}
+
+class DotAttentionFunction : public torch::autograd::Function<DotAttentionFunction> {
+ public:
+  static variable_list forward(AutogradContext* ctx, const Tensor& query, const Tensor& rows,
+                               const Tensor& pad_mask) {
+    auto q = query.contiguous(), r = rows.contiguous(), m = pad_mask.contiguous();
+    auto weighted = torch::empty({r.size(0), r.size(2)}, r.options());
+    auto weights = torch::empty({r.size(0), r.size(1)}, r.options());
+    AT_DISPATCH_FLOATING_TYPES(r.scalar_type(), "dot_attention",
+                               [&] { forward_cpu<scalar_t>(q, r, m, weighted, weights); });
+    ctx->save_for_backward({q, r, weights});
+    return {weighted, weights};
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const auto &q = saved[0], &r = saved[1], &weights = saved[2];
+    auto g_out = grads[0].defined() ? grads[0].contiguous() : torch::zeros_like(q);
+    auto g_w = grads[1].defined() ? grads[1].contiguous() : Tensor();
+    auto g_query = torch::empty_like(q), g_rows = torch::empty_like(r);
+    AT_DISPATCH_FLOATING_TYPES(r.scalar_type(), "dot_attention_backward", [&] {
+      backward_cpu<scalar_t>(q, r, weights, g_out, g_w, g_query, g_rows);
+    });
+    return {g_query, g_rows, Tensor()};
+  }
+};
+
+}  // namespace
+
+std::pair<torch::Tensor, torch::Tensor> dot_attention_plain(const torch::Tensor& query,
+                                                            const torch::Tensor& rows,
+                                                            const torch::Tensor& pad_mask) {
+  auto scores = (rows * query.unsqueeze(1)).sum(2);  // [B, L]
+  scores = scores.masked_fill(pad_mask, -std::numeric_limits<float>::infinity());
+  auto weights = torch::softmax(scores, 1);
+  return {(rows * weights.unsqueeze(2)).sum(1), weights};
+}
+
+std::pair<torch::Tensor, torch::Tensor> dot_attention(const torch::Tensor& query,
+                                                      const torch::Tensor& rows,
+                                                      const torch::Tensor& pad_mask) {
+  VLN_CHECK(
+      query.dim() == 2 && rows.dim() == 3 && pad_mask.dim() == 2 && rows.size(0) == query.size(0) &&
+          rows.size(2) == query.size(1) && pad_mask.sizes() == rows.sizes().slice(0, 2),
+      "query " << query.sizes() << " rows " << rows.sizes() << " pad_mask " << pad_mask.sizes());
+  if (!rows.is_cpu()) return dot_attention_plain(query, rows, pad_mask);
+  auto out = DotAttentionFunction::apply(query, rows, pad_mask.to(torch::kBool));
+  return {out[0], out[1]};
+}
+
+}  // namespace vln::models
