@@ -7,6 +7,7 @@
 
 #include "vln/core/error.hpp"
 #include "vln/models/config_checks.hpp"
+#include "vln/models/dot_attention.hpp"
 #include "vln/models/lstm_sequence.hpp"
 
 namespace vln::models {
@@ -104,6 +105,11 @@ std::pair<torch::Tensor, torch::Tensor> RowAttentionImpl::forward(const torch::T
   return {weighted, scores};
 }
 
+torch::Tensor RowAttentionImpl::attend(const torch::Tensor& query, const torch::Tensor& rows) {
+  auto none_masked = torch::zeros({rows.size(0), rows.size(1)}, rows.options().dtype(torch::kBool));
+  return dot_attention(linear_in_->forward(query), rows, none_masked).first;
+}
+
 // ---- Decoder --------------------------------------------------------------------------------
 
 EnvDropDecoderImpl::EnvDropDecoderImpl(const EnvDropConfig& config)
@@ -146,7 +152,7 @@ EnvDropStep EnvDropDecoderImpl::forward(const torch::Tensor& angle_input,
   EnvDropStep out;
   out.action_embedding = dropout_->forward(torch::tanh(action_in_->forward(angle_input)));
   auto dropped_views = read_rows(views);
-  out.attended = view_attention_->forward(dropout_->forward(h_tilde), dropped_views).first;
+  out.attended = view_attention_->attend(dropout_->forward(h_tilde), dropped_views);
   std::tie(out.h, out.c) = lstm_->forward(torch::cat({out.action_embedding, out.attended}, 1),
                                           std::make_tuple(h_tilde, c));
   out.h_tilde =

@@ -364,3 +364,18 @@ TEST(DotAttention, EqualsThePlainFormInValuesAndGradients) {
   expect_close(gradients_of(again.pow(2).sum(), {rows})[0],
                gradients_of(plain_again.pow(2).sum(), {rows})[0], 1e-10);
 }
+
+// EnvDrop's view attention: attend() is forward()'s weighted sum, in values and gradients.
+TEST(RowAttention, AttendEqualsForwardsWeightedSum) {
+  torch::manual_seed(37);
+  RowAttention attention(5, 6);
+  auto query = torch::randn({3, 5}), rows = torch::randn({3, 36, 6}, torch::requires_grad());
+  auto fast = attention->attend(query, rows);
+  auto plain = attention->forward(query, rows).first;
+  expect_close(fast, plain);
+  auto w = parameter(*attention, "linear_in.weight");
+  auto g_fast = gradients_of(fast.pow(2).sum(), {w, rows});
+  auto g_plain = gradients_of(plain.pow(2).sum(), {w, rows});
+  expect_close(g_fast[0], g_plain[0]);
+  expect_close(g_fast[1], g_plain[1]);
+}

@@ -72,6 +72,8 @@ class RowAttentionImpl : public torch::nn::Module {
   /// the candidate logits when the rows are candidates)
   std::pair<torch::Tensor, torch::Tensor> forward(const torch::Tensor& query,
                                                   const torch::Tensor& rows);
+  /// forward().first alone, through dot_attention (one pass over the rows each way).
+  torch::Tensor attend(const torch::Tensor& query, const torch::Tensor& rows);
 
  private:
   torch::nn::Linear linear_in_{nullptr};
