@@ -15,6 +15,26 @@ using torch::Tensor;
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
+// Eight partial sums, so the compiler vectorises the dot product without reassociating a
+// single running sum (strict floating point forbids that).
+template <typename T>
+T dot(const T* __restrict__ a, const T* __restrict__ b, std::int64_t n) {
+  T partial[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  std::int64_t i = 0;
+  for (; i + 8 <= n; i += 8)
+    for (int k = 0; k < 8; ++k) partial[k] += a[i + k] * b[i + k];
+  T total = 0;
+  for (int k = 0; k < 8; ++k) total += partial[k];
+  for (; i < n; ++i) total += a[i] * b[i];
+  return total;
+}
+
+// y += alpha x
+template <typename T>
+void axpy(T alpha, const T* __restrict__ x, T* __restrict__ y, std::int64_t n) {
+  for (std::int64_t i = 0; i < n; ++i) y[i] += alpha * x[i];
+}
+
 template <typename T>
 void forward_cpu(const Tensor& query, const Tensor& rows, const Tensor& mask, Tensor& weighted,
                  Tensor& weights) {
@@ -30,9 +50,7 @@ void forward_cpu(const Tensor& query, const Tensor& rows, const Tensor& mask, Te
     T* wb = w + b * length;
     T top = -std::numeric_limits<T>::infinity();
     for (std::int64_t l = 0; l < length; ++l) {
-      T score = 0;
-      for (std::int64_t d = 0; d < dim; ++d) score += rb[l * dim + d] * qb[d];
-      wb[l] = m[b * length + l] ? -std::numeric_limits<T>::infinity() : score;
+      wb[l] = m[b * length + l] ? -std::numeric_limits<T>::infinity() : dot(rb + l * dim, qb, dim);
       top = std::max(top, wb[l]);
     }
     T total = 0;
@@ -41,7 +59,7 @@ void forward_cpu(const Tensor& query, const Tensor& rows, const Tensor& mask, Te
     for (std::int64_t d = 0; d < dim; ++d) ob[d] = 0;
     for (std::int64_t l = 0; l < length; ++l) {
       wb[l] /= total;
-      for (std::int64_t d = 0; d < dim; ++d) ob[d] += wb[l] * rb[l * dim + d];
+      axpy(wb[l], rb + l * dim, ob, dim);
     }
   }
 }
@@ -63,23 +81,19 @@ void backward_cpu(const Tensor& query, const Tensor& rows, const Tensor& weights
   for (std::int64_t b = 0; b < batch; ++b) {
     const T *qb = q + b * dim, *rb = r + b * length * dim, *wb = w + b * length,
             *gob = go + b * dim;
-    T dot = 0;  // sum_l w_l g_l: the softmax's backward
+    T weighted_g = 0;  // sum_l w_l g_l: the softmax's backward
     for (std::int64_t l = 0; l < length; ++l) {
-      T g = gw ? gw[b * length + l] : 0;
-      for (std::int64_t d = 0; d < dim; ++d) g += gob[d] * rb[l * dim + d];
+      const T g = (gw ? gw[b * length + l] : 0) + dot(gob, rb + l * dim, dim);
       g_scores[static_cast<std::size_t>(l)] = g;
-      dot += wb[l] * g;
+      weighted_g += wb[l] * g;
     }
     T* gqb = gq + b * dim;
     for (std::int64_t d = 0; d < dim; ++d) gqb[d] = 0;
     for (std::int64_t l = 0; l < length; ++l) {
-      const T gs = wb[l] * (g_scores[static_cast<std::size_t>(l)] - dot);
-      T* grl = gr + (b * length + l) * dim;
-      const T* rl = rb + l * dim;
-      for (std::int64_t d = 0; d < dim; ++d) {
-        grl[d] = wb[l] * gob[d] + gs * qb[d];
-        gqb[d] += gs * rl[d];
-      }
+      const T gs = wb[l] * (g_scores[static_cast<std::size_t>(l)] - weighted_g);
+      T* __restrict__ grl = gr + (b * length + l) * dim;
+      for (std::int64_t d = 0; d < dim; ++d) grl[d] = wb[l] * gob[d] + gs * qb[d];
+      axpy(gs, rb + l * dim, gqb, dim);
     }
   }
 }

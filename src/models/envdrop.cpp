@@ -130,7 +130,15 @@ EnvDropDecoderImpl::EnvDropDecoderImpl(const EnvDropConfig& config)
 
 torch::Tensor EnvDropDecoderImpl::read_rows(const torch::Tensor& rows) {
   torch::Tensor dropped = rows;
-  if (feature_dim_ > 0) {
+  if (feature_dim_ > 0 && is_training() && !rows.requires_grad()) {
+    // In place: no copy of every row per step (at 2048-d features the copy cost as much as the
+    // dropout); the mask is drawn over the same shape as below.
+    auto visual = rows.narrow(2, 0, feature_dim_);
+    torch::nn::functional::dropout(visual, torch::nn::functional::DropoutFuncOptions()
+                                               .p(feature_dropout_->options.p())
+                                               .training(true)
+                                               .inplace(true));
+  } else if (feature_dim_ > 0) {
     const auto angles = rows.size(2) - feature_dim_;
     dropped = torch::cat({feature_dropout_->forward(rows.narrow(2, 0, feature_dim_)),
                           rows.narrow(2, feature_dim_, angles)},

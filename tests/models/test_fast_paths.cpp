@@ -379,3 +379,34 @@ TEST(RowAttention, AttendEqualsForwardsWeightedSum) {
   expect_close(g_fast[0], g_plain[0]);
   expect_close(g_fast[1], g_plain[1]);
 }
+
+// EnvDrop's decoder drops the visual columns of step inputs that need no gradient in place: the
+// same mask (same seed), so the same logits as the copying form it takes for inputs that do.
+TEST(EnvDropDecoder, InPlaceFeatureDropoutEqualsTheCopyingForm) {
+  EnvDropConfig config;
+  config.vocab_size = 9;
+  config.word_embedding = 4;
+  config.hidden = 6;
+  config.action_embedding = 3;
+  config.angle_dim = 4;
+  config.feature_dim = 5;
+  torch::manual_seed(41);
+  EnvDropDecoder decoder(config);
+  decoder->train();
+  auto angle = torch::randn({2, 4}), views = torch::randn({2, 36, 9}),
+       candidates = torch::randn({2, 3, 9});
+  auto padding = torch::tensor({0, 0, 1, 0, 0, 0}, torch::kBool).view({2, 3});
+  auto h = torch::randn({2, 6}), c = torch::randn({2, 6});
+  EncoderOutput encoded;
+  encoded.context = torch::randn({2, 4, 6});
+  encoded.pad_mask = torch::zeros({2, 4}, torch::kBool);
+  auto copy_views = views.clone().requires_grad_(true),
+       copy_candidates = candidates.clone().requires_grad_(true);
+  torch::manual_seed(43);
+  auto copying = decoder->forward(angle, copy_views, copy_candidates, padding, h, c, encoded);
+  torch::manual_seed(43);
+  auto in_place = decoder->forward(angle, views, candidates, padding, h, c, encoded);
+  expect_close(in_place.logits, copying.logits);
+  expect_close(in_place.h, copying.h);
+  EXPECT_FALSE(views.equal(copy_views.detach()));  // the step's own tensor took the dropout
+}

@@ -95,7 +95,9 @@ class EnvDropDecoderImpl : public torch::nn::Module {
   explicit EnvDropDecoderImpl(const EnvDropConfig& config);
   /// angle_input [B, angle_dim] (angle feature of the agent's heading and elevation); views
   /// [B, 36, R]; candidates [B, K, R] (STOP's zero row included); candidate_padding [B, K]
-  /// bool (true = no such candidate); h_tilde, c [B, hidden] the recurrent state.
+  /// bool (true = no such candidate); h_tilde, c [B, hidden] the recurrent state. In training,
+  /// views' and candidates' visual columns are dropped out in place when they need no gradient
+  /// (the per-step tensors an environment builds; the same mask and values as a copy would get).
   EnvDropStep forward(const torch::Tensor& angle_input, const torch::Tensor& views,
                       const torch::Tensor& candidates, const torch::Tensor& candidate_padding,
                       const torch::Tensor& h_tilde, const torch::Tensor& c,
