@@ -196,12 +196,7 @@ class Critic(nn.Module):
 class EnvDropAgent:
     def __init__(self, recipe, world, vocab, args):
         get = lambda k: se.recipe_get(recipe, k)
-        if get("causal.enabled"):
-            raise se.InputError("bench/python/envdrop.py: causal.enabled is not re-implemented "
-                                "(the benchmark uses the module-off recipes)")
-        if int(get("model.visual_projection") or 0) > 0:
-            raise se.InputError("bench/python/envdrop.py: model.visual_projection is not "
-                                "re-implemented")
+        se.refuse_unsupported(recipe, "envdrop.py")
         self.feedback = get("train.feedback")
         if self.feedback not in ("teacher", "sample"):
             raise se.InputError("bench/python/envdrop.py: train.feedback %r: the listener trains "

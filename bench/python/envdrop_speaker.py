@@ -159,12 +159,7 @@ class SpeakerDecoder(nn.Module):
 class EnvDropSpeaker:
     def __init__(self, recipe, world, vocab, args):
         get = lambda k: se.recipe_get(recipe, k)
-        if get("causal.enabled"):
-            raise se.InputError("bench/python/envdrop_speaker.py: causal.enabled is not "
-                                "re-implemented (the benchmark uses the module-off recipes)")
-        if int(get("model.visual_projection") or 0) > 0:
-            raise se.InputError("bench/python/envdrop_speaker.py: model.visual_projection is "
-                                "not re-implemented")
+        se.refuse_unsupported(recipe, "envdrop_speaker.py")
         self.world = world
         self.vocab = vocab
         self.batch_size = int(get("train.batch_size"))

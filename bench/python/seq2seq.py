@@ -106,12 +106,7 @@ class AttnDecoderLSTM(nn.Module):
 class Seq2SeqAgent:
     def __init__(self, recipe, world, vocab, args):
         get = lambda k: se.recipe_get(recipe, k)
-        if get("causal.enabled"):
-            raise se.InputError("bench/python/seq2seq.py: causal.enabled is not re-implemented "
-                                "(the benchmark uses the module-off recipes)")
-        if int(get("model.visual_projection") or 0) > 0:
-            raise se.InputError("bench/python/seq2seq.py: model.visual_projection is not "
-                                "re-implemented")
+        se.refuse_unsupported(recipe, "seq2seq.py")
         self.world = world
         self.vocab = vocab
         self.feedback = get("train.feedback")

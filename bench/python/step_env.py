@@ -128,6 +128,39 @@ class InputError(Exception):
     """Bad input (a missing or malformed file): train_step.py exits 2 with its message."""
 
 
+def refuse_unsupported(recipe, module):
+    """The recipe options no re-implementation has: InputError naming the key and the module."""
+    if recipe_get(recipe, "causal.enabled"):
+        raise InputError("bench/python/%s: causal.enabled is not re-implemented (the benchmark "
+                         "uses the module-off recipes)" % module)
+    if int(recipe_get(recipe, "model.visual_projection") or 0) > 0:
+        raise InputError("bench/python/%s: model.visual_projection is not re-implemented"
+                         % module)
+
+
+def closest_candidates(g, ix, views):
+    """MatterSim's panoramic sweep: for each (view, absolute view index) of `views`, the
+    navigable viewpoints seen from ix, each kept at the view where it is angularly closest.
+    Yields (candidate dict, view, k, relative heading, relative elevation, distance) whenever a
+    candidate is found at a closer view, in sweep order; the caller fills in its fields."""
+    found = {}
+    order = []
+    for view, abs_view in views:
+        nav = g.navigable(ix, abs_view)
+        for k in range(1, len(nav)):
+            j, rh, re_, rd = nav[k]
+            distance = math.sqrt(rh ** 2 + re_ ** 2)
+            c = found.get(j)
+            if c is not None and not distance < c["angular_distance"]:
+                continue
+            if c is None:
+                c = {"ix": j, "viewpointId": g.ids[j]}
+                found[j] = c
+                order.append(c)
+            c["angular_distance"] = distance
+            yield order, c, view, abs_view, k, rh, re_, rd
+
+
 def log(*parts):
     print(*parts, file=sys.stderr, flush=True)
 
@@ -358,24 +391,11 @@ class World:
         if out is not None:
             return out
         g = self.graph(scan)
-        found = {}
         order = []
-        for view in range(VIEW_COUNT):
-            state_heading = discrete_heading(view)
-            state_elevation = discrete_elevation(view)
-            nav = g.navigable(ix, view)
-            for k in range(1, len(nav)):
-                j, rh, re_, rd = nav[k]
-                distance = math.sqrt(rh ** 2 + re_ ** 2)
-                c = found.get(j)
-                if c is not None and not distance < c["angular_distance"]:
-                    continue
-                if c is None:
-                    c = {"ix": j, "viewpointId": g.ids[j]}
-                    found[j] = c
-                    order.append(c)
-                c.update(pointId=view, idx=k, normalized_heading=state_heading + rh,
-                         elevation=state_elevation + re_, angular_distance=distance, distance=rd)
+        sweep = ((view, view) for view in range(VIEW_COUNT))
+        for order, c, view, _, k, rh, re_, rd in closest_candidates(g, ix, sweep):
+            c.update(pointId=view, idx=k, normalized_heading=discrete_heading(view) + rh,
+                     elevation=discrete_elevation(view) + re_, distance=rd)
         self._panoramas[key] = order
         return order
 
@@ -791,27 +811,13 @@ class SpeakerFollowerEnv:
     def panorama_candidates(self, s):
         g = s.graph
         heading_step = s.view_index % 12
-        found = {}
         order = []
-        for rel_view in range(VIEW_COUNT):
-            base_h = (rel_view % 12) * (math.pi / 6.0)
-            base_e = (rel_view // 12 - 1) * (math.pi / 6.0)
-            abs_view = (heading_step + rel_view % 12) % 12 + 12 * (rel_view // 12)
-            nav = g.navigable(s.ix, abs_view)
-            for k in range(1, len(nav)):
-                j, rh, re_, _ = nav[k]
-                distance = math.sqrt(rh ** 2 + re_ ** 2)
-                c = found.get(j)
-                if c is not None and not distance < c["angular_distance"]:
-                    continue
-                if c is None:
-                    c = {"ix": j, "viewpointId": g.ids[j]}
-                    found[j] = c
-                    order.append(c)
-                c["absViewIndex"] = abs_view
-                c["rel_heading"] = _canonical_angle(base_h + rh)
-                c["rel_elevation"] = base_e + re_
-                c["angular_distance"] = distance
+        sweep = ((rel, (heading_step + rel % 12) % 12 + 12 * (rel // 12))
+                 for rel in range(VIEW_COUNT))
+        for order, c, rel_view, abs_view, _, rh, re_, _ in closest_candidates(g, s.ix, sweep):
+            c["absViewIndex"] = abs_view
+            c["rel_heading"] = _canonical_angle((rel_view % 12) * (math.pi / 6.0) + rh)
+            c["rel_elevation"] = (rel_view // 12 - 1) * (math.pi / 6.0) + re_
         order.sort(key=lambda c: abs(c["rel_heading"]))
         return order
 
