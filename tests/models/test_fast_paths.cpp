@@ -44,6 +44,29 @@ SpeakerConfig tiny_speaker() {
   return c;
 }
 
+// The plain definition run_lstm is checked against: the cell stepped token by token, a row
+// frozen where `active` is false (undefined: all active), its output 0 there.
+LstmSequence stepped_lstm(torch::nn::LSTMCell& cell, const torch::Tensor& inputs,
+                          const torch::Tensor& h0, const torch::Tensor& c0,
+                          const torch::Tensor& active = {}) {
+  auto h = h0, c = c0;
+  std::vector<torch::Tensor> outputs;
+  for (std::int64_t t = 0; t < inputs.size(1); ++t) {
+    auto [h_next, c_next] = cell->forward(inputs.select(1, t), std::make_tuple(h, c));
+    if (!active.defined()) {
+      h = h_next;
+      c = c_next;
+      outputs.push_back(h_next);
+      continue;
+    }
+    auto on = active.select(1, t).unsqueeze(1);
+    h = torch::where(on, h_next, h);
+    c = torch::where(on, c_next, c);
+    outputs.push_back(h_next * on.to(h_next.dtype()));
+  }
+  return {torch::stack(outputs, 1), h, c};
+}
+
 }  // namespace
 
 // Both kernels of run_lstm: the CPU's plain loops (false) and the ATen ops other devices run.
@@ -64,16 +87,7 @@ TEST_P(RunLstmKernels, EqualsSteppingTheCellInValuesAndGradients) {
   auto active = torch::arange(5).unsqueeze(0).lt(lengths.unsqueeze(1));  // [3, 5]
 
   auto fast = run_lstm(cell, inputs, h0, c0, active);
-  auto h = h0, c = c0;
-  std::vector<torch::Tensor> outputs;
-  for (int t = 0; t < 5; ++t) {
-    auto [h_next, c_next] = cell->forward(inputs.select(1, t), std::make_tuple(h, c));
-    auto on = active.select(1, t).unsqueeze(1);
-    h = torch::where(on, h_next, h);
-    c = torch::where(on, c_next, c);
-    outputs.push_back(h_next * on.to(torch::kFloat));
-  }
-  auto stepped = torch::stack(outputs, 1);
+  auto [stepped, h, c] = stepped_lstm(cell, inputs, h0, c0, active);
   expect_close(fast.outputs, stepped);
   expect_close(fast.h, h);
   expect_close(fast.c, c);
@@ -100,13 +114,7 @@ TEST_P(RunLstmKernels, EqualsSteppingTheCellWithoutAMask) {
   auto inputs = torch::randn({2, 6, 3}, torch::requires_grad());
   auto h0 = torch::randn({2, 4}), c0 = torch::randn({2, 4});
   auto fast = run_lstm(cell, inputs, h0, c0);
-  auto h = h0, c = c0;
-  std::vector<torch::Tensor> outputs;
-  for (int t = 0; t < 6; ++t) {
-    std::tie(h, c) = cell->forward(inputs.select(1, t), std::make_tuple(h, c));
-    outputs.push_back(h);
-  }
-  auto stepped = torch::stack(outputs, 1);
+  auto [stepped, h, c] = stepped_lstm(cell, inputs, h0, c0);
   expect_close(fast.outputs, stepped);
   expect_close(fast.h, h);
   std::vector<torch::Tensor> wrt = {inputs, cell->weight_hh};
@@ -132,16 +140,7 @@ TEST_P(RunLstmKernels, BackwardMatchesAutogradInDoublePrecision) {
     auto c0 = torch::randn({4, 5}, torch::dtype(torch::kDouble).requires_grad(true));
     auto active = torch::tensor(values, torch::kLong).view({4, 7}).to(torch::kBool);
     auto fast = run_lstm(cell, inputs, h0, c0, active);
-    auto h = h0, c = c0;
-    std::vector<torch::Tensor> outputs;
-    for (int t = 0; t < 7; ++t) {
-      auto [h_next, c_next] = cell->forward(inputs.select(1, t), std::make_tuple(h, c));
-      auto on = active.select(1, t).unsqueeze(1);
-      h = torch::where(on, h_next, h);
-      c = torch::where(on, c_next, c);
-      outputs.push_back(h_next * on.to(torch::kDouble));
-    }
-    auto stepped = torch::stack(outputs, 1);
+    auto [stepped, h, c] = stepped_lstm(cell, inputs, h0, c0, active);
     expect_close(fast.outputs, stepped, 1e-10);
     expect_close(fast.h, h, 1e-10);
     expect_close(fast.c, c, 1e-10);
