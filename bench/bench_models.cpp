@@ -10,6 +10,7 @@
 #include <functional>
 #include <vector>
 
+#include "vln/models/dropout_in_place.hpp"
 #include "vln/models/lstm_sequence.hpp"
 #include "vln/models/speaker.hpp"
 
@@ -108,8 +109,19 @@ void BM_PanoramaAttention(benchmark::State& state) {
   side_by_side(state, plain, fast);
 }
 
+// EnvDrop's feature dropout at the reference size: the visual columns (2048) of 64 x 36 view
+// rows of 2176, in place; LibTorch's dropout_ against the fused loop (the same mask).
+void BM_FeatureDropout(benchmark::State& state) {
+  auto rows = torch::randn({64, 36, 2048 + 128});
+  auto visual = rows.narrow(2, 0, 2048);
+  auto plain = [&] { torch::dropout_(visual, 0.3, true); };
+  auto fast = [&] { vln::models::dropout_in_place(visual, 0.3); };
+  side_by_side(state, plain, fast);
+}
+
 }  // namespace
 
+BENCHMARK(BM_FeatureDropout)->Unit(benchmark::kMillisecond)->MinTime(1.0);
 BENCHMARK(BM_InstructionEncoderLstm)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_SpeakerTeacherForcedDecoder)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_PanoramaAttention)->Unit(benchmark::kMillisecond)->MinTime(1.0);

@@ -19,6 +19,7 @@
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <numeric>
 #include <random>
 #include <set>
 #include <sstream>
@@ -54,6 +55,11 @@ std::unique_ptr<vln::data::FeatureStore> reference_features(const vln::agents::W
   std::normal_distribution<float> normal;
   std::vector<float> views(static_cast<std::size_t>(vln::data::FeatureStore::kViews) *
                            kReferenceFeatureDim);
+  std::size_t rows = 0;  // reserved, so the peak RSS is the store's size, not a growth copy
+  for (const auto& scan : scans)
+    for (std::size_t ix = 0; ix < ws.graphs->scan(scan).panoramas().size(); ++ix)
+      rows += ws.graphs->scan(scan).included(ix);
+  store->reserve(rows);
   for (const auto& scan : scans) {
     const auto& graph = ws.graphs->scan(scan);
     for (std::size_t ix = 0; ix < graph.panoramas().size(); ++ix) {
@@ -135,6 +141,15 @@ double gemm_flops(const std::function<void()>& iteration, bool verbose) {
   return flops;
 }
 
+// Decoder steps of one training iteration, from the stats an agent reports (EnvDrop: "steps"
+// of the imitation rollout, "rl_steps" of the sampled one); 0 when it reports none.
+double decoder_steps(const nlohmann::json& stats) {
+  double steps = 0;
+  for (const char* key : {"steps", "rl_steps"})
+    if (stats.contains(key) && stats[key].is_number()) steps += stats[key].get<double>();
+  return steps;
+}
+
 void train_step(benchmark::State& state, const std::string& recipe_name, bool reference_size,
                 int threads) {
   const std::string world = bench_world();
@@ -159,11 +174,13 @@ void train_step(benchmark::State& state, const std::string& recipe_name, bool re
       static_cast<std::size_t>(recipe.batch_size) * agent->batches_per_step();
   vln::train::EpisodeBatcher batcher(ws.train_episodes.size(), recipe.seed);
   std::int64_t iter = 0;
+  double last_steps = 0;  // decoder steps of the last iteration (stats "steps" + "rl_steps")
   auto iteration = [&] {
     torch::manual_seed(recipe.seed + iter++);
     std::vector<const vln::data::Episode*> batch;
     for (auto i : batcher.next(batch_episodes)) batch.push_back(&ws.train_episodes[i]);
     auto losses = agent->train_step(batch, false);
+    last_steps = decoder_steps(losses.stats);
     for (const auto& named : agent->optimizers()) named.optimizer->zero_grad();
     losses.total.backward();
     if (recipe.grad_clip > 0)
@@ -178,12 +195,13 @@ void train_step(benchmark::State& state, const std::string& recipe_name, bool re
   std::unique_ptr<torch::autograd::profiler::RecordProfile> profile;
   if (const char* path = std::getenv("VLN_BENCH_PROFILE"))
     profile = std::make_unique<torch::autograd::profiler::RecordProfile>(std::string(path));
-  std::vector<double> wall, cpu;
+  std::vector<double> wall, cpu, steps;
   for (auto _ : state) {
     const auto start = std::chrono::steady_clock::now();
     const double cpu_start = process_cpu_seconds();
     iteration();
     cpu.push_back(process_cpu_seconds() - cpu_start);
+    steps.push_back(last_steps);
     wall.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
   profile.reset();
@@ -191,6 +209,14 @@ void train_step(benchmark::State& state, const std::string& recipe_name, bool re
     state.counters["gemm_gflop"] = gemm_flops(iteration, std::string(flops) == "verbose") / 1e9;
   state.counters["median_s"] = median(wall);
   state.counters["median_cpu_s"] = median(cpu);
+  // Sampled rollouts end where each side's random policy stops them: per decoder step, the
+  // time does not depend on how long they ran.
+  const double all_steps = std::accumulate(steps.begin(), steps.end(), 0.0);
+  if (all_steps > 0) {
+    state.counters["steps"] = all_steps / static_cast<double>(steps.size());
+    state.counters["cpu_ms_per_step"] =
+        1e3 * std::accumulate(cpu.begin(), cpu.end(), 0.0) / all_steps;
+  }
   state.counters["params"] = static_cast<double>(parameter_count(*agent));
   state.counters["peak_rss_mb"] = peak_rss_mb();
   state.SetLabel(recipe_name + " threads " + std::to_string(threads));

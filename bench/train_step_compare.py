@@ -53,7 +53,8 @@ def run_vln(args, recipe):
     if counters.get("error_occurred"):
         fail(f"vln_bench {name}: {counters.get('error_message')}")
     return {"cpu": counters["median_cpu_s"], "wall": counters["median_s"],
-            "params": int(counters["params"]), "rss": counters["peak_rss_mb"]}
+            "params": int(counters["params"]), "rss": counters["peak_rss_mb"],
+            "steps": counters.get("steps"), "ms_per_step": counters.get("cpu_ms_per_step")}
 
 
 def run_eager(args, recipe, style):
@@ -69,8 +70,34 @@ def run_eager(args, recipe, style):
         result = json.loads(out.stdout.strip().splitlines()[-1])
     except (ValueError, IndexError):
         fail(f"{' '.join(command)}: no result (exit {out.returncode}): {out.stderr[-2000:]}")
+    steps = result.get("steps_per_iter") or []
     return {"cpu": result["median_cpu_s"], "wall": result["median_s"],
-            "params": int(result["params"]), "rss": result.get("peak_rss_mb")}
+            "params": int(result["params"]), "rss": result.get("peak_rss_mb"),
+            "steps": statistics.mean(steps) if steps else None,
+            "ms_per_step": result.get("cpu_ms_per_step")}
+
+
+def print_per_step(rows, styles):
+    """Sampled rollouts end where each side's random policy stops them, so an iteration's work
+    differs between the sides; per decoder step (CPU ms over all timed iterations / their
+    steps, median over rounds) it does not."""
+    stepped = [r for r in rows if all(x["ms_per_step"] for k in ["vln"] + styles
+                                      for x in r[3][k])]
+    if not stepped:
+        return
+    print("\nPer decoder step (the rollout's decoder calls), CPU ms; mean steps per iteration "
+          "in brackets\n")
+    header = "| recipe | vln | " + " | ".join(f"eager ({s}) | speed-up vs {s}"
+                                              for s in styles) + " |"
+    print(header)
+    print("|" + "---|" * (header.count("|") - 1))
+    for recipe, _, _, rounds in stepped:
+        ms = {k: statistics.median(x["ms_per_step"] for x in v) for k, v in rounds.items()}
+        steps = {k: statistics.mean(x["steps"] for x in v) for k, v in rounds.items()}
+        cells = [recipe, f"{ms['vln']:.1f} ({steps['vln']:.1f})"]
+        for s in styles:
+            cells += [f"{ms[s]:.1f} ({steps[s]:.1f})", f"{ms[s] / ms['vln']:.2f}x"]
+        print("| " + " | ".join(cells) + " |")
 
 
 def main():
@@ -106,7 +133,7 @@ def main():
     print(f"Training step, {args.threads} thread(s), median over {args.rounds} alternating "
           "rounds of each process's median CPU seconds per iteration (wall in brackets)\n")
     header = "| recipe | parameters | vln | " + " | ".join(
-        f"eager ({s}) | speed-up vs {s}" for s in styles) + " | vln peak RSS MB |"
+        f"eager ({s}) | speed-up vs {s}" for s in styles) + " | peak RSS MB vln / eager |"
     print(header)
     print("|" + "---|" * (header.count("|") - 1))
     for recipe, params, med, rounds in rows:
@@ -114,8 +141,11 @@ def main():
         for s in styles:
             cells.append(f"{med[s]['cpu']:.3f} ({med[s]['wall']:.3f})")
             cells.append(f"{med[s]['cpu'] / med['vln']['cpu']:.2f}x")
-        cells.append(f"{max(x['rss'] for x in rounds['vln']):.0f}")
+        eager_rss = [x["rss"] for s in styles for x in rounds[s] if x["rss"] is not None]
+        cells.append(f"{max(x['rss'] for x in rounds['vln']):.0f} / "
+                     + (f"{max(eager_rss):.0f}" if eager_rss else "-"))
         print("| " + " | ".join(cells) + " |")
+    print_per_step(rows, styles)
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"threads": args.threads, "rounds": everything}, f, indent=1)

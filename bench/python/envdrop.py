@@ -264,6 +264,7 @@ class EnvDropAgent:
             teacher = [ob["teacher"] for ob in obs]
             if all(a == -1 for a in teacher):
                 break
+            se.count_decoder_step()
             input_a_t, f_t, cand_feat, cand_mask = self.get_input_feat(obs)
             h_t, c_t, logit, h1 = self.decoder(input_a_t, f_t, cand_feat, h1, c_t, ctx, ctx_mask,
                                                cand_mask)

@@ -152,6 +152,7 @@ class FollowerAgent:
             teacher = [ob["teacher"] for ob in obs]
             if all(a == -1 for a in teacher):
                 break
+            se.count_decoder_step()
             f_t = torch.stack([self.env.panorama_features(ob) for ob in obs])
             all_u_t, action_mask = batch_action_embeddings(obs)
             h_t, c_t, alpha, logit, alpha_v = self.decoder(u_t_prev, all_u_t, f_t, h_t, c_t,

@@ -148,6 +148,7 @@ class Seq2SeqAgent:
         ended = [False] * batch
         loss = 0
         for t in range(self.max_episode_len):
+            se.count_decoder_step()
             f_t = self._feature_variable(obs)
             h_t, c_t, alpha, logit = self.decoder(a_t, f_t, h_t, c_t, ctx, ctx_mask)
             # Forward is impossible where the view shows no navigable location.

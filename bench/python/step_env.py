@@ -925,10 +925,19 @@ def peak_rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kB
 
 
+# Decoder steps taken so far (each rollout loop counts its decoder calls): sampled rollouts end
+# where each side's random policy stops them, so a time per step is compared as well.
+_decoder_steps = [0]
+
+
+def count_decoder_step():
+    _decoder_steps[0] += 1
+
+
 def measure(step_fn, warmup=3, iters=20):
     """Runs step_fn (one full training iteration; may return the loss) warmup + iters times;
     time.perf_counter around each timed iteration."""
-    losses = []
+    losses, steps = [], []
     for k in range(warmup):
         loss = step_fn()
         log("warmup %d/%d loss %s" % (k + 1, warmup, _fmt(loss)))
@@ -936,8 +945,10 @@ def measure(step_fn, warmup=3, iters=20):
     for k in range(iters):
         t0 = time.perf_counter()
         c0 = time.process_time()
+        s0 = _decoder_steps[0]
         loss = step_fn()
         cpu.append(time.process_time() - c0)
+        steps.append(_decoder_steps[0] - s0)
         seconds.append(time.perf_counter() - t0)
         losses.append(None if loss is None else float(loss))
         log("iter %d/%d %.4f s (cpu %.4f s) loss %s" % (k + 1, iters, seconds[-1], cpu[-1],
@@ -948,6 +959,8 @@ def measure(step_fn, warmup=3, iters=20):
         # process CPU seconds (all threads): what a loaded machine does not inflate
         "cpu_seconds_per_iter": cpu,
         "median_cpu_s": statistics.median(cpu) if cpu else None,
+        "steps_per_iter": steps,
+        "cpu_ms_per_step": 1e3 * sum(cpu) / sum(steps) if sum(steps) else None,
         "peak_rss_mb": peak_rss_mb(),
         "losses": losses,
     }

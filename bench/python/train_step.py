@@ -83,6 +83,8 @@ def main(argv=None):
         "cpu_seconds_per_iter": result["cpu_seconds_per_iter"],
         "median_cpu_s": result["median_cpu_s"],
         "peak_rss_mb": result["peak_rss_mb"],
+        "steps_per_iter": result["steps_per_iter"],
+        "cpu_ms_per_step": result["cpu_ms_per_step"],
         "losses": result["losses"],
         "preloaded": not args.no_preload,
         "options": getattr(agent, "options", {}),

@@ -65,7 +65,9 @@ void forward_cpu(const Tensor& query, const Tensor& rows, const Tensor& mask, Te
 }
 
 // From the gradients of weighted (g_out [B, D]) and of weights (g_w [B, L], may be undefined)
-// to those of query and rows.
+// to those of query and rows (g_rows undefined: the rows need none, e.g. fixed features, and
+// the [B, L, D] gradient is neither allocated nor written). A batch row's rows are read twice,
+// the second time from cache.
 template <typename T>
 void backward_cpu(const Tensor& query, const Tensor& rows, const Tensor& weights,
                   const Tensor& g_out, const Tensor& g_w, Tensor& g_query, Tensor& g_rows) {
@@ -76,7 +78,7 @@ void backward_cpu(const Tensor& query, const Tensor& rows, const Tensor& weights
   const T* go = g_out.data_ptr<T>();
   const T* gw = g_w.defined() ? g_w.data_ptr<T>() : nullptr;
   T* gq = g_query.data_ptr<T>();
-  T* gr = g_rows.data_ptr<T>();
+  T* gr = g_rows.defined() ? g_rows.data_ptr<T>() : nullptr;
   std::vector<T> g_scores(static_cast<std::size_t>(length));
   for (std::int64_t b = 0; b < batch; ++b) {
     const T *qb = q + b * dim, *rb = r + b * length * dim, *wb = w + b * length,
@@ -91,9 +93,10 @@ void backward_cpu(const Tensor& query, const Tensor& rows, const Tensor& weights
     for (std::int64_t d = 0; d < dim; ++d) gqb[d] = 0;
     for (std::int64_t l = 0; l < length; ++l) {
       const T gs = wb[l] * (g_scores[static_cast<std::size_t>(l)] - weighted_g);
+      axpy(gs, rb + l * dim, gqb, dim);
+      if (!gr) continue;
       T* __restrict__ grl = gr + (b * length + l) * dim;
       for (std::int64_t d = 0; d < dim; ++d) grl[d] = wb[l] * gob[d] + gs * qb[d];
-      axpy(gs, rb + l * dim, gqb, dim);
     }
   }
 }
@@ -116,7 +119,8 @@ class DotAttentionFunction : public torch::autograd::Function<DotAttentionFuncti
     const auto &q = saved[0], &r = saved[1], &weights = saved[2];
     auto g_out = grads[0].defined() ? grads[0].contiguous() : torch::zeros_like(q);
     auto g_w = grads[1].defined() ? grads[1].contiguous() : Tensor();
-    auto g_query = torch::empty_like(q), g_rows = torch::empty_like(r);
+    auto g_query = torch::empty_like(q);
+    auto g_rows = ctx->needs_input_grad(1) ? torch::empty_like(r) : Tensor();
     AT_DISPATCH_FLOATING_TYPES(r.scalar_type(), "dot_attention_backward", [&] {
       backward_cpu<scalar_t>(q, r, weights, g_out, g_w, g_query, g_rows);
     });

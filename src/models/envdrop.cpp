@@ -8,6 +8,7 @@
 #include "vln/core/error.hpp"
 #include "vln/models/config_checks.hpp"
 #include "vln/models/dot_attention.hpp"
+#include "vln/models/dropout_in_place.hpp"
 #include "vln/models/lstm_sequence.hpp"
 
 namespace vln::models {
@@ -133,11 +134,7 @@ torch::Tensor EnvDropDecoderImpl::read_rows(const torch::Tensor& rows) {
   if (feature_dim_ > 0 && is_training() && !rows.requires_grad()) {
     // In place: no copy of every row per step (at 2048-d features the copy cost as much as the
     // dropout); the mask is drawn over the same shape as below.
-    auto visual = rows.narrow(2, 0, feature_dim_);
-    torch::nn::functional::dropout(visual, torch::nn::functional::DropoutFuncOptions()
-                                               .p(feature_dropout_->options.p())
-                                               .training(true)
-                                               .inplace(true));
+    dropout_in_place(rows.narrow(2, 0, feature_dim_), feature_dropout_->options.p());
   } else if (feature_dim_ > 0) {
     const auto angles = rows.size(2) - feature_dim_;
     dropped = torch::cat({feature_dropout_->forward(rows.narrow(2, 0, feature_dim_)),

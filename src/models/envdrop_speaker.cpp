@@ -5,6 +5,7 @@
 
 #include "vln/core/error.hpp"
 #include "vln/models/config_checks.hpp"
+#include "vln/models/dropout_in_place.hpp"
 #include "vln/models/lstm_sequence.hpp"
 #include "vln/models/running_rows.hpp"
 
@@ -83,10 +84,15 @@ torch::Tensor EnvDropSpeakerEncoderImpl::drop_visual(const torch::Tensor& rows,
   if (feature_dim_ == 0) return rows;
   const auto last = rows.dim() - 1;
   auto visual = rows.narrow(last, 0, feature_dim_);
-  if (visual_mask.defined())
+  if (visual_mask.defined()) {
     visual = visual * (views && visual_mask.dim() == 3 ? visual_mask.unsqueeze(2) : visual_mask);
-  else
+  } else if (is_training() && !rows.requires_grad()) {  // the same mask, drawn in one pass
+    auto dropped = rows.clone(at::MemoryFormat::Contiguous);
+    dropout_in_place(dropped.narrow(last, 0, feature_dim_), feature_dropout_->options.p());
+    return dropped;
+  } else {
     visual = feature_dropout_->forward(visual);
+  }
   return torch::cat({visual, rows.narrow(last, feature_dim_, rows.size(last) - feature_dim_)},
                     last);
 }

@@ -8,6 +8,7 @@
 
 #include "vln/core/error.hpp"
 #include "vln/models/dot_attention.hpp"
+#include "vln/models/dropout_in_place.hpp"
 #include "vln/models/envdrop.hpp"
 #include "vln/models/lstm_sequence.hpp"
 #include "vln/models/speaker.hpp"
@@ -362,6 +363,49 @@ TEST(DotAttention, EqualsThePlainFormInValuesAndGradients) {
   auto plain_again = dot_attention_plain(query, rows, mask).first;
   expect_close(gradients_of(again.pow(2).sum(), {rows})[0],
                gradients_of(plain_again.pow(2).sum(), {rows})[0], 1e-10);
+}
+
+// Fixed rows (features: no gradient wanted) skip the row gradient; the query's is unchanged.
+TEST(DotAttention, RowsWithoutGradientGiveTheSameQueryGradient) {
+  torch::manual_seed(33);
+  auto query = torch::randn({2, 6}, torch::dtype(torch::kDouble).requires_grad(true));
+  auto rows = torch::randn({2, 7, 6}, torch::kDouble);
+  auto mask = torch::zeros({2, 7}, torch::kBool);
+  mask[1][6] = true;
+  auto a = torch::randn({2, 6}, torch::kDouble);
+  auto fast = dot_attention(query, rows, mask).first;
+  auto plain = dot_attention_plain(query, rows, mask).first;
+  EXPECT_FALSE(rows.requires_grad());
+  expect_close(gradients_of((fast * a).sum(), {query})[0],
+               gradients_of((plain * a).sum(), {query})[0], 1e-10);
+}
+
+// The fused in-place dropout draws LibTorch's mask bit for bit from the same generator state,
+// on a strided view (the visual columns of view rows) as on a whole tensor, and leaves the
+// generator where torch::dropout_ leaves it.
+TEST(DropoutInPlace, EqualsTorchDropoutBitForBit) {
+  for (double p : {0.3, 0.5, 0.9}) {
+    auto rows = torch::randn({4, 36, 21});
+    auto fused = rows.clone(), plain = rows.clone();
+    torch::manual_seed(41);
+    dropout_in_place(fused.narrow(2, 0, 17), p);
+    const auto after_fused = torch::rand({3});
+    torch::manual_seed(41);
+    auto plain_visual = plain.narrow(2, 0, 17);
+    torch::dropout_(plain_visual, p, true);
+    const auto after_plain = torch::rand({3});
+    EXPECT_TRUE(torch::equal(fused, plain)) << "p " << p;
+    EXPECT_TRUE(torch::equal(after_fused, after_plain)) << "p " << p;
+    const double dropped = fused.narrow(2, 0, 17).eq(0).to(torch::kDouble).mean().item<double>();
+    EXPECT_NEAR(dropped, p, 0.05);
+    EXPECT_TRUE(torch::equal(fused.narrow(2, 17, 4), rows.narrow(2, 17, 4)));  // angles kept
+  }
+  auto whole = torch::randn({5, 7}), plain = whole.clone();
+  torch::manual_seed(43);
+  dropout_in_place(whole, 0.4);
+  torch::manual_seed(43);
+  torch::dropout_(plain, 0.4, true);
+  EXPECT_TRUE(torch::equal(whole, plain));
 }
 
 // EnvDrop's view attention: attend() is forward()'s weighted sum, in values and gradients.

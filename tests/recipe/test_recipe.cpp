@@ -125,6 +125,36 @@ TEST(Recipe, ShippedRecipesParseAndTwinsDifferOnlyInTheModule) {
   EXPECT_EQ(ref.iters, 5000);
 }
 
+// Issue 27: a shipped recipe moved to its plateau budget keeps its earlier budget as
+// <name>_i<iters>.json, equal to it but for the name, train.iters and train.val_interval.
+TEST(Recipe, EarlierBudgetsDifferFromTheShippedRecipeOnlyInTheBudget) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::path(VLN_SOURCE_DIR) / "recipes";
+  auto budgetless = [](json j) {
+    j.erase("name");
+    j["train"].erase("iters");
+    j["train"].erase("val_interval");
+    return j;
+  };
+  int kept = 0;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string stem = entry.path().stem().string();
+    const auto at = stem.rfind("_i");
+    if (at == std::string::npos ||
+        stem.find_first_not_of("0123456789", at + 2) != std::string::npos || at + 2 == stem.size())
+      continue;
+    const auto earlier = vln::recipe::load_recipe(entry.path().string());
+    const auto shipped = vln::recipe::load_recipe((dir / (stem.substr(0, at) + ".json")).string());
+    EXPECT_EQ(earlier.iters, std::stoll(stem.substr(at + 2))) << stem;
+    EXPECT_GT(shipped.iters, earlier.iters) << stem;
+    EXPECT_EQ(budgetless(earlier.resolved), budgetless(shipped.resolved)) << stem;
+    ++kept;
+  }
+  EXPECT_GE(kept, 9);  // the Seq2Seq and follower families
+  EXPECT_EQ(vln::recipe::load_recipe((dir / "follower.json").string()).iters, 8000);
+  EXPECT_EQ(vln::recipe::load_recipe((dir / "seq2seq.json").string()).iters, 8000);
+}
+
 // A number its field cannot hold is an error naming where the value came from: the recipe file
 // and key, or the --set assignment.
 TEST(Recipe, NumbersOutOfRangeBlameTheirSource) {

@@ -1,0 +1,19 @@
+// Dropout of a tensor in place, drawing exactly the mask LibTorch's dropout draws from the same
+// generator state, in one pass. LibTorch's in-place dropout makes a contiguous noise tensor
+// (bernoulli_ through a serial TensorIterator loop, one call into the generator per element),
+// divides it by 1 - p and multiplies: three passes. Feature dropout over every view of a
+// panorama (EnvDrop: 64 x 36 x 2048 values a step at the reference size) spent most of its
+// step there. Values equal torch::dropout_'s bit for bit, and so does the generator's state
+// afterwards (tests/models/test_fast_paths.cpp).
+#pragma once
+
+#include <torch/torch.h>
+
+namespace vln::models {
+
+/// x (any strides) *= bernoulli(1 - p) / (1 - p), in place, with the default CPU generator, in
+/// x's logical element order (that of the contiguous noise tensor LibTorch fills). Float CPU
+/// tensors with 0 < p < 1 take the fused loop; anything else goes to torch::dropout_.
+void dropout_in_place(torch::Tensor x, double p);
+
+}  // namespace vln::models
