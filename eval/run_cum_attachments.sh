@@ -19,6 +19,7 @@
 # VLN_STUDY_SEEDS (default "1 2 3"). Runs that already have results_test.json are reused.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
+source eval/pre_plateau_recipe.sh
 bin="${VLN_BUILD_DIR:-build}/bin"
 jobs="${VLN_STUDY_JOBS:-2}"
 seeds="${VLN_STUDY_SEEDS:-1 2 3}"
@@ -37,7 +38,7 @@ train_one() {
   set -euo pipefail
   local recipe=${1%_s*} seed=${1##*_s} out="$runs/$1"
   if [ ! -f "$out/results_test.json" ]; then
-    "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$out" \
+    "$bin/vln_train" --recipe "$(recipe_file "$recipe")" --data "$world" --out "$out" \
       --set train.seed="$seed" --no-progress > "$out.train.log" 2>&1
     for split in val_seen val_unseen test; do
       "$bin/vln_eval" --split "$split" --data "$world" --run "$out" > "$out.eval_$split.txt" 2>&1

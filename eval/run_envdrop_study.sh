@@ -28,6 +28,7 @@
 # A run whose results exist is reused; a partial one resumes.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
+source eval/pre_plateau_recipe.sh
 bin="${VLN_BUILD_DIR:-build}/bin"
 jobs="${VLN_STUDY_JOBS:-2}"
 beam="${VLN_ED_BEAM:-8}"
@@ -47,7 +48,7 @@ train() {
   [ -f "$out/checkpoints/last.pt" ] && resume=(--resume) timing="$out.resume.time"
   # A finished run resumes to nothing; a fresh one records its wall and CPU time and peak memory.
   /usr/bin/time -f "%e s wall, %U s user, %S s system, %M KiB peak resident" -o "$timing" \
-    "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$out" "$@" \
+    "$bin/vln_train" --recipe "$(recipe_file "$recipe")" --data "$world" --out "$out" "$@" \
     --no-progress "${resume[@]}" >> "$out.train.log" 2>&1
   [ "${recipe#envdrop_speaker}" != "$recipe" ] && { echo "done $name"; return; }
   for split in val_seen val_unseen test; do

@@ -16,6 +16,7 @@
 # run.json, log.jsonl and the sha256 of every results file).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
+source eval/pre_plateau_recipe.sh
 bin="${VLN_BUILD_DIR:-build}/bin"
 jobs="${VLN_STUDY_JOBS:-2}"
 recipe="${VLN_SPREAD_RECIPE:-seq2seq}"
@@ -48,7 +49,7 @@ train_and_decode() {
   if ! grep -q '"type":"selection"' "$out/log.jsonl" 2>/dev/null; then
     local resume=()
     [ -f "$out/checkpoints/last.pt" ] && resume=(--resume)
-    env "${env_cap[@]}" "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" \
+    env "${env_cap[@]}" "$bin/vln_train" --recipe "$(recipe_file "$recipe")" --data "$world" \
       --out "$out" --set "train.seed=$seed" --no-progress "${resume[@]}" >> "$out.train.log" 2>&1
   fi
   mkdir -p "$out/decoded"

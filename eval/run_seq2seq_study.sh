@@ -13,6 +13,7 @@
 # Environment: VLN_BUILD_DIR (default build), VLN_STUDY_JOBS (parallel runs, default 2).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
+source eval/pre_plateau_recipe.sh
 bin="${VLN_BUILD_DIR:-build}/bin"
 jobs="${VLN_STUDY_JOBS:-2}"
 world=data/synthetic_r2r
@@ -51,7 +52,7 @@ train_one() {
   if [ ! -f "$out/results_val_unseen.json" ]; then
     local sets=()
     for kv in $overrides; do sets+=(--set "$kv"); done
-    "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$out" "${sets[@]}" \
+    "$bin/vln_train" --recipe "$(recipe_file "$recipe")" --data "$world" --out "$out" "${sets[@]}" \
       --no-progress > "$out.train.log" 2>&1
     for split in val_seen val_unseen; do
       "$bin/vln_eval" --split "$split" --data "$world" --run "$out" > "$out.eval_$split.txt" 2>&1

@@ -19,6 +19,7 @@
 # have their results are reused.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
+source eval/pre_plateau_recipe.sh
 bin="${VLN_BUILD_DIR:-build}/bin"
 jobs="${VLN_STUDY_JOBS:-2}"
 search="${VLN_SF_SEARCH:-state_factored 10}"
@@ -36,7 +37,7 @@ train_greedy() {
   local recipe=${1%_s*} seed=${1##*_s} out="$greedy/$1"
   local resume=()
   [ -f "$out/checkpoints/last.pt" ] && resume=(--resume)  # a finished run resumes to nothing
-  "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$out" \
+  "$bin/vln_train" --recipe "$(recipe_file "$recipe")" --data "$world" --out "$out" \
     --set train.seed="$seed" --no-progress "${resume[@]}" >> "$out.train.log" 2>&1
   for split in val_seen val_unseen test; do
     [ -f "$out/results_$split.json" ] ||

@@ -7,7 +7,9 @@
 # e.g. bash eval/plateau/run_budgets.sh follower 1 2000 4000 8000 16000
 # Runs go to runs/plateau/<recipe>_s<seed>_i<iters> (validation every iters/8 iterations); a run
 # that has its results is reused (its run.json names the commit it was trained at). One run at a
-# time, one thread (the machine's other core stays free). Environment: VLN_BUILD_DIR.
+# time, one thread (the machine's other core stays free). Environment: VLN_BUILD_DIR;
+# VLN_PLATEAU_VARIANT=NAME with VLN_PLATEAU_SET="key=value ..." trains a variant of the recipe
+# into runs/plateau/<recipe>_<NAME>_s<seed>_i<iters> (e.g. blind: ablation.zero_vision=true).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
 recipe="${1:?usage: run_budgets.sh RECIPE SEED ITERS...}"
@@ -17,15 +19,18 @@ bin="${VLN_BUILD_DIR:-build}/bin"
 world=data/synthetic_r2r
 export OPENBLAS_NUM_THREADS=1
 [ -f "$world/R2R_aug_paths.json" ] || "$bin/vln_world" build --preset r2r --seed 1 --out "$world" --force
+variant="${VLN_PLATEAU_VARIANT:+_$VLN_PLATEAU_VARIANT}"
+overrides=()
+for kv in ${VLN_PLATEAU_SET:-}; do overrides+=(--set "$kv"); done
 mkdir -p runs/plateau
 for iters in "$@"; do
-  out="runs/plateau/${recipe}_s${seed}_i${iters}"
+  out="runs/plateau/${recipe}${variant}_s${seed}_i${iters}"
   if [ ! -f "$out/results_test.json" ]; then
     resume=()
     [ -f "$out/checkpoints/last.pt" ] && resume=(--resume)
     "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$out" \
       --set train.seed="$seed" --set train.iters="$iters" \
-      --set train.val_interval="$(( iters / 8 ))" --no-progress "${resume[@]}" \
+      --set train.val_interval="$(( iters / 8 ))" --no-progress "${overrides[@]}" "${resume[@]}" \
       >> "$out.train.log" 2>&1
     for split in val_seen val_unseen test; do
       "$bin/vln_eval" --split "$split" --run "$out" > "$out.eval_$split.txt" 2>&1

@@ -25,7 +25,12 @@ def score(path):
 
 
 def seconds(train_log):
-    m = re.search(r"trained \d+ iterations in ([0-9.]+) s", open(train_log).read())
+    """Training seconds of an uninterrupted run; a resumed run reports only its last segment,
+    so it has none (the table says "resumed")."""
+    text = open(train_log).read()
+    if "resuming " in text:
+        return "resumed"
+    m = re.search(r"trained \d+ iterations in ([0-9.]+) s", text)
     return float(m.group(1)) if m else None
 
 
@@ -48,6 +53,7 @@ for (recipe, seed, iters), row in sorted(runs.items()):
         return "" if v is None else f"{v:.1f}"
     half = runs.get((recipe, seed, iters // 2), {}).get("val_unseen")
     gain = "" if half is None or row["val_unseen"] is None else f"{row['val_unseen'] - half:+.1f}"
-    t = "" if row["seconds"] is None else f"{row['seconds'] / 60:.0f} min"
+    t = row["seconds"] if isinstance(row["seconds"], str) else (
+        "" if row["seconds"] is None else f"{row['seconds'] / 60:.0f} min")
     print(f"| {recipe} | {seed} | {iters} | {cell(row['val_seen'])} | {cell(row['val_unseen'])} "
           f"| {cell(row['test'])} | {gain} | {t} |")
