@@ -165,7 +165,10 @@ void train_step(benchmark::State& state, const std::string& recipe_name, bool re
   auto recipe = vln::recipe::load_recipe(
       std::string(VLN_SOURCE_DIR) + "/recipes/" + recipe_name + ".json", sets);
   vln::agents::Workspace ws(recipe);
-  if (reference_size) ws.features = reference_features(ws);
+  if (reference_size) {
+    ws.features.reset();  // the world's own features go first: the peak RSS is one store's
+    ws.features = reference_features(ws);
+  }
   vln::train::configure_runtime(threads);
   set_openblas_threads(1);
   auto agent = vln::agents::make_agent(ws, torch::kCPU);

@@ -65,18 +65,17 @@ void draw(at::mt19937& engine, std::uint32_t* out, std::int64_t n) {
 
 }  // namespace
 
-void dropout_in_place(torch::Tensor x, double p) {
-  if (!(x.is_cpu() && x.scalar_type() == torch::kFloat && p > 0 && p < 1) || x.numel() == 0) {
-    torch::dropout_(x, p, /*train=*/true);
-    return;
-  }
+namespace {
+
+// Multiplies x's elements (logical order) by LibTorch's dropout noise for p, drawn from the
+// default CPU generator as its kernel draws it: per element random64() (two engine draws, the
+// first the high word), u = (bits & (2^53 - 1)) * 2^-53, keep = u < 1 - p, noise = keep / (1 - p)
+// in float (the double scalar rounded to float). u < q is m < q 2^53 for the 53-bit integer m,
+// and since m is an integer, m < ceil(q 2^53): one integer comparison. The engine is copied so
+// that its draws inline, and put back: the generator ends where per-element calls leave it.
+void multiply_by_noise(torch::Tensor& x, double p) {
   auto* generator = at::check_generator<at::CPUGeneratorImpl>(at::detail::getDefaultCPUGenerator());
   std::lock_guard<std::mutex> lock(generator->mutex_);
-  // LibTorch's kernel, per element: random64() (two engine draws, the first the high word),
-  // u = (bits & (2^53 - 1)) * 2^-53, keep = u < 1 - p; noise = keep / (1 - p) in float (the
-  // double scalar rounded to float). u < q is m < q 2^53 for the 53-bit integer m, and since m
-  // is an integer, m < ceil(q 2^53): one integer comparison. The engine is copied so that its
-  // draws inline, and put back: the generator ends where per-element calls would leave it.
   at::mt19937 engine = generator->engine();
   const double keep_probability = 1 - p;
   const auto threshold = static_cast<std::uint64_t>(std::ceil(std::ldexp(keep_probability, 53)));
@@ -92,6 +91,33 @@ void dropout_in_place(torch::Tensor x, double p) {
     }
   });
   generator->set_engine(engine);
+}
+
+bool takes_fused_path(const torch::Tensor& x, double p) {
+  return x.is_cpu() && x.scalar_type() == torch::kFloat && p > 0 && p < 1 && x.numel() > 0;
+}
+
+}  // namespace
+
+void dropout_in_place(torch::Tensor x, double p) {
+  if (!takes_fused_path(x, p)) {
+    torch::dropout_(x, p, /*train=*/true);
+    return;
+  }
+  multiply_by_noise(x, p);
+}
+
+torch::Tensor fused_dropout(const torch::Tensor& x, double p, bool training) {
+  if (!training || !takes_fused_path(x, p)) return torch::dropout(x, p, training);
+  // LibTorch's CPU dropout is input * noise with a contiguous noise tensor: the same product,
+  // so the same autograd graph (MulBackward: grad * noise), with the noise drawn fast.
+  auto noise = torch::ones(x.sizes(), x.options().requires_grad(false));
+  multiply_by_noise(noise, p);
+  return x * noise;
+}
+
+torch::Tensor dropout(torch::nn::Dropout& module, const torch::Tensor& x) {
+  return fused_dropout(x, module->options.p(), module->is_training());
 }
 
 }  // namespace vln::models

@@ -75,7 +75,7 @@ EncoderOutput EnvDropEncoderImpl::forward(const torch::Tensor& tokens,
   VLN_CHECK(tokens.dim() == 2 && lengths.dim() == 1 && lengths.size(0) == tokens.size(0),
             "tokens " << tokens.sizes() << " lengths " << lengths.sizes());
   auto device_lengths = lengths.to(tokens.device(), torch::kLong);
-  auto embeds = dropout_->forward(embedding_->forward(tokens));
+  auto embeds = dropout(dropout_, embedding_->forward(tokens));
   auto fwd = run(forward_lstm_, embeds, device_lengths, /*backward=*/false);
   auto bwd = run(backward_lstm_, embeds, device_lengths, /*backward=*/true);
   auto context = torch::cat({fwd.outputs, bwd.outputs}, 2);  // [B, L, hidden]
@@ -83,7 +83,7 @@ EncoderOutput EnvDropEncoderImpl::forward(const torch::Tensor& tokens,
   auto summary = max_subout_ ? std::get<0>(context.max(1)) : torch::cat({bwd.h, fwd.h}, 1);
   out.h0 = torch::tanh(encoder2decoder_->forward(summary));
   out.c0 = torch::cat({bwd.c, fwd.c}, 1);
-  out.context = dropout_->forward(context);
+  out.context = dropout(dropout_, context);
   auto positions = torch::arange(tokens.size(1), tokens.options().dtype(torch::kLong));
   out.pad_mask = positions.unsqueeze(0).ge(device_lengths.unsqueeze(1));
   return out;
@@ -137,7 +137,7 @@ torch::Tensor EnvDropDecoderImpl::read_rows(const torch::Tensor& rows) {
     dropout_in_place(rows.narrow(2, 0, feature_dim_), feature_dropout_->options.p());
   } else if (feature_dim_ > 0) {
     const auto angles = rows.size(2) - feature_dim_;
-    dropped = torch::cat({feature_dropout_->forward(rows.narrow(2, 0, feature_dim_)),
+    dropped = torch::cat({dropout(feature_dropout_, rows.narrow(2, 0, feature_dim_)),
                           rows.narrow(2, feature_dim_, angles)},
                          2);
   }
@@ -155,15 +155,15 @@ EnvDropStep EnvDropDecoderImpl::forward(const torch::Tensor& angle_input,
             "views " << views.sizes() << " candidates " << candidates.sizes() << " padding "
                      << candidate_padding.sizes());
   EnvDropStep out;
-  out.action_embedding = dropout_->forward(torch::tanh(action_in_->forward(angle_input)));
+  out.action_embedding = dropout(dropout_, torch::tanh(action_in_->forward(angle_input)));
   auto dropped_views = read_rows(views);
-  out.attended = view_attention_->attend(dropout_->forward(h_tilde), dropped_views);
+  out.attended = view_attention_->attend(dropout(dropout_, h_tilde), dropped_views);
   std::tie(out.h, out.c) = lstm_->forward(torch::cat({out.action_embedding, out.attended}, 1),
                                           std::make_tuple(h_tilde, c));
   out.h_tilde =
-      text_attention_->forward(dropout_->forward(out.h), encoded.context, encoded.pad_mask).first;
+      text_attention_->forward(dropout(dropout_, out.h), encoded.context, encoded.pad_mask).first;
   out.candidates = read_rows(candidates);
-  out.logits = candidate_scoring_->forward(dropout_->forward(out.h_tilde), out.candidates)
+  out.logits = candidate_scoring_->forward(dropout(dropout_, out.h_tilde), out.candidates)
                    .second.masked_fill(candidate_padding, -std::numeric_limits<float>::infinity());
   return out;
 }
@@ -177,7 +177,7 @@ EnvDropCriticImpl::EnvDropCriticImpl(int hidden, double dropout) {
 }
 
 torch::Tensor EnvDropCriticImpl::forward(const torch::Tensor& h) {
-  return out_->forward(dropout_->forward(torch::relu(in_->forward(h)))).squeeze(1);
+  return out_->forward(dropout(dropout_, torch::relu(in_->forward(h)))).squeeze(1);
 }
 
 // ---- Listener -------------------------------------------------------------------------------

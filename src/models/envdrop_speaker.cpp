@@ -91,7 +91,7 @@ torch::Tensor EnvDropSpeakerEncoderImpl::drop_visual(const torch::Tensor& rows,
     dropout_in_place(dropped.narrow(last, 0, feature_dim_), feature_dropout_->options.p());
     return dropped;
   } else {
-    visual = feature_dropout_->forward(visual);
+    visual = dropout(feature_dropout_, visual);
   }
   return torch::cat({visual, rows.narrow(last, feature_dim_, rows.size(last) - feature_dim_)},
                     last);
@@ -128,13 +128,13 @@ EnvDropSpeakerEncoding EnvDropSpeakerEncoderImpl::forward(const SpeakerRoute& ro
   auto candidates = drop_visual(route.candidates, visual_mask, false);
   auto views = drop_visual(route.views, visual_mask, true);
   auto states =
-      dropout_->forward(bidirectional(lstm_forward_, lstm_backward_, candidates, lengths));
+      dropout(dropout_, bidirectional(lstm_forward_, lstm_backward_, candidates, lengths));
   auto [h_tilde, weighted] =
       view_attention_->forward(states.reshape({batch * steps, -1}),
                                views.reshape({batch * steps, views.size(2), views.size(3)}));
-  auto x = dropout_->forward(h_tilde.view({batch, steps, -1}));
+  auto x = dropout(dropout_, h_tilde.view({batch, steps, -1}));
   EnvDropSpeakerEncoding out;
-  out.context = dropout_->forward(bidirectional(post_forward_, post_backward_, x, lengths));
+  out.context = dropout(dropout_, bidirectional(post_forward_, post_backward_, x, lengths));
   out.pad_mask = torch::arange(steps, lengths.options()).unsqueeze(0).ge(lengths.unsqueeze(1));
   out.attended = weighted.view({batch, steps, -1});
   return out;
@@ -160,15 +160,15 @@ EnvDropSpeakerStep EnvDropSpeakerDecoderImpl::forward(const torch::Tensor& words
                                                       const torch::Tensor& h,
                                                       const torch::Tensor& c,
                                                       const torch::Tensor& running) {
-  auto embeds = dropout_->forward(embedding_->forward(words));
+  auto embeds = dropout(dropout_, embedding_->forward(words));
   auto zeros = [&] { return torch::zeros({words.size(0), hidden_}, embeds.options()); };
   auto run = run_lstm(lstm_weights(lstm_), embeds, h.defined() ? h.squeeze(0) : zeros(),
                       c.defined() ? c.squeeze(0) : zeros(), running);
-  auto attended = attention_->forward_sequence(dropout_->forward(run.outputs), encoded.context,
+  auto attended = attention_->forward_sequence(dropout(dropout_, run.outputs), encoded.context,
                                                encoded.pad_mask, running);
   const RunningRows rows(running);  // the projection too: only where logits count
   EnvDropSpeakerStep out;
-  out.logits = rows.scatter(projection_->forward(rows.gather(dropout_->forward(attended))),
+  out.logits = rows.scatter(projection_->forward(rows.gather(dropout(dropout_, attended))),
                             words.size(0), words.size(1));
   out.h = run.h.unsqueeze(0);  // [1, B, H], the LSTM module's state layout
   out.c = run.c.unsqueeze(0);

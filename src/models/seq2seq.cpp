@@ -5,6 +5,7 @@
 #include "vln/core/error.hpp"
 #include "vln/models/config_checks.hpp"
 #include "vln/models/dot_attention.hpp"
+#include "vln/models/dropout_in_place.hpp"
 #include "vln/models/lstm_sequence.hpp"
 #include "vln/models/running_rows.hpp"
 
@@ -126,7 +127,7 @@ EncoderOutput EncoderLSTMImpl::forward(const torch::Tensor& tokens, const torch:
             "tokens " << tokens.sizes() << " lengths " << lengths.sizes());
   auto cpu_lengths = lengths.to(torch::kCPU, torch::kLong);
   auto embeds = embedding_->forward(tokens);
-  if (embedding_dropout_) embeds = dropout_->forward(embeds);
+  if (embedding_dropout_) embeds = dropout(dropout_, embeds);
   // Run the cell over the padded batch and freeze each sequence's state after its last token:
   // the same result as a packed LSTM, without the packed path's per-step narrow() whose
   // backward allocates a full-size zero gradient at every step (quadratic in the length).
@@ -137,7 +138,7 @@ EncoderOutput EncoderLSTMImpl::forward(const torch::Tensor& tokens, const torch:
   auto zeros = torch::zeros({batch, hidden_}, embeds.options());
   auto run = run_lstm(lstm_, embeds, zeros, zeros, active);
   EncoderOutput out;
-  out.context = dropout_->forward(run.outputs);  // [B, L, H]
+  out.context = dropout(dropout_, run.outputs);  // [B, L, H]
   out.pad_mask = active.logical_not();
   out.h0 = torch::tanh(encoder2decoder_->forward(run.h));
   out.c0 = run.c;
@@ -225,9 +226,9 @@ DecoderOutput AttnDecoderLSTMImpl::forward(const torch::Tensor& prev_action,
               "visual input " << visual_input.sizes() << " vs " << visual_input_dim_);
     input = torch::cat({input, visual_input}, 1);
   }
-  auto [h1, c1] = lstm_->forward(dropout_->forward(input), std::make_tuple(h, c));
+  auto [h1, c1] = lstm_->forward(dropout(dropout_, input), std::make_tuple(h, c));
   auto [h_tilde, weights] =
-      attention_->forward(dropout_->forward(h1), encoded.context, encoded.pad_mask);
+      attention_->forward(dropout(dropout_, h1), encoded.context, encoded.pad_mask);
   DecoderOutput out;
   out.h = h1;
   out.c = c1;

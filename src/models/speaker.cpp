@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "vln/core/error.hpp"
+#include "vln/models/dropout_in_place.hpp"
 #include "vln/models/lstm_sequence.hpp"
 #include "vln/models/running_rows.hpp"
 
@@ -32,7 +33,7 @@ SpeakerEncoding SpeakerEncoderImpl::forward(const RouteInputs& route) {
   std::vector<torch::Tensor> outputs, attended;
   for (std::int64_t t = 0; t < steps; ++t) {
     auto [feature, weights] = visual_attention_->forward(h, route.panorama.select(1, t));
-    auto input = dropout_->forward(torch::cat({route.actions.select(1, t), feature}, 1));
+    auto input = dropout(dropout_, torch::cat({route.actions.select(1, t), feature}, 1));
     auto [h_next, c_next] = lstm_->forward(input, std::make_tuple(h, c));
     // A route that ended keeps its last state: the decoder starts from its real end.
     auto active = route.mask.select(1, t).unsqueeze(1);
@@ -42,7 +43,7 @@ SpeakerEncoding SpeakerEncoderImpl::forward(const RouteInputs& route) {
     attended.push_back(feature);
   }
   SpeakerEncoding out;
-  out.context = dropout_->forward(torch::stack(outputs, 1));
+  out.context = dropout(dropout_, torch::stack(outputs, 1));
   out.pad_mask = route.mask.logical_not();
   out.h0 = torch::tanh(encoder2decoder_->forward(h));
   out.c0 = c;
@@ -66,14 +67,14 @@ SpeakerDecoderImpl::SpeakerDecoderImpl(const SpeakerConfig& config) {
 SpeakerStep SpeakerDecoderImpl::forward(const torch::Tensor& words, const torch::Tensor& h,
                                         const torch::Tensor& c, const SpeakerEncoding& encoded) {
   auto input = embedding_->forward(words);
-  if (embedding_dropout_) input = dropout_->forward(input);
+  if (embedding_dropout_) input = dropout(dropout_, input);
   auto [h1, c1] = lstm_->forward(input, std::make_tuple(h, c));
   auto [h_tilde, weights] =
-      attention_->forward(dropout_->forward(h1), encoded.context, encoded.pad_mask);
+      attention_->forward(dropout(dropout_, h1), encoded.context, encoded.pad_mask);
   SpeakerStep out;
   out.h = h1;
   out.c = c1;
-  out.logits = projection_->forward(dropout_->forward(h_tilde));
+  out.logits = projection_->forward(dropout(dropout_, h_tilde));
   return out;
 }
 
@@ -82,12 +83,12 @@ torch::Tensor SpeakerDecoderImpl::teacher_forced(const torch::Tensor& words,
                                                  const torch::Tensor& running) {
   // The LSTM reads only the words, so everything but its recurrence runs once over all steps.
   auto input = embedding_->forward(words);  // [B, L, W]
-  if (embedding_dropout_) input = dropout_->forward(input);
+  if (embedding_dropout_) input = dropout(dropout_, input);
   auto run = run_lstm(lstm_, input, encoded.h0, encoded.c0, running);
-  auto h_tilde = attention_->forward_sequence(dropout_->forward(run.outputs), encoded.context,
+  auto h_tilde = attention_->forward_sequence(dropout(dropout_, run.outputs), encoded.context,
                                               encoded.pad_mask, running);
   const RunningRows rows(running);  // the projection too: only where logits count
-  return rows.scatter(projection_->forward(rows.gather(dropout_->forward(h_tilde))), words.size(0),
+  return rows.scatter(projection_->forward(rows.gather(dropout(dropout_, h_tilde))), words.size(0),
                       words.size(1));  // [B, L, vocab]
 }
 

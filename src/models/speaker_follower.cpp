@@ -5,6 +5,7 @@
 
 #include "vln/core/error.hpp"
 #include "vln/models/config_checks.hpp"
+#include "vln/models/dropout_in_place.hpp"
 
 namespace vln::models {
 
@@ -101,10 +102,10 @@ FollowerStep FollowerDecoderImpl::forward(const torch::Tensor& prev_action,
                         << action_padding.sizes());
   auto rows = projection_.forward(panorama);
   auto [attended, visual_weights] = visual_attention_->forward(h, rows);  // query h_{t-1}
-  auto input = dropout_->forward(torch::cat({prev_action, attended}, 1));
+  auto input = dropout(dropout_, torch::cat({prev_action, attended}, 1));
   auto [h1, c1] = lstm_->forward(input, std::make_tuple(h, c));
   auto [h_tilde, text_weights] =
-      text_attention_->forward(dropout_->forward(h1), encoded.context, encoded.pad_mask);
+      text_attention_->forward(dropout(dropout_, h1), encoded.context, encoded.pad_mask);
   FollowerStep out;
   out.h = h1;
   out.c = c1;

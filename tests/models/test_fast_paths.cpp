@@ -408,6 +408,26 @@ TEST(DropoutInPlace, EqualsTorchDropoutBitForBit) {
   EXPECT_TRUE(torch::equal(whole, plain));
 }
 
+// The models' dropout layers: the same values, gradients and generator state as
+// torch::dropout, on a non-contiguous input that needs a gradient.
+TEST(FusedDropout, EqualsTorchDropoutInValuesAndGradients) {
+  auto x = torch::randn({6, 9}, torch::requires_grad());
+  auto strided = x.t();  // [9, 6], not contiguous
+  torch::manual_seed(47);
+  auto fused = fused_dropout(strided, 0.6, true);
+  const auto after_fused = torch::rand({2});
+  auto g_fused = torch::autograd::grad({(fused * fused).sum()}, {x})[0];
+  torch::manual_seed(47);
+  auto plain = torch::dropout(strided, 0.6, true);
+  const auto after_plain = torch::rand({2});
+  auto g_plain = torch::autograd::grad({(plain * plain).sum()}, {x})[0];
+  EXPECT_TRUE(torch::equal(fused, plain));
+  EXPECT_TRUE(torch::equal(g_fused, g_plain));
+  EXPECT_TRUE(torch::equal(after_fused, after_plain));
+  EXPECT_GT(fused.eq(0).sum().item<int>(), 10);                            // something was dropped
+  EXPECT_TRUE(torch::equal(fused_dropout(strided, 0.6, false), strided));  // evaluation: as is
+}
+
 // EnvDrop's view attention: attend() is forward()'s weighted sum, in values and gradients.
 TEST(RowAttention, AttendEqualsForwardsWeightedSum) {
   torch::manual_seed(37);

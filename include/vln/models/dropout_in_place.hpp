@@ -16,4 +16,11 @@ namespace vln::models {
 /// tensors with 0 < p < 1 take the fused loop; anything else goes to torch::dropout_.
 void dropout_in_place(torch::Tensor x, double p);
 
+/// torch::dropout(x, p, training) with the same mask, value and autograd graph (x * noise), the
+/// noise drawn by the fused loop: what the models' dropout layers call.
+torch::Tensor fused_dropout(const torch::Tensor& x, double p, bool training);
+
+/// A torch::nn::Dropout layer's forward (its p and training mode) through fused_dropout().
+torch::Tensor dropout(torch::nn::Dropout& module, const torch::Tensor& x);
+
 }  // namespace vln::models
