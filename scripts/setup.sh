@@ -150,6 +150,9 @@ quickstart() {
     --row "Teacher (panoramic, EnvDrop candidates)=$agents/agent_teacher_panoramic_{split}.json"
   echo
   cat "$study/report/tables.md"
+  echo "pragmatic vs greedy at these budgets: eval/quickstart_pragmatic/README.md measured pragmatic"
+  echo "        below greedy (23.7 vs 28.3 SR, 4cfe135): the quick follower's beam ranks short routes"
+  echo "        first and the quick speaker only matches greedy"
   echo "report: $study/report/index.html (tables, per-seed values, training curves with and"
   echo "        without, episodes side by side); each run's curves.png in $study/runs/<arm>/s1/"
 }
