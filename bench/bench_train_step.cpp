@@ -45,14 +45,16 @@ void set_openblas_threads(int n) {
     fn(n);
 }
 
-// Random N(0, 1) features of the reference dimension for every included viewpoint of the train
-// episodes' scans (what one training step can visit); the values do not change the step's cost.
+// Random U[0, 1) features of the reference dimension for every included viewpoint of the train
+// episodes' scans (what one training step can visit). The values do not change an op's cost,
+// but their scale shapes the random initial policy and so how long a sampled rollout runs:
+// bench/python draws the same distribution (non-negative, as a ResNet's pooled features are).
 std::unique_ptr<vln::data::FeatureStore> reference_features(const vln::agents::Workspace& ws) {
   std::set<std::string> scans;
   for (const auto& ep : ws.train_episodes) scans.insert(ep.scan);
   auto store = std::make_unique<vln::data::FeatureStore>(kReferenceFeatureDim);
   std::mt19937 gen(1);
-  std::normal_distribution<float> normal;
+  std::uniform_real_distribution<float> uniform(0.0f, 1.0f);
   std::vector<float> views(static_cast<std::size_t>(vln::data::FeatureStore::kViews) *
                            kReferenceFeatureDim);
   std::size_t rows = 0;  // reserved, so the peak RSS is the store's size, not a growth copy
@@ -64,7 +66,7 @@ std::unique_ptr<vln::data::FeatureStore> reference_features(const vln::agents::W
     const auto& graph = ws.graphs->scan(scan);
     for (std::size_t ix = 0; ix < graph.panoramas().size(); ++ix) {
       if (!graph.included(ix)) continue;
-      std::generate(views.begin(), views.end(), [&] { return normal(gen); });
+      std::generate(views.begin(), views.end(), [&] { return uniform(gen); });
       store->add(scan, graph.id(ix), views.data());
     }
   }
