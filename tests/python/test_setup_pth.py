@@ -27,8 +27,10 @@ def main(setup_sh, build_dir):
         env.pop("PYTHONPATH", None)
         probe = ("import site, sys; site.addsitedir(sys.argv[1]); import MatterSim, vln; "
                  "print(vln.__file__)")
-        proc = subprocess.run([sys.executable, "-c", probe, site], env=env, capture_output=True,
-                              text=True, cwd=site)
+        # -S: the machine's own site directories are not read, so a vln.pth that another
+        # checkout installed there cannot shadow the one under test.
+        proc = subprocess.run([sys.executable, "-S", "-c", probe, site], env=env,
+                              capture_output=True, text=True, cwd=site)
         check(proc.returncode == 0 and proc.stdout.startswith(named),
               "import after vln.pth: %s%s" % (proc.stdout, proc.stderr))
     print("setup.sh vln.pth -> %s: import MatterSim, vln ok" % named)
