@@ -27,16 +27,17 @@
 # (stop with exit code 3 in the middle of that stage, as a kill would: for testing resumption).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
+source eval/pre_plateau_recipe.sh
 bin="${VLN_BUILD_DIR:-build}/bin"
 out="${1:-runs/speaker_follower}"
 world="${VLN_SF_DATA:-data/synthetic_r2r}"
 seed="${VLN_SF_SEED:-1}"
 read -r search beam <<< "${VLN_SF_SEARCH:-state_factored 40}"
 interrupt="${VLN_SF_INTERRUPT:-}"
-speaker_recipe=recipes/speaker.json
+speaker_recipe=$(recipe_file speaker)
 follower_recipe=recipes/follower_augmented.json
 if [ "${VLN_SF_CAUSAL:-0}" = 1 ]; then
-  speaker_recipe=recipes/speaker_causal.json
+  speaker_recipe=$(recipe_file speaker_causal)
   follower_recipe=recipes/follower_augmented_causal.json
 fi
 sets=(--set "train.seed=$seed")
