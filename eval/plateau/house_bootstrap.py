@@ -36,6 +36,12 @@ def sr(houses, keys):
     return 100.0 * sum(values) / len(values)
 
 
+def interval(values):
+    """The 2.5 % and 97.5 % points of the bootstrap draws."""
+    v = sorted(values)
+    return f"[{v[int(0.025 * len(v))]:.1f}, {v[int(0.975 * len(v)) - 1]:.1f}]"
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+")
@@ -54,10 +60,6 @@ def main():
             for s in one:
                 draws[s].append(one[s])
             diffs.append(one["test"] - one["val_unseen"])
-
-        def interval(v):
-            v = sorted(v)
-            return f"[{v[int(0.025 * len(v))]:.1f}, {v[int(0.975 * len(v)) - 1]:.1f}]"
         cells = [f"{sr(h, list(h)):.1f} {interval(draws[s])} ({len(h)})" for s, h in by_split.items()]
         point = sr(by_split["test"], list(by_split["test"])) - sr(by_split["val_unseen"],
                                                                      list(by_split["val_unseen"]))

@@ -63,17 +63,15 @@ void draw(at::mt19937& engine, std::uint32_t* out, std::int64_t n) {
   }
 }
 
-}  // namespace
-
-namespace {
-
-// Multiplies x's elements (logical order) by LibTorch's dropout noise for p, drawn from the
-// default CPU generator as its kernel draws it: per element random64() (two engine draws, the
-// first the high word), u = (bits & (2^53 - 1)) * 2^-53, keep = u < 1 - p, noise = keep / (1 - p)
-// in float (the double scalar rounded to float). u < q is m < q 2^53 for the 53-bit integer m,
-// and since m is an integer, m < ceil(q 2^53): one integer comparison. The engine is copied so
-// that its draws inline, and put back: the generator ends where per-element calls leave it.
-void multiply_by_noise(torch::Tensor& x, double p) {
+// Applies LibTorch's dropout noise for p to x's elements (logical order) by `apply(element,
+// noise)`, the noise drawn from the default CPU generator as its kernel draws it: per element
+// random64() (two engine draws, the first the high word), u = (bits & (2^53 - 1)) * 2^-53, keep
+// = u < 1 - p, noise = keep / (1 - p) in float (the double scalar rounded to float). u < q is
+// m < q 2^53 for the 53-bit integer m, and since m is an integer, m < ceil(q 2^53): one integer
+// comparison. The engine is copied so that its draws inline, and put back: the generator ends
+// where per-element calls leave it.
+template <typename Apply>
+void apply_noise(torch::Tensor& x, double p, Apply apply) {
   auto* generator = at::check_generator<at::CPUGeneratorImpl>(at::detail::getDefaultCPUGenerator());
   std::lock_guard<std::mutex> lock(generator->mutex_);
   at::mt19937 engine = generator->engine();
@@ -87,7 +85,7 @@ void multiply_by_noise(torch::Tensor& x, double p) {
     for (std::int64_t i = 0; i < n; ++i) {
       const std::uint64_t m =
           (static_cast<std::uint64_t>(bits[2 * i] & 0x1fffffu) << 32) | bits[2 * i + 1];
-      run[i * stride] *= m < threshold ? scale : 0.0f;
+      apply(run[i * stride], m < threshold ? scale : 0.0f);
     }
   });
   generator->set_engine(engine);
@@ -104,16 +102,29 @@ void dropout_in_place(torch::Tensor x, double p) {
     torch::dropout_(x, p, /*train=*/true);
     return;
   }
-  multiply_by_noise(x, p);
+  apply_noise(x, p, [](float& element, float noise) { element *= noise; });
 }
 
 torch::Tensor fused_dropout(const torch::Tensor& x, double p, bool training) {
   if (!training || !takes_fused_path(x, p)) return torch::dropout(x, p, training);
   // LibTorch's CPU dropout is input * noise with a contiguous noise tensor: the same product,
   // so the same autograd graph (MulBackward: grad * noise), with the noise drawn fast.
-  auto noise = torch::ones(x.sizes(), x.options().requires_grad(false));
-  multiply_by_noise(noise, p);
+  auto noise = torch::empty(x.sizes(), x.options().requires_grad(false));
+  apply_noise(noise, p, [](float& element, float value) { element = value; });
   return x * noise;
+}
+
+torch::Tensor dropout_leading_columns(const torch::Tensor& rows, std::int64_t columns,
+                                      torch::nn::Dropout& module, bool reuse_rows) {
+  if (columns == 0 || !module->is_training()) return rows;
+  const auto last = rows.dim() - 1;
+  if (rows.requires_grad())  // the copying form: autograd sees the product
+    return torch::cat({dropout(module, rows.narrow(last, 0, columns)),
+                       rows.narrow(last, columns, rows.size(last) - columns)},
+                      last);
+  auto out = reuse_rows ? rows : rows.clone(at::MemoryFormat::Contiguous);
+  dropout_in_place(out.narrow(last, 0, columns), module->options.p());
+  return out;
 }
 
 torch::Tensor dropout(torch::nn::Dropout& module, const torch::Tensor& x) {

@@ -130,18 +130,10 @@ EnvDropDecoderImpl::EnvDropDecoderImpl(const EnvDropConfig& config)
 }
 
 torch::Tensor EnvDropDecoderImpl::read_rows(const torch::Tensor& rows) {
-  torch::Tensor dropped = rows;
-  if (feature_dim_ > 0 && is_training() && !rows.requires_grad()) {
-    // In place: no copy of every row per step (at 2048-d features the copy cost as much as the
-    // dropout); the mask is drawn over the same shape as below.
-    dropout_in_place(rows.narrow(2, 0, feature_dim_), feature_dropout_->options.p());
-  } else if (feature_dim_ > 0) {
-    const auto angles = rows.size(2) - feature_dim_;
-    dropped = torch::cat({dropout(feature_dropout_, rows.narrow(2, 0, feature_dim_)),
-                          rows.narrow(2, feature_dim_, angles)},
-                         2);
-  }
-  return projection_.forward(dropped);
+  // In place when the step's rows need no gradient: at 2048-d features a copy of every row per
+  // step cost as much as the dropout.
+  return projection_.forward(
+      dropout_leading_columns(rows, feature_dim_, feature_dropout_, /*reuse_rows=*/true));
 }
 
 EnvDropStep EnvDropDecoderImpl::forward(const torch::Tensor& angle_input,

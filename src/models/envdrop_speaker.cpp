@@ -81,20 +81,15 @@ EnvDropSpeakerEncoderImpl::EnvDropSpeakerEncoderImpl(const EnvDropSpeakerConfig&
 
 torch::Tensor EnvDropSpeakerEncoderImpl::drop_visual(const torch::Tensor& rows,
                                                      const torch::Tensor& visual_mask, bool views) {
-  if (feature_dim_ == 0) return rows;
-  const auto last = rows.dim() - 1;
-  auto visual = rows.narrow(last, 0, feature_dim_);
-  if (visual_mask.defined()) {
-    visual = visual * (views && visual_mask.dim() == 3 ? visual_mask.unsqueeze(2) : visual_mask);
-  } else if (is_training() && !rows.requires_grad()) {  // the same mask, drawn in one pass
-    auto dropped = rows.clone(at::MemoryFormat::Contiguous);
-    dropout_in_place(dropped.narrow(last, 0, feature_dim_), feature_dropout_->options.p());
-    return dropped;
-  } else {
-    visual = dropout(feature_dropout_, visual);
+  if (visual_mask.defined() && feature_dim_ > 0) {
+    const auto last = rows.dim() - 1;
+    auto visual = rows.narrow(last, 0, feature_dim_) *
+                  (views && visual_mask.dim() == 3 ? visual_mask.unsqueeze(2) : visual_mask);
+    return torch::cat({visual, rows.narrow(last, feature_dim_, rows.size(last) - feature_dim_)},
+                      last);
   }
-  return torch::cat({visual, rows.narrow(last, feature_dim_, rows.size(last) - feature_dim_)},
-                    last);
+  // The route's tensors are the caller's, who may encode them again: dropped in a copy.
+  return dropout_leading_columns(rows, feature_dim_, feature_dropout_, /*reuse_rows=*/false);
 }
 
 // One LSTM pass per direction (run_lstm, packed: each route stops at its length); the backward

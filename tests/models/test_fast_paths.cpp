@@ -45,6 +45,14 @@ SpeakerConfig tiny_speaker() {
   return c;
 }
 
+EnvDropConfig tiny_envdrop() {
+  EnvDropConfig c;
+  c.vocab_size = 9;
+  c.word_embedding = 4;
+  c.hidden = 6;
+  return c;
+}
+
 // The plain definition run_lstm is checked against: the cell stepped token by token, a row
 // frozen where `active` is false (undefined: all active), its output 0 there.
 LstmSequence stepped_lstm(torch::nn::LSTMCell& cell, const torch::Tensor& inputs,
@@ -239,11 +247,7 @@ TEST(EltwiseProdScoring, EqualsProjectingEveryCandidate) {
 // token, a row frozen outside its length, the backward one from each row's last token.
 TEST(EnvDropEncoder, EqualsSteppingBothDirectionsInValuesAndGradients) {
   torch::manual_seed(13);
-  EnvDropConfig config;
-  config.vocab_size = 9;
-  config.word_embedding = 4;
-  config.hidden = 6;
-  EnvDropEncoder encoder(config);
+  EnvDropEncoder encoder(tiny_envdrop());
   encoder->eval();  // dropout off: the two forms draw their masks differently
   auto tokens =
       torch::tensor({3, 4, 5, 6, 2, 7, 8, 0, 0, 0, 5, 0, 0, 0, 0}, torch::kLong).view({3, 5});
@@ -446,10 +450,7 @@ TEST(RowAttention, AttendEqualsForwardsWeightedSum) {
 // EnvDrop's decoder drops the visual columns of step inputs that need no gradient in place: the
 // same mask (same seed), so the same logits as the copying form it takes for inputs that do.
 TEST(EnvDropDecoder, InPlaceFeatureDropoutEqualsTheCopyingForm) {
-  EnvDropConfig config;
-  config.vocab_size = 9;
-  config.word_embedding = 4;
-  config.hidden = 6;
+  EnvDropConfig config = tiny_envdrop();
   config.action_embedding = 3;
   config.angle_dim = 4;
   config.feature_dim = 5;

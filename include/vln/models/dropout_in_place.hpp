@@ -23,4 +23,12 @@ torch::Tensor fused_dropout(const torch::Tensor& x, double p, bool training);
 /// A torch::nn::Dropout layer's forward (its p and training mode) through fused_dropout().
 torch::Tensor dropout(torch::nn::Dropout& module, const torch::Tensor& x);
 
+/// rows [..., C] with the layer's dropout on their first `columns` entries of the last dimension
+/// (the visual columns; the angle columns after them are kept), the same mask and values in
+/// every form: rows that need a gradient are copied through dropout() and a cat; rows that need
+/// none are dropped in place, in `rows` itself when `reuse_rows` (a per-step tensor its caller
+/// hands over), else in a copy. Evaluation mode or no columns: rows as they are.
+torch::Tensor dropout_leading_columns(const torch::Tensor& rows, std::int64_t columns,
+                                      torch::nn::Dropout& module, bool reuse_rows);
+
 }  // namespace vln::models
