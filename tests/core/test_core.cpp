@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <regex>
 
 #include "vln/core/error.hpp"
 #include "vln/core/hash.hpp"
@@ -21,6 +22,7 @@
 #include "vln/core/json_records.hpp"
 #include "vln/core/memory.hpp"
 #include "vln/core/progress.hpp"
+#include "vln/core/revision.hpp"
 #include "vln/core/rng.hpp"
 #include "vln/core/thread_pool.hpp"
 
@@ -405,4 +407,12 @@ TEST(Memory, HeapOnHugePagesAfterPreferHugePages) {
   ASSERT_EQ(waitpid(child, &status, 0), child);
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 0) << "the heap block is not in a huge-page-eligible mapping";
+}
+
+// The revision is fixed when the binary is built: a 40-digit commit, "-dirty" for uncommitted
+// code, or "unknown" outside git; and the same on every call (no git asked at run time).
+TEST(SourceRevision, IsTheBuildsCommitAndStable) {
+  const std::string revision = vln::source_revision();
+  EXPECT_TRUE(std::regex_match(revision, std::regex("[0-9a-f]{40}(-dirty)?|unknown"))) << revision;
+  EXPECT_EQ(vln::source_revision(), revision);
 }

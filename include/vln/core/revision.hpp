@@ -5,8 +5,9 @@
 
 namespace vln {
 
-/// HEAD of the source checkout this library was built from, read when called ("unknown"
-/// outside a git checkout or without git).
+/// The commit this library was built from, recorded at build time ("<sha>-dirty" when the code
+/// had uncommitted changes; "unknown" outside a git checkout or without git). Fixed per binary,
+/// so commits made while a study runs do not change what its cells record.
 std::string source_revision();
 
 }  // namespace vln
