@@ -9,17 +9,23 @@
 # that has its results is reused (its run.json names the commit it was trained at). One run at a
 # time, one thread (the machine's other core stays free). Environment: VLN_BUILD_DIR;
 # VLN_PLATEAU_VARIANT=NAME with VLN_PLATEAU_SET="key=value ..." trains a variant of the recipe
-# into runs/plateau/<recipe>_<NAME>_s<seed>_i<iters> (e.g. blind: ablation.zero_vision=true).
+# into runs/plateau/<recipe>_<NAME>_s<seed>_i<iters> (e.g. blind: ablation.zero_vision=true);
+# VLN_PLATEAU_PRESET=PRESET trains on the world of that preset (seed 1, data/synthetic_PRESET,
+# built if missing) into runs/plateau/<recipe>[_<NAME>]_<PRESET>_s<seed>_i<iters> (default r2r:
+# data/synthetic_r2r, no suffix).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
 recipe="${1:?usage: run_budgets.sh RECIPE SEED ITERS...}"
 seed="${2:?seed}"
 shift 2
 bin="${VLN_BUILD_DIR:-build}/bin"
-world=data/synthetic_r2r
+preset="${VLN_PLATEAU_PRESET:-r2r}"
+world="data/synthetic_$preset"
 export OPENBLAS_NUM_THREADS=1
-[ -f "$world/R2R_aug_paths.json" ] || "$bin/vln_world" build --preset r2r --seed 1 --out "$world" --force
+[ -f "$world/R2R_aug_paths.json" ] ||
+  "$bin/vln_world" build --preset "$preset" --seed 1 --out "$world" --force --no-progress
 variant="${VLN_PLATEAU_VARIANT:+_$VLN_PLATEAU_VARIANT}"
+[ "$preset" = r2r ] || variant="${variant}_$preset"
 overrides=()
 for kv in ${VLN_PLATEAU_SET:-}; do overrides+=(--set "$kv"); done
 mkdir -p runs/plateau

@@ -172,10 +172,19 @@ ScanResult build_scan(const WorldConfig& config, std::size_t index, const std::s
   return result;
 }
 
+// r2r_terse: the r2r world with instructions as incomplete as R2R's train split (issue 27,
+// eval/plateau/instruction_profile.py): turn words per path turn 0.95 (r2r: 1.56) and about 26
+// words per instruction (r2r: 34). Houses, graphs, paths and features are r2r's.
+void name_turns_as_r2r_does(InstructionConfig& c) {
+  c.sharp_turn_named = 0.45;
+  c.slight_turn_named = 0.35;
+  c.median_words = 25.0;
+}
+
 }  // namespace
 
 std::vector<std::string> preset_names() {
-  return {"tiny", "small", "r2r"};
+  return {"tiny", "small", "r2r", "r2r_terse"};
 }
 
 WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
@@ -209,7 +218,7 @@ WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
     c.house.max_width = 17;
     c.house.min_depth = 9;
     c.house.max_depth = 13;
-  } else if (name == "r2r") {
+  } else if (name == "r2r" || name == "r2r_terse") {
     c.aug_paths_factor = 3;  // 14,025 paths, 5.7 MB (4x would be 7.6 MB)
     c.train_scans = 61;
     c.val_unseen_scans = 11;
@@ -222,9 +231,10 @@ WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
     c.house.max_width = 27;
     c.house.min_depth = 11;
     c.house.max_depth = 18;
+    if (name == "r2r_terse") name_turns_as_r2r_does(c.instructions);
   } else {
     throw DataError("--preset", "", "preset",
-                    "unknown preset '" + name + "' (expected tiny, small or r2r)");
+                    "unknown preset '" + name + "' (expected tiny, small, r2r or r2r_terse)");
   }
   return c;
 }

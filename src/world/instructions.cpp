@@ -431,8 +431,6 @@ class Writer {
   std::map<int, std::string> room_words_;
 };
 
-constexpr double kMedianWords = 32.0;
-
 std::string capitalise(std::string s) {
   if (!s.empty()) s[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(s[0])));
   return s;
@@ -672,8 +670,8 @@ int word_count(const std::string& text) {
 
 // One wording of a route in the making: its clauses so far and what they name.
 struct Draft {
-  Draft(const House& house, Rng& rng, std::size_t event_count)
-      : house(house), rng(rng), w(house, rng) {
+  Draft(const House& house, const InstructionConfig& config, Rng& rng, std::size_t event_count)
+      : house(house), config(config), rng(rng), w(house, rng) {
     clauses.reserve(event_count + 1);  // references to clauses stay valid while writing
     max_passes = static_cast<int>(rng.uniform_int(1, 3));
   }
@@ -686,6 +684,7 @@ struct Draft {
   }
 
   const House& house;
+  const InstructionConfig& config;
   Rng& rng;
   Writer w;
   std::vector<Clause> clauses;
@@ -745,7 +744,7 @@ void word_turn(Draft& d, const Event& e) {
   Rng& rng = d.rng;
   std::set<int>& named = d.named;
   const bool slight = std::abs(e.angle) < geom::deg2rad(55);
-  if (!rng.bernoulli(slight ? 0.85 : 1.0)) return;
+  if (!rng.bernoulli(slight ? d.config.slight_turn_named : d.config.sharp_turn_named)) return;
   Instruction& rec = d.add_clause(0);
   rec.turns.push_back(e.node);
   std::string t = w.turn(e.angle, false);
@@ -952,9 +951,9 @@ void word_stop(Draft& d, const Event& e) {
 
 // Length like R2R's (median about 25 words, long right tail): drop optional clauses at random
 // until the wording fits a drawn word budget. Dropping only removes true statements.
-void trim_to_budget(std::vector<Clause>& clauses, Rng& rng) {
+void trim_to_budget(std::vector<Clause>& clauses, double median_words, Rng& rng) {
   const int budget = std::clamp(
-      static_cast<int>(std::lround(std::exp(rng.normal(std::log(kMedianWords), 0.38)))), 10, 70);
+      static_cast<int>(std::lround(std::exp(rng.normal(std::log(median_words), 0.38)))), 10, 70);
   for (;;) {
     int words = 0;
     std::vector<double> weights;
@@ -1014,8 +1013,8 @@ Instruction assemble(const std::vector<Clause>& clauses, std::string text) {
 
 // One wording of the route's events.
 Instruction word_route(const House& house, const std::vector<Event>& events, int start_room,
-                       Rng& rng) {
-  Draft d(house, rng, events.size());
+                       const InstructionConfig& config, Rng& rng) {
+  Draft d(house, config, rng, events.size());
   for (const Event& e : events) {
     switch (e.kind) {
       case EventKind::Start: word_start(d, e, start_room); break;
@@ -1026,7 +1025,7 @@ Instruction word_route(const House& house, const std::vector<Event>& events, int
       case EventKind::Stop: word_stop(d, e); break;
     }
   }
-  trim_to_budget(d.clauses, rng);
+  trim_to_budget(d.clauses, config.median_words, rng);
   std::string text = join_sentences(d.clauses, d.w, rng);
   return assemble(d.clauses, std::move(text));
 }
@@ -1042,7 +1041,7 @@ std::vector<Instruction> generate_instructions(
   const std::vector<Event> events = route_events(route);
   std::vector<Instruction> out;
   for (int variant = 0; variant < count; ++variant)
-    out.push_back(word_route(house, events, route.viewpoint(0).room, rng));
+    out.push_back(word_route(house, events, route.viewpoint(0).room, config, rng));
   return out;
 }
 

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -646,6 +647,44 @@ TEST(WorldInstructions, EverySharpTurnIsWorded) {
   EXPECT_GT(sharp, 10u);
   ASSERT_GT(slight, 10u);
   EXPECT_GT(static_cast<double>(slight_worded) / static_cast<double>(slight), 0.7);
+}
+
+// r2r_terse's instructions name fewer turns and use fewer words, as R2R's writers do; what they
+// do name stays true (the turns named are a subset of the route's turns over 30 degrees).
+TEST(WorldInstructions, TerseConfigNamesFewerTurnsInFewerWords) {
+  const UnitRoutes u = unit_routes(31, 40);
+  const InstructionConfig full = preset_config("r2r", 1).instructions;
+  const InstructionConfig terse = preset_config("r2r_terse", 1).instructions;
+  EXPECT_LT(terse.sharp_turn_named, full.sharp_turn_named);
+  EXPECT_LT(terse.median_words, full.median_words);
+  auto totals = [&](const InstructionConfig& config) {
+    Rng text_rng(34);
+    std::size_t turns = 0, words = 0, count = 0;
+    for (const SampledPath& p : u.paths)
+      for (const Instruction& ins :
+           generate_instructions(u.house, u.graph, u.sightings, p, 3, config, text_rng)) {
+        for (int k : ins.turns) {
+          EXPECT_GE(k, 1);
+          EXPECT_LE(k, static_cast<int>(p.nodes.size()) - 2);
+        }
+        turns += ins.turns.size();
+        words += static_cast<std::size_t>(std::count(ins.text.begin(), ins.text.end(), ' ') + 1);
+        ++count;
+      }
+    return std::array<double, 2>{static_cast<double>(turns) / static_cast<double>(count),
+                                 static_cast<double>(words) / static_cast<double>(count)};
+  };
+  const auto [full_turns, full_words] = totals(full);
+  const auto [terse_turns, terse_words] = totals(terse);
+  EXPECT_LT(terse_turns, 0.7 * full_turns) << full_turns << " -> " << terse_turns;
+  EXPECT_GT(terse_turns, 0.2 * full_turns);  // fewer, not none
+  EXPECT_LT(terse_words, 0.9 * full_words) << full_words << " -> " << terse_words;
+  // Only the wording differs: the same houses, graphs and paths as r2r.
+  const WorldConfig a = preset_config("r2r", 7), b = preset_config("r2r_terse", 7);
+  EXPECT_EQ(a.train_scans, b.train_scans);
+  EXPECT_EQ(a.train_paths, b.train_paths);
+  EXPECT_EQ(a.house.max_width, b.house.max_width);
+  EXPECT_EQ(a.aug_paths_factor, b.aug_paths_factor);
 }
 
 TEST(WorldInstructions, StartIsWordedFromTheAgentsView) {

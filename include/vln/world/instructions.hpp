@@ -41,15 +41,21 @@ std::vector<std::string> category_words(int category);
 std::vector<std::string> room_type_words(RoomType type);
 
 struct InstructionConfig {
-  int min_landmark_pixels = 10;      ///< a landmark must cover this many feature pixels
-  double landmark_reach = 2.2;       ///< max distance (m) from the path to a landmark passed
-  double goal_reach = 2.4;           ///< max distance (m) from the goal to the stop landmark
+  int min_landmark_pixels = 10;  ///< a landmark must cover this many feature pixels
+  double landmark_reach = 2.2;   ///< max distance (m) from the path to a landmark passed
+  double goal_reach = 2.4;       ///< max distance (m) from the goal to the stop landmark
+  /// Chance that a wording names a turn of 55 degrees or more at a junction (the start's turn
+  /// is always named). R2R's writers name fewer turns than a route has (issue 27's profile).
+  double sharp_turn_named = 1.0;
+  double slight_turn_named = 0.85;  ///< the same for turns of 30 to 55 degrees
+  /// Median of the drawn word budget (log-normal, sd 0.38) that optional clauses are dropped to.
+  double median_words = 32.0;
 };
 
 /// `count` differently worded instructions for `path`. `sightings[i]` belongs to viewpoint i.
-std::vector<Instruction> generate_instructions(const House& house, const NavGraph& graph,
-                                               const std::vector<std::vector<ObjectSighting>>& sightings,
-                                               const SampledPath& path, int count,
-                                               const InstructionConfig& config, Rng& rng);
+std::vector<Instruction> generate_instructions(
+    const House& house, const NavGraph& graph,
+    const std::vector<std::vector<ObjectSighting>>& sightings, const SampledPath& path, int count,
+    const InstructionConfig& config, Rng& rng);
 
 }  // namespace vln::world

@@ -1,6 +1,7 @@
 // vln_world: build the synthetic world dataset, or compare a dataset's statistics with
 // Matterport3D/R2R.
-//   vln_world build --preset tiny|small|r2r --seed N --out DIR [--threads T] [--dim D] [--force]
+//   vln_world build --preset tiny|small|r2r|r2r_terse --seed N --out DIR [--threads T] [--dim D]
+//   [--force]
 //     (a non-empty DIR is refused unless --force, which clears an earlier vln world first)
 //   vln_world stats DIR [--against ../shared/data/connectivity]
 // Exit codes: 0 ok, 2 bad arguments or data (the message names the file/flag), 1 internal error.
@@ -103,7 +104,11 @@ int main(int argc, char** argv) {
   bool no_progress = false, force = false;
   app.add_option("--log", log_level, "log level: debug|info|warn|error|off");
   CLI::App* build = app.add_subcommand("build", "generate a dataset directory");
-  build->add_option("--preset", preset, "tiny (tests), small (quickstart) or r2r (R2R-sized)")
+  build
+      ->add_option(
+          "--preset", preset,
+          "tiny (tests), small (quickstart), r2r (R2R-sized) or r2r_terse (r2r with instructions "
+          "as sparing as R2R's)")
       ->capture_default_str();
   build
       ->add_option("--seed", seed,
