@@ -6,7 +6,8 @@ heading to the first hop) against the turn words an instruction uses ("left", "r
 "around"), and how often it names a stop. Markdown on stdout.
     /usr/bin/python3 eval/plateau/instruction_profile.py [--split train]
         [--r2r ../shared/data/r2r --r2r-connectivity ../shared/data/connectivity]
-        [--synthetic data/synthetic_r2r]"""
+        [--synthetic data/synthetic_r2r [--synthetic data/synthetic_r2r_terse ...]]
+Each --synthetic world is a column, headed by its directory's name."""
 import argparse
 import collections
 import json
@@ -72,12 +73,15 @@ def main():
     parser.add_argument("--split", default="train")
     parser.add_argument("--r2r", default="../shared/data/r2r")
     parser.add_argument("--r2r-connectivity", default="../shared/data/connectivity")
-    parser.add_argument("--synthetic", default="data/synthetic_r2r")
+    parser.add_argument("--synthetic", action="append",
+                        help="a synthetic world directory (repeatable; default data/synthetic_r2r)")
     args = parser.parse_args()
+    worlds = args.synthetic or ["data/synthetic_r2r"]
+    sources = [("R2R", args.r2r, args.r2r_connectivity)]
+    sources += [(os.path.basename(os.path.normpath(w)), w, os.path.join(w, "connectivity"))
+                for w in worlds]
     columns = {}
-    for name, split_dir, connectivity in (
-            ("R2R", args.r2r, args.r2r_connectivity),
-            ("synthetic", args.synthetic, os.path.join(args.synthetic, "connectivity"))):
+    for name, split_dir, connectivity in sources:
         split_file = os.path.join(split_dir, f"R2R_{args.split}.json")
         if not os.path.isfile(split_file):
             print(f"{split_file}: not found", file=sys.stderr)

@@ -7,8 +7,8 @@
 #   bash eval/plateau/run_bt.sh LISTENER SPEAKER ITERS [key=value ...]   (from the repository root)
 # e.g. bash eval/plateau/run_bt.sh envdrop_il_rl_s1_i8000 envdrop_speaker_s1_i4000 2000 \
 #        train.lr=0.0001 'train.lr_schedule="constant"'
-# The run goes to runs/plateau/bt_<LISTENER>_i<ITERS>[_<tag>] where tag names the overrides'
-# values; a run that has its results is reused. One thread. Environment: VLN_BUILD_DIR.
+# The run goes to runs/plateau/envdrop_bt_from_i<listener iters>[_<tag>]_s<listener seed>_i<ITERS>,
+# where tag names the overrides' values; a run that has its results is reused. One thread. Environment: VLN_BUILD_DIR.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
 listener="${1:?usage: run_bt.sh LISTENER SPEAKER ITERS [key=value ...]}"
@@ -25,7 +25,9 @@ for kv in "$@"; do
   value="${kv#*=}"
   tag="${tag}_${value//\"/}"
 done
-out="runs/plateau/bt_${listener}_i${iters}${tag}"
+# The listener's seed and budget from its name (<recipe>_s<seed>_i<iters>).
+[[ "$listener" =~ _s([0-9]+)_i([0-9]+)$ ]] || { echo "run_bt.sh: listener '$listener' is not <recipe>_s<seed>_i<iters>" >&2; exit 2; }
+out="runs/plateau/envdrop_bt_from_i${BASH_REMATCH[2]}${tag}_s${BASH_REMATCH[1]}_i${iters}"
 if [ ! -f "$out/results_test.json" ]; then
   resume=()
   [ -f "$out/checkpoints/last.pt" ] && resume=(--resume)
