@@ -78,6 +78,30 @@ TEST_F(TrainedRun, DecodesScoresAndWritesTheResultsFile) {
   EXPECT_NE(r.output.find("not a training run"), std::string::npos) << r.output;
 }
 
+// Decoding on another dataset than the run's own would pass its results off as the run's: it is
+// refused unless --out, and the run's own results stay as they were.
+TEST_F(TrainedRun, AnotherDatasetWritesOnlyToOut) {
+  const std::string split = " --split val_unseen --log-level warn";
+  ASSERT_EQ(run_command(kEval + " --run " + run_ + split).code, 0);
+  const std::string own = read_text(run_ + "/results_val_unseen.json");
+  const fs::path copy = root_ / "world_copy";
+  fs::remove_all(copy);
+  fs::copy(kWorld, copy, fs::copy_options::recursive);
+  RunResult r = run_command(kEval + " --run " + run_ + split + " --data " + copy.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(copy.string() + ": field '--data': is not the dataset the run"),
+            std::string::npos)
+      << r.output;
+  const std::string out = (root_ / "copy_val_unseen.json").string();
+  r = run_command(kEval + " --run " + run_ + split + " --data " + copy.string() + " --out " + out);
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(nlohmann::json::parse(read_text(out)).size(), 7u);
+  EXPECT_EQ(read_text(run_ + "/results_val_unseen.json"), own);
+  // The run's own dataset, spelled another way, is the run's own.
+  r = run_command(kEval + " --run " + run_ + split + " --data " + kWorld + "/.");
+  EXPECT_EQ(r.code, 0) << r.output;
+}
+
 TEST_F(TrainedRun, ResultsAreNamedByCheckpoint) {
   const std::string split = " --split val_seen --log-level warn";
   ASSERT_EQ(run_command(kEval + " --run " + run_ + split).code, 0);
@@ -186,7 +210,8 @@ TEST_F(SpeakerFollowerRuns, SpeakerRunWritesItsInstructionsAndPrintsBleu) {
   EXPECT_EQ(score["paths_scored"], 2);  // the fixture's two val_unseen paths
   EXPECT_TRUE(fs::exists(run("speaker") + "/instructions_val_unseen.json"));
   EXPECT_TRUE(fs::exists(run("speaker") + "/R2R_val_unseen_speaker.json"));
-  r = run_command(kEval + " --run " + run("speaker") + " --split val_unseen --decode state_factored");
+  r = run_command(kEval + " --run " + run("speaker") +
+                  " --split val_unseen --decode state_factored");
   EXPECT_EQ(r.code, 2) << r.output;
 }
 

@@ -58,6 +58,9 @@ struct Options {
   std::optional<double> lambda;
   bool select_on_reported_split = false, physical_traversal = false;
   bool run_writes_instructions = false;  ///< --run is a speaker's (its agent kind says)
+  /// --run with a --data that is not the run's own dataset (its recipe's data.dir): its results
+  /// are not the run's on that split, so they go only to --out.
+  std::string run_dataset;
 };
 
 // The results-file tag of the decoding asked for: "" (greedy), "beam10", ..., and for
@@ -90,11 +93,26 @@ void exec_full(int argc, char** argv, const std::string& why) {
                       ", built and installed beside vln_eval");
 }
 
+// The same dataset directory, however spelled.
+bool same_dataset(const std::string& a, const std::string& b) {
+  std::error_code error_a, error_b;
+  const auto canonical_a = std::filesystem::weakly_canonical(a, error_a);
+  const auto canonical_b = std::filesystem::weakly_canonical(b, error_b);
+  return error_a || error_b ? a == b : canonical_a == canonical_b;
+}
+
 // Where --run writes its results inside the run (eval::run_results_path: named by checkpoint and
 // decoding).
 // A checkpoint outside the run has no name there: "" with --out (the results go only there),
 // else a DataError.
 std::string run_results_path(const Options& opt) {
+  if (!opt.run_dataset.empty() && !same_dataset(opt.data_dir, opt.run_dataset)) {
+    if (!opt.out_file.empty()) return "";
+    throw DataError(opt.data_dir, "", "--data",
+                    "is not the dataset the run " + opt.run_dir + " was trained on (" +
+                        opt.run_dataset + "): its results would replace the run's own results_" +
+                        opt.split + ".json; give --out FILE to write them elsewhere");
+  }
   if (auto path = eval::run_results_path(opt.run_dir, opt.split, opt.checkpoint, opt.ablate,
                                          decoding_tag(opt)))
     return *path;
@@ -129,6 +147,10 @@ int describe_run(const Options& opt, const EvalExtensions& ext) {
   if (opt.decode != "greedy" && opt.decode != "beam")
     throw DataError("--decode", opt.decode, "--decode",
                     "a speaker run decodes instructions greedily or with beam search");
+  if (!opt.run_dataset.empty() && !same_dataset(opt.data_dir, opt.run_dataset))
+    throw DataError(opt.data_dir, "", "--data",
+                    "is not the dataset the speaker run " + opt.run_dir + " was trained on (" +
+                        opt.run_dataset + "): its instructions would replace the run's own");
   const SpeakerScore scored = ext.describe(run_request(opt));
   VLN_INFO("checkpoint " << scored.checkpoint_path << " (iteration " << scored.checkpoint_iteration
                          << "); instructions written to " << scored.instructions_path << " and "
@@ -321,7 +343,8 @@ OptionHandles add_scoring_options(CLI::App& app, Options& opt) {
           ->capture_default_str();
   app.add_option("--split", opt.split, "split name: R2R_<split>.json")->capture_default_str();
   app.add_option("--data", opt.data_dir,
-                 "dataset directory (with --run: the run's dataset unless given)")
+                 "dataset directory (with --run: the run's dataset unless given; another one "
+                 "only with --out, so its results never replace the run's own)")
       ->capture_default_str();
   app.add_option("--connectivity", opt.connectivity_dir,
                  "connectivity directory (scans.txt + <scan>_connectivity.json)");
@@ -448,6 +471,7 @@ int checked_run(const CLI::App& app, Options& opt, const OptionHandles& h,
   if (!opt.run_dir.empty()) {
     const RunDataset trained_on = ext.run_dataset(opt.run_dir);
     opt.run_writes_instructions = trained_on.writes_instructions;
+    opt.run_dataset = trained_on.data_dir;
     if (app.count("--data") == 0) {  // a run knows its dataset: default to its recipe's
       opt.data_dir = trained_on.data_dir;
       if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;
