@@ -3,25 +3,15 @@
 selected checkpoint's SR (or a speaker's BLEU) on val_seen, val_unseen and test, the budget's
 training time, and the gain over half the budget. Markdown on stdout.
     python3 eval/plateau/summary.py [runs/plateau]"""
-import json
 import os
 import re
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from summary_scores import score  # noqa: E402
+
 root = sys.argv[1] if len(sys.argv) > 1 else "runs/plateau"
 SPLITS = ("val_seen", "val_unseen", "test")
-
-
-def score(path):
-    """SR x100 or BLEU from a vln_eval report file; None when absent."""
-    if not os.path.exists(path):
-        return None
-    text = open(path).read()
-    m = re.search(r"^\s+SR\s+([0-9.]+)", text, re.M)
-    if m:
-        return 100 * float(m.group(1))
-    m = re.search(r"bleu\s+([0-9.]+)", text)
-    return float(m.group(1)) if m else None
 
 
 def seconds(train_log):
