@@ -181,10 +181,20 @@ void name_turns_as_r2r_does(InstructionConfig& c) {
   c.median_words = 25.0;
 }
 
+// r2r_styled: the r2r world with appearance that varies by house and features that keep where
+// things are in a view (issue 27): each house's lighting (per-channel gains, sd 0.25 in log)
+// and a 4 x 3 grid of mean colour and depth per view. Houses, graphs, paths and instructions
+// are r2r's.
+void light_houses_and_keep_layout(FeatureConfig& c) {
+  c.house_light_sd = 0.25;
+  c.spatial_columns = 4;
+  c.spatial_rows = 3;
+}
+
 }  // namespace
 
 std::vector<std::string> preset_names() {
-  return {"tiny", "small", "r2r", "r2r_terse"};
+  return {"tiny", "small", "r2r", "r2r_terse", "r2r_styled"};
 }
 
 WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
@@ -218,7 +228,7 @@ WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
     c.house.max_width = 17;
     c.house.min_depth = 9;
     c.house.max_depth = 13;
-  } else if (name == "r2r" || name == "r2r_terse") {
+  } else if (name == "r2r" || name == "r2r_terse" || name == "r2r_styled") {
     c.aug_paths_factor = 3;  // 14,025 paths, 5.7 MB (4x would be 7.6 MB)
     c.train_scans = 61;
     c.val_unseen_scans = 11;
@@ -232,9 +242,11 @@ WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
     c.house.min_depth = 11;
     c.house.max_depth = 18;
     if (name == "r2r_terse") name_turns_as_r2r_does(c.instructions);
+    if (name == "r2r_styled") light_houses_and_keep_layout(c.features);
   } else {
-    throw DataError("--preset", "", "preset",
-                    "unknown preset '" + name + "' (expected tiny, small, r2r or r2r_terse)");
+    throw DataError(
+        "--preset", "", "preset",
+        "unknown preset '" + name + "' (expected tiny, small, r2r, r2r_terse or r2r_styled)");
   }
   return c;
 }
@@ -348,6 +360,10 @@ void write_world_info(const std::string& out_dir, const WorldConfig& config,
   info["feature_dim"] = config.features.dim;
   info["feature_file"] = "features/" + config.feature_name + ".tsv";
   info["feature_render"] = {config.camera.width, config.camera.height};
+  if (config.features.house_light_sd > 0 || config.features.spatial_columns > 0)
+    info["feature_appearance"] = {
+        {"house_light_sd", config.features.house_light_sd},
+        {"spatial_grid", {config.features.spatial_columns, config.features.spatial_rows}}};
   info["scans"] = summary.scans;
   info["viewpoints"] = summary.viewpoints;
   nlohmann::json split_scans = nlohmann::json::object();

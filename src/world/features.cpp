@@ -1,8 +1,10 @@
 #include "vln/world/features.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "vln/core/error.hpp"
+#include "vln/core/hash.hpp"
 #include "vln/geom/angles.hpp"
 
 namespace vln::world {
@@ -45,13 +47,15 @@ std::vector<float> view_descriptor(const ViewImage& view, const House& house) {
       object_pixels += 1;
     }
     if (view.room[k] >= 0)
-      d[room0 + static_cast<std::size_t>(house.rooms[static_cast<std::size_t>(view.room[k])].type)] += 1;
+      d[room0 +
+        static_cast<std::size_t>(house.rooms[static_cast<std::size_t>(view.room[k])].type)] += 1;
     double z = view.depth[k] > 0 ? view.depth[k] : 10.0;
     int bin = 0;
     while (bin < kDepthBins - 1 && z >= kDepthEdges[bin]) ++bin;
     d[depth0 + static_cast<std::size_t>(bin)] += 1;
     d[mean_depth] += z;
-    for (int c = 0; c < 3; ++c) d[rgb0 + static_cast<std::size_t>(c)] += view.rgb[3 * k + static_cast<std::size_t>(c)];
+    for (int c = 0; c < 3; ++c)
+      d[rgb0 + static_cast<std::size_t>(c)] += view.rgb[3 * k + static_cast<std::size_t>(c)];
   }
   double inv = n ? 1.0 / static_cast<double>(n) : 0.0;
   std::vector<float> out(d.size());
@@ -61,17 +65,60 @@ std::vector<float> view_descriptor(const ViewImage& view, const House& house) {
     if (i >= centre0) {
       v = centre_pixels > 0 ? d[i] / centre_pixels : 0.0;
       v = i == centre0 + 2 ? v / 5.0 : std::sqrt(v);
-    } else if (i == mean_depth) v = v / 5.0;
-    else if (i >= rgb0) v = v / 255.0;
-    else v = std::sqrt(v);  // small objects still register, as in pooled CNN activations
+    } else if (i == mean_depth)
+      v = v / 5.0;
+    else if (i >= rgb0)
+      v = v / 255.0;
+    else
+      v = std::sqrt(v);  // small objects still register, as in pooled CNN activations
     out[i] = static_cast<float>(v);
   }
   return out;
 }
 
+int spatial_descriptor_size(const FeatureConfig& config) {
+  return 4 * config.spatial_columns * config.spatial_rows;
+}
+
+std::array<double, 3> house_light(const FeatureConfig& config, const std::string& scan_id) {
+  if (config.house_light_sd <= 0) return {1.0, 1.0, 1.0};
+  Rng rng(stable_hash("house-light/" + scan_id));
+  const double exposure = std::exp(rng.normal(0.0, config.house_light_sd));
+  std::array<double, 3> gains{};
+  for (double& g : gains) g = exposure * std::exp(rng.normal(0.0, config.house_light_sd));
+  return gains;
+}
+
+namespace {
+
+// Mean lit colour (/255) and depth (/5 m) per grid cell, row by row.
+void append_spatial(const ViewImage& view, const FeatureConfig& config,
+                    const std::array<double, 3>& light, std::vector<float>& out) {
+  const int columns = config.spatial_columns, rows = config.spatial_rows;
+  std::vector<double> sums(static_cast<std::size_t>(4 * columns * rows), 0.0);
+  std::vector<double> counts(static_cast<std::size_t>(columns * rows), 0.0);
+  const int width = std::max(1, view.width), height = std::max(1, view.height);
+  for (std::size_t k = 0; k < view.depth.size(); ++k) {
+    const int x = static_cast<int>(k % static_cast<std::size_t>(width));
+    const int y = static_cast<int>(k / static_cast<std::size_t>(width));
+    const auto cell = static_cast<std::size_t>((y * rows / height) * columns + x * columns / width);
+    for (std::size_t c = 0; c < 3; ++c)
+      sums[4 * cell + c] += std::min(255.0, light[c] * view.rgb[3 * k + c]) / 255.0;
+    sums[4 * cell + 3] += (view.depth[k] > 0 ? view.depth[k] : 10.0) / 5.0;
+    counts[cell] += 1;
+  }
+  for (std::size_t i = 0; i < sums.size(); ++i)
+    out.push_back(static_cast<float>(counts[i / 4] > 0 ? sums[i] / counts[i / 4] : 0.0));
+}
+
+}  // namespace
+
 FeatureExtractor::FeatureExtractor(const FeatureConfig& config) : config_(config) {
   VLN_CHECK(config.dim > 0 && config.dim <= 512, "feature dim " << config.dim);
-  int in = descriptor_size();
+  VLN_CHECK(config.spatial_columns >= 0 && config.spatial_rows >= 0 &&
+                (config.spatial_columns > 0) == (config.spatial_rows > 0),
+            "spatial grid " << config.spatial_columns << " x " << config.spatial_rows);
+  int in = descriptor_size() + spatial_descriptor_size(config);
   Rng rng(config.projection_seed);
   weights_.resize(static_cast<std::size_t>(config.dim * in));
   double scale = 2.0 / std::sqrt(static_cast<double>(in));
@@ -83,10 +130,19 @@ FeatureExtractor::FeatureExtractor(const FeatureConfig& config) : config_(config
 std::vector<float> FeatureExtractor::extract(const std::vector<ViewImage>& views,
                                              const House& house, Rng& rng) const {
   VLN_CHECK(views.size() == static_cast<std::size_t>(geom::kViewCount), "need 36 views");
-  int in = descriptor_size();
+  const int in = descriptor_size() + spatial_descriptor_size(config_);
+  const std::array<double, 3> light = house_light(config_, house.scan_id);
+  const int rgb0 = descriptor_straight_ahead() - 3;  // the mean colour block
   std::vector<float> out(static_cast<std::size_t>(geom::kViewCount * config_.dim));
   for (int v = 0; v < geom::kViewCount; ++v) {
-    std::vector<float> desc = view_descriptor(views[static_cast<std::size_t>(v)], house);
+    const ViewImage& view = views[static_cast<std::size_t>(v)];
+    std::vector<float> desc = view_descriptor(view, house);
+    if (config_.house_light_sd > 0)  // the pooled colour as the house's lighting shows it
+      for (int c = 0; c < 3; ++c) {
+        float& mean = desc[static_cast<std::size_t>(rgb0 + c)];
+        mean = static_cast<float>(std::min(1.0, light[static_cast<std::size_t>(c)] * mean));
+      }
+    if (spatial_descriptor_size(config_) > 0) append_spatial(view, config_, light, desc);
     for (float& x : desc) x *= static_cast<float>(1.0 + rng.normal(0.0, config_.descriptor_noise));
     float* row = &out[static_cast<std::size_t>(v * config_.dim)];
     for (int o = 0; o < config_.dim; ++o) {

@@ -427,6 +427,39 @@ TEST(WorldFeatures, ViewsDifferAndCarryContent) {
   EXPECT_GT(frac(views[24], category_ceiling()), frac(views[0], category_ceiling()));
 }
 
+// r2r_styled's appearance: each house has its own lighting (the same for every draw of that
+// house, another for another house, none in r2r), and the spatial grid keeps where colour and
+// depth are in a view, so two views with the same pooled content can still differ.
+TEST(WorldFeatures, HouseLightingAndSpatialGrid) {
+  const FeatureConfig plain = preset_config("r2r", 1).features;
+  const FeatureConfig styled = preset_config("r2r_styled", 1).features;
+  EXPECT_EQ(house_light(plain, "scanA"), (std::array<double, 3>{1.0, 1.0, 1.0}));
+  EXPECT_EQ(spatial_descriptor_size(plain), 0);
+  EXPECT_EQ(spatial_descriptor_size(styled), 48);
+  const auto light_a = house_light(styled, "scanA");
+  EXPECT_EQ(house_light(styled, "scanA"), light_a);
+  EXPECT_NE(house_light(styled, "scanB"), light_a);
+  for (double gain : light_a) {
+    EXPECT_GT(gain, 0.2);
+    EXPECT_LT(gain, 5.0);
+  }
+  Rng rng(3);
+  House house = generate_house(HouseConfig{}, "unit", rng);
+  HouseScene scene(house);
+  Rng nav_rng(4);
+  NavGraph g = build_nav_graph(scene, NavConfig{}, nav_rng);
+  const auto views = scene.render_panorama(g.viewpoints[0].position, CameraConfig{});
+  Rng noise_a(1), noise_b(1), noise_c(1);
+  const auto f_plain = FeatureExtractor(plain).extract(views, house, noise_a);
+  const auto f_styled = FeatureExtractor(styled).extract(views, house, noise_b);
+  ASSERT_EQ(f_plain.size(), f_styled.size());  // the same dimension
+  EXPECT_NE(f_plain, f_styled);
+  // Another house's lighting on the same views changes the features.
+  House relit = house;
+  relit.scan_id = "other";
+  EXPECT_NE(FeatureExtractor(styled).extract(views, relit, noise_c), f_styled);
+}
+
 TEST(WorldRender, HeadingConventionZeroFacesPlusY) {
   Rng rng(11);
   HouseConfig hc;

@@ -7,7 +7,9 @@
 // in docs/synthetic_world.md.
 #pragma once
 
+#include <array>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "vln/core/rng.hpp"
@@ -20,7 +22,19 @@ struct FeatureConfig {
   double descriptor_noise = 0.0;  ///< relative (multiplicative) noise on the raw descriptor
   double output_noise = 0.0;      ///< additive Gaussian noise on the output (std)
   std::uint64_t projection_seed = 0x5EEDF00DULL;  ///< fixed "network weights"; not the world seed
+  /// Appearance (issue 27; off in r2r): a house's lighting, per-channel gains exp(N(0, sd))
+  /// times an exposure exp(N(0, sd)) on every colour it shows, drawn from its scan id (one
+  /// distribution for every split: an unseen house is a new draw, not a harder one).
+  double house_light_sd = 0.0;
+  /// Spatial image statistics, as a CNN's activations keep where things are: mean colour and
+  /// depth in each cell of a spatial_columns x spatial_rows grid over the view (0 = none).
+  int spatial_columns = 0, spatial_rows = 0;
 };
+
+/// Inputs the spatial grid adds to the descriptor (4 per cell: mean R, G, B and depth).
+int spatial_descriptor_size(const FeatureConfig& config);
+/// The lighting of house `scan_id` under `config`: gains for R, G and B (1, 1, 1 when off).
+std::array<double, 3> house_light(const FeatureConfig& config, const std::string& scan_id);
 
 /// Raw descriptor layout (sizes): categories (category_count()), object colours (kColourCount),
 /// room types (kRoomTypeCount), depth histogram (6) + mean depth (1), mean RGB (3).
