@@ -150,11 +150,12 @@ TEST(Recipe, EarlierBudgetsDifferFromTheShippedRecipeOnlyInTheBudget) {
     EXPECT_EQ(budgetless(earlier.resolved), budgetless(shipped.resolved)) << stem;
     ++kept;
   }
-  EXPECT_GE(kept, 15);  // the Seq2Seq and follower families, the speaker pair, EnvDrop IL + RL
+  EXPECT_GE(kept, 17);  // Seq2Seq, follower, both speaker pairs, EnvDrop IL + RL
   EXPECT_EQ(vln::recipe::load_recipe((dir / "follower.json").string()).iters, 8000);
   EXPECT_EQ(vln::recipe::load_recipe((dir / "seq2seq.json").string()).iters, 8000);
   EXPECT_EQ(vln::recipe::load_recipe((dir / "speaker.json").string()).iters, 4000);
   EXPECT_EQ(vln::recipe::load_recipe((dir / "envdrop_il_rl.json").string()).iters, 16000);
+  EXPECT_EQ(vln::recipe::load_recipe((dir / "envdrop_speaker.json").string()).iters, 4000);
 }
 
 // A number its field cannot hold is an error naming where the value came from: the recipe file
