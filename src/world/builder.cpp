@@ -203,7 +203,7 @@ void light_houses_and_keep_layout(FeatureConfig& c) {
 }  // namespace
 
 std::vector<std::string> preset_names() {
-  return {"tiny", "small", "r2r", "r2r_terse", "r2r_styled"};
+  return {"tiny", "small", "r2r", "r2r_terse", "r2r_styled", "r2r_variants"};
 }
 
 WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
@@ -237,7 +237,8 @@ WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
     c.house.max_width = 17;
     c.house.min_depth = 9;
     c.house.max_depth = 13;
-  } else if (name == "r2r" || name == "r2r_terse" || name == "r2r_styled") {
+  } else if (name == "r2r" || name == "r2r_terse" || name == "r2r_styled" ||
+             name == "r2r_variants") {
     c.aug_paths_factor = 3;  // 14,025 paths, 5.7 MB (4x would be 7.6 MB)
     c.train_scans = 61;
     c.val_unseen_scans = 11;
@@ -252,10 +253,14 @@ WorldConfig preset_config(const std::string& name, std::uint64_t seed) {
     c.house.max_depth = 18;
     if (name == "r2r_terse") name_turns_as_r2r_does(c.instructions);
     if (name == "r2r_styled") light_houses_and_keep_layout(c.features);
+    if (name == "r2r_variants") {  // r2r_styled, and every object a model of its own
+      light_houses_and_keep_layout(c.features);
+      c.features.object_variant_dims = 32;
+    }
   } else {
-    throw DataError(
-        "--preset", "", "preset",
-        "unknown preset '" + name + "' (expected tiny, small, r2r, r2r_terse or r2r_styled)");
+    throw DataError("--preset", "", "preset",
+                    "unknown preset '" + name +
+                        "' (expected tiny, small, r2r, r2r_terse, r2r_styled or r2r_variants)");
   }
   return c;
 }

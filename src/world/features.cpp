@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 
 #include "vln/core/error.hpp"
 #include "vln/core/hash.hpp"
@@ -77,7 +78,14 @@ std::vector<float> view_descriptor(const ViewImage& view, const House& house) {
 }
 
 int spatial_descriptor_size(const FeatureConfig& config) {
-  return 4 * config.spatial_columns * config.spatial_rows;
+  return 4 * config.spatial_columns * config.spatial_rows + config.object_variant_dims;
+}
+
+std::vector<float> object_variant(const std::string& scan_id, int object, int dims) {
+  Rng rng(stable_hash("object-variant/" + scan_id + "/" + std::to_string(object)));
+  std::vector<float> code(static_cast<std::size_t>(dims));
+  for (float& x : code) x = static_cast<float>(rng.normal(0.0, 1.0));
+  return code;
 }
 
 std::array<double, 3> house_light(const FeatureConfig& config, const std::string& scan_id) {
@@ -111,6 +119,22 @@ void append_spatial(const ViewImage& view, const FeatureConfig& config,
     out.push_back(static_cast<float>(counts[i / 4] > 0 ? sums[i] / counts[i / 4] : 0.0));
 }
 
+// The looks of the objects in view, each weighted by sqrt(its fraction of the view).
+void append_object_variants(const ViewImage& view, const House& house, int dims,
+                            std::vector<float>& out) {
+  std::map<int, double> pixels;
+  for (std::int32_t id : view.object)
+    if (id >= 0) pixels[id] += 1;
+  std::vector<double> sum(static_cast<std::size_t>(dims), 0.0);
+  const double n = std::max<double>(1.0, static_cast<double>(view.object.size()));
+  for (const auto& [id, count] : pixels) {
+    const std::vector<float> code = object_variant(house.scan_id, id, dims);
+    const double weight = std::sqrt(count / n);
+    for (std::size_t i = 0; i < sum.size(); ++i) sum[i] += weight * code[i];
+  }
+  for (double v : sum) out.push_back(static_cast<float>(v));
+}
+
 }  // namespace
 
 FeatureExtractor::FeatureExtractor(const FeatureConfig& config) : config_(config) {
@@ -142,7 +166,9 @@ std::vector<float> FeatureExtractor::extract(const std::vector<ViewImage>& views
         float& mean = desc[static_cast<std::size_t>(rgb0 + c)];
         mean = static_cast<float>(std::min(1.0, light[static_cast<std::size_t>(c)] * mean));
       }
-    if (spatial_descriptor_size(config_) > 0) append_spatial(view, config_, light, desc);
+    if (config_.spatial_columns > 0) append_spatial(view, config_, light, desc);
+    if (config_.object_variant_dims > 0)
+      append_object_variants(view, house, config_.object_variant_dims, desc);
     for (float& x : desc) x *= static_cast<float>(1.0 + rng.normal(0.0, config_.descriptor_noise));
     float* row = &out[static_cast<std::size_t>(v * config_.dim)];
     for (int o = 0; o < config_.dim; ++o) {

@@ -460,6 +460,34 @@ TEST(WorldFeatures, HouseLightingAndSpatialGrid) {
   EXPECT_NE(FeatureExtractor(styled).extract(views, relit, noise_c), f_styled);
 }
 
+// r2r_variants: every object of every house has a look of its own, the same on every call.
+TEST(WorldFeatures, ObjectVariants) {
+  const FeatureConfig variants = preset_config("r2r_variants", 1).features;
+  EXPECT_EQ(variants.object_variant_dims, 32);
+  EXPECT_EQ(spatial_descriptor_size(variants), 48 + 32);
+  EXPECT_EQ(object_variant("scanA", 3, 32), object_variant("scanA", 3, 32));
+  EXPECT_NE(object_variant("scanA", 3, 32), object_variant("scanA", 4, 32));
+  EXPECT_NE(object_variant("scanA", 3, 32), object_variant("scanB", 3, 32));
+  double sum = 0, squares = 0;
+  for (int object = 0; object < 50; ++object)
+    for (float x : object_variant("scanA", object, 32)) {
+      sum += x;
+      squares += x * x;
+    }
+  EXPECT_NEAR(sum / 1600, 0.0, 0.1);  // N(0, 1)
+  EXPECT_NEAR(squares / 1600, 1.0, 0.15);
+  Rng rng(3);
+  House house = generate_house(HouseConfig{}, "unit", rng);
+  HouseScene scene(house);
+  Rng nav_rng(4);
+  NavGraph g = build_nav_graph(scene, NavConfig{}, nav_rng);
+  const auto views = scene.render_panorama(g.viewpoints[0].position, CameraConfig{});
+  Rng noise_a(1), noise_b(1);
+  EXPECT_NE(
+      FeatureExtractor(variants).extract(views, house, noise_a),
+      FeatureExtractor(preset_config("r2r_styled", 1).features).extract(views, house, noise_b));
+}
+
 TEST(WorldRender, HeadingConventionZeroFacesPlusY) {
   Rng rng(11);
   HouseConfig hc;

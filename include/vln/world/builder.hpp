@@ -63,7 +63,8 @@ inline constexpr const char* kAugPathsFile = "R2R_aug_paths.json";
 /// "tiny" (6 small scans, seconds), "small" (20 scans, quickstart), "r2r" (90 scans shaped like
 /// R2R: 61/11/18 scans, 4675/340/783/1391 paths), "r2r_terse" (r2r's houses, graphs, paths and
 /// features; instructions that name turns and use words as sparingly as R2R's), "r2r_styled"
-/// (r2r's houses, graphs, paths and instructions; lighting per house and spatial features).
+/// (r2r's houses, graphs, paths and instructions; lighting per house and spatial features),
+/// "r2r_variants" (r2r_styled, and every object of every house a look of its own).
 /// Unknown name -> DataError naming "--preset".
 /// Augmentation paths: 4x train (tiny, small), 3x train (r2r: 14,025 paths, 5.7 MB).
 WorldConfig preset_config(const std::string& name, std::uint64_t seed);

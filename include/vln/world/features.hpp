@@ -29,9 +29,17 @@ struct FeatureConfig {
   /// Spatial image statistics, as a CNN's activations keep where things are: mean colour and
   /// depth in each cell of a spatial_columns x spatial_rows grid over the view (0 = none).
   int spatial_columns = 0, spatial_rows = 0;
+  /// Object model variants: each object of each house gets its own random look, a code of
+  /// this many N(0, 1) values (from the scan id and object id), added to the descriptor
+  /// weighted by the square root of the fraction of the view it covers (0 = none).
+  int object_variant_dims = 0;
 };
 
-/// Inputs the spatial grid adds to the descriptor (4 per cell: mean R, G, B and depth).
+/// The look of object `object` of house `scan_id`: `dims` N(0, 1) values, the same every time.
+std::vector<float> object_variant(const std::string& scan_id, int object, int dims);
+
+/// Inputs the spatial grid and the object variants add to the descriptor (4 per grid cell:
+/// mean R, G, B and depth; object_variant_dims).
 int spatial_descriptor_size(const FeatureConfig& config);
 /// The lighting of house `scan_id` under `config`: gains for R, G and B (1, 1, 1 when off).
 std::array<double, 3> house_light(const FeatureConfig& config, const std::string& scan_id);

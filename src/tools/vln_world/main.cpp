@@ -1,6 +1,7 @@
 // vln_world: build the synthetic world dataset, or compare a dataset's statistics with
 // Matterport3D/R2R.
-//   vln_world build --preset tiny|small|r2r|r2r_terse|r2r_styled --seed N --out DIR [--threads T]
+//   vln_world build --preset tiny|small|r2r|r2r_terse|r2r_styled|r2r_variants --seed N --out DIR
+//   [--threads T]
 //   [--dim D]
 //   [--force]
 //     (a non-empty DIR is refused unless --force, which clears an earlier vln world first)
