@@ -25,10 +25,10 @@ namespace vln::world {
 struct WorldConfig {
   std::string preset = "tiny";  ///< name recorded in world.json
   std::uint64_t seed = 1;
-  int train_scans = 4;          ///< scans of train and val_seen
+  int train_scans = 4;  ///< scans of train and val_seen
   int val_unseen_scans = 1;
   int test_scans = 1;
-  int train_paths = 48;         ///< totals over all scans of the split
+  int train_paths = 48;  ///< totals over all scans of the split
   int val_seen_paths = 12;
   int val_unseen_paths = 10;
   int test_paths = 10;
@@ -39,14 +39,14 @@ struct WorldConfig {
   HouseConfig house;
   NavConfig nav;
   PathConstraints paths;
-  CameraConfig camera;          ///< feature renders (small)
+  CameraConfig camera;  ///< feature renders (small)
   FeatureConfig features;
   InstructionConfig instructions;
   std::string feature_name = "synthetic";  ///< features/<name>.tsv
-  int preview_panoramas = 2;    ///< panorama PNGs per scan
-  int preview_width = 512;      ///< equirectangular preview width (height = width / 2)
+  int preview_panoramas = 2;               ///< panorama PNGs per scan
+  int preview_width = 512;                 ///< equirectangular preview width (height = width / 2)
   double map_pixels_per_metre = 40;
-  int threads = 0;              ///< 0 = default_num_threads()
+  int threads = 0;  ///< 0 = default_num_threads()
   bool progress = true;
 };
 
@@ -108,7 +108,8 @@ GraphStats graph_stats(const std::string& connectivity_dir);
 EpisodeStats episode_stats(const std::string& connectivity_dir,
                            const std::vector<std::string>& r2r_files);
 /// A comparison table: ours vs (optionally) the reference.
-std::string format_stats(const GraphStats& ours, const std::vector<std::pair<std::string, EpisodeStats>>& ours_splits,
+std::string format_stats(const GraphStats& ours,
+                         const std::vector<std::pair<std::string, EpisodeStats>>& ours_splits,
                          const std::optional<GraphStats>& real,
                          const std::vector<std::pair<std::string, EpisodeStats>>& real_splits);
 
