@@ -427,6 +427,16 @@ TEST(WorldFeatures, ViewsDifferAndCarryContent) {
   EXPECT_GT(frac(views[24], category_ceiling()), frac(views[0], category_ceiling()));
 }
 
+// A generated house and the 36 views from its first viewpoint, for the feature tests.
+std::pair<House, std::vector<ViewImage>> unit_panorama() {
+  Rng rng(3);
+  House house = generate_house(HouseConfig{}, "unit", rng);
+  HouseScene scene(house);
+  Rng nav_rng(4);
+  NavGraph g = build_nav_graph(scene, NavConfig{}, nav_rng);
+  return {house, scene.render_panorama(g.viewpoints[0].position, CameraConfig{})};
+}
+
 // r2r_styled's appearance: each house has its own lighting (the same for every draw of that
 // house, another for another house, none in r2r), and the spatial grid keeps where colour and
 // depth are in a view, so two views with the same pooled content can still differ.
@@ -443,12 +453,7 @@ TEST(WorldFeatures, HouseLightingAndSpatialGrid) {
     EXPECT_GT(gain, 0.2);
     EXPECT_LT(gain, 5.0);
   }
-  Rng rng(3);
-  House house = generate_house(HouseConfig{}, "unit", rng);
-  HouseScene scene(house);
-  Rng nav_rng(4);
-  NavGraph g = build_nav_graph(scene, NavConfig{}, nav_rng);
-  const auto views = scene.render_panorama(g.viewpoints[0].position, CameraConfig{});
+  const auto [house, views] = unit_panorama();
   Rng noise_a(1), noise_b(1), noise_c(1);
   const auto f_plain = FeatureExtractor(plain).extract(views, house, noise_a);
   const auto f_styled = FeatureExtractor(styled).extract(views, house, noise_b);
@@ -476,12 +481,7 @@ TEST(WorldFeatures, ObjectVariants) {
     }
   EXPECT_NEAR(sum / 1600, 0.0, 0.1);  // N(0, 1)
   EXPECT_NEAR(squares / 1600, 1.0, 0.15);
-  Rng rng(3);
-  House house = generate_house(HouseConfig{}, "unit", rng);
-  HouseScene scene(house);
-  Rng nav_rng(4);
-  NavGraph g = build_nav_graph(scene, NavConfig{}, nav_rng);
-  const auto views = scene.render_panorama(g.viewpoints[0].position, CameraConfig{});
+  const auto [house, views] = unit_panorama();
   Rng noise_a(1), noise_b(1);
   EXPECT_NE(
       FeatureExtractor(variants).extract(views, house, noise_a),
