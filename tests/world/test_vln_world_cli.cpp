@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "vln/core/io.hpp"
+#include "vln/world/builder.hpp"
 
 namespace fs = std::filesystem;
 
@@ -41,7 +42,21 @@ Outcome run_tool(const std::string& args) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, vln::io::read_file(err)};
 }
 
+std::string help_of(const std::string& args) {
+  const std::string out = temp_root() + "/help.txt";
+  const std::string cmd = std::string(VLN_WORLD_TOOL) + " " + args + " --help >" + out + " 2>&1";
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  return vln::io::read_file(out);
+}
+
 }  // namespace
+
+// Every preset the builder knows is named in `build --help` (the help once lagged two behind).
+TEST(VlnWorldCli, HelpNamesEveryPreset) {
+  const std::string help = help_of("build");
+  for (const std::string& preset : vln::world::preset_names())
+    EXPECT_NE(help.find(preset + " ("), std::string::npos) << preset << " missing from:\n" << help;
+}
 
 TEST(VlnWorldCli, SeedOutsideUint64IsRefusedWithExit2) {
   const std::string out = " --no-progress --out " + temp_root() + "/never";

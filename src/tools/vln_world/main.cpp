@@ -1,9 +1,7 @@
 // vln_world: build the synthetic world dataset, or compare a dataset's statistics with
 // Matterport3D/R2R.
-//   vln_world build --preset tiny|small|r2r|r2r_terse|r2r_styled|r2r_variants --seed N --out DIR
-//   [--threads T]
-//   [--dim D]
-//   [--force]
+//   vln_world build --preset tiny|small|r2r|r2r_terse|r2r_styled|r2r_variants --seed N
+//                   --out DIR [--threads T] [--dim D] [--force]
 //     (a non-empty DIR is refused unless --force, which clears an earlier vln world first)
 //   vln_world stats DIR [--against ../shared/data/connectivity]
 // Exit codes: 0 ok, 2 bad arguments or data (the message names the file/flag), 1 internal error.
@@ -109,8 +107,9 @@ int main(int argc, char** argv) {
   build
       ->add_option(
           "--preset", preset,
-          "tiny (tests), small (quickstart), r2r (R2R-sized) or r2r_terse (r2r with instructions "
-          "as sparing as R2R's)")
+          "tiny (tests), small (quickstart), r2r (R2R-sized), or r2r with one factor changed: "
+          "r2r_terse (instructions as sparing as R2R's), r2r_styled (lighting per house, spatial "
+          "features), r2r_variants (r2r_styled and a look of its own for every object)")
       ->capture_default_str();
   build
       ->add_option("--seed", seed,
