@@ -213,6 +213,16 @@ TEST_F(SpeakerFollowerRuns, SpeakerRunWritesItsInstructionsAndPrintsBleu) {
   r = run_command(kEval + " --run " + run("speaker") +
                   " --split val_unseen --decode state_factored");
   EXPECT_EQ(r.code, 2) << r.output;
+  // Another dataset would replace the run's instructions: refused, and they stay as they were.
+  const std::string written = read_text(run("speaker") + "/instructions_val_unseen.json");
+  const fs::path copy = root_ / "world_copy";
+  fs::remove_all(copy);
+  fs::copy(kWorld, copy, fs::copy_options::recursive);
+  r = run_command(kEval + " --run " + run("speaker") + " --split val_unseen --data " +
+                  copy.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("is not the dataset the speaker run"), std::string::npos) << r.output;
+  EXPECT_EQ(read_text(run("speaker") + "/instructions_val_unseen.json"), written);
 }
 
 TEST_F(SpeakerFollowerRuns, PragmaticDecodingChoosesLambdaOnAnotherSplitAndRecordsIt) {

@@ -58,9 +58,9 @@ struct Options {
   std::optional<double> lambda;
   bool select_on_reported_split = false, physical_traversal = false;
   bool run_writes_instructions = false;  ///< --run is a speaker's (its agent kind says)
-  /// --run with a --data that is not the run's own dataset (its recipe's data.dir): its results
-  /// are not the run's on that split, so they go only to --out.
-  std::string run_dataset;
+  /// --run with a --data that is not the run's own dataset: that dataset (its recipe's
+  /// data.dir), else "". Such results are not the run's on the split: they go only to --out.
+  std::string other_than_run_dataset;
 };
 
 // The results-file tag of the decoding asked for: "" (greedy), "beam10", ..., and for
@@ -106,11 +106,13 @@ bool same_dataset(const std::string& a, const std::string& b) {
 // A checkpoint outside the run has no name there: "" with --out (the results go only there),
 // else a DataError.
 std::string run_results_path(const Options& opt) {
-  if (!opt.run_dataset.empty() && !same_dataset(opt.data_dir, opt.run_dataset)) {
+  if (!opt.other_than_run_dataset.empty()) {
     if (!opt.out_file.empty()) return "";
     throw DataError(opt.data_dir, "", "--data",
                     "is not the dataset the run " + opt.run_dir + " was trained on (" +
-                        opt.run_dataset + "): its results would replace the run's own results_" +
+                        opt.other_than_run_dataset +
+                        "): its results would replace the run's own "
+                        "results_" +
                         opt.split + ".json; give --out FILE to write them elsewhere");
   }
   if (auto path = eval::run_results_path(opt.run_dir, opt.split, opt.checkpoint, opt.ablate,
@@ -147,10 +149,11 @@ int describe_run(const Options& opt, const EvalExtensions& ext) {
   if (opt.decode != "greedy" && opt.decode != "beam")
     throw DataError("--decode", opt.decode, "--decode",
                     "a speaker run decodes instructions greedily or with beam search");
-  if (!opt.run_dataset.empty() && !same_dataset(opt.data_dir, opt.run_dataset))
+  if (!opt.other_than_run_dataset.empty())
     throw DataError(opt.data_dir, "", "--data",
                     "is not the dataset the speaker run " + opt.run_dir + " was trained on (" +
-                        opt.run_dataset + "): its instructions would replace the run's own");
+                        opt.other_than_run_dataset +
+                        "): its instructions would replace the run's own");
   const SpeakerScore scored = ext.describe(run_request(opt));
   VLN_INFO("checkpoint " << scored.checkpoint_path << " (iteration " << scored.checkpoint_iteration
                          << "); instructions written to " << scored.instructions_path << " and "
@@ -471,10 +474,11 @@ int checked_run(const CLI::App& app, Options& opt, const OptionHandles& h,
   if (!opt.run_dir.empty()) {
     const RunDataset trained_on = ext.run_dataset(opt.run_dir);
     opt.run_writes_instructions = trained_on.writes_instructions;
-    opt.run_dataset = trained_on.data_dir;
     if (app.count("--data") == 0) {  // a run knows its dataset: default to its recipe's
       opt.data_dir = trained_on.data_dir;
       if (app.count("--connectivity") == 0) opt.connectivity_dir = trained_on.connectivity_dir;
+    } else if (!same_dataset(opt.data_dir, trained_on.data_dir)) {
+      opt.other_than_run_dataset = trained_on.data_dir;
     }
   }
   if (opt.decode == "pragmatic" && opt.speaker_run.empty())
