@@ -77,7 +77,7 @@ std::vector<float> view_descriptor(const ViewImage& view, const House& house) {
   return out;
 }
 
-int spatial_descriptor_size(const FeatureConfig& config) {
+int appearance_descriptor_size(const FeatureConfig& config) {
   return 4 * config.spatial_columns * config.spatial_rows + config.object_variant_dims;
 }
 
@@ -119,16 +119,19 @@ void append_spatial(const ViewImage& view, const FeatureConfig& config,
     out.push_back(static_cast<float>(counts[i / 4] > 0 ? sums[i] / counts[i / 4] : 0.0));
 }
 
-// The looks of the objects in view, each weighted by sqrt(its fraction of the view).
+// The looks of the objects in view, each weighted by sqrt(its fraction of the view). `codes`
+// keeps the looks drawn so far (an object is seen in several views of a panorama).
 void append_object_variants(const ViewImage& view, const House& house, int dims,
-                            std::vector<float>& out) {
+                            std::map<int, std::vector<float>>& codes, std::vector<float>& out) {
   std::map<int, double> pixels;
   for (std::int32_t id : view.object)
     if (id >= 0) pixels[id] += 1;
   std::vector<double> sum(static_cast<std::size_t>(dims), 0.0);
   const double n = std::max<double>(1.0, static_cast<double>(view.object.size()));
   for (const auto& [id, count] : pixels) {
-    const std::vector<float> code = object_variant(house.scan_id, id, dims);
+    auto [at, drawn] = codes.try_emplace(id);
+    if (drawn) at->second = object_variant(house.scan_id, id, dims);
+    const std::vector<float>& code = at->second;
     const double weight = std::sqrt(count / n);
     for (std::size_t i = 0; i < sum.size(); ++i) sum[i] += weight * code[i];
   }
@@ -142,7 +145,7 @@ FeatureExtractor::FeatureExtractor(const FeatureConfig& config) : config_(config
   VLN_CHECK(config.spatial_columns >= 0 && config.spatial_rows >= 0 &&
                 (config.spatial_columns > 0) == (config.spatial_rows > 0),
             "spatial grid " << config.spatial_columns << " x " << config.spatial_rows);
-  int in = descriptor_size() + spatial_descriptor_size(config);
+  int in = descriptor_size() + appearance_descriptor_size(config);
   Rng rng(config.projection_seed);
   weights_.resize(static_cast<std::size_t>(config.dim * in));
   double scale = 2.0 / std::sqrt(static_cast<double>(in));
@@ -154,10 +157,11 @@ FeatureExtractor::FeatureExtractor(const FeatureConfig& config) : config_(config
 std::vector<float> FeatureExtractor::extract(const std::vector<ViewImage>& views,
                                              const House& house, Rng& rng) const {
   VLN_CHECK(views.size() == static_cast<std::size_t>(geom::kViewCount), "need 36 views");
-  const int in = descriptor_size() + spatial_descriptor_size(config_);
+  const int in = descriptor_size() + appearance_descriptor_size(config_);
   const std::array<double, 3> light = house_light(config_, house.scan_id);
   const int rgb0 = descriptor_straight_ahead() - 3;  // the mean colour block
   std::vector<float> out(static_cast<std::size_t>(geom::kViewCount * config_.dim));
+  std::map<int, std::vector<float>> object_codes;
   for (int v = 0; v < geom::kViewCount; ++v) {
     const ViewImage& view = views[static_cast<std::size_t>(v)];
     std::vector<float> desc = view_descriptor(view, house);
@@ -168,7 +172,7 @@ std::vector<float> FeatureExtractor::extract(const std::vector<ViewImage>& views
       }
     if (config_.spatial_columns > 0) append_spatial(view, config_, light, desc);
     if (config_.object_variant_dims > 0)
-      append_object_variants(view, house, config_.object_variant_dims, desc);
+      append_object_variants(view, house, config_.object_variant_dims, object_codes, desc);
     for (float& x : desc) x *= static_cast<float>(1.0 + rng.normal(0.0, config_.descriptor_noise));
     float* row = &out[static_cast<std::size_t>(v * config_.dim)];
     for (int o = 0; o < config_.dim; ++o) {

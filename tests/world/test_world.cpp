@@ -444,8 +444,8 @@ TEST(WorldFeatures, HouseLightingAndSpatialGrid) {
   const FeatureConfig plain = preset_config("r2r", 1).features;
   const FeatureConfig styled = preset_config("r2r_styled", 1).features;
   EXPECT_EQ(house_light(plain, "scanA"), (std::array<double, 3>{1.0, 1.0, 1.0}));
-  EXPECT_EQ(spatial_descriptor_size(plain), 0);
-  EXPECT_EQ(spatial_descriptor_size(styled), 48);
+  EXPECT_EQ(appearance_descriptor_size(plain), 0);
+  EXPECT_EQ(appearance_descriptor_size(styled), 48);
   const auto light_a = house_light(styled, "scanA");
   EXPECT_EQ(house_light(styled, "scanA"), light_a);
   EXPECT_NE(house_light(styled, "scanB"), light_a);
@@ -469,7 +469,7 @@ TEST(WorldFeatures, HouseLightingAndSpatialGrid) {
 TEST(WorldFeatures, ObjectVariants) {
   const FeatureConfig variants = preset_config("r2r_variants", 1).features;
   EXPECT_EQ(variants.object_variant_dims, 32);
-  EXPECT_EQ(spatial_descriptor_size(variants), 48 + 32);
+  EXPECT_EQ(appearance_descriptor_size(variants), 48 + 32);
   EXPECT_EQ(object_variant("scanA", 3, 32), object_variant("scanA", 3, 32));
   EXPECT_NE(object_variant("scanA", 3, 32), object_variant("scanA", 4, 32));
   EXPECT_NE(object_variant("scanA", 3, 32), object_variant("scanB", 3, 32));

@@ -40,7 +40,7 @@ std::vector<float> object_variant(const std::string& scan_id, int object, int di
 
 /// Inputs the spatial grid and the object variants add to the descriptor (4 per grid cell:
 /// mean R, G, B and depth; object_variant_dims).
-int spatial_descriptor_size(const FeatureConfig& config);
+int appearance_descriptor_size(const FeatureConfig& config);
 /// The lighting of house `scan_id` under `config`: gains for R, G and B (1, 1, 1 when off).
 std::array<double, 3> house_light(const FeatureConfig& config, const std::string& scan_id);
 
