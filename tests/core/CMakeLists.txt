@@ -10,3 +10,9 @@ if(TARGET vln_eval_tool AND TARGET vln_sim_cli)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/json_overflow_cli.sh ${vln_overflow_args})
   set_tests_properties(test_json_overflow_cli PROPERTIES LABELS integration)
 endif()
+# The build's commit as runs record it (cmake/write_revision.cmake), on a scratch repository;
+# shown as skipped where git is missing.
+add_test(NAME test_write_revision
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/write_revision.sh ${CMAKE_COMMAND}
+          ${PROJECT_SOURCE_DIR}/cmake/write_revision.cmake)
+set_tests_properties(test_write_revision PROPERTIES LABELS unit SKIP_RETURN_CODE 77)
