@@ -28,17 +28,9 @@ done
 # The listener's seed and budget from its name (<recipe>_s<seed>_i<iters>).
 [[ "$listener" =~ _s([0-9]+)_i([0-9]+)$ ]] || { echo "run_bt.sh: listener '$listener' is not <recipe>_s<seed>_i<iters>" >&2; exit 2; }
 out="runs/plateau/envdrop_bt_from_i${BASH_REMATCH[2]}${tag}_s${BASH_REMATCH[1]}_i${iters}"
-if [ ! -f "$out/results_test.json" ]; then
-  resume=()
-  [ -f "$out/checkpoints/last.pt" ] && resume=(--resume)
-  "$bin/vln_train" --recipe recipes/envdrop_bt.json --data "$world" --out "$out" \
-    --set train.iters="$iters" --set train.val_interval="$(( iters / 8 ))" \
-    --set data.augmentation="\"$world/R2R_aug_paths.json\"" \
-    --set back_translation.speaker_run="\"runs/plateau/$speaker\"" \
-    --set back_translation.listener_run="\"runs/plateau/$listener\"" \
-    --no-progress "${overrides[@]}" "${resume[@]}" >> "$out.train.log" 2>&1
-  for split in val_seen val_unseen test; do
-    "$bin/vln_eval" --split "$split" --run "$out" > "$out.eval_$split.txt" 2>&1
-  done
-fi
-echo "$out done"
+source eval/plateau/train_and_decode.sh
+train_and_decode "$out" --recipe recipes/envdrop_bt.json --data "$world" \
+  --set train.iters="$iters" --set train.val_interval="$(( iters / 8 ))" \
+  --set data.augmentation="\"$world/R2R_aug_paths.json\"" \
+  --set back_translation.speaker_run="\"runs/plateau/$speaker\"" \
+  --set back_translation.listener_run="\"runs/plateau/$listener\"" "${overrides[@]}"

@@ -29,18 +29,9 @@ variant="${VLN_PLATEAU_VARIANT:+_$VLN_PLATEAU_VARIANT}"
 overrides=()
 for kv in ${VLN_PLATEAU_SET:-}; do overrides+=(--set "$kv"); done
 mkdir -p runs/plateau
+source eval/plateau/train_and_decode.sh
 for iters in "$@"; do
-  out="runs/plateau/${recipe}${variant}_s${seed}_i${iters}"
-  if [ ! -f "$out/results_test.json" ]; then
-    resume=()
-    [ -f "$out/checkpoints/last.pt" ] && resume=(--resume)
-    "$bin/vln_train" --recipe "recipes/$recipe.json" --data "$world" --out "$out" \
-      --set train.seed="$seed" --set train.iters="$iters" \
-      --set train.val_interval="$(( iters / 8 ))" --no-progress "${overrides[@]}" "${resume[@]}" \
-      >> "$out.train.log" 2>&1
-    for split in val_seen val_unseen test; do
-      "$bin/vln_eval" --split "$split" --run "$out" > "$out.eval_$split.txt" 2>&1
-    done
-  fi
-  echo "$out done"
+  train_and_decode "runs/plateau/${recipe}${variant}_s${seed}_i${iters}" \
+    --recipe "recipes/$recipe.json" --data "$world" --set train.seed="$seed" \
+    --set train.iters="$iters" --set train.val_interval="$(( iters / 8 ))" "${overrides[@]}"
 done
