@@ -100,7 +100,8 @@ void add_aug_paths(const WorldConfig& config, const NavGraph& graph,
                      << " augmentation paths left after the splits' (start, goal) pairs");
 }
 
-// A house's lighting on a rendered image (no change under r2r's gains of 1).
+// A house's lighting on a rendered image, each pixel clamped as the features' spatial grid
+// clamps it (no change under r2r's gains of 1).
 void light_image(ViewImage& image, const std::array<double, 3>& gains) {
   if (gains == std::array<double, 3>{1.0, 1.0, 1.0}) return;
   for (std::size_t k = 0; k < image.rgb.size(); ++k)
@@ -174,7 +175,7 @@ ScanResult build_scan(const WorldConfig& config, std::size_t index, const std::s
     const Viewpoint& vp = graph.viewpoints[order[static_cast<std::size_t>(k)]];
     ViewImage pano =
         scene.render_equirect(vp.position, config.preview_width, config.preview_width / 2);
-    light_image(pano, house_light(config.features, house.scan_id));  // as the features see it
+    light_image(pano, house_light(config.features, house.scan_id));  // as the spatial grid sees it
     write_rgb_png(dir + "/pano_" + vp.id + ".png", pano);
     result.rays += static_cast<std::size_t>(config.preview_width * config.preview_width / 2);
   }
